@@ -53,6 +53,8 @@ def check_range(name: str, value: float, problems: list[str], *, lo: float | Non
     except (TypeError, ValueError):
         problems.append(f"{name} = {value!r} is not a real number")
         return False
+    if not isinstance(value, str):
+        value = v  # show plain floats, not numpy reprs
     u = f" {unit}" if unit else ""
     lo_s = "-inf" if lo is None else repr(lo)
     hi_s = "inf" if hi is None else repr(hi)

@@ -1,0 +1,204 @@
+"""Adaptive controllers of section 4: ASB (Slotine & Di Benedetto) and DCAL (Sadegh & Horowitz), 3 DOF.
+
+Horizontal-plane case study of section 4.3: surge and sway are velocity controlled, yaw is
+position (heading) controlled, and J(eta) = I (the paper, after (49)). Errors at sample k:
+
+    u~ = u - u_d,  v~ = v - v_d,  r~ = r - r_d,  psi~ = wrap(psi - psi_d)
+    s = [u~, v~, r~ + lambda psi~]                                                   (44)
+
+ASB, eqs. (30)-(31), (45), (46), (48) -- PAPER-NOTES: the first entries of v_r' are u_d', v_d':
+
+    v_r  = [u_d, v_d, r_d - lambda psi~],   v_r' = [u_d', v_d', r_d' - lambda r~]
+    tau  = Y(v_r', v_r, nu) theta^ - K_D s                                             (46)
+    theta^' = -Gamma Y(v_r', v_r, nu)^T s                                              (48, an update *rate*)
+
+DCAL, eqs. (47), (49) and the general form of section 4.2 -- PAPER-NOTES: the regressor sees
+desired states only, Y_d = Y(v_d', v_d, v_d):
+
+    e_p = [0, 0, psi~] (position errors of the position-controlled DOF),  e_v = [u~, v~, r~]
+    tau = Y_d theta^ - (K_p e_p + K_d e_v + K_f |e_p|^2 s)
+    theta^' = -Gamma Y_d^T s                                                           (49)
+
+With K_p = Lambda K_D, K_d = K_D, K_f = 0 (eqs. (33)-(35)) this is tau = Y_d theta^ - K_D s, eq. (47).
+
+Robustness modifications (Narendra & Annaswamy 1987), added to the update rate:
+sigma: -Gamma sigma (theta^ - theta_bar);  e1: -Gamma nu_e1 |s| (theta^ - theta_bar), with theta_bar the
+prior estimate (default theta^(0); leakage towards zero would bias entries of size 1e1..1e4).
+
+Discretisation (digital controller at the sample rate): at t_k the controller samples the desired
+and measured states, outputs tau_k computed with theta^_k, holds it over [t_k, t_k+1) (ZOH), and
+advances the estimate by forward Euler, theta^_{k+1} = theta^_k + h theta^'(t_k) -- the form a 2 Hz
+embedded implementation of (48)/(49) takes. tau_k therefore has direct feedthrough from the inputs
+at t_k; the estimate does not.
+
+State: the controller state is theta^ itself, a flat ndarray shape (8,), order of
+:data:`.params.THETA_NAMES`.
+"""
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import ParameterError, check_range
+from .kinematics import wrap_angle
+from .regressor import regressor
+
+#: Inputs sampled from guidance at t_k.
+DESIRED_NAMES = ("psi_d", "r_d", "rdot_d", "u_d", "udot_d", "v_d", "vdot_d")
+#: Measured (or estimated) states sampled at t_k.
+MEASURED_NAMES = ("psi", "u", "v", "r")
+#: Controller state layout.
+STATE_NAMES = tuple(f"theta_hat{i}" for i in range(1, 9))
+
+
+class ControlLaw(enum.Enum):
+    ASB = "asb"    # Slotine & Di Benedetto (1990), eqs. (46), (48)
+    DCAL = "dcal"  # Sadegh & Horowitz (1990), eqs. (47), (49)
+
+    @classmethod
+    def parse(cls, value) -> "ControlLaw":
+        return _parse_enum(cls, value, "law")
+
+
+class Modification(enum.Enum):
+    NONE = "none"
+    SIGMA = "sigma"  # sigma-modification
+    E1 = "e1"        # e1-modification
+
+    @classmethod
+    def parse(cls, value) -> "Modification":
+        return _parse_enum(cls, value, "modification")
+
+
+def _parse_enum(cls, value, name):
+    if isinstance(value, cls):
+        return value
+    try:
+        return cls(str(value).lower())
+    except ValueError:
+        raise ParameterError(f"{name} = {value!r} is not one of {[m.value for m in cls]}") from None
+
+
+def _vec(name, value, n, problems, *, lo=None, lo_open=False):
+    """Broadcast a scalar or length-n sequence to a read-only float array, checking each entry."""
+    arr = np.array(np.broadcast_to(np.asarray(value, dtype=float), (n,)) if np.ndim(value) == 0
+                   else np.asarray(value, dtype=float), dtype=float)
+    if arr.shape != (n,):
+        problems.append(f"{name} has shape {arr.shape}, expected a scalar or ({n},)")
+        return np.zeros(n)
+    for i, x in enumerate(arr):
+        check_range(f"{name}[{i}]", x, problems, lo=lo, lo_open=lo_open)
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Gains and options of the ASB/DCAL controllers. Matrices are diagonal; give their diagonals
+    (a scalar broadcasts). Defaults are the paper's tuning (32)-(35), Gamma = 100 I.
+
+    Lambda  : (3,) [1/s]  -- only the yaw entry (lambda) acts, surge/sway are velocity controlled
+    K_D     : (3,) [N s/m, N s/m, N m s]  ASB K_d; DCAL defaults K_p = Lambda K_D, K_d = K_D
+    K_p, K_d, K_f : (3,) DCAL general form of section 4.2 (None -> the paper's (33)-(35))
+    Gamma   : (8,) adaptation gains, SI units of theta
+    theta0  : (8,) initial estimate theta^(0) (None -> must be passed to initial_state)
+    """
+
+    law: ControlLaw = ControlLaw.ASB
+    adaptive: bool = True
+    Lambda: object = 0.1
+    K_D: object = 5000.0
+    K_p: object = None
+    K_d: object = None
+    K_f: object = 0.0
+    Gamma: object = 100.0
+    modification: Modification = Modification.NONE
+    mod_gain: float = 0.0
+    theta_bar: object = None
+    _arrays: dict = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        problems: list[str] = []
+        for name, cls in (("law", ControlLaw), ("modification", Modification)):
+            try:
+                object.__setattr__(self, name, cls.parse(getattr(self, name)))
+            except ParameterError as exc:
+                problems.extend(exc.problems)
+        if not isinstance(self.adaptive, (bool, np.bool_)):
+            problems.append(f"adaptive = {self.adaptive!r} must be a bool")
+        lam = _vec("Lambda", self.Lambda, 3, problems, lo=0.0, lo_open=True)
+        kd_big = _vec("K_D", self.K_D, 3, problems, lo=0.0, lo_open=True)
+        # K_p, K_d default to (33)-(34); only user-given values are checked (derived ones inherit K_D's checks)
+        kp = lam * kd_big if self.K_p is None else _vec("K_p", self.K_p, 3, problems, lo=0.0)
+        kd = kd_big if self.K_d is None else _vec("K_d", self.K_d, 3, problems, lo=0.0, lo_open=True)
+        kf = _vec("K_f", self.K_f, 3, problems, lo=0.0)
+        gam = _vec("Gamma", self.Gamma, 8, problems, lo=0.0)
+        check_range("mod_gain", self.mod_gain, problems, lo=0.0)
+        tbar = None if self.theta_bar is None else _vec("theta_bar", self.theta_bar, 8, problems)
+        if problems:
+            raise ParameterError(problems, "controller configuration")
+        object.__setattr__(self, "_arrays", dict(Lambda=lam, K_D=kd_big, K_p=kp, K_d=kd, K_f=kf,
+                                                 Gamma=gam, theta_bar=tbar))
+
+    def array(self, name: str) -> np.ndarray:
+        """The validated diagonal of gain ``name`` as a read-only ndarray."""
+        return self._arrays[name]
+
+
+def initial_state(theta0) -> np.ndarray:
+    """Controller state at t = 0: theta^(0), shape (8,). Checks finiteness."""
+    problems: list[str] = []
+    arr = _vec("theta0", theta0, 8, problems)
+    if problems:
+        raise ParameterError(problems, "controller initial state")
+    return np.array(arr)
+
+
+def tracking_errors(desired, measured):
+    """(u~, v~, r~, psi~) at t_k; psi~ is the smallest signed angle psi - psi_d (rad)."""
+    psi_d, r_d, _, u_d, _, v_d, _ = desired
+    psi, u, v, r = measured
+    return (float(u) - u_d, float(v) - v_d, float(r) - r_d, wrap_angle(float(psi) - psi_d))
+
+
+def controller_step(theta_hat, desired, measured, h: float, cfg: ControllerConfig):
+    """One sample of the ASB or DCAL law.
+
+    theta_hat : shape (8,) -- estimate theta^_k (state)
+    desired   : sequence of 7 -- DESIRED_NAMES at t_k (rad, rad/s, rad/s^2, m/s, m/s^2, m/s, m/s^2)
+    measured  : sequence of 4 -- MEASURED_NAMES at t_k (rad, m/s, m/s, rad/s), measured or estimated
+    h         : sample period (s) for the Euler update of theta^
+    returns   : (theta_hat_next shape (8,), tau shape (3,) [N, N, N m], s shape (3,))
+    """
+    psi_d, r_d, rdot_d, u_d, udot_d, v_d, vdot_d = (float(x) for x in desired)
+    u_e, v_e, r_e, psi_e = tracking_errors(desired, measured)
+    a = cfg._arrays
+    lam = a["Lambda"][2]
+    s = np.array([u_e, v_e, r_e + lam * psi_e])                       # (44)
+    if cfg.law is ControlLaw.ASB:
+        nu = (float(measured[1]), float(measured[2]), float(measured[3]))
+        vr = (u_d, v_d, r_d - lam * psi_e)                            # (30), (45)
+        vr_dot = (udot_d, vdot_d, rdot_d - lam * r_e)                 # (31), (45) with PAPER-NOTES fix
+        Y = regressor(vr_dot, vr, nu)
+        tau = Y @ theta_hat - a["K_D"] * s                            # (46)
+    else:
+        vd = (u_d, v_d, r_d)
+        Y = regressor((udot_d, vdot_d, rdot_d), vd, vd)               # Y(v_d', v_d, v_d), PAPER-NOTES
+        e_p = np.array([0.0, 0.0, psi_e])
+        e_v = np.array([u_e, v_e, r_e])
+        tau = Y @ theta_hat - (a["K_p"] * e_p + a["K_d"] * e_v + a["K_f"] * (psi_e * psi_e) * s)
+    if cfg.adaptive:
+        rate = -(Y.T @ s)                                            # (48) / (49), before Gamma
+        if cfg.modification is not Modification.NONE and cfg.mod_gain > 0.0:
+            tbar = a["theta_bar"]
+            if tbar is None:
+                raise ParameterError("theta_bar must be given when a modification is active", "controller")
+            gain = cfg.mod_gain if cfg.modification is Modification.SIGMA else cfg.mod_gain * math.sqrt(float(s @ s))
+            rate = rate - gain * (theta_hat - tbar)
+        theta_next = theta_hat + h * (a["Gamma"] * rate)
+    else:
+        theta_next = np.array(theta_hat, dtype=float)
+    return theta_next, tau, s
