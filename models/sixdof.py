@@ -1,0 +1,439 @@
+"""General 6-DOF AUV model of Appendix A, eqs. (1)-(2) and (55)-(61).
+
+    M nu' + C(nu) nu + D(nu) nu + g(eta) = tau,      eta' = J(eta) nu
+
+State ``x = [eta, nu] = [x, y, z, phi, theta, psi, u, v, w, p, q, r]`` (m, m, m, rad, rad, rad,
+m/s, m/s, m/s, rad/s, rad/s, rad/s; earth-fixed NED position, zyx Euler angles, body-fixed
+velocities about the body origin CO); input ``tau = [X, Y, Z, K, M, N]`` (N, N, N, N m, N m, N m).
+
+Discretisation: none here. This module is continuous time only; :func:`sixdof_rhs` is a pure
+right-hand side ``f(t, x, tau, p)`` with the signature of :mod:`.integration`, which integrates it
+over a communication step with ``tau`` held (zero-order hold) from the start of the step. The
+model has no discrete state of its own; everything it remembers is ``x``.
+
+How each printed equation is used (the scan is garbled in places):
+
+* **M, eq. (56).** Built as ``M = M_RB + M_A`` with the standard rigid-body matrix
+  ``M_RB = [[m I, -m S(r_G)], [m S(r_G), I_0]]`` (I_0: inertia tensor about CO with the sign
+  convention of (56), ``-I_xy`` etc. off the diagonal) and the added-mass matrix
+  ``M_A = -[X_udot, X_vdot, ...]`` (SNAME 1950). This reproduces every entry of (56) except two
+  scan typos, which it corrects: the printed ``z_G - X_qdot`` is ``m z_G - X_qdot`` and the printed
+  ``m x_G - Z_rdot`` (row 6, column 2) is ``m x_G - Y_rdot``; with them M is symmetric.
+* **C(nu), eq. (57).** Built from the blocks of M exactly as printed,
+  ``C = [[0, -S(M11 nu1 + M12 nu2)], [-S(M11 nu1 + M12 nu2), -S(M21 nu1 + M22 nu2)]]``; it is
+  skew-symmetric for every nu (property 2) because S(.) is. Written out, ``C(nu) nu`` is Kirchhoff's
+  ``[omega x p_l, v x p_l + omega x h]`` with generalised momenta ``p_l = M11 v + M12 omega``,
+  ``h = M21 v + M22 omega``.
+* **D(nu).** The paper only says D(nu) nu is dissipative. Here ``D(nu) = D_l + D_q diag(|nu|)``,
+  so ``D(nu) nu = D_l nu + D_q (|nu| * nu)`` (column j of D_q multiplies |nu_j| nu_j; e.g.
+  ``D_q[0, 0] = -X_u|u|``). Validation enforces property 3, ``nu^T D(nu) nu >= 0`` for every nu,
+  by a sufficient condition (see :class:`SixDOFParameters`).
+* **g(eta), eq. (58).** The scan repeats the third row and drops the roll row; the standard form
+  (Fossen 1994) is used: ``g = -[f_g + f_b; r_G x f_g + r_B x f_b]`` with body-frame weight
+  ``f_g = J1^T [0, 0, W]`` and buoyancy ``f_b = -J1^T [0, 0, B]``. It is the gradient of the
+  potential energy of :func:`potential_energy` (``d V / dt = g(eta)^T nu``).
+* **J(eta), eqs. (59)-(61)** come from :mod:`.kinematics` (J2 raises at theta = +-pi/2).
+
+:func:`sixdof_from_nps` builds the 6-DOF set equivalent to a 3-DOF :class:`.params.NPSAUVParameters`;
+in the horizontal plane (z = phi = theta = w = p = q = 0) its right-hand side equals the 3-DOF
+:func:`.plant.vehicle_rhs` and the heave, roll and pitch accelerations are exactly zero. That is a
+consequence of its M being diagonal and r_G = r_B = 0: a product of inertia (Izx, Iyz) or an
+off-diagonal M22 entry gives the gyroscopic roll/pitch moments ``-(omega x M22 omega)`` = r^2 terms,
+and a z_G gives the roll moment ``m z_G u r`` of the centripetal force acting below CO
+(see :func:`coriolis_matrix`).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields, replace
+from typing import Mapping
+
+import numpy as np
+
+from .errors import ParameterError, check_finite, check_range
+from .kinematics import J, J1, skew
+from .params import NPSAUVParameters
+
+#: Layout of the 6-DOF state vector x = [eta, nu].
+STATE_NAMES = ("x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r")
+STATE_UNITS = ("m", "m", "m", "rad", "rad", "rad", "m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s")
+#: Layout of the 6-DOF generalised force tau.
+INPUT_NAMES = ("X", "Y", "Z", "K", "M", "N")
+INPUT_UNITS = ("N", "N", "N", "N*m", "N*m", "N*m")
+#: Indices of [x, y, psi, u, v, r] (the 3-DOF state of :mod:`.plant`) inside the 6-DOF state.
+HORIZONTAL_STATE_INDICES = (0, 1, 5, 6, 7, 11)
+#: Indices of [X, Y, N] (the 3-DOF input) inside the 6-DOF input.
+HORIZONTAL_INPUT_INDICES = (0, 1, 5)
+
+_FORCE_LETTERS = "XYZKMN"      # SNAME: force/moment component (row of M_A)
+_VELOCITY_LETTERS = "uvwpqr"   # SNAME: acceleration component (column of M_A)
+
+
+def added_mass_from_sname(coefficients: Mapping[str, float]) -> np.ndarray:
+    """Added-mass matrix ``M_A`` (6, 6) from SNAME (1950) coefficients, so that ``M = M_RB + M_A``.
+
+    coefficients : mapping like ``{"X_udot": -1.2e3, "Y_rdot": 40.0, ...}``; a name is
+        ``<X|Y|Z|K|M|N>_<u|v|w|p|q|r>dot`` in SI units (kg, kg m, kg m^2). Entry (i, j) of M_A is
+        ``-coefficient``. A coefficient that is not given takes the value of its symmetric partner
+        (``Y_udot`` for ``X_vdot``), or 0 when neither is given; giving both with different values
+        is an error, since (56) assumes a symmetric added mass.
+    returns : ndarray shape (6, 6), symmetric
+    raises : ParameterError listing every unknown name, non-finite value and asymmetric pair
+    """
+    problems: list[str] = []
+    given: dict[tuple[int, int], float] = {}
+    for name, value in coefficients.items():
+        ok = (isinstance(name, str) and len(name) == 6 and name[1] == "_" and name.endswith("dot")
+              and name[0] in _FORCE_LETTERS and name[2] in _VELOCITY_LETTERS)
+        if not ok:
+            problems.append(f"added-mass coefficient name {name!r} is not of the form "
+                            "<X|Y|Z|K|M|N>_<u|v|w|p|q|r>dot")
+            continue
+        if check_range(name, value, problems):
+            given[(_FORCE_LETTERS.index(name[0]), _VELOCITY_LETTERS.index(name[2]))] = float(value)
+    MA = np.zeros((6, 6))
+    for i in range(6):
+        for j in range(i, 6):
+            a, b = given.get((i, j)), given.get((j, i))
+            if a is not None and b is not None and a != b:
+                problems.append(f"{_FORCE_LETTERS[i]}_{_VELOCITY_LETTERS[j]}dot = {a!r} differs from "
+                                f"{_FORCE_LETTERS[j]}_{_VELOCITY_LETTERS[i]}dot = {b!r} "
+                                "(the added mass of (56) must be symmetric)")
+            value = a if a is not None else (b if b is not None else 0.0)
+            MA[i, j] = MA[j, i] = -value
+    if problems:
+        raise ParameterError(problems, "SNAME added-mass coefficients")
+    return MA
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, dtype=float)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True, eq=False)
+class SixDOFParameters:
+    """Frozen, validated rigid-body and hydrodynamic coefficients of the 6-DOF model, App. A.
+
+    Vectors and matrices may be given as any array-like; they are stored as read-only float
+    ndarrays. Positions are body-fixed, relative to the body origin CO, in m.
+
+    Validation collects all problems, then raises one :class:`.errors.ParameterError`:
+    finite values and the right shapes; m, W > 0 and B >= 0; Ix, Iy, Iz > 0; ``M_A`` symmetric to
+    1e-9 relative (it is then symmetrised exactly, so M is bit-symmetric); the inertia about the
+    CG ``I_G = I_0 + m S(r_G)^2`` positive definite (equivalently M_RB > 0); M = M^T > 0
+    (property 1; the message gives the smallest eigenvalue); and property 3,
+    ``nu^T D(nu) nu >= 0`` for all nu, through the sufficient conditions: the symmetric part of
+    ``D_l`` is positive semidefinite, and for every k
+    ``D_q[k,k] >= (1/3) sum_{j!=k} |D_q[k,j]| + (2/3) sum_{i!=k} |D_q[i,k]|``
+    (Young's inequality ``a b^2 <= a^3/3 + 2 b^3/3`` bounds each cross term of
+    ``sum_ij nu_i D_q[i,j] |nu_j| nu_j``); for a diagonal D_q this is just ``D_q >= 0``.
+
+    Equality compares every field, arrays element-wise.
+    """
+
+    m: float                     # mass [kg]
+    Ix: float                    # roll moment of inertia about CO [kg m^2]
+    Iy: float                    # pitch moment of inertia about CO [kg m^2]
+    Iz: float                    # yaw moment of inertia about CO [kg m^2]
+    M_A: np.ndarray              # added-mass matrix (6, 6) = -[X_udot ...], SNAME [kg, kg m, kg m^2]
+    D_l: np.ndarray              # linear damping matrix (6, 6) [kg/s, kg m/s, kg m^2/s]
+    D_q: np.ndarray              # quadratic damping (6, 6): D(nu) = D_l + D_q diag(|nu|) [kg/m, ...]
+    W: float                     # weight [N]
+    B: float                     # buoyancy [N]
+    Ixy: float = 0.0             # product of inertia about CO [kg m^2], enters M as -Ixy
+    Iyz: float = 0.0             # product of inertia about CO [kg m^2], enters M as -Iyz
+    Izx: float = 0.0             # product of inertia about CO [kg m^2], enters M as -Izx
+    r_G: np.ndarray = (0.0, 0.0, 0.0)  # centre of gravity [x_G, y_G, z_G] [m]
+    r_B: np.ndarray = (0.0, 0.0, 0.0)  # centre of buoyancy [x_B, y_B, z_B] [m]
+    name: str = "sixdof"
+    source: str = ""
+    M_RB: np.ndarray = field(init=False, repr=False)    # rigid-body inertia (6, 6)
+    M: np.ndarray = field(init=False, repr=False)       # M = M_RB + M_A, eq. (56)
+    M_inv: np.ndarray = field(init=False, repr=False)   # M^-1 (6, 6)
+
+    def __post_init__(self):
+        problems: list[str] = []
+        owner = f"6-DOF parameter set {self.name!r}"
+        inertia_ok = check_range("m", self.m, problems, lo=0.0, lo_open=True, unit="kg")
+        for n in ("Ix", "Iy", "Iz"):
+            inertia_ok &= check_range(n, getattr(self, n), problems, lo=0.0, lo_open=True, unit="kg m^2")
+        for n in ("Ixy", "Iyz", "Izx"):
+            inertia_ok &= check_range(n, getattr(self, n), problems, unit="kg m^2")
+        check_range("W", self.W, problems, lo=0.0, lo_open=True, unit="N")
+        check_range("B", self.B, problems, lo=0.0, unit="N")
+        arrays = {}
+        for n, shape in (("r_G", (3,)), ("r_B", (3,)), ("M_A", (6, 6)), ("D_l", (6, 6)), ("D_q", (6, 6))):
+            try:
+                a = np.array(getattr(self, n), dtype=float)
+            except (TypeError, ValueError):
+                problems.append(f"{n} = {getattr(self, n)!r} is not a real array of shape {shape}")
+                continue
+            if a.shape != shape:
+                problems.append(f"{n} has shape {a.shape}, expected {shape}")
+            elif check_finite(n, a, problems):
+                arrays[n] = a
+        if "M_A" in arrays:
+            MA = arrays["M_A"]
+            asym = float(np.max(np.abs(MA - MA.T)))
+            if asym > 1e-9 * max(1.0, float(np.max(np.abs(MA)))):
+                i, j = np.unravel_index(np.argmax(np.abs(MA - MA.T)), MA.shape)
+                problems.append(f"M_A is not symmetric: M_A[{i},{j}] = {float(MA[i, j])!r} but "
+                                f"M_A[{j},{i}] = {float(MA[j, i])!r} (eq. (56) requires a symmetric added mass)")
+                del arrays["M_A"]
+            else:
+                arrays["M_A"] = 0.5 * (MA + MA.T)
+        if "D_l" in arrays:
+            DL = arrays["D_l"]
+            lam = float(np.linalg.eigvalsh(0.5 * (DL + DL.T))[0])
+            if lam < -1e-12 * max(1.0, float(np.max(np.abs(DL)))):
+                problems.append(f"symmetric part of D_l has smallest eigenvalue {lam!r} < 0 "
+                                "(property 3, nu^T D nu >= 0, needs it positive semidefinite)")
+        if "D_q" in arrays:
+            DQ = arrays["D_q"]
+            A = np.abs(DQ)
+            for k in range(6):
+                need = float((A[k].sum() - A[k, k]) / 3.0 + 2.0 * (A[:, k].sum() - A[k, k]) / 3.0)
+                if DQ[k, k] < need * (1.0 - 1e-12):   # rounding slack on the bound
+                    problems.append(f"D_q[{k},{k}] = {float(DQ[k, k])!r} is below {need!r} = (1/3) sum_j |D_q[{k},j]| "
+                                    f"+ (2/3) sum_i |D_q[i,{k}]| (off-diagonal); property 3 is then not guaranteed")
+
+        MRB = M = None
+        if inertia_ok and "r_G" in arrays and "M_A" in arrays:
+            m, rG = float(self.m), arrays["r_G"]
+            I0 = np.array([[self.Ix, -self.Ixy, -self.Izx],
+                           [-self.Ixy, self.Iy, -self.Iyz],
+                           [-self.Izx, -self.Iyz, self.Iz]], dtype=float)
+            SG = skew(rG)
+            IG = I0 + m * (SG @ SG)          # parallel-axis theorem: inertia about the CG
+            lam_G = float(np.linalg.eigvalsh(IG)[0])
+            if not lam_G > 0.0:
+                problems.append(f"inertia about the CG I_G = I_0 + m S(r_G)^2 has smallest eigenvalue "
+                                f"{lam_G!r} <= 0 (m, r_G and Ix..Izx are not a rigid body; M_RB is not "
+                                "positive definite)")
+            MRB = np.zeros((6, 6))
+            MRB[:3, :3] = m * np.eye(3)
+            MRB[:3, 3:] = -m * SG
+            MRB[3:, :3] = m * SG
+            MRB[3:, 3:] = I0
+            M = MRB + arrays["M_A"]
+            lam = float(np.linalg.eigvalsh(M)[0])
+            if not lam > 0.0:
+                problems.append(f"M = M_RB + M_A has smallest eigenvalue {lam!r} <= 0 "
+                                "(property 1 requires M = M^T > 0)")
+        if problems:
+            raise ParameterError(problems, owner)
+        for n, a in arrays.items():
+            object.__setattr__(self, n, _frozen(a))
+        object.__setattr__(self, "M_RB", _frozen(MRB))
+        object.__setattr__(self, "M", _frozen(M))
+        object.__setattr__(self, "M_inv", _frozen(np.linalg.inv(M)))
+
+    def __eq__(self, other):
+        if other.__class__ is not self.__class__:
+            return NotImplemented
+        return all(np.array_equal(getattr(self, f.name), getattr(other, f.name))
+                   if isinstance(getattr(self, f.name), np.ndarray) else getattr(self, f.name) == getattr(other, f.name)
+                   for f in fields(self) if f.init)
+
+    __hash__ = None  # arrays inside: not hashable
+
+    def with_values(self, **changes) -> "SixDOFParameters":
+        """A validated copy with some fields changed."""
+        return replace(self, **changes)
+
+    # --- model matrices (Appendix A) -----------------------------------------------------------
+    def C(self, nu) -> np.ndarray:
+        """Coriolis-centripetal matrix C(nu), eq. (57); see :func:`coriolis_matrix`."""
+        return coriolis_matrix(self.M, nu)
+
+    def D(self, nu) -> np.ndarray:
+        """Damping matrix D(nu) = D_l + D_q diag(|nu|), shape (6, 6); nu^T D(nu) nu >= 0.
+
+        nu : array_like, shape (6,) -- [u, v, w, p, q, r]
+        """
+        return self.D_l + self.D_q * np.abs(np.asarray(nu, dtype=float))[None, :]
+
+    def g(self, eta) -> np.ndarray:
+        """Restoring forces and moments g(eta), eq. (58) in the standard form; see :func:`restoring`."""
+        return restoring(eta, self)
+
+
+def coriolis_matrix(M, nu) -> np.ndarray:
+    """Coriolis-centripetal matrix of Sagatun & Fossen, eq. (57), from any symmetric 6x6 M.
+
+    C(nu) = [[0, -S(M11 nu1 + M12 nu2)], [-S(M11 nu1 + M12 nu2), -S(M21 nu1 + M22 nu2)]]
+
+    M  : array_like shape (6, 6), symmetric (eq. (57) uses M21 = M12^T)
+    nu : array_like shape (6,) -- [u, v, w, p, q, r] (m/s, rad/s)
+    returns : ndarray shape (6, 6) with C = -C^T exactly (property 2)
+
+    In the horizontal plane (w = p = q = 0) ``C(nu) nu = [omega x p_l, v x p_l + omega x h]``
+    (p_l = M11 v + M12 omega, h = M21 v + M22 omega) has a roll/pitch part
+    ``(-M22[1,2] r^2, M22[0,2] r^2)`` from an off-diagonal M22 (e.g. ``(Iyz r^2, -Izx r^2)``, the
+    rigid-body ``omega x I omega``) plus, from M12/M21, e.g. ``(-m z_G u r, -m z_G v r)`` for
+    r_G = (0, 0, z_G). With a diagonal M both vanish.
+    """
+    M = np.asarray(M, dtype=float)
+    nu = np.asarray(nu, dtype=float)
+    v, w = nu[:3], nu[3:]
+    a = M[:3, :3] @ v + M[:3, 3:] @ w   # generalised linear momentum p_l
+    b = M[3:, :3] @ v + M[3:, 3:] @ w   # generalised angular momentum h
+    Sa = skew(a)
+    out = np.zeros((6, 6))
+    out[:3, 3:] = -Sa
+    out[3:, :3] = -Sa
+    out[3:, 3:] = -skew(b)
+    return out
+
+
+def restoring(eta, p: SixDOFParameters) -> np.ndarray:
+    """Gravitational and buoyant forces and moments g(eta), eq. (58), standard Fossen (1994) form.
+
+    eta : array_like shape (6,) -- [x, y, z, phi, theta, psi]; only phi and theta enter
+    returns : ndarray shape (6,) [N, N, N, N m, N m, N m]; zero when W = B and r_G = r_B
+
+    The scan of (58) prints the heave row twice and drops the roll row; the rows below are
+    ``-[f_g + f_b; r_G x f_g + r_B x f_b]`` with f_g = J1^T [0,0,W], f_b = -J1^T [0,0,B].
+    """
+    sphi, cphi = math.sin(eta[3]), math.cos(eta[3])
+    sth, cth = math.sin(eta[4]), math.cos(eta[4])
+    W, B = float(p.W), float(p.B)
+    xg, yg, zg = (float(c) for c in p.r_G)
+    xb, yb, zb = (float(c) for c in p.r_B)
+    dWB = W - B
+    cx, cy, cz = xg * W - xb * B, yg * W - yb * B, zg * W - zb * B   # W r_G - B r_B [N m]
+    return np.array([
+        dWB * sth,
+        -dWB * cth * sphi,
+        -dWB * cth * cphi,
+        -cy * cth * cphi + cz * cth * sphi,
+        cz * sth + cx * cth * cphi,
+        -cx * cth * sphi - cy * sth,
+    ])
+
+
+def sixdof_nu_dot(eta, nu, tau, p: SixDOFParameters) -> np.ndarray:
+    """Body-fixed acceleration nu' = M^-1 (tau - C(nu) nu - D(nu) nu - g(eta)), eq. (1).
+
+    eta : shape (6,);  nu : shape (6,);  tau : shape (6,) -- [X, Y, Z, K, M, N]
+    returns : new ndarray shape (6,) (m/s^2, rad/s^2)
+    """
+    nu = np.asarray(nu, dtype=float)
+    f = np.asarray(tau, dtype=float) - p.C(nu) @ nu - p.D(nu) @ nu - restoring(eta, p)
+    return p.M_inv @ f
+
+
+def sixdof_rhs(t: float, x, tau, p: SixDOFParameters) -> np.ndarray:
+    """Pure right-hand side x' = f(t, x, tau, p) of the 6-DOF model, eqs. (1)-(2).
+
+    t   : float (s, unused: the model is time invariant)
+    x   : shape (12,) -- [eta, nu] in the layout of :data:`STATE_NAMES`
+    tau : shape (6,) -- [X, Y, Z, K, M, N], held over the integration step
+    returns : new ndarray shape (12,) -- [eta', nu']
+    raises : ValueError from :func:`.kinematics.J2` at pitch theta = +-pi/2
+    """
+    x = np.asarray(x, dtype=float)
+    eta, nu = x[:6], x[6:]
+    return np.concatenate((J(eta) @ nu, sixdof_nu_dot(eta, nu, tau, p)))
+
+
+def kinetic_energy(nu, p: SixDOFParameters) -> float:
+    """Kinetic energy T = 1/2 nu^T M nu [J], M including added mass."""
+    nu = np.asarray(nu, dtype=float)
+    return 0.5 * float(nu @ p.M @ nu)
+
+
+def potential_energy(eta, p: SixDOFParameters) -> float:
+    """Potential energy V(eta) [J] of weight and buoyancy, zero at z = 0 with r_G, r_B at CO.
+
+    V = -W z_CG + B z_CB (NED, z down) = -(W - B) z - k . (W r_G - B r_B), k = J1^T [0, 0, 1];
+    its rate along eta' = J(eta) nu is g(eta)^T nu, so T + V is conserved when tau = 0, D = 0.
+    """
+    k = J1(eta[3:6])[2]   # third row of J1 = J1^T e3: earth "down" in body axes
+    c = float(p.W) * p.r_G - float(p.B) * p.r_B
+    return -(float(p.W) - float(p.B)) * float(eta[2]) - float(k @ c)
+
+
+def state_from_3dof(x3) -> np.ndarray:
+    """6-DOF state of a horizontal-plane 3-DOF state [x, y, psi, u, v, r] (z = phi = theta = w = p = q = 0)."""
+    x = np.zeros(12)
+    x[list(HORIZONTAL_STATE_INDICES)] = np.asarray(x3, dtype=float)
+    return x
+
+
+def tau_from_3dof(tau3) -> np.ndarray:
+    """6-DOF input of a 3-DOF input [X, Y, N] (Z = K = M = 0)."""
+    tau = np.zeros(6)
+    tau[list(HORIZONTAL_INPUT_INDICES)] = np.asarray(tau3, dtype=float)
+    return tau
+
+
+@dataclass(frozen=True)
+class NPSVerticalPlaceholders:
+    """Heave, roll and pitch coefficients that the paper (App. B, 3 DOF only) does not give.
+
+    PLACEHOLDERS, not data: they only make the 6-DOF set complete and M, D positive. The defaults
+    mirror the axisymmetric hull (heave like sway, pitch like yaw, no heave-pitch coupling); the
+    roll inertia is the value that PAPER-NOTES says MSS ``npsauv.m`` carries as Ix. They do not
+    affect horizontal-plane motion of the equivalent set (its M and D are block diagonal).
+    Nondimensional values are scaled like App. B (q = 0.5 rho L^2).
+    """
+
+    Ix: float = 2038.0        # roll inertia [kg m^2] (placeholder; MSS Ix per PAPER-NOTES)
+    Iy: float = 13587.0       # pitch inertia [kg m^2] (placeholder; MSS yaw inertia, Iy = Iz for a body of revolution)
+    Zwdot_nd: float = -5.5e-2  # Z_wdot / (q L) [-] (placeholder = Y_vdot)
+    Kpdot_nd: float = 0.0     # K_pdot / (q L^3) [-] (placeholder; ~0 for a body of revolution)
+    Mqdot_nd: float = -3.4e-3  # M_qdot / (q L^3) [-] (placeholder = N_rdot)
+    Zw_nd: float = -1.0e-1    # Z_w / q [-] (placeholder = Y_v)
+    Kp_nd: float = -1.0e-3    # K_p / (q L^2) [-] (placeholder; roll decay time ~5 s with Ix = 2038)
+    Mq_nd: float = -1.6e-2    # M_q / (q L^2) [-] (placeholder = N_r)
+
+    def __post_init__(self):
+        problems: list[str] = []
+        for n in ("Ix", "Iy"):
+            check_range(n, getattr(self, n), problems, lo=0.0, lo_open=True, unit="kg m^2")
+        for n in ("Zwdot_nd", "Kpdot_nd", "Mqdot_nd"):
+            check_range(n, getattr(self, n), problems, hi=0.0)
+        for n in ("Zw_nd", "Kp_nd", "Mq_nd"):
+            check_range(n, getattr(self, n), problems, hi=0.0, hi_open=True)
+        if problems:
+            raise ParameterError(problems, "NPS AUV vertical-plane placeholders")
+
+
+NPS_PLACEHOLDERS = NPSVerticalPlaceholders()
+
+
+def sixdof_from_nps(p: NPSAUVParameters, vertical: NPSVerticalPlaceholders = NPS_PLACEHOLDERS) -> SixDOFParameters:
+    """6-DOF coefficient set equivalent to the 3-DOF NPS AUV II set ``p`` (App. B).
+
+    Neutrally buoyant (B = W = p.W), r_G = r_B = 0, no products of inertia, diagonal M with the
+    surge/sway/yaw entries of ``p.M`` (computed by the same expressions, so bit-equal);
+    damping ``D_q[0,0] = -X_u|u|`` (quadratic), ``D_l`` sway-yaw block
+    ``[[-Y_v, -Y_r], [-N_v, -N_r]]`` (linear), heave/roll/pitch from ``vertical`` (placeholders).
+    In the horizontal plane :func:`sixdof_rhs` then equals :func:`.plant.vehicle_rhs`.
+    """
+    q, L = p.q, p.L
+    t = p.theta
+    MA = np.diag([
+        -(p.Xudot_nd * q * L),            # -X_udot [kg]
+        -(p.Yvdot_nd * q * L),            # -Y_vdot [kg]
+        -(vertical.Zwdot_nd * q * L),     # -Z_wdot [kg] (placeholder)
+        -(vertical.Kpdot_nd * q * L ** 3),  # -K_pdot [kg m^2] (placeholder)
+        -(vertical.Mqdot_nd * q * L ** 3),  # -M_qdot [kg m^2] (placeholder)
+        -(p.Nrdot_nd * q * L ** 3),       # -N_rdot [kg m^2]
+    ])
+    DL = np.zeros((6, 6))
+    DL[1, 1], DL[1, 5] = t[4], t[6]       # -Y_v [kg/s], -Y_r [kg m/s]
+    DL[5, 1], DL[5, 5] = t[7], t[5]       # -N_v [kg m/s], -N_r [kg m^2/s]
+    DL[2, 2] = -vertical.Zw_nd * q        # -Z_w [kg/s] (placeholder)
+    DL[3, 3] = -vertical.Kp_nd * q * L ** 2  # -K_p [kg m^2/s] (placeholder)
+    DL[4, 4] = -vertical.Mq_nd * q * L ** 2  # -M_q [kg m^2/s] (placeholder)
+    DQ = np.zeros((6, 6))
+    DQ[0, 0] = t[3]                       # -X_u|u| = Cd q [kg/m]
+    return SixDOFParameters(
+        m=p.m, Ix=vertical.Ix, Iy=vertical.Iy, Iz=p.Iz, M_A=MA, D_l=DL, D_q=DQ, W=p.W, B=p.W,
+        name=f"{p.name}_6dof",
+        source=f"sixdof_from_nps({p.name!r}): surge/sway/yaw from {p.source}; heave/roll/pitch placeholders",
+    )
