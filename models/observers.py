@@ -1,0 +1,578 @@
+"""Linear-velocity observers of section 3: eqs. (5)-(26), sampled at the sensor rate.
+
+Three discrete-time blocks, all 3-D (the horizontal-plane case is ``w = z = phi = theta = p = q = 0``):
+
+* :func:`observer_step` -- the nonlinear observer (10)-(11) with the gains (20),
+  ``K1 = J1(q)^T K10``, ``K2 = K20``; state layout :data:`OBSERVER_STATE_NAMES`.
+* :func:`acc_observer_step` -- the same observer when ``a`` is not measured: the acceleration is
+  estimated by the filter (25); state layout :data:`ACC_OBSERVER_STATE_NAMES`.
+* :func:`kalman_step` (= :func:`kalman_update` then :func:`kalman_predict`) -- the Kalman-filter
+  version (12)-(17) of the same structure, as a sampled (continuous-discrete) Kalman filter;
+  state layout :data:`KALMAN_STATE_NAMES`.
+
+Helpers: :func:`acceleration_correction` (9), :func:`acceleration_correction_hat` (26) and
+:func:`error_matrix` / :func:`lyapunov_v` for the error dynamics (21)-(24).
+
+Symbols (eq. (3)): ``v = [u, v, w]`` body linear velocity (m/s), ``x = [x, y, z]`` earth (NED)
+position (m), ``omega = [p, q, r]`` body angular rate (rad/s), ``q = [phi, theta, psi]`` Euler
+angles (rad), ``a`` accelerometer output (m/s^2, body), eq. (5), ``a_c`` correction (9), and
+``u = a - a_c = v' + omega x v`` the input of (12)-(14).
+
+How ``a_hat`` of (25) enters (10)
+---------------------------------
+The filter state ``a_hat`` is an *earth-frame* estimate of the kinematic acceleration
+``x'' = J1(q) (a - a_c)`` (m/s^2, NED axes). It replaces ``a - a_c`` in (10) after rotation into
+the body::
+
+    v_hat' = -S(omega) v_hat + J1(q)^T a_hat + J1(q)^T K10 x~           (10) with (20), a - a_c -> J1^T a_hat
+    x_hat' = J1(q) v_hat + K20 x~                                        (11)
+    a_hat' = -(1/T) a_hat + K0 x~,   K0 = K00 / T                        (25)
+
+Earth axes are chosen because (25) drives ``a_hat`` with the earth-frame ``x~`` through a plain
+matrix ``K0`` (no ``J1``); in these axes the error dynamics of ``[x~', x~, a~]`` are linear,
+time-invariant and independent of attitude, like (21), with characteristic polynomial (per axis,
+scalar gains) ``(s + 1/T)(s^2 + K20 s + K10) + K00/T``. The filter leaks (``-a_hat/T``): for a
+truth whose earth acceleration decays as ``exp(-t/T)`` the error converges to zero, but for a
+*constant* earth acceleration ``alpha`` it converges to the bias ``x~ = (K10 + K00)^-1 alpha``,
+``v~_earth = K20 (K10 + K00)^-1 alpha`` (independent of T). :class:`ObserverGains` rejects
+``T, K00`` for which this third-order error system is unstable (Routh, scalar case:
+``K00 < K20 (K10 T + K20 + 1/T)``).
+
+Discretisation (why and how)
+----------------------------
+The sensors deliver samples every h (2 Hz in the paper) and hold them. Over each interval
+``[t_k, t_k + h]`` the observers take ``x_m``, ``omega``, ``a``, ``a_c`` sampled at ``t_k`` as
+constant (zero-order hold), and the observer ODEs are then solved **exactly** (matrix exponentials,
+:func:`scipy.linalg.expm`), so the discrete observer is stable for any admissible gains and any h
+(forward Euler would be unstable for ``K20 h`` near 2, and inaccurate long before).
+
+Attitude inside the interval (nonlinear observers). The attitude is *not* frozen at ``q_k``: it is
+propagated with the held body rate, ``J1(q(t)) = J1(q_k) expm(S(omega_k) (t - t_k))``. This keeps
+identity (18) ``J1' = J1 S(omega)`` true inside the interval, which is exactly what turns (10)-(11)
+into (19)-(21); with a frozen ``q_k`` and ``omega != 0`` the discrete error dynamics would pick up a
+spurious ``-S(J1 omega) x~'`` term. In earth axes, ``z_hat = J1(q) v_hat``, the observer (10)-(11)
+is then the LTI system ::
+
+    z_hat' = J1(q(t)) u_k + K10 (x_m,k - x_hat),   x_hat' = z_hat + K20 (x_m,k - x_hat)
+
+whose only time dependence is the held body-frame input rotating with the vehicle,
+``J1(q(t)) u_k = expm(S(omega_e) (t - t_k)) J1(q_k) u_k`` with ``omega_e = J1(q_k) omega_k``; one
+9x9 exponential gives the exact response (cached: identical inputs give bit-identical results, and
+``omega_e = 0`` uses a precomputed matrix). The returned ``v_hat`` is expressed in the body axes
+propagated to ``t_k + h``; the next step rotates it with the *measured* ``q_{k+1}`` (if the
+attitude samples are consistent with the held rates the earth-frame estimate is continuous).
+
+Kalman filter. The prediction holds ``A(t)`` of (12) at ``A_k = [[-S(omega_k), 0], [J1(q_k), 0]]``
+as the brief specifies and uses its exact ZOH discretisation ``Phi = expm(A_k h)``,
+``Gamma = int_0^h expm(A_k s) ds B``, ``Q_d`` by Van Loan's method; the update is the standard
+discrete update with the sampled position (Joseph form). Its in-interval attitude is therefore
+frozen, unlike the nonlinear observers': by the end of a step the two differ by a rotation of
+``|omega| h`` (0.0075 rad at r = 0.015 rad/s, h = 0.5 s); for ``omega = 0`` they are identical.
+
+Consequences of the hold, exactly: for a stationary truth (or any truth whose position is
+constant over each interval) the sampled position error equals the exact solution of (21) at
+``t_k``. For a moving truth, the error is (21) driven by the hold error
+``delta(t) = x(t) - x_m,k``: ``x~'' + K20 x~' + K10 x~ = K10 delta + K20 delta'`` (``delta'``
+contains the jumps at the samples). Its effect on a constant-velocity truth is a position lag of
+about ``v h / 2`` and a velocity bias of order ``K10 h^2 |v|`` (tests compute both exactly). The part
+of the error that comes from the initial estimate obeys (21) exactly whatever the measurements
+(superposition), and is independent of heading.
+
+Timing (all three blocks)
+-------------------------
+``step(state_k, <measurements sampled at t_k>, h)`` returns the state at ``t_k + h``. The state
+passed in -- the result of the previous call, built from the samples up to ``t_{k-1}`` held over
+``[t_{k-1}, t_k]`` -- is the estimate the controller uses at ``t_k``: the estimate at ``t_k`` does
+**not** use ``y_k`` (a one-sample predictor; no direct feedthrough, so no algebraic loop in a
+co-simulation: an FMU outputs the state after ``doStep(t_{k-1}, h)`` at ``t_k``). For the Kalman
+filter :func:`kalman_update` alone gives the filtered estimate at ``t_k`` that does use ``y_k``.
+
+State vectors are flat float arrays; the Kalman covariance is stored as the 21 entries of the
+upper triangle of the symmetric 6x6 P, row by row (:data:`KALMAN_STATE_NAMES`); the full matrix is
+rebuilt symmetric by :func:`kalman_covariance`. Step functions return new arrays and never mutate
+their arguments.
+"""
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.linalg import expm
+
+from .errors import ParameterError
+from .kinematics import J1, skew
+from .sensors import gravity_g1
+
+# --------------------------------------------------------------------------------------------
+# Layouts
+# --------------------------------------------------------------------------------------------
+
+#: Nonlinear observer (10)-(11): [v_hat (body, m/s), x_hat (earth NED, m)].
+OBSERVER_STATE_NAMES = ("u_hat", "v_hat", "w_hat", "x_hat", "y_hat", "z_hat")
+OBSERVER_STATE_UNITS = ("m/s", "m/s", "m/s", "m", "m", "m")
+
+#: Observer with the acceleration filter (25): + a_hat (earth NED axes, m/s^2).
+ACC_OBSERVER_STATE_NAMES = OBSERVER_STATE_NAMES + ("ax_hat_earth", "ay_hat_earth", "az_hat_earth")
+ACC_OBSERVER_STATE_UNITS = OBSERVER_STATE_UNITS + ("m/s2", "m/s2", "m/s2")
+
+_TRIU = np.triu_indices(6)
+#: Kalman filter: [v_hat, x_hat, P upper triangle row by row: P11, P12, ..., P16, P22, ..., P66].
+KALMAN_STATE_NAMES = OBSERVER_STATE_NAMES + tuple(f"P{i + 1}{j + 1}" for i, j in zip(*_TRIU))
+KALMAN_STATE_UNITS = OBSERVER_STATE_UNITS + tuple(
+    "(m/s)2" if (i < 3 and j < 3) else ("m2" if (i >= 3 and j >= 3) else "m2/s") for i, j in zip(*_TRIU))
+
+G_DEFAULT = 9.81  # acceleration of gravity [m/s^2], as in the sensor block
+
+_I3 = np.eye(3)
+_Z3 = np.zeros((3, 3))
+
+
+# --------------------------------------------------------------------------------------------
+# Acceleration correction, eqs. (6), (9), (26)
+# --------------------------------------------------------------------------------------------
+
+
+def _vec3(name: str, value) -> np.ndarray:
+    arr = np.asarray(value, dtype=float).reshape(-1)
+    if arr.shape != (3,):
+        raise ValueError(f"{name} has shape {np.shape(value)}, expected (3,)")
+    return arr
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b for 3-vectors (np.cross is ~10x slower for one pair)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
+def acceleration_correction(q, omega, omega_dot=(0.0, 0.0, 0.0), r_a=(0.0, 0.0, 0.0),
+                            g: float = G_DEFAULT) -> np.ndarray:
+    """Acceleration correction a_c, eq. (9): ``omega' x r_a + omega x (omega x r_a) + g1(q)``.
+
+    q : shape (3,) -- [phi, theta, psi] (rad);  omega, omega_dot : shape (3,) (rad/s, rad/s^2)
+    r_a : shape (3,) -- accelerometer location (m, body), eq. (4);  g : m/s^2
+    returns : ndarray shape (3,) (m/s^2, body). ``a - a_c = v' + omega x v`` by (5), (7).
+    g1(q) = [g s(theta), -g c(theta) s(phi), -g c(theta) c(phi)], eq. (6) (level: [0, 0, -g]).
+    """
+    w = _vec3("omega", omega)
+    ra = _vec3("r_a", r_a)
+    return (_cross(_vec3("omega_dot", omega_dot), ra) + _cross(w, _cross(w, ra))
+            + gravity_g1(_vec3("q", q), g))
+
+
+def acceleration_correction_hat(q, omega_hat, r_a=(0.0, 0.0, 0.0), g: float = G_DEFAULT) -> np.ndarray:
+    """Approximate correction (26) for slowly varying attitude (omega' ~ 0):
+    ``a_c ~ omega_hat x (omega_hat x r_a) + g1(q)``, omega_hat (rad/s) from an angular-rate
+    observer. Shapes and units as :func:`acceleration_correction`."""
+    return acceleration_correction(q, omega_hat, (0.0, 0.0, 0.0), r_a, g)
+
+
+# --------------------------------------------------------------------------------------------
+# Gains
+# --------------------------------------------------------------------------------------------
+
+
+def _matrix(name: str, value, n: int, problems: list[str], *, definite: str) -> tuple | None:
+    """Normalise scalar / (n,) diagonal / (n, n) to a symmetric n x n nested tuple, or record why not.
+
+    definite: "pd" (symmetric positive definite) or "psd" (symmetric positive semidefinite).
+    """
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        problems.append(f"{name} = {value!r} is not a real scalar, {n}-vector or {n}x{n} matrix")
+        return None
+    if arr.ndim == 0:
+        arr = arr * np.eye(n)
+    elif arr.shape == (n,):
+        arr = np.diag(arr)
+    elif arr.shape != (n, n):
+        problems.append(f"{name} has shape {arr.shape}; allowed: scalar, ({n},) diagonal or ({n}, {n})")
+        return None
+    shown = value if np.ndim(value) == 0 else arr.tolist()
+    if not np.all(np.isfinite(arr)):
+        problems.append(f"{name} = {shown!r} is not finite (allowed: finite symmetric matrix)")
+        return None
+    scale = max(1.0, float(np.max(np.abs(arr))))
+    if np.max(np.abs(arr - arr.T)) > 1e-12 * scale:
+        problems.append(f"{name} = {shown!r} is not symmetric (allowed: {name} = {name}^T)")
+        return None
+    arr = 0.5 * (arr + arr.T)
+    lam_min = float(np.min(np.linalg.eigvalsh(arr)))
+    if definite == "pd" and not lam_min > 0.0:
+        problems.append(f"{name} = {shown!r} is not positive definite (smallest eigenvalue {lam_min!r}; "
+                        "allowed: symmetric with all eigenvalues > 0)")
+        return None
+    if definite == "psd" and lam_min < -1e-12 * scale:
+        problems.append(f"{name} = {shown!r} is not positive semidefinite (smallest eigenvalue {lam_min!r}; "
+                        "allowed: symmetric with all eigenvalues >= 0)")
+        return None
+    return tuple(tuple(float(x) for x in row) for row in arr)
+
+
+def _acc_error_matrix(K10, K20, K0, T) -> np.ndarray:
+    """Error dynamics of the (25) observer in earth axes, state [v~_e, x~, a~] (9x9)."""
+    return np.block([[_Z3, -K10, _I3],
+                     [_I3, -K20, _Z3],
+                     [_Z3, -K0, -_I3 / T]])
+
+
+def _readonly(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, dtype=float)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True)
+class ObserverGains:
+    """Gains of the nonlinear observers, eqs. (20) and (25). Frozen and validated.
+
+    Each matrix field accepts a scalar (times I), a 3-vector (diagonal) or a symmetric 3x3 matrix
+    and is stored as a nested 3x3 tuple (so the dataclass is hashable and comparable); the arrays
+    are ``K10_m``, ``K20_m``, ``K00_m``, ``K0_m`` (read-only).
+    """
+
+    K10: object = 0.001  # K1 = J1(q)^T K10 [1/s^2], SPD, eq. (20); paper's observer study 0.001 I
+    K20: object = 1.0    # K2 = K20 [1/s], SPD, eq. (20); paper's observer study 1.0 I
+    T: float = 10.0      # low-pass time constant of (25) [s], > 0; not given in the paper (chosen)
+    K00: object = 0.1    # K0 = K00 / T, K00 [1/s^2], K0 [1/s^3], SPD, eq. (25); not in the paper (chosen)
+    K10_m: np.ndarray = field(init=False, repr=False, compare=False)
+    K20_m: np.ndarray = field(init=False, repr=False, compare=False)
+    K00_m: np.ndarray = field(init=False, repr=False, compare=False)
+    K0_m: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        problems: list[str] = []
+        k10 = _matrix("K10", self.K10, 3, problems, definite="pd")
+        k20 = _matrix("K20", self.K20, 3, problems, definite="pd")
+        k00 = _matrix("K00", self.K00, 3, problems, definite="pd")
+        t_ok = True
+        try:
+            T = float(self.T)
+        except (TypeError, ValueError):
+            T, t_ok = math.nan, False
+        if not (t_ok and math.isfinite(T) and T > 0.0):
+            problems.append(f"T = {self.T!r} s is outside the allowed range (0, inf) s")
+            t_ok = False
+        if k10 is not None and k20 is not None and k00 is not None and t_ok:
+            lam = np.linalg.eigvals(_acc_error_matrix(np.array(k10), np.array(k20), np.array(k00) / T, T))
+            if not np.max(lam.real) < 0.0:
+                problems.append(
+                    f"K00 = {self.K00!r} with T = {T!r} s makes the (25) observer error dynamics unstable "
+                    f"(max Re(eigenvalue) = {float(np.max(lam.real))!r} 1/s; scalar gains need "
+                    "K00 < K20 (K10 T + K20 + 1/T))")
+        if problems:
+            raise ParameterError(problems, "observer gains")
+        object.__setattr__(self, "K10", k10)
+        object.__setattr__(self, "K20", k20)
+        object.__setattr__(self, "K00", k00)
+        object.__setattr__(self, "T", T)
+        object.__setattr__(self, "K10_m", _readonly(k10))
+        object.__setattr__(self, "K20_m", _readonly(k20))
+        object.__setattr__(self, "K00_m", _readonly(k00))
+        object.__setattr__(self, "K0_m", _readonly(np.array(k00) / T))
+
+
+PAPER_GAINS = ObserverGains()  # K10 = 0.001 I, K20 = 1.0 I (sec. 3.4); T, K00 chosen (not in the paper)
+
+
+@dataclass(frozen=True)
+class KalmanConfig:
+    """Noise model of the Kalman-filter observer (12)-(17). Frozen and validated.
+
+    Q  : continuous-time process-noise spectral density of the 6 states [v; x], symmetric PSD:
+         scalar, 6-vector (diagonal) or 6x6; units (m/s^2)^2 s on the velocity rows, m^2/s on the
+         position rows. Enters as ``xi' = A xi + B u + w``, ``E[w(t) w(s)^T] = Q delta(t - s)``.
+    R  : covariance of one sampled position measurement [m^2], symmetric PD (scalar, 3-vector, 3x3).
+         (The continuous (15)'s spectral density corresponds to ``R h``.) Default 1/3 m^2, the
+         variance of noise uniform on [-1, 1] m (sec. 3.4).
+    P0 : initial covariance of [v_hat; x_hat], symmetric PSD (scalar, 6-vector, 6x6).
+    None of these are given in the paper; the defaults are choices.
+    """
+
+    Q: object = (1e-4, 1e-4, 1e-4, 1e-4, 1e-4, 1e-4)
+    R: object = 1.0 / 3.0
+    P0: object = (1.0, 1.0, 1.0, 1.0, 1.0, 1.0)
+    Q_m: np.ndarray = field(init=False, repr=False, compare=False)
+    R_m: np.ndarray = field(init=False, repr=False, compare=False)
+    P0_m: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        problems: list[str] = []
+        q = _matrix("Q", self.Q, 6, problems, definite="psd")
+        r = _matrix("R", self.R, 3, problems, definite="pd")
+        p0 = _matrix("P0", self.P0, 6, problems, definite="psd")
+        if problems:
+            raise ParameterError(problems, "Kalman filter configuration")
+        for name, val in (("Q", q), ("R", r), ("P0", p0)):
+            object.__setattr__(self, name, val)
+            object.__setattr__(self, name + "_m", _readonly(val))
+
+
+# --------------------------------------------------------------------------------------------
+# Error dynamics (21)-(24)
+# --------------------------------------------------------------------------------------------
+
+
+def error_matrix(gains: ObserverGains) -> np.ndarray:
+    """First-order form of (21): ``d/dt [x~; x~'] = E [x~; x~']`` with E = [[0, I], [-K10, -K20]] (6x6).
+
+    With K10, K20 symmetric positive definite E is Hurwitz; the convergence is asymptotic (LaSalle),
+    not in finite time as printed after (24) (PAPER-NOTES "Eq. (22)-(24)").
+    """
+    return np.block([[_Z3, _I3], [-gains.K10_m, -gains.K20_m]])
+
+
+def lyapunov_v(x_err, x_err_dot, gains: ObserverGains) -> float:
+    """Lyapunov function (22), ``V = 1/2 (x~'^T x~' + x~^T K10 x~)``; along (21)
+    ``V' = -x~'^T K20 x~' <= 0`` (PAPER-NOTES "Eq. (22)-(24)": the print has K10 in V')."""
+    xe = np.asarray(x_err, dtype=float)
+    xd = np.asarray(x_err_dot, dtype=float)
+    return 0.5 * float(xd @ xd + xe @ gains.K10_m @ xe)
+
+
+# --------------------------------------------------------------------------------------------
+# Exact interval propagation (cached)
+# --------------------------------------------------------------------------------------------
+
+
+def _check_h(h) -> float:
+    try:
+        hf = float(h)
+    except (TypeError, ValueError):
+        hf = math.nan
+    if not (math.isfinite(hf) and hf > 0.0):
+        raise ParameterError(f"step size h = {h!r} s is outside the allowed range (0, inf) s")
+    return hf
+
+
+def _rotation_increment(omega_e: np.ndarray, h: float) -> np.ndarray:
+    """expm(S(omega_e) h) by Rodrigues' formula (rotation about omega_e by |omega_e| h)."""
+    th = math.sqrt(float(omega_e @ omega_e)) * h
+    K = skew(omega_e * h)
+    if th < 1e-4:  # series, error < th^6 / 5040
+        s = 1.0 - th * th / 6.0 + th ** 4 / 120.0
+        c = 0.5 - th * th / 24.0 + th ** 4 / 720.0
+    else:
+        s = math.sin(th) / th
+        c = (1.0 - math.cos(th)) / (th * th)
+    return _I3 + s * K + c * (K @ K)
+
+
+@functools.lru_cache(maxsize=64)
+def _observer_constants(gains: ObserverGains, h: float):
+    """Phi (6x6), Gamma_m (6x3) and Psi_0 (6x3) of the earth-frame observer over one step."""
+    A = np.block([[_Z3, -gains.K10_m], [_I3, -gains.K20_m]])  # d/dt [z_hat; x_hat] w/o inputs
+    Bm = np.vstack((gains.K10_m, gains.K20_m))                 # input x_m
+    Ba = np.vstack((_I3, _Z3))                                 # input earth acceleration
+    big = np.zeros((12, 12))
+    big[:6, :6] = A
+    big[:6, 6:9] = Bm
+    big[:6, 9:12] = Ba
+    F = expm(big * h)
+    return _readonly(F[:6, :6]), _readonly(F[:6, 6:9]), _readonly(F[:6, 9:12])
+
+
+@functools.lru_cache(maxsize=4096)
+def _observer_forcing(gains: ObserverGains, h: float, omega_e_bytes: bytes) -> np.ndarray:
+    """Psi(omega_e) = int_0^h expm(A (h - s)) [I; 0] expm(S(omega_e) s) ds (6x3), exact."""
+    omega_e = np.frombuffer(omega_e_bytes, dtype=float)
+    A = np.block([[_Z3, -gains.K10_m], [_I3, -gains.K20_m]])
+    big = np.zeros((9, 9))
+    big[:6, :6] = A
+    big[0:3, 6:9] = _I3
+    big[6:9, 6:9] = skew(omega_e)
+    return _readonly(expm(big * h)[:6, 6:9])
+
+
+@functools.lru_cache(maxsize=64)
+def _acc_observer_constants(gains: ObserverGains, h: float):
+    """Phi (9x9) and Gamma_m (9x3) of the earth-frame (25) observer over one step."""
+    A = np.block([[_Z3, -gains.K10_m, _I3],
+                  [_I3, -gains.K20_m, _Z3],
+                  [_Z3, -gains.K0_m, -_I3 / gains.T]])
+    Bm = np.vstack((gains.K10_m, gains.K20_m, gains.K0_m))
+    big = np.zeros((12, 12))
+    big[:9, :9] = A
+    big[:9, 9:12] = Bm
+    F = expm(big * h)
+    return _readonly(F[:9, :9]), _readonly(F[:9, 9:12])
+
+
+def _state(name: str, state, n: int) -> np.ndarray:
+    st = np.asarray(state, dtype=float)
+    if st.shape != (n,):
+        raise ValueError(f"{name} state has shape {st.shape}, expected ({n},)")
+    return st
+
+
+# --------------------------------------------------------------------------------------------
+# Nonlinear observer (10)-(11), (20)
+# --------------------------------------------------------------------------------------------
+
+
+def observer_initial_state(v_hat0=(0.0, 0.0, 0.0), x_hat0=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """Initial state, shape (6,), layout OBSERVER_STATE_NAMES: [v_hat0 (body, m/s), x_hat0 (earth, m)]."""
+    return np.concatenate((_vec3("v_hat0", v_hat0), _vec3("x_hat0", x_hat0)))
+
+
+def observer_step(state, x_m, q, omega, a, a_c, h: float, gains: ObserverGains = PAPER_GAINS) -> np.ndarray:
+    """One sample interval of the nonlinear observer (10)-(11) with gains (20), solved exactly.
+
+    state : shape (6,) -- [v_hat (body, m/s), x_hat (earth, m)] at t_k (not mutated)
+    x_m   : shape (3,) -- measured position at t_k (m, earth)
+    q     : shape (3,) -- measured attitude [phi, theta, psi] at t_k (rad)
+    omega : shape (3,) -- measured body rate [p, q, r] at t_k (rad/s)
+    a     : shape (3,) -- accelerometer output (5) at t_k (m/s^2, body)
+    a_c   : shape (3,) -- acceleration correction (9) or (26) at t_k (m/s^2, body); u = a - a_c
+    h     : step (s), > 0
+    returns : new ndarray shape (6,), the estimate at t_k + h (module docstring: x_m, omega, a,
+              a_c held; attitude propagated with omega; exact solution).
+    """
+    st = _state("observer", state, 6)
+    hf = _check_h(h)
+    R0 = J1(_vec3("q", q))
+    w_e = R0 @ _vec3("omega", omega)                      # earth-frame angular rate (rad/s)
+    u_e = R0 @ (_vec3("a", a) - _vec3("a_c", a_c))        # earth-frame kinematic acceleration (m/s^2)
+    Phi, Gm, Psi0 = _observer_constants(gains, hf)
+    if w_e[0] == 0.0 and w_e[1] == 0.0 and w_e[2] == 0.0:
+        Psi = Psi0
+        R1 = R0
+    else:
+        Psi = _observer_forcing(gains, hf, w_e.tobytes())
+        R1 = _rotation_increment(w_e, hf) @ R0            # J1(q(t_k + h)) propagated with omega
+    xi_e = np.concatenate((R0 @ st[:3], st[3:6]))          # [z_hat = J1 v_hat, x_hat]
+    xi_e = Phi @ xi_e + Gm @ _vec3("x_m", x_m) + Psi @ u_e
+    return np.concatenate((R1.T @ xi_e[:3], xi_e[3:6]))
+
+
+# --------------------------------------------------------------------------------------------
+# Observer with the acceleration filter (25)
+# --------------------------------------------------------------------------------------------
+
+
+def acc_observer_initial_state(v_hat0=(0.0, 0.0, 0.0), x_hat0=(0.0, 0.0, 0.0),
+                               a_hat0=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """Initial state, shape (9,), layout ACC_OBSERVER_STATE_NAMES: [v_hat0, x_hat0, a_hat0 (earth, m/s^2)]."""
+    return np.concatenate((_vec3("v_hat0", v_hat0), _vec3("x_hat0", x_hat0), _vec3("a_hat0", a_hat0)))
+
+
+def acc_observer_step(state, x_m, q, omega, h: float, gains: ObserverGains = PAPER_GAINS) -> np.ndarray:
+    """One sample interval of (10)-(11) with ``a - a_c`` replaced by ``J1(q)^T a_hat``, a_hat from (25).
+
+    state : shape (9,) -- [v_hat (body, m/s), x_hat (earth, m), a_hat (earth, m/s^2)] at t_k
+    x_m, q, omega : as :func:`observer_step` (no accelerometer input)
+    returns : new ndarray shape (9,), the estimate at t_k + h. In earth axes the three equations are
+    LTI with constant matrices (module docstring), solved exactly; omega only rotates v_hat's axes.
+    """
+    st = _state("acceleration observer", state, 9)
+    hf = _check_h(h)
+    R0 = J1(_vec3("q", q))
+    w_e = R0 @ _vec3("omega", omega)
+    Phi, Gm = _acc_observer_constants(gains, hf)
+    xi_e = np.concatenate((R0 @ st[:3], st[3:9]))
+    xi_e = Phi @ xi_e + Gm @ _vec3("x_m", x_m)
+    R1 = R0 if not np.any(w_e) else _rotation_increment(w_e, hf) @ R0
+    return np.concatenate((R1.T @ xi_e[:3], xi_e[3:9]))
+
+
+# --------------------------------------------------------------------------------------------
+# Kalman filter (12)-(17), sampled
+# --------------------------------------------------------------------------------------------
+
+_H = np.hstack((_Z3, _I3))  # y = H xi = x
+
+
+def kalman_initial_state(v_hat0=(0.0, 0.0, 0.0), x_hat0=(0.0, 0.0, 0.0),
+                         cfg: KalmanConfig = KalmanConfig()) -> np.ndarray:
+    """Initial state, shape (27,), layout KALMAN_STATE_NAMES: [v_hat0, x_hat0, triu(cfg.P0)]."""
+    return np.concatenate((_vec3("v_hat0", v_hat0), _vec3("x_hat0", x_hat0), cfg.P0_m[_TRIU]))
+
+
+def kalman_covariance(state) -> np.ndarray:
+    """The symmetric 6x6 covariance P stored in a Kalman state (new array)."""
+    st = _state("Kalman", state, 27)
+    P = np.zeros((6, 6))
+    P[_TRIU] = st[6:]
+    return P + np.triu(P, 1).T
+
+
+def _pack(xi: np.ndarray, P: np.ndarray) -> np.ndarray:
+    Ps = 0.5 * (P + P.T)
+    return np.concatenate((xi, Ps[_TRIU]))
+
+
+@functools.lru_cache(maxsize=4096)
+def _kalman_discretisation(a_bytes: bytes, q_bytes: bytes, h: float):
+    """Exact ZOH discretisation of A (6x6, given as bytes) with Q: Phi, Gamma (6x3), Q_d (Van Loan)."""
+    A = np.frombuffer(a_bytes, dtype=float).reshape(6, 6)
+    Q = np.frombuffer(q_bytes, dtype=float).reshape(6, 6)
+    van = np.zeros((12, 12))
+    van[:6, :6] = -A
+    van[:6, 6:] = Q
+    van[6:, 6:] = A.T
+    F = expm(van * h)
+    Phi = F[6:, 6:].T
+    Qd = Phi @ F[:6, 6:]
+    Qd = 0.5 * (Qd + Qd.T)
+    aug = np.zeros((9, 9))
+    aug[:6, :6] = A
+    aug[0:3, 6:9] = _I3  # B = [I; 0]
+    Gam = expm(aug * h)[:6, 6:9]
+    return _readonly(Phi), _readonly(Gam), _readonly(Qd)
+
+
+def kalman_matrices(q, omega, h: float, cfg: KalmanConfig = KalmanConfig()):
+    """(A_k, Phi, Gamma, Q_d) for attitude q and body rate omega held over a step h.
+
+    A_k = [[-S(omega), 0], [J1(q), 0]] (12); Phi = expm(A_k h); Gamma = int_0^h expm(A_k s) ds [I; 0];
+    Q_d = int_0^h expm(A_k s) Q expm(A_k s)^T ds (Van Loan).
+    """
+    hf = _check_h(h)
+    A = np.zeros((6, 6))
+    A[:3, :3] = -skew(_vec3("omega", omega))
+    A[3:, :3] = J1(_vec3("q", q))
+    Phi, Gam, Qd = _kalman_discretisation(A.tobytes(), cfg.Q_m.tobytes(), hf)
+    return A, Phi, Gam, Qd
+
+
+def kalman_update(state, x_m, cfg: KalmanConfig = KalmanConfig()) -> np.ndarray:
+    """Measurement update with the position sample y = x_m (m, earth) at t_k.
+
+    K = P H^T (H P H^T + R)^-1 (discrete form of (15)); xi+ = xi + K (y - H xi);
+    P+ = (I - K H) P (I - K H)^T + K R K^T (Joseph form: stays symmetric PSD).
+    returns : new state (27,) holding the filtered estimate at t_k (uses y_k).
+    """
+    st = _state("Kalman", state, 27)
+    P = kalman_covariance(st)
+    R = cfg.R_m
+    S = P[3:, 3:] + R
+    K = np.linalg.solve(S, P[3:, :]).T            # = P H^T S^-1 (S symmetric)
+    xi = st[:6] + K @ (_vec3("x_m", x_m) - st[3:6])
+    IKH = np.eye(6) - K @ _H
+    P = IKH @ P @ IKH.T + K @ R @ K.T
+    return _pack(xi, P)
+
+
+def kalman_predict(state, q, omega, u, h: float, cfg: KalmanConfig = KalmanConfig()) -> np.ndarray:
+    """Time update over [t_k, t_k + h] with q, omega and u = a - a_c held (exact ZOH of (12)-(14), (17)).
+
+    xi- = Phi xi + Gamma u;  P- = Phi P Phi^T + Q_d.  returns : new state (27,) at t_k + h.
+    """
+    st = _state("Kalman", state, 27)
+    _, Phi, Gam, Qd = kalman_matrices(q, omega, h, cfg)
+    P = kalman_covariance(st)
+    xi = Phi @ st[:6] + Gam @ _vec3("u", u)
+    return _pack(xi, Phi @ P @ Phi.T + Qd)
+
+
+def kalman_step(state, x_m, q, omega, a, a_c, h: float, cfg: KalmanConfig = KalmanConfig()) -> np.ndarray:
+    """Sampled Kalman-filter observer: update with y_k = x_m, then predict to t_k + h.
+
+    Arguments as :func:`observer_step`; state shape (27,), layout KALMAN_STATE_NAMES. Like the
+    nonlinear observers, the returned state is the estimate at t_k + h from the samples up to t_k
+    (the predicted estimate); the input state is the estimate used at t_k.
+    """
+    post = kalman_update(state, x_m, cfg)
+    return kalman_predict(post, q, omega, _vec3("a", a) - _vec3("a_c", a_c), h, cfg)
