@@ -27,6 +27,7 @@ import numpy as np
 
 from auvcosim.models import controllers as ctl
 from auvcosim.models import guidance as gd
+from auvcosim.models import observers as ob
 from auvcosim.models import sensors as sn
 from auvcosim.models.errors import ParameterError, check_range
 from auvcosim.models.indices import performance_indices
@@ -37,6 +38,23 @@ from auvcosim.models.plant import nu_dot, vehicle_rhs
 #: Default way-points [m] (x north, y east): a 5-leg loop whose LOS angle crosses +-pi on the
 #: fourth leg, so the no-2-pi-jump handling is exercised by every default mission.
 DEFAULT_WAYPOINTS = ((0.0, 0.0), (100.0, 0.0), (150.0, 100.0), (50.0, 150.0), (-50.0, 50.0), (0.0, 0.0))
+
+
+class ObserverKind(enum.Enum):
+    """Which velocity estimate the controller uses for u, v."""
+
+    NONE = "none"            # the measured u, v (the paper's section 4.3 study)
+    NONLINEAR = "nonlinear"  # observer (10)-(11) with gains (20), from positions and accelerations
+    KALMAN = "kalman"        # Kalman-filter observer (12)-(17)
+
+    @classmethod
+    def parse(cls, value) -> "ObserverKind":
+        if isinstance(value, cls):
+            return value
+        try:
+            return cls(str(value).lower())
+        except ValueError:
+            raise ParameterError(f"observer = {value!r} is not one of {[m.value for m in cls]}") from None
 
 
 class ControllerCase(enum.Enum):
@@ -68,12 +86,19 @@ class MissionConfig:
     rho0: float = 10.0                    # circle of acceptance radius [m]
     initial_state: tuple = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # x, y, psi, u, v, r
     sensors: sn.SensorConfig = sn.NO_NOISE
+    observer: ObserverKind = ObserverKind.NONE
+    observer_gains: ob.ObserverGains = ob.PAPER_GAINS
+    kalman: ob.KalmanConfig = ob.KalmanConfig()
     duration: float = 400.0               # [s]
     step: float = 0.5                     # communication step h [s] (2 Hz)
     integrator: IntegratorConfig = IntegratorConfig()
 
     def __post_init__(self):
         problems: list[str] = []
+        try:
+            object.__setattr__(self, "observer", ObserverKind.parse(self.observer))
+        except ParameterError as exc:
+            problems.extend(exc.problems)
         check_range("duration", self.duration, problems, lo=0.0, lo_open=True, unit="s")
         check_range("step", self.step, problems, lo=0.0, lo_open=True, unit="s")
         check_range("theta0_factor", self.theta0_factor, problems)
@@ -111,7 +136,8 @@ class MissionConfig:
 SIGNALS = (("t",) + ("x", "y", "psi", "u", "v", "r", "u_dot", "v_dot", "r_dot")
            + sn.MEASUREMENT_NAMES
            + ("psi_d", "r_d", "rdot_d", "u_d", "udot_d", "v_d", "vdot_d", "wp_index", "finished")
-           + ("tau_X", "tau_Y", "tau_N") + ctl.STATE_NAMES)
+           + ("tau_X", "tau_Y", "tau_N") + ctl.STATE_NAMES
+           + ("u_hat", "v_hat", "x_hat", "y_hat"))
 
 
 @dataclass
@@ -145,13 +171,31 @@ def run_closed_loop(cfg: MissionConfig = MissionConfig()) -> MissionResult:
     sens = sn.sensor_initial_state(cfg.sensors)
     guid = gd.initial_guidance_state(gp, x[2], x[3], x[4], x[0], x[1])
     theta = cfg.initial_theta()
+    obs_kind = cfg.observer
+    # Observer starts at the true initial velocity and position: with K10 = 0.001 I an initial
+    # velocity error decays with a 1000 s time constant (poles -0.001, -0.999 1/s).
+    v_hat0, x_hat0 = (x[3], x[4], 0.0), (x[0], x[1], 0.0)
+    if obs_kind is ObserverKind.KALMAN:
+        obs = ob.kalman_initial_state(v_hat0, x_hat0, cfg.kalman)
+    else:
+        obs = ob.observer_initial_state(v_hat0, x_hat0)
+    r_a, g = cfg.sensors.r_a, cfg.sensors.g
     rec = np.empty((n + 1, len(SIGNALS)))
     for k in range(n + 1):
         t = k * h
         sens, meas = sn.sensor_step(sens, sn.truth_vector(x, acc), t, cfg.sensors)
+        if obs_kind is ObserverKind.NONE:
+            u_c, v_c = meas[3], meas[4]
+        else:
+            u_c, v_c = obs[0], obs[1]   # estimate at t_k (from samples up to t_k-1)
+            q, omega = (0.0, 0.0, meas[2]), (0.0, 0.0, meas[5])
+            a_c = ob.acceleration_correction(q, omega, (0.0, 0.0, 0.0), r_a, g)
+            args = ((meas[0], meas[1], 0.0), q, omega, meas[6:9], a_c, h)
+            obs_next = (ob.kalman_step(obs, *args, cfg.kalman) if obs_kind is ObserverKind.KALMAN
+                        else ob.observer_step(obs, *args, cfg.observer_gains))
         guid, des = gd.guidance_step(guid, meas[0], meas[1], h, gp)
         desired = des[:7]
-        measured = (meas[2], meas[3], meas[4], meas[5])
+        measured = (meas[2], u_c, v_c, meas[5])
         theta_next, tau, _ = ctl.controller_step(theta, desired, measured, h, cfg.controller)
         rec[k, 0] = t
         rec[k, 1:7] = x
@@ -160,7 +204,10 @@ def run_closed_loop(cfg: MissionConfig = MissionConfig()) -> MissionResult:
         rec[k, 19:28] = des[:9]
         rec[k, 28:31] = tau
         rec[k, 31:39] = theta
+        rec[k, 39:43] = (obs[0], obs[1], obs[3], obs[4]) if obs_kind is not ObserverKind.NONE else math.nan
         theta = theta_next
+        if obs_kind is not ObserverKind.NONE:
+            obs = obs_next
         if k < n:
             x = integrate_step(vehicle_rhs, t, x, h, tau, p, cfg.integrator)
             acc = nu_dot(x[3:], tau, p)

@@ -72,3 +72,19 @@ def test_cli_mission_prints_indices(capsys, tmp_path):
 def test_cli_bad_input_is_a_clear_error(capsys):
     assert main(["mission", "--noise", "--seed", "-1"]) == 2
     assert "seed = -1" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("kind", ["nonlinear", "kalman"])
+def test_observer_in_the_loop_estimates_velocity(kind):
+    """DCAL with u^, v^ from noisy positions (+-1 m) and accelerations instead of measured u, v."""
+    noise = sn.SensorConfig(bound_x=1.0, bound_y=1.0, seed=5)
+    res = run_closed_loop(SHORT.with_case(ControllerCase.DCAL_ADAPTIVE, sensors=noise, observer=kind))
+    err = np.hypot(res["u_hat"] - res["u"], res["v_hat"] - res["v"])[40:]
+    meas_err = np.hypot(res["u_m"] - res["u"], res["v_m"] - res["v"])[40:]
+    assert np.sqrt(np.mean(err ** 2)) < 0.5 * np.sqrt(np.mean(meas_err ** 2))
+    assert np.all(np.isfinite(list(res.indices.values())))
+
+
+def test_no_observer_records_nan_estimates():
+    res = run_closed_loop(SHORT)
+    assert np.all(np.isnan(res["u_hat"]))
