@@ -19,11 +19,14 @@ def _cmd_mission(args) -> int:
     from auvcosim.orchestrator.closed_loop import ControllerCase, MissionConfig, run_closed_loop
 
     noise = sn.SensorConfig(seed=args.seed) if args.noise else sn.NO_NOISE
-    base = MissionConfig(parameter_set=args.parameter_set, sensors=noise, duration=args.duration)
+    if args.position_noise and args.noise:
+        noise = noise.with_values(bound_x=args.position_noise, bound_y=args.position_noise)
+    base = MissionConfig(parameter_set=args.parameter_set, sensors=noise, duration=args.duration,
+                         observer=args.observer)
     cases = list(ControllerCase) if args.case == "all" else [ControllerCase[args.case.upper()]]
     rows = {}
     print(f"in-process mission: parameter set {args.parameter_set!r}, noise {'on (seed %d)' % args.seed if args.noise else 'off'}, "
-          f"{base.duration:g} s at {1 / base.step:g} Hz, {base.n_steps} samples")
+          f"observer {base.observer.value}, {base.duration:g} s at {1 / base.step:g} Hz, {base.n_steps} samples")
     print(f"{'case':<16}{'J_uv (m/s)^2':>14}{'J_r (deg/s)^2':>15}{'J_psi deg^2':>13}{'J_tau 1e6':>12}{'wall s':>8}")
     for case in cases:
         res = run_closed_loop(base.with_case(case))
@@ -53,6 +56,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="vehicle parameter set (default: paper)")
     m.add_argument("--noise", action="store_true", help="add the measurement noise (51)-(54)")
     m.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
+    m.add_argument("--observer", default="none", choices=["none", "nonlinear", "kalman"],
+                   help="estimate u, v with an observer from positions and accelerations (default: measured u, v)")
+    m.add_argument("--position-noise", type=float, default=0.0, metavar="M",
+                   help="with --noise: bound of the position noise in m (the observer study uses 1.0)")
     m.add_argument("--duration", type=float, default=400.0, help="mission length in s (default 400)")
     m.add_argument("--json", metavar="FILE", help="also write the indices to FILE as JSON")
     m.set_defaults(func=_cmd_mission)
