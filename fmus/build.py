@@ -1,0 +1,459 @@
+"""Build FMU folders into normalised, reproducible FMI 2.0 co-simulation .fmu files (pythonfmu 0.7.0).
+
+An FMU folder (``fmus/<name>/``; discovered by :func:`discover`) holds
+
+* ``slave.py``  -- exactly one concrete :class:`~auvcosim.fmus.interface.InterfaceSlave` subclass with its
+  ``INTERFACE`` tuple; it imports project code with absolute imports
+  (``from auvcosim.fmus.interface import Var``, ``from auvcosim.models.plant import vehicle_rhs``);
+* ``fmu.toml``  -- optional::
+
+      embed = ["auvcosim.models"]     # import names copied into the FMU (a top-level name is looked up
+                                      # in the folder first, e.g. a local helper module or package)
+      [default_experiment]            # optional, defaults: start_time 0, step_size 0.5 (2 Hz)
+      stop_time = 200.0
+
+* ``README.md`` -- optional, shipped as ``documentation/README.md``.
+
+The FMU is written to ``<out_dir>/<name>.fmu``. How the code is embedded (see fmus/README.md):
+every module the FMU executes, except the standard library and numpy/scipy from the host's environment,
+lives under one private package ``P = fmu_<name>_<hash12>_lib`` in ``resources/``: ``P.interface``,
+``P.pythonfmu`` (the runtime part of pythonfmu 0.7.0) and ``P.<last name component>`` for each embed.
+The slave itself is the top-level module ``fmu_<name>_<hash12>`` (the name pythonfmu's loader imports).
+Absolute imports of embedded names are rewritten to the private names in every embedded file (``import
+a.b`` without ``as`` must be written ``from a import b`` or ``import a.b as b``); an import of any other
+``auvcosim`` module is a :class:`BuildError` (it would silently come from the host). ``<hash12>`` is the
+head of :func:`source_hash`, so two FMUs -- or two versions of one -- never share a module name, and
+nothing the host imported can shadow an FMU's code.
+"""
+from __future__ import annotations
+
+import ast
+import contextlib
+import hashlib
+import importlib
+import importlib.util
+import inspect
+import json
+import re
+import sys
+import tempfile
+import uuid
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Iterator, Sequence
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
+
+import pythonfmu
+from pythonfmu.builder import FmuBuilder
+
+from . import interface as host_interface
+from .interface import Var
+from .normalize import Experiment, normalize_fmu
+
+__all__ = ["BuildError", "FmuConfig", "BUILD_RECORD", "FMUS_ROOT", "discover", "read_config", "source_hash",
+           "build_fmu", "read_build_record", "is_stale", "build_all", "rewrite_imports"]
+
+FORMAT_VERSION = 1                    # bump when the layout of a built FMU changes
+BUILD_RECORD = "resources/auvcosim_build.json"
+FMUS_ROOT = Path(__file__).resolve().parent
+_GUID_NAMESPACE = uuid.UUID("6f1c2a52-7b0e-5d3c-9a41-2d5e8c7b9f10")
+_HERE = Path(__file__).resolve().parent
+_PYTHONFMU_DIR = Path(pythonfmu.__file__).resolve().parent
+# pythonfmu's runtime modules (csvbuilder/deploy/__main__ are tools that import 'pythonfmu' absolutely).
+_PYTHONFMU_RUNTIME = ("__init__.py", "_version.py", "builder.py", "default_experiment.py", "enums.py",
+                      "fmi2slave.py", "logmsg.py", "osutil.py", "variables.py")
+_RESERVED = {"interface", "pythonfmu"}
+
+
+class BuildError(Exception):
+    """An FMU folder cannot be built; ``problems`` lists every problem found."""
+
+    def __init__(self, problems: Sequence[str] | str, folder: Path | str = ""):
+        self.problems = [problems] if isinstance(problems, str) else list(problems)
+        self.folder = str(folder)
+        head = f"cannot build FMU {self.folder}: " if self.folder else "cannot build FMU: "
+        if len(self.problems) == 1:
+            msg = head + self.problems[0]
+        else:
+            msg = head + f"{len(self.problems)} problems\n" + "\n".join(f"  - {p}" for p in self.problems)
+        super().__init__(msg)
+
+
+@dataclass(frozen=True)
+class FmuConfig:
+    """What :func:`read_config` found in an FMU folder."""
+
+    folder: Path
+    name: str                      # folder name: FMU file name and part of the module names
+    embed: tuple[str, ...]         # import names embedded under the private package
+    experiment: Experiment
+
+
+def discover(root: Path | None = None) -> list[Path]:
+    """FMU folders under ``root`` (default fmus/): direct sub-folders with a ``slave.py``, sorted."""
+    root = FMUS_ROOT if root is None else Path(root)
+    return sorted(p for p in root.iterdir()
+                  if p.is_dir() and not p.name.startswith((".", "_")) and (p / "slave.py").is_file())
+
+
+def read_config(folder: Path, embed: Sequence[str] | None = None) -> FmuConfig:
+    """Read ``fmu.toml`` of ``folder``; ``embed`` (if given) is added to the file's list."""
+    folder = Path(folder).resolve()
+    problems = []
+    if not (folder / "slave.py").is_file():
+        raise BuildError("no slave.py", folder)
+    data = {}
+    if (folder / "fmu.toml").is_file():
+        try:
+            data = tomllib.loads((folder / "fmu.toml").read_text(encoding="utf-8"))
+        except tomllib.TOMLDecodeError as exc:
+            raise BuildError(f"fmu.toml: {exc}", folder) from None
+    unknown = sorted(set(data) - {"embed", "default_experiment"})
+    if unknown:
+        problems.append(f"fmu.toml: unknown keys {unknown} (allowed: embed, default_experiment)")
+    names = list(data.get("embed", [])) + list(embed or [])
+    if not all(isinstance(n, str) and re.fullmatch(r"[A-Za-z_]\w*(\.[A-Za-z_]\w*)*", n) for n in names):
+        problems.append(f"embed must list import names, got {names!r}")
+    exp_data = data.get("default_experiment", {})
+    bad = sorted(set(exp_data) - {"start_time", "step_size", "stop_time"})
+    if bad:
+        problems.append(f"fmu.toml [default_experiment]: unknown keys {bad}")
+    if problems:
+        raise BuildError(problems, folder)
+    try:
+        experiment = Experiment(**exp_data)
+    except ValueError as exc:
+        raise BuildError(f"fmu.toml [default_experiment]: {exc}", folder) from None
+    return FmuConfig(folder, folder.name, tuple(dict.fromkeys(names)), experiment)
+
+
+# -- sources ------------------------------------------------------------------------------------------
+
+def _py_files(path: Path) -> list[tuple[str, Path]]:
+    """(relative posix path, file) of a module file or of every .py file of a package, sorted."""
+    if path.is_file():
+        return [(path.name, path)]
+    out = []
+    for f in sorted(path.rglob("*.py")):
+        rel = f.relative_to(path)
+        if any(part.startswith(".") or part == "__pycache__" for part in rel.parts):
+            continue
+        out.append((rel.as_posix(), f))
+    return out
+
+
+def _locate(name: str, folder: Path) -> Path:
+    """File (module) or directory (package) that import name ``name`` refers to for this FMU."""
+    if "." not in name:
+        for candidate in (folder / f"{name}.py", folder / name):
+            if candidate.is_file() or (candidate / "__init__.py").is_file():
+                return candidate
+    spec = importlib.util.find_spec(name)
+    if spec is None:
+        raise BuildError(f"embed: cannot find {name!r} (not in the folder, not importable)", folder)
+    if spec.submodule_search_locations:
+        locations = [Path(p) for p in spec.submodule_search_locations]
+        if len(locations) != 1:
+            raise BuildError(f"embed: {name!r} is a namespace package spread over {locations}", folder)
+        return locations[0]
+    if not spec.origin or not spec.origin.endswith(".py"):
+        raise BuildError(f"embed: {name!r} is not a pure-Python module ({spec.origin})", folder)
+    return Path(spec.origin)
+
+
+@dataclass(frozen=True)
+class _Sources:
+    slave: Path
+    docs: tuple[tuple[str, Path], ...]
+    embeds: tuple[tuple[str, str, tuple[tuple[str, Path], ...]], ...]  # (import name, private name, files)
+    is_package: dict
+
+
+def _sources(cfg: FmuConfig) -> _Sources:
+    problems = []
+    embeds = []
+    is_package = {}
+    private_names = {}
+    for name in cfg.embed:
+        short = name.rsplit(".", 1)[-1]
+        if short in _RESERVED:
+            problems.append(f"embed: {name!r} would take the reserved private name {short!r}")
+            continue
+        if short in private_names:
+            problems.append(f"embed: {name!r} and {private_names[short]!r} both end in {short!r}")
+            continue
+        private_names[short] = name
+        path = _locate(name, cfg.folder)
+        is_package[name] = path.is_dir()
+        embeds.append((name, short, tuple(_py_files(path))))
+    if problems:
+        raise BuildError(problems, cfg.folder)
+    docs = tuple((p.name, p) for p in [cfg.folder / "README.md"] if p.is_file())
+    return _Sources(cfg.folder / "slave.py", docs, tuple(embeds), is_package)
+
+
+def _hash_items(cfg: FmuConfig, src: _Sources) -> Iterator[tuple[str, bytes]]:
+    yield "format", str(FORMAT_VERSION).encode()
+    yield "slave.py", src.slave.read_bytes()
+    if (cfg.folder / "fmu.toml").is_file():
+        yield "fmu.toml", (cfg.folder / "fmu.toml").read_bytes()
+    for rel, p in src.docs:
+        yield f"doc/{rel}", p.read_bytes()
+    for name, short, files in src.embeds:
+        for rel, p in files:
+            yield f"embed/{name}/{rel}", p.read_bytes()
+    for infra in ("interface.py", "normalize.py", "build.py"):
+        yield f"infra/{infra}", (_HERE / infra).read_bytes()
+    for rel in _PYTHONFMU_RUNTIME:
+        yield f"pythonfmu/{rel}", (_PYTHONFMU_DIR / rel).read_bytes()
+    for lib in sorted((_PYTHONFMU_DIR / "resources" / "binaries").rglob("*")):
+        if lib.is_file():
+            yield f"binaries/{lib.relative_to(_PYTHONFMU_DIR).as_posix()}", lib.read_bytes()
+
+
+def source_hash(folder: Path, embed: Sequence[str] | None = None) -> str:
+    """sha256 (hex) of everything that goes into the FMU: its folder's sources, the embedded packages, this
+    build machinery and pythonfmu's runtime and binaries. Equal hashes give byte-identical FMUs."""
+    cfg = read_config(folder, embed)
+    h = hashlib.sha256()
+    for name, data in _hash_items(cfg, _sources(cfg)):
+        h.update(len(name).to_bytes(8, "little") + name.encode() + len(data).to_bytes(8, "little") + data)
+    return h.hexdigest()
+
+
+# -- import rewriting ---------------------------------------------------------------------------------
+
+def _target(module: str, mapping: dict[str, str]) -> str | None:
+    for old in sorted(mapping, key=len, reverse=True):
+        if module == old or module.startswith(old + "."):
+            return mapping[old] + module[len(old):]
+    return None
+
+
+def rewrite_imports(source: str, mapping: dict[str, str], filename: str = "<source>") -> str:
+    """Rewrite absolute imports of the modules in ``mapping`` (old prefix -> new prefix) in ``source``.
+
+    Only the module names are replaced, so line numbers are kept. Raises :class:`BuildError` for
+    ``import a.b`` without ``as`` of a mapped name (it binds ``a``, which cannot be rewritten) and for a
+    remaining import of an unmapped ``auvcosim`` module.
+    """
+    tree = ast.parse(source, filename)
+    lines = source.encode("utf-8").splitlines(keepends=True)
+    edits: list[tuple[int, int, int, str]] = []  # (line index, start byte, end byte, text)
+    problems = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            new = _target(node.module, mapping)
+            if new is None:
+                continue
+            line = lines[node.lineno - 1]
+            m = re.compile(rb"from\s+([\w.]+)").match(line, node.col_offset)
+            if not m or m.group(1).decode() != node.module:
+                problems.append(f"{filename}:{node.lineno}: write 'from {node.module} import ...' on one line")
+                continue
+            edits.append((node.lineno - 1, m.start(1), m.end(1), new))
+        elif isinstance(node, ast.Import):
+            for alias in node.names:
+                new = _target(alias.name, mapping)
+                if new is None:
+                    continue
+                if alias.asname is None and "." in alias.name:
+                    problems.append(f"{filename}:{node.lineno}: 'import {alias.name}' binds "
+                                    f"'{alias.name.split('.')[0]}'; write 'from ... import ...' or use 'as'")
+                    continue
+                if alias.lineno != alias.end_lineno:
+                    problems.append(f"{filename}:{alias.lineno}: import of {alias.name} spans lines")
+                    continue
+                text = new if alias.asname else f"{new} as {alias.name}"
+                start = alias.col_offset
+                end = start + len(alias.name.encode())
+                if lines[alias.lineno - 1][start:end].decode() != alias.name:
+                    problems.append(f"{filename}:{alias.lineno}: unusual formatting of 'import {alias.name}'")
+                    continue
+                edits.append((alias.lineno - 1, start, end, text))
+    for i, start, end, text in sorted(edits, reverse=True):
+        lines[i] = lines[i][:start] + text.encode() + lines[i][end:]
+    out = b"".join(lines).decode("utf-8")
+    for node in ast.walk(ast.parse(out, filename)):
+        names = []
+        if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            names = [node.module]
+        elif isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        for n in names:
+            if n == "auvcosim" or n.startswith("auvcosim."):
+                problems.append(f"{filename}:{node.lineno}: imports {n}, which is not embedded "
+                                "(add it to 'embed' in fmu.toml)")
+    if problems:
+        raise BuildError(problems)
+    return out
+
+
+# -- building -----------------------------------------------------------------------------------------
+
+def _module_names(cfg: FmuConfig, digest: str) -> tuple[str, str]:
+    safe = re.sub(r"\W", "_", cfg.name.lower())
+    slave_module = f"fmu_{safe}_{digest[:12]}"
+    return slave_module, slave_module + "_lib"
+
+
+def _stage(cfg: FmuConfig, src: _Sources, stage: Path, slave_module: str, package: str) -> None:
+    mapping = {"pythonfmu": f"{package}.pythonfmu", "auvcosim.fmus.interface": f"{package}.interface"}
+    for name, short, _ in src.embeds:
+        mapping[name] = f"{package}.{short}"
+    pkg = stage / package
+    files: dict[Path, tuple[str, str]] = {}  # destination -> (source text, label)
+    files[pkg / "__init__.py"] = (f'"""Private code of FMU {cfg.name!r}: see auvcosim fmus/README.md."""\n',
+                                  "__init__.py")
+    files[pkg / "interface.py"] = ((_HERE / "interface.py").read_text("utf-8"), "interface.py")
+    for rel in _PYTHONFMU_RUNTIME:
+        files[pkg / "pythonfmu" / rel] = ((_PYTHONFMU_DIR / rel).read_text("utf-8"), f"pythonfmu/{rel}")
+    for name, short, entries in src.embeds:
+        for rel, p in entries:
+            dest = pkg / short / rel if src.is_package[name] else pkg / f"{short}.py"
+            files[dest] = (p.read_text("utf-8"), f"{name}:{rel}")
+    problems = []
+    for dest, (text, label) in files.items():
+        try:
+            text = rewrite_imports(text, mapping, label)
+        except BuildError as exc:
+            problems.extend(exc.problems)
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        dest.write_text(text, "utf-8")
+    try:
+        (stage / f"{slave_module}.py").write_text(
+            rewrite_imports(src.slave.read_text("utf-8"), mapping, "slave.py"), "utf-8")
+    except BuildError as exc:
+        problems.extend(exc.problems)
+    if problems:
+        raise BuildError(problems, cfg.folder)
+
+
+@contextlib.contextmanager
+def _staged_import(stage: Path, slave_module: str, package: str):
+    """Make the staged code importable in this process, with ``P.pythonfmu`` aliased to the host's
+    pythonfmu (pythonfmu's builder checks ``issubclass(..., pythonfmu.Fmi2Slave)`` with its own class);
+    on exit remove every trace from sys.modules and sys.path."""
+    aliases = {f"{package}.pythonfmu": pythonfmu}
+    for rel in _PYTHONFMU_RUNTIME:
+        if rel != "__init__.py":
+            mod = importlib.import_module(f"pythonfmu.{rel[:-3]}")
+            aliases[f"{package}.pythonfmu.{rel[:-3]}"] = mod
+    saved_path = list(sys.path)
+    saved_bytecode = sys.dont_write_bytecode
+    sys.dont_write_bytecode = True
+    sys.modules.update(aliases)
+    sys.path.insert(0, str(stage))
+    try:
+        yield
+    finally:
+        sys.path[:] = [p for p in saved_path]
+        sys.dont_write_bytecode = saved_bytecode
+        for name in list(sys.modules):
+            if name == slave_module or name == package or name.startswith(package + "."):
+                del sys.modules[name]
+        importlib.invalidate_caches()
+
+
+def _host_var(v) -> Var:
+    """The host-side Var equal to a Var of the staged (private) interface module."""
+    values = {f.name: getattr(v, f.name) for f in fields(Var)}
+    values["causality"] = host_interface.Causality[v.causality.name]
+    values["variability"] = host_interface.Variability[v.variability.name]
+    values["type"] = host_interface.VarType(v.type.value)
+    values["initial"] = None if v.initial is None else host_interface.Initial[v.initial.name]
+    return Var(**values)
+
+
+def _slave_class(module, folder: Path):
+    candidates = [obj for _, obj in inspect.getmembers(module, inspect.isclass)
+                  if obj.__module__ == module.__name__ and issubclass(obj, pythonfmu.Fmi2Slave)
+                  and not inspect.isabstract(obj)]
+    if len(candidates) != 1:
+        raise BuildError(f"slave.py must define exactly one Fmi2Slave subclass, found "
+                         f"{[c.__name__ for c in candidates]}", folder)
+    cls = candidates[0]
+    if not isinstance(getattr(cls, "INTERFACE", None), tuple) or not cls.INTERFACE:
+        raise BuildError(f"{cls.__name__} has no INTERFACE tuple (subclass InterfaceSlave)", folder)
+    return cls
+
+
+def build_fmu(folder: Path, out_dir: Path, embed: Sequence[str] | None = None) -> Path:
+    """Build the FMU folder into ``<out_dir>/<folder name>.fmu`` and return that path.
+
+    ``embed`` adds import names to those listed in ``fmu.toml``. The result validates with
+    ``fmpy.validation.validate_fmu`` and is byte-identical for identical sources (see :func:`source_hash`).
+    """
+    cfg = read_config(folder, embed)
+    src = _sources(cfg)
+    digest = source_hash(cfg.folder, embed)
+    slave_module, package = _module_names(cfg, digest)
+    guid = str(uuid.uuid5(_GUID_NAMESPACE, f"{cfg.name}:{digest}"))
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="auvcosim_fmu_") as tmp:
+        stage, raw_dir, doc_dir = Path(tmp) / "stage", Path(tmp) / "raw", Path(tmp) / "doc"
+        stage.mkdir()
+        _stage(cfg, src, stage, slave_module, package)
+        for rel, p in src.docs:
+            doc_dir.mkdir(exist_ok=True)
+            (doc_dir / rel).write_bytes(p.read_bytes())
+        with _staged_import(stage, slave_module, package):
+            try:
+                module = importlib.import_module(slave_module)
+            except Exception as exc:
+                raise BuildError(f"importing slave.py failed: {type(exc).__name__}: {exc}", cfg.folder) from exc
+            cls = _slave_class(module, cfg.folder)
+            variables = tuple(_host_var(v) for v in cls.INTERFACE)
+            raw = FmuBuilder.build_FMU(stage / f"{slave_module}.py", dest=raw_dir,
+                                       project_files=[stage / package],
+                                       documentation_folder=doc_dir if src.docs else None)
+            model_identifier = getattr(cls, "MODEL_NAME", cls.__name__)
+        record = {
+            "format": FORMAT_VERSION, "fmu": cfg.name, "model_identifier": model_identifier,
+            "guid": guid, "source_hash": digest, "slave_module": slave_module, "package": package,
+            "embed": list(cfg.embed), "pythonfmu": pythonfmu.__version__,
+        }
+        out = normalize_fmu(
+            raw, out_dir / f"{cfg.name}.fmu", variables, guid=guid,
+            generation_tool=f"PythonFMU {pythonfmu.__version__} + auvcosim.fmus.build {FORMAT_VERSION}",
+            experiment=cfg.experiment,
+            extra_entries={BUILD_RECORD: (json.dumps(record, indent=1, sort_keys=True) + "\n").encode()},
+            drop_prefixes=("resources/pythonfmu/",))  # pythonfmu's shared copy; ours is private
+    return out
+
+
+def read_build_record(fmu: Path) -> dict | None:
+    """The build record of a built FMU, or None if the file is missing or not one of ours."""
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(fmu) as zf:
+            return json.loads(zf.read(BUILD_RECORD))
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+        return None
+
+
+def is_stale(folder: Path, fmu: Path, embed: Sequence[str] | None = None) -> bool:
+    """True if ``fmu`` is missing, unreadable, or was built from other sources than ``folder`` now has."""
+    record = read_build_record(Path(fmu))
+    return record is None or record.get("source_hash") != source_hash(folder, embed)
+
+
+def build_all(out_dir: Path, root: Path | None = None, force: bool = False) -> list[Path]:
+    """Build every FMU folder under ``root`` (default fmus/) that is missing or stale in ``out_dir``.
+
+    Returns the paths of all FMUs (built or already current), in :func:`discover` order.
+    """
+    out_dir = Path(out_dir)
+    paths = []
+    for folder in discover(root):
+        target = out_dir / f"{folder.name}.fmu"
+        if force or is_stale(folder, target):
+            build_fmu(folder, out_dir)
+        paths.append(target)
+    return paths

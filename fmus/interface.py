@@ -1,0 +1,549 @@
+"""Declare each FMU variable once; register it, document it and validate it from that one declaration.
+
+An FMU folder's ``slave.py`` lists its interface as a tuple of :class:`Var` and subclasses
+:class:`InterfaceSlave`::
+
+    INTERFACE = (
+        Var("T", Causality.parameter, Variability.fixed, VarType.Real, 2.0, unit="s", min=0.1, max=100.0),
+        Var("u", Causality.input, Variability.continuous, VarType.Real, 0.0, unit="m"),
+        Var("y", Causality.output, Variability.continuous, VarType.Real, 0.0, unit="m", depends_on=()),
+    )
+
+    class Lag(InterfaceSlave):
+        INTERFACE = INTERFACE
+        def step(self, t, h): ...
+
+From that tuple come the pythonfmu registration (:func:`register_variables`), the README table
+(:func:`interface_table`), the ModelStructure dependencies (:func:`output_dependencies`, used by
+``normalize.py``) and the checks on every value a host sets (:func:`check_value`).
+
+Binding a name to Python state (:func:`binding`):
+  * ``"T"``          -> attribute ``T`` of the slave;
+  * ``"eta.x"``      -> attribute ``eta_x`` (dots become underscores);
+  * ``"x_hat[3]"``   -> element 2 of the 1-D float ndarray attribute ``x_hat``: FMI structured names are
+    1-based, the array is 0-based. All elements ``[1]..[n]`` must be declared. This is how a block's flat
+    state vector (models/ convention) is exposed element by element so that FMU state save/restore sees it.
+
+Error policy (pythonfmu 0.7.0, see fmus/README.md "Errors"): a Python exception escaping any slave method
+makes the C wrapper return fmi2Fatal *and* release the Python instance while the host still holds it, so
+this module never lets one escape. A bad value set by the host is rejected (the old value is kept), an
+fmi2Error message naming variable, value and range is logged, and the next ``fmi2DoStep`` returns
+fmi2Discard (the only non-fatal failure status 0.7.0 can return) until a valid value is set. An exception
+in :meth:`InterfaceSlave.step` (the step is not applied) and non-finite Real outputs after a step (the step
+was applied) are reported the same way and make every later step return fmi2Discard.
+Messages reach the host only if it instantiated with ``loggingOn=fmi2True`` (0.7.0 drops them otherwise).
+
+This module is EMBEDDED into every FMU (under the FMU's private package), so it depends only on the
+standard library, numpy and pythonfmu.
+"""
+from __future__ import annotations
+
+import math
+import re
+from abc import abstractmethod
+from dataclasses import dataclass
+from enum import Enum
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+from pythonfmu import Boolean, Integer, Real, String
+from pythonfmu.enums import Fmi2Causality as Causality
+from pythonfmu.enums import Fmi2Initial as Initial
+from pythonfmu.enums import Fmi2Status as Status
+from pythonfmu.enums import Fmi2Variability as Variability
+from pythonfmu.fmi2slave import Fmi2Slave
+
+__all__ = [
+    "Causality", "Variability", "Initial", "Status", "VarType", "Var", "InterfaceError",
+    "Binding", "binding", "check_interface", "check_value", "default_initial", "has_start",
+    "output_dependencies", "register_variables", "interface_table", "InterfaceSlave",
+]
+
+
+def _reset_pythonfmu_guard_at_exit() -> bool:
+    """Work around a use-after-free in pythonfmu 0.7.0's exit path; return True if the fix was installed.
+
+    0.7.0's C++ wrapper keeps its interpreter guard in a static ``std::shared_ptr`` and *also* resets that
+    pointer from an ``__attribute__((destructor))`` hook. At ``exit()`` the static's destructor runs first
+    (it is an atexit entry), then the hook releases the already destroyed pointer a second time. The heap
+    is corrupted; glibc notices later, e.g. "free(): corrupted unsorted chunks" in libgfortran's destructor
+    once numpy is loaded, so a plain C host aborts at exit. The fix: register the wrapper's own exported
+    ``finalizePythonInterpreter`` (a C function, no Python involved) with ``__cxa_atexit``. It is
+    registered after the library's statics, so it runs before them and leaves both later releases an empty
+    pointer. Idempotent; only an already loaded wrapper is touched (RTLD_NOLOAD); Linux only.
+    """
+    import ctypes
+    import os
+    import sys
+
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        lib = ctypes.CDLL("libpythonfmu-export.so", mode=os.RTLD_NOLOAD | os.RTLD_LAZY)
+        finalize = ctypes.cast(lib.finalizePythonInterpreter, ctypes.c_void_p)
+        cxa_atexit = ctypes.CDLL(None).__cxa_atexit
+    except (OSError, AttributeError):
+        return False  # not inside a pythonfmu FMU (e.g. the build process)
+    cxa_atexit.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
+    cxa_atexit.restype = ctypes.c_int
+    return cxa_atexit(finalize, None, None) == 0
+
+
+PYTHONFMU_EXIT_FIX = _reset_pythonfmu_guard_at_exit()
+
+
+class VarType(Enum):
+    """FMI 2.0 base type; the value is the XML element name."""
+
+    Real = "Real"
+    Integer = "Integer"
+    Boolean = "Boolean"
+    String = "String"
+
+
+class InterfaceError(ValueError):
+    """An interface declaration is inconsistent; ``problems`` lists every problem found."""
+
+    def __init__(self, problems: Sequence[str] | str, owner: str = ""):
+        self.problems = [problems] if isinstance(problems, str) else list(problems)
+        head = f"invalid interface {owner}: " if owner else "invalid interface: "
+        if len(self.problems) == 1:
+            msg = head + self.problems[0]
+        else:
+            msg = head + f"{len(self.problems)} problems\n" + "\n".join(f"  - {p}" for p in self.problems)
+        super().__init__(msg)
+
+
+# FMI 2.0 section 2.2.7, table of allowed causality/variability combinations.
+_ALLOWED_VARIABILITY = {
+    Causality.parameter: {Variability.fixed, Variability.tunable},
+    Causality.calculatedParameter: {Variability.fixed, Variability.tunable},
+    Causality.input: {Variability.discrete, Variability.continuous},
+    Causality.output: {Variability.constant, Variability.discrete, Variability.continuous},
+    Causality.local: set(Variability),
+}
+_NAME_RE = re.compile(r"^[A-Za-z_]\w*(\.[A-Za-z_]\w*)*(\[[1-9]\d*\])?$")
+_INDEX_RE = re.compile(r"^(?P<base>.+)\[(?P<index>[1-9]\d*)\]$")
+
+
+def default_initial(causality: Causality, variability: Variability) -> Initial | None:
+    """The ``initial`` FMI 2.0 assumes when none is given (None: the attribute is not allowed)."""
+    if causality == Causality.input:
+        return None
+    if causality == Causality.parameter or variability == Variability.constant:
+        return Initial.exact
+    return Initial.calculated
+
+
+@dataclass(frozen=True)
+class Var:
+    """One FMI variable, declared once.
+
+    name        : FMI name (see module docstring for how it binds to a slave attribute)
+    causality   : parameter / calculatedParameter / input / output / local
+    variability : constant / fixed / tunable / discrete / continuous (Integer/Boolean/String: not continuous)
+    type        : VarType.Real / Integer / Boolean / String
+    start       : value of the attribute when the slave is created; written as the XML ``start`` where
+                  FMI requires or allows it (inputs, parameters, initial exact/approx)
+    unit        : unit of a Real ('' = dimensionless / none); becomes a UnitDefinition
+    min, max    : closed range a host-set value must lie in (Real, Integer); None = unbounded
+    initial     : Initial.exact / approx / calculated; None = the FMI default
+    depends_on  : outputs only -- names of the inputs the output depends on directly (feedthrough) within a
+                  step; () = none (the output only depends on state); None = all inputs (conservative)
+    """
+
+    name: str
+    causality: Causality
+    variability: Variability
+    type: VarType
+    start: Any
+    unit: str = ""
+    description: str = ""
+    min: float | int | None = None
+    max: float | int | None = None
+    initial: Initial | None = None
+    depends_on: tuple[str, ...] | None = None
+
+    def __post_init__(self):
+        problems: list[str] = []
+        n = self.name
+        if not isinstance(n, str) or not _NAME_RE.match(n):
+            problems.append(f"name {n!r} is not a structured FMI name like 'a', 'a.b' or 'a[1]'")
+        if not isinstance(self.causality, Causality):
+            problems.append(f"{n}: causality {self.causality!r} is not a Causality")
+        if not isinstance(self.variability, Variability):
+            problems.append(f"{n}: variability {self.variability!r} is not a Variability")
+        if not isinstance(self.type, VarType):
+            problems.append(f"{n}: type {self.type!r} is not a VarType")
+        if problems:
+            raise InterfaceError(problems, n if isinstance(n, str) else "")
+        allowed = _ALLOWED_VARIABILITY[self.causality]
+        if self.variability not in allowed:
+            problems.append(f"{n}: causality {self.causality.name} does not allow variability "
+                            f"{self.variability.name} (allowed: {', '.join(sorted(v.name for v in allowed))})")
+        if self.type != VarType.Real and self.variability == Variability.continuous:
+            problems.append(f"{n}: a {self.type.value} cannot be continuous (use discrete/fixed/tunable/constant)")
+        if self.unit and self.type != VarType.Real:
+            problems.append(f"{n}: unit {self.unit!r} given for a {self.type.value} (units are for Real)")
+        if (self.min is not None or self.max is not None) and self.type not in (VarType.Real, VarType.Integer):
+            problems.append(f"{n}: min/max given for a {self.type.value}")
+        for label, bound in (("min", self.min), ("max", self.max)):
+            if bound is not None and (isinstance(bound, bool) or not isinstance(bound, (int, float))
+                                      or not math.isfinite(bound)):
+                problems.append(f"{n}: {label} = {bound!r} is not a finite number")
+        if (isinstance(self.min, (int, float)) and isinstance(self.max, (int, float))
+                and self.min > self.max):
+            problems.append(f"{n}: min = {self.min!r} > max = {self.max!r}")
+        if self.initial is not None:
+            if self.causality == Causality.input:
+                problems.append(f"{n}: initial is not allowed for an input")
+            elif not isinstance(self.initial, Initial):
+                problems.append(f"{n}: initial {self.initial!r} is not an Initial")
+            elif self.causality == Causality.parameter and self.initial != Initial.exact:
+                problems.append(f"{n}: a parameter must have initial exact")
+            elif self.variability == Variability.constant and self.initial != Initial.exact:
+                problems.append(f"{n}: a constant must have initial exact")
+        if self.depends_on is not None:
+            if self.causality != Causality.output:
+                problems.append(f"{n}: depends_on is only meaningful for outputs")
+            elif not isinstance(self.depends_on, tuple) or not all(isinstance(d, str) for d in self.depends_on):
+                problems.append(f"{n}: depends_on must be a tuple of input names (or None = all inputs)")
+        if not problems:
+            problem = check_value(self, self.start, what="start")
+            if problem:
+                problems.append(problem)
+        if problems:
+            raise InterfaceError(problems, n)
+
+
+def has_start(var: Var) -> bool:
+    """True if FMI 2.0 requires a ``start`` attribute in the XML for ``var``."""
+    initial = var.initial or default_initial(var.causality, var.variability)
+    return var.causality in (Causality.input, Causality.parameter) or initial in (Initial.exact, Initial.approx)
+
+
+def _fmt_range(var: Var) -> str:
+    lo = "-inf" if var.min is None else repr(var.min)
+    hi = "inf" if var.max is None else repr(var.max)
+    return f"[{lo}, {hi}]" + (f" {var.unit}" if var.unit else "")
+
+
+def check_value(var: Var, value: Any, what: str = "value") -> str | None:
+    """Return a message naming variable, value and allowed range if ``value`` is not valid for ``var``.
+
+    Real: a real number, finite, inside [min, max]. Integer: an int (bool excluded) inside [min, max].
+    Boolean: a bool or 0/1. String: a str. Returns None when the value is valid.
+    """
+    u = f" {var.unit}" if var.unit else ""
+    if var.type == VarType.Real:
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+            return f"{var.name}: {what} {value!r} is not a real number"
+        v = float(value)
+        if not math.isfinite(v):
+            return f"{var.name} = {v!r} is not finite (allowed range {_fmt_range(var)})"
+    elif var.type == VarType.Integer:
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+            return f"{var.name}: {what} {value!r} is not an integer"
+        v = int(value)
+    elif var.type == VarType.Boolean:
+        if not isinstance(value, (bool, np.bool_)) and value not in (0, 1):
+            return f"{var.name}: {what} {value!r} is not a Boolean"
+        return None
+    else:
+        return None if isinstance(value, str) else f"{var.name}: {what} {value!r} is not a string"
+    if (var.min is not None and v < var.min) or (var.max is not None and v > var.max):
+        return f"{var.name} = {v!r}{u} is outside the allowed range {_fmt_range(var)}"
+    return None
+
+
+def _coerce(var: Var, value: Any) -> Any:
+    """The plain Python value stored for ``var`` (float / int / bool / str), JSON-serialisable."""
+    if var.type == VarType.Real:
+        return float(value)
+    if var.type == VarType.Integer:
+        return int(value)
+    if var.type == VarType.Boolean:
+        return bool(value)
+    return str(value)
+
+
+@dataclass(frozen=True)
+class Binding:
+    """Where a variable lives on the slave: ``attr`` and, for ``a[i]`` names, the 0-based ``index``."""
+
+    attr: str
+    index: int | None = None
+
+
+def binding(name: str) -> Binding:
+    """Attribute (and array index) a variable name binds to, see module docstring."""
+    m = _INDEX_RE.match(name)
+    if m:
+        return Binding(m.group("base").replace(".", "_"), int(m.group("index")) - 1)
+    return Binding(name.replace(".", "_"))
+
+
+def check_interface(variables: Sequence[Var], owner: str = "") -> None:
+    """Check a whole declaration: unique names and attributes, complete arrays, valid ``depends_on``.
+
+    Raises :class:`InterfaceError` listing every problem.
+    """
+    problems: list[str] = []
+    if not isinstance(variables, tuple) or not all(isinstance(v, Var) for v in variables):
+        raise InterfaceError("the interface must be a tuple of Var", owner)
+    names = [v.name for v in variables]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        problems.append(f"duplicate names: {', '.join(dup)}")
+    scalars: dict[str, str] = {}
+    arrays: dict[str, list[int]] = {}
+    for v in variables:
+        b = binding(v.name)
+        if b.index is None:
+            if b.attr in scalars and scalars[b.attr] != v.name:
+                problems.append(f"{v.name} and {scalars[b.attr]} bind to the same attribute {b.attr!r}")
+            scalars[b.attr] = v.name
+        else:
+            if v.type != VarType.Real:
+                problems.append(f"{v.name}: array elements must be Real (they bind to a float ndarray)")
+            arrays.setdefault(b.attr, []).append(b.index)
+    for attr, idx in arrays.items():
+        if attr in scalars:
+            problems.append(f"attribute {attr!r} is used both as a scalar and as an array")
+        if sorted(idx) != list(range(len(idx))):
+            problems.append(f"array {attr!r} must declare elements [1]..[{len(idx)}] exactly once each")
+    inputs = {v.name for v in variables if v.causality == Causality.input}
+    for v in variables:
+        for d in v.depends_on or ():
+            if d not in inputs:
+                problems.append(f"{v.name}: depends_on names {d!r}, which is not an input")
+    if problems:
+        raise InterfaceError(problems, owner)
+
+
+def output_dependencies(variables: Sequence[Var]) -> dict[str, tuple[str, ...]]:
+    """For each output: the inputs it depends on within a step, in declaration order (None -> all inputs)."""
+    inputs = tuple(v.name for v in variables if v.causality == Causality.input)
+    deps = {}
+    for v in variables:
+        if v.causality == Causality.output:
+            wanted = inputs if v.depends_on is None else set(v.depends_on)
+            deps[v.name] = tuple(i for i in inputs if i in wanted)
+    return deps
+
+
+_PY_TYPES = {VarType.Real: Real, VarType.Integer: Integer, VarType.Boolean: Boolean, VarType.String: String}
+
+
+def _make_accessors(slave: Any, var: Var) -> tuple[Callable[[], Any], Callable[[Any], None]]:
+    b = binding(var.name)
+    if b.index is None:
+        def get():
+            return _coerce(var, getattr(slave, b.attr))
+
+        def put(value):
+            setattr(slave, b.attr, _coerce(var, value))
+    else:
+        def get():
+            return float(getattr(slave, b.attr)[b.index])
+
+        def put(value):
+            arr = np.array(getattr(slave, b.attr), dtype=float)  # copy: arrays handed out stay untouched
+            arr[b.index] = float(value)
+            setattr(slave, b.attr, arr)
+    return get, put
+
+
+def _is_computed(slave: Any, attr: str) -> bool:
+    prop = getattr(type(slave), attr, None)
+    return isinstance(prop, property) and prop.fset is None
+
+
+def register_variables(slave: Fmi2Slave, variables: tuple[Var, ...],
+                       on_set: Callable[[Var, Any, Callable[[Any], None]], None] | None = None) -> None:
+    """Set every bound attribute to its declared start and register the variables on ``slave``.
+
+    Value references are the positions in ``variables`` (pythonfmu numbers in registration order).
+    Scalars become plain attributes; ``a[i]`` elements are gathered into one float ndarray ``a``.
+    ``on_set(var, value, store)`` is called for every value the host sets (default: store it);
+    getters always return plain float / int / bool / str.
+    """
+    check_interface(variables, type(slave).__name__)
+    arrays: dict[str, list[float]] = {}
+    for v in variables:
+        b = binding(v.name)
+        if b.index is None:
+            if _is_computed(slave, b.attr):
+                continue  # a read-only property computes it (e.g. a direct-feedthrough output)
+            setattr(slave, b.attr, _coerce(v, v.start))
+        else:
+            arr = arrays.setdefault(b.attr, [])
+            arr.extend([0.0] * (b.index + 1 - len(arr)))
+            arr[b.index] = float(v.start)
+    for attr, values in arrays.items():
+        setattr(slave, attr, np.array(values, dtype=float))
+    for v in variables:
+        get, put = _make_accessors(slave, v)
+        if on_set is None:
+            setter = put
+        else:
+            def setter(value, _v=v, _put=put):
+                on_set(_v, value, _put)
+        kwargs = dict(causality=v.causality, variability=v.variability, getter=get, setter=setter)
+        if v.description:
+            kwargs["description"] = v.description
+        if v.initial is not None:
+            kwargs["initial"] = v.initial
+        slave.register_variable(_PY_TYPES[v.type](v.name, **kwargs))
+
+
+def _fmt_cell(value: Any) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, float):
+        return repr(value)
+    return str(value).replace("|", "\\|")
+
+
+def interface_table(variables: Sequence[Var]) -> str:
+    """Markdown table of the interface (for the FMU's README), one row per variable, in vr order."""
+    header = ("| vr | name | causality | variability | type | start | unit | range | depends on | description |\n"
+              "|---:|---|---|---|---|---|---|---|---|---|\n")
+    deps = output_dependencies(variables)
+    rows = []
+    for vr, v in enumerate(variables):
+        rng = "" if v.min is None and v.max is None else \
+            f"[{'-inf' if v.min is None else _fmt_cell(v.min)}, {'inf' if v.max is None else _fmt_cell(v.max)}]"
+        dep = ", ".join(deps[v.name]) if v.name in deps else ""
+        if v.name in deps and not deps[v.name]:
+            dep = "(none)"
+        start = _fmt_cell(v.start) if has_start(v) else ""
+        rows.append(f"| {vr} | `{v.name}` | {v.causality.name} | {v.variability.name} | {v.type.value} | "
+                    f"{start} | {_fmt_cell(v.unit)} | {rng} | {dep} | {_fmt_cell(v.description)} |")
+    return header + "\n".join(rows) + "\n"
+
+
+def _fmi_message(msg: str) -> str:
+    """pythonfmu passes the message as the logger's printf format with no arguments: escape '%'."""
+    return msg.replace("%", "%%")
+
+
+class InterfaceSlave(Fmi2Slave):
+    """Base class of every project FMU: registration, value checks and error policy from ``INTERFACE``.
+
+    Subclasses set ``INTERFACE`` (a tuple of :class:`Var`) and implement :meth:`step`; they may override
+    :meth:`initialize` (called in exit_initialization_mode, after the host set start values).
+    ALL state that must survive fmi2GetFMUstate/fmi2SetFMUstate has to be a declared variable
+    (typically ``local`` ``a[i]`` elements of the block's flat state vector): pythonfmu 0.7.0 saves only
+    registered variables. :meth:`step` should compute first and assign at the end, so a failing step
+    leaves the previous values in place. No mutable module- or class-level state: all instances of an FMU
+    in a process share one module.
+    """
+
+    INTERFACE: tuple[Var, ...] = ()
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.modelName = getattr(type(self), "MODEL_NAME", type(self).__name__)
+        self._problems: dict[str, str] = {}  # variable name -> message, while a rejected value is pending
+        first_vr = len(self.vars)
+        register_variables(self, self.INTERFACE, on_set=self._on_set)
+        self._real_outputs = [(v.name, self.vars[first_vr + i].getter) for i, v in enumerate(self.INTERFACE)
+                              if v.type == VarType.Real and v.causality == Causality.output]
+
+    # -- hooks for subclasses -------------------------------------------------------------------------
+    def initialize(self) -> None:
+        """Compute initial outputs/state from parameters and inputs (exit_initialization_mode)."""
+
+    @abstractmethod
+    def step(self, current_time: float, step_size: float) -> bool | None:
+        """Advance from ``current_time`` by ``step_size``; return False to reject the step (fmi2Discard)."""
+        raise NotImplementedError
+
+    # -- error reporting --------------------------------------------------------------------------------
+    def report_error(self, msg: str) -> None:
+        """Log ``msg`` with status fmi2Error (visible to hosts that instantiated with loggingOn)."""
+        self.log(_fmi_message(msg), Status.error)
+
+    def _on_set(self, var: Var, value: Any, store: Callable[[Any], None]) -> None:
+        settable = var.causality in (Causality.input, Causality.parameter) or (
+            var.causality != Causality.calculatedParameter and var.variability != Variability.constant
+            and (var.initial or default_initial(var.causality, var.variability)) in (Initial.exact, Initial.approx))
+        problem = None if settable else f"{var.name} ({var.causality.name}) cannot be set by the host"
+        problem = problem or check_value(var, value)
+        if problem:
+            old = getattr(self, binding(var.name).attr, None)
+            kept = f"; value rejected, keeping {old!r}" if binding(var.name).index is None else "; value rejected"
+            self._problems[var.name] = problem
+            self.report_error(f"fmi2Set{var.type.value}: {problem}{kept}")
+            return
+        self._problems.pop(var.name, None)
+        store(value)
+
+    # -- FMI callbacks (never let an exception escape, see module docstring) ----------------------------
+    def _guarded(self, what: str, f: Callable[[], Any]) -> bool:
+        try:
+            f()
+            return True
+        except Exception as exc:  # noqa: BLE001 -- converted into an FMI error report, by design
+            self._problems[f"<{what}>"] = f"{what} failed: {type(exc).__name__}: {exc}"
+            self.report_error(self._problems[f"<{what}>"])
+            return False
+
+    def _set_values(self, kind: str, vrs, values):
+        for vr, value in zip(vrs, values):
+            var = self.vars.get(vr)
+            if var is None or type(var).__name__ != kind:
+                self.report_error(f"fmi2Set{kind}: valueReference {vr} is not a {kind} variable")
+                self._problems[f"<vr {vr}>"] = f"fmi2Set{kind} on valueReference {vr}, not a {kind} variable"
+                continue
+            self._guarded(f"fmi2Set{kind}({var.name})", lambda: var.setter(value))
+
+    def set_real(self, vrs, values):
+        self._set_values("Real", vrs, values)
+
+    def set_integer(self, vrs, values):
+        self._set_values("Integer", vrs, values)
+
+    def set_boolean(self, vrs, values):
+        self._set_values("Boolean", vrs, values)
+
+    def set_string(self, vrs, values):
+        self._set_values("String", vrs, values)
+
+    def exit_initialization_mode(self):
+        self._guarded("initialize", self.initialize)
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        if self._problems:
+            for msg in self._problems.values():
+                self.report_error(f"fmi2DoStep(t={current_time!r}) refused: {msg}")
+            return False
+        result = []
+        if not self._guarded(f"fmi2DoStep(t={current_time!r}, h={step_size!r})",
+                             lambda: result.append(self.step(current_time, step_size))):
+            return False
+        if result[0] is False:
+            return False
+        bad = [name for name, get in self._real_outputs if not math.isfinite(get())]
+        if bad:
+            msg = (f"fmi2DoStep(t={current_time!r}, h={step_size!r}) produced non-finite "
+                   f"{', '.join(bad)}")
+            self._problems["<diverged>"] = msg
+            self.report_error(msg)
+            return False
+        return True
+
+    # -- FMU state: every declared variable, plus the pending problems --------------------------------
+    def _get_fmu_state(self) -> dict[str, Any]:
+        state = {var.name: var.getter() for var in self.vars.values()}
+        state["<problems>"] = dict(self._problems)
+        return state
+
+    def _set_fmu_state(self, state: Mapping[str, Any]) -> None:
+        for v in self.INTERFACE:
+            if not _is_computed(self, binding(v.name).attr):  # computed ones follow from the others
+                _make_accessors(self, v)[1](state[v.name])
+        self._problems = dict(state.get("<problems>", {}))
