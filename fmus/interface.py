@@ -56,7 +56,8 @@ from pythonfmu.fmi2slave import Fmi2Slave
 __all__ = [
     "Causality", "Variability", "Initial", "Status", "VarType", "Var", "InterfaceError",
     "Binding", "binding", "check_interface", "check_value", "default_initial", "has_start",
-    "output_dependencies", "register_variables", "interface_table", "InterfaceSlave",
+    "output_dependencies", "register_variables", "interface_table", "InterfaceSlave", "array_vars",
+    "real_params",
 ]
 
 
@@ -214,6 +215,32 @@ class Var:
                 problems.append(problem)
         if problems:
             raise InterfaceError(problems, n)
+
+
+def array_vars(name: str, starts: Sequence[Any], causality: Causality, variability: Variability,
+               type: VarType = VarType.Real, *, units: Sequence[str] | str = "",
+               labels: Sequence[str] | None = None, description: str = "", **kwargs) -> tuple[Var, ...]:
+    """``name[1] .. name[n]`` declarations for a vector with start values ``starts``.
+
+    ``units`` is one unit for all or one per element; ``labels`` (one per element) are appended to the
+    description so the README table says what each element is. Other keyword arguments go to :class:`Var`.
+    """
+    n = len(starts)
+    unit_list = [units] * n if isinstance(units, str) else list(units)
+    out = []
+    for i, start in enumerate(starts):
+        desc = description
+        if labels is not None:
+            desc = f"{description}: {labels[i]}" if description else labels[i]
+        out.append(Var(f"{name}[{i + 1}]", causality, variability, type, start,
+                       unit=unit_list[i] if type == VarType.Real else "", description=desc, **kwargs))
+    return tuple(out)
+
+
+def real_params(specs: Sequence[tuple], variability: Variability = Variability.fixed) -> tuple[Var, ...]:
+    """Real parameters from ``(name, start, unit, description, min, max)`` rows (min/max may be None)."""
+    return tuple(Var(name, Causality.parameter, variability, VarType.Real, start, unit=unit,
+                     description=desc, min=lo, max=hi) for name, start, unit, desc, lo, hi in specs)
 
 
 def has_start(var: Var) -> bool:

@@ -320,18 +320,15 @@ def desired_from_state(state, params: GuidanceParameters) -> tuple[float, float,
     return psi_d, r_d, rdot_d, u_d, (u_f - u_d) / params.T, v_d, (v_f - v_d) / params.T
 
 
-def guidance_step(state, x_m: float, y_m: float, h: float,
-                  params: GuidanceParameters) -> tuple[np.ndarray, GuidanceOutputs]:
-    """One guidance sample: outputs at t_k and the state propagated to t_{k+1} = t_k + h.
+def guidance_sample(state, x_m: float, y_m: float, params: GuidanceParameters) -> tuple[np.ndarray, GuidanceOutputs]:
+    """Steps 1-3 of :func:`guidance_step`: way-point switching, LOS command and outputs at t_k.
 
-    state : ndarray shape (10,), layout :data:`GUIDANCE_STATE_NAMES`, at t_k (not modified)
-    x_m, y_m : measured position at t_k [m] (earth-fixed NED)
-    h : sample period [s], > 0
-    returns (new_state shape (10,) at t_{k+1}, :class:`GuidanceOutputs` at t_k).
-    See the module docstring for the exact sequence (acceptance, LOS, outputs, exact ZOH propagation).
+    Returns the *sampled* state (way-point index, finished flag and the continuous command
+    ``psi_c_hold = psi_c_cont(t_k)`` updated; filter states still at t_k) and the outputs at t_k.
+    :func:`guidance_propagate` then advances the filters; the pair equals :func:`guidance_step`
+    bit for bit. A co-simulation block uses the split because the step size of the propagation is
+    only known at the next doStep.
     """
-    if not (h > 0.0 and math.isfinite(h)):
-        raise ParameterError(f"step size h = {h!r} s is outside the allowed range (0, inf) s", "guidance step")
     x = float(x_m)
     y = float(y_m)
     if not (math.isfinite(x) and math.isfinite(y)):
@@ -351,11 +348,36 @@ def guidance_step(state, x_m: float, y_m: float, h: float,
         psi_c_cont = _unwrap_near(psi_c, psi_f)            # within pi of psi_f: no 2 pi jump
     psi_d, r_d, rdot_d, u_d, udot_d, v_d, vdot_d = desired_from_state(state, params)
     out = GuidanceOutputs(psi_d, r_d, rdot_d, u_d, udot_d, v_d, vdot_d, k, fin, psi_c, psi_c_cont)
+    sampled = np.array(state, dtype=float)
+    sampled[7] = float(k)
+    sampled[8] = 1.0 if fin else 0.0
+    sampled[9] = psi_c_cont
+    return sampled, out
 
+
+def guidance_propagate(sampled, h: float, params: GuidanceParameters) -> np.ndarray:
+    """Step 4 of :func:`guidance_step`: the filter chain from t_k to t_k + h, exact ZOH, with
+    [u_c, v_c, psi_c_hold] held (``sampled`` from :func:`guidance_sample`)."""
+    if not (h > 0.0 and math.isfinite(h)):
+        raise ParameterError(f"step size h = {h!r} s is outside the allowed range (0, inf) s", "guidance step")
     Phi, Gam = discrete_matrices(float(h), params.zeta, params.w_n, params.T, params.T_f)
-    new = np.empty(N_GUIDANCE_STATES)
-    new[:_N_FILTER] = Phi @ state[:_N_FILTER] + Gam @ (params.u_c, params.v_c, psi_c_cont)
-    new[7] = float(k)
-    new[8] = 1.0 if fin else 0.0
-    new[9] = psi_c_cont
-    return new, out
+    new = np.array(sampled, dtype=float)
+    new[:_N_FILTER] = Phi @ sampled[:_N_FILTER] + Gam @ (params.u_c, params.v_c, float(sampled[9]))
+    return new
+
+
+def guidance_step(state, x_m: float, y_m: float, h: float,
+                  params: GuidanceParameters) -> tuple[np.ndarray, GuidanceOutputs]:
+    """One guidance sample: outputs at t_k and the state propagated to t_{k+1} = t_k + h.
+
+    state : ndarray shape (10,), layout :data:`GUIDANCE_STATE_NAMES`, at t_k (not modified)
+    x_m, y_m : measured position at t_k [m] (earth-fixed NED)
+    h : sample period [s], > 0
+    returns (new_state shape (10,) at t_{k+1}, :class:`GuidanceOutputs` at t_k).
+    See the module docstring for the exact sequence (acceptance, LOS, outputs, exact ZOH propagation).
+    Equals ``guidance_propagate(*guidance_sample(...)[0], h)`` (the two halves).
+    """
+    if not (h > 0.0 and math.isfinite(h)):
+        raise ParameterError(f"step size h = {h!r} s is outside the allowed range (0, inf) s", "guidance step")
+    sampled, out = guidance_sample(state, x_m, y_m, params)
+    return guidance_propagate(sampled, h, params), out

@@ -22,11 +22,12 @@ def _cmd_mission(args) -> int:
     if args.position_noise and args.noise:
         noise = noise.with_values(bound_x=args.position_noise, bound_y=args.position_noise)
     base = MissionConfig(parameter_set=args.parameter_set, sensors=noise, duration=args.duration,
-                         observer=args.observer)
+                         observer=args.observer if args.observer != "none" else "nonlinear",
+                         use_observer=args.observer != "none")
     cases = list(ControllerCase) if args.case == "all" else [ControllerCase[args.case.upper()]]
     rows = {}
     print(f"in-process mission: parameter set {args.parameter_set!r}, noise {'on (seed %d)' % args.seed if args.noise else 'off'}, "
-          f"observer {base.observer.value}, {base.duration:g} s at {1 / base.step:g} Hz, {base.n_steps} samples")
+          f"observer {base.observer.value if base.use_observer else 'not used'}, {base.duration:g} s at {1 / base.step:g} Hz, {base.n_steps} samples")
     print(f"{'case':<16}{'J_uv (m/s)^2':>14}{'J_r (deg/s)^2':>15}{'J_psi deg^2':>13}{'J_tau 1e6':>12}{'wall s':>8}")
     for case in cases:
         res = run_closed_loop(base.with_case(case))
@@ -56,7 +57,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="vehicle parameter set (default: paper)")
     m.add_argument("--noise", action="store_true", help="add the measurement noise (51)-(54)")
     m.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
-    m.add_argument("--observer", default="none", choices=["none", "nonlinear", "kalman"],
+    m.add_argument("--observer", default="none", choices=["none", "nonlinear", "kalman", "acc-filter"],
                    help="estimate u, v with an observer from positions and accelerations (default: measured u, v)")
     m.add_argument("--position-noise", type=float, default=0.0, metavar="M",
                    help="with --noise: bound of the position noise in m (the observer study uses 1.0)")

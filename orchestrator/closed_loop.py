@@ -6,7 +6,8 @@ k (t_k = k h, integer counter, no drift), k = 0 .. N with N = duration / h:
 1. plant   : true state x(t_k) and the acceleration nu'(t_k^-) (evaluated with the input held
              over the previous step, tau_{k-1}; tau_{-1} = 0) -- the plant has no direct feedthrough;
 2. sensors : sample the truth at t_k (sample-and-hold, bounded noise);
-3. observer: (optional) takes the measurement at t_k, gives u^, v^ used at t_k;
+3. observer: outputs its estimate at t_k (built from samples up to t_k-1), then takes the
+             measurement at t_k for the next step; the controller uses u^, v^ if ``use_observer``;
 4. guidance: takes the measured x, y at t_k, gives the desired states at t_k;
 5. controller: takes desired and measured/estimated states at t_k, gives tau_k and theta^_{k+1};
 6. record everything at t_k; then the plant integrates [t_k, t_{k+1}] with tau_k held (ZOH).
@@ -41,11 +42,16 @@ DEFAULT_WAYPOINTS = ((0.0, 0.0), (100.0, 0.0), (150.0, 100.0), (50.0, 150.0), (-
 
 
 class ObserverKind(enum.Enum):
-    """Which velocity estimate the controller uses for u, v."""
+    """The observer block's method (the block always runs; ``use_observer`` decides whether the
+    controller uses its u^, v^ or the measured u, v). Values are the observer FMU's ``method``."""
 
-    NONE = "none"            # the measured u, v (the paper's section 4.3 study)
-    NONLINEAR = "nonlinear"  # observer (10)-(11) with gains (20), from positions and accelerations
-    KALMAN = "kalman"        # Kalman-filter observer (12)-(17)
+    NONLINEAR = "nonlinear"    # observer (10)-(11) with gains (20), from positions and accelerations
+    KALMAN = "kalman"          # Kalman-filter observer (12)-(17)
+    ACC_FILTER = "acc-filter"  # observer (10)-(11) with the acceleration filter (25), no accelerometer
+
+    @property
+    def method(self) -> int:
+        return list(ObserverKind).index(self)
 
     @classmethod
     def parse(cls, value) -> "ObserverKind":
@@ -86,7 +92,8 @@ class MissionConfig:
     rho0: float = 10.0                    # circle of acceptance radius [m]
     initial_state: tuple = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # x, y, psi, u, v, r
     sensors: sn.SensorConfig = sn.NO_NOISE
-    observer: ObserverKind = ObserverKind.NONE
+    observer: ObserverKind = ObserverKind.NONLINEAR
+    use_observer: bool = False            # controller uses u^, v^ (True) or the measured u, v (paper, False)
     observer_gains: ob.ObserverGains = ob.PAPER_GAINS
     kalman: ob.KalmanConfig = ob.KalmanConfig()
     duration: float = 400.0               # [s]
@@ -169,14 +176,16 @@ def run_closed_loop(cfg: MissionConfig = MissionConfig()) -> MissionResult:
     x = np.array(cfg.initial_state, dtype=float)
     acc = nu_dot(x[3:], np.zeros(3), p)
     sens = sn.sensor_initial_state(cfg.sensors)
-    guid = gd.initial_guidance_state(gp, x[2], x[3], x[4], x[0], x[1])
+    guid = None  # initialised from the first measured position (the guidance only sees measurements)
     theta = cfg.initial_theta()
     obs_kind = cfg.observer
-    # Observer starts at the true initial velocity and position: with K10 = 0.001 I an initial
+    # The observer starts at the true initial velocity and position: with K10 = 0.001 I an initial
     # velocity error decays with a 1000 s time constant (poles -0.001, -0.999 1/s).
     v_hat0, x_hat0 = (x[3], x[4], 0.0), (x[0], x[1], 0.0)
     if obs_kind is ObserverKind.KALMAN:
         obs = ob.kalman_initial_state(v_hat0, x_hat0, cfg.kalman)
+    elif obs_kind is ObserverKind.ACC_FILTER:
+        obs = ob.acc_observer_initial_state(v_hat0, x_hat0)
     else:
         obs = ob.observer_initial_state(v_hat0, x_hat0)
     r_a, g = cfg.sensors.r_a, cfg.sensors.g
@@ -184,15 +193,18 @@ def run_closed_loop(cfg: MissionConfig = MissionConfig()) -> MissionResult:
     for k in range(n + 1):
         t = k * h
         sens, meas = sn.sensor_step(sens, sn.truth_vector(x, acc), t, cfg.sensors)
-        if obs_kind is ObserverKind.NONE:
-            u_c, v_c = meas[3], meas[4]
+        # observer: the estimate at t_k (from samples up to t_k-1), then the step with the sample at t_k
+        u_c, v_c = (obs[0], obs[1]) if cfg.use_observer else (meas[3], meas[4])
+        q, omega, pos = (0.0, 0.0, meas[2]), (0.0, 0.0, meas[5]), (meas[0], meas[1], 0.0)
+        if obs_kind is ObserverKind.ACC_FILTER:
+            obs_next = ob.acc_observer_step(obs, pos, q, omega, h, cfg.observer_gains)
         else:
-            u_c, v_c = obs[0], obs[1]   # estimate at t_k (from samples up to t_k-1)
-            q, omega = (0.0, 0.0, meas[2]), (0.0, 0.0, meas[5])
             a_c = ob.acceleration_correction(q, omega, (0.0, 0.0, 0.0), r_a, g)
-            args = ((meas[0], meas[1], 0.0), q, omega, meas[6:9], a_c, h)
-            obs_next = (ob.kalman_step(obs, *args, cfg.kalman) if obs_kind is ObserverKind.KALMAN
-                        else ob.observer_step(obs, *args, cfg.observer_gains))
+            args = (obs, pos, q, omega, meas[6:9], a_c, h)
+            obs_next = (ob.kalman_step(*args, cfg.kalman) if obs_kind is ObserverKind.KALMAN
+                        else ob.observer_step(*args, cfg.observer_gains))
+        if guid is None:
+            guid = gd.initial_guidance_state(gp, x[2], x[3], x[4], meas[0], meas[1])
         guid, des = gd.guidance_step(guid, meas[0], meas[1], h, gp)
         desired = des[:7]
         measured = (meas[2], u_c, v_c, meas[5])
@@ -204,10 +216,9 @@ def run_closed_loop(cfg: MissionConfig = MissionConfig()) -> MissionResult:
         rec[k, 19:28] = des[:9]
         rec[k, 28:31] = tau
         rec[k, 31:39] = theta
-        rec[k, 39:43] = (obs[0], obs[1], obs[3], obs[4]) if obs_kind is not ObserverKind.NONE else math.nan
+        rec[k, 39:43] = (obs[0], obs[1], obs[3], obs[4])
         theta = theta_next
-        if obs_kind is not ObserverKind.NONE:
-            obs = obs_next
+        obs = obs_next
         if k < n:
             x = integrate_step(vehicle_rhs, t, x, h, tau, p, cfg.integrator)
             acc = nu_dot(x[3:], tau, p)

@@ -74,17 +74,21 @@ def test_cli_bad_input_is_a_clear_error(capsys):
     assert "seed = -1" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("kind", ["nonlinear", "kalman"])
+@pytest.mark.parametrize("kind", ["nonlinear", "kalman"])  # acc-filter (25): see issue note, diverges in the loop
 def test_observer_in_the_loop_estimates_velocity(kind):
     """DCAL with u^, v^ from noisy positions (+-1 m) and accelerations instead of measured u, v."""
     noise = sn.SensorConfig(bound_x=1.0, bound_y=1.0, seed=5)
-    res = run_closed_loop(SHORT.with_case(ControllerCase.DCAL_ADAPTIVE, sensors=noise, observer=kind))
+    res = run_closed_loop(SHORT.with_case(ControllerCase.DCAL_ADAPTIVE, sensors=noise, observer=kind,
+                                         use_observer=True))
     err = np.hypot(res["u_hat"] - res["u"], res["v_hat"] - res["v"])[40:]
     meas_err = np.hypot(res["u_m"] - res["u"], res["v_m"] - res["v"])[40:]
     assert np.sqrt(np.mean(err ** 2)) < 0.5 * np.sqrt(np.mean(meas_err ** 2))
     assert np.all(np.isfinite(list(res.indices.values())))
 
 
-def test_no_observer_records_nan_estimates():
-    res = run_closed_loop(SHORT)
-    assert np.all(np.isnan(res["u_hat"]))
+def test_observer_not_used_leaves_the_loop_unchanged():
+    """The observer block always runs (it is recorded); only use_observer puts it in the loop."""
+    a = run_closed_loop(SHORT.with_case(ControllerCase.ASB_ADAPTIVE, observer="kalman"))
+    b = run_closed_loop(SHORT.with_case(ControllerCase.ASB_ADAPTIVE, observer="nonlinear"))
+    np.testing.assert_array_equal(a["tau_N"], b["tau_N"])
+    assert not np.array_equal(a["u_hat"], b["u_hat"])
