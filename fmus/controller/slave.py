@@ -1,0 +1,107 @@
+"""Controller FMU: the ASB (46)/(48) and DCAL (47)/(49) adaptive laws, adaptive or fixed-parameter.
+
+Wraps ``auvcosim.models.controllers`` (J(eta) = I, surge/sway velocity control, heading control).
+Timing: at every communication point (end of initialisation, end of each doStep) the block
+samples the desired and measured states, outputs tau computed with the current estimate theta^
+(direct feedthrough). The estimate advances by forward Euler over the coming step,
+theta^ <- theta^ + h theta^'(inputs at this point); since h is the size of the *next* doStep,
+the sampled inputs are stored (``held[1..11]``, declared state) and the update is made at the
+start of the next doStep with the same function call the in-process loop makes, so both are
+bit-identical. theta_hat[i] outputs the estimate used for the current tau.
+"""
+import numpy as np
+
+from auvcosim.fmus.interface import Causality, InterfaceSlave, Var, Variability, VarType, array_vars, real_params
+from auvcosim.models import controllers as ctl
+from auvcosim.models.params import PAPER, THETA_NAMES, THETA_UNITS
+
+LAWS = (ctl.ControlLaw.ASB, ctl.ControlLaw.DCAL)
+MODIFICATIONS = (ctl.Modification.NONE, ctl.Modification.SIGMA, ctl.Modification.E1)
+_P, _I, _O = Causality.parameter, Causality.input, Causality.output
+_FIXED, _CONT = Variability.fixed, Variability.continuous
+_DES_UNITS = ("rad", "rad/s", "rad/s2", "m/s", "m/s2", "m/s", "m/s2")
+_MEAS = ("psi_m", "u_m", "v_m", "r_m")
+_MEAS_UNITS = ("rad", "m/s", "m/s", "rad/s")
+_DOF = ("surge", "sway", "yaw")
+_INPUTS = ctl.DESIRED_NAMES + _MEAS
+
+INTERFACE = (
+    Var("law", _P, _FIXED, VarType.Integer, 0, min=0, max=1, description="0 = ASB (46), 1 = DCAL (47)"),
+    Var("adaptive", _P, _FIXED, VarType.Boolean, True,
+        description="true: update theta^ by (48)/(49); false: fixed theta^ = theta0 ('perfect model' when theta0 = theta)"),
+    *array_vars("Lambda", [0.1] * 3, _P, _FIXED, units="1/s", labels=_DOF, min=1e-9, max=1e6,
+                description="diagonal of Lambda (only yaw acts), paper 0.1 I"),
+    *array_vars("K_D", [5000.0] * 3, _P, _FIXED, units=("N.s/m", "N.s/m", "N.m.s"), labels=_DOF, min=1e-9, max=1e12,
+                description="diagonal of K_D, (32)/(34), paper 5000 I"),
+    Var("dcal_paper_gains", _P, _FIXED, VarType.Boolean, True,
+        description="DCAL: true -> K_p = Lambda K_D, K_d = K_D (33)-(34); false -> the K_p, K_d below"),
+    *array_vars("K_p", [500.0] * 3, _P, _FIXED, labels=_DOF, min=0.0, max=1e12,
+                description="DCAL position gain diagonal (used when dcal_paper_gains is false)"),
+    *array_vars("K_d", [5000.0] * 3, _P, _FIXED, labels=_DOF, min=1e-9, max=1e12,
+                description="DCAL velocity gain diagonal (used when dcal_paper_gains is false)"),
+    *array_vars("K_f", [0.0] * 3, _P, _FIXED, labels=_DOF, min=0.0, max=1e12,
+                description="DCAL nonlinear gain diagonal K_f, (35): 0"),
+    *array_vars("Gamma", [100.0] * 8, _P, _FIXED, labels=THETA_NAMES, min=0.0, max=1e15,
+                description="diagonal of the adaptation gain Gamma (SI units of theta), paper 100 I"),
+    *array_vars("theta0", [float(t) for t in PAPER.theta], _P, _FIXED, units=THETA_UNITS, labels=THETA_NAMES,
+                description="initial estimate theta^(0) (default: the paper's true theta)"),
+    Var("modification", _P, _FIXED, VarType.Integer, 0, min=0, max=2,
+        description="robust modification of the update law: 0 none, 1 sigma, 2 e1 (Narendra & Annaswamy 1987)"),
+    *real_params([("mod_gain", 0.0, "", "gain of the sigma- or e1-modification", 0.0, 1e9)]),
+    Var("theta_bar_is_theta0", _P, _FIXED, VarType.Boolean, True,
+        description="the modification pulls towards theta0 (true) or towards theta_bar (false)"),
+    *array_vars("theta_bar", [float(t) for t in PAPER.theta], _P, _FIXED, units=THETA_UNITS, labels=THETA_NAMES,
+                description="prior estimate of the modification"),
+    *(Var(n, _I, _CONT, VarType.Real, 0.0, unit=u, description=f"desired {n[:-2]} from guidance")
+      for n, u in zip(ctl.DESIRED_NAMES, _DES_UNITS)),
+    *(Var(n, _I, _CONT, VarType.Real, 0.0, unit=u, description=f"measured or estimated {n[:-2]}")
+      for n, u in zip(_MEAS, _MEAS_UNITS)),
+    Var("tau_X", _O, _CONT, VarType.Real, 0.0, unit="N", depends_on=_INPUTS, description="surge force"),
+    Var("tau_Y", _O, _CONT, VarType.Real, 0.0, unit="N", depends_on=_INPUTS, description="sway force"),
+    Var("tau_N", _O, _CONT, VarType.Real, 0.0, unit="N.m", depends_on=_INPUTS, description="yaw moment"),
+    *array_vars("theta_hat", [0.0] * 8, _O, _CONT, units=THETA_UNITS, labels=THETA_NAMES, depends_on=(),
+                description="estimate used for the current tau"),
+    *array_vars("s", [0.0] * 3, _O, _CONT, units=("m/s", "m/s", "rad/s"), labels=_DOF, depends_on=_INPUTS,
+                description="measure of tracking s, (44)"),
+    *array_vars("held", [0.0] * len(_INPUTS), Causality.local, _CONT, units=_DES_UNITS + _MEAS_UNITS,
+                labels=_INPUTS, description="inputs sampled at the last communication point"),
+)
+
+
+class AuvController(InterfaceSlave):
+    """ASB / DCAL controller (see module docstring)."""
+
+    INTERFACE = INTERFACE
+    MODEL_NAME = "AuvController"
+
+    def _setup(self):
+        kw = {}
+        if not self.dcal_paper_gains:
+            kw.update(K_p=tuple(self.K_p), K_d=tuple(self.K_d))
+        mod = MODIFICATIONS[self.modification]
+        tbar = None
+        if mod is not ctl.Modification.NONE:
+            tbar = tuple(self.theta0) if self.theta_bar_is_theta0 else tuple(self.theta_bar)
+        self._cfg = ctl.ControllerConfig(law=LAWS[self.law], adaptive=bool(self.adaptive), Lambda=tuple(self.Lambda),
+                                         K_D=tuple(self.K_D), K_f=tuple(self.K_f), Gamma=tuple(self.Gamma),
+                                         modification=mod, mod_gain=self.mod_gain, theta_bar=tbar, **kw)
+
+    def _sample(self, theta):
+        """Sample the inputs and output tau and s computed with the estimate ``theta``."""
+        held = np.array([getattr(self, n) for n in _INPUTS], dtype=float)
+        _, tau, s = ctl.controller_step(theta, held[:7], held[7:], 1.0, self._cfg)
+        self.tau_X, self.tau_Y, self.tau_N = (float(v) for v in tau)
+        self.s = np.array(s, dtype=float)
+        self.theta_hat = np.array(theta, dtype=float)
+        self.held = held
+
+    def initialize(self):
+        self._setup()
+        self._sample(ctl.initial_state(tuple(self.theta0)))
+
+    def step(self, current_time, step_size):
+        if not hasattr(self, "_cfg"):   # restored from an FMU state into a fresh instance
+            self._setup()
+        theta, _, _ = ctl.controller_step(self.theta_hat, self.held[:7], self.held[7:], step_size, self._cfg)
+        self._sample(theta)
+        return True

@@ -1,0 +1,99 @@
+"""Guidance FMU: LOS way-point guidance (42)-(43), pre-filters (39)-(41), reference models (36)-(38).
+
+Wraps ``auvcosim.models.guidance``. Way-points are ordinary Real parameters ``wp_x[i]``,
+``wp_y[i]`` (i = 1 .. MAX_WAYPOINTS) of which the first ``n_waypoints`` are used, so any FMI host
+can set them.
+
+Timing: at every communication point (end of initialisation, end of each doStep) the block
+samples the measured position, switches way-points (43), computes psi_c (42) and outputs the
+reference states held in its filter state; it then propagates the filter to the next point
+exactly (ZOH) at the next doStep, once the step size is known (``guidance_sample`` /
+``guidance_propagate``, together bit-identical to ``guidance_step``). psi_d, r_d, rdot_d, u_d, udot_d, v_d, vdot_d have no direct feedthrough;
+wp_index, finished and psi_c depend on the position sampled at that point. psi_d is a continuous
+(unwrapped) angle: form the heading error as wrap(psi - psi_d).
+"""
+import numpy as np
+
+from auvcosim.fmus.interface import Causality, InterfaceSlave, Var, Variability, VarType, array_vars, real_params
+from auvcosim.models import guidance as gd
+
+MAX_WAYPOINTS = 32
+_P, _I, _O = Causality.parameter, Causality.input, Causality.output
+_FIXED, _CONT = Variability.fixed, Variability.continuous
+_REFERENCE = ("psi_d", "r_d", "rdot_d", "u_d", "udot_d", "v_d", "vdot_d")
+_REF_UNITS = ("rad", "rad/s", "rad/s2", "m/s", "m/s2", "m/s", "m/s2")
+_DEFAULT_WP = ((0.0, 0.0), (100.0, 0.0), (150.0, 100.0), (50.0, 150.0), (-50.0, 50.0), (0.0, 0.0))
+
+INTERFACE = (
+    Var("n_waypoints", _P, _FIXED, VarType.Integer, len(_DEFAULT_WP), min=2, max=MAX_WAYPOINTS,
+        description="number of way-points used (the first n of wp_x, wp_y)"),
+    *array_vars("wp_x", [p[0] for p in _DEFAULT_WP] + [0.0] * (MAX_WAYPOINTS - len(_DEFAULT_WP)), _P, _FIXED,
+                units="m", description="way-point north coordinate x_k"),
+    *array_vars("wp_y", [p[1] for p in _DEFAULT_WP] + [0.0] * (MAX_WAYPOINTS - len(_DEFAULT_WP)), _P, _FIXED,
+                units="m", description="way-point east coordinate y_k"),
+    *real_params([
+        ("u_c", 1.0, "m/s", "commanded surge speed", -20.0, 20.0),
+        ("v_c", 0.0, "m/s", "commanded sway speed", -20.0, 20.0),
+        ("rho0", 10.0, "m", "radius of the circle of acceptance (43)", 1e-6, 1e6),
+        ("zeta", 1.0, "", "reference-model relative damping (36)", 1e-6, 100.0),
+        ("w_n", 0.1, "rad/s", "reference-model natural frequency (36)", 1e-6, 100.0),
+        ("T", 10.0, "s", "reference-model time constant (37)-(38)", 1e-6, 1e6),
+        ("T_f", 10.0, "s", "pre-filter time constant (39)-(41)", 1e-6, 1e6),
+        ("psi0", 0.0, "rad", "initial heading of the filters (the vehicle's)", None, None),
+        ("u0", 0.0, "m/s", "initial surge speed of the filters (the vehicle's)", -20.0, 20.0),
+        ("v0", 0.0, "m/s", "initial sway speed of the filters (the vehicle's)", -20.0, 20.0),
+    ]),
+    Var("x_m", _I, _CONT, VarType.Real, 0.0, unit="m", description="measured north position"),
+    Var("y_m", _I, _CONT, VarType.Real, 0.0, unit="m", description="measured east position"),
+    *(Var(n, _O, _CONT, VarType.Real, 0.0, unit=u, depends_on=(), description=f"desired {n[:-2]} (36)-(38)")
+      for n, u in zip(_REFERENCE, _REF_UNITS)),
+    Var("wp_index", _O, Variability.discrete, VarType.Integer, 0, depends_on=("x_m", "y_m"),
+        description="active way-point (0-based); n_waypoints once the last one is accepted"),
+    Var("finished", _O, Variability.discrete, VarType.Boolean, False, depends_on=("x_m", "y_m"),
+        description="true once the last way-point is accepted (the heading command is then held)"),
+    Var("psi_c", _O, _CONT, VarType.Real, 0.0, unit="rad", depends_on=("x_m", "y_m"),
+        description="LOS commanded heading (42), wrapped to [-pi, pi]"),
+    *array_vars("z", [0.0] * gd.N_GUIDANCE_STATES, Causality.local, _CONT, units=gd.GUIDANCE_STATE_UNITS,
+                labels=gd.GUIDANCE_STATE_NAMES, description="guidance state, propagated to the next point"),
+    *array_vars("out", [0.0] * len(_REFERENCE), Causality.local, _CONT, units=_REF_UNITS, labels=_REFERENCE,
+                description="reference outputs at the last communication point"),
+)
+
+
+class AuvGuidance(InterfaceSlave):
+    """LOS guidance and reference models (see module docstring)."""
+
+    INTERFACE = INTERFACE
+    MODEL_NAME = "AuvGuidance"
+
+    psi_d = property(lambda self: float(self.out[0]))
+    r_d = property(lambda self: float(self.out[1]))
+    rdot_d = property(lambda self: float(self.out[2]))
+    u_d = property(lambda self: float(self.out[3]))
+    udot_d = property(lambda self: float(self.out[4]))
+    v_d = property(lambda self: float(self.out[5]))
+    vdot_d = property(lambda self: float(self.out[6]))
+
+    def _setup(self):
+        n = self.n_waypoints
+        wps = tuple((float(x), float(y)) for x, y in zip(self.wp_x[:n], self.wp_y[:n]))
+        self._params = gd.GuidanceParameters(waypoints=wps, u_c=self.u_c, v_c=self.v_c, rho0=self.rho0,
+                                             zeta=self.zeta, w_n=self.w_n, T=self.T, T_f=self.T_f)
+
+    def _sample(self):
+        z, out = gd.guidance_sample(self.z, self.x_m, self.y_m, self._params)
+        self.out = np.array(out[:7], dtype=float)
+        self.wp_index, self.finished, self.psi_c = int(out.wp_index), bool(out.finished), float(out.psi_c)
+        self.z = z
+
+    def initialize(self):
+        self._setup()
+        self.z = gd.initial_guidance_state(self._params, self.psi0, self.u0, self.v0, self.x_m, self.y_m)
+        self._sample()
+
+    def step(self, current_time, step_size):
+        if not hasattr(self, "_params"):   # restored from an FMU state into a fresh instance
+            self._setup()
+        self.z = gd.guidance_propagate(self.z, step_size, self._params)
+        self._sample()
+        return True

@@ -1,0 +1,119 @@
+"""Observer FMU: linear-velocity estimation from positions, heading, yaw rate and accelerations.
+
+Wraps ``auvcosim.models.observers`` in the horizontal plane (w = z = phi = theta = p = q = 0):
+method 0 -- nonlinear observer (10)-(11) with gains (20); method 1 -- Kalman-filter observer
+(12)-(17); method 2 -- nonlinear observer with the acceleration-estimating filter (25) instead
+of the accelerometer. a_c of (9) uses the measured yaw rate, the lever arm r_a and g1(q) (6).
+
+Timing (a one-sample predictor, no direct feedthrough): at every communication point (end of
+initialisation, end of each doStep) the block samples its inputs and stores them; doStep(t, h)
+first advances the estimate over [t, t + h] with the samples stored at t held (exact ZOH
+solution, see ``models.observers``), so the output at t_k uses the samples up to t_{k-1}.
+The stored samples are declared state (``y_held[1..7]``) and survive FMU state save/restore.
+"""
+import numpy as np
+
+from auvcosim.fmus.interface import Causality, InterfaceSlave, Var, Variability, VarType, array_vars, real_params
+from auvcosim.models import observers as ob
+
+_P, _I, _O = Causality.parameter, Causality.input, Causality.output
+_FIXED, _CONT = Variability.fixed, Variability.continuous
+INPUT_NAMES = ("x_m", "y_m", "psi_m", "r_m", "ax_m", "ay_m", "az_m")
+INPUT_UNITS = ("m", "m", "rad", "rad/s", "m/s2", "m/s2", "m/s2")
+N_STATE = len(ob.KALMAN_STATE_NAMES)   # the largest of the three layouts
+_K = ob.KalmanConfig()
+
+INTERFACE = (
+    Var("method", _P, _FIXED, VarType.Integer, 0, min=0, max=2,
+        description="0 = nonlinear observer (10)-(11), 1 = Kalman filter (12)-(17), 2 = nonlinear with filter (25)"),
+    *array_vars("K10", [0.001] * 3, _P, _FIXED, units="1/s2", labels=("x", "y", "z"), min=1e-12, max=1e6,
+                description="diagonal of K10, eq. (20) (paper: 0.001 I)"),
+    *array_vars("K20", [1.0] * 3, _P, _FIXED, units="1/s", labels=("x", "y", "z"), min=1e-12, max=1e6,
+                description="diagonal of K20, eq. (20) (paper: 1.0 I)"),
+    *real_params([("T", 10.0, "s", "low-pass time constant of filter (25)", 1e-6, 1e6)]),
+    *array_vars("K00", [0.1] * 3, _P, _FIXED, units="1/s2", labels=("x", "y", "z"), min=1e-12, max=1e6,
+                description="diagonal of K00 of filter (25), K0 = K00 / T"),
+    *array_vars("Q", [float(q) for q in np.diag(_K.Q_m)], _P, _FIXED, labels=ob.OBSERVER_STATE_NAMES,
+                min=0.0, max=1e6, description="diagonal of the Kalman process-noise density Q"),
+    *array_vars("R", [float(r) for r in np.diag(_K.R_m)], _P, _FIXED, units="m2", labels=("x", "y", "z"),
+                min=1e-12, max=1e6, description="diagonal of the Kalman position-noise covariance R"),
+    *array_vars("P0", [float(p) for p in np.diag(_K.P0_m)], _P, _FIXED, labels=ob.OBSERVER_STATE_NAMES,
+                min=0.0, max=1e9, description="diagonal of the initial Kalman covariance P(0)"),
+    *real_params([
+        ("r_a_x", 0.0, "m", "accelerometer lever arm x_a, (4)", -100.0, 100.0),
+        ("r_a_y", 0.0, "m", "accelerometer lever arm y_a, (4)", -100.0, 100.0),
+        ("r_a_z", 0.0, "m", "accelerometer lever arm z_a, (4)", -100.0, 100.0),
+        ("g", ob.G_DEFAULT, "m/s2", "gravity in g1(q), (6)", 0.0, 100.0),
+        ("u_hat0", 0.0, "m/s", "initial surge velocity estimate", -20.0, 20.0),
+        ("v_hat0", 0.0, "m/s", "initial sway velocity estimate", -20.0, 20.0),
+        ("x_hat0", 0.0, "m", "initial north position estimate", None, None),
+        ("y_hat0", 0.0, "m", "initial east position estimate", None, None),
+    ]),
+    *(Var(n, _I, _CONT, VarType.Real, 0.0, unit=u, description=f"measured {n[:-2]}")
+      for n, u in zip(INPUT_NAMES, INPUT_UNITS)),
+    *(Var(n, _O, _CONT, VarType.Real, 0.0, unit=u, depends_on=(), description=d) for n, u, d in (
+        ("u_hat", "m/s", "surge velocity estimate at t (from samples up to t - h)"),
+        ("v_hat", "m/s", "sway velocity estimate at t"),
+        ("x_hat", "m", "north position estimate at t"),
+        ("y_hat", "m", "east position estimate at t"),
+    )),
+    *array_vars("xi", [0.0] * N_STATE, Causality.local, _CONT, labels=ob.KALMAN_STATE_NAMES,
+                description="observer state (first 6, 9 or 27 elements used by method 0, 2, 1)"),
+    *array_vars("y_held", [0.0] * len(INPUT_NAMES), Causality.local, _CONT, units=INPUT_UNITS,
+                labels=INPUT_NAMES, description="inputs sampled at the last communication point"),
+)
+
+
+class AuvObserver(InterfaceSlave):
+    """Velocity observer (see module docstring)."""
+
+    INTERFACE = INTERFACE
+    MODEL_NAME = "AuvObserver"
+
+    u_hat = property(lambda self: float(self.xi[0]))
+    v_hat = property(lambda self: float(self.xi[1]))
+    x_hat = property(lambda self: float(self.xi[3]))
+    y_hat = property(lambda self: float(self.xi[4]))
+
+    def _setup(self):
+        self._gains = ob.ObserverGains(K10=tuple(self.K10), K20=tuple(self.K20), T=self.T, K00=tuple(self.K00))
+        self._kalman = ob.KalmanConfig(Q=tuple(self.Q), R=tuple(self.R), P0=tuple(self.P0))
+
+    def _n_state(self) -> int:
+        return (len(ob.OBSERVER_STATE_NAMES), N_STATE, len(ob.ACC_OBSERVER_STATE_NAMES))[self.method]
+
+    def _sample_inputs(self):
+        self.y_held = np.array([getattr(self, n) for n in INPUT_NAMES])
+
+    def initialize(self):
+        self._setup()
+        v0, x0 = (self.u_hat0, self.v_hat0, 0.0), (self.x_hat0, self.y_hat0, 0.0)
+        if self.method == 1:
+            st = ob.kalman_initial_state(v0, x0, self._kalman)
+        elif self.method == 2:
+            st = ob.acc_observer_initial_state(v0, x0)
+        else:
+            st = ob.observer_initial_state(v0, x0)
+        xi = np.zeros(N_STATE)
+        xi[:st.size] = st
+        self.xi = xi
+        self._sample_inputs()
+
+    def step(self, current_time, step_size):
+        if not hasattr(self, "_gains"):   # restored from an FMU state into a fresh instance
+            self._setup()
+        x_m, y_m, psi, r, ax, ay, az = (float(v) for v in self.y_held)
+        n = self._n_state()
+        st = self.xi[:n]
+        q, omega, pos = (0.0, 0.0, psi), (0.0, 0.0, r), (x_m, y_m, 0.0)
+        if self.method == 2:
+            new = ob.acc_observer_step(st, pos, q, omega, step_size, self._gains)
+        else:
+            a_c = ob.acceleration_correction(q, omega, (0.0, 0.0, 0.0), (self.r_a_x, self.r_a_y, self.r_a_z), self.g)
+            args = (st, pos, q, omega, (ax, ay, az), a_c, step_size)
+            new = ob.kalman_step(*args, self._kalman) if self.method == 1 else ob.observer_step(*args, self._gains)
+        xi = np.zeros(N_STATE)
+        xi[:n] = new
+        self.xi = xi
+        self._sample_inputs()
+        return True

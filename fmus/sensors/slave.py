@@ -1,0 +1,93 @@
+"""Sensor FMU: bounded measurement noise (50)-(54), position noise, accelerometer (5), sample-and-hold.
+
+Wraps ``auvcosim.models.sensors`` (no physics here). A discrete-time block: at every communication
+point -- the end of initialisation and the end of each doStep(t, h) -- it samples its inputs (the
+true states and nu' at that point) and, when the point reaches the next sample instant k T_s
+(integer counter), takes a new measurement with fresh noise; otherwise it holds the last one.
+Outputs at t + h therefore depend directly on the inputs set before doStep (direct feedthrough).
+Noise: independent uniform draws on [-b, b] per channel (variance b^2/3), always nine draws per
+sample in a fixed channel order, so switching a channel off never changes another channel's noise.
+The PCG64 generator state is part of the declared state (``state[12..21]``), so FMU state
+save/restore continues the noise sequence bit for bit.
+"""
+import math
+
+import numpy as np
+
+from auvcosim.fmus.interface import Causality, InterfaceSlave, Var, Variability, VarType, array_vars, real_params
+from auvcosim.models.sensors import (MEASUREMENT_NAMES, MEASUREMENT_UNITS, STATE_NAMES, STATE_SIZE, TRUTH_NAMES,
+                                     TRUTH_UNITS, SensorConfig, sensor_initial_state, sensor_step)
+
+_P, _I, _O = Causality.parameter, Causality.input, Causality.output
+_FIXED, _CONT = Variability.fixed, Variability.continuous
+_CHANNELS = ("x", "y", "psi", "u", "v", "r", "ax", "ay", "az")
+_DEFAULT = SensorConfig()
+
+INTERFACE = (
+    *real_params([
+        ("bound_x", 0.0, "m", "position noise bound |eta_x| (observer study: 1.0)", 0.0, 1e3),
+        ("bound_y", 0.0, "m", "position noise bound |eta_y| (observer study: 1.0)", 0.0, 1e3),
+        ("bound_psi", _DEFAULT.bound_psi, "rad", "heading noise bound |eta_psi|, (50)/(54): 1 deg", 0.0, math.pi),
+        ("bound_u", _DEFAULT.bound_u, "m/s", "surge velocity noise bound |eta_u|, (51)", 0.0, 100.0),
+        ("bound_v", _DEFAULT.bound_v, "m/s", "sway velocity noise bound |eta_v|, (52)", 0.0, 100.0),
+        ("bound_r", _DEFAULT.bound_r, "rad/s", "yaw rate noise bound |eta_r|, (53): 0.1 deg/s", 0.0, 10.0),
+        ("bound_ax", 0.0, "m/s2", "accelerometer noise bound, x", 0.0, 1e3),
+        ("bound_ay", 0.0, "m/s2", "accelerometer noise bound, y", 0.0, 1e3),
+        ("bound_az", 0.0, "m/s2", "accelerometer noise bound, z", 0.0, 1e3),
+    ]),
+    Var("noise_enabled", _P, _FIXED, VarType.Boolean, True, description="master switch of all noise"),
+    *(Var(f"enable_{c}", _P, _FIXED, VarType.Boolean, True, description=f"noise on channel {c}")
+      for c in _CHANNELS),
+    Var("seed", _P, _FIXED, VarType.Integer, 0, min=0, max=2 ** 31 - 1, description="PCG64 seed of the noise"),
+    *real_params([
+        ("sample_period", 0.5, "s", "sample period T_s (2 Hz in the paper)", 1e-6, 1e6),
+        ("r_a_x", 0.0, "m", "accelerometer lever arm x_a, (4)", -100.0, 100.0),
+        ("r_a_y", 0.0, "m", "accelerometer lever arm y_a, (4)", -100.0, 100.0),
+        ("r_a_z", 0.0, "m", "accelerometer lever arm z_a, (4)", -100.0, 100.0),
+        ("g", 9.81, "m/s2", "gravity in g1(q), (6)", 0.0, 100.0),
+    ]),
+    *(Var(n, _I, _CONT, VarType.Real, 0.0, unit=u, description=f"true {n}")
+      for n, u in zip(TRUTH_NAMES, TRUTH_UNITS)),
+    *(Var(n, _O, _CONT, VarType.Real, 0.0, unit=u, depends_on=None, description=f"measured {n[:-2]} (held sample)")
+      for n, u in zip(MEASUREMENT_NAMES, MEASUREMENT_UNITS)),
+    *array_vars("state", [0.0] * STATE_SIZE, Causality.local, _CONT, labels=STATE_NAMES,
+                description="sensor state: held measurement, next sample index, PCG64 words"),
+)
+
+
+class AuvSensors(InterfaceSlave):
+    """Noise + sample-and-hold sensor block (see module docstring)."""
+
+    INTERFACE = INTERFACE
+    MODEL_NAME = "AuvSensors"
+
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        self._t0 = float(start_time)
+
+    def _config(self) -> SensorConfig:
+        cfg = getattr(self, "_cfg", None)
+        if cfg is None:
+            kw = {f"bound_{c}": getattr(self, f"bound_{c}") for c in _CHANNELS}
+            kw.update({f"enable_{c}": getattr(self, f"enable_{c}") for c in _CHANNELS})
+            cfg = SensorConfig(noise_enabled=self.noise_enabled, seed=self.seed, sample_period=self.sample_period,
+                               r_a=(self.r_a_x, self.r_a_y, self.r_a_z), g=self.g, **kw)
+            self._cfg = cfg
+        return cfg
+
+    def _truth(self) -> np.ndarray:
+        return np.array([getattr(self, n) for n in TRUTH_NAMES])
+
+    def _sample(self, t):
+        state, meas = sensor_step(self.state, self._truth(), t, self._config())
+        for name, value in zip(MEASUREMENT_NAMES, meas):
+            setattr(self, name, float(value))
+        self.state = state
+
+    def initialize(self):
+        self._cfg = None
+        self.state = sensor_initial_state(self._config())
+        self._sample(getattr(self, "_t0", 0.0))
+
+    def step(self, current_time, step_size):
+        self._sample(current_time + step_size)
+        return True
