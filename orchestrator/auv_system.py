@@ -1,0 +1,141 @@
+"""The AUV system of five FMUs, described for the generic master, from a :class:`MissionConfig`.
+
+``auv_system(cfg, fmu_dir)`` maps every choice of a mission onto FMU parameters and wires
+
+    plant --(x, y, psi, u, v, r, u', v', r')--> sensors
+    sensors --(x_m, y_m, psi_m, r_m, a_m)--> observer,  sensors --(x_m, y_m)--> guidance
+    guidance --(psi_d .. vdot_d)--> controller,  sensors --(psi_m, r_m)--> controller
+    sensors --(u_m, v_m)--> controller   or   observer --(u_hat, v_hat)--> controller
+    controller --(tau)--> plant
+
+with the Gauss-Seidel order plant, sensors, observer, guidance, controller -- the timing of the
+in-process loop (``closed_loop``), which the co-simulation reproduces bit for bit.
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from auvcosim.models import controllers as ctl
+from auvcosim.models.params import PARAMETER_SETS
+from auvcosim.models.sensors import MEASUREMENT_NAMES, TRUTH_NAMES
+
+from .closed_loop import SIGNALS, MissionConfig, MissionResult, mission_indices
+from .master import Algorithm, Component, Connection, CoSimulation, Experiment, System
+
+FMU_NAMES = ("plant", "sensors", "observer", "guidance", "controller")
+ORDER = FMU_NAMES
+_METHODS = {"rk4": 0, "rk45": 1, "dop853": 2}
+
+
+def default_fmu_dir() -> Path:
+    """Where built FMUs live: $AUVCOSIM_FMU_DIR, else $XDG_CACHE_HOME/auv-cosim/fmus (~/.cache/...)."""
+    env = os.environ.get("AUVCOSIM_FMU_DIR")
+    if env:
+        return Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "auv-cosim" / "fmus"
+
+
+def ensure_fmus(fmu_dir=None, force: bool = False) -> dict:
+    """Build the five FMUs into ``fmu_dir`` if missing or stale; return {name: path}."""
+    from auvcosim.fmus.build import build_all
+
+    fmu_dir = Path(fmu_dir) if fmu_dir is not None else default_fmu_dir()
+    paths = build_all(fmu_dir, force=force)
+    return {p.stem: p for p in paths}
+
+
+def _vector(prefix: str, values) -> dict:
+    return {f"{prefix}[{i + 1}]": float(v) for i, v in enumerate(values)}
+
+
+def component_parameters(cfg: MissionConfig) -> dict:
+    """{fmu name: {variable: value}} realising ``cfg``."""
+    x0 = cfg.initial_state
+    integ = cfg.integrator
+    plant = {"parameter_set": list(PARAMETER_SETS).index(cfg.parameter_set),
+             "x0": x0[0], "y0": x0[1], "psi0": x0[2], "u0": x0[3], "v0": x0[4], "r0": x0[5],
+             "integration_method": _METHODS[integ.method.value], "max_step": integ.max_step,
+             "rtol": integ.rtol, "atol": integ.atol}
+    s = cfg.sensors
+    chans = ("x", "y", "psi", "u", "v", "r", "ax", "ay", "az")
+    sensors = {f"bound_{c}": getattr(s, f"bound_{c}") for c in chans}
+    sensors.update({f"enable_{c}": bool(getattr(s, f"enable_{c}")) for c in chans})
+    sensors.update(noise_enabled=bool(s.noise_enabled), seed=int(s.seed), sample_period=s.sample_period,
+                   r_a_x=s.r_a[0], r_a_y=s.r_a[1], r_a_z=s.r_a[2], g=s.g)
+    gains, kal = cfg.observer_gains, cfg.kalman
+    observer = {"method": cfg.observer.method, "T": gains.T, "r_a_x": s.r_a[0], "r_a_y": s.r_a[1],
+                "r_a_z": s.r_a[2], "g": s.g, "u_hat0": x0[3], "v_hat0": x0[4], "x_hat0": x0[0], "y_hat0": x0[1]}
+    for name, mat in (("K10", gains.K10_m), ("K20", gains.K20_m), ("K00", gains.K00_m), ("Q", kal.Q_m),
+                      ("R", kal.R_m), ("P0", kal.P0_m)):
+        if np.count_nonzero(mat - np.diag(np.diag(mat))):
+            raise ValueError(f"the observer FMU takes diagonal {name} only, got {mat.tolist()}")
+        observer.update(_vector(name, np.diag(mat)))
+    wps = cfg.guidance().waypoint_array
+    guidance = {"n_waypoints": len(wps), "u_c": cfg.u_c, "v_c": cfg.v_c, "rho0": cfg.rho0,
+                "psi0": x0[2], "u0": x0[3], "v0": x0[4]}
+    guidance.update(_vector("wp_x", wps[:, 0]))
+    guidance.update(_vector("wp_y", wps[:, 1]))
+    c = cfg.controller
+    controller = {"law": [ctl.ControlLaw.ASB, ctl.ControlLaw.DCAL].index(c.law), "adaptive": bool(c.adaptive),
+                  "dcal_paper_gains": c.K_p is None and c.K_d is None,
+                  "modification": list(ctl.Modification).index(c.modification), "mod_gain": c.mod_gain,
+                  "theta_bar_is_theta0": c.array("theta_bar") is None}
+    for name in ("Lambda", "K_D", "K_p", "K_d", "K_f", "Gamma"):
+        controller.update(_vector(name, c.array(name)))
+    controller.update(_vector("theta0", cfg.initial_theta()))
+    if c.array("theta_bar") is not None:
+        controller.update(_vector("theta_bar", c.array("theta_bar")))
+    return {"plant": plant, "sensors": sensors, "observer": observer, "guidance": guidance, "controller": controller}
+
+
+def connections(use_observer: bool) -> tuple[Connection, ...]:
+    conns = [Connection(("plant", n), ("sensors", n)) for n in TRUTH_NAMES]
+    conns += [Connection(("sensors", n), ("observer", n)) for n in ("x_m", "y_m", "psi_m", "r_m", "ax_m", "ay_m", "az_m")]
+    conns += [Connection(("sensors", n), ("guidance", n)) for n in ("x_m", "y_m")]
+    conns += [Connection(("guidance", n), ("controller", n)) for n in ctl.DESIRED_NAMES]
+    conns += [Connection(("sensors", n), ("controller", n)) for n in ("psi_m", "r_m")]
+    if use_observer:
+        conns += [Connection(("observer", "u_hat"), ("controller", "u_m")),
+                  Connection(("observer", "v_hat"), ("controller", "v_m"))]
+    else:
+        conns += [Connection(("sensors", n), ("controller", n)) for n in ("u_m", "v_m")]
+    conns += [Connection(("controller", n), ("plant", n)) for n in ("tau_X", "tau_Y", "tau_N")]
+    return tuple(conns)
+
+
+def auv_system(cfg: MissionConfig, fmus: dict) -> System:
+    """The five-FMU :class:`System` for ``cfg``; ``fmus`` maps FMU name -> .fmu path."""
+    params = component_parameters(cfg)
+    comps = tuple(Component(name, str(fmus[name]), params[name]) for name in FMU_NAMES)
+    return System(comps, connections(cfg.use_observer), ORDER)
+
+
+#: in-process signal name -> (instance, variable) in the co-simulation
+SIGNAL_MAP = {
+    **{n: ("plant", n) for n in TRUTH_NAMES},
+    **{n: ("sensors", n) for n in MEASUREMENT_NAMES},
+    **{n: ("guidance", n) for n in ctl.DESIRED_NAMES + ("wp_index", "finished")},
+    **{n: ("controller", n) for n in ("tau_X", "tau_Y", "tau_N")},
+    **{f"theta_hat{i}": ("controller", f"theta_hat[{i}]") for i in range(1, 9)},
+    **{n: ("observer", n) for n in ("u_hat", "v_hat", "x_hat", "y_hat")},
+}
+
+
+def run_cosim(cfg: MissionConfig, fmus: dict | None = None, algorithm=Algorithm.GAUSS_SEIDEL,
+              progress=None, **experiment) -> tuple[MissionResult, object]:
+    """Run ``cfg`` through the five FMUs. Returns (MissionResult with the in-process signal names,
+    the raw :class:`CosimResult`). ``experiment`` passes extra Experiment fields (bounds, ...)."""
+    fmus = fmus or ensure_fmus()
+    system = auv_system(cfg, fmus)
+    record = tuple(SIGNAL_MAP[n] for n in SIGNALS[1:])
+    exp = Experiment(stop_time=cfg.duration, step_size=cfg.step, algorithm=algorithm, record=record, **experiment)
+    raw = CoSimulation(system).run(exp, progress=progress)
+    sig = {"t": raw.time}
+    for name, (inst, var) in zip(SIGNALS[1:], record):
+        sig[name] = raw[f"{inst}.{var}"]
+    indices = mission_indices(sig) if raw.status == "ok" else {}
+    return MissionResult(cfg, sig, indices, raw.wall_time), raw

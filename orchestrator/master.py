@@ -1,0 +1,620 @@
+"""A generic FMI 2.0 co-simulation master on fmpy's ``FMU2Slave``.
+
+It knows nothing about AUVs: it loads any co-simulation FMUs, connects outputs to inputs, and
+steps them at a fixed communication step h with an integer step counter (t_k = t0 + k h).
+
+Algorithms
+----------
+* **Gauss-Seidel** (default): the FMUs step one after another in causal order (given, or derived
+  from the connection graph). Before an FMU steps, its inputs are set from the *latest* outputs, so
+  an input whose source stepped earlier in the same macro step already carries the value at
+  t_{k+1}. For a discrete-time chain sensor -> observer -> controller that samples its inputs at
+  the end of its step, the loop plant -> ... -> controller -> plant has one sample (h) of delay:
+  the measurement at t_k produces the command applied over [t_k, t_k+1), the hardware-in-the-loop
+  timing and the timing of the in-process loop.
+* **Jacobi**: every FMU steps on the outputs of the previous communication point (the semantics of
+  libcosim and ecos). Each FMU-to-FMU hop with direct feedthrough then costs one step h: a chain of
+  n hops lags n h.
+
+Initialisation: all instances enter initialisation mode; then, in causal order, each gets its
+connected inputs from upstream outputs and exits initialisation mode, so its outputs at t0 are
+valid for the next one. A final propagation sets every input before the first step.
+
+Statuses: warning -> logged; discard -> the run stops cleanly (``status = 'discarded'``); error or
+fatal, or an exception -> the run stops and :class:`FMUCallError` names the FMU, time, call and the
+FMU's own log lines. Recorded results are kept in every case, and every instance is terminated and
+freed (``finally``).
+"""
+from __future__ import annotations
+
+import ctypes
+import enum
+import math
+import shutil
+import tempfile
+import time
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from .archive import safe_extract
+from .errors import ConfigurationError, DivergenceError, FMUCallError, SimulationError
+
+REAL, INTEGER, BOOLEAN, STRING = "Real", "Integer", "Boolean", "String"
+
+
+class Algorithm(enum.Enum):
+    GAUSS_SEIDEL = "gauss-seidel"
+    JACOBI = "jacobi"
+
+    @classmethod
+    def parse(cls, value) -> "Algorithm":
+        if isinstance(value, cls):
+            return value
+        try:
+            return cls(str(value).lower().replace("_", "-"))
+        except ValueError:
+            raise ConfigurationError(f"algorithm = {value!r} is not one of {[a.value for a in cls]}") from None
+
+
+@dataclass(frozen=True)
+class Component:
+    """One FMU instance: instance ``name``, path of the ``.fmu`` and start/parameter values."""
+
+    name: str
+    fmu: str
+    parameters: Mapping[str, object] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Connection:
+    """``start`` output (instance, variable) -> ``end`` input (instance, variable)."""
+
+    start: tuple[str, str]
+    end: tuple[str, str]
+
+    def __str__(self) -> str:
+        return f"{self.start[0]}.{self.start[1]} -> {self.end[0]}.{self.end[1]}"
+
+
+@dataclass(frozen=True)
+class System:
+    """Components, connections and (optionally) the Gauss-Seidel order."""
+
+    components: tuple[Component, ...]
+    connections: tuple[Connection, ...] = ()
+    order: tuple[str, ...] | None = None
+
+    def component(self, name: str) -> Component:
+        for c in self.components:
+            if c.name == name:
+                return c
+        raise KeyError(name)
+
+    def replace_component(self, name: str, fmu: str | None = None, parameters=None) -> "System":
+        """The same system with component ``name`` swapped for another FMU (one-line swap)."""
+        comps = []
+        for c in self.components:
+            if c.name == name:
+                c = Component(name, fmu or c.fmu, c.parameters if parameters is None else parameters)
+            comps.append(c)
+        if name not in {c.name for c in comps}:
+            raise ConfigurationError(f"no component named {name!r} (have {[c.name for c in comps]})")
+        return System(tuple(comps), self.connections, self.order)
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """How to run: time span, step, algorithm, what to record, divergence bounds, pacing."""
+
+    stop_time: float
+    start_time: float = 0.0
+    step_size: float = 0.5
+    algorithm: Algorithm = Algorithm.GAUSS_SEIDEL
+    record: tuple[tuple[str, str], ...] | None = None  # None: every output of every instance
+    bounds: Mapping[tuple[str, str], float] = field(default_factory=dict)  # |value| <= bound
+    check_finite: bool = True
+    realtime_factor: float | None = None   # simulated s per wall s; None: as fast as possible
+    logging_on: bool = False
+
+    def __post_init__(self):
+        object.__setattr__(self, "algorithm", Algorithm.parse(self.algorithm))
+        problems = []
+        for name in ("stop_time", "start_time", "step_size"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or not math.isfinite(v):
+                problems.append(f"{name} = {v!r} is not a finite number")
+        if not problems:
+            if self.step_size <= 0:
+                problems.append(f"step_size = {self.step_size!r} s must be > 0")
+            if self.stop_time <= self.start_time:
+                problems.append(f"stop_time = {self.stop_time!r} s must exceed start_time = {self.start_time!r} s")
+        if self.realtime_factor is not None and not (self.realtime_factor > 0):
+            problems.append(f"realtime_factor = {self.realtime_factor!r} must be > 0")
+        if problems:
+            raise ConfigurationError(problems, "experiment")
+
+    @property
+    def n_steps(self) -> int:
+        return int(math.floor((self.stop_time - self.start_time) / self.step_size + 1e-9))
+
+
+@dataclass
+class RealtimeStats:
+    factor: float
+    deadline_misses: int = 0
+    max_lateness: float = 0.0
+    step_time_mean: float = 0.0
+    step_time_std: float = 0.0
+    step_time_max: float = 0.0
+
+
+@dataclass
+class CosimResult:
+    """Recorded values at every communication point reached (partial if the run stopped)."""
+
+    names: list[str]            # 'instance.variable', time excluded
+    time: np.ndarray            # shape (n,)
+    values: np.ndarray          # shape (n, len(names))
+    status: str = "ok"          # 'ok' | 'discarded' | 'error' | 'diverged'
+    error: SimulationError | None = None
+    logs: dict = field(default_factory=dict)   # instance -> list of log lines
+    wall_time: float = 0.0
+    realtime: RealtimeStats | None = None
+    step_profile: dict | None = None
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.values[:, self.names.index(name)]
+
+    def as_dict(self) -> dict:
+        out = {"time": self.time}
+        out.update({n: self.values[:, i] for i, n in enumerate(self.names)})
+        return out
+
+    def write_csv(self, path) -> Path:
+        """FMI cross-check CSV: time first, quoted ``"instance.variable"`` column names, 17 digits."""
+        path = Path(path)
+        with open(path, "w", newline="") as fh:
+            fh.write(",".join(['"time"'] + [f'"{n}"' for n in self.names]) + "\n")
+            for t, row in zip(self.time, self.values):
+                fh.write(",".join([repr(float(t))] + [repr(float(v)) for v in row]) + "\n")
+        return path
+
+
+# --------------------------------------------------------------------------------------------
+# Loading and checking
+# --------------------------------------------------------------------------------------------
+
+@dataclass
+class _Instance:
+    component: Component
+    md: object
+    unzip_dir: str
+    variables: dict
+    slave: object = None
+    callbacks: object = None
+    log: list = field(default_factory=list)
+    instantiated: bool = False
+    failed: bool = False
+
+
+def read_interface(fmu_path, unzip_dir=None):
+    """(model description, {name: ScalarVariable}) of an FMU file or extracted folder."""
+    from fmpy import read_model_description
+
+    md = read_model_description(str(unzip_dir or fmu_path), validate=False)
+    return md, {v.name: v for v in md.modelVariables}
+
+
+def check_system(system: System, interfaces: Mapping[str, dict] | None = None) -> list[str]:
+    """Every problem of a system description (and of its interfaces, when given), as strings."""
+    problems = []
+    names = [c.name for c in system.components]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        problems.append(f"duplicate component names {dup}")
+    for c in system.components:
+        if not Path(c.fmu).is_file():
+            problems.append(f"component {c.name!r}: FMU file {c.fmu!r} does not exist")
+    known = set(names)
+    seen_inputs = {}
+    for conn in system.connections:
+        for end, role in ((conn.start, "start"), (conn.end, "end")):
+            if end[0] not in known:
+                problems.append(f"connection {conn}: {role} component {end[0]!r} does not exist")
+        if conn.end in seen_inputs:
+            problems.append(f"input {conn.end[0]}.{conn.end[1]} is connected twice ({seen_inputs[conn.end]} and {conn})")
+        seen_inputs[conn.end] = conn
+        if interfaces is None or conn.start[0] not in interfaces or conn.end[0] not in interfaces:
+            continue
+        src = interfaces[conn.start[0]].get(conn.start[1])
+        dst = interfaces[conn.end[0]].get(conn.end[1])
+        if src is None:
+            problems.append(f"connection {conn}: {conn.start[0]} has no variable {conn.start[1]!r}")
+        elif src.causality != "output":
+            problems.append(f"connection {conn}: {conn.start[0]}.{conn.start[1]} has causality "
+                            f"{src.causality!r}, expected 'output'")
+        if dst is None:
+            problems.append(f"connection {conn}: {conn.end[0]} has no variable {conn.end[1]!r}")
+        elif dst.causality != "input":
+            problems.append(f"connection {conn}: {conn.end[0]}.{conn.end[1]} has causality "
+                            f"{dst.causality!r}, expected 'input'")
+        if src is not None and dst is not None and src.type != dst.type:
+            problems.append(f"connection {conn}: type {src.type} does not match {dst.type}")
+    if interfaces is not None:
+        for c in system.components:
+            iface = interfaces.get(c.name)
+            if iface is None:
+                continue
+            for pname in c.parameters:
+                v = iface.get(pname)
+                if v is None:
+                    problems.append(f"component {c.name!r}: no variable {pname!r} to set")
+                elif v.causality not in ("parameter", "input") or v.variability == "constant":
+                    problems.append(f"component {c.name!r}: {pname!r} has causality {v.causality!r} and "
+                                    f"variability {v.variability!r}; only parameters and inputs can be set")
+    if system.order is not None:
+        order = list(system.order)
+        missing = [n for n in names if n not in order]
+        extra = [n for n in order if n not in known]
+        twice = sorted({n for n in order if order.count(n) > 1})
+        if missing:
+            problems.append(f"Gauss-Seidel order {order} does not cover components {missing}")
+        if extra:
+            problems.append(f"Gauss-Seidel order names unknown components {extra}")
+        if twice:
+            problems.append(f"Gauss-Seidel order lists {twice} more than once")
+    return problems
+
+
+def causal_order(system: System, feedthrough: Mapping[str, bool] | None = None) -> list[str]:
+    """A Gauss-Seidel order: the given one, else a topological order of the connection graph in
+    which edges *into* FMUs without direct feedthrough (``feedthrough[name] is False``) are cut,
+    ties broken by the order of ``components``."""
+    if system.order is not None:
+        return list(system.order)
+    names = [c.name for c in system.components]
+    feed = feedthrough or {}
+    succ = defaultdict(set)
+    indeg = {n: 0 for n in names}
+    for conn in system.connections:
+        a, b = conn.start[0], conn.end[0]
+        if a == b or feed.get(b, True) is False or b in succ[a]:
+            continue
+        succ[a].add(b)
+        indeg[b] += 1
+    order, ready = [], [n for n in names if indeg[n] == 0]
+    while ready:
+        n = ready.pop(0)
+        order.append(n)
+        for m in sorted(succ[n], key=names.index):
+            indeg[m] -= 1
+            if indeg[m] == 0:
+                ready.append(m)
+        ready.sort(key=names.index)
+    if len(order) != len(names):
+        cyc = [n for n in names if n not in order]
+        raise ConfigurationError(f"algebraic loop among {cyc}: give the Gauss-Seidel order explicitly "
+                                 "or break the loop at an FMU without direct feedthrough")
+    return order
+
+
+def _has_feedthrough(md) -> bool:
+    """False when the modelDescription declares every output independent of every input."""
+    outs = md.outputs
+    if not outs:
+        return False
+    inputs = {id(v) for v in md.modelVariables if v.causality == "input"}
+    for o in outs:
+        if o.dependencies is None:
+            return True
+        if any(id(d) in inputs for d in o.dependencies):
+            return True
+    return False
+
+
+# --------------------------------------------------------------------------------------------
+# The run
+# --------------------------------------------------------------------------------------------
+
+class _Caller:
+    """Wraps FMI calls: converts status exceptions into FMUCallError with the instance's log."""
+
+    def __init__(self, inst: _Instance):
+        self.inst = inst
+
+    def __call__(self, function: str, t: float, fn, *args):
+        from fmpy.fmi1 import FMICallException
+
+        try:
+            return fn(*args)
+        except FMICallException as exc:
+            self.inst.failed = exc.status >= 3
+            raise FMUCallError(self.inst.component.name, function, exc.status, t, self.inst.log) from None
+        except SimulationError:
+            raise
+        except Exception as exc:  # ctypes errors, fmpy exceptions
+            self.inst.failed = True
+            raise FMUCallError(self.inst.component.name, function, 3, t, self.inst.log,
+                               detail=f"{type(exc).__name__}: {exc}") from None
+
+
+def _make_callbacks(inst: _Instance):
+    from fmpy.fmi1 import calloc, free
+    from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+    from fmpy.logging import addLoggerProxy
+
+    labels = ("OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING")
+
+    def logger(env, instance_name, status, category, message):
+        text = message.decode("utf-8", "replace") if message else ""
+        lab = labels[status] if 0 <= status < len(labels) else str(status)
+        inst.log.append(f"[{lab}] {text}")
+
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(logger)
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    addLoggerProxy(ctypes.byref(cb))
+    return cb
+
+
+class CoSimulation:
+    """Load a :class:`System`, run an :class:`Experiment`, return a :class:`CosimResult`.
+
+    ``CoSimulation(system).run(experiment)``. Extraction happens into a temporary folder that is
+    removed afterwards (or into ``workdir`` when given, which is kept).
+    """
+
+    def __init__(self, system: System, workdir: str | None = None):
+        self.system = system
+        self.workdir = workdir
+
+    # -- loading ---------------------------------------------------------------------------------
+    def _load(self, root: Path) -> dict:
+        problems = check_system(self.system)
+        if problems:
+            raise ConfigurationError(problems, "system")
+        insts, interfaces = {}, {}
+        cache = {}
+        for c in self.system.components:
+            src = str(Path(c.fmu).resolve())
+            if src not in cache:
+                cache[src] = safe_extract(src, root / f"{len(cache):02d}_{Path(src).stem}")
+            unzip = cache[src]
+            md, variables = read_interface(c.fmu, unzip)
+            if md.coSimulation is None:
+                problems.append(f"component {c.name!r}: {c.fmu!r} does not support co-simulation")
+                continue
+            insts[c.name] = _Instance(c, md, str(unzip), variables)
+            interfaces[c.name] = variables
+        problems += check_system(self.system, interfaces)
+        if problems:
+            raise ConfigurationError(problems, "system")
+        return insts
+
+    def run(self, exp: Experiment, progress=None) -> CosimResult:
+        """Run ``exp``; ``progress(k, n)`` is called after every step when given."""
+        tmp = None
+        if self.workdir is None:
+            tmp = tempfile.mkdtemp(prefix="auvcosim-")
+            root = Path(tmp)
+        else:
+            root = Path(self.workdir)
+            root.mkdir(parents=True, exist_ok=True)
+        try:
+            insts = self._load(root)
+            return self._run(insts, exp, progress)
+        finally:
+            if tmp is not None:
+                shutil.rmtree(tmp, ignore_errors=True)
+
+    def _run(self, insts: dict, exp: Experiment, progress) -> CosimResult:
+        from fmpy.fmi2 import FMU2Slave
+
+        wall0 = time.perf_counter()
+        h, t0, n = float(exp.step_size), float(exp.start_time), exp.n_steps
+        feed = {name: _has_feedthrough(i.md) for name, i in insts.items()}
+        order = causal_order(self.system, feed)
+
+        # recorded variables
+        if exp.record is None:
+            record = [(name, v.name) for name, i in insts.items() for v in i.md.modelVariables
+                      if v.causality == "output"]
+        else:
+            record = list(exp.record)
+            bad = [f"{a}.{b}" for a, b in record if a not in insts or b not in insts[a].variables]
+            if bad:
+                raise ConfigurationError([f"cannot record {x}: no such instance variable" for x in bad], "experiment")
+        names = [f"{a}.{b}" for a, b in record]
+        values = np.full((n + 1, len(record)), np.nan)
+        times = t0 + h * np.arange(n + 1)
+        result = CosimResult(names, times[:0], values[:0], logs={k: i.log for k, i in insts.items()})
+
+        # value-reference plans: per instance, per type -> (vrs, columns)
+        rec_plan = defaultdict(lambda: defaultdict(lambda: ([], [])))
+        for col, (a, b) in enumerate(record):
+            v = insts[a].variables[b]
+            vrs, cols = rec_plan[a][v.type]
+            vrs.append(v.valueReference)
+            cols.append(col)
+        # connection plans: per destination instance -> list of (src, type, src_vrs, dst_vrs)
+        in_plan = defaultdict(list)
+        grouped = defaultdict(lambda: ([], []))
+        for conn in self.system.connections:
+            sv = insts[conn.start[0]].variables[conn.start[1]]
+            dv = insts[conn.end[0]].variables[conn.end[1]]
+            s_vrs, d_vrs = grouped[(conn.end[0], conn.start[0], sv.type)]
+            s_vrs.append(sv.valueReference)
+            d_vrs.append(dv.valueReference)
+        for (dst, src, typ), (s_vrs, d_vrs) in grouped.items():
+            in_plan[dst].append((src, typ, s_vrs, d_vrs))
+        out_plan = defaultdict(lambda: defaultdict(list))  # src -> type -> vrs needed downstream
+        for (dst, src, typ), (s_vrs, _) in grouped.items():
+            for vr in s_vrs:
+                if vr not in out_plan[src][typ]:
+                    out_plan[src][typ].append(vr)
+        latest = {}  # (src, type, vr) -> value
+
+        callers = {name: _Caller(i) for name, i in insts.items()}
+        t = t0
+        phase = "instantiate"
+        k_done = -1
+
+        def get(name, typ, vrs, t):
+            s = insts[name].slave
+            fn = {REAL: s.getReal, INTEGER: s.getInteger, BOOLEAN: s.getBoolean, STRING: s.getString}[typ]
+            return callers[name](f"fmi2Get{typ}", t, fn, vrs)
+
+        def set_(name, typ, vrs, vals, t):
+            s = insts[name].slave
+            fn = {REAL: s.setReal, INTEGER: s.setInteger, BOOLEAN: s.setBoolean, STRING: s.setString}[typ]
+            callers[name](f"fmi2Set{typ}", t, fn, vrs, vals)
+
+        def refresh_outputs(name, t):
+            for typ, vrs in out_plan[name].items():
+                for vr, val in zip(vrs, get(name, typ, vrs, t)):
+                    latest[(name, typ, vr)] = val
+
+        def apply_inputs(name, t):
+            for src, typ, s_vrs, d_vrs in in_plan[name]:
+                vals = [latest.get((src, typ, vr)) for vr in s_vrs]
+                if any(v is None for v in vals):
+                    continue  # upstream not initialised yet (only during initialisation)
+                set_(name, typ, d_vrs, vals, t)
+
+        def record_row(k, t):
+            for name, by_type in rec_plan.items():
+                for typ, (vrs, cols) in by_type.items():
+                    vals = get(name, typ, vrs, t)
+                    if typ == STRING:
+                        vals = [np.nan] * len(vals)
+                    values[k, cols] = vals
+            if exp.check_finite or exp.bounds:
+                row = values[k]
+                for col, (a, b) in enumerate(record):
+                    val = row[col]
+                    if exp.check_finite and not math.isfinite(val) and insts[a].variables[b].type == REAL:
+                        raise DivergenceError(a, b, float(val), t, log=insts[a].log)
+                    bound = exp.bounds.get((a, b))
+                    if bound is not None and abs(val) > bound:
+                        raise DivergenceError(a, b, float(val), t, bound, log=insts[a].log)
+
+        rt = RealtimeStats(exp.realtime_factor) if exp.realtime_factor else None
+        step_times = []
+        try:
+            for name in order:
+                inst = insts[name]
+                md = inst.md
+                inst.slave = FMU2Slave(guid=md.guid, unzipDirectory=inst.unzip_dir,
+                                       modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+                inst.callbacks = _make_callbacks(inst)
+                callers[name]("fmi2Instantiate", t, inst.slave.instantiate, False, inst.callbacks, exp.logging_on)
+                inst.instantiated = True
+            phase = "initialise"
+            for name in order:
+                inst = insts[name]
+                callers[name]("fmi2SetupExperiment", t, inst.slave.setupExperiment, None, t0, exp.stop_time)
+                by_type = defaultdict(lambda: ([], []))
+                for pname, pval in inst.component.parameters.items():
+                    v = inst.variables[pname]
+                    vrs, vals = by_type[v.type]
+                    vrs.append(v.valueReference)
+                    vals.append(_coerce(pval, v.type))
+                for typ, (vrs, vals) in by_type.items():
+                    set_(name, typ, vrs, vals, t)
+                callers[name]("fmi2EnterInitializationMode", t, inst.slave.enterInitializationMode)
+            for name in order:
+                apply_inputs(name, t)
+                callers[name]("fmi2ExitInitializationMode", t, insts[name].slave.exitInitializationMode)
+                refresh_outputs(name, t)
+            for name in order:   # final propagation: inputs from FMUs later in the order
+                apply_inputs(name, t)
+            record_row(0, t)
+            k_done = 0
+            phase = "step"
+            gs = exp.algorithm is Algorithm.GAUSS_SEIDEL
+            wall_start = time.perf_counter()
+            for k in range(n):
+                t = t0 + k * h
+                if gs:
+                    for name in order:
+                        apply_inputs(name, t)
+                        status = callers[name]("fmi2DoStep", t, insts[name].slave.doStep, t, h)
+                        if status == 1:
+                            insts[name].log.append(f"[master] doStep returned warning at t = {t:g} s")
+                        refresh_outputs(name, t + h)
+                else:
+                    for name in order:
+                        apply_inputs(name, t)
+                    for name in order:
+                        status = callers[name]("fmi2DoStep", t, insts[name].slave.doStep, t, h)
+                        if status == 1:
+                            insts[name].log.append(f"[master] doStep returned warning at t = {t:g} s")
+                    for name in order:
+                        refresh_outputs(name, t + h)
+                t = t0 + (k + 1) * h
+                record_row(k + 1, t)
+                k_done = k + 1
+                if rt is not None:
+                    target = wall_start + (k + 1) * h / rt.factor
+                    now = time.perf_counter()
+                    step_times.append(now)
+                    if now > target:
+                        rt.deadline_misses += 1
+                        rt.max_lateness = max(rt.max_lateness, now - target)
+                    else:
+                        time.sleep(target - now)
+                if progress is not None:
+                    progress(k + 1, n)
+            result.status = "ok"
+        except FMUCallError as exc:
+            result.status = "discarded" if exc.status == 2 else "error"
+            result.error = exc
+        except DivergenceError as exc:
+            result.status = "diverged"
+            result.error = exc
+        except SimulationError as exc:
+            result.status = "error"
+            result.error = exc
+        finally:
+            for name in reversed(order):
+                inst = insts[name]
+                if not inst.instantiated:
+                    continue
+                try:
+                    if not inst.failed and phase != "instantiate":
+                        inst.slave.terminate()
+                except Exception:
+                    pass
+                try:
+                    inst.slave.freeInstance()
+                except Exception:
+                    pass
+                inst.instantiated = False
+        rows = k_done + 1
+        result.time = times[:rows].copy()
+        result.values = values[:rows].copy()
+        result.wall_time = time.perf_counter() - wall0
+        if rt is not None and len(step_times) > 1:
+            dts = np.diff(step_times)
+            rt.step_time_mean, rt.step_time_std, rt.step_time_max = float(dts.mean()), float(dts.std()), float(dts.max())
+        result.realtime = rt
+        result.order = order
+        return result
+
+
+def _coerce(value, typ):
+    if typ == REAL:
+        return float(value)
+    if typ == INTEGER:
+        if isinstance(value, bool) or int(value) != value:
+            raise ConfigurationError(f"value {value!r} is not an integer")
+        return int(value)
+    if typ == BOOLEAN:
+        return bool(value)
+    return str(value)
