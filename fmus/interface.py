@@ -475,6 +475,8 @@ class InterfaceSlave(Fmi2Slave):
         super().__init__(**kwargs)
         self.modelName = getattr(type(self), "MODEL_NAME", type(self).__name__)
         self._problems: dict[str, str] = {}  # variable name -> message, while a rejected value is pending
+        self._init_mode = False
+        self._init_dirty = False
         first_vr = len(self.vars)
         register_variables(self, self.INTERFACE, on_set=self._on_set)
         self._real_outputs = [(v.name, self.vars[first_vr + i].getter) for i, v in enumerate(self.INTERFACE)
@@ -508,6 +510,7 @@ class InterfaceSlave(Fmi2Slave):
             return
         self._problems.pop(var.name, None)
         store(value)
+        self._init_dirty = True
 
     # -- FMI callbacks (never let an exception escape, see module docstring) ----------------------------
     def _guarded(self, what: str, f: Callable[[], Any]) -> bool:
@@ -540,8 +543,43 @@ class InterfaceSlave(Fmi2Slave):
     def set_string(self, vrs, values):
         self._set_values("String", vrs, values)
 
-    def exit_initialization_mode(self):
+    # -- initialisation mode: outputs follow inputs on demand ------------------------------------------
+    # Hosts that propagate values while every FMU is still in initialisation mode (libcosim, OMSimulator)
+    # read outputs before fmi2ExitInitializationMode. So in initialisation mode every get first re-runs
+    # initialize() if a value was set since the last run; initialize() must therefore be idempotent
+    # (compute from parameters and inputs only). exit_initialization_mode runs it a final time.
+    def enter_initialization_mode(self):
+        self._init_mode = True
+        self._init_dirty = True
+
+    def _initialize_now(self):
+        self._init_dirty = False
+        self._problems.pop("<initialize>", None)
         self._guarded("initialize", self.initialize)
+
+    def _refresh_if_initializing(self):
+        if self._init_dirty and getattr(self, "_init_mode", False):
+            self._initialize_now()
+
+    def exit_initialization_mode(self):
+        self._init_mode = False
+        self._initialize_now()
+
+    def get_real(self, vrs):
+        self._refresh_if_initializing()
+        return super().get_real(vrs)
+
+    def get_integer(self, vrs):
+        self._refresh_if_initializing()
+        return super().get_integer(vrs)
+
+    def get_boolean(self, vrs):
+        self._refresh_if_initializing()
+        return super().get_boolean(vrs)
+
+    def get_string(self, vrs):
+        self._refresh_if_initializing()
+        return super().get_string(vrs)
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         if self._problems:
