@@ -1,9 +1,11 @@
-"""Command line entry point ``auv-cosim``.
+"""Command line entry point ``auv-cosim`` (a stable contract: other tools call it).
 
-Verbs (more arrive with the co-simulation master):
-
-- ``auv-cosim mission`` -- run the default way-point mission in-process (no FMI) for the paper's
-  four controller cases and print the J indices.
+- ``auv-cosim build-fmus [--out DIR] [--force]`` -- build the five FMUs into DIR (missing/stale only)
+- ``auv-cosim export-ssp [SCENARIO] OUT.ssp`` -- the AUV system as an SSP 1.0 archive
+- ``auv-cosim run [SCENARIO] [--algorithm gauss-seidel|jacobi] [--out DIR]`` -- co-simulate through
+  the FMUs; writes DIR/results.csv, DIR/indices.json and plots
+- ``auv-cosim validate PATH`` -- check an FMU or an SSP archive
+- ``auv-cosim mission`` -- the same mission in-process (no FMI), the four controller cases
 """
 from __future__ import annotations
 
@@ -12,6 +14,7 @@ import json
 import sys
 
 from auvcosim.models.errors import ModelError
+from auvcosim.orchestrator.errors import CosimError
 
 
 def _cmd_mission(args) -> int:
@@ -41,6 +44,113 @@ def _cmd_mission(args) -> int:
     return 0
 
 
+def _progress(total_label: str):
+    """A progress callback drawing a bar on a terminal (tqdm), or None when not on a terminal."""
+    if not sys.stderr.isatty():
+        return None, lambda: None
+    try:
+        from tqdm import tqdm
+    except ImportError:  # pragma: no cover
+        return None, lambda: None
+    bar = tqdm(total=1, desc=total_label, unit="step", leave=False)
+
+    def update(k, n):
+        if bar.total != n:
+            bar.total = n
+        bar.n = k
+        bar.refresh()
+
+    return update, bar.close
+
+
+def _load(args):
+    from auvcosim.orchestrator.scenario import Scenario, load_scenario
+
+    return load_scenario(args.scenario) if args.scenario else Scenario()
+
+
+def _cmd_build(args) -> int:
+    from auvcosim.orchestrator.auv_system import default_fmu_dir, ensure_fmus
+
+    out = args.out or default_fmu_dir()
+    paths = ensure_fmus(out, force=args.force)
+    for name, path in paths.items():
+        print(f"{name}: {path}")
+    return 0
+
+
+def _cmd_export(args) -> int:
+    from auvcosim.orchestrator.auv_system import ensure_fmus
+    from auvcosim.orchestrator.runner import scenario_experiment, scenario_system
+    from auvcosim.orchestrator.ssp import export_ssp
+
+    sc = _load(args)
+    fmus = ensure_fmus(args.fmu_dir)
+    path = export_ssp(scenario_system(sc, fmus), scenario_experiment(sc), args.out)
+    print(f"wrote {path}")
+    return 0
+
+
+def _cmd_run(args) -> int:
+    from dataclasses import replace
+
+    from auvcosim.orchestrator.master import Algorithm
+    from auvcosim.orchestrator.runner import run_scenario
+
+    sc = _load(args)
+    if args.algorithm:
+        sc = replace(sc, algorithm=Algorithm.parse(args.algorithm))
+    progress, close = _progress(f"{sc.name} ({sc.algorithm.value})")
+    extra = {"realtime_factor": args.realtime} if args.realtime else {}
+    try:
+        out = run_scenario(sc, args.out, args.fmu_dir, progress=progress, **extra)
+    finally:
+        close()
+    res = out.result
+    print(f"scenario {sc.name!r}: {res.status}, {len(res.time) - 1} steps of {sc.mission.step:g} s "
+          f"({sc.algorithm.value}) in {res.wall_time:.2f} s wall")
+    if res.realtime is not None:
+        rt = res.realtime
+        print(f"real time x{rt.factor:g}: {rt.deadline_misses} deadline misses (max lateness {rt.max_lateness * 1e3:.2f} ms), "
+              f"step time {rt.step_time_mean * 1e3:.2f} +- {rt.step_time_std * 1e3:.3f} ms (max {rt.step_time_max * 1e3:.2f} ms)")
+    for k, v in out.indices.items():
+        print(f"  {k} = {v:.6g}")
+    if args.out:
+        print(f"results in {args.out}/ (results.csv, indices.json, plots)")
+    if res.status != "ok":
+        print(f"auv-cosim: run stopped: {res.error}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _cmd_validate(args) -> int:
+    import tempfile
+    from pathlib import Path
+
+    path = Path(args.path)
+    if path.suffix == ".ssp":
+        from auvcosim.orchestrator.ssp import load_ssp
+
+        with tempfile.TemporaryDirectory() as tmp:
+            system, exp = load_ssp(path, tmp)
+        print(f"{path}: valid SSP, {len(system.components)} components, {len(system.connections)} connections, "
+              f"{exp.stop_time:g} s at {exp.step_size:g} s ({exp.algorithm.value})")
+        return 0
+    from fmpy.validation import validate_fmu
+
+    from auvcosim.orchestrator.archive import check_archive
+
+    check_archive(path)
+    problems = validate_fmu(str(path))
+    if problems:
+        print(f"{path}: {len(problems)} problem(s)", file=sys.stderr)
+        for p in problems:
+            print(f"  - {p}", file=sys.stderr)
+        return 1
+    print(f"{path}: valid FMU")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="auv-cosim",
@@ -64,6 +174,37 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--duration", type=float, default=400.0, help="mission length in s (default 400)")
     m.add_argument("--json", metavar="FILE", help="also write the indices to FILE as JSON")
     m.set_defaults(func=_cmd_mission)
+
+    b = sub.add_parser("build-fmus", help="build the five FMUs (only missing or stale ones)",
+                       description="Build plant, sensors, observer, guidance and controller FMUs with pythonfmu "
+                                   "and normalise them (validated, reproducible). Missing or stale FMUs only, "
+                                   "unless --force.")
+    b.add_argument("--out", metavar="DIR", help="output folder (default: $AUVCOSIM_FMU_DIR or ~/.cache/auv-cosim/fmus)")
+    b.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    b.set_defaults(func=_cmd_build)
+
+    for name, func, helptext in (("run", _cmd_run, "co-simulate a scenario through the five FMUs"),
+                                 ("export-ssp", _cmd_export, "write the AUV system of a scenario as an SSP 1.0 archive")):
+        s = sub.add_parser(name, help=helptext, description=helptext + ". Without SCENARIO the documented default "
+                           "mission runs (see README).")
+        s.add_argument("scenario", nargs="?", metavar="SCENARIO", help="scenario TOML file (default: the default mission)")
+        if name == "export-ssp":
+            s.add_argument("out", metavar="OUT.ssp", help="archive to write")
+        else:
+            s.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], help="master algorithm (default: the "
+                           "scenario's, gauss-seidel)")
+            s.add_argument("--out", metavar="DIR", help="write results.csv, indices.json and plots into DIR")
+            s.add_argument("--realtime", nargs="?", type=float, const=1.0, metavar="FACTOR",
+                           help="pace steps to the wall clock (FACTOR x real time, default 1) and report deadline "
+                                "misses and step-time jitter")
+        s.add_argument("--fmu-dir", metavar="DIR", help="where the FMUs are built (default as for build-fmus)")
+        s.set_defaults(func=func)
+
+    v = sub.add_parser("validate", help="check an FMU (.fmu) or an SSP archive (.ssp)",
+                       description="Validate an FMU with fmpy's checks, or an SSP archive against the SSP schema and "
+                                   "its components' interfaces. Exit status 0 when valid.")
+    v.add_argument("path", metavar="PATH")
+    v.set_defaults(func=_cmd_validate)
     return parser
 
 
@@ -75,7 +216,7 @@ def main(argv=None) -> int:
         return 2
     try:
         return args.func(args)
-    except ModelError as exc:
+    except (ModelError, CosimError) as exc:
         print(f"auv-cosim: error: {exc}", file=sys.stderr)
         return 2
 

@@ -118,7 +118,7 @@ class Experiment:
     bounds: Mapping[tuple[str, str], float] = field(default_factory=dict)  # |value| <= bound
     check_finite: bool = True
     realtime_factor: float | None = None   # simulated s per wall s; None: as fast as possible
-    logging_on: bool = False
+    logging_on: bool = True                # instantiate with loggingOn (FMU messages reach the report)
 
     def __post_init__(self):
         object.__setattr__(self, "algorithm", Algorithm.parse(self.algorithm))
@@ -165,6 +165,7 @@ class CosimResult:
     wall_time: float = 0.0
     realtime: RealtimeStats | None = None
     step_profile: dict | None = None
+    abandoned: list = field(default_factory=list)  # instances not freed because their FMU returned fatal
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.values[:, self.names.index(name)]
@@ -199,6 +200,7 @@ class _Instance:
     log: list = field(default_factory=list)
     instantiated: bool = False
     failed: bool = False
+    fatal: bool = False
 
 
 def read_interface(fmu_path, unzip_dir=None):
@@ -271,34 +273,45 @@ def check_system(system: System, interfaces: Mapping[str, dict] | None = None) -
 
 
 def causal_order(system: System, feedthrough: Mapping[str, bool] | None = None) -> list[str]:
-    """A Gauss-Seidel order: the given one, else a topological order of the connection graph in
-    which edges *into* FMUs without direct feedthrough (``feedthrough[name] is False``) are cut,
-    ties broken by the order of ``components``."""
+    """A Gauss-Seidel order: the given one, else a topological order of the connection graph.
+
+    Every connection orders its source before its destination. A loop is broken at an FMU without
+    direct feedthrough (``feedthrough[name] is False``): among those in the remaining graph, the one
+    whose release lets the most components be scheduled goes first (its inputs then come from the
+    previous step). Ties follow the order of ``components``.
+    """
     if system.order is not None:
         return list(system.order)
     names = [c.name for c in system.components]
     feed = feedthrough or {}
-    succ = defaultdict(set)
-    indeg = {n: 0 for n in names}
+    preds = {n: set() for n in names}
     for conn in system.connections:
         a, b = conn.start[0], conn.end[0]
-        if a == b or feed.get(b, True) is False or b in succ[a]:
-            continue
-        succ[a].add(b)
-        indeg[b] += 1
-    order, ready = [], [n for n in names if indeg[n] == 0]
-    while ready:
-        n = ready.pop(0)
-        order.append(n)
-        for m in sorted(succ[n], key=names.index):
-            indeg[m] -= 1
-            if indeg[m] == 0:
-                ready.append(m)
-        ready.sort(key=names.index)
-    if len(order) != len(names):
-        cyc = [n for n in names if n not in order]
-        raise ConfigurationError(f"algebraic loop among {cyc}: give the Gauss-Seidel order explicitly "
-                                 "or break the loop at an FMU without direct feedthrough")
+        if a != b and a in preds and b in preds:
+            preds[b].add(a)
+
+    def schedule(done: list, released: set) -> list:
+        order = list(done)
+        progress = True
+        while progress:
+            progress = False
+            for n in names:
+                if n not in order and (n in released or preds[n] <= set(order)):
+                    order.append(n)
+                    progress = True
+                    break
+        return order
+
+    order, released = schedule([], set()), set()
+    while len(order) < len(names):
+        candidates = [n for n in names if n not in order and feed.get(n, True) is False]
+        if not candidates:
+            cyc = [n for n in names if n not in order]
+            raise ConfigurationError(f"algebraic loop among {cyc}: every FMU in it has direct feedthrough; "
+                                     "give the Gauss-Seidel order explicitly")
+        best = max(candidates, key=lambda c: (len(schedule(order, released | {c})), -names.index(c)))
+        released.add(best)
+        order = schedule(order, released)
     return order
 
 
@@ -321,28 +334,44 @@ def _has_feedthrough(md) -> bool:
 # --------------------------------------------------------------------------------------------
 
 class _Caller:
-    """Wraps FMI calls: converts status exceptions into FMUCallError with the instance's log."""
+    """Wraps FMI calls: converts status exceptions into FMUCallError with the FMU's log lines
+    (its own, plus whatever any instance logged during the failing call)."""
 
-    def __init__(self, inst: _Instance):
+    def __init__(self, inst: _Instance, run_log: list):
         self.inst = inst
+        self.run_log = run_log
+
+    def _lines(self, start: int) -> list:
+        during = [f"({name}) {line}" if name != self.inst.component.name else line
+                  for name, line in self.run_log[start:]]
+        own = [line for line in self.inst.log if line not in during]
+        return own[-10:] + during
 
     def __call__(self, function: str, t: float, fn, *args):
         from fmpy.fmi1 import FMICallException
 
+        start = len(self.run_log)
         try:
             return fn(*args)
         except FMICallException as exc:
             self.inst.failed = exc.status >= 3
-            raise FMUCallError(self.inst.component.name, function, exc.status, t, self.inst.log) from None
+            self.inst.fatal = exc.status >= 4
+            raise FMUCallError(self.inst.component.name, function, exc.status, t, self._lines(start)) from None
         except SimulationError:
             raise
         except Exception as exc:  # ctypes errors, fmpy exceptions
             self.inst.failed = True
-            raise FMUCallError(self.inst.component.name, function, 3, t, self.inst.log,
+            raise FMUCallError(self.inst.component.name, function, 3, t, self._lines(start),
                                detail=f"{type(exc).__name__}: {exc}") from None
 
 
-def _make_callbacks(inst: _Instance):
+def _make_callbacks(inst: _Instance, router: dict):
+    """fmi2 callbacks whose logger files each message under the instance name the FMU passes.
+
+    pythonfmu 0.7.0 keeps one logger for all instances that share its wrapper library (the last one
+    instantiated), so messages are routed by the ``instanceName`` argument, not by the callback
+    struct they arrived through. ``router`` maps instance name -> log list; every line also goes to
+    ``router['*']`` (the run's log in arrival order)."""
     from fmpy.fmi1 import calloc, free
     from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                            fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
@@ -352,8 +381,11 @@ def _make_callbacks(inst: _Instance):
 
     def logger(env, instance_name, status, category, message):
         text = message.decode("utf-8", "replace") if message else ""
+        name = instance_name.decode("utf-8", "replace") if instance_name else inst.component.name
         lab = labels[status] if 0 <= status < len(labels) else str(status)
-        inst.log.append(f"[{lab}] {text}")
+        line = f"[{lab}] {text}"
+        router.get(name, inst.log).append(line)
+        router["*"].append((name, line))
 
     cb = fmi2CallbackFunctions()
     cb.logger = fmi2CallbackLoggerTYPE(logger)
@@ -361,6 +393,19 @@ def _make_callbacks(inst: _Instance):
     cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
     addLoggerProxy(ctypes.byref(cb))
     return cb
+
+
+def _single_threaded_blas():
+    """Limit BLAS thread pools to one thread for the run: FMU matrices are tiny, and OpenBLAS worker
+    threads contending with the embedded interpreter made scipy's expm 50x slower (measured:
+    a 400 s mission 5.9 s wall with the default pool, 2.1 s with one thread, logging on)."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - threadpoolctl is a dependency
+        import contextlib
+
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=1, user_api="blas")
 
 
 class CoSimulation:
@@ -408,7 +453,8 @@ class CoSimulation:
             root.mkdir(parents=True, exist_ok=True)
         try:
             insts = self._load(root)
-            return self._run(insts, exp, progress)
+            with _single_threaded_blas():
+                return self._run(insts, exp, progress)
         finally:
             if tmp is not None:
                 shutil.rmtree(tmp, ignore_errors=True)
@@ -460,7 +506,9 @@ class CoSimulation:
                     out_plan[src][typ].append(vr)
         latest = {}  # (src, type, vr) -> value
 
-        callers = {name: _Caller(i) for name, i in insts.items()}
+        router = {name: i.log for name, i in insts.items()}
+        router["*"] = []
+        callers = {name: _Caller(i, router["*"]) for name, i in insts.items()}
         t = t0
         phase = "instantiate"
         k_done = -1
@@ -475,9 +523,15 @@ class CoSimulation:
             fn = {REAL: s.setReal, INTEGER: s.setInteger, BOOLEAN: s.setBoolean, STRING: s.setString}[typ]
             callers[name](f"fmi2Set{typ}", t, fn, vrs, vals)
 
+        vr_names = {name: {(v.type, v.valueReference): v.name for v in i.md.modelVariables}
+                    for name, i in insts.items()}
+
         def refresh_outputs(name, t):
             for typ, vrs in out_plan[name].items():
                 for vr, val in zip(vrs, get(name, typ, vrs, t)):
+                    if exp.check_finite and typ == REAL and not math.isfinite(val):
+                        # blame the producer before a consumer rejects the value
+                        raise DivergenceError(name, vr_names[name][(typ, vr)], float(val), t, log=insts[name].log)
                     latest[(name, typ, vr)] = val
 
         def apply_inputs(name, t):
@@ -512,7 +566,7 @@ class CoSimulation:
                 md = inst.md
                 inst.slave = FMU2Slave(guid=md.guid, unzipDirectory=inst.unzip_dir,
                                        modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
-                inst.callbacks = _make_callbacks(inst)
+                inst.callbacks = _make_callbacks(inst, router)
                 callers[name]("fmi2Instantiate", t, inst.slave.instantiate, False, inst.callbacks, exp.logging_on)
                 inst.instantiated = True
             phase = "initialise"
@@ -534,7 +588,11 @@ class CoSimulation:
                 refresh_outputs(name, t)
             for name in order:   # final propagation: inputs from FMUs later in the order
                 apply_inputs(name, t)
-            record_row(0, t)
+            try:
+                record_row(0, t)
+            except DivergenceError:
+                k_done = 0
+                raise
             k_done = 0
             phase = "step"
             gs = exp.algorithm is Algorithm.GAUSS_SEIDEL
@@ -558,7 +616,11 @@ class CoSimulation:
                     for name in order:
                         refresh_outputs(name, t + h)
                 t = t0 + (k + 1) * h
-                record_row(k + 1, t)
+                try:
+                    record_row(k + 1, t)
+                except DivergenceError:
+                    k_done = k + 1   # the row is complete: keep the values that broke the bound
+                    raise
                 k_done = k + 1
                 if rt is not None:
                     target = wall_start + (k + 1) * h / rt.factor
@@ -578,13 +640,18 @@ class CoSimulation:
         except DivergenceError as exc:
             result.status = "diverged"
             result.error = exc
+
         except SimulationError as exc:
             result.status = "error"
             result.error = exc
         finally:
+            # FMI 2.0: after fmi2Fatal no function of that FMU may be called for any of its instances
+            # (pythonfmu 0.7.0 has already released the instance: freeing it again crashes the host).
+            dead = {i.unzip_dir for i in insts.values() if i.fatal}
+            result.abandoned = sorted(n for n, i in insts.items() if i.instantiated and i.unzip_dir in dead)
             for name in reversed(order):
                 inst = insts[name]
-                if not inst.instantiated:
+                if not inst.instantiated or inst.unzip_dir in dead:
                     continue
                 try:
                     if not inst.failed and phase != "instantiate":

@@ -1,0 +1,74 @@
+"""Run a scenario through the five FMUs and write its results: the engine behind ``auv-cosim run``."""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+from .auv_system import SIGNAL_MAP, auv_system, ensure_fmus
+from .closed_loop import SIGNALS, mission_indices
+from .master import CoSimulation, CosimResult, Experiment, System
+from .scenario import Scenario
+
+
+@dataclass
+class RunOutput:
+    result: CosimResult
+    indices: dict
+    files: list
+
+
+def scenario_system(sc: Scenario, fmus: dict) -> System:
+    """The AUV system of ``sc`` with its component swaps applied."""
+    system = auv_system(sc.mission, fmus)
+    for name, (fmu, params) in sc.components.items():
+        if name not in {c.name for c in system.components}:
+            from .errors import ConfigurationError
+
+            raise ConfigurationError(f"[components.{name}]: the AUV system has no component {name!r} "
+                                     f"(it has {[c.name for c in system.components]})", "scenario")
+        system = system.replace_component(name, fmu, params)
+    return system
+
+
+def scenario_experiment(sc: Scenario, **extra) -> Experiment:
+    record = sc.record if sc.record is not None else tuple(SIGNAL_MAP[n] for n in SIGNALS[1:])
+    return Experiment(stop_time=sc.mission.duration, step_size=sc.mission.step, algorithm=sc.algorithm,
+                      record=record, bounds=dict(sc.bounds), logging_on=True, **extra)
+
+
+def run_scenario(sc: Scenario, out_dir=None, fmu_dir=None, progress=None, plots: bool = True,
+                 **experiment) -> RunOutput:
+    """Run ``sc``; when ``out_dir`` is given write results.csv, indices.json and the plots there.
+
+    Results recorded before a failure are written too; the caller inspects ``result.status``.
+    """
+    fmus = ensure_fmus(fmu_dir)
+    system = scenario_system(sc, fmus)
+    exp = scenario_experiment(sc, **experiment)
+    res = CoSimulation(system).run(exp, progress=progress)
+    sig = {"t": res.time}
+    have_all = True
+    for name in SIGNALS[1:]:
+        key = "{}.{}".format(*SIGNAL_MAP[name])
+        if key in res.names:
+            sig[name] = res[key]
+        else:
+            have_all = False
+    indices = mission_indices(sig) if (have_all and res.status == "ok" and len(res.time) > 1) else {}
+    files = []
+    if out_dir is not None:
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        files.append(res.write_csv(out / "results.csv"))
+        meta = {"scenario": sc.name, "status": res.status, "algorithm": exp.algorithm.value,
+                "parameter_set": sc.mission.parameter_set, "samples": max(len(res.time) - 1, 0),
+                "indices": indices, "wall_time_s": res.wall_time,
+                "error": str(res.error) if res.error else None}
+        (out / "indices.json").write_text(json.dumps(meta, indent=2))
+        files.append(out / "indices.json")
+        if plots and have_all and len(res.time) > 1:
+            from .plots import plot_mission
+
+            files += plot_mission(sig, sc.mission.waypoints, out, f"{sc.name} ({exp.algorithm.value})")
+    return RunOutput(res, indices, files)

@@ -1,0 +1,275 @@
+"""Scenario files (TOML): everything one co-simulation run needs, validated in one pass.
+
+Example (every key optional; the defaults are the documented default mission)::
+
+    name = "dcal-noise"
+    [vehicle]
+    parameter_set = "paper"            # or "healey_lienard"
+    initial_state = [0, 0, 0, 0, 0, 0] # x, y, psi, u, v, r
+    [controller]
+    law = "dcal"                       # "asb" | "dcal"
+    adaptive = true
+    theta0_factor = 0.5                # or theta0 = [8 numbers]
+    Lambda = 0.1
+    K_D = 5000.0
+    Gamma = 100.0                      # scalar or 8 numbers
+    modification = "none"              # "none" | "sigma" | "e1"
+    mod_gain = 0.0
+    [guidance]
+    waypoints = [[0, 0], [100, 0], [150, 100]]
+    u_c = 1.0
+    v_c = 0.0
+    rho0 = 10.0
+    [noise]
+    enabled = true
+    seed = 0
+    psi_deg = 1.0                      # bounds of (50)-(54)
+    u = 0.1
+    v = 0.1
+    r_deg_s = 0.1
+    position = 0.0                     # +-m on x and y
+    [observer]
+    method = "nonlinear"               # "nonlinear" | "kalman" | "acc-filter"
+    use = false                        # controller uses u^, v^ instead of measured u, v
+    [run]
+    duration = 400.0
+    step = 0.5
+    algorithm = "gauss-seidel"         # or "jacobi"
+    record = ["plant.x", "controller.tau_N"]   # default: the mission signals
+    [run.bounds]                       # divergence: stop when |value| exceeds the bound
+    "controller.theta_hat[3]" = 1e6
+    [components.controller]            # swap a component for your own FMU (one line)
+    fmu = "my_controller.fmu"
+    parameters = { law = 1 }           # replaces the default parameters of that component
+
+Unknown sections or keys, wrong types and invalid values are all reported at once.
+"""
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+from auvcosim.models import controllers as ctl
+from auvcosim.models import sensors as sn
+from auvcosim.models.errors import ParameterError
+
+from .closed_loop import MissionConfig
+from .errors import ConfigurationError
+from .master import Algorithm
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+_NUM = (int, float)
+# section -> key -> accepted Python types (a tuple) or "list" for lists of numbers
+SCHEMA = {
+    "": {"name": (str,), "description": (str,)},
+    "vehicle": {"parameter_set": (str,), "initial_state": "list"},
+    "controller": {"law": (str,), "adaptive": (bool,), "theta0_factor": _NUM, "theta0": "list",
+                   "Lambda": "num_or_list", "K_D": "num_or_list", "K_p": "num_or_list", "K_d": "num_or_list",
+                   "K_f": "num_or_list", "Gamma": "num_or_list", "modification": (str,), "mod_gain": _NUM,
+                   "theta_bar": "list"},
+    "guidance": {"waypoints": "points", "u_c": _NUM, "v_c": _NUM, "rho0": _NUM},
+    "noise": {"enabled": (bool,), "seed": (int,), "psi_deg": _NUM, "u": _NUM, "v": _NUM, "r_deg_s": _NUM,
+              "position": _NUM, "accel": _NUM, "r_a": "list"},
+    "observer": {"method": (str,), "use": (bool,)},
+    "run": {"duration": _NUM, "step": _NUM, "algorithm": (str,), "record": "strings", "bounds": "bounds"},
+    "components": {},
+}
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario: the mission plus how to run it through the FMUs."""
+
+    mission: MissionConfig = MissionConfig()
+    name: str = "default"
+    description: str = ""
+    algorithm: Algorithm = Algorithm.GAUSS_SEIDEL
+    record: tuple | None = None                       # ((instance, variable), ...) or None = mission signals
+    bounds: dict = field(default_factory=dict)        # {(instance, variable): bound}
+    components: dict = field(default_factory=dict)    # {instance: (fmu path, parameters or None)}
+
+
+def _type_ok(value, spec) -> bool:
+    isnum = lambda x: isinstance(x, _NUM) and not isinstance(x, bool)  # noqa: E731
+    if spec == "list":
+        return isinstance(value, list) and all(isnum(x) for x in value)
+    if spec == "num_or_list":
+        return isnum(value) or (isinstance(value, list) and all(isnum(x) for x in value))
+    if spec == "points":
+        return isinstance(value, list) and all(isinstance(p, list) and len(p) == 2 and all(isnum(x) for x in p)
+                                               for p in value)
+    if spec == "strings":
+        return isinstance(value, list) and all(isinstance(x, str) for x in value)
+    if spec == "bounds":
+        return isinstance(value, dict) and all(isnum(x) for x in value.values())
+    if spec == _NUM:
+        return isnum(value)
+    return isinstance(value, spec) and not (spec == (int,) and isinstance(value, bool))
+
+
+_TYPE_NAMES = {"list": "a list of numbers", "num_or_list": "a number or a list of numbers",
+               "points": "a list of [x, y] pairs", "strings": "a list of strings",
+               "bounds": "a table of numbers"}
+
+
+def _split_var(text: str, where: str, problems: list) -> tuple[str, str] | None:
+    if "." not in text:
+        problems.append(f"{where}: {text!r} is not 'instance.variable'")
+        return None
+    inst, var = text.split(".", 1)
+    return inst, var
+
+
+def parse_scenario(data: dict, base_dir: Path | None = None) -> Scenario:
+    """Validate a scenario dict (parsed TOML); raise ConfigurationError listing every problem."""
+    problems: list[str] = []
+    for key, value in data.items():
+        if isinstance(value, dict) and key in SCHEMA and key != "":
+            continue
+        if key in SCHEMA[""]:
+            if not _type_ok(value, SCHEMA[""][key]):
+                problems.append(f"{key} = {value!r} must be a string")
+            continue
+        problems.append(f"unknown top-level key or section {key!r} (known: name, description, "
+                        f"{', '.join('[' + s + ']' for s in SCHEMA if s)})")
+    sec = {s: data.get(s, {}) for s in SCHEMA if s}
+    for s, table in sec.items():
+        if not isinstance(table, dict):
+            problems.append(f"[{s}] must be a table")
+            sec[s] = {}
+            continue
+        if s == "components":
+            continue
+        for key, value in table.items():
+            spec = SCHEMA[s].get(key)
+            if spec is None:
+                problems.append(f"[{s}] unknown key {key!r} (known: {', '.join(sorted(SCHEMA[s]))})")
+            elif not _type_ok(value, spec):
+                want = _TYPE_NAMES.get(spec) if isinstance(spec, str) else " or ".join(t.__name__ for t in spec)
+                problems.append(f"[{s}] {key} = {value!r} must be {want}")
+    # bad types make the rest meaningless for those keys: drop them
+    for s, table in sec.items():
+        if s != "components":
+            sec[s] = {k: v for k, v in table.items() if k in SCHEMA[s] and _type_ok(v, SCHEMA[s][k])}
+
+    kw = {}
+    veh, con, gui, noi, obs, run = (sec[s] for s in ("vehicle", "controller", "guidance", "noise", "observer", "run"))
+    if "parameter_set" in veh:
+        kw["parameter_set"] = veh["parameter_set"]
+        if veh["parameter_set"] not in ("paper", "healey_lienard"):
+            problems.append(f"[vehicle] parameter_set = {veh['parameter_set']!r} is not 'paper' or 'healey_lienard'")
+    if "initial_state" in veh:
+        if len(veh["initial_state"]) != 6:
+            problems.append(f"[vehicle] initial_state has {len(veh['initial_state'])} numbers, expected 6 "
+                            "(x, y, psi, u, v, r)")
+        else:
+            kw["initial_state"] = tuple(float(x) for x in veh["initial_state"])
+    ckw = {k: v for k, v in con.items() if k in ("law", "adaptive", "Lambda", "K_D", "K_p", "K_d", "K_f", "Gamma",
+                                                  "modification", "mod_gain", "theta_bar")}
+    try:
+        kw["controller"] = ctl.ControllerConfig(**ckw)
+    except ParameterError as exc:
+        problems.extend(f"[controller] {p}" for p in exc.problems)
+    if "theta0" in con:
+        if len(con["theta0"]) != 8:
+            problems.append(f"[controller] theta0 has {len(con['theta0'])} numbers, expected 8")
+        kw["theta0"] = tuple(con["theta0"])
+    if "theta0_factor" in con:
+        kw["theta0_factor"] = float(con["theta0_factor"])
+    if "waypoints" in gui:
+        kw["waypoints"] = tuple((float(x), float(y)) for x, y in gui["waypoints"])
+    for k in ("u_c", "v_c", "rho0"):
+        if k in gui:
+            kw[k] = float(gui[k])
+    nkw = {}
+    if "seed" in noi:
+        nkw["seed"] = noi["seed"]
+    for key, field_, scale in (("psi_deg", "bound_psi", math.pi / 180), ("u", "bound_u", 1.0), ("v", "bound_v", 1.0),
+                               ("r_deg_s", "bound_r", math.pi / 180), ("position", "bound_x", 1.0),
+                               ("position", "bound_y", 1.0), ("accel", "bound_ax", 1.0), ("accel", "bound_ay", 1.0)):
+        if key in noi:
+            nkw[field_] = noi[key] * scale
+    if "r_a" in noi:
+        nkw["r_a"] = tuple(noi["r_a"])
+    nkw["noise_enabled"] = bool(noi.get("enabled", False))
+    try:
+        kw["sensors"] = sn.SensorConfig(**nkw)
+    except ParameterError as exc:
+        problems.extend(f"[noise] {p}" for p in exc.problems)
+    if "method" in obs:
+        kw["observer"] = obs["method"]
+    if "use" in obs:
+        kw["use_observer"] = obs["use"]
+    for k in ("duration", "step"):
+        if k in run:
+            kw[k] = float(run[k])
+    mission = None
+    try:
+        mission = MissionConfig(**kw)
+        mission.guidance()       # validates way-points, speeds, rho0
+        mission.initial_theta()  # validates theta0
+    except ParameterError as exc:
+        problems.extend(f"[guidance] {p}" if p.split(" ")[0] in ("waypoints", "u_c", "v_c", "rho0") else p
+                        for p in exc.problems)
+    algorithm = Algorithm.GAUSS_SEIDEL
+    if "algorithm" in run:
+        try:
+            algorithm = Algorithm.parse(run["algorithm"])
+        except ConfigurationError as exc:
+            problems.extend(f"[run] {p}" for p in exc.problems)
+    record = None
+    if "record" in run:
+        rec = [_split_var(r, "[run] record", problems) for r in run["record"]]
+        record = tuple(r for r in rec if r is not None)
+    bounds = {}
+    for name, bound in run.get("bounds", {}).items():
+        iv = _split_var(name, "[run.bounds]", problems)
+        if iv is not None:
+            if not bound > 0:
+                problems.append(f"[run.bounds] {name} = {bound!r} must be > 0")
+            bounds[iv] = float(bound)
+    components = {}
+    for name, table in sec["components"].items():
+        if not isinstance(table, dict):
+            problems.append(f"[components] {name} must be a table with 'fmu' (and optional 'parameters')")
+            continue
+        extra = sorted(set(table) - {"fmu", "parameters"})
+        if extra:
+            problems.append(f"[components.{name}] unknown keys {extra} (known: fmu, parameters)")
+        fmu = table.get("fmu")
+        if not isinstance(fmu, str):
+            problems.append(f"[components.{name}] fmu = {fmu!r} must be the path of an .fmu file")
+            continue
+        path = Path(fmu)
+        if not path.is_absolute() and base_dir is not None:
+            path = base_dir / path
+        if not path.is_file():
+            problems.append(f"[components.{name}] FMU file {str(path)!r} does not exist")
+        params = table.get("parameters")
+        if params is not None and not isinstance(params, dict):
+            problems.append(f"[components.{name}] parameters must be a table")
+            params = None
+        components[name] = (str(path), params)
+    if problems:
+        raise ConfigurationError(problems, "scenario")
+    return Scenario(mission=mission, name=data.get("name", "scenario"), description=data.get("description", ""),
+                    algorithm=algorithm, record=record, bounds=bounds, components=components)
+
+
+def load_scenario(path) -> Scenario:
+    """Read and validate a TOML scenario file."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigurationError(f"scenario file {str(path)!r} does not exist", "scenario")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigurationError(f"{path.name} is not valid TOML: {exc}", "scenario") from None
+    sc = parse_scenario(data, base_dir=path.parent)
+    return sc if "name" in data else replace(sc, name=path.stem)

@@ -1,0 +1,174 @@
+"""The generic master driving the five AUV FMUs: equality with the in-process loop, algorithms,
+faults, interface checks, SSP round trip and foreign hosts (libcosim, fmpy.simulate_ssp)."""
+import json
+import math
+
+import numpy as np
+import pytest
+
+from auvcosim.models import sensors as sn
+from auvcosim.orchestrator.auv_system import SIGNAL_MAP, auv_system, run_cosim
+from auvcosim.orchestrator.closed_loop import SIGNALS, ControllerCase, MissionConfig, run_closed_loop
+from auvcosim.orchestrator.errors import ConfigurationError
+from auvcosim.orchestrator.master import (Algorithm, Component, Connection, CoSimulation, Experiment, System,
+                                          causal_order)
+
+SHORT = MissionConfig(duration=60.0)
+
+
+def _rel_err(a, b):
+    return float(np.max(np.abs(a - b) / np.maximum(np.abs(a), 1.0)))
+
+
+@pytest.mark.parametrize("noise", [False, True], ids=["no-noise", "noise"])
+@pytest.mark.parametrize("case", list(ControllerCase), ids=lambda c: c.name.lower())
+def test_gauss_seidel_cosim_equals_in_process_loop(built_fmus, case, noise):
+    cfg = SHORT.with_case(case, sensors=sn.SensorConfig(seed=11) if noise else sn.NO_NOISE)
+    ref = run_closed_loop(cfg)
+    got, raw = run_cosim(cfg, built_fmus)
+    assert raw.status == "ok", raw.error
+    for name in SIGNALS:
+        assert _rel_err(ref[name], got[name]) <= 1e-9, name
+        np.testing.assert_array_equal(ref[name], got[name], err_msg=name)  # in fact bit-identical
+
+
+def test_full_mission_with_observer_in_the_loop_equals_in_process(built_fmus):
+    cfg = MissionConfig(sensors=sn.SensorConfig(bound_x=1.0, bound_y=1.0, seed=2), observer="kalman",
+                        use_observer=True).with_case(ControllerCase.DCAL_ADAPTIVE)
+    ref = run_closed_loop(cfg)
+    got, raw = run_cosim(cfg, built_fmus)
+    assert raw.status == "ok"
+    for name in SIGNALS:
+        np.testing.assert_array_equal(ref[name], got[name], err_msg=name)
+    assert got.indices == ref.indices
+
+
+def test_jacobi_adds_one_step_per_hop(built_fmus):
+    """Jacobi: sensors see the plant's outputs of the previous point, so (noise off) the
+    measurement at t_k is the truth at t_{k-1}; Gauss-Seidel samples the truth at t_k."""
+    cfg = SHORT.with_case(ControllerCase.DCAL_PERFECT)
+    gs, _ = run_cosim(cfg, built_fmus, Algorithm.GAUSS_SEIDEL)
+    ja, raw = run_cosim(cfg, built_fmus, Algorithm.JACOBI)
+    assert raw.status == "ok"
+    np.testing.assert_array_equal(gs["psi_m"], gs["psi"])
+    np.testing.assert_array_equal(ja["psi_m"][1:], ja["psi"][:-1])
+    assert ja.indices["J_uv"] > gs.indices["J_uv"]   # the extra loop delay costs tracking
+
+
+def test_causal_order_is_derived_from_the_graph(built_fmus):
+    system = auv_system(SHORT, built_fmus)
+    unordered = System(tuple(reversed(system.components)), system.connections, None)
+    feed = {"plant": False, "sensors": True, "observer": False, "guidance": True, "controller": True}
+    order = causal_order(unordered, feed)
+    assert order.index("plant") < order.index("sensors") < order.index("controller")
+    assert order.index("sensors") < order.index("guidance")
+
+
+def test_interface_mismatch_reported_before_the_run_all_at_once(built_fmus, tmp_path):
+    system = auv_system(SHORT, built_fmus).replace_component("controller", str(built_fmus["guidance"]), {})
+    with pytest.raises(ConfigurationError) as info:
+        CoSimulation(system).run(Experiment(stop_time=1.0))
+    problems = info.value.problems
+    assert any("controller has no variable 'tau_X'" in p for p in problems)
+    assert any("has causality 'output', expected 'input'" in p for p in problems)  # guidance.psi_d is an output
+    assert len(problems) >= 10
+
+
+def test_configuration_problems_listed_together(built_fmus, tmp_path):
+    comps = (Component("a", str(built_fmus["plant"])), Component("a", str(tmp_path / "missing.fmu")))
+    conns = (Connection(("a", "x"), ("ghost", "x")),)
+    with pytest.raises(ConfigurationError) as info:
+        CoSimulation(System(comps, conns, ("a", "b"))).run(Experiment(stop_time=1.0))
+    text = str(info.value)
+    for needle in ("duplicate component names", "does not exist", "'ghost' does not exist", "unknown components"):
+        assert needle in text
+    with pytest.raises(ConfigurationError, match="step_size"):
+        Experiment(stop_time=1.0, step_size=0.0)
+
+
+@pytest.fixture(scope="module")
+def fault_fmu(tmp_path_factory):
+    from pythonfmu.builder import FmuBuilder
+    from pathlib import Path
+
+    here = Path(__file__).parent / "fault_fmu" / "slave.py"
+    return FmuBuilder.build_FMU(here, dest=tmp_path_factory.mktemp("fault"))
+
+
+def _with_fault(built_fmus, fault_fmu, fault, where):
+    """The AUV system with the fault relay inserted on the controller -> plant (where='last') or
+    plant -> sensors (where='first') connections."""
+    base = auv_system(MissionConfig(duration=20.0), built_fmus)
+    if where == "last":
+        names = [f"tau_{a}" for a in "XYN"]
+        src, dst = "controller", "plant"
+        order = base.order + ("fault",)
+    else:
+        names = ["x", "y", "psi"]
+        src, dst = "plant", "sensors"
+        order = ("plant", "fault") + base.order[1:]
+    conns = [c for c in base.connections if not (c.start[0] == src and c.end[0] == dst and c.end[1] in names)]
+    conns += [Connection((src, n), ("fault", f"in{i}")) for i, n in enumerate(names, 1)]
+    conns += [Connection(("fault", f"out{i}"), (dst, n)) for i, n in enumerate(names, 1)]
+    comp = Component("fault", str(fault_fmu), {"fault": fault, "fault_time": 5.0, "hang_seconds": 0.01})
+    return System(base.components + (comp,), tuple(conns), order)
+
+
+@pytest.mark.parametrize("where", ["first", "last"])
+@pytest.mark.parametrize("fault,status,needle", [
+    (1, "discarded", "returned discard"),
+    (2, "error", "returned fatal"),
+    (3, "diverged", "fault.out1 = nan is not finite"),
+], ids=["discard", "exception", "nan"])
+def test_faults_stop_cleanly_with_a_report_and_partial_results(built_fmus, fault_fmu, fault, status, needle, where):
+    res = CoSimulation(_with_fault(built_fmus, fault_fmu, fault, where)).run(Experiment(stop_time=20.0))
+    assert res.status == status
+    assert needle in str(res.error)
+    assert res.error.time == pytest.approx(4.5 if fault != 3 else 5.0)
+    assert res.error.instance == "fault"
+    assert len(res.time) in (10, 11)       # everything up to the failure is kept
+    assert np.all(np.isfinite(res["plant.x"][:-1]))
+    if fault == 2:
+        assert res.abandoned == ["fault"] and "fault injected: exception" in str(res.error)
+    else:
+        assert res.abandoned == []
+
+
+def test_fmu_rejecting_an_input_names_it(built_fmus):
+    """A real FMU refusing a NaN input: discard at the next step, with its own message."""
+    system = auv_system(SHORT, built_fmus)
+    comps = tuple(Component(c.name, c.fmu, dict(c.parameters, tau_X=math.nan) if c.name == "plant" else c.parameters)
+                  for c in system.components)
+    conns = tuple(c for c in system.connections if c.end != ("plant", "tau_X"))
+    res = CoSimulation(System(comps, conns, system.order)).run(Experiment(stop_time=10.0))
+    assert res.status == "discarded"
+    assert "tau_X = nan is not finite" in str(res.error)
+    assert res.error.instance == "plant"
+
+
+def test_divergence_bound_stops_the_run(built_fmus):
+    cfg = SHORT.with_case(ControllerCase.ASB_ADAPTIVE)
+    got, raw = run_cosim(cfg, built_fmus, bounds={("plant", "x"): 10.0})
+    assert raw.status == "diverged"
+    assert "plant.x" in str(raw.error) and "exceeds its bound" in str(raw.error)
+    assert raw["plant.x"][-1] > 10.0 and np.all(raw["plant.x"][:-1] <= 10.0)
+
+
+def test_realtime_mode_paces_and_reports(built_fmus):
+    cfg = MissionConfig(duration=10.0)
+    got, raw = run_cosim(cfg, built_fmus, realtime_factor=50.0)
+    assert raw.status == "ok"
+    assert raw.wall_time >= 10.0 / 50.0
+    rt = raw.realtime
+    assert rt.factor == 50.0 and rt.deadline_misses >= 0 and rt.step_time_mean == pytest.approx(0.01, rel=0.5)
+
+
+def test_cross_check_csv(built_fmus, tmp_path):
+    got, raw = run_cosim(MissionConfig(duration=5.0), built_fmus)
+    path = raw.write_csv(tmp_path / "r.csv")
+    lines = path.read_text().splitlines()
+    assert lines[0].startswith('"time","plant.x"')
+    assert len(lines) == 12   # header + t = 0, 0.5, ..., 5
+    back = np.genfromtxt(path, delimiter=",", skip_header=1)
+    np.testing.assert_array_equal(back[:, 0], raw.time)
+    np.testing.assert_array_equal(back[:, 1:], raw.values)
