@@ -565,21 +565,29 @@ class InterfaceSlave(Fmi2Slave):
         self._init_mode = False
         self._initialize_now()
 
-    def get_real(self, vrs):
+    def _get_values(self, kind: str, vrs, get, blank):
+        """A getter that never raises: a wrong or unknown value reference is reported (fmi2Error in
+        the log, the next doStep discards) and answered with ``blank`` instead of killing the host."""
         self._refresh_if_initializing()
-        return super().get_real(vrs)
+        try:
+            return get(vrs)
+        except Exception as exc:  # noqa: BLE001 -- see the error policy in the module docstring
+            msg = f"fmi2Get{kind}({list(vrs)}) failed: {type(exc).__name__}: {exc}"
+            self._problems[f"<get {kind}>"] = msg
+            self.report_error(msg)
+            return [blank] * len(vrs)
+
+    def get_real(self, vrs):
+        return self._get_values("Real", vrs, super().get_real, math.nan)
 
     def get_integer(self, vrs):
-        self._refresh_if_initializing()
-        return super().get_integer(vrs)
+        return self._get_values("Integer", vrs, super().get_integer, 0)
 
     def get_boolean(self, vrs):
-        self._refresh_if_initializing()
-        return super().get_boolean(vrs)
+        return self._get_values("Boolean", vrs, super().get_boolean, False)
 
     def get_string(self, vrs):
-        self._refresh_if_initializing()
-        return super().get_string(vrs)
+        return self._get_values("String", vrs, super().get_string, "")
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         if self._problems:
