@@ -105,3 +105,9 @@ class AuvController(InterfaceSlave):
         theta, _, _ = ctl.controller_step(self.theta_hat, self.held[:7], self.held[7:], step_size, self._cfg)
         self._sample(theta)
         return True
+
+    def _set_fmu_state(self, state):
+        super()._set_fmu_state(state)
+        # The parameters come back with the state and may differ from those this instance was initialised
+        # with: drop the configuration derived from them, step() rebuilds it.
+        vars(self).pop("_cfg", None)

@@ -97,3 +97,9 @@ class AuvGuidance(InterfaceSlave):
         self.z = gd.guidance_propagate(self.z, step_size, self._params)
         self._sample()
         return True
+
+    def _set_fmu_state(self, state):
+        super()._set_fmu_state(state)
+        # The parameters come back with the state and may differ from those this instance was initialised
+        # with: drop the configuration derived from them, step() rebuilds it.
+        vars(self).pop("_params", None)

@@ -117,3 +117,9 @@ class AuvObserver(InterfaceSlave):
         self.xi = xi
         self._sample_inputs()
         return True
+
+    def _set_fmu_state(self, state):
+        super()._set_fmu_state(state)
+        # The parameters come back with the state and may differ from those this instance was initialised
+        # with: drop the configuration derived from them, step() rebuilds it.
+        vars(self).pop("_gains", None)

@@ -94,3 +94,9 @@ class AuvPlant(InterfaceSlave):
         acc = nu_dot(state[3:], tau, self._p)
         self.state, self.acc = state, acc
         return True
+
+    def _set_fmu_state(self, state):
+        super()._set_fmu_state(state)
+        # The parameters come back with the state and may differ from those this instance was initialised
+        # with: drop the configuration derived from them, step() rebuilds it.
+        vars(self).pop("_p", None)

@@ -7,7 +7,7 @@ true states and nu' at that point) and, when the point reaches the next sample i
 Outputs at t + h therefore depend directly on the inputs set before doStep (direct feedthrough).
 Noise: independent uniform draws on [-b, b] per channel (variance b^2/3), always nine draws per
 sample in a fixed channel order, so switching a channel off never changes another channel's noise.
-The PCG64 generator state is part of the declared state (``state[12..21]``), so FMU state
+The PCG64 generator state is part of the declared state (``state[11..20]``), so FMU state
 save/restore continues the noise sequence bit for bit.
 """
 import math
@@ -91,3 +91,9 @@ class AuvSensors(InterfaceSlave):
     def step(self, current_time, step_size):
         self._sample(current_time + step_size)
         return True
+
+    def _set_fmu_state(self, state):
+        super()._set_fmu_state(state)
+        # The parameters come back with the state and may differ from those this instance was initialised
+        # with: drop the configuration derived from them, _config() rebuilds it.
+        self._cfg = None
