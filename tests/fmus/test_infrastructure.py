@@ -1,5 +1,8 @@
 """Tests of the FMU infrastructure (fmus/interface.py, build.py, normalize.py) on the demo FMU.
 
+Shared helpers (the fmpy ``Instance`` factory ``fmi_instance``, the compiled C host ``c_host``) live in
+tests/fmus/conftest.py.
+
 The demo FMU (tests/fmus/demo_fmu) is a first-order lag x1' = (K g u - x1)/T with g = demo_helpers.GAIN = 2
 and an integrator x2' = u, discretised exactly for a held input, so for u = U from x = 0:
     y(t_k) = K g U (1 - exp(-t_k / T)),   x2(t_k) = U t_k.
@@ -7,11 +10,8 @@ and an integrator x2' = u, discretised exactly for a held input, so for u = U fr
 from __future__ import annotations
 
 import math
-import os
 import shutil
-import subprocess
 import sys
-import sysconfig
 import types
 import uuid
 import warnings
@@ -22,8 +22,7 @@ import fmpy
 import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE,
-                       fmi2Discard, fmi2Error)
+from fmpy.fmi2 import fmi2Discard, fmi2Error
 from fmpy.validation import validate_fmu
 
 from auvcosim.fmus import build, interface
@@ -32,7 +31,6 @@ from auvcosim.fmus.interface import (Causality, Initial, InterfaceError, Var, Va
                                      interface_table, output_dependencies)
 
 DEMO = Path(__file__).parent / "demo_fmu"
-CHOST = Path(__file__).parent / "chost" / "fmi2_host.c"
 GAIN = 2.0
 VR = {"T": 0, "K": 1, "n_sub": 2, "enabled": 3, "u": 4, "y": 5, "e": 6, "steps": 7, "x[1]": 8, "x[2]": 9}
 
@@ -51,49 +49,10 @@ def demo_dir(demo_fmu, tmp_path_factory) -> Path:
     return Path(fmpy.extract(str(demo_fmu), unzipdir=str(tmp_path_factory.mktemp("demo_extracted"))))
 
 
-class Instance:
-    """An fmpy FMU2Slave instantiated with loggingOn and a logger that records (status, message)."""
-
-    def __init__(self, unzip_dir: Path, name: str = "inst", **start):
-        md = fmpy.read_model_description(str(unzip_dir))
-        self.messages: list[tuple[int, str]] = []
-        callbacks = fmi2CallbackFunctions()
-        callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
-        callbacks.allocateMemory = defaultCallbacks.allocateMemory
-        callbacks.freeMemory = defaultCallbacks.freeMemory
-        self._callbacks = callbacks  # keep the ctypes callback alive
-        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(unzip_dir),
-                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
-        self.fmu.instantiate(callbacks=callbacks, loggingOn=True)
-        self.fmu.setupExperiment(startTime=0.0)
-        self.fmu.enterInitializationMode()
-        self.set(**start)
-        self.fmu.exitInitializationMode()
-        self.t = 0.0
-
-    def _log(self, env, instance, status, category, message):
-        self.messages.append((status, message.decode().replace("%%", "%")))
-
-    def set(self, **values):
-        for name, value in values.items():
-            if isinstance(value, bool):
-                self.fmu.setBoolean([VR[name]], [value])
-            elif isinstance(value, int):
-                self.fmu.setInteger([VR[name]], [value])
-            else:
-                self.fmu.setReal([VR[name]], [value])
-
-    def step(self, h=0.5):
-        self.fmu.doStep(currentCommunicationPoint=self.t, communicationStepSize=h)
-        self.t += h
-
-    def outputs(self):
-        y, e, x1, x2 = self.fmu.getReal([VR["y"], VR["e"], VR["x[1]"], VR["x[2]"]])
-        return y, e, self.fmu.getInteger([VR["steps"]])[0], x1, x2
-
-    def free(self):
-        self.fmu.terminate()
-        self.fmu.freeInstance()
+def demo_outputs(inst):
+    """(y, e, steps, x[1], x[2]) of a demo FMU instance (tests/fmus/conftest.py ``Instance``)."""
+    y, e, x1, x2 = inst.fmu.getReal([VR["y"], VR["e"], VR["x[1]"], VR["x[2]"]])
+    return y, e, inst.fmu.getInteger([VR["steps"]])[0], x1, x2
 
 
 # -- the declaration --------------------------------------------------------------------------------
@@ -247,8 +206,9 @@ def test_fmpy_simulation_matches_the_analytic_answer(demo_fmu):
     ("n_sub", 0, "n_sub = 0 is outside the allowed range [1, 100]"),
     ("u", float("inf"), "u = inf is not finite (allowed range [-inf, inf] m)"),
 ])
-def test_bad_value_is_rejected_with_an_error_naming_it_and_the_instance_survives(demo_dir, name, value, message):
-    inst = Instance(demo_dir, u=1.0)
+def test_bad_value_is_rejected_with_an_error_naming_it_and_the_instance_survives(demo_dir, fmi_instance, name, value,
+                                                                                  message):
+    inst = fmi_instance(demo_dir, u=1.0)
     inst.set(**{name: value})
     errors = [m for s, m in inst.messages if s == fmi2Error]
     assert len(errors) == 1 and message in errors[0], inst.messages
@@ -258,16 +218,16 @@ def test_bad_value_is_rejected_with_an_error_naming_it_and_the_instance_survives
     assert any(s == fmi2Error and "refused" in m and message in m for s, m in inst.messages)
     inst.set(**{name: {"T": 2.0, "n_sub": 1, "u": 1.0}[name]})  # a valid value clears the problem
     inst.step()
-    assert inst.outputs()[0] == pytest.approx(lag(0.5, 1.0), rel=1e-14)
+    assert demo_outputs(inst)[0] == pytest.approx(lag(0.5, 1.0), rel=1e-14)
     inst.free()
 
 
 @pytest.mark.parametrize("warnings_as", ["ignore", "error"])
-def test_overflow_in_a_step_gives_discard_not_fatal(demo_dir, warnings_as):
+def test_overflow_in_a_step_gives_discard_not_fatal(demo_dir, warnings_as, fmi_instance):
     """The FMU runs in the host's interpreter, so the host's warning filters apply inside it: with
     'ignore' the step overflows to inf (caught by the output check), with 'error' numpy's overflow
     RuntimeWarning is an exception inside step (caught by the guard). Both end in fmi2Discard."""
-    inst = Instance(demo_dir, u=1.0)
+    inst = fmi_instance(demo_dir, u=1.0)
     inst.step()
     inst.fmu.setReal([VR["x[1]"]], [1e308])  # x[1] may be set by the host (local, initial exact)
     inst.set(K=10.0, u=1e308)
@@ -282,7 +242,7 @@ def test_overflow_in_a_step_gives_discard_not_fatal(demo_dir, warnings_as):
         inst.step()
     assert exc.value.status == fmi2Discard
     # the overflowing step was applied (its outputs are what is non-finite); the raising one was not
-    assert inst.outputs()[2] == (2 if warnings_as == "ignore" else 1)
+    assert demo_outputs(inst)[2] == (2 if warnings_as == "ignore" else 1)
     inst.free()
 
 
@@ -300,9 +260,9 @@ def test_an_exception_in_step_is_reported_and_returns_false():
     assert slave.do_step(0.5, 0.5) is False  # the failure is sticky
 
 
-def test_fmu_code_runs_under_its_private_names_with_the_exit_fix_installed(demo_fmu, demo_dir):
+def test_fmu_code_runs_under_its_private_names_with_the_exit_fix_installed(demo_fmu, demo_dir, fmi_instance):
     record = read_build_record(demo_fmu)
-    inst = Instance(demo_dir, u=1.0)
+    inst = fmi_instance(demo_dir, u=1.0)
     slave_mod = sys.modules[record["slave_module"]]
     private = sys.modules[record["package"] + ".interface"]
     # the first extraction of this FMU in the process (any earlier test's) provides the modules
@@ -316,20 +276,20 @@ def test_fmu_code_runs_under_its_private_names_with_the_exit_fix_installed(demo_
     inst.free()
 
 
-def test_two_instances_in_one_process_do_not_interfere(demo_dir):
-    a = Instance(demo_dir, "a", u=1.0, K=1.0)
-    b = Instance(demo_dir, "b", u=-3.0, K=0.5, T=4.0)
+def test_two_instances_in_one_process_do_not_interfere(demo_dir, fmi_instance):
+    a = fmi_instance(demo_dir, "a", u=1.0, K=1.0)
+    b = fmi_instance(demo_dir, "b", u=-3.0, K=0.5, T=4.0)
     for k in range(1, 5):
         a.step()
         b.step()
-        assert a.outputs()[0] == pytest.approx(lag(0.5 * k, 1.0), rel=1e-14)
-        assert b.outputs()[0] == pytest.approx(lag(0.5 * k, -3.0, 0.5, 4.0), rel=1e-14)
-        assert a.outputs()[2] == b.outputs()[2] == k
+        assert demo_outputs(a)[0] == pytest.approx(lag(0.5 * k, 1.0), rel=1e-14)
+        assert demo_outputs(b)[0] == pytest.approx(lag(0.5 * k, -3.0, 0.5, 4.0), rel=1e-14)
+        assert demo_outputs(a)[2] == demo_outputs(b)[2] == k
     a.free()
     b.free()
 
 
-def test_fmus_embedding_modules_of_the_same_name_do_not_collide(demo_fmu, demo_dir, tmp_path):
+def test_fmus_embedding_modules_of_the_same_name_do_not_collide(demo_fmu, demo_dir, tmp_path, fmi_instance):
     other_src = shutil.copytree(DEMO, tmp_path / "src" / "demo_fmu")  # same folder, slave and module names
     (other_src / "demo_helpers.py").write_text("GAIN = 3.0\n")
     other_fmu = build_fmu(other_src, tmp_path / "out")
@@ -339,19 +299,19 @@ def test_fmus_embedding_modules_of_the_same_name_do_not_collide(demo_fmu, demo_d
     # a host that already imported its own 'demo_helpers' must not leak it into either FMU
     sys.modules["demo_helpers"] = types.SimpleNamespace(GAIN=-1.0)
     try:
-        a, b = Instance(demo_dir, "a", u=1.0), Instance(other, "b", u=1.0)
+        a, b = fmi_instance(demo_dir, "a", u=1.0), fmi_instance(other, "b", u=1.0)
         a.step()
         b.step()
-        assert a.outputs()[0] == pytest.approx(2.0 * (1 - math.exp(-0.25)), rel=1e-14)
-        assert b.outputs()[0] == pytest.approx(3.0 * (1 - math.exp(-0.25)), rel=1e-14)
+        assert demo_outputs(a)[0] == pytest.approx(2.0 * (1 - math.exp(-0.25)), rel=1e-14)
+        assert demo_outputs(b)[0] == pytest.approx(3.0 * (1 - math.exp(-0.25)), rel=1e-14)
         a.free()
         b.free()
     finally:
         del sys.modules["demo_helpers"]
 
 
-def test_fmu_state_round_trip_reproduces_outputs(demo_dir):
-    inst = Instance(demo_dir, u=1.0, K=0.7)
+def test_fmu_state_round_trip_reproduces_outputs(demo_dir, fmi_instance):
+    inst = fmi_instance(demo_dir, u=1.0, K=0.7)
     for _ in range(3):
         inst.step()
     state = inst.fmu.getFMUstate()
@@ -359,17 +319,17 @@ def test_fmu_state_round_trip_reproduces_outputs(demo_dir):
     first = []
     for _ in range(3):
         inst.step()
-        first.append(inst.outputs())
+        first.append(demo_outputs(inst))
     inst.fmu.setFMUstate(state)
     inst.t = t_saved
     again = []
     for _ in range(3):
         inst.step()
-        again.append(inst.outputs())
+        again.append(demo_outputs(inst))
     assert again == first  # bit for bit, including the Integer step counter and the state vector
     blob = inst.fmu.serializeFMUstate(state)
     inst.fmu.freeFMUstate(state)
-    fresh = Instance(demo_dir, "fresh")  # default parameters and u = 0: everything comes from the blob
+    fresh = fmi_instance(demo_dir, "fresh")  # default parameters and u = 0: everything comes from the blob
     restored = fresh.fmu.deSerializeFMUstate(blob)
     fresh.fmu.setFMUstate(restored)
     fresh.fmu.freeFMUstate(restored)
@@ -377,7 +337,7 @@ def test_fmu_state_round_trip_reproduces_outputs(demo_dir):
     replay = []
     for _ in range(3):
         fresh.step()
-        replay.append(fresh.outputs())
+        replay.append(demo_outputs(fresh))
     assert replay == first
     inst.free()
     fresh.free()
@@ -403,32 +363,7 @@ def test_libcosimpy_steps_to_the_same_outputs_as_fmpy(demo_fmu):
     assert (y, e, steps) == (ref["y"][-1], ref["e"][-1], 6)
 
 
-def _libpython() -> Path | None:
-    if not sysconfig.get_config_var("Py_ENABLE_SHARED"):
-        return None
-    lib = Path(sysconfig.get_config_var("LIBDIR")) / sysconfig.get_config_var("INSTSONAME")
-    return lib if lib.is_file() else None
-
-
-@pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not available")
-@pytest.mark.skipif(_libpython() is None, reason="this Python has no shared libpython to preload")
-def test_c_host_runs_the_fmu_twice_and_exits_cleanly(demo_fmu, demo_dir, tmp_path):
-    exe = tmp_path / "fmi2_host"
-    headers = Path(fmpy.__file__).parent / "c-code"
-    subprocess.run(["gcc", "-O1", "-Wall", "-Werror", f"-I{headers}", str(CHOST), "-o", str(exe), "-ldl"],
-                   check=True, capture_output=True, timeout=60)
-    md = fmpy.read_model_description(str(demo_fmu))
-    env = dict(os.environ)
-    env.update(LD_PRELOAD=str(_libpython()),  # pythonfmu #202: the FMU library does not link libpython
-               PYTHONHOME=sys.base_prefix,
-               PYTHONPATH=os.pathsep.join(dict.fromkeys([sysconfig.get_paths()["purelib"],
-                                                         sysconfig.get_paths()["platlib"]])))
-    lib = demo_dir / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"
-    args = [str(exe), str(lib), (demo_dir / "resources").as_uri(), md.guid,
-            str(VR["u"]), "1.5", str(VR["y"]), "6", "0.5"]
-    run = subprocess.run(args, env=env, capture_output=True, text=True, timeout=60)
-    assert run.returncode == 0, run.stderr
+def test_c_host_runs_the_fmu_twice_and_exits_cleanly(demo_fmu, demo_dir, c_host):
+    run = c_host.run(demo_dir, VR["u"], 1.5, VR["y"], 6, 0.5)
     ref = fmpy.simulate_fmu(str(demo_fmu), start_values={"u": 1.5}, stop_time=3.0)["y"][-1]
-    lines = run.stdout.splitlines()
-    assert [line.split()[:2] for line in lines] == [["cycle", "0"], ["cycle", "1"]], run.stdout
-    assert [float(line.split()[2]) for line in lines] == [ref, ref]  # %.17g round-trips exactly
+    assert c_host.values(run) == [ref, ref]

@@ -1,0 +1,168 @@
+"""Shared fixtures and helpers of the FMU tests.
+
+* ``fmu_dirs`` (session): the five FMUs of fmus/ (built once per session by ``built_fmus`` of
+  tests/conftest.py), each extracted once -- fmpy accepts an extracted directory, so nothing is unzipped
+  per test;
+* ``fmi_instance`` (function): a factory of :class:`Instance` -- an fmpy ``FMU2Slave`` instantiated with
+  ``loggingOn`` and a logger that records every message -- freeing what the test left open;
+* ``c_host`` (session): the plain C host tests/fmus/chost/fmi2_host.c compiled once, with the
+  environment an embedded pythonfmu interpreter needs (skips without gcc or a shared libpython).
+"""
+from __future__ import annotations
+
+import functools
+import os
+import shutil
+import subprocess
+import sys
+import sysconfig
+from pathlib import Path
+
+import fmpy
+import pytest
+from fmpy.fmi2 import FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+
+
+CHOST = Path(__file__).parent / "chost" / "fmi2_host.c"
+
+
+@functools.lru_cache(maxsize=None)
+def model_description(path: str):
+    """fmpy's model description of an FMU file or extracted directory (read once per path)."""
+    return fmpy.read_model_description(path)
+
+
+class Instance:
+    """An fmpy FMU2Slave instantiated with loggingOn and a logger that records (status, message).
+
+    ``initialize=True`` runs setupExperiment(start_time), enterInitializationMode, sets ``start`` (name ->
+    value, any causality; the FMI type comes from the model description) and exitInitializationMode.
+    """
+
+    def __init__(self, unzip_dir: Path, name: str = "inst", *, initialize: bool = True, start_time: float = 0.0,
+                 **start):
+        md = model_description(str(unzip_dir))
+        self.variables = {v.name: v for v in md.modelVariables}
+        self.messages: list[tuple[int, str]] = []
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
+        callbacks.allocateMemory = defaultCallbacks.allocateMemory
+        callbacks.freeMemory = defaultCallbacks.freeMemory
+        self._callbacks = callbacks  # keep the ctypes callback alive
+        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(unzip_dir),
+                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+        self.fmu.instantiate(callbacks=callbacks, loggingOn=True)
+        self.freed = False
+        self.t = start_time
+        if initialize:
+            self.fmu.setupExperiment(startTime=start_time)
+            self.fmu.enterInitializationMode()
+            self.set(**start)
+            self.fmu.exitInitializationMode()
+
+    def _log(self, env, instance, status, category, message):
+        self.messages.append((status, message.decode().replace("%%", "%")))
+
+    def set(self, **values):
+        """Set variables by name (``inst.set(**{"K10[1]": 0.1})`` for structured names)."""
+        for name, value in values.items():
+            v = self.variables[name]
+            if v.type == "Boolean":
+                self.fmu.setBoolean([v.valueReference], [bool(value)])
+            elif v.type == "Integer":
+                self.fmu.setInteger([v.valueReference], [int(value)])
+            else:
+                self.fmu.setReal([v.valueReference], [float(value)])
+
+    def get(self, *names) -> list:
+        out = []
+        for name in names:
+            v = self.variables[name]
+            getter = {"Boolean": self.fmu.getBoolean, "Integer": self.fmu.getInteger}.get(v.type, self.fmu.getReal)
+            out.append(getter([v.valueReference])[0])
+        return out
+
+    def step(self, h: float = 0.5):
+        self.fmu.doStep(currentCommunicationPoint=self.t, communicationStepSize=h)
+        self.t += h
+
+    def errors(self) -> list[str]:
+        return [m for s, m in self.messages if s == 3]  # fmi2Error
+
+    def free(self):
+        if not self.freed:
+            self.freed = True
+            self.fmu.terminate()
+            self.fmu.freeInstance()
+
+
+@pytest.fixture
+def fmi_instance():
+    """Factory ``fmi_instance(unzip_dir, name="inst", **start) -> Instance``; frees left-over instances."""
+    made: list[Instance] = []
+
+    def make(unzip_dir, name: str = "inst", **kwargs) -> Instance:
+        inst = Instance(unzip_dir, name, **kwargs)
+        made.append(inst)
+        return inst
+
+    yield make
+    for inst in made:
+        inst.free()
+
+
+@pytest.fixture(scope="session")
+def fmu_dirs(built_fmus, tmp_path_factory) -> dict[str, Path]:
+    """{folder name: extracted directory} of the built FMUs."""
+    root = tmp_path_factory.mktemp("fmus_extracted")
+    return {name: Path(fmpy.extract(str(path), unzipdir=str(root / name))) for name, path in built_fmus.items()}
+
+
+def libpython() -> Path | None:
+    """The shared libpython of this interpreter (None if it has none)."""
+    if not sysconfig.get_config_var("Py_ENABLE_SHARED"):
+        return None
+    lib = Path(sysconfig.get_config_var("LIBDIR")) / sysconfig.get_config_var("INSTSONAME")
+    return lib if lib.is_file() else None
+
+
+class CHost:
+    """The compiled C host: ``run(unzip_dir, vr_in, value, vr_out, steps, h)`` starts it on an FMU
+    (two instantiate/step/free cycles in one process) and returns the Popen; ``values(proc)`` waits,
+    checks exit status 0 and the two output lines, and returns the two printed output values."""
+
+    def __init__(self, exe: Path):
+        self.exe = exe
+        self.env = dict(os.environ)
+        self.env.update(LD_PRELOAD=str(libpython()),  # pythonfmu #202: the FMU library does not link libpython
+                        PYTHONHOME=sys.base_prefix,
+                        PYTHONPATH=os.pathsep.join(dict.fromkeys([sysconfig.get_paths()["purelib"],
+                                                                  sysconfig.get_paths()["platlib"]])))
+
+    def run(self, unzip_dir: Path, vr_in: int, value: float, vr_out: int, steps: int, h: float = 0.5):
+        md = model_description(str(unzip_dir))
+        lib = Path(unzip_dir) / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"
+        args = [str(self.exe), str(lib), Path(unzip_dir, "resources").as_uri(), md.guid,
+                str(vr_in), repr(float(value)), str(vr_out), str(steps), repr(float(h))]
+        return subprocess.Popen(args, env=self.env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+    @staticmethod
+    def values(proc, timeout: float = 120.0) -> list[float]:
+        out, err = proc.communicate(timeout=timeout)
+        assert proc.returncode == 0, err
+        lines = out.splitlines()
+        assert [line.split()[:2] for line in lines] == [["cycle", "0"], ["cycle", "1"]], out
+        return [float(line.split()[2]) for line in lines]  # printed with %.17g: round-trips exactly
+
+
+@pytest.fixture(scope="session")
+def c_host(tmp_path_factory) -> CHost:
+    if shutil.which("gcc") is None:
+        pytest.skip("gcc not available")
+    if libpython() is None:
+        pytest.skip("this Python has no shared libpython to preload")
+    exe = tmp_path_factory.mktemp("chost") / "fmi2_host"
+    headers = Path(fmpy.__file__).parent / "c-code"
+    subprocess.run(["gcc", "-O1", "-Wall", "-Werror", f"-I{headers}", str(CHOST), "-o", str(exe), "-ldl"],
+                   check=True, capture_output=True, timeout=60)
+    return CHost(exe)

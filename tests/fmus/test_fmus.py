@@ -1,0 +1,362 @@
+"""Properties of the five AUV FMUs (fmus/plant, sensors, observer, guidance, controller).
+
+The FMUs are built once per session (``built_fmus``, tests/conftest.py). Their reference results
+(auvcosim.fmus.references; ``<Model>_in.csv``, ``<Model>[_<variant>]_ref.csv``, ``<Model>_ref.opt`` in each
+FMU folder) are computed from the pure models/ functions by emulating how fmpy.simulate_fmu drives a
+co-simulation FMU. Two kinds of comparison:
+
+* an FMU against the reference computed *now* from the committed inputs: bit for bit. The FMU runs
+  the same models code with the same numpy in the same process, so anything else is a bug (timing,
+  a parameter not passed on, state lost in a save/restore ...);
+* the FMU and a fresh generation against the committed ``_ref.csv``: within ``RTOL`` = 1e-12 of each
+  column's largest magnitude. This is what keeps the committed files from going stale; another
+  platform's libm or BLAS may move last bits, hence a tolerance and not equality (on the machine that
+  wrote them ``python -m auvcosim.fmus.references --check`` finds them byte-identical).
+"""
+from __future__ import annotations
+
+import functools
+import math
+import zipfile
+
+import fmpy
+import numpy as np
+import pytest
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import fmi2Discard, fmi2Error
+from fmpy.util import read_csv, read_ref_opt_file
+from fmpy.validation import validate_fmu
+
+from auvcosim.fmus import references as refs
+from auvcosim.fmus.build import build_all, is_stale
+from auvcosim.fmus.interface import Causality, VarType, check_value, interface_table
+
+FOLDERS = refs.FMU_FOLDERS
+SETS = refs.REFERENCE_SETS
+DEFAULT = {s.folder: s for s in SETS if not s.variant}
+RTOL = 1e-12
+
+
+def set_id(ref):
+    return ref.name
+
+
+# -- reference data -------------------------------------------------------------------------------------
+
+def _path(folder, file):
+    return refs.FMUS_ROOT / folder / file
+
+
+@functools.lru_cache(maxsize=None)
+def inputs(folder: str) -> refs.Table:
+    """The committed ``_in.csv``."""
+    return refs.Table.from_csv(_path(folder, DEFAULT[folder].in_file).read_text())
+
+
+@functools.lru_cache(maxsize=None)
+def committed(ref: refs.ReferenceSet) -> refs.Table:
+    return refs.Table.from_csv(_path(ref.folder, ref.ref_file).read_text())
+
+
+@functools.lru_cache(maxsize=None)
+def expected(ref: refs.ReferenceSet) -> refs.Table:
+    """The reference computed now from the models, with the committed inputs."""
+    return refs.reference_outputs(ref, inputs(ref.folder))
+
+
+def output_names(ref) -> tuple[str, ...]:
+    return expected(ref).names[1:]
+
+
+def assert_bits_equal(actual, wanted, what: str):
+    actual, wanted = np.asarray(actual, dtype=float), np.asarray(wanted, dtype=float)
+    assert actual.shape == wanted.shape, what
+    if actual.tobytes() != wanted.tobytes():
+        bad = np.argwhere(actual != wanted)
+        i, j = bad[0]
+        pytest.fail(f"{what}: {len(bad)} values differ, first at row {i} column {j}: "
+                    f"{actual[i, j]!r} != {wanted[i, j]!r} (max |diff| {np.max(np.abs(actual - wanted))!r})")
+
+
+def assert_close_to_scale(actual, wanted, what: str, rtol: float = RTOL):
+    """|actual - wanted| <= rtol * max|wanted| per column (so near-zero entries of a column are judged
+    against the column's scale, not against themselves)."""
+    actual, wanted = np.asarray(actual, dtype=float), np.asarray(wanted, dtype=float)
+    assert actual.shape == wanted.shape, what
+    scale = np.max(np.abs(wanted), axis=0)
+    scale[scale == 0.0] = 1.0
+    worst = float(np.max(np.abs(actual - wanted) / scale))
+    assert worst <= rtol, f"{what}: max deviation {worst!r} of the column scale > {rtol!r}"
+
+
+# -- driving an instance the way fmpy.simulate_fmu does ------------------------------------------------------
+
+def row(folder: str, k: int) -> dict:
+    table = inputs(folder)
+    return dict(zip(table.names[1:], (float(v) for v in table.values[k, 1:])))
+
+
+def start(fmi_instance, fmu_dirs, ref, name="inst"):
+    """An instance of ``ref``'s FMU initialised with its start values and the inputs of t_0."""
+    return fmi_instance(fmu_dirs[ref.folder], name, **ref.start(), **row(ref.folder, 0))
+
+
+def outputs(inst, ref) -> list[float]:
+    return [float(v) for v in inst.get(*output_names(ref))]
+
+
+def run(inst, ref, k_from: int = 0, k_to: int | None = None) -> np.ndarray:
+    """Steps k_from .. k_to-1: inputs of t_k, doStep(t_k, t_k+1 - t_k); outputs at t_k+1, one row per step."""
+    times = inputs(ref.folder).column("time")
+    k_to = len(times) - 1 if k_to is None else k_to
+    out = []
+    for k in range(k_from, k_to):
+        inst.set(**row(ref.folder, k))
+        inst.fmu.doStep(currentCommunicationPoint=times[k], communicationStepSize=times[k + 1] - times[k])
+        out.append(outputs(inst, ref))
+    return np.array(out).reshape(-1, len(output_names(ref)))
+
+
+# -- the build ----------------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("folder", FOLDERS)
+def test_validate_fmu_finds_no_problem(built_fmus, folder):
+    assert validate_fmu(str(built_fmus[folder])) == []
+
+
+def test_rebuild_is_byte_identical(built_fmus, tmp_path):
+    again = build_all(tmp_path, force=True)
+    assert sorted(p.stem for p in again) == sorted(FOLDERS)
+    for path in again:
+        assert path.read_bytes() == built_fmus[path.stem].read_bytes(), path.stem
+        assert not is_stale(refs.FMUS_ROOT / path.stem, path)
+
+
+@pytest.mark.parametrize("folder", FOLDERS)
+def test_readme_interface_table_is_the_generated_one(built_fmus, folder):
+    text = _path(folder, "README.md").read_text()
+    i = text.index(refs.INTERFACE_BEGIN) + len(refs.INTERFACE_BEGIN) + 1
+    j = text.index(refs.INTERFACE_END)
+    assert text[i:j] == interface_table(refs.load_interface(folder))
+    assert refs.readme_text(folder, text) == text  # the reference block too
+    with zipfile.ZipFile(built_fmus[folder]) as zf:  # and the FMU ships this README
+        assert zf.read("documentation/README.md").decode() == text
+
+
+# -- reference files ---------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("folder", FOLDERS)
+def test_committed_references_are_current(folder):
+    fresh_in = refs.reference_inputs(folder)
+    assert inputs(folder).names == fresh_in.names
+    assert_close_to_scale(inputs(folder).values, fresh_in.values, f"{folder} inputs")
+    opt = _path(folder, DEFAULT[folder].opt_file)
+    assert opt.read_text() == refs.opt_text(refs.EXPERIMENTS[folder])
+    opts = read_ref_opt_file(str(opt))
+    assert (opts["StartTime"], opts["StopTime"], opts["StepSize"]) == (
+        inputs(folder).values[0, 0], inputs(folder).values[-1, 0], 0.5)
+    t = inputs(folder).column("time")
+    assert np.array_equal(t, refs.EXPERIMENTS[folder].times()) and np.all(np.diff(t) == 0.5)  # no repeated rows
+    for ref in (s for s in SETS if s.folder == folder):
+        fresh = refs.reference_outputs(ref, fresh_in)
+        assert committed(ref).names == fresh.names
+        assert_close_to_scale(committed(ref).values, fresh.values, ref.name)
+
+
+def test_reference_inputs_exercise_what_they_claim():
+    """The guidance track crosses +-pi in psi_c and finishes; the controller's measured heading is wrapped
+    while psi_d is not; the sensors' default noise is on and bounded."""
+    g = committed(DEFAULT["guidance"])
+    psi_c = g.column("psi_c")
+    assert np.any(np.abs(np.diff(psi_c)) > math.pi)          # the LOS angle jumps across +-pi ...
+    assert np.max(np.abs(np.diff(g.column("psi_d")))) < 0.1   # ... the desired heading does not
+    assert g.column("finished")[-1] == 1 and g.column("wp_index")[-1] == 6
+    c = inputs("controller")
+    assert np.max(c.column("psi_d")) > math.pi and np.max(np.abs(c.column("psi_m"))) <= math.pi
+    s, truth = committed(DEFAULT["sensors"]), inputs("sensors")
+    err = s.column("psi_m")[1:] - truth.column("psi")[:-1]   # standalone: the output at t_k+1 sees row t_k
+    assert 0.0 < np.max(np.abs(err)) <= math.radians(1.0)
+    assert np.array_equal(s.column("x_m")[1:], truth.column("x")[:-1])  # no position noise by default
+
+
+# -- running the FMUs ------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("ref", SETS, ids=set_id)
+def test_fmpy_simulate_fmu_reproduces_the_reference(fmu_dirs, ref):
+    """fmpy.simulate_fmu with the committed _in.csv and _ref.opt: bit-equal to the models, and within
+    RTOL of the committed _ref.csv."""
+    opts = read_ref_opt_file(str(_path(ref.folder, ref.opt_file)))
+    res = fmpy.simulate_fmu(str(fmu_dirs[ref.folder]), start_time=opts["StartTime"], stop_time=opts["StopTime"],
+                            output_interval=opts["StepSize"], relative_tolerance=opts["RelTol"],
+                            input=read_csv(str(_path(ref.folder, ref.in_file))), start_values=ref.start())
+    names = expected(ref).names
+    got = np.column_stack([np.asarray(res[n], dtype=float) for n in names])
+    assert_bits_equal(got, expected(ref).values, ref.name)
+    assert_close_to_scale(got, committed(ref).values, f"{ref.name} vs committed")
+
+
+@pytest.mark.parametrize("folder", FOLDERS)
+def test_libcosimpy_gives_the_outputs_of_fmpy(built_fmus, folder):
+    """libcosim steps the FMU alone; inputs of t_k through an override manipulator before each step."""
+    cosim = pytest.importorskip("libcosimpy.CosimExecution")
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimManipulator import CosimManipulator
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy.CosimSlave import CosimLocalSlave
+
+    ref = DEFAULT[folder]
+    md = fmpy.read_model_description(str(built_fmus[folder]))
+    var = {v.name: v for v in md.modelVariables}
+    log_output_level(CosimLogLevel.ERROR)
+    ex = cosim.CosimExecution.from_step_size(step_size=int(0.5e9))  # ns
+    idx = ex.add_local_slave(local_slave=CosimLocalSlave(fmu_path=str(built_fmus[folder]), instance_name=folder))
+    obs = CosimObserver.create_last_value()
+    ex.add_observer(observer=obs)
+    override = CosimManipulator.create_override()
+    ex.add_manipulator(manipulator=override)
+    for name, value in ref.start().items():
+        setter = {bool: ex.boolean_initial_value, int: ex.integer_initial_value}.get(type(value), ex.real_initial_value)
+        assert setter(slave_index=idx, variable_reference=var[name].valueReference, value=value)
+    first = row(folder, 0)
+    for name, value in first.items():
+        assert ex.real_initial_value(slave_index=idx, variable_reference=var[name].valueReference, value=value)
+    getters = {"Real": obs.last_real_values, "Integer": obs.last_integer_values, "Boolean": obs.last_boolean_values}
+    got = []
+    for k in range(len(inputs(folder).values) - 1):
+        values = row(folder, k)
+        assert override.slave_real_values(idx, [var[n].valueReference for n in values], list(values.values()))
+        assert ex.step(step_count=1)
+        got.append([float(getters[var[n].type](slave_index=idx, variable_references=[var[n].valueReference])[0])
+                    for n in output_names(ref)])
+    assert_bits_equal(got, expected(ref).values[1:, 1:], f"{folder} in libcosim")
+
+
+def test_all_reference_sets_side_by_side_in_one_process(fmu_dirs, fmi_instance):
+    """All five FMUs, and several instances of each with different parameters, instantiated together and
+    stepped interleaved in one process: each gives its reference (= what fmpy gives it alone), bit for bit."""
+    insts = [(ref, start(fmi_instance, fmu_dirs, ref, ref.name)) for ref in SETS]
+    got = {ref.name: [outputs(inst, ref)] for ref, inst in insts}
+    n_max = max(len(inputs(f).values) for f in FOLDERS) - 1
+    for k in range(n_max):
+        for ref, inst in insts:
+            if k < len(inputs(ref.folder).values) - 1:
+                got[ref.name].extend(run(inst, ref, k, k + 1).tolist())
+    for ref, _ in insts:
+        assert_bits_equal(got[ref.name], expected(ref).values[:, 1:], f"{ref.name} side by side")
+
+
+_C_HOST_CASES = {  # folder: (input, value, output, steps)
+    "plant": ("tau_X", 400.0, "u", 6),
+    "sensors": ("u", 1.5, "u_m", 6),
+    "observer": ("x_m", 10.0, "x_hat", 6),
+    "guidance": ("y_m", 30.0, "psi_d", 6),
+    "controller": ("u_d", 1.0, "tau_X", 6),
+}
+
+
+@pytest.fixture(scope="module")
+def c_host_runs(c_host, fmu_dirs):
+    """The C host started on all five FMUs at once (each process: instantiate, step, free, twice)."""
+    procs = {}
+    for folder, (inp, value, out, steps) in _C_HOST_CASES.items():
+        var = {v.name: v for v in fmpy.read_model_description(str(fmu_dirs[folder])).modelVariables}
+        procs[folder] = c_host.run(fmu_dirs[folder], var[inp].valueReference, value, var[out].valueReference, steps)
+    return procs
+
+
+@pytest.mark.parametrize("folder", FOLDERS)
+def test_c_host_runs_each_fmu_twice_and_exits_cleanly(c_host, c_host_runs, fmu_dirs, folder):
+    inp, value, out, steps = _C_HOST_CASES[folder]
+    values = c_host.values(c_host_runs[folder])
+    ref = fmpy.simulate_fmu(str(fmu_dirs[folder]), start_values={inp: value}, stop_time=0.5 * steps,
+                            output_interval=0.5)[out][-1]
+    assert ref != 0.0  # the chosen input reaches the output
+    assert values == [ref, ref]
+
+
+# -- FMU state --------------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("ref", SETS, ids=set_id)
+def test_fmu_state_restore_continues_bit_identically(fmu_dirs, fmi_instance, ref):
+    """getFMUstate at mid-run, continue, setFMUstate, continue again: same bits. Then serialize, and
+    deserialize into a fresh instance initialised with *default* parameters and zero inputs: it continues
+    like the original (parameters, the sensors' generator words, the controller's theta^ and held
+    inputs, the observer's held samples all travel with the state)."""
+    n = len(inputs(ref.folder).values) - 1
+    mid = n // 2
+    inst = start(fmi_instance, fmu_dirs, ref)
+    first = run(inst, ref, 0, mid)
+    state = inst.fmu.getFMUstate()
+    second = run(inst, ref, mid, n)
+    assert_bits_equal(np.vstack([first, second]), expected(ref).values[1:, 1:], ref.name)
+    inst.fmu.setFMUstate(state)
+    assert_bits_equal(run(inst, ref, mid, n), second, f"{ref.name} after setFMUstate")
+    blob = inst.fmu.serializeFMUstate(state)
+    inst.fmu.freeFMUstate(state)
+    fresh = fmi_instance(fmu_dirs[ref.folder], "fresh")
+    run(fresh, DEFAULT[ref.folder], 0, 3)  # a fresh instance that has already run a little, with defaults
+    restored = fresh.fmu.deSerializeFMUstate(blob)
+    fresh.fmu.setFMUstate(restored)
+    fresh.fmu.freeFMUstate(restored)
+    assert_bits_equal(run(fresh, ref, mid, n), second, f"{ref.name} deserialized into a fresh instance")
+    assert fresh.errors() == [] and inst.errors() == []
+
+
+# -- bad values -------------------------------------------------------------------------------------------
+
+def _bad_values(var) -> list:
+    if var.type == VarType.Integer:  # only values an fmi2Integer (int32) can carry
+        return [b for b in ((var.min - 1) if var.min is not None else None,
+                            (var.max + 1) if var.max is not None else None)
+                if b is not None and -2 ** 31 <= b < 2 ** 31]
+    bad = [math.nan, math.inf]
+    if var.min is not None:
+        bad.append(var.min - max(1.0, abs(var.min)))
+    if var.max is not None:
+        bad.append(var.max + max(1.0, abs(var.max)))
+    return bad
+
+
+@pytest.mark.parametrize("folder", FOLDERS)
+def test_bad_parameter_values_are_rejected_naming_variable_value_and_range(fmu_dirs, fmi_instance, folder):
+    """Every Real parameter: NaN, inf and values beyond min/max; every bounded Integer parameter: min - 1 and
+    max + 1. Each is rejected (the old value kept) with an fmi2Error message naming variable, value and
+    range; the next doStep returns fmi2Discard; a valid value clears it and the run goes on unharmed."""
+    ref = DEFAULT[folder]
+    params = [v for v in refs.load_interface(folder)
+              if v.causality == Causality.parameter and v.type in (VarType.Real, VarType.Integer)]
+    inst = start(fmi_instance, fmu_dirs, ref)
+    checked = 0
+    for var in params:
+        for bad in _bad_values(var):
+            n_seen = len(inst.messages)
+            inst.set(**{var.name: bad})
+            problem = check_value(var, bad)
+            shown = repr(bad if var.type == VarType.Integer else float(bad))
+            assert problem is not None and var.name in problem and shown in problem and "range" in problem
+            new = inst.messages[n_seen:]
+            assert len(new) == 1 and new[0][0] == fmi2Error, new
+            assert new[0][1].startswith(f"fmi2Set{var.type.value}: {problem}; value rejected"), new
+            with pytest.raises(FMICallException) as exc:
+                inst.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.5)
+            assert exc.value.status == fmi2Discard
+            assert any(s == fmi2Error and "refused" in m and problem in m for s, m in inst.messages[n_seen:])
+            inst.set(**{var.name: var.start})  # a valid value clears the problem
+            checked += 1
+    assert checked >= len(params)
+    assert_bits_equal(run(inst, ref, 0, 4), expected(ref).values[1:5, 1:], f"{folder} after the rejections")
+
+
+def test_simulate_fmu_with_a_bad_start_value_stops_at_the_start(fmu_dirs):
+    """What a user of fmpy.simulate_fmu sees: fmpy takes the fmi2Discard of the first doStep as 'the FMU
+    terminated' and returns only the start time -- no wrong numbers; the reason is in the log."""
+    messages = []
+
+    def logger(component, instance, status, category, message):
+        messages.append((status, message.decode()))
+
+    res = fmpy.simulate_fmu(str(fmu_dirs["guidance"]), start_values={"rho0": -1.0}, stop_time=5.0,
+                            output_interval=0.5, debug_logging=True, logger=logger)
+    assert set(res["time"]) == {0.0}
+    assert any(s == fmi2Error and "rho0 = -1.0 m is outside the allowed range [1e-06, 1000000.0] m" in m
+               for s, m in messages), messages
