@@ -31,7 +31,7 @@ parameter values come from each FMU's declaration (``INTERFACE`` of its ``slave.
 of the Integer selectors (``parameter_set``, ``method``, ``law`` ...) is restated here on purpose, so
 a change of the slave's mapping shows up as a difference.
 
-Command line (rewrites files in the source tree)::
+Command line (rewrites the files beside this module, i.e. in the source tree of an editable install)::
 
     python -m auvcosim.fmus.references            # write all reference files and README tables
     python -m auvcosim.fmus.references --readme   # only rewrite the README interface/reference blocks

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import fmpy
 import pytest
-from fmpy.fmi2 import FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+from fmpy.fmi2 import FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Error
 
 
 CHOST = Path(__file__).parent / "chost" / "fmi2_host.c"
@@ -87,7 +87,7 @@ class Instance:
         self.t += h
 
     def errors(self) -> list[str]:
-        return [m for s, m in self.messages if s == 3]  # fmi2Error
+        return [m for s, m in self.messages if s == fmi2Error]
 
     def free(self):
         if not self.freed:

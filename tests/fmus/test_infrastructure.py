@@ -27,7 +27,7 @@ from fmpy.validation import validate_fmu
 
 from auvcosim.fmus import build, interface
 from auvcosim.fmus.build import BuildError, build_all, build_fmu, is_stale, read_build_record, rewrite_imports
-from auvcosim.fmus.interface import (Causality, Initial, InterfaceError, Var, Variability, VarType, check_value,
+from auvcosim.fmus.interface import (Causality, InterfaceError, Var, Variability, VarType, check_value,
                                      interface_table, output_dependencies)
 
 DEMO = Path(__file__).parent / "demo_fmu"
