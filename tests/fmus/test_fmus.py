@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import functools
 import math
+import subprocess
+import sys
 import zipfile
 
 import fmpy
@@ -28,7 +30,7 @@ from fmpy.util import read_csv, read_ref_opt_file
 from fmpy.validation import validate_fmu
 
 from auvcosim.fmus import references as refs
-from auvcosim.fmus.build import build_all, is_stale
+from auvcosim.fmus.build import BuildError, build_fmu, is_stale
 from auvcosim.fmus.interface import Causality, VarType, check_value, interface_table
 
 FOLDERS = refs.FMU_FOLDERS
@@ -124,12 +126,24 @@ def test_validate_fmu_finds_no_problem(built_fmus, folder):
     assert validate_fmu(str(built_fmus[folder])) == []
 
 
-def test_rebuild_is_byte_identical(built_fmus, tmp_path):
-    again = build_all(tmp_path, force=True)
+def test_rebuild_in_another_process_is_byte_identical(built_fmus, tmp_path):
+    code = "import sys; from auvcosim.fmus.build import build_all; build_all(sys.argv[1], force=True)"
+    subprocess.run([sys.executable, "-c", code, str(tmp_path)], check=True, capture_output=True, timeout=300)
+    again = sorted(tmp_path.glob("*.fmu"))
     assert sorted(p.stem for p in again) == sorted(FOLDERS)
     for path in again:
         assert path.read_bytes() == built_fmus[path.stem].read_bytes(), path.stem
         assert not is_stale(refs.FMUS_ROOT / path.stem, path)
+
+
+@pytest.mark.xfail(strict=True, raises=BuildError,
+                   reason="build.py: build_fmu imports the slave module by its hashed name; when an instance "
+                          "of the same FMU already runs in the process, sys.modules holds pythonfmu's copy of "
+                          "that module (its classes derive from the FMU's private pythonfmu), so no "
+                          "Fmi2Slave subclass is found")
+def test_build_in_a_process_that_already_runs_the_fmu(fmu_dirs, fmi_instance, tmp_path):
+    fmi_instance(fmu_dirs["controller"], "already_running")
+    build_fmu(refs.FMUS_ROOT / "controller", tmp_path)
 
 
 @pytest.mark.parametrize("folder", FOLDERS)
