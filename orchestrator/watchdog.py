@@ -20,8 +20,9 @@ When the child finishes (normally or with discard/error/fatal/divergence) its ow
 the child is raised again in the parent; a child that dies (a crash in native code) gives
 ``status = 'error'`` with the partial rows. Nothing is left running in any case.
 
-How the child observes the calls: it wraps the methods of ``fmpy.fmi2.FMU2Slave`` (the class the
-master instantiates) so that each reports its call. This is done only in the child, which exists for
+How the child observes the calls: every fmpy ``FMU2Slave`` created in the child gets the entries of its
+FMI function table (``_functions``, through which fmpy's methods and a master calling the raw
+functions alike make every call) wrapped so that each call is reported. This is done only in the child, which exists for
 this one run. Cost: two shared-memory writes per FMI call and one pipe
 message per step, plus reading the recorded variables once more per step (the rows are read through
 the same FMI getters the master uses, between steps, so the values are the master's).
@@ -46,10 +47,16 @@ from .master import CoSimulation, CosimResult, Experiment, System, check_system,
 # layout of the shared array written by the child
 _START, _INSTANCE, _FUNCTION, _TIME, _PHASE = range(5)
 _PHASE_LOADING, _PHASE_STEPPING = 0.0, 1.0
-_WATCHED = ("instantiate", "setupExperiment", "enterInitializationMode", "exitInitializationMode", "doStep",
-            "getReal", "getInteger", "getBoolean", "getString", "setReal", "setInteger", "setBoolean",
-            "setString", "terminate", "freeInstance", "reset", "getFMUstate", "setFMUstate")
-_FMI_NAMES = tuple("fmi2" + m[0].upper() + m[1:] for m in _WATCHED)
+
+
+def _fmi_names() -> tuple:
+    """The fmi2 functions of fmpy's FMU2Slave, in a fixed order (the code written to the shared array)."""
+    from fmpy.fmi2 import FMU2Slave
+
+    return tuple(sorted(n for n in dir(FMU2Slave) if n.startswith("fmi2")))
+
+
+_FMI_NAMES = _fmi_names()
 
 
 @dataclass(frozen=True)
@@ -140,39 +147,45 @@ def _child_main(conn, shared, system: System, exp: Experiment, workdir: str) -> 
     slaves: dict = {}
     first_step = [True]
     base = fmi2.FMU2Slave
+    codes = {name: float(i) for i, name in enumerate(_FMI_NAMES)}
 
-    def watched(method: str, code: float):
-        original = getattr(base, method)
+    class Reported:
+        """Stands in for one ctypes function of one instance: reports the call, then makes it."""
 
-        def call(self, *args, **kwargs):
-            if method == "doStep":
-                shared[_TIME] = float(args[0] if args else kwargs.get("currentCommunicationPoint", shared[_TIME]))
+        def __init__(self, fn, name: str, instance: float):
+            self.fn, self.name, self.code, self.instance = fn, name, codes.get(name, -1.0), instance
+            self.restype, self.argtypes = fn.restype, fn.argtypes
+            self.argnames = getattr(fn, "argnames", None)
+
+        def __call__(self, *args):
+            if self.name == "fmi2DoStep":
+                shared[_TIME] = float(args[1])       # (component, currentCommunicationPoint, h, noSetPrior)
                 if first_step[0]:
                     first_step[0] = False
-                    send_row(0)           # the master recorded row 0 just before the first doStep
+                    send_row(0)                      # the master recorded row 0 just before the first doStep
                     shared[_PHASE] = _PHASE_STEPPING
-            shared[_INSTANCE] = index.get(self.instanceName, -1.0)
-            shared[_FUNCTION] = code
+            shared[_INSTANCE] = self.instance
+            shared[_FUNCTION] = self.code
             shared[_START] = time.monotonic()
             try:
-                return original(self, *args, **kwargs)
+                return self.fn(*args)
             finally:
                 shared[_START] = 0.0
-
-        call.__name__ = method
-        return call
 
     init = base.__init__
 
     def __init__(self, *args, **kwargs):
         init(self, *args, **kwargs)
         slaves[self.instanceName] = self
+        inst = index.get(self.instanceName, -1.0)
+        for name, fn in list(self._functions.items()):
+            self._functions[name] = Reported(fn, name, inst)
 
-    # patch the class itself (fmpy's constructors call super(FMU2Slave, self), so a subclass bound to
-    # the module name would recurse); this child exists for this one run only
+    # Every FMI call of fmpy goes through the instance's function table ``_functions`` (fmpy's own
+    # methods and a master calling the raw functions alike), so wrapping its entries sees them all.
+    # The class is patched, not subclassed: fmpy's constructors call super(FMU2Slave, self). This
+    # child exists for this one run only.
     base.__init__ = __init__
-    for i, m in enumerate(_WATCHED):
-        setattr(base, m, watched(m, float(i)))
 
     try:
         names, plan = _record_plan(system, exp)
@@ -305,7 +318,8 @@ def _instance_name(system: System, shared) -> str | None:
 def _timeout_error(system: System, shared, limit: float, what: str, in_call: bool) -> StepTimeoutError:
     name = _instance_name(system, shared)
     t = float(shared[_TIME])
-    function = _FMI_NAMES[int(shared[_FUNCTION])] if in_call else None
+    code = int(shared[_FUNCTION])
+    function = _FMI_NAMES[code] if in_call and 0 <= code < len(_FMI_NAMES) else None
     if what == "step":
         msg = (f"FMU {name!r}: {function} at t = {t:g} s did not return within the step timeout of "
                f"{limit:g} s; the co-simulation process was killed")
