@@ -6,6 +6,7 @@
   the FMUs; writes DIR/results.csv, DIR/indices.json and plots
 - ``auv-cosim validate PATH`` -- check an FMU or an SSP archive
 - ``auv-cosim mission`` -- the same mission in-process (no FMI), the four controller cases
+- ``auv-cosim reproduce [--out DIR]`` -- the paper's Tables 1-2, figures and report, through the FMUs
 """
 from __future__ import annotations
 
@@ -151,6 +152,29 @@ def _cmd_validate(args) -> int:
     return 0
 
 
+def _cmd_reproduce(args) -> int:
+    from auvcosim.orchestrator.reproduce import ReproduceConfig, reproduce
+
+    cfg = ReproduceConfig(seeds=args.seeds, workers=args.workers)
+    progress, close = _progress("reproduce")
+    try:
+        summary = reproduce(args.out, cfg, args.fmu_dir, progress=progress)
+    finally:
+        close()
+    t1, t2 = summary["tables"]["paper/t1"], summary["tables"]["paper/t2deg"]
+    print(f"reproduction written to {args.out}/ in {summary['wall_time_s']:.1f} s ({summary['jobs']} co-simulations)")
+    print(f"{'':8}{'ASB adapt.':>12}{'ASB perf.':>12}{'DCAL adapt.':>12}{'DCAL perf.':>12}")
+    for title, tab in (("Table 1 (no noise)", t1), ("Table 2 (noise, yaw Gamma in degrees)", t2)):
+        print(title)
+        for row, cells in tab.items():
+            print(f"{row:<8}" + "".join(f"{c:>12.12}" for c in cells))
+    print(f"report: {args.out}/report.md")
+    if summary["failed_jobs"]:
+        print(f"auv-cosim: {len(summary['failed_jobs'])} runs failed: {sorted(summary['failed_jobs'])}", file=sys.stderr)
+        return 1
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="auv-cosim",
@@ -199,6 +223,17 @@ def build_parser() -> argparse.ArgumentParser:
                                 "misses and step-time jitter")
         s.add_argument("--fmu-dir", metavar="DIR", help="where the FMUs are built (default as for build-fmus)")
         s.set_defaults(func=func)
+
+    r = sub.add_parser("reproduce", help="reproduce the paper's Tables 1-2 and figures through the FMUs",
+                       description="Run the paper's four controller cases with and without noise for both parameter "
+                                   "sets, the drift study, the modifications, the observer study and a Monte Carlo over "
+                                   "noise seeds through the five FMUs, and write table1.csv, table2.csv, the figures "
+                                   "and report.md into DIR.")
+    r.add_argument("--out", default="reproduction", metavar="DIR", help="output folder (default: ./reproduction)")
+    r.add_argument("--seeds", type=int, default=20, help="noise seeds of the Monte Carlo table (default 20)")
+    r.add_argument("--workers", type=int, default=None, help="worker processes (default: CPU count)")
+    r.add_argument("--fmu-dir", metavar="DIR", help="where the FMUs are built (default as for build-fmus)")
+    r.set_defaults(func=_cmd_reproduce)
 
     v = sub.add_parser("validate", help="check an FMU (.fmu) or an SSP archive (.ssp)",
                        description="Validate an FMU with fmpy's checks, or an SSP archive against the SSP schema and "

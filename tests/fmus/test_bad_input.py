@@ -72,9 +72,9 @@ CASES = [(fmu, var) for fmu, iface in INTERFACES.items() for var in iface
 
 
 def test_the_table_covers_every_fmu_and_is_not_trivial():
-    assert set(INTERFACES) == {"plant", "sensors", "observer", "guidance", "controller"}
+    assert set(INTERFACES) == {"plant", "sensors", "observer", "guidance", "controller", "reference"}
     per_fmu = {fmu: sum(1 for f, _ in CASES if f == fmu) for fmu in INTERFACES}
-    assert all(n >= 5 for n in per_fmu.values()), per_fmu
+    assert all(n >= 4 for n in per_fmu.values()), per_fmu   # the reference FMU has 4 parameters
     n_values = sum(len(bad_values(v)) for _, v in CASES)
     print(f"\nbad-input table: {len(CASES)} variables, {n_values} bad values; per FMU {per_fmu}")
     assert n_values >= 3 * len(CASES) // 2

@@ -130,7 +130,10 @@ def test_rebuild_in_another_process_is_byte_identical(built_fmus, tmp_path):
     code = "import sys; from auvcosim.fmus.build import build_all; build_all(sys.argv[1], force=True)"
     subprocess.run([sys.executable, "-c", code, str(tmp_path)], check=True, capture_output=True, timeout=300)
     again = sorted(tmp_path.glob("*.fmu"))
-    assert sorted(p.stem for p in again) == sorted(FOLDERS)
+    from auvcosim.fmus.build import discover
+
+    assert sorted(p.stem for p in again) == sorted(f.name for f in discover())   # the five + the reference FMU
+    assert set(FOLDERS) <= {p.stem for p in again}
     for path in again:
         assert path.read_bytes() == built_fmus[path.stem].read_bytes(), path.stem
         assert not is_stale(refs.FMUS_ROOT / path.stem, path)

@@ -1,0 +1,92 @@
+"""The paper's claims, each measured (shorter horizons where needed), and the reproduction pipeline."""
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from auvcosim.models import controllers as ctl
+from auvcosim.models import sensors as sn
+from auvcosim.models.params import PAPER
+from auvcosim.orchestrator.auv_system import run_cosim
+from auvcosim.orchestrator.closed_loop import ControllerCase, run_closed_loop
+from auvcosim.orchestrator.reproduce import (DRIFT_FACTOR, GAMMA_DEG, ReproduceConfig, observer_study,
+                                             paper_scenario, reproduce)
+
+BASE = paper_scenario()
+
+
+def test_claim1_perfect_model_beats_adaptive_without_noise(built_fmus):
+    """Section 4.3.1 through the FMUs: the perfect-model laws beat their adaptive counterparts."""
+    J = {case: run_cosim(BASE.with_case(case, duration=200.0), built_fmus)[0].indices for case in ControllerCase}
+    for law in ("ASB", "DCAL"):
+        ad, pf = J[ControllerCase[f"{law}_ADAPTIVE"]], J[ControllerCase[f"{law}_PERFECT"]]
+        for row in ("J_uv", "J_r", "J_psi"):
+            assert pf[row] < ad[row], (law, row)
+    # J_tau of the perfect-model cases at the paper's level (Table 1: 4.56) -- the scenario's purpose
+    assert 3.0 < J[ControllerCase.DCAL_PERFECT]["J_tau"] < 6.0
+
+
+def test_claim2_asb_drifts_with_noise_dcal_stays_bounded(built_fmus):
+    """With noise (51)-(54) and the yaw gains in degree units, ASB's theta^3 leaves [0, 2 theta3]
+    within 400 s (the master stops it as a divergence) while DCAL's estimates stay bounded."""
+    bounds = {("controller", "theta_hat[3]"): DRIFT_FACTOR * PAPER.theta[2]}
+    noisy = replace(BASE, sensors=sn.PAPER_NOISE)
+    mk = lambda law: replace(noisy, controller=ctl.ControllerConfig(law=law, Gamma=GAMMA_DEG))  # noqa: E731
+    asb, raw = run_cosim(mk("asb"), built_fmus, bounds=bounds)
+    assert raw.status == "diverged" and "theta_hat[3]" in str(raw.error)
+    dcal, raw = run_cosim(mk("dcal"), built_fmus, bounds=bounds)
+    assert raw.status == "ok"
+    th = np.column_stack([dcal[f"theta_hat{i}"] for i in range(1, 9)]) / PAPER.theta
+    assert np.all((th > 0.1) & (th < 2.5))          # bounded (theta4, theta6 adapt on the turns)
+    assert 0.5 < th[:, 2].min() and th[:, 2].max() < 1.0   # and theta^3 does not drift
+    # without noise the same ASB run does not drift: the noise is the cause
+    clean, raw = run_cosim(replace(mk("asb"), sensors=sn.NO_NOISE), built_fmus, bounds=bounds)
+    assert raw.status == "ok"
+
+
+@pytest.mark.parametrize("mod,gain", [("sigma", 1e-6), ("e1", 1e-4)])
+def test_claim4_modifications_stop_the_drift(mod, gain):
+    """sigma- and e1-modification keep ASB's theta^3 near theta^(0) where plain ASB drifts (in-process,
+    bit-identical to the co-simulation)."""
+    noisy = replace(BASE, sensors=sn.PAPER_NOISE, duration=600.0)
+    th0 = tuple(0.8 * PAPER.theta)
+    plain = run_closed_loop(replace(noisy, controller=ctl.ControllerConfig(law="asb", Gamma=GAMMA_DEG)))
+    fixed = run_closed_loop(replace(noisy, controller=ctl.ControllerConfig(
+        law="asb", Gamma=GAMMA_DEG, modification=mod, mod_gain=gain, theta_bar=th0)))
+    assert plain["theta_hat3"][-1] > DRIFT_FACTOR * PAPER.theta[2]
+    assert fixed["theta_hat3"].max() < 1.2 * PAPER.theta[2]
+    assert all(np.isfinite(list(fixed.indices.values())))
+
+
+def test_claim5_noisy_dcal_adaptive_close_to_perfect():
+    noisy = replace(BASE, sensors=sn.PAPER_NOISE)
+    ad = run_closed_loop(noisy.with_case(ControllerCase.DCAL_ADAPTIVE)).indices
+    pf = run_closed_loop(noisy.with_case(ControllerCase.DCAL_PERFECT)).indices
+    assert 1.0 < ad["J_uv"] / pf["J_uv"] < 1.5     # the paper: 0.0067 / 0.0048 = 1.40
+
+
+def test_claim6_observer_beats_differencing(built_fmus):
+    """Section 3.4 through the FMUs: +-1 m position noise, K10 = 0.001 I, K20 = I, 2 Hz."""
+    res = observer_study(built_fmus, duration=200.0)
+    for method in ("nonlinear", "kalman"):
+        for ax in ("rms_u", "rms_v"):
+            assert res[method][ax] < 0.05 * res["differencing"][ax], (method, ax)
+    assert res["differencing"]["rms_u"] > 1.0     # differencing +-1 m noise at 2 Hz: ~ sqrt(2/3)/0.5 m/s
+
+
+def test_reproduce_pipeline_smoke(built_fmus, tmp_path):
+    """The whole pipeline at a short horizon: every table, figure and the report are written."""
+    cfg = ReproduceConfig(parameter_sets=("paper",), seeds=2, workers=2, duration=20.0, long_horizon=20.0,
+                          drift_seeds=2)
+    s = reproduce(tmp_path, cfg, fmu_dir=built_fmus["plant"].parent)
+    assert not s["failed_jobs"]
+    for f in ("table1.csv", "table2.csv", "report.md", "results.json", "fig2_observer.png",
+              "fig5_parameters_no_noise.png", "fig6_tracking.png", "fig7_parameters_noise.png", "fig8_dcal_noise.png",
+              "path.png", "drift_modifications.png"):
+        assert (tmp_path / f).stat().st_size > 0, f
+    rows = (tmp_path / "table1.csv").read_text().splitlines()
+    assert rows[0] == "index,ASB adaptive,ASB perfect,DCAL adaptive,DCAL perfect"
+    assert [r.split(",")[0] for r in rows[1:]] == ["J_uv", "J_r", "J_psi", "J_tau"]
+    report = (tmp_path / "report.md").read_text()
+    assert "Table 1" in report and "Table 2" in report and "The claims, measured" in report
