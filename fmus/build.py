@@ -343,6 +343,15 @@ def _staged_import(stage: Path, slave_module: str, package: str):
         if rel != "__init__.py":
             mod = importlib.import_module(f"pythonfmu.{rel[:-3]}")
             aliases[f"{package}.pythonfmu.{rel[:-3]}"] = mod
+    def ours(name: str) -> bool:
+        return name == slave_module or name == package or name.startswith(package + ".")
+
+    # An instance of this very FMU may already run in the process: pythonfmu then holds the slave
+    # module (and its private package) in sys.modules under the same names. Set them aside for the
+    # staged import and put them back afterwards, so the running instance is not disturbed.
+    parked = {name: mod for name, mod in sys.modules.items() if ours(name)}
+    for name in parked:
+        del sys.modules[name]
     saved_path = list(sys.path)
     saved_bytecode = sys.dont_write_bytecode
     sys.dont_write_bytecode = True
@@ -354,8 +363,9 @@ def _staged_import(stage: Path, slave_module: str, package: str):
         sys.path[:] = [p for p in saved_path]
         sys.dont_write_bytecode = saved_bytecode
         for name in list(sys.modules):
-            if name == slave_module or name == package or name.startswith(package + "."):
+            if ours(name):
                 del sys.modules[name]
+        sys.modules.update(parked)
         importlib.invalidate_caches()
 
 

@@ -139,14 +139,11 @@ def test_rebuild_in_another_process_is_byte_identical(built_fmus, tmp_path):
         assert not is_stale(refs.FMUS_ROOT / path.stem, path)
 
 
-@pytest.mark.xfail(strict=True, raises=BuildError,
-                   reason="build.py: build_fmu imports the slave module by its hashed name; when an instance "
-                          "of the same FMU already runs in the process, sys.modules holds pythonfmu's copy of "
-                          "that module (its classes derive from the FMU's private pythonfmu), so no "
-                          "Fmi2Slave subclass is found")
-def test_build_in_a_process_that_already_runs_the_fmu(fmu_dirs, fmi_instance, tmp_path):
+def test_build_in_a_process_that_already_runs_the_fmu(fmu_dirs, fmi_instance, built_fmus, tmp_path):
+    """build_fmu sets the running FMU's modules aside and restores them: same bytes as a fresh build."""
     fmi_instance(fmu_dirs["controller"], "already_running")
-    build_fmu(refs.FMUS_ROOT / "controller", tmp_path)
+    path = build_fmu(refs.FMUS_ROOT / "controller", tmp_path)
+    assert path.read_bytes() == built_fmus["controller"].read_bytes()
 
 
 @pytest.mark.parametrize("folder", FOLDERS)
