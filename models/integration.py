@@ -86,6 +86,9 @@ def integrate_step(f: RHS, t0: float, x0, h: float, u, p, cfg: IntegratorConfig 
     if not (h > 0.0 and math.isfinite(h)):
         raise ParameterError(f"step size h = {h!r} s is outside the allowed range (0, inf) s")
     if cfg.method is IntegrationMethod.RK4:
+        fast = getattr(f, "_rk4_fast", None)  # a model's bit-identical private RK4 (e.g. plant.vehicle_rhs)
+        if fast is not None:
+            return fast(t0, x0, h, u, p, substeps(h, cfg.max_step))
         return rk4_step(f, t0, x0, h, u, p, substeps(h, cfg.max_step))
     from scipy.integrate import solve_ivp
 

@@ -61,8 +61,9 @@ A flat float ndarray, layout :data:`STATE_NAMES` (length :data:`STATE_SIZE` = 20
 
 All entries are exactly representable integers where they are integers (k < 2**53, 32-bit words).
 The generator's full state lives in the state vector, so :func:`sensor_step` is a pure function
-of ``(state, truth, t, cfg)``: it rebuilds the ``numpy.random.Generator`` from the words only when a
-sample is due (about 10 us, i.e. only at 2 Hz), draws, and writes the advanced words into the new
+of ``(state, truth, t, cfg)``: when a sample is due it takes a ``numpy.random.Generator`` in the
+state of the words (a private memo keeps the generator of the previous sample parked under its new
+words, so it is rebuilt only after a restore), draws, and writes the advanced words into the new
 state. Saving the state vector (e.g. as FMI variables, the words as 32-bit Integer variables) at any
 step and restoring it later -- in another process -- continues with bit-identical output.
 Before the first sample the held measurement is zero; with the default k = 0 the first call at
@@ -254,7 +255,8 @@ def _to_signed32(w: int) -> int:
 
 
 def _split128(value: int) -> list[int]:
-    return [_to_signed32((value >> (32 * i)) & _MASK32) for i in range(4)]
+    words = [value & _MASK32, (value >> 32) & _MASK32, (value >> 64) & _MASK32, (value >> 96) & _MASK32]
+    return [w - (1 << 32) if w >= (1 << 31) else w for w in words]
 
 
 def _join128(words) -> int:
@@ -432,6 +434,30 @@ def next_sample_index(state) -> int:
     return int(np.asarray(state, dtype=float)[_I_NEXT])
 
 
+# A memo of generators parked at the state they will next be asked for: sensor_step pops the one
+# whose state equals the stored words (exclusive use, so nobody else can advance it) and, after
+# drawing, parks it under the new words. A hit and a miss (a rebuild with rng_from_words) give the
+# same generator state, so results never depend on it; it only saves the rebuild (~45 us -> ~1 us).
+# Bounded; the oldest entries go first. Not shared beyond this module.
+_PARKED: dict = {}
+_PARKED_MAX = 256
+
+
+def _take_generator(words) -> np.random.Generator:
+    """A Generator(PCG64) in exactly the state of ``words`` (a float ndarray of 10 words)."""
+    gen = _PARKED.pop(tuple(words.tolist()), None)
+    return rng_from_words(words) if gen is None else gen
+
+
+def _park_generator(gen: np.random.Generator, words: tuple) -> None:
+    while len(_PARKED) >= _PARKED_MAX:
+        try:
+            _PARKED.pop(next(iter(_PARKED)))
+        except (KeyError, RuntimeError, StopIteration):  # another thread changed it meanwhile
+            break
+    _PARKED[words] = gen
+
+
 def sensor_step(state, truth, t: float, cfg: SensorConfig) -> tuple[np.ndarray, np.ndarray]:
     """One call of the sample-and-hold sensor at communication point t.
 
@@ -457,7 +483,7 @@ def sensor_step(state, truth, t: float, cfg: SensorConfig) -> tuple[np.ndarray, 
         return new_state, new_state[_I_HELD].copy()
     if k_last + 1 >= _MAX_INDEX:
         raise ValueError(f"sensor_step: t = {t!r} s gives sample index {k_last} beyond 2**53")
-    rng = rng_from_words(st[_I_WORDS])
+    rng = _take_generator(st[_I_WORDS])
     skipped = k_last - k_next  # instants passed between two communication points
     if skipped > 0:
         bg = rng.bit_generator
@@ -466,9 +492,17 @@ def sensor_step(state, truth, t: float, cfg: SensorConfig) -> tuple[np.ndarray, 
         advanced = bg.state
         advanced["has_uint32"], advanced["uinteger"] = saved["has_uint32"], saved["uinteger"]
         bg.state = advanced  # ...which drawing doubles would have kept, so restore it
-    meas = true_output(truth, cfg) + draw_noise(rng, cfg, 1)[0]
+    # = true_output(truth, cfg) + draw_noise(rng, cfg, 1)[0], the same operations elementwise
     new_state = np.empty(STATE_SIZE)
-    new_state[_I_HELD] = meas
+    tr = np.asarray(truth, dtype=float)
+    if tr.shape != (len(TRUTH_NAMES),):
+        raise ValueError(f"truth has shape {tr.shape}, expected ({len(TRUTH_NAMES)},) = {TRUTH_NAMES}")
+    meas = new_state[_I_HELD]
+    meas[:6] = tr[:6]
+    meas[6:] = accelerometer_3dof(tr[3:6], tr[6:9], cfg.r_a, cfg.g)
+    meas += (2.0 * rng.random(N_CHANNELS) - 1.0) * cfg.noise_gain
     new_state[_I_NEXT] = float(k_last + 1)
-    new_state[_I_WORDS] = rng_state_to_words(rng)
+    words = rng_state_to_words(rng)
+    new_state[_I_WORDS] = words
+    _park_generator(rng, words)
     return new_state, meas.copy()
