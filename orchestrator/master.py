@@ -27,11 +27,15 @@ freed (``finally``).
 """
 from __future__ import annotations
 
+import atexit
 import ctypes
 import enum
+import hashlib
 import math
+import os
 import shutil
 import tempfile
+import threading
 import time
 from collections import defaultdict
 from dataclasses import dataclass, field
@@ -119,6 +123,7 @@ class Experiment:
     check_finite: bool = True
     realtime_factor: float | None = None   # simulated s per wall s; None: as fast as possible
     logging_on: bool = True                # instantiate with loggingOn (FMU messages reach the report)
+    profile: bool = False                  # time every FMI call of the step loop (CosimResult.step_profile)
 
     def __post_init__(self):
         object.__setattr__(self, "algorithm", Algorithm.parse(self.algorithm))
@@ -408,11 +413,42 @@ def _single_threaded_blas():
     return threadpool_limits(limits=1, user_api="blas")
 
 
+class _ExtractedFMUs:
+    """FMU archives extracted once per process, by content (SHA-256), into one temporary folder
+    removed at exit. Extracting five FMUs and removing them again took ~0.25 s per run -- more than
+    a whole 400 s mission in-process; a run now re-extracts only an FMU whose bytes changed.
+    A forked child starts its own folder; extraction is serialised by a lock (threads)."""
+
+    def __init__(self):
+        self._lock = threading.Lock()
+        self._pid = None
+        self._root = None
+        self._dirs: dict = {}
+
+    def folder(self, fmu_path) -> Path:
+        src = Path(fmu_path).resolve()
+        digest = hashlib.sha256(src.read_bytes()).hexdigest()
+        with self._lock:
+            if self._pid != os.getpid():
+                self._pid, self._dirs = os.getpid(), {}
+                self._root = Path(tempfile.mkdtemp(prefix="auvcosim-fmus-"))
+                atexit.register(shutil.rmtree, str(self._root), True)
+            folder = self._dirs.get(digest)
+            if folder is None or not (folder / "modelDescription.xml").is_file():
+                folder = safe_extract(src, self._root / f"{len(self._dirs):03d}_{src.stem}_{digest[:12]}")
+                self._dirs[digest] = folder
+            return folder
+
+
+_EXTRACTED = _ExtractedFMUs()
+
+
 class CoSimulation:
     """Load a :class:`System`, run an :class:`Experiment`, return a :class:`CosimResult`.
 
-    ``CoSimulation(system).run(experiment)``. Extraction happens into a temporary folder that is
-    removed afterwards (or into ``workdir`` when given, which is kept).
+    ``CoSimulation(system).run(experiment)``. Each FMU is extracted once per process into a
+    temporary folder removed at exit (or, when ``workdir`` is given, into ``workdir`` for this run,
+    which is kept).
     """
 
     def __init__(self, system: System, workdir: str | None = None):
@@ -429,7 +465,8 @@ class CoSimulation:
         for c in self.system.components:
             src = str(Path(c.fmu).resolve())
             if src not in cache:
-                cache[src] = safe_extract(src, root / f"{len(cache):02d}_{Path(src).stem}")
+                cache[src] = (_EXTRACTED.folder(src) if root is None
+                              else safe_extract(src, root / f"{len(cache):02d}_{Path(src).stem}"))
             unzip = cache[src]
             md, variables = read_interface(c.fmu, unzip)
             if md.coSimulation is None:
@@ -444,20 +481,13 @@ class CoSimulation:
 
     def run(self, exp: Experiment, progress=None) -> CosimResult:
         """Run ``exp``; ``progress(k, n)`` is called after every step when given."""
-        tmp = None
-        if self.workdir is None:
-            tmp = tempfile.mkdtemp(prefix="auvcosim-")
-            root = Path(tmp)
-        else:
+        root = None
+        if self.workdir is not None:
             root = Path(self.workdir)
             root.mkdir(parents=True, exist_ok=True)
-        try:
-            insts = self._load(root)
-            with _single_threaded_blas():
-                return self._run(insts, exp, progress)
-        finally:
-            if tmp is not None:
-                shutil.rmtree(tmp, ignore_errors=True)
+        insts = self._load(root)
+        with _single_threaded_blas():
+            return self._run(insts, exp, progress)
 
     def _run(self, insts: dict, exp: Experiment, progress) -> CosimResult:
         from fmpy.fmi2 import FMU2Slave
@@ -595,44 +625,15 @@ class CoSimulation:
                 raise
             k_done = 0
             phase = "step"
-            gs = exp.algorithm is Algorithm.GAUSS_SEIDEL
-            wall_start = time.perf_counter()
-            for k in range(n):
-                t = t0 + k * h
-                if gs:
-                    for name in order:
-                        apply_inputs(name, t)
-                        status = callers[name]("fmi2DoStep", t, insts[name].slave.doStep, t, h)
-                        if status == 1:
-                            insts[name].log.append(f"[master] doStep returned warning at t = {t:g} s")
-                        refresh_outputs(name, t + h)
-                else:
-                    for name in order:
-                        apply_inputs(name, t)
-                    for name in order:
-                        status = callers[name]("fmi2DoStep", t, insts[name].slave.doStep, t, h)
-                        if status == 1:
-                            insts[name].log.append(f"[master] doStep returned warning at t = {t:g} s")
-                    for name in order:
-                        refresh_outputs(name, t + h)
-                t = t0 + (k + 1) * h
-                try:
-                    record_row(k + 1, t)
-                except DivergenceError:
-                    k_done = k + 1   # the row is complete: keep the values that broke the bound
-                    raise
-                k_done = k + 1
-                if rt is not None:
-                    target = wall_start + (k + 1) * h / rt.factor
-                    now = time.perf_counter()
-                    step_times.append(now)
-                    if now > target:
-                        rt.deadline_misses += 1
-                        rt.max_lateness = max(rt.max_lateness, now - target)
-                    else:
-                        time.sleep(target - now)
-                if progress is not None:
-                    progress(k + 1, n)
+            loop = _StepLoop(insts, order, record, self.system.connections, latest, exp, values, times)
+            try:
+                k_done = loop.run(n, t0, h, exp.algorithm is Algorithm.GAUSS_SEIDEL, rt, step_times, progress,
+                                  callers, router["*"])
+            finally:
+                k_done = max(k_done, loop.k_done)
+                t = loop.t
+                if exp.profile:
+                    result.step_profile = loop.profile_report()
             result.status = "ok"
         except FMUCallError as exc:
             result.status = "discarded" if exc.status == 2 else "error"
@@ -673,6 +674,310 @@ class CoSimulation:
         result.realtime = rt
         result.order = order
         return result
+
+
+class _StepLoop:
+    """The communication-step loop with every call planned in advance.
+
+    All value references, ctypes arrays and buffers are built once: outputs are read with one
+    ``fmi2Get<Type>`` per instance and type straight into a numpy buffer (the values consumers need
+    and the recorded ones of that instance together: after its doStep nothing changes them before
+    the row is recorded), inputs are gathered from it with one ``np.take`` and set with one
+    ``fmi2Set<Type>`` per instance and type. The raw fmi2 functions are called (statuses checked here
+    as fmpy does: > warning raises). Strings, rare on connections and recorded as NaN, go through
+    fmpy's wrappers. With ``Experiment.profile`` the same loop runs with timing wrappers around
+    each FMI function; without it nothing is timed.
+    """
+
+    _CTYPE = {REAL: ctypes.c_double, INTEGER: ctypes.c_int, BOOLEAN: ctypes.c_int}
+    _DTYPE = {REAL: np.float64, INTEGER: np.int32, BOOLEAN: np.int32}
+
+    def __init__(self, insts, order, record, connections, latest, exp, values, times):
+        self.insts, self.order, self.record, self.exp = insts, order, record, exp
+        self.values, self.times = values, times
+        self.k_done, self.t = 0, float(times[0])
+        self.timing = {} if exp.profile else None
+        # which (instance, type, vr) each instance must read after its doStep: first what consumers
+        # need (checked finite right away), then what is recorded
+        fetch = {name: {typ: [] for typ in self._CTYPE} for name in order}
+        needed = {name: {typ: 0 for typ in self._CTYPE} for name in order}
+        self.string_links, self.string_latest = [], {}
+        for conn in connections:
+            sv = insts[conn.start[0]].variables[conn.start[1]]
+            if sv.type == STRING:
+                self.string_links.append(conn)
+                self.string_latest[conn.start] = latest.get((conn.start[0], STRING, sv.valueReference), "")
+                continue
+            lst = fetch[conn.start[0]][sv.type]
+            if sv.valueReference not in lst:
+                lst.append(sv.valueReference)
+        for name in order:
+            for typ in self._CTYPE:
+                needed[name][typ] = len(fetch[name][typ])
+        for a, b in record:
+            v = insts[a].variables[b]
+            if v.type != STRING and v.valueReference not in fetch[a][v.type]:
+                fetch[a][v.type].append(v.valueReference)
+        slot, size = {}, {typ: 0 for typ in self._CTYPE}
+        for name in order:
+            for typ, vrs in fetch[name].items():
+                for vr in vrs:
+                    slot[(name, typ, vr)] = size[typ]
+                    size[typ] += 1
+        self.buf = {typ: np.zeros(max(size[typ], 1), dtype=self._DTYPE[typ]) for typ in self._CTYPE}
+        for key, i in slot.items():   # the outputs read during initialisation
+            if key in latest:
+                self.buf[key[1]][i] = latest[key]
+        self.vr_names = {name: {(v.type, v.valueReference): v.name for v in insts[name].md.modelVariables}
+                         for name in order}
+        # per instance: gets [(fn, vr array, n, ptr, label, first slot, n needed)], sets [(fn, vr array,
+        # n, ptr, stage, source slots, label)]
+        self.gets, self.sets, self.finite = {}, {}, {}
+        for name in order:
+            slave = insts[name].slave
+            gets = []
+            for typ, vrs in fetch[name].items():
+                if not vrs:
+                    continue
+                off = slot[(name, typ, vrs[0])]
+                ptr = (self._CTYPE[typ] * len(vrs)).from_address(self.buf[typ].ctypes.data
+                                                                 + off * self.buf[typ].itemsize)
+                label = f"fmi2Get{typ}"
+                gets.append((self._fn(slave, label, name), (ctypes.c_uint * len(vrs))(*vrs), len(vrs), ptr,
+                             label, typ, off, needed[name][typ]))
+            self.gets[name] = gets
+            self.finite[name] = [(self.buf[REAL][off:off + nn], off, off + nn) for fn, _, _, _, _, typ, off, nn
+                                 in gets if typ == REAL and nn and exp.check_finite]
+            grouped = {typ: ([], []) for typ in self._CTYPE}
+            for conn in connections:
+                if conn.end[0] != name or conn in self.string_links:
+                    continue
+                sv = insts[conn.start[0]].variables[conn.start[1]]
+                dv = insts[name].variables[conn.end[1]]
+                src_slots, dst_vrs = grouped[sv.type]
+                src_slots.append(slot[(conn.start[0], sv.type, sv.valueReference)])
+                dst_vrs.append(dv.valueReference)
+            sets = []
+            for typ, (src_slots, dst_vrs) in grouped.items():
+                if not dst_vrs:
+                    continue
+                stage = np.zeros(len(dst_vrs), dtype=self._DTYPE[typ])
+                ptr = (self._CTYPE[typ] * len(dst_vrs)).from_address(stage.ctypes.data)
+                label = f"fmi2Set{typ}"
+                sets.append((self._fn(slave, label, name), (ctypes.c_uint * len(dst_vrs))(*dst_vrs), len(dst_vrs),
+                             ptr, stage, np.array(src_slots, dtype=np.intp), self.buf[typ], label))
+            self.sets[name] = sets
+        # recording: per type, buffer slots -> columns
+        self.rec = []
+        for typ in self._CTYPE:
+            cols = [c for c, (a, b) in enumerate(record) if insts[a].variables[b].type == typ]
+            if cols:
+                src = [slot[(record[c][0], typ, insts[record[c][0]].variables[record[c][1]].valueReference)]
+                       for c in cols]
+                self.rec.append((self.buf[typ], np.array(src, dtype=np.intp), np.array(cols, dtype=np.intp)))
+        self.rec_direct = (len(self.rec) == 1 and len(self.rec[0][2]) == len(record)
+                           and np.array_equal(self.rec[0][2], np.arange(len(record))))
+        self.string_cols = [c for c, (a, b) in enumerate(record) if insts[a].variables[b].type == STRING]
+        self.real_cols = np.array([c for c, (a, b) in enumerate(record) if insts[a].variables[b].type == REAL],
+                                  dtype=np.intp)
+        self.all_real = len(self.real_cols) == len(record)
+        bcols = [c for c, rv in enumerate(record) if rv in exp.bounds]
+        self.bound_cols = np.array(bcols, dtype=np.intp)
+        self.bound_vals = np.array([exp.bounds[record[c]] for c in bcols], dtype=float)
+        self.do_steps = {name: self._fn(insts[name].slave, "fmi2DoStep", name) for name in order}
+
+    def _fn(self, slave, function, name):
+        fn = slave._functions[function]
+        if self.timing is None:
+            return fn
+        acc = self.timing.setdefault((name, function), [0.0, 0])
+        pc = time.perf_counter
+
+        def timed(*args):
+            t = pc()
+            try:
+                return fn(*args)
+            finally:
+                acc[0] += pc() - t
+                acc[1] += 1
+        return timed
+
+    def run(self, n, t0, h, gs, rt, step_times, progress, callers, run_log) -> int:
+        insts, order, values, exp = self.insts, self.order, self.values, self.exp
+        gets, sets, finite, do_steps = self.gets, self.sets, self.finite, self.do_steps
+        comps = {name: insts[name].slave.component for name in order}
+        blocks = [(name, comps[name], sets[name], do_steps[name], gets[name], finite[name]) for name in order]
+        rec, rec_direct = self.rec, self.rec_direct
+        check_rows = exp.check_finite or bool(exp.bounds)
+        check_finite, all_real, real_cols = exp.check_finite, self.all_real, self.real_cols
+        bound_cols, bound_vals = self.bound_cols, self.bound_vals
+        strings = bool(self.string_links or self.string_cols)
+        isfinite, take, perf = np.isfinite, np.take, time.perf_counter
+        cur, function, mark = None, "", 0
+        wall_start = perf()
+        self.wall_start = wall_start
+        try:
+            for k in range(n):
+                t = t0 + k * h
+                self.t = t
+                if gs:
+                    for name, comp, sts, step, gts, fin in blocks:
+                        cur, mark = name, len(run_log)
+                        if strings:
+                            self._strings_in(name, t, callers)
+                        for fn, vrs, nv, ptr, stage, src, buf, function in sts:
+                            take(buf, src, out=stage)
+                            status = fn(comp, vrs, nv, ptr)
+                            if status > 1:
+                                raise self._error(name, function, status, t, callers, mark)
+                        function = "fmi2DoStep"
+                        status = step(comp, t, h, 1)
+                        if status:
+                            if status > 1:
+                                raise self._error(name, function, status, t, callers, mark)
+                            insts[name].log.append(f"[master] doStep returned warning at t = {t:g} s")
+                        for fn, vrs, nv, ptr, function, typ, a, nn in gts:
+                            status = fn(comp, vrs, nv, ptr)
+                            if status > 1:
+                                raise self._error(name, function, status, t + h, callers, mark)
+                        for view, a, b in fin:
+                            if not isfinite(view).all():
+                                self._blame(name, a, b, t + h)
+                        if strings:
+                            self._strings_out(name, t + h, callers)
+                else:
+                    for name, comp, sts, step, gts, fin in blocks:
+                        cur, mark = name, len(run_log)
+                        if strings:
+                            self._strings_in(name, t, callers)
+                        for fn, vrs, nv, ptr, stage, src, buf, function in sts:
+                            take(buf, src, out=stage)
+                            status = fn(comp, vrs, nv, ptr)
+                            if status > 1:
+                                raise self._error(name, function, status, t, callers, mark)
+                    for name, comp, sts, step, gts, fin in blocks:
+                        cur, mark, function = name, len(run_log), "fmi2DoStep"
+                        status = step(comp, t, h, 1)
+                        if status:
+                            if status > 1:
+                                raise self._error(name, function, status, t, callers, mark)
+                            insts[name].log.append(f"[master] doStep returned warning at t = {t:g} s")
+                    for name, comp, sts, step, gts, fin in blocks:
+                        cur, mark = name, len(run_log)
+                        for fn, vrs, nv, ptr, function, typ, a, nn in gts:
+                            status = fn(comp, vrs, nv, ptr)
+                            if status > 1:
+                                raise self._error(name, function, status, t + h, callers, mark)
+                        for view, a, b in fin:
+                            if not isfinite(view).all():
+                                self._blame(name, a, b, t + h)
+                        if strings:
+                            self._strings_out(name, t + h, callers)
+                cur = None
+                t = t0 + (k + 1) * h
+                self.t = t
+                row = values[k + 1]
+                if rec_direct:
+                    take(rec[0][0], rec[0][1], out=row)
+                else:
+                    for buf, src, cols in rec:
+                        row[cols] = buf[src]
+                if check_rows:
+                    bad = False
+                    if check_finite:
+                        bad = not isfinite(row if all_real else row[real_cols]).all()
+                    if not bad and len(bound_cols):
+                        bad = bool((np.abs(row[bound_cols]) > bound_vals).any())
+                    if bad:
+                        self.k_done = k + 1   # the row is complete: keep the values that broke the bound
+                        self._check_row(row, t)
+                self.k_done = k + 1
+                if rt is not None:
+                    target = wall_start + (k + 1) * h / rt.factor
+                    now = perf()
+                    step_times.append(now)
+                    if now > target:
+                        rt.deadline_misses += 1
+                        rt.max_lateness = max(rt.max_lateness, now - target)
+                    else:
+                        time.sleep(target - now)
+                if progress is not None:
+                    progress(k + 1, n)
+        except SimulationError:
+            raise
+        except Exception as exc:
+            if cur is None:
+                raise
+            inst = insts[cur]
+            inst.failed = True   # ctypes errors and the like, as _Caller reports them
+            raise FMUCallError(cur, function, 3, self.t, callers[cur]._lines(mark),
+                               detail=f"{type(exc).__name__}: {exc}") from None
+        finally:
+            self.loop_time = perf() - wall_start
+        return self.k_done
+
+    def _error(self, name, function, status, t, callers, mark):
+        inst = self.insts[name]
+        inst.failed = status >= 3
+        inst.fatal = status >= 4
+        return FMUCallError(name, function, status, t, callers[name]._lines(mark))
+
+    def _blame(self, name, a, b, t):
+        """Raise for the first non-finite value read from ``name`` in buffer slots [a, b)."""
+        for fn, vrs, nv, ptr, function, typ, off, nn in self.gets[name]:
+            if typ == REAL and off == a:
+                for j in range(b - a):
+                    val = float(self.buf[REAL][a + j])
+                    if not math.isfinite(val):
+                        raise DivergenceError(name, self.vr_names[name][(REAL, vrs[j])], val, t,
+                                              log=self.insts[name].log)
+
+    def _check_row(self, row, t):
+        """Raise as the per-value check of the initial row does: the first offending column."""
+        exp = self.exp
+        for col, (a, b) in enumerate(self.record):
+            val = row[col]
+            if exp.check_finite and not math.isfinite(val) and self.insts[a].variables[b].type == REAL:
+                raise DivergenceError(a, b, float(val), t, log=self.insts[a].log)
+            bound = exp.bounds.get((a, b))
+            if bound is not None and abs(val) > bound:
+                raise DivergenceError(a, b, float(val), t, bound, log=self.insts[a].log)
+
+    # -- strings: fmpy's wrappers (seldom connected; recorded as NaN) -------------------------------
+    def _strings_in(self, name, t, callers):
+        conns = [c for c in self.string_links if c.end[0] == name]
+        if not conns:
+            return
+        vals = [self.string_latest[c.start] for c in conns]
+        vrs = [self.insts[name].variables[c.end[1]].valueReference for c in conns]
+        callers[name]("fmi2SetString", t, self.insts[name].slave.setString, vrs, vals)
+
+    def _strings_out(self, name, t, callers):
+        conns = [c for c in self.string_links if c.start[0] == name]
+        if not conns:
+            return
+        vrs = [self.insts[name].variables[c.start[1]].valueReference for c in conns]
+        vals = callers[name]("fmi2GetString", t, self.insts[name].slave.getString, vrs)
+        for c, v in zip(conns, vals):
+            self.string_latest[c.start] = v
+
+    def profile_report(self) -> dict:
+        """Mean wall time per communication step [s]: per FMU in doStep / get / set, and the master's
+        own share (the loop's time minus every FMI call; it includes the timers' own overhead)."""
+        steps = max(self.k_done, 1)
+        fmus = {}
+        fmi_total = 0.0
+        for (name, function), (secs, calls) in self.timing.items():
+            kind = "doStep" if function == "fmi2DoStep" else ("get" if "Get" in function else "set")
+            d = fmus.setdefault(name, {"doStep": 0.0, "get": 0.0, "set": 0.0, "calls": 0})
+            d[kind] += secs / steps
+            d["calls"] += calls
+            fmi_total += secs
+        loop = getattr(self, "loop_time", 0.0)
+        return {"steps": self.k_done, "step_s": loop / steps,
+                "doStep_s": sum(d["doStep"] for d in fmus.values()),
+                "get_set_s": sum(d["get"] + d["set"] for d in fmus.values()),
+                "master_s": max(loop - fmi_total, 0.0) / steps, "fmus": fmus}
 
 
 def _coerce(value, typ):
