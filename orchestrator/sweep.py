@@ -1,0 +1,558 @@
+"""Sweeps: a Monte Carlo over noise seeds and/or a grid over scenario parameters, run through the FMUs.
+
+A sweep file is a scenario file (see :mod:`.scenario`) with three extra top-level keys::
+
+    name = "gamma-seeds"
+    base = "dcal-noise.toml"          # optional: start from this scenario file (keys below override it)
+    seeds = [0, 1, 2, 3]              # or n_seeds = 40 (seeds 0 .. 39), optionally seed_start = 100
+    [grid]                            # dotted keys "section.key" of the scenario, each with a list of values
+    "controller.Gamma" = [10.0, 100.0]
+    "guidance.u_c" = [1.0, 1.5]
+    [controller]                      # the usual scenario sections
+    law = "dcal"
+    [run]
+    duration = 100.0
+
+Runs are the Cartesian product of the grid (in file order, the last key varying fastest) and the
+seeds (fastest of all). A seed sets ``[noise] seed`` and switches the noise on unless the file says
+``[noise] enabled`` explicitly. Each run is parsed in the parent first: a run whose parameters are
+invalid is reported (status ``invalid``) and the others go ahead; if every run is invalid the
+sweep is refused with all problems at once.
+
+Engines (:class:`Engine`): ``serial`` (this process), ``pool`` (local worker processes, the
+default) and ``dask`` (a ``dask.distributed`` scheduler). Every run is deterministic, so the
+table is the same whatever the engine and the number of workers (tests assert it bit for bit).
+A run that fails (an FMU error, a divergence, an exception) gives a row with its status and error;
+a worker process that dies takes only its current run with it (status ``worker-died``): the pool
+starts a new worker and the others' results are kept.
+
+The FMUs are built (or found up to date) once in the parent, and the workers get the paths: a
+Dask worker that cannot see that folder builds its own copy in a private folder.
+"""
+from __future__ import annotations
+
+import copy
+import csv
+import enum
+import io
+import itertools
+import json
+import math
+import multiprocessing
+import os
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+from auvcosim.models.indices import INDEX_NAMES
+
+from .errors import ConfigurationError
+from .scenario import parse_scenario, tomllib
+
+SWEEP_KEYS = ("base", "seeds", "n_seeds", "seed_start", "grid")
+STATUS_COLUMNS = ("status", "error")
+
+
+class Engine(enum.Enum):
+    SERIAL = "serial"
+    POOL = "pool"
+    DASK = "dask"
+
+
+@dataclass(frozen=True)
+class Run:
+    """One run of a sweep: its position and the values it sets ({dotted key: value})."""
+
+    index: int
+    params: dict
+    scenario: dict = field(repr=False)   # the complete scenario table of this run
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """A parsed sweep: the base scenario table, the grid and the seeds."""
+
+    name: str
+    base: dict = field(repr=False)
+    grid: tuple = ()                    # ((dotted key, (values, ...)), ...)
+    seeds: tuple | None = None
+    base_dir: Path | None = None
+
+    @property
+    def columns(self) -> tuple:
+        return tuple(k for k, _ in self.grid) + (("noise.seed",) if self.seeds is not None else ())
+
+    def runs(self) -> list[Run]:
+        keys = [k for k, _ in self.grid]
+        axes = [vals for _, vals in self.grid]
+        seeds = self.seeds if self.seeds is not None else (None,)
+        out = []
+        for combo in itertools.product(*axes):
+            for seed in seeds:
+                data = copy.deepcopy(self.base)
+                params = {}
+                for key, value in zip(keys, combo):
+                    _set_dotted(data, key, value)
+                    params[key] = value
+                if seed is not None:
+                    noise = data.setdefault("noise", {})
+                    if isinstance(noise, dict):
+                        noise["seed"] = seed
+                        noise.setdefault("enabled", True)
+                    params["noise.seed"] = seed
+                out.append(Run(len(out), params, data))
+        return out
+
+
+def _set_dotted(data: dict, key: str, value) -> None:
+    section, _, name = key.partition(".")
+    if not name:
+        data[section] = value
+        return
+    table = data.setdefault(section, {})
+    if isinstance(table, dict):
+        table[name] = copy.deepcopy(value)
+
+
+def _merge(base: dict, over: dict) -> dict:
+    out = copy.deepcopy(base)
+    for k, v in over.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else copy.deepcopy(v)
+    return out
+
+
+def parse_sweep(data: dict, base_dir: Path | None = None) -> SweepSpec:
+    """Validate a sweep table (parsed TOML); raise ConfigurationError listing every problem."""
+    problems = []
+    data = dict(data)
+    sweep = {k: data.pop(k) for k in SWEEP_KEYS if k in data}
+    if "base" in sweep:
+        path = Path(sweep["base"]) if isinstance(sweep["base"], str) else None
+        if path is not None and not path.is_absolute() and base_dir is not None:
+            path = base_dir / path
+        if path is None or not path.is_file():
+            problems.append(f"base = {sweep['base']!r} is not an existing scenario file")
+        else:
+            try:
+                data = _merge(tomllib.loads(path.read_text()), data)
+            except tomllib.TOMLDecodeError as exc:
+                problems.append(f"base = {str(path)!r} is not valid TOML: {exc}")
+    seeds = None
+    if "seeds" in sweep and "n_seeds" in sweep:
+        problems.append("give either seeds = [...] or n_seeds = N, not both")
+    if "seeds" in sweep:
+        s = sweep["seeds"]
+        if not (isinstance(s, list) and s and all(isinstance(x, int) and not isinstance(x, bool) and x >= 0 for x in s)):
+            problems.append(f"seeds = {s!r} must be a non-empty list of integers >= 0")
+        else:
+            seeds = tuple(s)
+    elif "n_seeds" in sweep:
+        n, start = sweep["n_seeds"], sweep.get("seed_start", 0)
+        if not (isinstance(n, int) and not isinstance(n, bool) and n >= 1):
+            problems.append(f"n_seeds = {n!r} must be an integer >= 1")
+        elif not (isinstance(start, int) and not isinstance(start, bool) and start >= 0):
+            problems.append(f"seed_start = {start!r} must be an integer >= 0")
+        else:
+            seeds = tuple(range(start, start + n))
+    elif "seed_start" in sweep:
+        problems.append("seed_start needs n_seeds")
+    grid = []
+    g = sweep.get("grid", {})
+    if not isinstance(g, dict):
+        problems.append("[grid] must be a table of dotted keys, each with a list of values")
+        g = {}
+    for key, values in g.items():
+        if not isinstance(values, list) or not values:
+            problems.append(f"[grid] {key!r} = {values!r} must be a non-empty list of values")
+            continue
+        if key in ("noise.seed",) and seeds is not None:
+            problems.append("[grid] 'noise.seed' together with seeds / n_seeds")
+        grid.append((key, tuple(values)))
+    if problems:
+        raise ConfigurationError(problems, "sweep")
+    name = data.get("name", "sweep") if isinstance(data.get("name", "sweep"), str) else "sweep"
+    return SweepSpec(name=name, base=data, grid=tuple(grid), seeds=seeds, base_dir=base_dir)
+
+
+def load_sweep(path) -> SweepSpec:
+    """Read and validate a TOML sweep file."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigurationError(f"sweep file {str(path)!r} does not exist", "sweep")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigurationError(f"{path.name} is not valid TOML: {exc}", "sweep") from None
+    spec = parse_sweep(data, base_dir=path.parent)
+    if "name" not in data:
+        spec = SweepSpec(path.stem, spec.base, spec.grid, spec.seeds, spec.base_dir)
+    return spec
+
+
+# --------------------------------------------------------------------------------------------
+# One run (in whichever process)
+# --------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class _Task:
+    index: int
+    scenario: dict
+    base_dir: str | None
+    fmus: dict                      # FMU name -> path (built by the parent)
+    exit_code: int | None = None    # test hook: the worker calls os._exit(exit_code) instead of running
+
+
+_RUN_LOCK = threading.Lock()        # one co-simulation at a time per process (Dask worker threads)
+_WORKER_FMUS: dict = {}
+
+
+def _locate_fmus(fmus: dict) -> dict:
+    """The parent's FMUs if this process sees them, else a private build (e.g. a remote Dask worker)."""
+    if all(Path(p).is_file() for p in fmus.values()):
+        return fmus
+    if not _WORKER_FMUS:
+        import tempfile
+
+        from .auv_system import ensure_fmus
+
+        _WORKER_FMUS.update(ensure_fmus(Path(tempfile.gettempdir()) / f"auvcosim-worker-fmus-{os.getpid()}"))
+    return _WORKER_FMUS
+
+
+def run_task(task: _Task) -> dict:
+    """Run one sweep task; never raises. Returns {index, status, error, <indices>}."""
+    if task.exit_code is not None:
+        os._exit(task.exit_code)
+    row = {"index": task.index, "status": "failed", "error": ""}
+    try:
+        from .closed_loop import SIGNALS, mission_indices
+        from .auv_system import SIGNAL_MAP
+        from .master import CoSimulation
+        from .runner import scenario_experiment, scenario_system
+
+        sc = parse_scenario(task.scenario, Path(task.base_dir) if task.base_dir else None)
+        with _RUN_LOCK:
+            system = scenario_system(sc, _locate_fmus(task.fmus))
+            res = CoSimulation(system).run(scenario_experiment(sc))
+        row["status"] = res.status
+        row["error"] = "" if res.error is None else _one_line(res.error)
+        if res.status == "ok":
+            sig = {"t": res.time}
+            for name in SIGNALS[1:]:
+                key = "{}.{}".format(*SIGNAL_MAP[name])
+                if key in res.names:
+                    sig[name] = res[key]
+            if len(sig) == len(SIGNALS) and len(res.time) > 1:
+                row.update(mission_indices(sig))
+    except Exception as exc:  # noqa: BLE001 -- a failing run is a row of the table, not the end of the sweep
+        row["status"], row["error"] = "failed", _one_line(f"{type(exc).__name__}: {exc}")
+    return row
+
+
+def _one_line(err) -> str:
+    """The first line of an error: its message (FMU log lines are left to a single run's report)."""
+    return str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+
+
+# --------------------------------------------------------------------------------------------
+# Engines
+# --------------------------------------------------------------------------------------------
+
+def _serial(tasks, on_row):
+    for task in tasks:
+        on_row(run_task(task))
+
+
+def _worker_main(conn):
+    """A pool worker: receive tasks, send rows, until it receives None."""
+    while True:
+        task = conn.recv()
+        if task is None:
+            return
+        conn.send(run_task(task))
+
+
+def _pool(tasks, on_row, workers: int, start_method: str = "spawn"):
+    """A small process pool that survives its workers: one task per worker at a time, so a worker
+    that dies is charged exactly with the run it was doing, and a fresh worker takes its place."""
+    from multiprocessing.connection import wait
+
+    ctx = multiprocessing.get_context(start_method)
+    queue = list(reversed(tasks))
+    busy = {}  # conn -> (process, task)
+
+    def start():
+        parent, child = ctx.Pipe()
+        proc = ctx.Process(target=_worker_main, args=(child,), daemon=True)
+        proc.start()
+        child.close()
+        return parent, proc
+
+    idle = [start() for _ in range(min(workers, len(tasks)))]
+    try:
+        while queue or busy:
+            while queue and idle:
+                conn, proc = idle.pop()
+                task = queue.pop()
+                try:
+                    conn.send(task)
+                except (BrokenPipeError, OSError):
+                    on_row(_died(task, proc))
+                    idle.append(start())
+                    continue
+                busy[conn] = (proc, task)
+            if not busy:
+                continue
+            ready = wait(list(busy) + [p.sentinel for p, _ in busy.values()])
+            for conn in list(busy):
+                proc, task = busy[conn]
+                if conn in ready:
+                    try:
+                        on_row(conn.recv())
+                        del busy[conn]
+                        idle.append((conn, proc))
+                        continue
+                    except (EOFError, OSError):
+                        pass
+                elif proc.sentinel not in ready:
+                    continue
+                if conn.poll():   # the result arrived before the process ended
+                    try:
+                        on_row(conn.recv())
+                        del busy[conn]
+                        idle.append(start())
+                        continue
+                    except (EOFError, OSError):
+                        pass
+                proc.join(timeout=5)
+                on_row(_died(task, proc))
+                del busy[conn]
+                conn.close()
+                if queue:
+                    idle.append(start())
+    finally:
+        for conn, proc in idle + [(c, p) for c, (p, _) in busy.items()]:
+            try:
+                conn.send(None)
+            except (BrokenPipeError, OSError):
+                pass
+        for conn, proc in idle + [(c, p) for c, (p, _) in busy.items()]:
+            proc.join(timeout=10)
+            if proc.is_alive():
+                proc.terminate()
+                proc.join()
+            conn.close()
+
+
+def _died(task: _Task, proc) -> dict:
+    code = proc.exitcode
+    return {"index": task.index, "status": "worker-died",
+            "error": f"the worker process died while running this run (exit code {code})"}
+
+
+def _dask(tasks, on_row, scheduler):
+    """Submit every task; a task lost with a dying worker (KilledWorker: the scheduler also blames
+    the tasks that were queued on that worker) is retried alone, after the others, and reported as
+    ``worker-died`` only if it kills its worker again."""
+    from distributed import Client, as_completed
+
+    client = scheduler if isinstance(scheduler, Client) else Client(scheduler)
+    prefix = f"auvcosim-sweep-{os.getpid()}-{time.time_ns()}"
+
+    def outcome(fut, task):
+        try:
+            return fut.result()
+        except Exception as exc:  # noqa: BLE001 -- KilledWorker, a cancelled future, a lost scheduler
+            if type(exc).__name__ == "KilledWorker":
+                return None
+            return {"index": task.index, "status": "failed", "error": _one_line(f"{type(exc).__name__}: {exc}")}
+
+    try:
+        futures = {client.submit(run_task, t, pure=False, key=f"{prefix}-{t.index}"): t for t in tasks}
+        lost = []
+        for fut in as_completed(futures):
+            row = outcome(fut, futures[fut])
+            if row is None:
+                lost.append(futures[fut])
+            else:
+                on_row(row)
+        for task in sorted(lost, key=lambda t: t.index):
+            fut = client.submit(run_task, task, pure=False, key=f"{prefix}-{task.index}-retry")
+            row = outcome(fut, task)
+            on_row(row if row is not None else {
+                "index": task.index, "status": "worker-died",
+                "error": "the worker process died while running this run (KilledWorker, also when retried alone)"})
+    finally:
+        if client is not scheduler:
+            client.close()
+
+
+# --------------------------------------------------------------------------------------------
+# The sweep
+# --------------------------------------------------------------------------------------------
+
+@dataclass
+class SweepResult:
+    """One row per run, in run order: the parameters, the four indices, status and error."""
+
+    spec: SweepSpec
+    columns: tuple
+    rows: list
+    wall_time: float = 0.0
+    engine: str = ""
+    workers: int = 0
+
+    @property
+    def failed(self) -> list:
+        return [r for r in self.rows if r["status"] != "ok"]
+
+    def to_csv(self) -> str:
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(self.columns)
+        for r in self.rows:
+            w.writerow([_cell(r.get(c, "")) for c in self.columns])
+        return buf.getvalue()
+
+    def write_csv(self, path) -> Path:
+        path = Path(path)
+        path.write_text(self.to_csv())
+        return path
+
+
+def _cell(v) -> str:
+    if isinstance(v, bool):
+        return str(v).lower()
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, (list, dict, tuple)):
+        return json.dumps(v, sort_keys=True)
+    return str(v)
+
+
+def run_sweep(spec: SweepSpec, engine=Engine.POOL, workers: int | None = None, scheduler=None,
+              fmu_dir=None, progress: bool | None = None, start_method: str = "spawn",
+              _exit_on: Sequence[int] = ()) -> SweepResult:
+    """Run every run of ``spec`` and collect the table.
+
+    engine : Engine or its value; ``scheduler`` (a ``tcp://`` address or a distributed.Client)
+             implies Engine.DASK.  workers : pool size (default: the CPU count, at most the runs).
+    progress : a tqdm bar on stderr (default: when stderr is a terminal).
+    _exit_on : test hook, indices of runs whose worker calls ``os._exit(3)`` instead of running.
+    """
+    from .auv_system import ensure_fmus
+
+    engine = Engine(engine) if not isinstance(engine, Engine) else engine
+    if scheduler is not None:
+        engine = Engine.DASK
+    runs = spec.runs()
+    columns = ("index",) + spec.columns + INDEX_NAMES + STATUS_COLUMNS
+    rows: dict = {}
+    tasks = []
+    problems = []
+    fmus = {k: str(v) for k, v in ensure_fmus(fmu_dir).items()}   # built once, here
+    base_dir = str(spec.base_dir) if spec.base_dir is not None else None
+    for run in runs:
+        try:
+            parse_scenario(run.scenario, spec.base_dir)
+        except ConfigurationError as exc:
+            msg = "; ".join(exc.problems) if getattr(exc, "problems", None) else str(exc)
+            rows[run.index] = {"index": run.index, "status": "invalid", "error": msg}
+            problems.append(f"run {run.index} {run.params}: {msg}")
+            continue
+        tasks.append(_Task(run.index, run.scenario, base_dir, fmus, 3 if run.index in set(_exit_on) else None))
+    if runs and not tasks:
+        raise ConfigurationError(problems, "sweep")
+    bar = _progress_bar(len(runs), progress, spec.name)
+    if bar is not None:
+        bar.update(len(rows))
+    lock = threading.Lock()
+
+    def on_row(row):
+        with lock:
+            rows[row["index"]] = row
+            if bar is not None:
+                bar.update(1)
+
+    t0 = time.perf_counter()
+    n_workers = 1
+    try:
+        if engine is Engine.SERIAL or not tasks:
+            _serial(tasks, on_row)
+        elif engine is Engine.POOL:
+            n_workers = max(1, min(workers or os.cpu_count() or 1, len(tasks)))
+            _pool(tasks, on_row, n_workers, start_method)
+        else:
+            if scheduler is None:
+                raise ConfigurationError("the dask engine needs a scheduler address (--scheduler tcp://...)", "sweep")
+            _dask(tasks, on_row, scheduler)
+            n_workers = 0
+    finally:
+        if bar is not None:
+            bar.close()
+    table = []
+    for run in runs:
+        row = dict(rows.get(run.index, {"index": run.index, "status": "failed", "error": "no result"}))
+        row.update(run.params)
+        table.append(row)
+    return SweepResult(spec, columns, table, time.perf_counter() - t0, engine.value, n_workers)
+
+
+def _progress_bar(total: int, progress: bool | None, name: str):
+    if progress is None:
+        progress = sys.stderr.isatty()
+    if not progress:
+        return None
+    try:
+        from tqdm import tqdm
+    except ImportError:  # pragma: no cover - tqdm is a dependency of the sweep
+        return None
+    return tqdm(total=total, desc=name, unit="run", file=sys.stderr)
+
+
+# --------------------------------------------------------------------------------------------
+# Command line: auv-cosim sweep SPEC [--out table.csv] [--workers N] [--scheduler tcp://...]
+# --------------------------------------------------------------------------------------------
+
+def add_sweep_arguments(parser) -> None:
+    """The options of ``auv-cosim sweep`` on an argparse (sub)parser."""
+    parser.add_argument("spec", help="sweep TOML file (a scenario plus seeds / n_seeds and [grid])")
+    parser.add_argument("--out", default=None, help="write the table as CSV here (default: print it)")
+    parser.add_argument("--workers", type=int, default=None, help="local worker processes (default: CPU count)")
+    parser.add_argument("--scheduler", default=None, help="run on this dask.distributed scheduler (tcp://host:port)")
+    parser.add_argument("--serial", action="store_true", help="run in this process, one run after the other")
+    parser.add_argument("--fmu-dir", default=None, help="where the FMUs are built (default: the cache)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def sweep_main(argv=None) -> int:
+    """``auv-cosim sweep``: returns 0 if every run is ok, 1 if some failed, 2 on a bad spec."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="auv-cosim sweep", description=sweep_main.__doc__)
+    add_sweep_arguments(parser)
+    return sweep_command(parser.parse_args(argv))
+
+
+def sweep_command(args) -> int:
+    """Run the sweep described by parsed ``args`` (see :func:`add_sweep_arguments`)."""
+    try:
+        spec = load_sweep(args.spec)
+        engine = Engine.SERIAL if args.serial else Engine.POOL
+        res = run_sweep(spec, engine=engine, workers=args.workers, scheduler=args.scheduler,
+                        fmu_dir=args.fmu_dir, progress=False if args.no_progress else None)
+    except ConfigurationError as exc:
+        print(f"auv-cosim sweep: {exc}", file=sys.stderr)
+        return 2
+    if args.out:
+        res.write_csv(args.out)
+        print(f"{len(res.rows)} runs ({len(res.failed)} not ok) in {res.wall_time:.1f} s -> {args.out}")
+    else:
+        sys.stdout.write(res.to_csv())
+    for r in res.failed:
+        params = {c: r[c] for c in spec.columns if c in r}
+        print(f"run {r['index']} {params}: {r['status']}: {r['error']}", file=sys.stderr)
+    return 0 if not res.failed else 1
