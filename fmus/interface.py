@@ -473,6 +473,12 @@ class InterfaceSlave(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        # pythonfmu 0.7.0 inserts the resources folder into sys.path at every fmi2Instantiate: drop the
+        # repeats (first occurrence kept, order unchanged) so a long-lived host's sys.path stays bounded
+        import sys
+
+        seen: set = set()
+        sys.path[:] = [p for p in sys.path if not (p in seen or seen.add(p))]
         self.modelName = getattr(type(self), "MODEL_NAME", type(self).__name__)
         self._problems: dict[str, str] = {}  # variable name -> message, while a rejected value is pending
         self._init_mode = False

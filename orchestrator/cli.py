@@ -104,7 +104,7 @@ def _cmd_run(args) -> int:
     progress, close = _progress(f"{sc.name} ({sc.algorithm.value})")
     extra = {"realtime_factor": args.realtime} if args.realtime else {}
     try:
-        out = run_scenario(sc, args.out, args.fmu_dir, progress=progress, **extra)
+        out = run_scenario(sc, args.out, args.fmu_dir, progress=progress, step_timeout=args.step_timeout, **extra)
     finally:
         close()
     res = out.result
@@ -141,8 +141,10 @@ def _cmd_validate(args) -> int:
 
     from auvcosim.orchestrator.archive import check_archive
 
+    from auvcosim.orchestrator.integrity import check_fmu_integrity
+
     check_archive(path)
-    problems = validate_fmu(str(path))
+    problems = check_fmu_integrity(path) + validate_fmu(str(path))
     if problems:
         print(f"{path}: {len(problems)} problem(s)", file=sys.stderr)
         for p in problems:
@@ -218,6 +220,9 @@ def build_parser() -> argparse.ArgumentParser:
             s.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], help="master algorithm (default: the "
                            "scenario's, gauss-seidel)")
             s.add_argument("--out", metavar="DIR", help="write results.csv, indices.json and plots into DIR")
+            s.add_argument("--step-timeout", type=float, metavar="S",
+                           help="run the FMUs in a watched child process and stop the run when one FMI call takes "
+                                "longer than S seconds (a hung FMU); partial results are kept")
             s.add_argument("--realtime", nargs="?", type=float, const=1.0, metavar="FACTOR",
                            help="pace steps to the wall clock (FACTOR x real time, default 1) and report deadline "
                                 "misses and step-time jitter")

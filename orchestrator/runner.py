@@ -38,15 +38,22 @@ def scenario_experiment(sc: Scenario, **extra) -> Experiment:
 
 
 def run_scenario(sc: Scenario, out_dir=None, fmu_dir=None, progress=None, plots: bool = True,
-                 **experiment) -> RunOutput:
+                 step_timeout: float | None = None, **experiment) -> RunOutput:
     """Run ``sc``; when ``out_dir`` is given write results.csv, indices.json and the plots there.
 
-    Results recorded before a failure are written too; the caller inspects ``result.status``.
+    With ``step_timeout`` (s) the FMUs run in a watched child process that is killed when one FMI
+    call takes longer (status 'timeout'). Results recorded before a failure are written too; the
+    caller inspects ``result.status``.
     """
     fmus = ensure_fmus(fmu_dir)
     system = scenario_system(sc, fmus)
     exp = scenario_experiment(sc, **experiment)
-    res = CoSimulation(system).run(exp, progress=progress)
+    if step_timeout is not None:
+        from .watchdog import run_watched
+
+        res = run_watched(system, exp, step_timeout, progress=progress)
+    else:
+        res = CoSimulation(system).run(exp, progress=progress)
     sig = {"t": res.time}
     have_all = True
     for name in SIGNALS[1:]:

@@ -233,6 +233,11 @@ def load_ssp(path, dest) -> tuple[System, Experiment]:
                 interfaces[comp.name] = read_interface(comp.fmu)[1]
             except Exception as exc:
                 problems.append(f"component {comp.name!r}: cannot read {Path(comp.fmu).name}: {exc}")
+    from .integrity import check_fmu_integrity
+
+    for comp in system.components:
+        if Path(comp.fmu).is_file():
+            problems += [f"component {comp.name!r}: {p}" for p in check_fmu_integrity(comp.fmu)]
     problems += check_system(system, interfaces)
     if problems:
         raise ConfigurationError(problems, f"SSP {Path(path).name}")

@@ -208,8 +208,6 @@ def test_integrity_detects_a_guid_that_does_not_match_the_content(built_fmus, tm
     assert all(p.startswith("component ") for p in info.value.problems)
 
 
-@pytest.mark.xfail(strict=True, reason="lead: wire integrity.check_fmu_integrity into cli._cmd_validate "
-                                        "and ssp.load_ssp (see orchestrator/integrity.py)")
 def test_validate_and_load_ssp_refuse_an_inconsistent_fmu(built_fmus, short_ssp, tmp_path, capsys):
     path, needles = _tampered(built_fmus, tmp_path)["edited guid"]
     assert main(["validate", str(path)]) != 0
