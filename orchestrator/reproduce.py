@@ -372,6 +372,8 @@ def fig_theta(results: dict, labels: dict, path: Path, title: str, mark=(3, 6)) 
 
     for name, label in labels.items():
         res = results[label]
+        if not res.signals:
+            continue   # the run failed: it is listed under "Runs that failed"
         th = parameter_set(res_parameter_set(label)).theta
         t = res.signals["t"]
         for i, a in enumerate(axs.flat):
@@ -562,23 +564,34 @@ def reproduce(out_dir, cfg: ReproduceConfig = ReproduceConfig(), fmu_dir=None, p
                                                    "theta6_final": float(r.signals["theta_hat6"][-1]) if r.signals else None}
     failed = {k: r.error for k, r in results.items() if r.status not in ("ok", "diverged")}
     summary["failed_jobs"] = failed
-    fig2(obs, out / "fig2_observer.png")
-    fig_theta(results, {"ASB adaptive": "paper/t1/asb_adaptive", "DCAL adaptive": "paper/t1/dcal_adaptive"},
-              out / "fig5_parameters_no_noise.png", "Fig. 5: parameter estimates, no noise (Gamma = 100 I, SI)")
-    fig_theta(results, {"ASB, Gamma SI": "paper/t1/asb_adaptive", "ASB, yaw Gamma in deg": "paper/t1deg/asb_adaptive",
-                        "DCAL, yaw Gamma in deg": "paper/t1deg/dcal_adaptive"},
-              out / "fig5_parameters_no_noise_yaw_deg.png", "Fig. 5 (yaw gains in degree units): no noise")
-    fig6(results, out / "fig6_tracking.png")
-    fig_theta(results, {"ASB adaptive": "paper/t2deg/asb_adaptive", "DCAL adaptive": "paper/t2deg/dcal_adaptive"},
-              out / "fig7_parameters_noise.png",
-              "Fig. 7: parameter estimates with noise (51)-(54), yaw gains in degree units; theta3, theta6 in red")
-    fig8(results, out / "fig8_dcal_noise.png")
-    fig_path(results, out / "path.png")
-    fig_modifications(results, out / "drift_modifications.png")
+    _figures(results, obs, out)
     summary["wall_time_s"] = time.perf_counter() - t0
     (out / "results.json").write_text(json.dumps(summary, indent=2, default=float))
     (out / "report.md").write_text(render_report(summary, cfg))
     return summary
+
+
+def _figures(results: dict, obs: dict, out: Path) -> None:
+    """All figures; one that needs a failed run is skipped (the failure is in the report)."""
+    def safe(fn, *args):
+        try:
+            fn(*args)
+        except KeyError:
+            pass
+
+    safe(fig2, obs, out / "fig2_observer.png")
+    safe(fig_theta, results, {"ASB adaptive": "paper/t1/asb_adaptive", "DCAL adaptive": "paper/t1/dcal_adaptive"},
+         out / "fig5_parameters_no_noise.png", "Fig. 5: parameter estimates, no noise (Gamma = 100 I, SI)")
+    safe(fig_theta, results, {"ASB, Gamma SI": "paper/t1/asb_adaptive", "ASB, yaw Gamma in deg": "paper/t1deg/asb_adaptive",
+                        "DCAL, yaw Gamma in deg": "paper/t1deg/dcal_adaptive"},
+         out / "fig5_parameters_no_noise_yaw_deg.png", "Fig. 5 (yaw gains in degree units): no noise")
+    safe(fig6, results, out / "fig6_tracking.png")
+    safe(fig_theta, results, {"ASB adaptive": "paper/t2deg/asb_adaptive", "DCAL adaptive": "paper/t2deg/dcal_adaptive"},
+         out / "fig7_parameters_noise.png",
+         "Fig. 7: parameter estimates with noise (51)-(54), yaw gains in degree units; theta3, theta6 in red")
+    safe(fig8, results, out / "fig8_dcal_noise.png")
+    safe(fig_path, results, out / "path.png")
+    safe(fig_modifications, results, out / "drift_modifications.png")
 
 
 def _num(cell):
@@ -599,6 +612,8 @@ def _claims(s: dict) -> list[str]:
     for law, ia, ip in (("ASB", 0, 1), ("DCAL", 2, 3)):
         for row in ("J_uv", "J_r", "J_psi"):
             a, p = _num(t1[row][ia]), _num(t1[row][ip])
+            if a is None or p is None:
+                continue
             beats.append(f"{law} {row}: perfect {'<' if p < a else '>='} adaptive (×{a / p:.3g})")
     lines.append("   Perfect model vs adaptive: " + "; ".join(beats) + ".")
     asb_drift = [t2d[row][0] for row in ROWS]
