@@ -28,6 +28,7 @@ freed (``finally``).
 from __future__ import annotations
 
 import atexit
+import contextlib
 import ctypes
 import enum
 import hashlib
@@ -414,8 +415,8 @@ def _single_threaded_blas():
 
 
 class _ExtractedFMUs:
-    """FMU archives extracted once per process, by content (SHA-256), into one temporary folder
-    removed at exit. Extracting five FMUs and removing them again took ~0.25 s per run -- more than
+    """FMU archives extracted once per process, by content (SHA-256), into a temporary folder
+    (``$TMPDIR/auvcosim-fmu-cache-<uid>/<pid>-*``) removed at exit. Extracting five FMUs and removing them again took ~0.25 s per run -- more than
     a whole 400 s mission in-process; a run now re-extracts only an FMU whose bytes changed.
     A forked child starts its own folder; extraction is serialised by a lock (threads)."""
 
@@ -431,7 +432,12 @@ class _ExtractedFMUs:
         with self._lock:
             if self._pid != os.getpid():
                 self._pid, self._dirs = os.getpid(), {}
-                self._root = Path(tempfile.mkdtemp(prefix="auvcosim-fmus-"))
+                # one folder per user holds a subfolder per process: /tmp does not fill with entries
+                # that come and go with worker processes
+                parent = Path(tempfile.gettempdir()) / f"auvcosim-fmu-cache-{os.getuid() if hasattr(os, 'getuid') else 0}"
+                parent.mkdir(mode=0o700, exist_ok=True)
+                _remove_orphans(parent)
+                self._root = Path(tempfile.mkdtemp(prefix=f"{os.getpid()}-", dir=parent))
                 atexit.register(shutil.rmtree, str(self._root), True)
             folder = self._dirs.get(digest)
             if folder is None or not (folder / "modelDescription.xml").is_file():
@@ -440,15 +446,41 @@ class _ExtractedFMUs:
             return folder
 
 
+def _remove_orphans(parent: Path) -> None:
+    """Remove the subfolders of processes that no longer run (killed before their exit handler)."""
+    for child in parent.iterdir():
+        try:
+            pid = int(child.name.split("-", 1)[0])
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            shutil.rmtree(child, ignore_errors=True)
+        except (ValueError, PermissionError, OSError):
+            continue
+
+
 _EXTRACTED = _ExtractedFMUs()
+_REUSE = [False]
+
+
+@contextlib.contextmanager
+def reuse_extractions(on: bool = True):
+    """Within the block, :class:`CoSimulation` without ``workdir`` extracts each FMU once per process
+    (see :class:`_ExtractedFMUs`) instead of into a fresh temporary folder per run. Opt-in: the
+    benchmarks and the sweep's worker processes use it; the default keeps one folder per run."""
+    old = _REUSE[0]
+    _REUSE[0] = bool(on)
+    try:
+        yield
+    finally:
+        _REUSE[0] = old
 
 
 class CoSimulation:
     """Load a :class:`System`, run an :class:`Experiment`, return a :class:`CosimResult`.
 
-    ``CoSimulation(system).run(experiment)``. Each FMU is extracted once per process into a
-    temporary folder removed at exit (or, when ``workdir`` is given, into ``workdir`` for this run,
-    which is kept).
+    ``CoSimulation(system).run(experiment)``. Extraction happens into a temporary folder that is
+    removed afterwards (or into ``workdir`` when given, which is kept); inside
+    :func:`reuse_extractions` each FMU is extracted once per process instead.
     """
 
     def __init__(self, system: System, workdir: str | None = None):
@@ -481,13 +513,20 @@ class CoSimulation:
 
     def run(self, exp: Experiment, progress=None) -> CosimResult:
         """Run ``exp``; ``progress(k, n)`` is called after every step when given."""
-        root = None
+        tmp, root = None, None
         if self.workdir is not None:
             root = Path(self.workdir)
             root.mkdir(parents=True, exist_ok=True)
-        insts = self._load(root)
-        with _single_threaded_blas():
-            return self._run(insts, exp, progress)
+        elif not _REUSE[0]:
+            tmp = tempfile.mkdtemp(prefix="auvcosim-")
+            root = Path(tmp)
+        try:
+            insts = self._load(root)
+            with _single_threaded_blas():
+                return self._run(insts, exp, progress)
+        finally:
+            if tmp is not None:
+                shutil.rmtree(tmp, ignore_errors=True)
 
     def _run(self, insts: dict, exp: Experiment, progress) -> CosimResult:
         from fmpy.fmi2 import FMU2Slave

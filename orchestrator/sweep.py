@@ -267,12 +267,16 @@ def _serial(tasks, on_row):
 
 
 def _worker_main(conn):
-    """A pool worker: receive tasks, send rows, until it receives None."""
-    while True:
-        task = conn.recv()
-        if task is None:
-            return
-        conn.send(run_task(task))
+    """A pool worker: receive tasks, send rows, until it receives None. It runs nothing but sweep
+    runs, so it extracts each FMU once (master.reuse_extractions)."""
+    from .master import reuse_extractions
+
+    with reuse_extractions():
+        while True:
+            task = conn.recv()
+            if task is None:
+                return
+            conn.send(run_task(task))
 
 
 def _pool(tasks, on_row, workers: int, start_method: str = "spawn"):
