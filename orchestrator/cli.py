@@ -7,6 +7,8 @@
 - ``auv-cosim validate PATH`` -- check an FMU or an SSP archive
 - ``auv-cosim mission`` -- the same mission in-process (no FMI), the four controller cases
 - ``auv-cosim reproduce [--out DIR]`` -- the paper's Tables 1-2, figures and report, through the FMUs
+- ``auv-cosim bench [--json]`` -- performance figures measured in one run (ratios, medians)
+- ``auv-cosim sweep SPEC [--scheduler tcp://...]`` -- Monte Carlo / grid studies on a pool or a Dask cluster
 """
 from __future__ import annotations
 
@@ -239,6 +241,22 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--workers", type=int, default=None, help="worker processes (default: CPU count)")
     r.add_argument("--fmu-dir", metavar="DIR", help="where the FMUs are built (default as for build-fmus)")
     r.set_defaults(func=_cmd_reproduce)
+
+    from auvcosim.orchestrator.bench import add_bench_arguments, bench_command
+    from auvcosim.orchestrator.sweep import add_sweep_arguments, sweep_command
+
+    bn = sub.add_parser("bench", help="measure the performance figures (one run, medians, ratios)",
+                        description="Measure cosim_over_inprocess, master_over_libcosim, realtime_factor, the "
+                                    "per-step breakdown, reproduce_seconds and sweep_efficiency on this machine, "
+                                    "each the median of several repetitions, and print them beside their targets.")
+    add_bench_arguments(bn)
+    bn.set_defaults(func=bench_command)
+    sw = sub.add_parser("sweep", help="run a Monte Carlo over seeds and/or a parameter grid",
+                        description="Run a sweep spec (TOML: a base scenario plus seeds and/or a [grid] of dotted "
+                                    "keys) through the FMUs on a local process pool, or on a Dask distributed "
+                                    "cluster with --scheduler; one CSV row per run.")
+    add_sweep_arguments(sw)
+    sw.set_defaults(func=sweep_command)
 
     v = sub.add_parser("validate", help="check an FMU (.fmu) or an SSP archive (.ssp)",
                        description="Validate an FMU with fmpy's checks, or an SSP archive against the SSP schema and "

@@ -198,7 +198,8 @@ def test_cli_failed_run_exits_nonzero_and_keeps_partial_results(tmp_path, built_
     assert len(rows) == meta["samples"] + 2
 
 
-@pytest.mark.parametrize("verb", [[], ["run"], ["export-ssp"], ["build-fmus"], ["validate"], ["mission"]])
+@pytest.mark.parametrize("verb", [[], ["run"], ["export-ssp"], ["build-fmus"], ["validate"], ["mission"],
+                                  ["reproduce"], ["bench"], ["sweep"]])
 def test_help_for_every_verb(verb, capsys):
     with pytest.raises(SystemExit) as info:
         main(verb + ["--help"])
