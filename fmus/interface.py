@@ -487,6 +487,21 @@ class InterfaceSlave(Fmi2Slave):
         register_variables(self, self.INTERFACE, on_set=self._on_set)
         self._real_outputs = [(v.name, self.vars[first_vr + i].getter) for i, v in enumerate(self.INTERFACE)
                               if v.type == VarType.Real and v.causality == Causality.output]
+        # Fast paths (the hot loop of a co-simulation): a scalar Real input that is finite and in range is
+        # stored directly; Real getters of plain attributes read them directly. Everything else (and every
+        # rejected value) goes through the checked path, so messages and statuses are unchanged.
+        self._fast_in, self._fast_get = {}, {}
+        for i, v in enumerate(self.INTERFACE):
+            if v.type != VarType.Real:
+                continue
+            b = binding(v.name)
+            vr = first_vr + i
+            if not _is_computed(self, b.attr):
+                self._fast_get[vr] = (b.attr, b.index)
+            if v.causality == Causality.input and b.index is None:
+                lo = -math.inf if v.min is None else float(v.min)
+                hi = math.inf if v.max is None else float(v.max)
+                self._fast_in[vr] = (b.attr, lo, hi, v.name)
 
     # -- hooks for subclasses -------------------------------------------------------------------------
     def initialize(self) -> None:
@@ -538,7 +553,16 @@ class InterfaceSlave(Fmi2Slave):
             self._guarded(f"fmi2Set{kind}({var.name})", lambda: var.setter(value))
 
     def set_real(self, vrs, values):
-        self._set_values("Real", vrs, values)
+        fast, problems, isfinite = self._fast_in, self._problems, math.isfinite
+        for vr, value in zip(vrs, values):
+            f = fast.get(vr)
+            if f is not None and isinstance(value, float) and isfinite(value) and f[1] <= value <= f[2]:
+                if problems:
+                    problems.pop(f[3], None)
+                setattr(self, f[0], value)
+                self._init_dirty = True
+            else:
+                self._set_values("Real", [vr], [value])
 
     def set_integer(self, vrs, values):
         self._set_values("Integer", vrs, values)
@@ -584,7 +608,17 @@ class InterfaceSlave(Fmi2Slave):
             return [blank] * len(vrs)
 
     def get_real(self, vrs):
-        return self._get_values("Real", vrs, super().get_real, math.nan)
+        if self._init_dirty and self._init_mode:
+            return self._get_values("Real", vrs, super().get_real, math.nan)
+        fast = self._fast_get
+        out = []
+        for vr in vrs:
+            f = fast.get(vr)
+            if f is None:
+                return self._get_values("Real", vrs, super().get_real, math.nan)
+            a = getattr(self, f[0])
+            out.append(float(a if f[1] is None else a[f[1]]))
+        return out
 
     def get_integer(self, vrs):
         return self._get_values("Integer", vrs, super().get_integer, 0)
