@@ -87,13 +87,21 @@ class AuvController(InterfaceSlave):
                                          modification=mod, mod_gain=self.mod_gain, theta_bar=tbar, **kw)
 
     def _sample(self, theta):
-        """Sample the inputs and output tau and s computed with the estimate ``theta``."""
+        """Sample the inputs and output tau and s computed with the estimate ``theta``.
+
+        The same call, with the step size of the previous doStep, also yields the estimate for the next
+        point; it is kept (not FMU state: a plain cache checked against its arguments) so that step()
+        does not repeat the call when the next step has the same size -- the result is the same call's.
+        """
         held = np.array([getattr(self, n) for n in _INPUTS], dtype=float)
-        _, tau, s = ctl.controller_step(theta, held[:7], held[7:], 1.0, self._cfg)
+        h = getattr(self, "_h_last", 0.5)
+        theta = np.array(theta, dtype=float)
+        theta_next, tau, s = ctl.controller_step(theta, held[:7], held[7:], h, self._cfg)
         self.tau_X, self.tau_Y, self.tau_N = (float(v) for v in tau)
         self.s = np.array(s, dtype=float)
-        self.theta_hat = np.array(theta, dtype=float)
+        self.theta_hat = theta
         self.held = held
+        self._next = (h, theta.tobytes(), held.tobytes(), theta_next)
 
     def initialize(self):
         self._setup()
@@ -102,7 +110,13 @@ class AuvController(InterfaceSlave):
     def step(self, current_time, step_size):
         if not hasattr(self, "_cfg"):   # restored from an FMU state into a fresh instance
             self._setup()
-        theta, _, _ = ctl.controller_step(self.theta_hat, self.held[:7], self.held[7:], step_size, self._cfg)
+        cached = getattr(self, "_next", None)
+        if (cached is not None and cached[0] == step_size and cached[1] == self.theta_hat.tobytes()
+                and cached[2] == self.held.tobytes()):
+            theta = cached[3]
+        else:
+            theta, _, _ = ctl.controller_step(self.theta_hat, self.held[:7], self.held[7:], step_size, self._cfg)
+        self._h_last = step_size
         self._sample(theta)
         return True
 
@@ -111,3 +125,4 @@ class AuvController(InterfaceSlave):
         # The parameters come back with the state and may differ from those this instance was initialised
         # with: drop the configuration derived from them, step() rebuilds it.
         vars(self).pop("_cfg", None)
+        vars(self).pop("_next", None)
