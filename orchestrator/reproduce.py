@@ -322,14 +322,7 @@ def observer_study(fmus: dict, settle: float = 50.0, duration: float = 400.0) ->
 
 _DEG = 180.0 / math.pi
 
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    return plt
+from .plots import _plt  # noqa: E402  (the project's one matplotlib set-up, Agg backend)
 
 
 def fig2(obs: dict, path: Path) -> None:

@@ -262,14 +262,20 @@ def parse_scenario(data: dict, base_dir: Path | None = None) -> Scenario:
                     algorithm=algorithm, record=record, bounds=bounds, components=components)
 
 
+def read_toml(path, what: str) -> dict:
+    """The parsed TOML file ``path``; a missing file or a syntax error is a ConfigurationError about ``what``."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigurationError(f"{what} file {str(path)!r} does not exist", what)
+    try:
+        return tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigurationError(f"{path.name} is not valid TOML: {exc}", what) from None
+
+
 def load_scenario(path) -> Scenario:
     """Read and validate a TOML scenario file."""
     path = Path(path)
-    if not path.is_file():
-        raise ConfigurationError(f"scenario file {str(path)!r} does not exist", "scenario")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigurationError(f"{path.name} is not valid TOML: {exc}", "scenario") from None
+    data = read_toml(path, "scenario")
     sc = parse_scenario(data, base_dir=path.parent)
     return sc if "name" in data else replace(sc, name=path.stem)

@@ -50,7 +50,7 @@ from typing import Sequence
 from auvcosim.models.indices import INDEX_NAMES
 
 from .errors import ConfigurationError
-from .scenario import parse_scenario, tomllib
+from .scenario import parse_scenario, read_toml, tomllib
 
 SWEEP_KEYS = ("base", "seeds", "n_seeds", "seed_start", "grid")
 STATUS_COLUMNS = ("status", "error")
@@ -180,12 +180,7 @@ def parse_sweep(data: dict, base_dir: Path | None = None) -> SweepSpec:
 def load_sweep(path) -> SweepSpec:
     """Read and validate a TOML sweep file."""
     path = Path(path)
-    if not path.is_file():
-        raise ConfigurationError(f"sweep file {str(path)!r} does not exist", "sweep")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigurationError(f"{path.name} is not valid TOML: {exc}", "sweep") from None
+    data = read_toml(path, "sweep")
     spec = parse_sweep(data, base_dir=path.parent)
     if "name" not in data:
         spec = SweepSpec(path.stem, spec.base, spec.grid, spec.seeds, spec.base_dir)
