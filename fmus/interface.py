@@ -487,6 +487,18 @@ class InterfaceSlave(Fmi2Slave):
         register_variables(self, self.INTERFACE, on_set=self._on_set)
         self._real_outputs = [(v.name, self.vars[first_vr + i].getter) for i, v in enumerate(self.INTERFACE)
                               if v.type == VarType.Real and v.causality == Causality.output]
+        # The same check, cheap: each output array once, plain attributes directly, getters only for
+        # computed (property) outputs. On a failure the full per-variable scan names the culprits.
+        arrays, scalars, computed = set(), [], []
+        for (name, get) in self._real_outputs:
+            b = binding(name)
+            if _is_computed(self, b.attr):
+                computed.append(get)
+            elif b.index is None:
+                scalars.append(b.attr)
+            else:
+                arrays.add(b.attr)
+        self._finite_check = (tuple(sorted(arrays)), tuple(scalars), tuple(computed))
         # Fast paths (the hot loop of a co-simulation): a scalar Real input that is finite and in range is
         # stored directly; Real getters of plain attributes read them directly. Everything else (and every
         # rejected value) goes through the checked path, so messages and statuses are unchanged.
@@ -640,7 +652,7 @@ class InterfaceSlave(Fmi2Slave):
             return False
         if result[0] is False:
             return False
-        bad = [name for name, get in self._real_outputs if not math.isfinite(get())]
+        bad = [] if self._outputs_finite() else [name for name, get in self._real_outputs if not math.isfinite(get())]
         if bad:
             msg = (f"fmi2DoStep(t={current_time!r}, h={step_size!r}) produced non-finite "
                    f"{', '.join(bad)}")
@@ -648,6 +660,13 @@ class InterfaceSlave(Fmi2Slave):
             self.report_error(msg)
             return False
         return True
+
+    def _outputs_finite(self) -> bool:
+        arrays, scalars, computed = self._finite_check
+        isfinite = math.isfinite
+        return (all(np.isfinite(getattr(self, a)).all() for a in arrays)
+                and all(isfinite(getattr(self, s)) for s in scalars)
+                and all(isfinite(get()) for get in computed))
 
     # -- FMU state: every declared variable, plus the pending problems --------------------------------
     def _get_fmu_state(self) -> dict[str, Any]:
