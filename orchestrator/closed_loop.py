@@ -158,11 +158,13 @@ class MissionResult:
         return self.signals[name]
 
 
-def mission_indices(sig: dict, first: int = 1) -> dict:
-    """J indices (true states against desired) over samples ``first`` .. end."""
+def mission_indices(sig: dict, first: int = 1, measured: bool = False) -> dict:
+    """J indices over samples ``first`` .. end: true states against desired (default), or the
+    *measured* states u_m, v_m, r_m, psi_m against desired (what a rig without ground truth computes)."""
     s = slice(first, None)
+    m = "_m" if measured else ""
     tau = np.column_stack([sig["tau_X"][s], sig["tau_Y"][s], sig["tau_N"][s]])
-    return performance_indices(sig["u"][s], sig["v"][s], sig["r"][s], sig["psi"][s],
+    return performance_indices(sig["u" + m][s], sig["v" + m][s], sig["r" + m][s], sig["psi" + m][s],
                                sig["u_d"][s], sig["v_d"][s], sig["r_d"][s], sig["psi_d"][s], tau)
 
 

@@ -202,6 +202,23 @@ def table(results: dict, prefix: str) -> dict:
     return {row: [_cell(results[f"{prefix}/{case.name.lower()}"], row) for case in CASES] for row in ROWS}
 
 
+def measured_table(results: dict, prefix: str) -> dict:
+    """Like :func:`table` but with the indices computed on the measured states (u_m, v_m, r_m, psi_m)."""
+    from .closed_loop import mission_indices
+
+    out = {row: [] for row in ROWS}
+    for case in CASES:
+        res = results[f"{prefix}/{case.name.lower()}"]
+        if res.status != "ok" or not res.signals:
+            for row in ROWS:
+                out[row].append("drift" if res.status == "diverged" else res.status)
+            continue
+        J = mission_indices(res.signals, measured=True)
+        for row in ROWS:
+            out[row].append(f"{J[row]:.6g}")
+    return out
+
+
 def write_table_csv(tab: dict, path: Path) -> None:
     lines = ["index," + ",".join(COLUMNS)] + [f"{row}," + ",".join(tab[row]) for row in ROWS]
     path.write_text("\n".join(lines) + "\n")
@@ -543,6 +560,7 @@ def reproduce(out_dir, cfg: ReproduceConfig = ReproduceConfig(), fmu_dir=None, p
     # the headline tables: paper parameter set, the paper's gains as printed
     write_table_csv(summary["tables"]["paper/t1"], out / "table1.csv")
     write_table_csv(summary["tables"]["paper/t2"], out / "table2.csv")
+    summary["tables"]["paper/t2_measured"] = measured_table(results, "paper/t2")
     mc_mean, mc_n = monte_carlo_table(results, cfg.seeds)
     summary["tables"]["paper/mc"] = mc_mean
     for method in ("nonlinear", "kalman", "differencing"):
@@ -689,6 +707,11 @@ def render_report(s: dict, cfg: ReproduceConfig) -> str:
         L += [f"## {title} (`paper` set)", "",
               "Gamma3 = Gamma6 = 100 (180/pi)^2 in SI: the update law of the yaw parameters written in degrees.", "",
               markdown_table(s["tables"][f"paper/{key}"], paper)]
+    L += ["## Table 2 with the indices on *measured* states (`paper` set, Gamma = 100 I)", "",
+          "J computed from u_m, v_m, r_m, psi_m instead of the true states. The noise alone contributes "
+          "2 · 0.1²/3 = 0.0067 (m/s)² to J_uv, (0.1²/3) (deg/s)² to J_r and 1/3 deg² to J_psi; the paper's "
+          "Table 2 J_uv of 0.0067–0.0070 matches that floor.", "",
+          markdown_table(s["tables"]["paper/t2_measured"], PAPER_TABLE2)]
     L += [f"## Table 2 over {cfg.seeds} noise seeds (mean ± 95 % confidence half-width), `paper` set", "",
           markdown_table(s["tables"]["paper/mc"], None), "", "## The claims, measured", ""]
     L += _claims(s)

@@ -66,6 +66,19 @@ def test_claim5_noisy_dcal_adaptive_close_to_perfect():
     assert 1.0 < ad["J_uv"] / pf["J_uv"] < 1.5     # the paper: 0.0067 / 0.0048 = 1.40
 
 
+def test_measured_state_indices_carry_the_noise_floor():
+    """On measured states J_uv carries the noise variance 2 b^2/3 (b = 0.1 m/s), the level of the
+    paper's Table 2 J_uv; on true states it does not."""
+    from auvcosim.orchestrator.closed_loop import mission_indices
+
+    res = run_closed_loop(replace(BASE, sensors=sn.PAPER_NOISE).with_case(ControllerCase.DCAL_PERFECT))
+    true, meas = mission_indices(res.signals), mission_indices(res.signals, measured=True)
+    floor = 2 * 0.1 ** 2 / 3
+    assert true["J_uv"] < 0.5 * floor
+    assert meas["J_uv"] == pytest.approx(floor + true["J_uv"], rel=0.15)   # noise independent of the error
+    assert meas["J_tau"] == true["J_tau"]
+
+
 def test_claim6_observer_beats_differencing(built_fmus):
     """Section 3.4 through the FMUs: +-1 m position noise, K10 = 0.001 I, K20 = I, 2 Hz."""
     res = observer_study(built_fmus, duration=200.0)
