@@ -23,7 +23,8 @@ With K_p = Lambda K_D, K_d = K_D, K_f = 0 (eqs. (33)-(35)) this is tau = Y_d the
 
 Robustness modifications (Narendra & Annaswamy 1987), added to the update rate:
 sigma: -Gamma sigma (theta^ - theta_bar);  e1: -Gamma nu_e1 |s| (theta^ - theta_bar), with theta_bar the
-prior estimate (default theta^(0); leakage towards zero would bias entries of size 1e1..1e4).
+prior estimate (leakage towards zero would bias entries of size 1e1..1e4). ``controller_step`` requires
+theta_bar when a modification is active; the mission loop and the controller FMU default it to theta^(0).
 
 Discretisation (digital controller at the sample rate): at t_k the controller samples the desired
 and measured states, outputs tau_k computed with theta^_k, holds it over [t_k, t_k+1) (ZOH), and

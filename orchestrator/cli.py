@@ -188,7 +188,7 @@ def build_parser() -> argparse.ArgumentParser:
     m = sub.add_parser("mission", help="run the default way-point mission in-process (no FMI) and print the J indices",
                        description="Run the default way-point mission in-process (guidance -> controller -> plant "
                                    "at 2 Hz, no FMI) for the paper's controller cases and print J_uv, J_r, J_psi, "
-                                   "J_tau over 800 samples.")
+                                   "J_tau (800 samples for the default 400 s).")
     m.add_argument("--case", default="all", choices=["all", "asb_adaptive", "asb_perfect", "dcal_adaptive",
                                                      "dcal_perfect"], help="controller case (default: all four)")
     m.add_argument("--parameter-set", default="paper", choices=["paper", "healey_lienard"],

@@ -180,6 +180,12 @@ def run_closed_loop(cfg: MissionConfig = MissionConfig()) -> MissionResult:
     sens = sn.sensor_initial_state(cfg.sensors)
     guid = None  # initialised from the first measured position (the guidance only sees measurements)
     theta = cfg.initial_theta()
+    ctrl = cfg.controller
+    if ctrl.modification is not ctl.Modification.NONE and ctrl.array("theta_bar") is None:
+        # as the controller FMU (theta_bar_is_theta0): the modification pulls towards theta^(0)
+        from dataclasses import replace as _replace
+
+        ctrl = _replace(ctrl, theta_bar=tuple(theta))
     obs_kind = cfg.observer
     # The observer starts at the true initial velocity and position: with K10 = 0.001 I an initial
     # velocity error decays with a 1000 s time constant (poles -0.001, -0.999 1/s).
@@ -210,7 +216,7 @@ def run_closed_loop(cfg: MissionConfig = MissionConfig()) -> MissionResult:
         guid, des = gd.guidance_step(guid, meas[0], meas[1], h, gp)
         desired = des[:7]
         measured = (meas[2], u_c, v_c, meas[5])
-        theta_next, tau, _ = ctl.controller_step(theta, desired, measured, h, cfg.controller)
+        theta_next, tau, _ = ctl.controller_step(theta, desired, measured, h, ctrl)
         rec[k, 0] = t
         rec[k, 1:7] = x
         rec[k, 7:10] = acc

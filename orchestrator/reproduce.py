@@ -189,11 +189,18 @@ def build_jobs(cfg: ReproduceConfig) -> list[Job]:
 # Tables
 # --------------------------------------------------------------------------------------------
 
+def _is_drift(res: JobResult) -> bool:
+    """Stopped by the "par. drift" bound on theta^3 (not by another divergence, e.g. a NaN)."""
+    return res.status == "diverged" and "theta_hat[3]" in res.error and "exceeds its bound" in res.error
+
+
+def _status_cell(res: JobResult) -> str:
+    return "drift" if _is_drift(res) else ("diverged" if res.status == "diverged" else res.status)
+
+
 def _cell(res: JobResult, row: str) -> str:
-    if res.status == "diverged":
-        return "drift"
     if res.status != "ok":
-        return res.status
+        return _status_cell(res)
     return f"{res.indices[row]:.6g}"
 
 
@@ -211,7 +218,7 @@ def measured_table(results: dict, prefix: str) -> dict:
         res = results[f"{prefix}/{case.name.lower()}"]
         if res.status != "ok" or not res.signals:
             for row in ROWS:
-                out[row].append("drift" if res.status == "diverged" else res.status)
+                out[row].append(_status_cell(res))
             continue
         J = mission_indices(res.signals, measured=True)
         for row in ROWS:
@@ -266,12 +273,14 @@ def monte_carlo_table(results: dict, seeds: int) -> tuple[dict, dict]:
         for case in CASES:
             vals = [results[f"paper/mc/{case.name.lower()}/{s}"] for s in range(seeds)]
             ok = np.array([r.indices[row] for r in vals if r.status == "ok"])
-            n_bad = sum(r.status != "ok" for r in vals)
+            n_drift = sum(_is_drift(r) for r in vals)
+            n_other = sum(r.status != "ok" and not _is_drift(r) for r in vals)
+            note = ", ".join(x for x in (f"{n_drift} drift" if n_drift else "", f"{n_other} failed" if n_other else "") if x)
             if len(ok) >= 2:
                 hw = student.ppf(0.975, len(ok) - 1) * ok.std(ddof=1) / math.sqrt(len(ok))
-                mean[row].append(f"{ok.mean():.4g} ± {hw:.2g}" + (f" ({n_bad} drift)" if n_bad else ""))
+                mean[row].append(f"{ok.mean():.4g} ± {hw:.2g}" + (f" ({note})" if note else ""))
             else:
-                mean[row].append(f"drift in {n_bad}/{seeds}")
+                mean[row].append(f"{note} of {seeds}")
             half[row].append(len(ok))
     return mean, half
 
@@ -317,7 +326,7 @@ def observer_study(fmus: dict, settle: float = 50.0, duration: float = 400.0) ->
         k0 = int(settle / exp.step_size)
         eu = sig["observer.u_hat"] - sig["plant.u"]
         ev = sig["observer.v_hat"] - sig["plant.v"]
-        out[method] = {"signals": sig, "rms_u": float(np.sqrt(np.mean(eu[k0:] ** 2))),
+        out[method] = {"signals": sig, "settle": settle, "rms_u": float(np.sqrt(np.mean(eu[k0:] ** 2))),
                        "rms_v": float(np.sqrt(np.mean(ev[k0:] ** 2))),
                        "rms_pos": float(np.sqrt(np.mean((sig["observer.x_hat"] - sig["plant.x"])[k0:] ** 2
                                                         + (sig["observer.y_hat"] - sig["plant.y"])[k0:] ** 2)))}
@@ -328,7 +337,7 @@ def observer_study(fmus: dict, settle: float = 50.0, duration: float = 400.0) ->
     ud = np.cos(psi) * dx + np.sin(psi) * dy          # earth-frame difference rotated into the body
     vd = -np.sin(psi) * dx + np.cos(psi) * dy
     k0 = int(settle / h)
-    out["differencing"] = {"rms_u": float(np.sqrt(np.mean((ud - sig["plant.u"][1:])[k0:] ** 2))),
+    out["differencing"] = {"settle": settle, "rms_u": float(np.sqrt(np.mean((ud - sig["plant.u"][1:])[k0:] ** 2))),
                            "rms_v": float(np.sqrt(np.mean((vd - sig["plant.v"][1:])[k0:] ** 2)))}
     return out
 
@@ -605,6 +614,35 @@ def _figures(results: dict, obs: dict, out: Path) -> None:
     safe(fig_modifications, results, out / "drift_modifications.png")
 
 
+def _agreement(s: dict, cfg: ReproduceConfig) -> list[str]:
+    """The agreement section, written from the ratios in the tables."""
+    out = []
+    for key, paper, title in (("paper/t1", PAPER_TABLE1, "Table 1 (no noise)"), ("paper/t2", PAPER_TABLE2, "Table 2 (noise)")):
+        tab = s["tables"][key]
+        for j, col in ((1, "ASB perfect"), (3, "DCAL perfect"), (0, "ASB adaptive"), (2, "DCAL adaptive")):
+            parts = []
+            for row in ROWS:
+                ours, ref = _num(tab[row][j]), paper[row][j]
+                if ours is not None and ref:
+                    parts.append(f"{row} ×{ours / ref:.3g}")
+            if parts:
+                out.append(f"- {title}, {col}: ours/paper " + ", ".join(parts) + ".")
+    t1, t2 = s["tables"]["paper/t1"], s["tables"]["paper/t2"]
+    rises = []
+    for j, col in enumerate(COLUMNS):
+        a, b = _num(t1["J_tau"][j]), _num(t2["J_tau"][j])
+        if a is not None and b is not None:
+            rises.append(f"{col} {b - a:+.3g}")
+    out.append("- J_tau with noise minus without (1e6 N^2): " + ", ".join(rises) + "; the paper: about +4.4 in every "
+               "case. ASB's rise comes through its measured-state regressor, DCAL's only through K_D s.")
+    out.append("- Table 2's J_uv (0.0067-0.0070) equals the variance of the velocity noise on two channels "
+               "(2 · 0.1²/3 = 0.0067): the paper most likely computed J on measured states (see the measured-state "
+               "table); its DCAL perfect 0.0048 is below that floor (a scan error?).")
+    out.append("- The paper's theta^(0) and the units of its Gamma are not stated: the adaptive J_psi depends on both "
+               "(docs/calibration.md).")
+    return out
+
+
 def _num(cell):
     try:
         return float(cell)
@@ -629,11 +667,16 @@ def _claims(s: dict) -> list[str]:
     lines.append("   Perfect model vs adaptive: " + "; ".join(beats) + ".")
     asb_drift = [t2d[row][0] for row in ROWS]
     dcal = [t2d[row][2] for row in ROWS]
-    lines.append(f"2. **Drift with noise.** At the paper's gains in SI units (Gamma = 100 I) no estimate leaves "
-                 f"[0, {DRIFT_FACTOR:g} theta3] in 400 s: Table 2's ASB adaptive column has numbers "
-                 f"({', '.join(t2[row][0] for row in ROWS)}), not \"par. drift\". With the yaw parameters adapted "
-                 f"in degree units (Gamma3 = Gamma6 = 100 (180/pi)^2 = 3.3e5 in SI) ASB adaptive gives "
-                 f"{', '.join(asb_drift)} and DCAL adaptive {', '.join(dcal)}: this reproduces the paper's finding.")
+    si_drift = any(c == "drift" for c in t2[ROWS[0]])
+    lines.append(f"2. **Drift with noise.** At the paper's gains in SI units (Gamma = 100 I) "
+                 + ("no run is stopped by the drift bound |theta^3| > " f"{DRIFT_FACTOR:g} theta3 in 400 s: Table 2's ASB "
+                    f"adaptive column has numbers ({', '.join(t2[row][0] for row in ROWS)}), not \"par. drift\"."
+                    if not si_drift else "Table 2 already shows drift: " + ", ".join(t2[ROWS[0]]) + "."))
+    asb_d, dcal_d = asb_drift[0] == "drift", dcal[0] == "drift"
+    verdict = ("this reproduces the paper's finding (ASB drifts, DCAL stays bounded)" if asb_d and not dcal_d
+               else "this does NOT match the paper's finding (ASB drift: %s, DCAL drift: %s)" % (asb_d, dcal_d))
+    lines.append(f"   With the yaw parameters adapted in degree units (Gamma3 = Gamma6 = 100 (180/pi)^2 = 3.3e5 in SI) "
+                 f"ASB adaptive gives {', '.join(asb_drift)} and DCAL adaptive {', '.join(dcal)}: {verdict}.")
     ext = s.get("extra", {})
     try:
         a = ext["paper/long/asb/none"]
@@ -663,7 +706,7 @@ def _claims(s: dict) -> list[str]:
         lines.append(f"5. **Noisy DCAL adaptive vs perfect**: J_uv {da:.4g} vs {dp:.4g} (ratio {da / dp:.3g}; the paper "
                      "0.0067 vs 0.0048, ratio 1.40).")
     o = s["observer"]
-    lines.append(f"6. **Observer study** (section 3.4): RMS velocity error after 50 s, nonlinear observer "
+    lines.append(f"6. **Observer study** (section 3.4): RMS velocity error after {o['nonlinear']['settle']:g} s, nonlinear observer "
                  f"u {o['nonlinear']['rms_u']:.4f}, v {o['nonlinear']['rms_v']:.4f} m/s; Kalman u {o['kalman']['rms_u']:.4f}, "
                  f"v {o['kalman']['rms_v']:.4f} m/s; differencing the noisy positions u {o['differencing']['rms_u']:.3f}, "
                  f"v {o['differencing']['rms_v']:.3f} m/s.")
@@ -678,7 +721,7 @@ def render_report(s: dict, cfg: ReproduceConfig) -> str:
          "",
          f"Produced by `auv-cosim reproduce` in {s['wall_time_s']:.1f} s ({s['jobs']} co-simulation runs of the five "
          "FMUs, Gauss-Seidel master at 2 Hz, on a process pool; the drift-rate analysis in-process). Every number "
-         "below is computed by that command; nothing is typed in by hand except the paper's values.",
+         "below is computed by that command; the paper's values are transcribed from PAPER-NOTES.",
          "",
          "## Scenario (the paper does not state these)",
          "",
@@ -688,7 +731,7 @@ def render_report(s: dict, cfg: ReproduceConfig) -> str:
          f"| u_c, v_c | {base.u_c} m/s, {base.v_c} m/s | commanded sway brings the Munk moment and sway damping that put J_tau at the paper's ~4e6; DCAL stays stable |",
          f"| rho0 | {base.rho0} m | the smallest radius at which the crabbing vehicle does not circle a way-point |",
          f"| initial state | {base.initial_state} | on the cruise condition: no start-up transient |",
-         f"| theta^(0) (adaptive) | {base.theta0_factor} theta | a 20 % prior error; perfect-model cases use theta |",
+         f"| theta^(0) (adaptive) | {base.theta0_factor} theta | a {abs(1 - base.theta0_factor) * 100:.0f} % prior error; perfect-model cases use theta |",
          "| gains | Lambda = 0.1 I, K_D = 5000 I, K_p = Lambda K_D, K_d = K_D, K_f = 0, Gamma = 100 I | the paper (32)-(35) |",
          "| reference model | zeta = 1, w_n = 0.1 rad/s, T = T_f = 10 s | the paper |",
          "| noise (Table 2) | uniform, |eta_u|,|eta_v| <= 0.1 m/s, |eta_r| <= 0.1 deg/s, |eta_psi| <= 1 deg, seed 0 | (50)-(54); bounded zero-mean white |",
@@ -715,7 +758,8 @@ def render_report(s: dict, cfg: ReproduceConfig) -> str:
     L += [f"## Table 2 over {cfg.seeds} noise seeds (mean ± 95 % confidence half-width), `paper` set", "",
           markdown_table(s["tables"]["paper/mc"], None), "", "## The claims, measured", ""]
     L += _claims(s)
-    L += ["", "### Drift rate of theta^3 and theta^6 (straight cruise at 1 m/s, theta^(0) = theta, 8 seeds × 200 s)", "",
+    L += ["", f"### Drift rate of theta^3 and theta^6 (straight cruise at 1 m/s, theta^(0) = theta, {cfg.drift_seeds} seeds "
+          f"× {min(200.0, cfg.duration or 200.0):g} s)", "",
           "Predicted = the mean of (48) given the noise law and the closed loop's error moments (orchestrator/drift.py); "
           "direct = the noise-product terms alone (Gamma3 lambda b_r^2/3, Gamma6 lambda^2 b_psi^2/3).", "",
           "| case | theta3 direct | theta3 predicted | theta3 measured ± se | theta6 direct | theta6 predicted | theta6 measured ± se |",
@@ -724,8 +768,11 @@ def render_report(s: dict, cfg: ReproduceConfig) -> str:
         a, b = r["theta3"], r["theta6"]
         L.append(f"| {r['case']} | {a['direct']:.3g} | {a['predicted']:.3g} | {a['measured']:.3g} ± {a['se']:.2g} | "
                  f"{b['direct']:.3g} | {b['predicted']:.3g} | {b['measured']:.3g} ± {b['se']:.2g} |")
-    L += ["", "Units: kg m^2/s per s (theta3) and kg m^2/s per s (theta6). With Gamma = 100 the drift over 400 s is "
-          "far below the parameters' size (theta3 = 9147, theta6 = 6312): invisible, as PAPER-NOTES warns.", ""]
+    from auvcosim.models.params import PAPER as _P
+
+    L += ["", f"Units: kg m^2/s (theta3, per second of drift: kg m^2 per s) and kg m^2/s^2 (theta6). Compare with "
+          f"the parameters themselves, theta3 = {_P.theta[2]:.0f} kg m^2 and theta6 = {_P.theta[5]:.0f} kg m^2/s: at "
+          "Gamma = 100 the drift over 400 s is invisible, as PAPER-NOTES warns.", ""]
     ext = s.get("extra", {})
     L += ["## Beyond the paper: DCAL with the observer in the loop", "",
           "u^, v^ from noisy positions (±1 m) and accelerations instead of the measured u, v (noise (51)-(54) on the rest).", "",
@@ -741,19 +788,9 @@ def render_report(s: dict, cfg: ReproduceConfig) -> str:
           "![Fig. 5, yaw gains in degrees](fig5_parameters_no_noise_yaw_deg.png)", "", "![Fig. 6](fig6_tracking.png)", "",
           "![Fig. 7](fig7_parameters_noise.png)", "", "![Fig. 8](fig8_dcal_noise.png)", "", "![path](path.png)", "",
           "![drift and modifications](drift_modifications.png)", "",
-          "## Where we agree with the paper and where we cannot", "",
-          "- Perfect-model cases: J_r, J_psi, J_tau within a few times the paper's values; J_tau of the order 4e6 as in "
-          "Table 1 (set by the chosen u_c, v_c).",
-          "- Adaptive cases at Gamma = 100 (SI): the estimates barely move in 400 s, so the 20 % prior error stays and "
-          "the adaptive J_psi is far above the paper's 0.1 deg^2 (the paper's theta^(0) is unknown).",
-          "- The paper's ASB drift appears only if the yaw gains are read in degree units (a hypothesis consistent with "
-          "the paper using degrees for psi and r elsewhere); DCAL then stays bounded, as the paper says.",
-          "- Table 2's J_uv (0.0067-0.0070) equals the variance of the measurement noise on two channels (2 · 0.1²/3): the "
-          "paper most likely computed J on measured states; DCAL perfect's 0.0048 is below that floor (scan error?).",
-          "- The paper's J_tau rise of +4.4e6 with noise in every case is not reproduced (the noise (51)-(54) can add about "
-          "0.17e6 through K_D).",
-          "",
-          f"Parameter sets: {', '.join(PARAMETER_SETS)} (paper = App. B as printed; healey_lienard = Iz 13587, "
+          "## Where we agree with the paper and where we cannot", ""]
+    L += _agreement(s, cfg)
+    L += ["", f"Parameter sets: {', '.join(PARAMETER_SETS)} (paper = App. B as printed; healey_lienard = Iz 13587, "
           "Y_r 3.0e-2 qL, Cd 0.00385).", ""]
     if s.get("failed_jobs"):
         L += ["## Runs that failed", ""] + [f"- `{k}`: {v}" for k, v in s["failed_jobs"].items()] + [""]

@@ -172,3 +172,18 @@ def test_cross_check_csv(built_fmus, tmp_path):
     back = np.genfromtxt(path, delimiter=",", skip_header=1)
     np.testing.assert_array_equal(back[:, 0], raw.time)
     np.testing.assert_array_equal(back[:, 1:], raw.values)
+
+
+def test_modification_without_theta_bar_defaults_to_theta0_in_both_paths(built_fmus):
+    """sigma-modification without theta_bar: in-process loop and controller FMU both pull towards theta^(0)."""
+    from dataclasses import replace
+
+    from auvcosim.models import controllers as ctl
+
+    cfg = replace(MissionConfig(duration=30.0, sensors=sn.PAPER_NOISE),
+                  controller=ctl.ControllerConfig(law="asb", modification="sigma", mod_gain=1e-4))
+    ref = run_closed_loop(cfg)
+    got, raw = run_cosim(cfg, built_fmus)
+    assert raw.status == "ok"
+    for name in SIGNALS:
+        np.testing.assert_array_equal(ref[name], got[name], err_msg=name)
