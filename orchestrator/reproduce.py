@@ -734,10 +734,14 @@ def render_report(s: dict, cfg: ReproduceConfig) -> str:
          f"| theta^(0) (adaptive) | {base.theta0_factor} theta | a {abs(1 - base.theta0_factor) * 100:.0f} % prior error; perfect-model cases use theta |",
          "| gains | Lambda = 0.1 I, K_D = 5000 I, K_p = Lambda K_D, K_d = K_D, K_f = 0, Gamma = 100 I | the paper (32)-(35) |",
          "| reference model | zeta = 1, w_n = 0.1 rad/s, T = T_f = 10 s | the paper |",
-         "| noise (Table 2) | uniform, |eta_u|,|eta_v| <= 0.1 m/s, |eta_r| <= 0.1 deg/s, |eta_psi| <= 1 deg, seed 0 | (50)-(54); bounded zero-mean white |",
-         "| discretisation | controller/observer/guidance at 2 Hz (ZOH out, Euler update of theta^, exact ZOH filters); plant RK4, 0.05 s | see models/ docstrings |",
-         f"| \"par. drift\" | theta^3 or theta^6 leaves [0, {DRIFT_FACTOR:g} theta] (master divergence bound) | the paper gives no criterion |",
-         "| indices | true states vs desired, samples k = 1..800 | see below for measured-state J_uv |",
+         "| noise (Table 2) | uniform, \\|eta_u\\|, \\|eta_v\\| <= 0.1 m/s, \\|eta_r\\| <= 0.1 deg/s, \\|eta_psi\\| <= 1 deg, seed 0 | (50)-(54); bounded zero-mean white |",
+         f"| discretisation | controller/observer/guidance at {1 / base.step:g} Hz (ZOH out, Euler update of theta^, exact "
+         f"ZOH filters); plant {base.integrator.method.value.upper()}, internal step {base.integrator.max_step:g} s | see models/ docstrings |",
+         f"| \"par. drift\" | \\|theta^3\\| > {DRIFT_FACTOR:g} theta3 (a divergence bound of the master; other divergences "
+         "are shown as \"diverged\") | the paper gives no criterion; theta^6 is not used: under ASB it rises to ~3 theta6 "
+         "with and without noise (adaptation on the turns) |",
+         f"| indices | true states vs desired, samples k = 1..{int(round((cfg.duration or base.duration) / base.step))} "
+         "| a measured-state Table 2 follows |",
          "",
          "Details and the measurements behind each choice: `docs/calibration.md`.",
          ""]
