@@ -6,6 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
+from auvcosim.models.kinematics import wrap_angle
+
 
 def _plt():
     import matplotlib
@@ -44,7 +46,7 @@ def plot_mission(sig: dict, waypoints, out_dir, title: str = "") -> list[Path]:
     axs[0, 0].plot(t, sig["psi_d"] * deg, label="psi_d")
     axs[0, 0].plot(t, np.unwrap(sig["psi"]) * deg, "--", label="psi")
     axs[0, 0].set_ylabel("heading [deg]")
-    axs[0, 1].plot(t, (np.mod(sig["psi"] - sig["psi_d"] + math.pi, 2 * math.pi) - math.pi) * deg)
+    axs[0, 1].plot(t, wrap_angle(sig["psi"] - sig["psi_d"]) * deg)
     axs[0, 1].set_ylabel("psi - psi_d [deg]")
     axs[1, 0].plot(t, sig["u_d"], label="u_d")
     axs[1, 0].plot(t, sig["u"], "--", label="u")

@@ -20,6 +20,7 @@ import numpy as np
 
 from auvcosim.models import controllers as ctl
 from auvcosim.models import sensors as sn
+from auvcosim.models.kinematics import wrap_angle
 
 from .closed_loop import ControllerCase, MissionConfig
 
@@ -427,7 +428,7 @@ def fig6(results: dict, path: Path) -> None:
     ax[0, 2].set_ylabel("[m/s]")
     ax[0, 2].legend(fontsize=7)
     for sig, name in ((a, "ASB"), (d, "DCAL")):
-        ax[1, 0].plot(t, (np.mod(sig["psi"] - sig["psi_d"] + math.pi, 2 * math.pi) - math.pi) * _DEG, label=name)
+        ax[1, 0].plot(t, wrap_angle(sig["psi"] - sig["psi_d"]) * _DEG, label=name)
         ax[1, 1].plot(t, (sig["r"] - sig["r_d"]) * _DEG, label=name)
         ax[1, 2].plot(t, np.hypot(sig["u"] - sig["u_d"], sig["v"] - sig["v_d"]), label=name)
     ax[1, 0].set_ylabel("psi - psi_d [deg]")
