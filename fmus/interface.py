@@ -38,6 +38,7 @@ standard library, numpy and pythonfmu.
 """
 from __future__ import annotations
 
+import functools
 import math
 import re
 from abc import abstractmethod
@@ -302,8 +303,9 @@ class Binding:
     index: int | None = None
 
 
+@functools.lru_cache(maxsize=4096)
 def binding(name: str) -> Binding:
-    """Attribute (and array index) a variable name binds to, see module docstring."""
+    """Attribute (and array index) a variable name binds to, see module docstring (memoised: pure)."""
     m = _INDEX_RE.match(name)
     if m:
         return Binding(m.group("base").replace(".", "_"), int(m.group("index")) - 1)
@@ -457,6 +459,28 @@ def _fmi_message(msg: str) -> str:
     return msg.replace("%", "%%")
 
 
+_CONVERT = {VarType.Real: "float", VarType.Integer: "int", VarType.Boolean: "bool"}
+_MAX_ACCESSORS = 64   # generated accessors kept per instance (a host uses a handful of value-reference lists)
+
+
+def _float_literal(x: float) -> str:
+    """Python source of a float bound: repr is exact; +-inf become +-max float, so inf fails the test."""
+    if math.isinf(x):
+        return repr(math.copysign(np.finfo(float).max, x))
+    return repr(float(x))
+
+
+def _generated(name: str, args: str, body: str) -> Callable | None:
+    """A function compiled from generated source: attribute names come from validated FMI names
+    (:func:`binding`), indices and bounds are numbers, so the source holds nothing else."""
+    namespace: dict = {}
+    try:
+        exec(compile(f"def {name}({args}):\n    {body}\n", f"<InterfaceSlave {name}>", "exec"), namespace)  # noqa: S102
+    except SyntaxError:   # an attribute named like a keyword ('lambda'): keep the checked path
+        return None
+    return namespace[name]
+
+
 class InterfaceSlave(Fmi2Slave):
     """Base class of every project FMU: registration, value checks and error policy from ``INTERFACE``.
 
@@ -499,21 +523,69 @@ class InterfaceSlave(Fmi2Slave):
             else:
                 arrays.add(b.attr)
         self._finite_check = (tuple(sorted(arrays)), tuple(scalars), tuple(computed))
-        # Fast paths (the hot loop of a co-simulation): a scalar Real input that is finite and in range is
-        # stored directly; Real getters of plain attributes read them directly. Everything else (and every
-        # rejected value) goes through the checked path, so messages and statuses are unchanged.
-        self._fast_in, self._fast_get = {}, {}
+        # Fast paths (the hot loop of a co-simulation): a host asks for the same value references at every
+        # step, so for each list of value references seen, one accessor is generated (see _compile_getter,
+        # _compile_setter) and kept. It does what the checked path does for values that pass its checks
+        # (finite, in range, plain float); anything else -- and every call while a problem is pending --
+        # goes through the checked path, so messages and statuses are unchanged.
+        self._get_expr, self._set_target = {}, {}
         for i, v in enumerate(self.INTERFACE):
-            if v.type != VarType.Real:
+            if v.type == VarType.String:
                 continue
             b = binding(v.name)
             vr = first_vr + i
-            if not _is_computed(self, b.attr):
-                self._fast_get[vr] = (b.attr, b.index)
-            if v.causality == Causality.input and b.index is None:
-                lo = -math.inf if v.min is None else float(v.min)
-                hi = math.inf if v.max is None else float(v.max)
-                self._fast_in[vr] = (b.attr, lo, hi, v.name)
+            self._get_expr[vr] = (v.type, f"s.{b.attr}" if b.index is None else f"s.{b.attr}[{b.index}]")
+            if v.type == VarType.Real and v.causality == Causality.input and b.index is None:
+                self._set_target[vr] = (b.attr, _float_literal(-math.inf if v.min is None else float(v.min)),
+                                        _float_literal(math.inf if v.max is None else float(v.max)))
+        self._getters: dict[tuple, Callable | None] = {}
+        self._setters: dict[tuple, Callable | None] = {}
+
+    def _compile_getter(self, kind: VarType, vrs: tuple) -> Callable | None:
+        """``f(slave) -> [value, ...]`` (plain float / int / bool) for these value references of type
+        ``kind``, or None (a reference that is not a variable of that type)."""
+        if len(self._getters) >= _MAX_ACCESSORS:
+            return None
+        found = [self._get_expr.get(vr) for vr in vrs]
+        f = None
+        if found and all(x is not None and x[0] == kind for x in found):
+            conv = _CONVERT[kind]
+            f = _generated("g", "s", "return [" + ", ".join(f"{conv}({e})" for _, e in found) + "]")
+        self._getters[(kind, vrs)] = f
+        return f
+
+    def _fast_get(self, kind: VarType, vrs, blank):
+        if not (self._init_dirty and self._init_mode):
+            key = (kind, tuple(vrs))
+            f = self._getters.get(key, False)
+            if f is False:
+                f = self._compile_getter(kind, key[1])
+            if f is not None:
+                try:
+                    return f(self)
+                except Exception:  # noqa: BLE001 -- the checked path below reports it
+                    pass
+        getter = {VarType.Real: super().get_real, VarType.Integer: super().get_integer,
+                  VarType.Boolean: super().get_boolean}[kind]
+        return self._get_values(kind.value, vrs, getter, blank)
+
+    def _compile_setter(self, vrs: tuple) -> Callable | None:
+        """``f(slave, values) -> bool`` storing the values if every one is a float in its range (NaN and
+        +-inf never are), else False without storing anything; None if not all are scalar Real inputs."""
+        if len(self._setters) >= _MAX_ACCESSORS:
+            return None
+        targets = [self._set_target.get(vr) for vr in vrs]
+        f = None
+        if targets and None not in targets:
+            names = [f"v{i}" for i in range(len(targets))]
+            test = " and ".join(f"type({n}) is float and {lo} <= {n} <= {hi}"
+                                for n, (_, lo, hi) in zip(names, targets))
+            body = (f"{', '.join(names)}, = values\n    if not ({test}):\n        return False\n    "
+                    + "\n    ".join(f"s.{attr} = {n}" for n, (attr, _, _) in zip(names, targets))
+                    + "\n    return True")
+            f = _generated("p", "s, values", body)
+        self._setters[vrs] = f
+        return f
 
     # -- hooks for subclasses -------------------------------------------------------------------------
     def initialize(self) -> None:
@@ -565,16 +637,21 @@ class InterfaceSlave(Fmi2Slave):
             self._guarded(f"fmi2Set{kind}({var.name})", lambda: var.setter(value))
 
     def set_real(self, vrs, values):
-        fast, problems, isfinite = self._fast_in, self._problems, math.isfinite
+        if not self._problems:
+            key = tuple(vrs)
+            f = self._setters.get(key, False)
+            if f is False:
+                f = self._compile_setter(key)
+            if f is not None:
+                try:
+                    stored = f(self, values)
+                except Exception:  # noqa: BLE001 -- e.g. a length mismatch: the checked path reports it
+                    stored = False
+                if stored:
+                    self._init_dirty = True
+                    return
         for vr, value in zip(vrs, values):
-            f = fast.get(vr)
-            if f is not None and isinstance(value, float) and isfinite(value) and f[1] <= value <= f[2]:
-                if problems:
-                    problems.pop(f[3], None)
-                setattr(self, f[0], value)
-                self._init_dirty = True
-            else:
-                self._set_values("Real", [vr], [value])
+            self._set_values("Real", [vr], [value])
 
     def set_integer(self, vrs, values):
         self._set_values("Integer", vrs, values)
@@ -620,23 +697,13 @@ class InterfaceSlave(Fmi2Slave):
             return [blank] * len(vrs)
 
     def get_real(self, vrs):
-        if self._init_dirty and self._init_mode:
-            return self._get_values("Real", vrs, super().get_real, math.nan)
-        fast = self._fast_get
-        out = []
-        for vr in vrs:
-            f = fast.get(vr)
-            if f is None:
-                return self._get_values("Real", vrs, super().get_real, math.nan)
-            a = getattr(self, f[0])
-            out.append(float(a if f[1] is None else a[f[1]]))
-        return out
+        return self._fast_get(VarType.Real, vrs, math.nan)
 
     def get_integer(self, vrs):
-        return self._get_values("Integer", vrs, super().get_integer, 0)
+        return self._fast_get(VarType.Integer, vrs, 0)
 
     def get_boolean(self, vrs):
-        return self._get_values("Boolean", vrs, super().get_boolean, False)
+        return self._fast_get(VarType.Boolean, vrs, False)
 
     def get_string(self, vrs):
         return self._get_values("String", vrs, super().get_string, "")
@@ -646,27 +713,42 @@ class InterfaceSlave(Fmi2Slave):
             for msg in self._problems.values():
                 self.report_error(f"fmi2DoStep(t={current_time!r}) refused: {msg}")
             return False
-        result = []
-        if not self._guarded(f"fmi2DoStep(t={current_time!r}, h={step_size!r})",
-                             lambda: result.append(self.step(current_time, step_size))):
+        try:
+            ok = self.step(current_time, step_size)
+        except Exception as exc:  # noqa: BLE001 -- converted into an FMI error report, by design
+            what = f"fmi2DoStep(t={current_time!r}, h={step_size!r})"
+            self._problems[f"<{what}>"] = f"{what} failed: {type(exc).__name__}: {exc}"
+            self.report_error(self._problems[f"<{what}>"])
             return False
-        if result[0] is False:
+        if ok is False:
             return False
-        bad = [] if self._outputs_finite() else [name for name, get in self._real_outputs if not math.isfinite(get())]
-        if bad:
-            msg = (f"fmi2DoStep(t={current_time!r}, h={step_size!r}) produced non-finite "
-                   f"{', '.join(bad)}")
-            self._problems["<diverged>"] = msg
-            self.report_error(msg)
-            return False
-        return True
+        if self._outputs_finite():
+            return True
+        bad = [name for name, get in self._real_outputs if not math.isfinite(get())]
+        if not bad:
+            return True
+        msg = (f"fmi2DoStep(t={current_time!r}, h={step_size!r}) produced non-finite "
+               f"{', '.join(bad)}")
+        self._problems["<diverged>"] = msg
+        self.report_error(msg)
+        return False
 
     def _outputs_finite(self) -> bool:
+        """Cheap screen: True if every Real output is certainly finite. The sum of all values is NaN or
+        infinite if one of them is; a finite overflow of the sum (values near 1e308) only sends the
+        caller to the exact per-variable scan."""
         arrays, scalars, computed = self._finite_check
-        isfinite = math.isfinite
-        return (all(np.isfinite(getattr(self, a)).all() for a in arrays)
-                and all(isfinite(getattr(self, s)) for s in scalars)
-                and all(isfinite(get()) for get in computed))
+        total = 0.0
+        try:
+            for a in arrays:
+                total += sum(getattr(self, a).tolist())
+            for a in scalars:
+                total += getattr(self, a)
+            for get in computed:
+                total += get()
+        except Exception:  # noqa: BLE001 -- e.g. a missing attribute: the exact scan reports it
+            return False
+        return math.isfinite(total)
 
     # -- FMU state: every declared variable, plus the pending problems --------------------------------
     def _get_fmu_state(self) -> dict[str, Any]:

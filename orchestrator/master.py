@@ -209,12 +209,71 @@ class _Instance:
     fatal: bool = False
 
 
+_INTERFACES: dict = {}   # (path, size, mtime_ns) of the file read -> (model description, variables)
+_INTERFACES_LOCK = threading.Lock()
+
+
 def read_interface(fmu_path, unzip_dir=None):
-    """(model description, {name: ScalarVariable}) of an FMU file or extracted folder."""
+    """(model description, {name: ScalarVariable}) of an FMU file or extracted folder.
+
+    Parsed once per process and file version: the result is kept under the path, size and
+    modification time of the file read (``modelDescription.xml`` of a folder, or the archive), so a
+    rebuilt FMU is read again. Callers must treat both as read-only (the master does)."""
     from fmpy import read_model_description
 
-    md = read_model_description(str(unzip_dir or fmu_path), validate=False)
-    return md, {v.name: v for v in md.modelVariables}
+    src = Path(unzip_dir or fmu_path)
+    probe = src / "modelDescription.xml" if src.is_dir() else src
+    try:
+        st = probe.stat()
+        key = (str(probe.resolve()), st.st_size, st.st_mtime_ns)
+    except OSError:
+        key = None   # let fmpy report the missing file
+    hit = _INTERFACES.get(key) if key is not None else None
+    if hit is not None:
+        return hit
+    md = read_model_description(str(src), validate=False)
+    out = (md, {v.name: v for v in md.modelVariables})
+    if key is not None:
+        with _INTERFACES_LOCK:
+            if len(_INTERFACES) > 256:
+                _INTERFACES.clear()
+            _INTERFACES[key] = out
+    return out
+
+
+_FUNCTION_TABLE: dict = {}   # FMU2Slave subclass -> ((name, argnames, argtypes, restype), ...)
+
+
+def _fmu2_slave_class():
+    """fmpy's ``FMU2Slave`` with its table of FMI functions derived once per process.
+
+    fmpy derives the ctypes signature of every fmi2 function from its Python wrappers with
+    ``inspect.signature`` at every load (~2 ms per instance, 40 % of loading five FMUs). The derived
+    (argnames, argtypes, restype) are the same for every library; this subclass computes them with
+    fmpy's own code the first time and only binds them to the library afterwards."""
+    global _FMU2_FAST
+    if _FMU2_FAST is not None:
+        return _FMU2_FAST
+    from fmpy.fmi2 import FMU2Slave
+
+    class FMU2SlaveFast(FMU2Slave):   # the name must start with "FMU2": fmpy picks the prefix by it
+        def _loadFunctions(self):
+            table = _FUNCTION_TABLE.get(type(self))
+            if table is None:
+                super()._loadFunctions()
+                _FUNCTION_TABLE[type(self)] = tuple((name, f.argnames, f.argtypes, f.restype)
+                                                    for name, f in self._functions.items())
+                return
+            for name, argnames, argtypes, restype in table:
+                c_fun = getattr(self.dll, name)
+                c_fun.argnames, c_fun.argtypes, c_fun.restype = argnames, argtypes, restype
+                self._functions[name] = c_fun
+
+    _FMU2_FAST = FMU2SlaveFast
+    return FMU2SlaveFast
+
+
+_FMU2_FAST = None
 
 
 def check_system(system: System, interfaces: Mapping[str, dict] | None = None) -> list[str]:
@@ -529,8 +588,7 @@ class CoSimulation:
                 shutil.rmtree(tmp, ignore_errors=True)
 
     def _run(self, insts: dict, exp: Experiment, progress) -> CosimResult:
-        from fmpy.fmi2 import FMU2Slave
-
+        FMU2Slave = _fmu2_slave_class()
         wall0 = time.perf_counter()
         h, t0, n = float(exp.step_size), float(exp.start_time), exp.n_steps
         feed = {name: _has_feedthrough(i.md) for name, i in insts.items()}
