@@ -367,3 +367,76 @@ def test_c_host_runs_the_fmu_twice_and_exits_cleanly(demo_fmu, demo_dir, c_host)
     run = c_host.run(demo_dir, VR["u"], 1.5, VR["y"], 6, 0.5)
     ref = fmpy.simulate_fmu(str(demo_fmu), start_values={"u": 1.5}, stop_time=3.0)["y"][-1]
     assert c_host.values(run) == [ref, ref]
+
+
+class _Block(interface.InterfaceSlave):
+    """A slave for the accessor tests: a bounded input, an array state, a computed output, an Integer."""
+
+    INTERFACE = (
+        Var("u", Causality.input, Variability.continuous, VarType.Real, 0.0, min=-1.0, max=1.0),
+        Var("w", Causality.input, Variability.continuous, VarType.Real, 0.0),
+        Var("y", Causality.output, Variability.continuous, VarType.Real, 0.0, depends_on=()),
+        Var("n", Causality.output, Variability.discrete, VarType.Integer, 0, depends_on=()),
+        Var("x[1]", Causality.local, Variability.continuous, VarType.Real, 0.0, initial=interface.Initial.exact),
+        Var("x[2]", Causality.local, Variability.continuous, VarType.Real, 0.0, initial=interface.Initial.exact),
+    )
+    y = property(lambda self: float(self.x[0]) + float(self.x[1]))
+
+    def step(self, current_time, step_size):
+        self.x = np.array([self.u, self.w])
+        self.n += 1
+        return True
+
+
+def _vr(slave, name):
+    return next(vr for vr, v in slave.vars.items() if v.name == name)
+
+
+def test_generated_setter_stores_valid_values_and_leaves_every_bad_one_to_the_checked_path():
+    s = _Block(instance_name="b")
+    u, w = _vr(s, "u"), _vr(s, "w")
+    s.set_real([u, w], [0.5, -3.0])
+    assert (s.u, s.w) == (0.5, -3.0) and not s._problems
+    for bad in (1.5, math.nan, math.inf, -math.inf):
+        kept = s.u
+        s.set_real([w, u], [7.0, bad])
+        # the valid value is stored, the bad one rejected with the checked path's message, old value kept
+        assert s.w == 7.0 and s.u == kept
+        assert "u" in s._problems and "allowed range [-1.0, 1.0]" in s._problems["u"], s._problems
+        assert s.do_step(0.0, 0.5) is False
+        s.set_real([u], [0.25])                      # a valid value clears the problem
+        assert not s._problems and s.u == 0.25
+    s.set_real([w], [math.inf])                      # unbounded: still finite only
+    assert "w" in s._problems and s.w == 7.0
+    s.set_real([w], [1.0])
+    s.set_real([u, w], [1, 2])                       # ints: coerced by the checked path, as before
+    assert (s.u, s.w) == (1.0, 2.0) and type(s.u) is float and not s._problems
+    s.set_real([u, w], [0.1])                        # length mismatch: no exception escapes
+    assert s.u == 0.1
+
+
+def test_generated_getters_match_the_declared_bindings_and_wrong_references_are_reported():
+    s = _Block(instance_name="b")
+    s.set_real([_vr(s, "u"), _vr(s, "w")], [0.5, 0.25])
+    assert s.do_step(0.0, 0.5) is True
+    y, x1, x2, n, u = (_vr(s, k) for k in ("y", "x[1]", "x[2]", "n", "u"))
+    assert s.get_real([y, x2, x1, u]) == [0.75, 0.25, 0.5, 0.5]
+    assert all(type(v) is float for v in s.get_real([y, x2, x1, u]))
+    assert s.get_integer([n]) == [1] and type(s.get_integer([n])[0]) is int
+    assert math.isnan(s.get_real([y, n])[1])        # an Integer asked for as Real: reported, NaN
+    assert any("fmi2GetReal" in m.msg for m in s.log_queue)
+    assert s.get_integer([y]) == [0]                 # a Real asked for as Integer: reported, blank
+
+
+def test_finiteness_screen_does_not_discard_huge_finite_outputs_and_catches_non_finite():
+    s = _Block(instance_name="b")
+    s.set_real([_vr(s, "w")], [1.7e308])
+    s.set_real([_vr(s, "u")], [1.0])
+    assert s.do_step(0.0, 0.5) is True               # x sums to 1.7e308 + 1 + y: finite values only
+    s.set_real([_vr(s, "u")], [-1.0])
+    s.w = 1.7e308
+    s.x = np.array([1.7e308, 1.7e308])               # the sum overflows; the exact scan finds y = inf
+    assert s._outputs_finite() is False
+    s.step = lambda t, h: True
+    assert s.do_step(0.5, 0.5) is False
+    assert "non-finite y" in s._problems["<diverged>"]

@@ -2,6 +2,7 @@
 faults, interface checks, SSP round trip and foreign hosts (libcosim, fmpy.simulate_ssp)."""
 import json
 import math
+import zipfile
 
 import numpy as np
 import pytest
@@ -187,3 +188,23 @@ def test_modification_without_theta_bar_defaults_to_theta0_in_both_paths(built_f
     assert raw.status == "ok"
     for name in SIGNALS:
         np.testing.assert_array_equal(ref[name], got[name], err_msg=name)
+
+
+def test_model_descriptions_are_parsed_once_per_file_version(built_fmus, tmp_path):
+    import os
+
+    from auvcosim.orchestrator.master import read_interface
+
+    folder = tmp_path / "plant"
+    with zipfile.ZipFile(built_fmus["plant"]) as z:
+        z.extractall(folder)
+    md1, vars1 = read_interface(None, folder)
+    assert read_interface(None, folder)[0] is md1            # same file version: the parsed object again
+    xml = folder / "modelDescription.xml"
+    text = xml.read_text()
+    xml.write_text(text.replace('generationTool="', 'generationTool="changed: ', 1))
+    st = xml.stat()
+    os.utime(xml, ns=(st.st_atime_ns, st.st_mtime_ns + 1_000_000))
+    md2, vars2 = read_interface(None, folder)
+    assert md2 is not md1 and md2.generationTool.startswith("changed: ")
+    assert vars2.keys() == vars1.keys()
