@@ -470,9 +470,11 @@ def _float_literal(x: float) -> str:
     return repr(float(x))
 
 
+@functools.lru_cache(maxsize=1024)
 def _generated(name: str, args: str, body: str) -> Callable | None:
     """A function compiled from generated source: attribute names come from validated FMI names
-    (:func:`binding`), indices and bounds are numbers, so the source holds nothing else."""
+    (:func:`binding`), indices and bounds are numbers, so the source holds nothing else. Kept per
+    source text: the function holds no state, instances of the same FMU share it."""
     namespace: dict = {}
     try:
         exec(compile(f"def {name}({args}):\n    {body}\n", f"<InterfaceSlave {name}>", "exec"), namespace)  # noqa: S102

@@ -95,6 +95,7 @@ their arguments.
 from __future__ import annotations
 
 import functools
+from operator import mul as _mul
 import math
 from dataclasses import dataclass, field
 
@@ -134,11 +135,27 @@ _Z3 = np.zeros((3, 3))
 # --------------------------------------------------------------------------------------------
 
 
+_F64 = np.dtype(np.float64)
+
+
 def _vec3(name: str, value) -> np.ndarray:
+    if type(value) is np.ndarray and value.dtype == _F64 and value.shape == (3,):
+        return value   # already what the conversion below would return (a view, never mutated)
     arr = np.asarray(value, dtype=float).reshape(-1)
     if arr.shape != (3,):
         raise ValueError(f"{name} has shape {np.shape(value)}, expected (3,)")
     return arr
+
+
+def _floats3(name: str, value) -> tuple[float, float, float]:
+    """Three Python floats of a 3-vector, checked as :func:`_vec3` checks it."""
+    if type(value) is tuple and len(value) == 3:
+        try:
+            return float(value[0]), float(value[1]), float(value[2])
+        except (TypeError, ValueError):
+            pass   # _vec3 gives the error
+    v = _vec3(name, value)
+    return float(v[0]), float(v[1]), float(v[2])
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -155,10 +172,17 @@ def acceleration_correction(q, omega, omega_dot=(0.0, 0.0, 0.0), r_a=(0.0, 0.0, 
     returns : ndarray shape (3,) (m/s^2, body). ``a - a_c = v' + omega x v`` by (5), (7).
     g1(q) = [g s(theta), -g c(theta) s(phi), -g c(theta) c(phi)], eq. (6) (level: [0, 0, -g]).
     """
-    w = _vec3("omega", omega)
-    ra = _vec3("r_a", r_a)
-    return (_cross(_vec3("omega_dot", omega_dot), ra) + _cross(w, _cross(w, ra))
-            + gravity_g1(_vec3("q", q), g))
+    # on Python floats: the same IEEE operations in the same order as the 3-vector expression
+    # cross(omega_dot, r_a) + cross(omega, cross(omega, r_a)) + g1(q), without numpy's per-element cost
+    w0, w1, w2 = _floats3("omega", omega)
+    r0, r1, r2 = _floats3("r_a", r_a)
+    d0, d1, d2 = _floats3("omega_dot", omega_dot)
+    q0, q1, _ = _floats3("q", q)
+    c0, c1, c2 = w1 * r2 - w2 * r1, w2 * r0 - w0 * r2, w0 * r1 - w1 * r0          # omega x r_a
+    sphi, cphi, sth, cth = math.sin(q0), math.cos(q0), math.sin(q1), math.cos(q1)
+    return np.array([(d1 * r2 - d2 * r1) + (w1 * c2 - w2 * c1) + g * sth,
+                     (d2 * r0 - d0 * r2) + (w2 * c0 - w0 * c2) + -g * cth * sphi,
+                     (d0 * r1 - d1 * r0) + (w0 * c1 - w1 * c0) + -g * cth * cphi])
 
 
 def acceleration_correction_hat(q, omega_hat, r_a=(0.0, 0.0, 0.0), g: float = G_DEFAULT) -> np.ndarray:
@@ -377,13 +401,28 @@ def _observer_constants(gains: ObserverGains, h: float):
 @functools.lru_cache(maxsize=4096)
 def _observer_forcing(gains: ObserverGains, h: float, omega_e_bytes: bytes) -> np.ndarray:
     """Psi(omega_e) = int_0^h expm(A (h - s)) [I; 0] expm(S(omega_e) s) ds (6x3), exact."""
-    omega_e = np.frombuffer(omega_e_bytes, dtype=float)
+    return _readonly(_forcing(gains, h, np.frombuffer(omega_e_bytes, dtype=float)))
+
+
+@functools.lru_cache(maxsize=64)
+def _planar_constants(gains: ObserverGains, h: float):
+    """Phi, Gamma_m, Psi_0 of :func:`_observer_constants` as nested tuples of floats (planar path)."""
+    return tuple(tuple(tuple(row) for row in m.tolist()) for m in _observer_constants(gains, h))
+
+
+@functools.lru_cache(maxsize=4096)
+def _planar_forcing(gains: ObserverGains, h: float, r: float) -> tuple:
+    """Psi(omega_e) for omega_e = [0, 0, r] as a nested tuple (the same exact exponential)."""
+    return tuple(tuple(row) for row in _forcing(gains, h, np.array([0.0, 0.0, r])).tolist())
+
+
+def _forcing(gains: ObserverGains, h: float, omega_e: np.ndarray) -> np.ndarray:
     A = np.block([[_Z3, -gains.K10_m], [_I3, -gains.K20_m]])
     big = np.zeros((9, 9))
     big[:6, :6] = A
     big[0:3, 6:9] = _I3
     big[6:9, 6:9] = skew(omega_e)
-    return _readonly(expm(big * h)[:6, 6:9])
+    return expm(big * h)[:6, 6:9]
 
 
 @functools.lru_cache(maxsize=64)
@@ -432,8 +471,14 @@ def observer_step(state, x_m, q, omega, a, a_c, h: float, gains: ObserverGains =
     """
     st = _state("observer", state, 6)
     hf = _check_h(h)
-    R0 = J1(_vec3("q", q))
-    w_e = R0 @ _vec3("omega", omega)                      # earth-frame angular rate (rad/s)
+    if not (type(q) is tuple and type(omega) is tuple and len(q) == 3 and len(omega) == 3):
+        q, omega = _vec3("q", q), _vec3("omega", omega)   # tuples of 3 (the usual call) need no copy
+    if q[0] == 0.0 and q[1] == 0.0 and omega[0] == 0.0 and omega[1] == 0.0:   # horizontal plane
+        return _observer_step_planar(st, _vec3("x_m", x_m), float(q[2]), float(omega[2]),
+                                     _vec3("a", a) - _vec3("a_c", a_c), hf, gains)
+    qv, wv = _vec3("q", q), _vec3("omega", omega)
+    R0 = J1(qv)
+    w_e = R0 @ wv                                         # earth-frame angular rate (rad/s)
     u_e = R0 @ (_vec3("a", a) - _vec3("a_c", a_c))        # earth-frame kinematic acceleration (m/s^2)
     Phi, Gm, Psi0 = _observer_constants(gains, hf)
     if w_e[0] == 0.0 and w_e[1] == 0.0 and w_e[2] == 0.0:
@@ -445,6 +490,30 @@ def observer_step(state, x_m, q, omega, a, a_c, h: float, gains: ObserverGains =
     xi_e = np.concatenate((R0 @ st[:3], st[3:6]))          # [z_hat = J1 v_hat, x_hat]
     xi_e = Phi @ xi_e + Gm @ _vec3("x_m", x_m) + Psi @ u_e
     return np.concatenate((R1.T @ xi_e[:3], xi_e[3:6]))
+
+
+def _observer_step_planar(st, x_m, psi: float, r: float, d, h: float, gains: ObserverGains) -> np.ndarray:
+    """:func:`observer_step` in the horizontal plane (phi = theta = p = q = 0), on Python floats.
+
+    The same exact solution: J1(q) = Rz(psi), omega_e = [0, 0, r], the held input rotates with
+    Rz(r (t - t_k)), so J1 at t_k + h is Rz(psi + r h); Phi, Gamma_m and Psi(omega_e) are the same
+    exponentials (as nested tuples). The products are written out (numpy's 6x6 products cost more
+    than the arithmetic). ``d = a - a_c`` (body).
+    """
+    c, s = math.cos(psi), math.sin(psi)
+    dx, dy, dz = float(d[0]), float(d[1]), float(d[2])
+    u_e = (c * dx - s * dy, s * dx + c * dy, dz)                 # J1 (a - a_c), earth axes
+    v0, v1, v2 = float(st[0]), float(st[1]), float(st[2])
+    xi = (c * v0 - s * v1, s * v0 + c * v1, v2, float(st[3]), float(st[4]), float(st[5]))
+    xm = (float(x_m[0]), float(x_m[1]), float(x_m[2]))
+    Phi, Gm, Psi0 = _planar_constants(gains, h)
+    Psi = Psi0 if r == 0.0 else _planar_forcing(gains, h, r)
+    new = [sum(map(_mul, Phi[i], xi)) + sum(map(_mul, Gm[i], xm)) + sum(map(_mul, Psi[i], u_e))
+           for i in range(6)]
+    psi1 = psi + r * h if r != 0.0 else psi
+    c1, s1 = math.cos(psi1), math.sin(psi1)
+    z0, z1 = new[0], new[1]
+    return np.array([c1 * z0 + s1 * z1, c1 * z1 - s1 * z0, new[2], new[3], new[4], new[5]])
 
 
 # --------------------------------------------------------------------------------------------
