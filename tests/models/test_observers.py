@@ -502,3 +502,18 @@ def test_section_3_4_observer_beats_differencing_noisy_positions():
     assert rms_obs < 0.005
     assert 2.0 < rms_diff < 2.7
     assert rms_obs < 0.005 * rms_diff
+
+
+def test_horizontal_plane_path_agrees_with_the_general_solution_and_ignores_the_container_type():
+    """observer_step takes a float path when phi = theta = p = q = 0; a tilt of 1e-300 rad (no effect
+    on any cos/sin) sends the same problem through the general 3-D path."""
+    rng = np.random.default_rng(7)
+    for k in range(300):
+        st, xm, a = rng.normal(size=6), rng.normal(size=3) * 10.0, rng.normal(size=3)
+        psi, r = rng.uniform(-4.0, 4.0), (rng.normal() * 0.2 if k % 4 else 0.0)
+        ac = ob.acceleration_correction((0.0, 0.0, psi), (0.0, 0.0, r), (0.0, 0.0, 0.0), (0.3, -0.2, 0.1))
+        planar = ob.observer_step(st, xm, (0.0, 0.0, psi), (0.0, 0.0, r), a, ac, 0.5)
+        general = ob.observer_step(st, xm, (1e-300, 0.0, psi), (0.0, 0.0, r), a, ac, 0.5)
+        np.testing.assert_allclose(planar, general, rtol=1e-14, atol=1e-14 * (1.0 + np.abs(general).max()))
+        as_arrays = ob.observer_step(st, xm, np.array([0.0, 0.0, psi]), np.array([0.0, 0.0, r]), a, ac, 0.5)
+        assert np.array_equal(planar, as_arrays)
