@@ -513,18 +513,17 @@ class InterfaceSlave(Fmi2Slave):
         register_variables(self, self.INTERFACE, on_set=self._on_set)
         self._real_outputs = [(v.name, self.vars[first_vr + i].getter) for i, v in enumerate(self.INTERFACE)
                               if v.type == VarType.Real and v.causality == Causality.output]
-        # The same check, cheap: each output array once, plain attributes directly, getters only for
-        # computed (property) outputs. On a failure the full per-variable scan names the culprits.
-        arrays, scalars, computed = set(), [], []
-        for (name, get) in self._real_outputs:
+        # The same check, cheap: one generated expression adds every Real output (each output array
+        # once), see _outputs_finite. On a failure the full per-variable scan names the culprits.
+        arrays, terms = set(), []
+        for (name, _) in self._real_outputs:
             b = binding(name)
-            if _is_computed(self, b.attr):
-                computed.append(get)
-            elif b.index is None:
-                scalars.append(b.attr)
-            else:
+            if b.index is None:
+                terms.append(f"s.{b.attr}")
+            elif b.attr not in arrays:
                 arrays.add(b.attr)
-        self._finite_check = (tuple(sorted(arrays)), tuple(scalars), tuple(computed))
+                terms.append(f"sum(s.{b.attr}.tolist())")
+        self._screen = _generated("screen", "s", "return 0.0 + " + " + ".join(terms or ["0.0"]))
         # Fast paths (the hot loop of a co-simulation): a host asks for the same value references at every
         # step, so for each list of value references seen, one accessor is generated (see _compile_getter,
         # _compile_setter) and kept. It does what the checked path does for values that pass its checks
@@ -739,18 +738,13 @@ class InterfaceSlave(Fmi2Slave):
         """Cheap screen: True if every Real output is certainly finite. The sum of all values is NaN or
         infinite if one of them is; a finite overflow of the sum (values near 1e308) only sends the
         caller to the exact per-variable scan."""
-        arrays, scalars, computed = self._finite_check
-        total = 0.0
+        screen = self._screen
+        if screen is None:   # not generated (an attribute named like a keyword)
+            return all(math.isfinite(get()) for _, get in self._real_outputs)
         try:
-            for a in arrays:
-                total += sum(getattr(self, a).tolist())
-            for a in scalars:
-                total += getattr(self, a)
-            for get in computed:
-                total += get()
+            return math.isfinite(screen(self))
         except Exception:  # noqa: BLE001 -- e.g. a missing attribute: the exact scan reports it
             return False
-        return math.isfinite(total)
 
     # -- FMU state: every declared variable, plus the pending problems --------------------------------
     def _get_fmu_state(self) -> dict[str, Any]:

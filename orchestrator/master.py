@@ -907,9 +907,9 @@ class _StepLoop:
         rec, rec_direct = self.rec, self.rec_direct
         check_rows = exp.check_finite or bool(exp.bounds)
         check_finite, all_real, real_cols = exp.check_finite, self.all_real, self.real_cols
-        bound_cols, bound_vals = self.bound_cols, self.bound_vals
+        bounds = list(zip(self.bound_cols.tolist(), self.bound_vals.tolist()))
         strings = bool(self.string_links or self.string_cols)
-        isfinite, take, perf = np.isfinite, np.take, time.perf_counter
+        take, perf = np.take, time.perf_counter
         cur, function, mark = None, "", 0
         wall_start = perf()
         self.wall_start = wall_start
@@ -923,7 +923,7 @@ class _StepLoop:
                         if strings:
                             self._strings_in(name, t, callers)
                         for fn, vrs, nv, ptr, stage, src, buf, function in sts:
-                            take(buf, src, out=stage)
+                            buf.take(src, out=stage)
                             status = fn(comp, vrs, nv, ptr)
                             if status > 1:
                                 raise self._error(name, function, status, t, callers, mark)
@@ -938,7 +938,8 @@ class _StepLoop:
                             if status > 1:
                                 raise self._error(name, function, status, t + h, callers, mark)
                         for view, a, b in fin:
-                            if not isfinite(view).all():
+                            total = sum(view.tolist())
+                            if total - total != 0.0:   # a NaN or inf (or a finite overflow: _blame decides)
                                 self._blame(name, a, b, t + h)
                         if strings:
                             self._strings_out(name, t + h, callers)
@@ -948,7 +949,7 @@ class _StepLoop:
                         if strings:
                             self._strings_in(name, t, callers)
                         for fn, vrs, nv, ptr, stage, src, buf, function in sts:
-                            take(buf, src, out=stage)
+                            buf.take(src, out=stage)
                             status = fn(comp, vrs, nv, ptr)
                             if status > 1:
                                 raise self._error(name, function, status, t, callers, mark)
@@ -966,7 +967,8 @@ class _StepLoop:
                             if status > 1:
                                 raise self._error(name, function, status, t + h, callers, mark)
                         for view, a, b in fin:
-                            if not isfinite(view).all():
+                            total = sum(view.tolist())
+                            if total - total != 0.0:   # a NaN or inf (or a finite overflow: _blame decides)
                                 self._blame(name, a, b, t + h)
                         if strings:
                             self._strings_out(name, t + h, callers)
@@ -981,10 +983,14 @@ class _StepLoop:
                         row[cols] = buf[src]
                 if check_rows:
                     bad = False
-                    if check_finite:
-                        bad = not isfinite(row if all_real else row[real_cols]).all()
-                    if not bad and len(bound_cols):
-                        bad = bool((np.abs(row[bound_cols]) > bound_vals).any())
+                    if check_finite:   # screen by one sum; _check_row does the exact per-value check
+                        total = sum((row if all_real else row[real_cols]).tolist())
+                        bad = total - total != 0.0
+                    if not bad and bounds:
+                        for c, bound in bounds:
+                            if abs(row[c]) > bound:
+                                bad = True
+                                break
                     if bad:
                         self.k_done = k + 1   # the row is complete: keep the values that broke the bound
                         self._check_row(row, t)

@@ -9,6 +9,8 @@ the sampled inputs are stored (``held[1..11]``, declared state) and the update i
 start of the next doStep with the same function call the in-process loop makes, so both are
 bit-identical. theta_hat[i] outputs the estimate used for the current tau.
 """
+from operator import attrgetter
+
 import numpy as np
 
 from auvcosim.fmus.interface import Causality, InterfaceSlave, Var, Variability, VarType, array_vars, real_params
@@ -24,6 +26,7 @@ _MEAS = ("psi_m", "u_m", "v_m", "r_m")
 _MEAS_UNITS = ("rad", "m/s", "m/s", "rad/s")
 _DOF = ("surge", "sway", "yaw")
 _INPUTS = ctl.DESIRED_NAMES + _MEAS
+_GET_INPUTS = attrgetter(*_INPUTS)
 
 INTERFACE = (
     Var("law", _P, _FIXED, VarType.Integer, 0, min=0, max=1, description="0 = ASB (46), 1 = DCAL (47)"),
@@ -93,7 +96,7 @@ class AuvController(InterfaceSlave):
         point; it is kept (not FMU state: a plain cache checked against its arguments) so that step()
         does not repeat the call when the next step has the same size -- the result is the same call's.
         """
-        held = np.array([getattr(self, n) for n in _INPUTS], dtype=float)
+        held = np.array(_GET_INPUTS(self), dtype=float)
         h = getattr(self, "_h_last", 0.5)
         theta = np.array(theta, dtype=float)
         theta_next, tau, s = ctl.controller_step(theta, held[:7], held[7:], h, self._cfg)

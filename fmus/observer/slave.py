@@ -11,6 +11,8 @@ first advances the estimate over [t, t + h] with the samples stored at t held (e
 solution, see ``models.observers``), so the output at t_k uses the samples up to t_{k-1}.
 The stored samples are declared state (``y_held[1..7]``) and survive FMU state save/restore.
 """
+from operator import attrgetter
+
 import numpy as np
 
 from auvcosim.fmus.interface import Causality, InterfaceSlave, Var, Variability, VarType, array_vars, real_params
@@ -19,6 +21,7 @@ from auvcosim.models import observers as ob
 _P, _I, _O = Causality.parameter, Causality.input, Causality.output
 _FIXED, _CONT = Variability.fixed, Variability.continuous
 INPUT_NAMES = ("x_m", "y_m", "psi_m", "r_m", "ax_m", "ay_m", "az_m")
+_GET_INPUTS = attrgetter(*INPUT_NAMES)
 INPUT_UNITS = ("m", "m", "rad", "rad/s", "m/s2", "m/s2", "m/s2")
 N_STATE = len(ob.KALMAN_STATE_NAMES)   # the largest of the three layouts
 _K = ob.KalmanConfig()
@@ -83,7 +86,7 @@ class AuvObserver(InterfaceSlave):
         return (len(ob.OBSERVER_STATE_NAMES), N_STATE, len(ob.ACC_OBSERVER_STATE_NAMES))[self.method]
 
     def _sample_inputs(self):
-        self.y_held = np.array([getattr(self, n) for n in INPUT_NAMES])
+        self.y_held = np.array(_GET_INPUTS(self))
 
     def initialize(self):
         self._setup()
@@ -102,7 +105,7 @@ class AuvObserver(InterfaceSlave):
     def step(self, current_time, step_size):
         if not hasattr(self, "_gains"):   # restored from an FMU state into a fresh instance
             self._setup()
-        x_m, y_m, psi, r, ax, ay, az = (float(v) for v in self.y_held)
+        x_m, y_m, psi, r, ax, ay, az = self.y_held.tolist()
         n = self._n_state()
         st = self.xi[:n]
         q, omega, pos = (0.0, 0.0, psi), (0.0, 0.0, r), (x_m, y_m, 0.0)

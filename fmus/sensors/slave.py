@@ -11,6 +11,7 @@ The PCG64 generator state is part of the declared state (``state[11..20]``), so 
 save/restore continues the noise sequence bit for bit.
 """
 import math
+from operator import attrgetter
 
 import numpy as np
 
@@ -22,6 +23,8 @@ _P, _I, _O = Causality.parameter, Causality.input, Causality.output
 _FIXED, _CONT = Variability.fixed, Variability.continuous
 _CHANNELS = ("x", "y", "psi", "u", "v", "r", "ax", "ay", "az")
 _DEFAULT = SensorConfig()
+
+_GET_TRUTH = attrgetter(*TRUTH_NAMES)
 
 INTERFACE = (
     *real_params([
@@ -75,12 +78,11 @@ class AuvSensors(InterfaceSlave):
         return cfg
 
     def _truth(self) -> np.ndarray:
-        return np.array([getattr(self, n) for n in TRUTH_NAMES])
+        return np.array(_GET_TRUTH(self))
 
     def _sample(self, t):
         state, meas = sensor_step(self.state, self._truth(), t, self._config())
-        for name, value in zip(MEASUREMENT_NAMES, meas):
-            setattr(self, name, float(value))
+        vars(self).update(zip(MEASUREMENT_NAMES, meas.tolist()))   # plain float attributes
         self.state = state
 
     def initialize(self):
