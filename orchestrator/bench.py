@@ -99,6 +99,80 @@ def bench_step_breakdown(cfg, fmus, repeats: int) -> dict:
     return profiles[len(profiles) // 2]
 
 
+_TRIVIAL_SLAVE = '''
+from pythonfmu import Fmi2Causality, Fmi2Slave, Real
+
+
+class BenchTrivial(Fmi2Slave):
+    """Three inputs, three outputs, a doStep that does nothing: the cost of pythonfmu's dispatch."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        for i in (1, 2, 3):
+            setattr(self, f"u{i}", 0.0)
+            self.register_variable(Real(f"u{i}", causality=Fmi2Causality.input))
+        for i in (1, 2, 3):
+            setattr(self, f"y{i}", 0.0)
+            self.register_variable(Real(f"y{i}", causality=Fmi2Causality.output))
+
+    def do_step(self, current_time, step_size):
+        return True
+'''
+
+
+def bench_fmi_floor(calls: int = 20000) -> dict:
+    """Mean wall time of one raw fmi2SetReal(3) / fmi2DoStep / fmi2GetReal(3) call on a pythonfmu FMU
+    that does nothing (built here with pythonfmu's own builder): the dispatch cost no master and no
+    FMU code can avoid (C wrapper, GIL hand-over, Python method call, list conversion)."""
+    import ctypes
+
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    from pythonfmu.builder import FmuBuilder
+
+    with tempfile.TemporaryDirectory(prefix="auvcosim-bench-floor-") as tmp:
+        script = Path(tmp) / "bench_trivial.py"
+        script.write_text(_TRIVIAL_SLAVE)
+        fmu = FmuBuilder.build_FMU(script, dest=tmp)
+        md = read_model_description(str(fmu))
+        unzip = extract(str(fmu), unzipdir=str(Path(tmp) / "x"))
+        slave = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
+                          instanceName="floor")
+        slave.instantiate()
+        try:
+            slave.setupExperiment(startTime=0.0)
+            slave.enterInitializationMode()
+            slave.exitInitializationMode()
+            c = slave.component
+            vin, vout = (ctypes.c_uint * 3)(0, 1, 2), (ctypes.c_uint * 3)(3, 4, 5)
+            vals, out = (ctypes.c_double * 3)(1.0, 2.0, 3.0), (ctypes.c_double * 3)()
+            fns = slave._functions
+            do_step, get, put = fns["fmi2DoStep"], fns["fmi2GetReal"], fns["fmi2SetReal"]
+            res = {}
+            for key, call in (("set_s", lambda k: put(c, vin, 3, vals)),
+                              ("doStep_s", lambda k: do_step(c, k * 0.5, 0.5, 1)),
+                              ("get_s", lambda k: get(c, vout, 3, out))):
+                t = time.perf_counter()
+                for k in range(calls):
+                    call(k)
+                res[key] = (time.perf_counter() - t) / calls
+            slave.terminate()
+        finally:
+            slave.freeInstance()
+    res["call_s"] = (res["set_s"] + res["doStep_s"] + res["get_s"]) / 3.0
+    return res
+
+
+def fmi_floor_figures(floor: dict, breakdown: dict, inprocess_s: float, n_steps: int) -> dict:
+    """What the dispatch floor implies for the mission: FMI calls per step (from the profiled run) times
+    the mean trivial call, and the cosim_over_inprocess no master could beat with these FMUs (in-process
+    time + that dispatch alone, no setup, no master, no FMU-side code)."""
+    calls_per_step = sum(d["calls"] for d in breakdown["fmus"].values()) / max(breakdown["steps"], 1)
+    dispatch_s = calls_per_step * floor["call_s"] * n_steps
+    return {"fmi_calls_per_step": calls_per_step, "fmi_dispatch_per_mission_s": dispatch_s,
+            "cosim_over_inprocess_floor": (inprocess_s + dispatch_s) / inprocess_s}
+
+
 def bench_libcosim(cfg, fmus, repeats: int) -> dict:
     """master_over_libcosim: both hosts from the same SSP file to the same recorded variables."""
     from dataclasses import replace
@@ -217,6 +291,11 @@ def _run_benchmarks(fmus, fmu_dir, cfg, repeats, sweep_runs, sweep_duration, swe
            "machine": machine(), "notes": ["FMUs extracted once per process (master.reuse_extractions)"]}
     out.update(bench_cosim(cfg, fmus, repeats))
     out["step_breakdown"] = bench_step_breakdown(cfg, fmus, repeats)
+    try:
+        out["fmi_floor"] = bench_fmi_floor()
+        out.update(fmi_floor_figures(out["fmi_floor"], out["step_breakdown"], out["inprocess_s"], cfg.n_steps))
+    except Exception as exc:  # noqa: BLE001 -- reported, the other figures stand
+        out["notes"].append(f"fmi floor skipped: {type(exc).__name__}: {exc}")
     out["master_over_libcosim"] = None
     if libcosim:
         if importlib.util.find_spec("libcosimpy") is None:
@@ -256,6 +335,13 @@ def format_table(res: dict) -> str:
     if res.get("sweep_1_worker_s") is not None:
         lines.append(f"sweep of {res['sweep_runs']} x {res['sweep_mission_s']:g} s: 1 worker "
                      f"{res['sweep_1_worker_s']:.2f} s, 2 workers {res['sweep_2_workers_s']:.2f} s")
+    fl = res.get("fmi_floor")
+    if fl:
+        lines.append(f"pythonfmu dispatch floor (an FMU that does nothing, raw calls): set {fl['set_s'] * 1e6:.2f}, "
+                     f"doStep {fl['doStep_s'] * 1e6:.2f}, get {fl['get_s'] * 1e6:.2f} us per call; "
+                     f"{res['fmi_calls_per_step']:.0f} calls per step = {res['fmi_dispatch_per_mission_s']:.3f} s "
+                     f"per mission -> cosim_over_inprocess cannot go below "
+                     f"{res['cosim_over_inprocess_floor']:.2f} with pythonfmu 0.7.0")
     sb = res.get("step_breakdown")
     if sb:
         lines.append("")
