@@ -138,6 +138,11 @@ class Experiment:
                 problems.append(f"step_size = {self.step_size!r} s must be > 0")
             if self.stop_time <= self.start_time:
                 problems.append(f"stop_time = {self.stop_time!r} s must exceed start_time = {self.start_time!r} s")
+        for key, bound in dict(self.bounds).items():
+            if not (isinstance(key, tuple) and len(key) == 2 and all(isinstance(k, str) for k in key)):
+                problems.append(f"bounds key {key!r} is not an (instance, variable) pair")
+            if isinstance(bound, bool) or not isinstance(bound, (int, float)) or not bound >= 0 or math.isinf(bound):
+                problems.append(f"bound {bound!r} on {key!r} is not a finite number >= 0")
         if self.realtime_factor is not None and not (self.realtime_factor > 0):
             problems.append(f"realtime_factor = {self.realtime_factor!r} must be > 0")
         if problems:
@@ -603,6 +608,15 @@ class CoSimulation:
             bad = [f"{a}.{b}" for a, b in record if a not in insts or b not in insts[a].variables]
             if bad:
                 raise ConfigurationError([f"cannot record {x}: no such instance variable" for x in bad], "experiment")
+        problems = []
+        for a, b in exp.bounds:
+            if a not in insts or b not in insts[a].variables:
+                problems.append(f"bound on {a}.{b}: no such instance variable")
+            elif (a, b) not in record:
+                problems.append(f"bound on {a}.{b}: the variable is not recorded (bounds are checked on "
+                                f"recorded values; add it to record)")
+        if problems:
+            raise ConfigurationError(problems, "experiment")
         names = [f"{a}.{b}" for a, b in record]
         values = np.full((n + 1, len(record)), np.nan)
         times = t0 + h * np.arange(n + 1)

@@ -10,7 +10,6 @@ from __future__ import annotations
 import concurrent.futures as cf
 import json
 import math
-import multiprocessing
 import os
 import time
 from dataclasses import dataclass, field, replace
@@ -63,36 +62,53 @@ class JobResult:
     wall_time: float = 0.0
 
 
+_FMUS: dict = {}   # fmu_dir -> {name: path}, once per process (ensure_fmus hashes the sources)
+
+
 def _run_job(job: Job, fmu_dir: str) -> JobResult:
     from .auv_system import ensure_fmus, run_cosim
 
-    fmus = ensure_fmus(fmu_dir)
+    fmus = _FMUS.get(fmu_dir)
+    if fmus is None:
+        fmus = _FMUS[fmu_dir] = ensure_fmus(fmu_dir)
     res, raw = run_cosim(job.mission, fmus, bounds={(i, v): b for i, v, b in job.bounds})
     return JobResult(job.label, raw.status, res.indices, res.signals, str(raw.error or ""), raw.wall_time)
 
 
+def _run_job_task(task) -> JobResult:
+    """A pool task (job, fmu_dir); never raises: a failure is the job's result."""
+    job, fmu_dir = task
+    try:
+        return _run_job(job, fmu_dir)
+    except Exception as exc:  # noqa: BLE001 -- reported as the job's result, the other jobs go on
+        return JobResult(job.label, "error", {}, {}, f"{type(exc).__name__}: {exc}")
+
+
+def _job_died(task, proc) -> JobResult:
+    return JobResult(task[0].label, "worker-died", {}, {},
+                     f"the worker process died while running this job (exit code {proc.exitcode})")
+
+
 def run_jobs(jobs, fmu_dir, workers: int | None = None, progress=None) -> dict:
-    """Run ``jobs`` through the FMUs on a process pool; returns {label: JobResult} (order-independent
-    and identical to a serial run: every job is deterministic given its mission)."""
+    """Run ``jobs`` through the FMUs; returns {label: JobResult} (order-independent and identical to a
+    serial run: every job is deterministic given its mission). With more than one worker they run on
+    the sweep's process pool (``sweep._pool``: each worker extracts the FMUs once, a worker that dies
+    is replaced and only the job it was running is reported, as ``worker-died``)."""
+    from .sweep import _pool
+
     workers = workers or min(len(jobs), os.cpu_count() or 1)
     out = {}
+
+    def on_result(res: JobResult) -> None:
+        out[res.label] = res
+        if progress:
+            progress(len(out), len(jobs))
+
     if workers <= 1:
-        for i, job in enumerate(jobs):
-            out[job.label] = _run_job(job, str(fmu_dir))
-            if progress:
-                progress(i + 1, len(jobs))
+        for job in jobs:
+            on_result(_run_job_task((job, str(fmu_dir))))
         return out
-    ctx = multiprocessing.get_context("spawn")
-    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-        futs = {pool.submit(_run_job, job, str(fmu_dir)): job for job in jobs}
-        for i, fut in enumerate(cf.as_completed(futs)):
-            job = futs[fut]
-            try:
-                out[job.label] = fut.result()
-            except Exception as exc:  # a worker that died: report the job, keep the others
-                out[job.label] = JobResult(job.label, "error", {}, {}, f"{type(exc).__name__}: {exc}")
-            if progress:
-                progress(i + 1, len(jobs))
+    _pool([(job, str(fmu_dir)) for job in jobs], on_result, workers, run=_run_job_task, died=_job_died)
     return out
 
 

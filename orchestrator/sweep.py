@@ -261,31 +261,37 @@ def _serial(tasks, on_row):
         on_row(run_task(task))
 
 
-def _worker_main(conn):
-    """A pool worker: receive tasks, send rows, until it receives None. It runs nothing but sweep
-    runs, so it extracts each FMU once (master.reuse_extractions)."""
+def _worker_main(conn, run=None):
+    """A pool worker: receive tasks, send ``run(task)`` (default :func:`run_task`), until it receives
+    None. It runs nothing but co-simulations, so it extracts each FMU once (master.reuse_extractions)."""
     from .master import reuse_extractions
 
+    run = run or run_task
     with reuse_extractions():
         while True:
             task = conn.recv()
             if task is None:
                 return
-            conn.send(run_task(task))
+            conn.send(run(task))
 
 
-def _pool(tasks, on_row, workers: int, start_method: str = "spawn"):
+def _pool(tasks, on_row, workers: int, start_method: str = "spawn", run=None, died=None):
     """A small process pool that survives its workers: one task per worker at a time, so a worker
-    that dies is charged exactly with the run it was doing, and a fresh worker takes its place."""
+    that dies is charged exactly with the run it was doing, and a fresh worker takes its place.
+
+    ``run(task)`` (module level, default :func:`run_task`) must not raise; ``died(task, process)``
+    (default :func:`_died`) makes the result reported for a task whose worker died. Both results go
+    to ``on_row`` as they arrive. The reproduction uses it with its own job functions."""
     from multiprocessing.connection import wait
 
     ctx = multiprocessing.get_context(start_method)
     queue = list(reversed(tasks))
     busy = {}  # conn -> (process, task)
+    died = died or _died
 
     def start():
         parent, child = ctx.Pipe()
-        proc = ctx.Process(target=_worker_main, args=(child,), daemon=True)
+        proc = ctx.Process(target=_worker_main, args=(child, run), daemon=True)
         proc.start()
         child.close()
         return parent, proc
@@ -299,7 +305,7 @@ def _pool(tasks, on_row, workers: int, start_method: str = "spawn"):
                 try:
                     conn.send(task)
                 except (BrokenPipeError, OSError):
-                    on_row(_died(task, proc))
+                    on_row(died(task, proc))
                     idle.append(start())
                     continue
                 busy[conn] = (proc, task)
@@ -327,7 +333,7 @@ def _pool(tasks, on_row, workers: int, start_method: str = "spawn"):
                     except (EOFError, OSError):
                         pass
                 proc.join(timeout=5)
-                on_row(_died(task, proc))
+                on_row(died(task, proc))
                 del busy[conn]
                 conn.close()
                 if queue:

@@ -208,3 +208,18 @@ def test_model_descriptions_are_parsed_once_per_file_version(built_fmus, tmp_pat
     md2, vars2 = read_interface(None, folder)
     assert md2 is not md1 and md2.generationTool.startswith("changed: ")
     assert vars2.keys() == vars1.keys()
+
+
+def test_bounds_that_cannot_be_checked_are_configuration_errors(built_fmus):
+    with pytest.raises(ConfigurationError) as info:
+        Experiment(stop_time=1.0, bounds={("plant", "u"): math.nan, ("plant", "v"): -1.0, "plant.r": 1.0})
+    text = str(info.value)
+    assert "nan" in text and "-1.0" in text and "'plant.r'" in text
+    system = auv_system(MissionConfig(duration=1.0), built_fmus)
+    exp = Experiment(stop_time=1.0, record=(("plant", "u"),),
+                     bounds={("plant", "nope"): 1.0, ("plant", "v"): 10.0, ("plant", "u"): 10.0})
+    with pytest.raises(ConfigurationError) as info:
+        CoSimulation(system).run(exp)
+    text = str(info.value)
+    assert "plant.nope: no such instance variable" in text and "plant.v: the variable is not recorded" in text
+    assert "plant.u" not in text

@@ -103,3 +103,24 @@ def test_reproduce_pipeline_smoke(built_fmus, tmp_path):
     assert [r.split(",")[0] for r in rows[1:]] == ["J_uv", "J_r", "J_psi", "J_tau"]
     report = (tmp_path / "report.md").read_text()
     assert "Table 1" in report and "Table 2" in report and "The claims, measured" in report
+
+
+def test_run_jobs_on_the_pool_matches_serial_and_reports_a_failing_job_without_losing_the_others(built_fmus):
+    from auvcosim.orchestrator.reproduce import Job, run_jobs
+
+    short = replace(BASE, duration=10.0)
+    jobs = [Job("a", short.with_case(ControllerCase.ASB_ADAPTIVE)),
+            Job("bad", short, bounds=(("controller", "no_such_variable", 1.0),)),
+            Job("b", short.with_case(ControllerCase.DCAL_PERFECT))]
+    fmu_dir = built_fmus["plant"].parent
+    seen = []
+    pooled = run_jobs(jobs, fmu_dir, workers=2, progress=lambda k, n: seen.append((k, n)))
+    serial = run_jobs(jobs, fmu_dir, workers=1)
+    assert sorted(pooled) == ["a", "b", "bad"] and seen[-1] == (3, 3)
+    assert pooled["bad"].status == "error" and "no_such_variable" in pooled["bad"].error
+    assert serial["bad"].status == "error"
+    for label in ("a", "b"):
+        assert pooled[label].status == serial[label].status == "ok"
+        assert pooled[label].indices == serial[label].indices
+        for name, values in serial[label].signals.items():
+            assert np.array_equal(pooled[label].signals[name], values), (label, name)
