@@ -215,9 +215,25 @@ def _hash_items(cfg: FmuConfig, src: _Sources) -> Iterator[tuple[str, bytes]]:
             yield f"binaries/{lib.relative_to(_PYTHONFMU_DIR).as_posix()}", lib.read_bytes()
 
 
+def _check_pythonfmu() -> None:
+    """Refuse to hash or build with a pythonfmu that is not an installed one.
+
+    Every plain pythonfmu FMU ships a copy of the ``pythonfmu`` package in its ``resources`` folder,
+    and pythonfmu puts that folder at the front of sys.path when the FMU is instantiated; a process
+    that imports pythonfmu afterwards (or a child that inherits that sys.path) can get the copy,
+    which has no builder binaries. Hashing it would call every FMU stale and rebuild it wrongly."""
+    libs = list((_PYTHONFMU_DIR / "resources" / "binaries").rglob("*"))
+    if not libs or not (_PYTHONFMU_DIR / "builder.py").is_file():
+        raise BuildError(f"pythonfmu was imported from {_PYTHONFMU_DIR}, which has no builder binaries: "
+                         "probably an FMU's embedded copy found first on sys.path (pythonfmu puts "
+                         "an instantiated FMU's resources folder at its front). Import pythonfmu "
+                         "before loading FMUs, or remove that folder from sys.path.")
+
+
 def source_hash(folder: Path, embed: Sequence[str] | None = None) -> str:
     """sha256 (hex) of everything that goes into the FMU: its folder's sources, the embedded packages, this
     build machinery and pythonfmu's runtime and binaries. Equal hashes give byte-identical FMUs."""
+    _check_pythonfmu()
     cfg = read_config(folder, embed)
     h = hashlib.sha256()
     for name, data in _hash_items(cfg, _sources(cfg)):

@@ -16,8 +16,8 @@ One call of :func:`run_benchmarks` measures, each figure the median of ``repeats
 ``sweep_efficiency``       speed-up of a ``sweep_runs``-run seed sweep from 1 to 2 local workers, / 2.
 
 ``targets`` holds the goals (issue 6), ``machine`` the CPU count and versions, ``notes`` anything
-skipped. Runs inside ``master.reuse_extractions()`` (each FMU extracted once per process; the
-sweep's workers do the same), which is noted in the output. The figures are wall times on whatever machine runs them: they are not asserted anywhere.
+skipped. Each FMU is extracted once per process (the master's default; the sweep's workers do the same),
+which is noted in the output. The figures are wall times on whatever machine runs them: they are not asserted anywhere.
 """
 from __future__ import annotations
 
@@ -271,10 +271,10 @@ def run_benchmarks(repeats: int = 5, duration: float = 400.0, sweep_runs: int = 
 
     fmus = ensure_fmus(fmu_dir)
     fmu_dir = str(Path(next(iter(fmus.values()))).parent)
-    with reuse_extractions():
+    with reuse_extractions():   # the default, stated: the figures are for FMUs extracted once per process
         out = _run_benchmarks(fmus, fmu_dir, MissionConfig(duration=duration), repeats, sweep_runs, sweep_duration,
                               sweep_repeats, libcosim, sweep)
-    out["reproduce_seconds"] = None   # outside reuse_extractions: the reproduction as a user runs it
+    out["reproduce_seconds"] = None
     if reproduce:
         seconds, note = bench_reproduce(fmu_dir)
         out["reproduce_seconds"] = seconds
@@ -288,7 +288,7 @@ def run_benchmarks(repeats: int = 5, duration: float = 400.0, sweep_runs: int = 
 def _run_benchmarks(fmus, fmu_dir, cfg, repeats, sweep_runs, sweep_duration, sweep_repeats, libcosim, sweep) -> dict:
     duration = cfg.duration
     out = {"repeats": repeats, "mission_s": duration, "targets": {k: list(v) for k, v in TARGETS.items()},
-           "machine": machine(), "notes": ["FMUs extracted once per process (master.reuse_extractions)"]}
+           "machine": machine(), "notes": ["FMUs extracted once per process (the master's default)"]}
     out.update(bench_cosim(cfg, fmus, repeats))
     out["step_breakdown"] = bench_step_breakdown(cfg, fmus, repeats)
     try:

@@ -35,6 +35,7 @@ import hashlib
 import math
 import os
 import shutil
+import sys
 import tempfile
 import threading
 import time
@@ -478,11 +479,41 @@ def _single_threaded_blas():
     return threadpool_limits(limits=1, user_api="blas")
 
 
+def _demote_new_paths(before: list, resources: Path) -> None:
+    """Move the sys.path entries added since ``before``, and the FMU's ``resources`` folder, to the end
+    (order kept, no duplicates).
+
+    pythonfmu 0.7.0 inserts an FMU's ``resources`` folder at the *front* of sys.path at every
+    fmi2Instantiate (again if it is already there) and never removes it. A plain pythonfmu FMU ships
+    its own copy of the ``pythonfmu`` package and a top-level ``slave`` module there, so from then on
+    an import of ``pythonfmu`` (or of any name the FMU ships) in this process -- and in every process
+    it spawns, which inherits sys.path -- could load the FMU's copy instead of the installed package.
+    At the end the entries still serve the FMU's own late imports of names nothing else provides,
+    and shadow nothing."""
+    known = set(before)
+    target = os.path.realpath(resources)
+    moved = [p for p in sys.path if p not in known or os.path.realpath(p) == target]
+    if not moved:
+        return
+    seen: set = set()
+    kept = [p for p in sys.path if p not in moved and not (p in seen or seen.add(p))]
+    sys.path[:] = kept + [p for p in moved if not (p in seen or seen.add(p))]
+
+
 class _ExtractedFMUs:
     """FMU archives extracted once per process, by content (SHA-256), into a temporary folder
-    (``$TMPDIR/auvcosim-fmu-cache-<uid>/<pid>-*``) removed at exit. Extracting five FMUs and removing them again took ~0.25 s per run -- more than
-    a whole 400 s mission in-process; a run now re-extracts only an FMU whose bytes changed.
-    A forked child starts its own folder; extraction is serialised by a lock (threads)."""
+    (``$TMPDIR/auvcosim-fmu-cache-<uid>/<pid>-*``) removed at exit. Extracting five FMUs and removing
+    them again took ~0.25 s per run -- more than a whole 400 s mission in-process; a run now
+    re-extracts only an FMU whose bytes changed. Each archive is extracted into a ``.partial`` folder
+    renamed when complete, so an interrupted extraction is never reused. A forked child starts its
+    own folder; extraction is serialised by a lock (threads). The folders of processes that no
+    longer run (killed before their exit handler) are removed by the next process that starts one.
+
+    This used to break runs in spawned workers, until the cause was found: pythonfmu puts every
+    instantiated FMU's ``resources`` folder at the front of sys.path, a long-lived folder keeps it
+    importable there, spawned children inherit that sys.path, and a plain pythonfmu FMU's copy of
+    ``pythonfmu`` then shadowed the installed one (a worker found every FMU stale and rebuilt them
+    under the running co-simulations). :func:`_demote_new_paths` and the build's own check stop it."""
 
     def __init__(self):
         self._lock = threading.Lock()
@@ -505,7 +536,15 @@ class _ExtractedFMUs:
                 atexit.register(shutil.rmtree, str(self._root), True)
             folder = self._dirs.get(digest)
             if folder is None or not (folder / "modelDescription.xml").is_file():
-                folder = safe_extract(src, self._root / f"{len(self._dirs):03d}_{src.stem}_{digest[:12]}")
+                folder = self._root / f"{len(self._dirs):03d}_{src.stem}_{digest[:12]}"
+                partial = folder.with_name(folder.name + ".partial")
+                shutil.rmtree(partial, ignore_errors=True)
+                try:
+                    safe_extract(src, partial)
+                except BaseException:
+                    shutil.rmtree(partial, ignore_errors=True)
+                    raise
+                os.replace(partial, folder)
                 self._dirs[digest] = folder
             return folder
 
@@ -523,14 +562,14 @@ def _remove_orphans(parent: Path) -> None:
 
 
 _EXTRACTED = _ExtractedFMUs()
-_REUSE = [False]
+_REUSE = [True]
 
 
 @contextlib.contextmanager
 def reuse_extractions(on: bool = True):
-    """Within the block, :class:`CoSimulation` without ``workdir`` extracts each FMU once per process
-    (see :class:`_ExtractedFMUs`) instead of into a fresh temporary folder per run. Opt-in: the
-    benchmarks and the sweep's worker processes use it; the default keeps one folder per run."""
+    """Whether :class:`CoSimulation` without ``workdir`` extracts each FMU once per process (see
+    :class:`_ExtractedFMUs`; the default) or, with ``on=False``, into a fresh temporary folder per
+    run that is removed afterwards (nothing of the run stays on disk while the process lives)."""
     old = _REUSE[0]
     _REUSE[0] = bool(on)
     try:
@@ -542,9 +581,9 @@ def reuse_extractions(on: bool = True):
 class CoSimulation:
     """Load a :class:`System`, run an :class:`Experiment`, return a :class:`CosimResult`.
 
-    ``CoSimulation(system).run(experiment)``. Extraction happens into a temporary folder that is
-    removed afterwards (or into ``workdir`` when given, which is kept); inside
-    :func:`reuse_extractions` each FMU is extracted once per process instead.
+    ``CoSimulation(system).run(experiment)``. Each FMU is extracted once per process (by content)
+    into a temporary folder removed at exit; into ``workdir`` for this run when given (kept); or,
+    inside ``reuse_extractions(False)``, into a temporary folder per run removed afterwards.
     """
 
     def __init__(self, system: System, workdir: str | None = None):
@@ -708,7 +747,12 @@ class CoSimulation:
                 inst.slave = FMU2Slave(guid=md.guid, unzipDirectory=inst.unzip_dir,
                                        modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
                 inst.callbacks = _make_callbacks(inst, router)
-                callers[name]("fmi2Instantiate", t, inst.slave.instantiate, False, inst.callbacks, exp.logging_on)
+                path_before = list(sys.path)
+                try:
+                    callers[name]("fmi2Instantiate", t, inst.slave.instantiate, False, inst.callbacks,
+                                  exp.logging_on)
+                finally:
+                    _demote_new_paths(path_before, Path(inst.unzip_dir) / "resources")
                 inst.instantiated = True
             phase = "initialise"
             for name in order:

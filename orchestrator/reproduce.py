@@ -62,24 +62,18 @@ class JobResult:
     wall_time: float = 0.0
 
 
-_FMUS: dict = {}   # fmu_dir -> {name: path}, once per process (ensure_fmus hashes the sources)
+def _run_job(job: Job, fmus: dict) -> JobResult:
+    from .auv_system import run_cosim
 
-
-def _run_job(job: Job, fmu_dir: str) -> JobResult:
-    from .auv_system import ensure_fmus, run_cosim
-
-    fmus = _FMUS.get(fmu_dir)
-    if fmus is None:
-        fmus = _FMUS[fmu_dir] = ensure_fmus(fmu_dir)
     res, raw = run_cosim(job.mission, fmus, bounds={(i, v): b for i, v, b in job.bounds})
     return JobResult(job.label, raw.status, res.indices, res.signals, str(raw.error or ""), raw.wall_time)
 
 
 def _run_job_task(task) -> JobResult:
-    """A pool task (job, fmu_dir); never raises: a failure is the job's result."""
-    job, fmu_dir = task
+    """A pool task (job, {FMU name: path}); never raises: a failure is the job's result."""
+    job, fmus = task
     try:
-        return _run_job(job, fmu_dir)
+        return _run_job(job, fmus)
     except Exception as exc:  # noqa: BLE001 -- reported as the job's result, the other jobs go on
         return JobResult(job.label, "error", {}, {}, f"{type(exc).__name__}: {exc}")
 
@@ -94,9 +88,13 @@ def run_jobs(jobs, fmu_dir, workers: int | None = None, progress=None) -> dict:
     serial run: every job is deterministic given its mission). With more than one worker they run on
     the sweep's process pool (``sweep._pool``: each worker extracts the FMUs once, a worker that dies
     is replaced and only the job it was running is reported, as ``worker-died``)."""
+    from .auv_system import ensure_fmus
     from .sweep import _pool
 
     workers = workers or min(len(jobs), os.cpu_count() or 1)
+    # built (if needed) here, once: workers only load them -- a worker must never rebuild FMUs that
+    # other processes are running
+    fmus = {name: str(path) for name, path in ensure_fmus(fmu_dir).items()}
     out = {}
 
     def on_result(res: JobResult) -> None:
@@ -106,9 +104,9 @@ def run_jobs(jobs, fmu_dir, workers: int | None = None, progress=None) -> dict:
 
     if workers <= 1:
         for job in jobs:
-            on_result(_run_job_task((job, str(fmu_dir))))
+            on_result(_run_job_task((job, fmus)))
         return out
-    _pool([(job, str(fmu_dir)) for job in jobs], on_result, workers, run=_run_job_task, died=_job_died)
+    _pool([(job, fmus) for job in jobs], on_result, workers, run=_run_job_task, died=_job_died)
     return out
 
 

@@ -261,12 +261,22 @@ def _serial(tasks, on_row):
         on_row(run_task(task))
 
 
+def _sane_sys_path() -> None:
+    """In a spawned child: move the FMU ``resources`` folders it inherited on sys.path (pythonfmu puts
+    them at the front of the parent's; one may ship its own ``pythonfmu`` copy) behind everything else,
+    before this process imports anything from them."""
+    fmu_dirs = [p for p in sys.path if p and (Path(p) / "slavemodule.txt").is_file()]
+    if fmu_dirs:
+        sys.path[:] = [p for p in sys.path if p not in fmu_dirs] + fmu_dirs
+
+
 def _worker_main(conn, run=None):
     """A pool worker: receive tasks, send ``run(task)`` (default :func:`run_task`), until it receives
     None. It runs nothing but co-simulations, so it extracts each FMU once (master.reuse_extractions)."""
     from .master import reuse_extractions
 
     run = run or run_task
+    _sane_sys_path()
     with reuse_extractions():
         while True:
             task = conn.recv()

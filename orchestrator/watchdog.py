@@ -139,6 +139,9 @@ def _record_plan(system: System, exp: Experiment):
 
 def _child_main(conn, shared, system: System, exp: Experiment, workdir: str) -> None:
     """Entry point of the child process (module level: ``spawn`` imports it)."""
+    from .sweep import _sane_sys_path
+
+    _sane_sys_path()
     import fmpy.fmi2 as fmi2
 
     from . import master

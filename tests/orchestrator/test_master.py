@@ -223,3 +223,24 @@ def test_bounds_that_cannot_be_checked_are_configuration_errors(built_fmus):
     text = str(info.value)
     assert "plant.nope: no such instance variable" in text and "plant.v: the variable is not recorded" in text
     assert "plant.u" not in text
+
+
+def test_fmus_are_extracted_once_per_process_by_default_and_per_run_on_request(built_fmus):
+    import tempfile
+    from pathlib import Path
+
+    from auvcosim.orchestrator import master
+
+    system = auv_system(MissionConfig(duration=1.0), built_fmus)
+    exp = Experiment(stop_time=1.0, record=(("plant", "x"),))
+    first = CoSimulation(system).run(exp)
+    folders = dict(master._EXTRACTED._dirs)
+    second = CoSimulation(system).run(exp)
+    assert master._EXTRACTED._dirs == folders and len(folders) >= 5      # nothing extracted again
+    assert all((f / "modelDescription.xml").is_file() and not f.name.endswith(".partial") for f in folders.values())
+    assert np.array_equal(first.values, second.values)
+    before = set(Path(tempfile.gettempdir()).glob("auvcosim-*"))
+    with master.reuse_extractions(False):
+        third = CoSimulation(system).run(exp)
+    assert set(Path(tempfile.gettempdir()).glob("auvcosim-*")) == before   # the run's folder is gone
+    assert np.array_equal(first.values, third.values)

@@ -510,3 +510,44 @@ def test_zip_bomb_ssp_through_load_ssp(short_ssp, sandbox):
     with pytest.raises(ArchiveError, match="expands"):
         load_ssp(bad, sandbox / "x")
     assert _tree(sandbox) == before
+
+
+def _report_pythonfmu(conn):
+    """Spawned child: where ``import pythonfmu`` comes from with the sys.path it inherited."""
+    import pythonfmu
+
+    conn.send(pythonfmu.__file__)
+    conn.close()
+
+
+def test_an_fmus_resources_folder_shadows_nothing_here_or_in_spawned_children(built_fmus, fault_fmu, monkeypatch):
+    """pythonfmu puts an instantiated FMU's resources folder at the front of sys.path; the fault relay
+    (a plain pythonfmu FMU) ships a pythonfmu copy there. The master moves such folders to the end."""
+    import sys
+
+    import pythonfmu
+
+    # start from a sys.path without FMU folders (other tests instantiate FMUs through fmpy directly)
+    monkeypatch.setattr(sys, "path", [p for p in sys.path if not (Path(p) / "slavemodule.txt").is_file()])
+    assert CoSimulation(_with_fault(built_fmus, fault_fmu, 0)).run(EXP).status == "ok"
+    is_fmu = [(Path(p) / "slavemodule.txt").is_file() for p in sys.path]
+    assert any(is_fmu)                                       # pythonfmu left them on sys.path...
+    assert is_fmu == sorted(is_fmu)                          # ...but behind every other entry
+    ctx = multiprocessing.get_context("spawn")
+    recv, send = ctx.Pipe(duplex=False)
+    child = ctx.Process(target=_report_pythonfmu, args=(send,))
+    child.start()
+    send.close()
+    assert recv.poll(60) and recv.recv() == pythonfmu.__file__
+    child.join(30)
+
+
+def test_building_with_an_fmus_pythonfmu_copy_is_refused(tmp_path, monkeypatch):
+    from auvcosim.fmus import build
+
+    copy = tmp_path / "pythonfmu"
+    copy.mkdir()
+    (copy / "__init__.py").write_text("")
+    monkeypatch.setattr(build, "_PYTHONFMU_DIR", copy)
+    with pytest.raises(build.BuildError, match="has no builder binaries"):
+        build.source_hash(build.FMUS_ROOT / "plant")

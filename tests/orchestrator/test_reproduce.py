@@ -120,7 +120,7 @@ def test_run_jobs_on_the_pool_matches_serial_and_reports_a_failing_job_without_l
     assert pooled["bad"].status == "error" and "no_such_variable" in pooled["bad"].error
     assert serial["bad"].status == "error"
     for label in ("a", "b"):
-        assert pooled[label].status == serial[label].status == "ok"
+        assert pooled[label].status == serial[label].status == "ok", (pooled[label].error, serial[label].error)
         assert pooled[label].indices == serial[label].indices
         for name, values in serial[label].signals.items():
             assert np.array_equal(pooled[label].signals[name], values), (label, name)
