@@ -412,8 +412,75 @@ def _planar_constants(gains: ObserverGains, h: float):
 
 @functools.lru_cache(maxsize=4096)
 def _planar_forcing(gains: ObserverGains, h: float, r: float) -> tuple:
-    """Psi(omega_e) for omega_e = [0, 0, r] as a nested tuple (the same exact exponential)."""
+    """Psi(omega_e) for omega_e = [0, 0, r] as a nested tuple: in closed form when the gains allow it
+    (:func:`_planar_forcing_closed`), else the exact 9x9 exponential."""
+    closed = _planar_forcing_closed(gains, h, r)
+    if closed is not None:
+        return closed
     return tuple(tuple(row) for row in _forcing(gains, h, np.array([0.0, 0.0, r])).tolist())
+
+
+def _expm1c(z: complex) -> complex:
+    """exp(z) - 1 for complex z without cancellation: expm1(x) cos y - 2 sin(y/2)^2 + i e^x sin y."""
+    x, y = z.real, z.imag
+    s = math.sin(0.5 * y)
+    return complex(math.expm1(x) * math.cos(y) - 2.0 * s * s, math.exp(x) * math.sin(y))
+
+
+def _phi1(z: complex) -> complex:
+    """(exp(z) - 1) / z, = 1 at z = 0, accurate for every z."""
+    if abs(z) < 1e-8:
+        return 1.0 + z / 2.0 + z * z / 6.0
+    return _expm1c(z) / z
+
+
+@functools.lru_cache(maxsize=64)
+def _axis_roots(gains: ObserverGains, h: float):
+    """Per horizontal axis (x, y): the eigenvalues (l1, l2) of A_i = [[0, -K10_i], [1, -K20_i]], or
+    None when the closed form does not apply (non-diagonal gains, or eigenvalues so close that their
+    divided difference would lose more than ~3 digits: |l1 - l2| h < 1e-3)."""
+    k10, k20 = gains.K10_m, gains.K20_m
+    if np.count_nonzero(k10 - np.diag(np.diag(k10))) or np.count_nonzero(k20 - np.diag(np.diag(k20))):
+        return None
+    roots = []
+    for i in (0, 1):
+        k1, k2 = float(k10[i, i]), float(k20[i, i])
+        disc = k2 * k2 - 4.0 * k1
+        if disc > 0.0:                       # real: the larger root first, the small one as k1 / l1
+            l1 = complex(-(k2 + math.sqrt(disc)) / 2.0)
+            l2 = k1 / l1
+        else:
+            w = math.sqrt(-disc) / 2.0
+            l1, l2 = complex(-k2 / 2.0, w), complex(-k2 / 2.0, -w)
+        if abs(l1 - l2) * h < 1e-3:
+            return None
+        roots.append((l1, l2))
+    return tuple(roots)
+
+
+def _planar_forcing_closed(gains: ObserverGains, h: float, r: float) -> tuple | None:
+    """Psi(omega_e), omega_e = [0, 0, r], for diagonal gains without a matrix exponential.
+
+    With R(s) = Rz(r s), column j of Psi = int_0^h expm(A (h - s)) [I; 0] R(s) e_j ds needs per
+    horizontal axis i only F_i = int_0^h expm(A_i (h - s)) e_1 exp(i r s) ds (real part: the cos
+    input, imaginary part: the sin input); the z column does not depend on r (it is Psi_0's). F_i =
+    f(A_i) e_1 for f(l) = h exp(i r h) phi1((l - i r) h) (phi1(z) = (e^z - 1)/z), and for a 2x2
+    matrix f(A) = f(l1) I + f[l1, l2] (A - l1 I) exactly (divided difference; l1 != l2 by
+    :func:`_axis_roots`). Agrees with the exponential to ~1e-15 relative (tests/models)."""
+    roots = _axis_roots(gains, h)
+    if roots is None:
+        return None
+    rot = complex(math.cos(r * h), math.sin(r * h))
+    cols = []
+    for l1, l2 in roots:
+        f1 = h * rot * _phi1((l1 - 1j * r) * h)
+        f2 = h * rot * _phi1((l2 - 1j * r) * h)
+        dd = (f1 - f2) / (l1 - l2)
+        cols.append((f1 - l1 * dd, dd))           # (z_i, x_i) rows of F_i = f(A_i) e_1
+    (zx, xx), (zy, xy) = cols
+    P0 = _planar_constants(gains, h)[2]
+    return ((zx.real, -zx.imag, 0.0), (zy.imag, zy.real, 0.0), P0[2],
+            (xx.real, -xx.imag, 0.0), (xy.imag, xy.real, 0.0), P0[5])
 
 
 def _forcing(gains: ObserverGains, h: float, omega_e: np.ndarray) -> np.ndarray:

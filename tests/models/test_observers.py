@@ -517,3 +517,27 @@ def test_horizontal_plane_path_agrees_with_the_general_solution_and_ignores_the_
         np.testing.assert_allclose(planar, general, rtol=1e-14, atol=1e-14 * (1.0 + np.abs(general).max()))
         as_arrays = ob.observer_step(st, xm, np.array([0.0, 0.0, psi]), np.array([0.0, 0.0, r]), a, ac, 0.5)
         assert np.array_equal(planar, as_arrays)
+
+
+@pytest.mark.parametrize("K10, K20", [(0.001, 1.0), (4.0, 0.5), ((0.001, 0.01, 0.1), (1.0, 2.0, 3.0)), (1e6, 1e3)],
+                         ids=["paper", "complex-roots", "per-axis", "stiff"])
+def test_closed_form_forcing_equals_the_matrix_exponential(K10, K20):
+    gains = ob.ObserverGains(K10=K10, K20=K20, K00=1e-9)
+    rng = np.random.default_rng(11)
+    for h in (0.01, 0.5, 5.0):
+        for r in list(rng.normal(size=12) * 0.3) + [1e-12, -2.5, 40.0]:
+            closed = ob._planar_forcing_closed(gains, h, r)
+            assert closed is not None
+            exact = ob._forcing(gains, h, np.array([0.0, 0.0, r]))
+            np.testing.assert_allclose(np.array(closed), exact, rtol=0, atol=1e-12 * np.abs(exact).max())
+
+
+def test_closed_form_forcing_declines_what_it_cannot_do_accurately():
+    full = ob.ObserverGains(K10=((0.002, 0.0005, 0.0), (0.0005, 0.002, 0.0), (0.0, 0.0, 0.001)), K20=1.0)
+    repeated = ob.ObserverGains(K10=1.0, K20=2.0)            # K20^2 = 4 K10: a double eigenvalue
+    for gains in (full, repeated):
+        assert ob._planar_forcing_closed(gains, 0.5, 0.1) is None
+        # observer_step still works through the exponential
+        out = ob.observer_step(np.zeros(6), np.ones(3), (0.0, 0.0, 0.3), (0.0, 0.0, 0.1), np.ones(3),
+                               np.zeros(3), 0.5, gains)
+        assert np.all(np.isfinite(out))
