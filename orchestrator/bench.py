@@ -138,6 +138,12 @@ def bench_fmi_floor(calls: int = 20000) -> dict:
         unzip = extract(str(fmu), unzipdir=str(Path(tmp) / "x"))
         slave = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
                           instanceName="floor")
+        cycles = []
+        for _ in range(21):               # instantiate + free: pythonfmu's own cost of loading an instance
+            t = time.perf_counter()
+            slave.instantiate()
+            slave.fmi2FreeInstance(slave.component)
+            cycles.append(time.perf_counter() - t)
         slave.instantiate()
         try:
             slave.setupExperiment(startTime=0.0)
@@ -160,15 +166,16 @@ def bench_fmi_floor(calls: int = 20000) -> dict:
         finally:
             slave.freeInstance()
     res["call_s"] = (res["set_s"] + res["doStep_s"] + res["get_s"]) / 3.0
+    res["instantiate_s"] = statistics.median(cycles[1:])
     return res
 
 
 def fmi_floor_figures(floor: dict, breakdown: dict, inprocess_s: float, n_steps: int) -> dict:
     """What the dispatch floor implies for the mission: FMI calls per step (from the profiled run) times
-    the mean trivial call, and the cosim_over_inprocess no master could beat with these FMUs (in-process
-    time + that dispatch alone, no setup, no master, no FMU-side code)."""
+    the mean trivial call, plus one trivial instantiation per FMU, and the cosim_over_inprocess no master
+    could beat with pythonfmu FMUs (in-process time + that alone: no master, no FMU-side code)."""
     calls_per_step = sum(d["calls"] for d in breakdown["fmus"].values()) / max(breakdown["steps"], 1)
-    dispatch_s = calls_per_step * floor["call_s"] * n_steps
+    dispatch_s = calls_per_step * floor["call_s"] * n_steps + len(breakdown["fmus"]) * floor["instantiate_s"]
     return {"fmi_calls_per_step": calls_per_step, "fmi_dispatch_per_mission_s": dispatch_s,
             "cosim_over_inprocess_floor": (inprocess_s + dispatch_s) / inprocess_s}
 
@@ -338,10 +345,11 @@ def format_table(res: dict) -> str:
     fl = res.get("fmi_floor")
     if fl:
         lines.append(f"pythonfmu dispatch floor (an FMU that does nothing, raw calls): set {fl['set_s'] * 1e6:.2f}, "
-                     f"doStep {fl['doStep_s'] * 1e6:.2f}, get {fl['get_s'] * 1e6:.2f} us per call; "
-                     f"{res['fmi_calls_per_step']:.0f} calls per step = {res['fmi_dispatch_per_mission_s']:.3f} s "
-                     f"per mission -> cosim_over_inprocess cannot go below "
-                     f"{res['cosim_over_inprocess_floor']:.2f} with pythonfmu 0.7.0")
+                     f"doStep {fl['doStep_s'] * 1e6:.2f}, get {fl['get_s'] * 1e6:.2f} us per call, "
+                     f"instantiate+free {fl['instantiate_s'] * 1e3:.2f} ms; {res['fmi_calls_per_step']:.0f} calls "
+                     f"per step and one instance per FMU = {res['fmi_dispatch_per_mission_s']:.3f} s per mission "
+                     f"-> cosim_over_inprocess cannot go below {res['cosim_over_inprocess_floor']:.2f} "
+                     f"with pythonfmu 0.7.0 FMUs")
     sb = res.get("step_breakdown")
     if sb:
         lines.append("")

@@ -119,7 +119,7 @@ def test_benchmarks_smoke(built_fmus):
     assert sb["steps"] == 10 and sb["step_s"] > 0
     # the dispatch floor: one set, one doStep and at least one get per FMU and step, each costing time
     assert res["fmi_calls_per_step"] >= 3 * len(sb["fmus"])
-    assert all(res["fmi_floor"][k] > 0 for k in ("set_s", "doStep_s", "get_s"))
+    assert all(res["fmi_floor"][k] > 0 for k in ("set_s", "doStep_s", "get_s", "instantiate_s"))
     assert res["cosim_over_inprocess_floor"] > 1.0
     text = format_table(res)
     for word in ("cosim_over_inprocess", "realtime_factor", "master", "plant", "CPUs"):
