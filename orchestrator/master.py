@@ -27,7 +27,6 @@ freed (``finally``).
 """
 from __future__ import annotations
 
-import atexit
 import contextlib
 import ctypes
 import enum
@@ -500,14 +499,25 @@ def _demote_new_paths(before: list, resources: Path) -> None:
     sys.path[:] = kept + [p for p in moved if not (p in seen or seen.add(p))]
 
 
+_COMPLETE = ".auvcosim-extracted"     # marker written last into a complete extraction (holds the digest)
+CACHE_MAX_AGE_S = 7 * 24 * 3600         # an extraction no run has used for this long is removed
+
+
 class _ExtractedFMUs:
-    """FMU archives extracted once per process, by content (SHA-256), into a temporary folder
-    (``$TMPDIR/auvcosim-fmu-cache-<uid>/<pid>-*``) removed at exit. Extracting five FMUs and removing
-    them again took ~0.25 s per run -- more than a whole 400 s mission in-process; a run now
-    re-extracts only an FMU whose bytes changed. Each archive is extracted into a ``.partial`` folder
-    renamed when complete, so an interrupted extraction is never reused. A forked child starts its
-    own folder; extraction is serialised by a lock (threads). The folders of processes that no
-    longer run (killed before their exit handler) are removed by the next process that starts one.
+    """FMU archives extracted once per machine and user, by content (SHA-256), into
+    ``$TMPDIR/auvcosim-fmu-cache-<uid>/<stem>-<digest>/``, shared by every process.
+
+    Extracting five FMUs and removing them again took ~0.25 s per run -- more than a whole 400 s
+    mission in-process. With one folder per content, a run extracts nothing that any process has
+    extracted before, and the FMUs' Python code is compiled once: Python keeps the bytecode next to
+    it (compiling the five FMUs' embedded sources cost each new process ~0.1 s). An archive is
+    extracted into a private ``.partial`` folder that gets the marker file last and is then renamed
+    into place (atomic: a concurrent process either sees a complete folder or none; the loser of a
+    race removes its copy). Folders no run has used for :data:`CACHE_MAX_AGE_S` are removed by the
+    next process that extracts something, as are unfinished ``.partial`` folders older than an hour
+    and the per-process folders of the earlier layout whose process has ended. FMUs must not write
+    into their extracted folder (FMI: the resources are read-only for the FMU); the bytecode cache
+    is Python's own, written atomically.
 
     This used to break runs in spawned workers, until the cause was found: pythonfmu puts every
     instantiated FMU's ``resources`` folder at the front of sys.path, a long-lived folder keeps it
@@ -518,46 +528,82 @@ class _ExtractedFMUs:
     def __init__(self):
         self._lock = threading.Lock()
         self._pid = None
-        self._root = None
+        self._swept = False
         self._dirs: dict = {}
+
+    @staticmethod
+    def root() -> Path:
+        uid = os.getuid() if hasattr(os, "getuid") else 0
+        parent = Path(tempfile.gettempdir()) / f"auvcosim-fmu-cache-{uid}"
+        parent.mkdir(mode=0o700, exist_ok=True)
+        return parent
 
     def folder(self, fmu_path) -> Path:
         src = Path(fmu_path).resolve()
         digest = hashlib.sha256(src.read_bytes()).hexdigest()
         with self._lock:
-            if self._pid != os.getpid():
-                self._pid, self._dirs = os.getpid(), {}
-                # one folder per user holds a subfolder per process: /tmp does not fill with entries
-                # that come and go with worker processes
-                parent = Path(tempfile.gettempdir()) / f"auvcosim-fmu-cache-{os.getuid() if hasattr(os, 'getuid') else 0}"
-                parent.mkdir(mode=0o700, exist_ok=True)
-                _remove_orphans(parent)
-                self._root = Path(tempfile.mkdtemp(prefix=f"{os.getpid()}-", dir=parent))
-                atexit.register(shutil.rmtree, str(self._root), True)
+            if self._pid != os.getpid():   # a forked child re-checks what it inherited
+                self._pid, self._dirs, self._swept = os.getpid(), {}, False
             folder = self._dirs.get(digest)
-            if folder is None or not (folder / "modelDescription.xml").is_file():
-                folder = self._root / f"{len(self._dirs):03d}_{src.stem}_{digest[:12]}"
-                partial = folder.with_name(folder.name + ".partial")
-                shutil.rmtree(partial, ignore_errors=True)
-                try:
-                    safe_extract(src, partial)
-                except BaseException:
-                    shutil.rmtree(partial, ignore_errors=True)
-                    raise
-                os.replace(partial, folder)
-                self._dirs[digest] = folder
+            if folder is not None and (folder / _COMPLETE).is_file():
+                return folder
+            parent = self.root()
+            if not self._swept:
+                self._swept = True
+                _sweep_cache(parent)
+            folder = parent / f"{src.stem}-{digest[:24]}"
+            marker = folder / _COMPLETE
+            if not _is_complete(marker, digest):
+                self._extract(src, digest, parent, folder)
+            try:
+                os.utime(marker)            # last use, for the sweep
+            except OSError:
+                pass
+            self._dirs[digest] = folder
             return folder
 
-
-def _remove_orphans(parent: Path) -> None:
-    """Remove the subfolders of processes that no longer run (killed before their exit handler)."""
-    for child in parent.iterdir():
+    @staticmethod
+    def _extract(src: Path, digest: str, parent: Path, folder: Path) -> None:
+        partial = Path(tempfile.mkdtemp(prefix=f".{folder.name}.partial-", dir=parent))
         try:
-            pid = int(child.name.split("-", 1)[0])
-            os.kill(pid, 0)
-        except ProcessLookupError:
-            shutil.rmtree(child, ignore_errors=True)
-        except (ValueError, PermissionError, OSError):
+            safe_extract(src, partial)
+            (partial / _COMPLETE).write_text(digest)
+            try:
+                os.rename(partial, folder)
+            except OSError:
+                if _is_complete(folder / _COMPLETE, digest):
+                    return                      # another process finished the same extraction first
+                shutil.rmtree(folder, ignore_errors=True)   # a damaged folder (no or wrong marker)
+                os.rename(partial, folder)
+        finally:
+            shutil.rmtree(partial, ignore_errors=True)
+
+
+def _is_complete(marker: Path, digest: str) -> bool:
+    try:
+        return marker.read_text() == digest
+    except OSError:
+        return False
+
+
+def _sweep_cache(parent: Path) -> None:
+    """Remove extractions unused for CACHE_MAX_AGE_S, ``.partial`` folders older than an hour and the
+    per-process folders (``<pid>-*``, the earlier layout) of processes that no longer run."""
+    now = time.time()
+    for child in parent.iterdir():
+        name = child.name
+        try:
+            if name.startswith(".") and ".partial-" in name:
+                if now - child.stat().st_mtime > 3600:
+                    shutil.rmtree(child, ignore_errors=True)
+            elif name.split("-", 1)[0].isdigit():
+                try:
+                    os.kill(int(name.split("-", 1)[0]), 0)
+                except ProcessLookupError:
+                    shutil.rmtree(child, ignore_errors=True)
+            elif now - (child / _COMPLETE).stat().st_mtime > CACHE_MAX_AGE_S:
+                shutil.rmtree(child, ignore_errors=True)
+        except (OSError, ValueError):
             continue
 
 
@@ -567,9 +613,9 @@ _REUSE = [True]
 
 @contextlib.contextmanager
 def reuse_extractions(on: bool = True):
-    """Whether :class:`CoSimulation` without ``workdir`` extracts each FMU once per process (see
-    :class:`_ExtractedFMUs`; the default) or, with ``on=False``, into a fresh temporary folder per
-    run that is removed afterwards (nothing of the run stays on disk while the process lives)."""
+    """Whether :class:`CoSimulation` without ``workdir`` uses the extraction shared by content (see
+    :class:`_ExtractedFMUs`; the default) or, with ``on=False``, extracts into a fresh temporary
+    folder per run that is removed afterwards (nothing of the run stays on disk)."""
     old = _REUSE[0]
     _REUSE[0] = bool(on)
     try:
@@ -581,9 +627,10 @@ def reuse_extractions(on: bool = True):
 class CoSimulation:
     """Load a :class:`System`, run an :class:`Experiment`, return a :class:`CosimResult`.
 
-    ``CoSimulation(system).run(experiment)``. Each FMU is extracted once per process (by content)
-    into a temporary folder removed at exit; into ``workdir`` for this run when given (kept); or,
-    inside ``reuse_extractions(False)``, into a temporary folder per run removed afterwards.
+    ``CoSimulation(system).run(experiment)``. Each FMU is extracted once per content into a cache
+    folder shared by all processes (see :class:`_ExtractedFMUs`); into ``workdir`` for this run when
+    given (kept); or, inside ``reuse_extractions(False)``, into a temporary folder per run removed
+    afterwards.
     """
 
     def __init__(self, system: System, workdir: str | None = None):

@@ -1,0 +1,80 @@
+"""The extraction cache shared by content (master._ExtractedFMUs): atomic, repaired, swept."""
+import multiprocessing
+import os
+import tempfile
+import time
+from pathlib import Path
+
+import pytest
+
+from auvcosim.orchestrator import master
+
+
+@pytest.fixture
+def cache(tmp_path, monkeypatch):
+    """A fresh cache object whose root lies under tmp_path."""
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    return master._ExtractedFMUs()
+
+
+def _extract_in_child(fmu, tmpdir, conn):
+    tempfile.tempdir = tmpdir
+    conn.send(str(master._ExtractedFMUs().folder(fmu)))
+    conn.close()
+
+
+def test_one_folder_per_content_complete_and_reused(cache, built_fmus):
+    a = cache.folder(built_fmus["plant"])
+    assert (a / "modelDescription.xml").is_file() and (a / master._COMPLETE).is_file()
+    assert cache.folder(built_fmus["plant"]) == a
+    other = master._ExtractedFMUs()                     # another process's view of the same cache
+    assert other.folder(built_fmus["plant"]) == a
+    assert cache.folder(built_fmus["sensors"]) != a
+    assert not [p for p in cache.root().iterdir() if ".partial-" in p.name]
+
+
+def test_concurrent_processes_share_one_extraction(tmp_path, built_fmus, monkeypatch):
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    ctx = multiprocessing.get_context("spawn")
+    pipes, procs = [], []
+    for _ in range(3):
+        recv, send = ctx.Pipe(duplex=False)
+        p = ctx.Process(target=_extract_in_child, args=(str(built_fmus["observer"]), str(tmp_path), send))
+        p.start()
+        send.close()
+        pipes.append(recv)
+        procs.append(p)
+    folders = {r.recv() for r in pipes}
+    for p in procs:
+        p.join(30)
+    assert len(folders) == 1
+    folder = Path(folders.pop())
+    assert (folder / "modelDescription.xml").is_file()
+    assert [p.name for p in folder.parent.iterdir()] == [folder.name]     # no partial copies left
+
+
+def test_a_damaged_folder_is_extracted_again(cache, built_fmus):
+    a = cache.folder(built_fmus["plant"])
+    (a / master._COMPLETE).unlink()
+    (a / "modelDescription.xml").unlink()
+    fresh = master._ExtractedFMUs()
+    b = fresh.folder(built_fmus["plant"])
+    assert b == a and (b / "modelDescription.xml").is_file() and (b / master._COMPLETE).is_file()
+
+
+def test_the_sweep_removes_unused_extractions_partials_and_dead_process_folders(cache, built_fmus):
+    old = cache.folder(built_fmus["plant"])
+    recent = cache.folder(built_fmus["sensors"])
+    stale = time.time() - master.CACHE_MAX_AGE_S - 60
+    os.utime(old / master._COMPLETE, (stale, stale))
+    root = cache.root()
+    partial = root / ".x.partial-abc"
+    partial.mkdir()
+    os.utime(partial, (time.time() - 7200, time.time() - 7200))
+    dead = root / "999999999-olddir"                   # the earlier per-process layout, process gone
+    dead.mkdir()
+    alive = root / f"{os.getpid()}-mine"
+    alive.mkdir()
+    master._sweep_cache(root)
+    assert not old.exists() and not partial.exists() and not dead.exists()
+    assert recent.exists() and alive.exists()
