@@ -295,7 +295,7 @@ def run_benchmarks(repeats: int = 5, duration: float = 400.0, sweep_runs: int = 
 def _run_benchmarks(fmus, fmu_dir, cfg, repeats, sweep_runs, sweep_duration, sweep_repeats, libcosim, sweep) -> dict:
     duration = cfg.duration
     out = {"repeats": repeats, "mission_s": duration, "targets": {k: list(v) for k, v in TARGETS.items()},
-           "machine": machine(), "notes": ["FMUs extracted once per process (the master's default)"]}
+           "machine": machine(), "notes": ["each FMU extracted once per content, shared by all processes (the master's default)"]}
     out.update(bench_cosim(cfg, fmus, repeats))
     out["step_breakdown"] = bench_step_breakdown(cfg, fmus, repeats)
     try:
