@@ -510,7 +510,8 @@ class _ExtractedFMUs:
     Extracting five FMUs and removing them again took ~0.25 s per run -- more than a whole 400 s
     mission in-process. With one folder per content, a run extracts nothing that any process has
     extracted before, and the FMUs' Python code is compiled once: Python keeps the bytecode next to
-    it (compiling the five FMUs' embedded sources cost each new process ~0.1 s). An archive is
+    it (compiling the five FMUs' embedded sources cost each new process ~0.1 s; :func:`_precompile`
+    does it at extraction, so it also holds where bytecode writing is switched off). An archive is
     extracted into a private ``.partial`` folder that gets the marker file last and is then renamed
     into place (atomic: a concurrent process either sees a complete folder or none; the loser of a
     race removes its copy). Folders no run has used for :data:`CACHE_MAX_AGE_S` are removed by the
@@ -567,6 +568,7 @@ class _ExtractedFMUs:
         partial = Path(tempfile.mkdtemp(prefix=f".{folder.name}.partial-", dir=parent))
         try:
             safe_extract(src, partial)
+            _precompile(partial)
             (partial / _COMPLETE).write_text(digest)
             try:
                 os.rename(partial, folder)
@@ -577,6 +579,25 @@ class _ExtractedFMUs:
                 os.rename(partial, folder)
         finally:
             shutil.rmtree(partial, ignore_errors=True)
+
+
+def _precompile(folder: Path) -> None:
+    """Compile the Python sources of an extracted FMU into its ``__pycache__`` folders, once.
+
+    Every process that loads a pythonfmu FMU imports its sources; compiling the five FMUs' embedded
+    packages cost each new process ~0.1 s (a sweep worker, every CLI run). Python writes that
+    bytecode itself unless PYTHONDONTWRITEBYTECODE / -B is set (as on this project's machines and in
+    every spawned worker of such a process); it reads it in either case. The cache folder is this
+    module's own, not a source tree, so it is compiled here regardless. Errors are left to the
+    import, which reports them where they matter."""
+    import compileall
+
+    resources = folder / "resources"
+    if resources.is_dir():
+        try:
+            compileall.compile_dir(str(resources), quiet=2, workers=1)
+        except Exception:  # noqa: BLE001 -- an optimisation only
+            pass
 
 
 def _is_complete(marker: Path, digest: str) -> bool:

@@ -31,6 +31,10 @@ def test_one_folder_per_content_complete_and_reused(cache, built_fmus):
     assert other.folder(built_fmus["plant"]) == a
     assert cache.folder(built_fmus["sensors"]) != a
     assert not [p for p in cache.root().iterdir() if ".partial-" in p.name]
+    # compiled once at extraction, whatever PYTHONDONTWRITEBYTECODE says: every source has its bytecode
+    sources = list((a / "resources").rglob("*.py"))
+    cached = {p.name.split(".")[0] for p in (a / "resources").rglob("__pycache__/*.pyc")}
+    assert sources and {p.stem for p in sources} <= cached
 
 
 def test_concurrent_processes_share_one_extraction(tmp_path, built_fmus, monkeypatch):
