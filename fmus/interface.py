@@ -124,7 +124,7 @@ _ALLOWED_VARIABILITY = {
     Causality.output: {Variability.constant, Variability.discrete, Variability.continuous},
     Causality.local: set(Variability),
 }
-_NAME_RE = re.compile(r"^[A-Za-z_]\w*(\.[A-Za-z_]\w*)*(\[[1-9]\d*\])?$")
+_NAME_RE = re.compile(r"^[A-Za-z_]\w*(\.[A-Za-z_]\w*)*(\[[1-9]\d*\])?$", re.ASCII)   # FMI 2.0 structured names
 _INDEX_RE = re.compile(r"^(?P<base>.+)\[(?P<index>[1-9]\d*)\]$")
 
 
@@ -459,6 +459,22 @@ def _fmi_message(msg: str) -> str:
     return msg.replace("%", "%%")
 
 
+def _exact_float(x) -> bool:
+    try:
+        return x is None or float(x) == x
+    except (OverflowError, TypeError, ValueError):
+        return False
+
+
+def _finite_output(get: Callable[[], Any]) -> bool:
+    """True if the output's getter returns a finite real number; anything else (an exception, None,
+    a string, an array, an int too large for a float) counts as not finite -- never raises."""
+    try:
+        return math.isfinite(get())
+    except Exception:  # noqa: BLE001 -- reported by the caller as a non-finite output
+        return False
+
+
 _CONVERT = {VarType.Real: "float", VarType.Integer: "int", VarType.Boolean: "bool"}
 _MAX_ACCESSORS = 64   # generated accessors kept per instance (a host uses a handful of value-reference lists)
 
@@ -478,8 +494,8 @@ def _generated(name: str, args: str, body: str) -> Callable | None:
     namespace: dict = {}
     try:
         exec(compile(f"def {name}({args}):\n    {body}\n", f"<InterfaceSlave {name}>", "exec"), namespace)  # noqa: S102
-    except SyntaxError:   # an attribute named like a keyword ('lambda'): keep the checked path
-        return None
+    except (SyntaxError, RecursionError, MemoryError, ValueError):
+        return None   # e.g. an attribute named like a keyword ('lambda'): keep the checked path
     return namespace[name]
 
 
@@ -523,7 +539,7 @@ class InterfaceSlave(Fmi2Slave):
             elif b.attr not in arrays:
                 arrays.add(b.attr)
                 terms.append(f"sum(s.{b.attr}.tolist())")
-        self._screen = _generated("screen", "s", "return 0.0 + " + " + ".join(terms or ["0.0"]))
+        self._screen = _generated("screen", "s", "return sum((0.0, " + ", ".join(terms) + "))")
         # Fast paths (the hot loop of a co-simulation): a host asks for the same value references at every
         # step, so for each list of value references seen, one accessor is generated (see _compile_getter,
         # _compile_setter) and kept. It does what the checked path does for values that pass its checks
@@ -536,7 +552,8 @@ class InterfaceSlave(Fmi2Slave):
             b = binding(v.name)
             vr = first_vr + i
             self._get_expr[vr] = (v.type, f"s.{b.attr}" if b.index is None else f"s.{b.attr}[{b.index}]")
-            if v.type == VarType.Real and v.causality == Causality.input and b.index is None:
+            exact = all(_exact_float(x) for x in (v.min, v.max))   # e.g. int bounds beyond 2**53: checked path
+            if v.type == VarType.Real and v.causality == Causality.input and b.index is None and exact:
                 self._set_target[vr] = (b.attr, _float_literal(-math.inf if v.min is None else float(v.min)),
                                         _float_literal(math.inf if v.max is None else float(v.max)))
         self._getters: dict[tuple, Callable | None] = {}
@@ -646,8 +663,8 @@ class InterfaceSlave(Fmi2Slave):
             if f is not None:
                 try:
                     stored = f(self, values)
-                except Exception:  # noqa: BLE001 -- e.g. a length mismatch: the checked path reports it
-                    stored = False
+                except Exception:  # noqa: BLE001 -- e.g. fewer values than references: the checked path
+                    stored = False    # stores the valid pairs and reports the bad ones
                 if stored:
                     self._init_dirty = True
                     return
@@ -725,7 +742,7 @@ class InterfaceSlave(Fmi2Slave):
             return False
         if self._outputs_finite():
             return True
-        bad = [name for name, get in self._real_outputs if not math.isfinite(get())]
+        bad = [name for name, get in self._real_outputs if not _finite_output(get)]
         if not bad:
             return True
         msg = (f"fmi2DoStep(t={current_time!r}, h={step_size!r}) produced non-finite "
@@ -739,8 +756,8 @@ class InterfaceSlave(Fmi2Slave):
         infinite if one of them is; a finite overflow of the sum (values near 1e308) only sends the
         caller to the exact per-variable scan."""
         screen = self._screen
-        if screen is None:   # not generated (an attribute named like a keyword)
-            return all(math.isfinite(get()) for _, get in self._real_outputs)
+        if screen is None:   # not generated
+            return all(_finite_output(get) for _, get in self._real_outputs)
         try:
             return math.isfinite(screen(self))
         except Exception:  # noqa: BLE001 -- e.g. a missing attribute: the exact scan reports it

@@ -438,7 +438,7 @@ def _phi1(z: complex) -> complex:
 def _axis_roots(gains: ObserverGains, h: float):
     """Per horizontal axis (x, y): the eigenvalues (l1, l2) of A_i = [[0, -K10_i], [1, -K20_i]], or
     None when the closed form does not apply (non-diagonal gains, or eigenvalues so close that their
-    divided difference would lose more than ~3 digits: |l1 - l2| h < 1e-3)."""
+    divided difference would lose more than ~3 digits: |l1 - l2| h < 1e-3 or |l1 - l2| < 1e-3 |l1|)."""
     k10, k20 = gains.K10_m, gains.K20_m
     if np.count_nonzero(k10 - np.diag(np.diag(k10))) or np.count_nonzero(k20 - np.diag(np.diag(k20))):
         return None
@@ -452,7 +452,9 @@ def _axis_roots(gains: ObserverGains, h: float):
         else:
             w = math.sqrt(-disc) / 2.0
             l1, l2 = complex(-k2 / 2.0, w), complex(-k2 / 2.0, -w)
-        if abs(l1 - l2) * h < 1e-3:
+        # close eigenvalues: their divided difference loses digits, and k2^2 - 4 k1 itself cancels
+        # (relative separation below 1e-3); the exponential handles those
+        if abs(l1 - l2) * h < 1e-3 or abs(l1 - l2) < 1e-3 * max(abs(l1), abs(l2)):
             return None
         roots.append((l1, l2))
     return tuple(roots)

@@ -27,6 +27,7 @@ freed (``finally``).
 """
 from __future__ import annotations
 
+import atexit
 import contextlib
 import ctypes
 import enum
@@ -34,6 +35,7 @@ import hashlib
 import math
 import os
 import shutil
+import stat
 import sys
 import tempfile
 import threading
@@ -141,7 +143,11 @@ class Experiment:
         for key, bound in dict(self.bounds).items():
             if not (isinstance(key, tuple) and len(key) == 2 and all(isinstance(k, str) for k in key)):
                 problems.append(f"bounds key {key!r} is not an (instance, variable) pair")
-            if isinstance(bound, bool) or not isinstance(bound, (int, float)) or not bound >= 0 or math.isinf(bound):
+            try:
+                ok = not isinstance(bound, bool) and math.isfinite(float(bound)) and float(bound) >= 0
+            except (TypeError, ValueError, OverflowError):
+                ok = False
+            if not ok:
                 problems.append(f"bound {bound!r} on {key!r} is not a finite number >= 0")
         if self.realtime_factor is not None and not (self.realtime_factor > 0):
             problems.append(f"realtime_factor = {self.realtime_factor!r} must be > 0")
@@ -230,7 +236,7 @@ def read_interface(fmu_path, unzip_dir=None):
     probe = src / "modelDescription.xml" if src.is_dir() else src
     try:
         st = probe.stat()
-        key = (str(probe.resolve()), st.st_size, st.st_mtime_ns)
+        key = (str(probe.resolve()), st.st_size, st.st_mtime_ns, st.st_ino, st.st_ctime_ns)
     except OSError:
         key = None   # let fmpy report the missing file
     hit = _INTERFACES.get(key) if key is not None else None
@@ -530,14 +536,27 @@ class _ExtractedFMUs:
         self._lock = threading.Lock()
         self._pid = None
         self._swept = False
+        self._private = None
         self._dirs: dict = {}
 
-    @staticmethod
-    def root() -> Path:
+    def root(self) -> Path:
+        """The shared cache folder, if it is this user's own (not a link, owned by us, mode 0700);
+        otherwise -- e.g. another user created that name in a shared /tmp -- a private folder for this
+        process, removed at exit."""
         uid = os.getuid() if hasattr(os, "getuid") else 0
         parent = Path(tempfile.gettempdir()) / f"auvcosim-fmu-cache-{uid}"
-        parent.mkdir(mode=0o700, exist_ok=True)
-        return parent
+        try:
+            parent.mkdir(mode=0o700, exist_ok=True)
+            st = os.lstat(parent)
+            if stat.S_ISDIR(st.st_mode) and (not hasattr(os, "getuid") or st.st_uid == uid) and not st.st_mode & 0o077:
+                return parent
+        except OSError:
+            pass
+        if self._private is None or self._private[0] != os.getpid():
+            private = Path(tempfile.mkdtemp(prefix="auvcosim-fmu-cache-private-"))
+            atexit.register(shutil.rmtree, str(private), True)
+            self._private = (os.getpid(), private)
+        return self._private[1]
 
     def folder(self, fmu_path) -> Path:
         src = Path(fmu_path).resolve()
@@ -546,8 +565,8 @@ class _ExtractedFMUs:
             if self._pid != os.getpid():   # a forked child re-checks what it inherited
                 self._pid, self._dirs, self._swept = os.getpid(), {}, False
             folder = self._dirs.get(digest)
-            if folder is not None and (folder / _COMPLETE).is_file():
-                return folder
+            if folder is not None and _touch(folder / _COMPLETE):
+                return folder                    # (the touch records the use for the sweep)
             parent = self.root()
             if not self._swept:
                 self._swept = True
@@ -556,10 +575,7 @@ class _ExtractedFMUs:
             marker = folder / _COMPLETE
             if not _is_complete(marker, digest):
                 self._extract(src, digest, parent, folder)
-            try:
-                os.utime(marker)            # last use, for the sweep
-            except OSError:
-                pass
+            _touch(marker)                       # last use, for the sweep
             self._dirs[digest] = folder
             return folder
 
@@ -570,13 +586,22 @@ class _ExtractedFMUs:
             safe_extract(src, partial)
             _precompile(partial)
             (partial / _COMPLETE).write_text(digest)
-            try:
-                os.rename(partial, folder)
-            except OSError:
-                if _is_complete(folder / _COMPLETE, digest):
-                    return                      # another process finished the same extraction first
-                shutil.rmtree(folder, ignore_errors=True)   # a damaged folder (no or wrong marker)
-                os.rename(partial, folder)
+            for _ in range(3):
+                try:
+                    os.rename(partial, folder)
+                    return
+                except OSError:
+                    if _is_complete(folder / _COMPLETE, digest):
+                        return                  # another process finished the same extraction first
+                # a damaged folder (no or wrong marker): move it aside under a unique name first, so
+                # a concurrent repair that just installed a complete copy is never deleted
+                aside = Path(tempfile.mkdtemp(prefix=f".{folder.name}.damaged-", dir=parent))
+                try:
+                    os.rename(folder, aside / "x")
+                except OSError:
+                    pass
+                shutil.rmtree(aside, ignore_errors=True)
+            raise OSError(f"could not install the extraction of {src} at {folder}")
         finally:
             shutil.rmtree(partial, ignore_errors=True)
 
@@ -600,6 +625,15 @@ def _precompile(folder: Path) -> None:
             pass
 
 
+def _touch(marker: Path) -> bool:
+    """Set the marker's time to now; False if it is gone."""
+    try:
+        os.utime(marker)
+        return True
+    except OSError:
+        return False
+
+
 def _is_complete(marker: Path, digest: str) -> bool:
     try:
         return marker.read_text() == digest
@@ -614,16 +648,18 @@ def _sweep_cache(parent: Path) -> None:
     for child in parent.iterdir():
         name = child.name
         try:
-            if name.startswith(".") and ".partial-" in name:
+            marker = child / _COMPLETE
+            if marker.exists():                           # an extraction (whatever its name)
+                if now - marker.stat().st_mtime > CACHE_MAX_AGE_S:
+                    shutil.rmtree(child, ignore_errors=True)
+            elif name.startswith(".") and (".partial-" in name or ".damaged-" in name):
                 if now - child.stat().st_mtime > 3600:
                     shutil.rmtree(child, ignore_errors=True)
-            elif name.split("-", 1)[0].isdigit():
+            elif name.split("-", 1)[0].isdigit():         # the earlier per-process layout
                 try:
                     os.kill(int(name.split("-", 1)[0]), 0)
                 except ProcessLookupError:
                     shutil.rmtree(child, ignore_errors=True)
-            elif now - (child / _COMPLETE).stat().st_mtime > CACHE_MAX_AGE_S:
-                shutil.rmtree(child, ignore_errors=True)
         except (OSError, ValueError):
             continue
 
@@ -803,7 +839,7 @@ class CoSimulation:
                     if exp.check_finite and not math.isfinite(val) and insts[a].variables[b].type == REAL:
                         raise DivergenceError(a, b, float(val), t, log=insts[a].log)
                     bound = exp.bounds.get((a, b))
-                    if bound is not None and abs(val) > bound:
+                    if bound is not None and not abs(val) <= bound:
                         raise DivergenceError(a, b, float(val), t, bound, log=insts[a].log)
 
         rt = RealtimeStats(exp.realtime_factor) if exp.realtime_factor else None
@@ -1114,7 +1150,7 @@ class _StepLoop:
                         bad = total - total != 0.0
                     if not bad and bounds:
                         for c, bound in bounds:
-                            if abs(row[c]) > bound:
+                            if not abs(row[c]) <= bound:      # NaN too, when check_finite is off
                                 bad = True
                                 break
                     if bad:
@@ -1169,7 +1205,7 @@ class _StepLoop:
             if exp.check_finite and not math.isfinite(val) and self.insts[a].variables[b].type == REAL:
                 raise DivergenceError(a, b, float(val), t, log=self.insts[a].log)
             bound = exp.bounds.get((a, b))
-            if bound is not None and abs(val) > bound:
+            if bound is not None and not abs(val) <= bound:
                 raise DivergenceError(a, b, float(val), t, bound, log=self.insts[a].log)
 
     # -- strings: fmpy's wrappers (seldom connected; recorded as NaN) -------------------------------

@@ -326,22 +326,26 @@ def _pool(tasks, on_row, workers: int, start_method: str = "spawn", run=None, di
                 proc, task = busy[conn]
                 if conn in ready:
                     try:
-                        on_row(conn.recv())
-                        del busy[conn]
-                        idle.append((conn, proc))
-                        continue
+                        row = conn.recv()
                     except (EOFError, OSError):
                         pass
+                    else:                 # on_row's own errors are not a worker's death
+                        del busy[conn]
+                        idle.append((conn, proc))
+                        on_row(row)
+                        continue
                 elif proc.sentinel not in ready:
                     continue
                 if conn.poll():   # the result arrived before the process ended
                     try:
-                        on_row(conn.recv())
-                        del busy[conn]
-                        idle.append(start())
-                        continue
+                        row = conn.recv()
                     except (EOFError, OSError):
                         pass
+                    else:
+                        del busy[conn]
+                        idle.append(start())
+                        on_row(row)
+                        continue
                 proc.join(timeout=5)
                 on_row(died(task, proc))
                 del busy[conn]

@@ -440,3 +440,42 @@ def test_finiteness_screen_does_not_discard_huge_finite_outputs_and_catches_non_
     s.step = lambda t, h: True
     assert s.do_step(0.5, 0.5) is False
     assert "non-finite y" in s._problems["<diverged>"]
+
+
+def test_odd_outputs_and_large_interfaces_never_raise_out_of_the_slave():
+    class Odd(interface.InterfaceSlave):
+        INTERFACE = tuple(Var(f"y{i}", Causality.output, Variability.continuous, VarType.Real, 0.0, depends_on=())
+                          for i in range(3500))          # a long generated screen must still compile
+
+        def step(self, current_time, step_size):
+            self.y7 = self._next
+            return True
+
+    s = Odd(instance_name="odd")
+    for value in (None, "x", 1j, 10 ** 400, np.zeros(3)):
+        s._problems.clear()
+        s._next = value
+        assert s.do_step(0.0, 0.5) is False                # reported, not raised
+        assert "non-finite y7" in s._problems["<diverged>"]
+    s._problems.clear()
+    s._next = 1.0
+    assert s.do_step(0.5, 0.5) is True
+
+
+def test_names_follow_the_fmi_structured_convention_in_ascii():
+    with pytest.raises(InterfaceError):
+        Var("u\ufb01", Causality.input, Variability.continuous, VarType.Real, 0.0)   # 'ufi' ligature
+
+
+def test_an_integer_bound_that_is_not_a_float_is_checked_exactly():
+    class Big(interface.InterfaceSlave):
+        INTERFACE = (Var("u", Causality.input, Variability.continuous, VarType.Real, 0.0, min=0, max=2 ** 53 - 1),)
+
+        def step(self, current_time, step_size):
+            return True
+
+    s = Big(instance_name="big")
+    s.set_real([0], [float(2 ** 53)])          # float(max) rounds up to 2**53: the value must still be refused
+    assert s.u == 0.0 and "u" in s._problems
+    s.set_real([0], [float(2 ** 52)])
+    assert s.u == float(2 ** 52) and not s._problems

@@ -541,3 +541,9 @@ def test_closed_form_forcing_declines_what_it_cannot_do_accurately():
         out = ob.observer_step(np.zeros(6), np.ones(3), (0.0, 0.0, 0.3), (0.0, 0.0, 0.1), np.ones(3),
                                np.zeros(3), 0.5, gains)
         assert np.all(np.isfinite(out))
+
+
+def test_closed_form_declines_nearly_equal_eigenvalues_at_large_gains():
+    """K20^2 ~ 4 K10 with a large K20 h: k2^2 - 4 k1 cancels (found by review: 4.6e-10 off)."""
+    gains = ob.ObserverGains(K10=79126562.91732201, K20=17790.622576775604, K00=1e-3)
+    assert ob._planar_forcing_closed(gains, 0.5113394891265689, -0.035058025433329) is None

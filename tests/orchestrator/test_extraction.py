@@ -82,3 +82,25 @@ def test_the_sweep_removes_unused_extractions_partials_and_dead_process_folders(
     master._sweep_cache(root)
     assert not old.exists() and not partial.exists() and not dead.exists()
     assert recent.exists() and alive.exists()
+
+
+def test_an_extraction_named_like_a_process_folder_is_kept(cache, built_fmus, tmp_path):
+    import shutil
+
+    a = cache.folder(built_fmus["plant"])
+    digits = a.with_name("2024-" + a.name.split("-", 1)[1])   # an FMU file called 2024.fmu
+    shutil.copytree(a, digits)
+    master._sweep_cache(cache.root())
+    assert digits.exists() and a.exists()
+
+
+def test_a_cache_root_owned_by_someone_else_is_not_used(tmp_path, monkeypatch, built_fmus):
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    uid = os.getuid()
+    shared = tmp_path / f"auvcosim-fmu-cache-{uid}"
+    shared.mkdir(mode=0o777)
+    os.chmod(shared, 0o777)                              # group/world writable: not ours to trust
+    cache = master._ExtractedFMUs()
+    folder = cache.folder(built_fmus["plant"])
+    assert shared not in folder.parents and (folder / "modelDescription.xml").is_file()
+    assert folder.parent.name.startswith("auvcosim-fmu-cache-private-")

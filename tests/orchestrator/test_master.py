@@ -244,3 +244,9 @@ def test_fmus_are_extracted_once_per_process_by_default_and_per_run_on_request(b
         third = CoSimulation(system).run(exp)
     assert set(Path(tempfile.gettempdir()).glob("auvcosim-*")) == before   # the run's folder is gone
     assert np.array_equal(first.values, third.values)
+
+
+def test_bounds_accept_numpy_numbers_and_refuse_huge_ones():
+    Experiment(stop_time=1.0, bounds={("plant", "u"): np.float32(2.0), ("plant", "v"): np.int64(3)})
+    with pytest.raises(ConfigurationError, match="is not a finite number >= 0"):
+        Experiment(stop_time=1.0, bounds={("plant", "u"): 10 ** 400})
