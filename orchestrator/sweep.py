@@ -262,9 +262,9 @@ def _serial(tasks, on_row):
 
 
 def _sane_sys_path() -> None:
-    """In a spawned child: move the FMU ``resources`` folders it inherited on sys.path (pythonfmu puts
-    them at the front of the parent's; one may ship its own ``pythonfmu`` copy) behind everything else,
-    before this process imports anything from them."""
+    """Move FMU ``resources`` folders on sys.path (pythonfmu puts them at the front; one may ship its
+    own ``pythonfmu`` copy) behind everything else. Called before starting a child (which inherits
+    sys.path) and again in the child, for folders a host put there through fmpy directly."""
     fmu_dirs = [p for p in sys.path if p and (Path(p) / "slavemodule.txt").is_file()]
     if fmu_dirs:
         sys.path[:] = [p for p in sys.path if p not in fmu_dirs] + fmu_dirs
@@ -300,6 +300,7 @@ def _pool(tasks, on_row, workers: int, start_method: str = "spawn", run=None, di
     died = died or _died
 
     def start():
+        _sane_sys_path()          # the child starts with this process's sys.path: FMU folders last
         parent, child = ctx.Pipe()
         proc = ctx.Process(target=_worker_main, args=(child, run), daemon=True)
         proc.start()

@@ -245,6 +245,9 @@ def run_watched(system: System, exp: Experiment, config: WatchdogConfig | float,
     timeout_error = None
     t_start = time.monotonic()
     try:
+        from .sweep import _sane_sys_path
+
+        _sane_sys_path()          # the child starts with this process's sys.path: FMU folders last
         proc.start()
         send_conn.close()
 

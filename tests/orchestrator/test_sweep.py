@@ -137,3 +137,17 @@ def test_cli_entry_writes_the_table(spec, serial, built_fmus, tmp_path, capsys):
     assert code == 1                     # some runs diverged on purpose
     assert out.read_text() == serial.to_csv()
     assert "diverged" in capsys.readouterr().err
+
+
+def test_fmu_folders_go_to_the_end_of_sys_path_before_a_child_starts(tmp_path, monkeypatch):
+    import sys
+
+    from auvcosim.orchestrator.sweep import _sane_sys_path
+
+    fmu_resources = tmp_path / "resources"
+    fmu_resources.mkdir()
+    (fmu_resources / "slavemodule.txt").write_text("slave\n")
+    monkeypatch.setattr(sys, "path", [str(fmu_resources)] + [p for p in sys.path if p != str(fmu_resources)])
+    others = sys.path[1:]
+    _sane_sys_path()
+    assert sys.path == others + [str(fmu_resources)]
