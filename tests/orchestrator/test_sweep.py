@@ -147,7 +147,10 @@ def test_fmu_folders_go_to_the_end_of_sys_path_before_a_child_starts(tmp_path, m
     fmu_resources = tmp_path / "resources"
     fmu_resources.mkdir()
     (fmu_resources / "slavemodule.txt").write_text("slave\n")
-    monkeypatch.setattr(sys, "path", [str(fmu_resources)] + [p for p in sys.path if p != str(fmu_resources)])
+    from pathlib import Path
+
+    clean = [p for p in sys.path if not (Path(p) / "slavemodule.txt").is_file()]   # other tests' FMUs
+    monkeypatch.setattr(sys, "path", [str(fmu_resources)] + clean)
     others = sys.path[1:]
     _sane_sys_path()
     assert sys.path == others + [str(fmu_resources)]
