@@ -484,9 +484,9 @@ def _single_threaded_blas():
     return threadpool_limits(limits=1, user_api="blas")
 
 
-def _demote_new_paths(before: list, resources: Path) -> None:
-    """Move the sys.path entries added since ``before``, and the FMU's ``resources`` folder, to the end
-    (order kept, no duplicates).
+def fmu_paths_last(added=()) -> None:
+    """Move FMU ``resources`` folders on sys.path (and the entries in ``added``) to its end, order
+    kept, no duplicates.
 
     pythonfmu 0.7.0 inserts an FMU's ``resources`` folder at the *front* of sys.path at every
     fmi2Instantiate (again if it is already there) and never removes it. A plain pythonfmu FMU ships
@@ -494,10 +494,10 @@ def _demote_new_paths(before: list, resources: Path) -> None:
     an import of ``pythonfmu`` (or of any name the FMU ships) in this process -- and in every process
     it spawns, which inherits sys.path -- could load the FMU's copy instead of the installed package.
     At the end the entries still serve the FMU's own late imports of names nothing else provides,
-    and shadow nothing."""
-    known = set(before)
-    target = os.path.realpath(resources)
-    moved = [p for p in sys.path if p not in known or os.path.realpath(p) == target]
+    and shadow nothing. The master calls it after every fmi2Instantiate (``added``: what the call put
+    on sys.path); the process pool and the watchdog before starting a child and in the child."""
+    extra = set(added)
+    moved = [p for p in sys.path if p in extra or (p and os.path.isfile(os.path.join(p, "slavemodule.txt")))]
     if not moved:
         return
     seen: set = set()
@@ -530,7 +530,7 @@ class _ExtractedFMUs:
     instantiated FMU's ``resources`` folder at the front of sys.path, a long-lived folder keeps it
     importable there, spawned children inherit that sys.path, and a plain pythonfmu FMU's copy of
     ``pythonfmu`` then shadowed the installed one (a worker found every FMU stale and rebuilt them
-    under the running co-simulations). :func:`_demote_new_paths` and the build's own check stop it."""
+    under the running co-simulations). :func:`fmu_paths_last` and the build's own check stop it."""
 
     def __init__(self):
         self._lock = threading.Lock()
@@ -851,12 +851,12 @@ class CoSimulation:
                 inst.slave = FMU2Slave(guid=md.guid, unzipDirectory=inst.unzip_dir,
                                        modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
                 inst.callbacks = _make_callbacks(inst, router)
-                path_before = list(sys.path)
+                path_before = set(sys.path)
                 try:
                     callers[name]("fmi2Instantiate", t, inst.slave.instantiate, False, inst.callbacks,
                                   exp.logging_on)
                 finally:
-                    _demote_new_paths(path_before, Path(inst.unzip_dir) / "resources")
+                    fmu_paths_last([p for p in sys.path if p not in path_before])
                 inst.instantiated = True
             phase = "initialise"
             for name in order:

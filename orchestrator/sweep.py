@@ -261,22 +261,13 @@ def _serial(tasks, on_row):
         on_row(run_task(task))
 
 
-def _sane_sys_path() -> None:
-    """Move FMU ``resources`` folders on sys.path (pythonfmu puts them at the front; one may ship its
-    own ``pythonfmu`` copy) behind everything else. Called before starting a child (which inherits
-    sys.path) and again in the child, for folders a host put there through fmpy directly."""
-    fmu_dirs = [p for p in sys.path if p and (Path(p) / "slavemodule.txt").is_file()]
-    if fmu_dirs:
-        sys.path[:] = [p for p in sys.path if p not in fmu_dirs] + fmu_dirs
-
-
 def _worker_main(conn, run=None):
     """A pool worker: receive tasks, send ``run(task)`` (default :func:`run_task`), until it receives
     None. It runs nothing but co-simulations, so it extracts each FMU once (master.reuse_extractions)."""
-    from .master import reuse_extractions
+    from .master import fmu_paths_last, reuse_extractions
 
     run = run or run_task
-    _sane_sys_path()
+    fmu_paths_last()
     with reuse_extractions():
         while True:
             task = conn.recv()
@@ -294,13 +285,15 @@ def _pool(tasks, on_row, workers: int, start_method: str = "spawn", run=None, di
     to ``on_row`` as they arrive. The reproduction uses it with its own job functions."""
     from multiprocessing.connection import wait
 
+    from .master import fmu_paths_last
+
     ctx = multiprocessing.get_context(start_method)
     queue = list(reversed(tasks))
     busy = {}  # conn -> (process, task)
     died = died or _died
 
     def start():
-        _sane_sys_path()          # the child starts with this process's sys.path: FMU folders last
+        fmu_paths_last()          # the child starts with this process's sys.path: FMU folders last
         parent, child = ctx.Pipe()
         proc = ctx.Process(target=_worker_main, args=(child, run), daemon=True)
         proc.start()

@@ -42,7 +42,7 @@ import numpy as np
 
 from . import errors as _errors
 from .errors import CosimError, ConfigurationError, SimulationError, StepTimeoutError
-from .master import CoSimulation, CosimResult, Experiment, System, check_system, read_interface
+from .master import CoSimulation, CosimResult, Experiment, System, check_system, fmu_paths_last, read_interface
 
 # layout of the shared array written by the child
 _START, _INSTANCE, _FUNCTION, _TIME, _PHASE = range(5)
@@ -139,9 +139,7 @@ def _record_plan(system: System, exp: Experiment):
 
 def _child_main(conn, shared, system: System, exp: Experiment, workdir: str) -> None:
     """Entry point of the child process (module level: ``spawn`` imports it)."""
-    from .sweep import _sane_sys_path
-
-    _sane_sys_path()
+    fmu_paths_last()
     import fmpy.fmi2 as fmi2
 
     from . import master
@@ -245,9 +243,7 @@ def run_watched(system: System, exp: Experiment, config: WatchdogConfig | float,
     timeout_error = None
     t_start = time.monotonic()
     try:
-        from .sweep import _sane_sys_path
-
-        _sane_sys_path()          # the child starts with this process's sys.path: FMU folders last
+        fmu_paths_last()          # the child starts with this process's sys.path: FMU folders last
         proc.start()
         send_conn.close()
 

@@ -142,7 +142,7 @@ def test_cli_entry_writes_the_table(spec, serial, built_fmus, tmp_path, capsys):
 def test_fmu_folders_go_to_the_end_of_sys_path_before_a_child_starts(tmp_path, monkeypatch):
     import sys
 
-    from auvcosim.orchestrator.sweep import _sane_sys_path
+    from auvcosim.orchestrator.master import fmu_paths_last
 
     fmu_resources = tmp_path / "resources"
     fmu_resources.mkdir()
@@ -152,5 +152,5 @@ def test_fmu_folders_go_to_the_end_of_sys_path_before_a_child_starts(tmp_path, m
     clean = [p for p in sys.path if not (Path(p) / "slavemodule.txt").is_file()]   # other tests' FMUs
     monkeypatch.setattr(sys, "path", [str(fmu_resources)] + clean)
     others = sys.path[1:]
-    _sane_sys_path()
+    fmu_paths_last()
     assert sys.path == others + [str(fmu_resources)]
