@@ -1040,9 +1040,7 @@ class _StepLoop:
         self.real_cols = np.array([c for c, (a, b) in enumerate(record) if insts[a].variables[b].type == REAL],
                                   dtype=np.intp)
         self.all_real = len(self.real_cols) == len(record)
-        bcols = [c for c, rv in enumerate(record) if rv in exp.bounds]
-        self.bound_cols = np.array(bcols, dtype=np.intp)
-        self.bound_vals = np.array([exp.bounds[record[c]] for c in bcols], dtype=float)
+        self.bounds = [(c, float(exp.bounds[rv])) for c, rv in enumerate(record) if rv in exp.bounds]  # few: Python
         self.do_steps = {name: self._fn(insts[name].slave, "fmi2DoStep", name) for name in order}
 
     def _fn(self, slave, function, name):
@@ -1069,12 +1067,47 @@ class _StepLoop:
         rec, rec_direct = self.rec, self.rec_direct
         check_rows = exp.check_finite or bool(exp.bounds)
         check_finite, all_real, real_cols = exp.check_finite, self.all_real, self.real_cols
-        bounds = list(zip(self.bound_cols.tolist(), self.bound_vals.tolist()))
+        bounds = self.bounds
         strings = bool(self.string_links or self.string_cols)
         take, perf = np.take, time.perf_counter
         cur, function, mark = None, "", 0
         wall_start = perf()
         self.wall_start = wall_start
+
+        # The three parts of one FMU's communication step; Gauss-Seidel runs them FMU by FMU, Jacobi
+        # each part for all FMUs. ``function`` names the call under way for the error handler below.
+        def push(name, comp, sts, t):
+            nonlocal function
+            if strings:
+                self._strings_in(name, t, callers)
+            for fn, vrs, nv, ptr, stage, src, buf, function in sts:
+                buf.take(src, out=stage)
+                status = fn(comp, vrs, nv, ptr)
+                if status > 1:
+                    raise self._error(name, function, status, t, callers, mark)
+
+        def advance(name, comp, step, t):
+            nonlocal function
+            function = "fmi2DoStep"
+            status = step(comp, t, h, 1)
+            if status:
+                if status > 1:
+                    raise self._error(name, function, status, t, callers, mark)
+                insts[name].log.append(f"[master] doStep returned warning at t = {t:g} s")
+
+        def pull(name, comp, gts, fin, t):
+            nonlocal function
+            for fn, vrs, nv, ptr, function, typ, a, nn in gts:
+                status = fn(comp, vrs, nv, ptr)
+                if status > 1:
+                    raise self._error(name, function, status, t, callers, mark)
+            for view, a, b in fin:
+                total = sum(view.tolist())
+                if total - total != 0.0:   # a NaN or inf (or a finite overflow: _blame decides)
+                    self._blame(name, a, b, t)
+            if strings:
+                self._strings_out(name, t, callers)
+
         try:
             for k in range(n):
                 t = t0 + k * h
@@ -1082,58 +1115,19 @@ class _StepLoop:
                 if gs:
                     for name, comp, sts, step, gts, fin in blocks:
                         cur, mark = name, len(run_log)
-                        if strings:
-                            self._strings_in(name, t, callers)
-                        for fn, vrs, nv, ptr, stage, src, buf, function in sts:
-                            buf.take(src, out=stage)
-                            status = fn(comp, vrs, nv, ptr)
-                            if status > 1:
-                                raise self._error(name, function, status, t, callers, mark)
-                        function = "fmi2DoStep"
-                        status = step(comp, t, h, 1)
-                        if status:
-                            if status > 1:
-                                raise self._error(name, function, status, t, callers, mark)
-                            insts[name].log.append(f"[master] doStep returned warning at t = {t:g} s")
-                        for fn, vrs, nv, ptr, function, typ, a, nn in gts:
-                            status = fn(comp, vrs, nv, ptr)
-                            if status > 1:
-                                raise self._error(name, function, status, t + h, callers, mark)
-                        for view, a, b in fin:
-                            total = sum(view.tolist())
-                            if total - total != 0.0:   # a NaN or inf (or a finite overflow: _blame decides)
-                                self._blame(name, a, b, t + h)
-                        if strings:
-                            self._strings_out(name, t + h, callers)
+                        push(name, comp, sts, t)
+                        advance(name, comp, step, t)
+                        pull(name, comp, gts, fin, t + h)
                 else:
                     for name, comp, sts, step, gts, fin in blocks:
                         cur, mark = name, len(run_log)
-                        if strings:
-                            self._strings_in(name, t, callers)
-                        for fn, vrs, nv, ptr, stage, src, buf, function in sts:
-                            buf.take(src, out=stage)
-                            status = fn(comp, vrs, nv, ptr)
-                            if status > 1:
-                                raise self._error(name, function, status, t, callers, mark)
-                    for name, comp, sts, step, gts, fin in blocks:
-                        cur, mark, function = name, len(run_log), "fmi2DoStep"
-                        status = step(comp, t, h, 1)
-                        if status:
-                            if status > 1:
-                                raise self._error(name, function, status, t, callers, mark)
-                            insts[name].log.append(f"[master] doStep returned warning at t = {t:g} s")
+                        push(name, comp, sts, t)
                     for name, comp, sts, step, gts, fin in blocks:
                         cur, mark = name, len(run_log)
-                        for fn, vrs, nv, ptr, function, typ, a, nn in gts:
-                            status = fn(comp, vrs, nv, ptr)
-                            if status > 1:
-                                raise self._error(name, function, status, t + h, callers, mark)
-                        for view, a, b in fin:
-                            total = sum(view.tolist())
-                            if total - total != 0.0:   # a NaN or inf (or a finite overflow: _blame decides)
-                                self._blame(name, a, b, t + h)
-                        if strings:
-                            self._strings_out(name, t + h, callers)
+                        advance(name, comp, step, t)
+                    for name, comp, sts, step, gts, fin in blocks:
+                        cur, mark = name, len(run_log)
+                        pull(name, comp, gts, fin, t + h)
                 cur = None
                 t = t0 + (k + 1) * h
                 self.t = t
