@@ -641,9 +641,13 @@ class InterfaceSlave(Fmi2Slave):
             f()
             return True
         except Exception as exc:  # noqa: BLE001 -- converted into an FMI error report, by design
-            self._problems[f"<{what}>"] = f"{what} failed: {type(exc).__name__}: {exc}"
-            self.report_error(self._problems[f"<{what}>"])
+            self._failed(what, exc)
             return False
+
+    def _failed(self, what: str, exc: Exception) -> None:
+        """Record ``what`` as a pending problem (the next doStep discards) and log it as fmi2Error."""
+        self._problems[f"<{what}>"] = f"{what} failed: {type(exc).__name__}: {exc}"
+        self.report_error(self._problems[f"<{what}>"])
 
     def _set_values(self, kind: str, vrs, values):
         for vr, value in zip(vrs, values):
@@ -731,12 +735,10 @@ class InterfaceSlave(Fmi2Slave):
             for msg in self._problems.values():
                 self.report_error(f"fmi2DoStep(t={current_time!r}) refused: {msg}")
             return False
-        try:
+        try:   # (not _guarded: no closure per step)
             ok = self.step(current_time, step_size)
         except Exception as exc:  # noqa: BLE001 -- converted into an FMI error report, by design
-            what = f"fmi2DoStep(t={current_time!r}, h={step_size!r})"
-            self._problems[f"<{what}>"] = f"{what} failed: {type(exc).__name__}: {exc}"
-            self.report_error(self._problems[f"<{what}>"])
+            self._failed(f"fmi2DoStep(t={current_time!r}, h={step_size!r})", exc)
             return False
         if ok is False:
             return False

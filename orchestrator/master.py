@@ -833,14 +833,7 @@ class CoSimulation:
                         vals = [np.nan] * len(vals)
                     values[k, cols] = vals
             if exp.check_finite or exp.bounds:
-                row = values[k]
-                for col, (a, b) in enumerate(record):
-                    val = row[col]
-                    if exp.check_finite and not math.isfinite(val) and insts[a].variables[b].type == REAL:
-                        raise DivergenceError(a, b, float(val), t, log=insts[a].log)
-                    bound = exp.bounds.get((a, b))
-                    if bound is not None and not abs(val) <= bound:
-                        raise DivergenceError(a, b, float(val), t, bound, log=insts[a].log)
+                _check_row(insts, record, exp, values[k], t)
 
         rt = RealtimeStats(exp.realtime_factor) if exp.realtime_factor else None
         step_times = []
@@ -933,6 +926,18 @@ class CoSimulation:
         result.realtime = rt
         result.order = order
         return result
+
+
+def _check_row(insts: dict, record: list, exp: Experiment, row, t: float) -> None:
+    """Raise DivergenceError for the first column of a recorded row that is not finite (Real
+    variables, with ``exp.check_finite``) or outside its bound in ``exp.bounds`` (NaN included)."""
+    for col, (a, b) in enumerate(record):
+        val = row[col]
+        if exp.check_finite and not math.isfinite(val) and insts[a].variables[b].type == REAL:
+            raise DivergenceError(a, b, float(val), t, log=insts[a].log)
+        bound = exp.bounds.get((a, b))
+        if bound is not None and not abs(val) <= bound:
+            raise DivergenceError(a, b, float(val), t, bound, log=insts[a].log)
 
 
 class _StepLoop:
@@ -1149,7 +1154,7 @@ class _StepLoop:
                                 break
                     if bad:
                         self.k_done = k + 1   # the row is complete: keep the values that broke the bound
-                        self._check_row(row, t)
+                        _check_row(insts, self.record, exp, row, t)
                 self.k_done = k + 1
                 if rt is not None:
                     target = wall_start + (k + 1) * h / rt.factor
@@ -1190,17 +1195,6 @@ class _StepLoop:
                     if not math.isfinite(val):
                         raise DivergenceError(name, self.vr_names[name][(REAL, vrs[j])], val, t,
                                               log=self.insts[name].log)
-
-    def _check_row(self, row, t):
-        """Raise as the per-value check of the initial row does: the first offending column."""
-        exp = self.exp
-        for col, (a, b) in enumerate(self.record):
-            val = row[col]
-            if exp.check_finite and not math.isfinite(val) and self.insts[a].variables[b].type == REAL:
-                raise DivergenceError(a, b, float(val), t, log=self.insts[a].log)
-            bound = exp.bounds.get((a, b))
-            if bound is not None and not abs(val) <= bound:
-                raise DivergenceError(a, b, float(val), t, bound, log=self.insts[a].log)
 
     # -- strings: fmpy's wrappers (seldom connected; recorded as NaN) -------------------------------
     def _strings_in(self, name, t, callers):
