@@ -95,9 +95,9 @@ their arguments.
 from __future__ import annotations
 
 import functools
-from operator import mul as _mul
 import math
 from dataclasses import dataclass, field
+from operator import mul as _mul
 
 import numpy as np
 from scipy.linalg import expm
@@ -545,9 +545,8 @@ def observer_step(state, x_m, q, omega, a, a_c, h: float, gains: ObserverGains =
     if q[0] == 0.0 and q[1] == 0.0 and omega[0] == 0.0 and omega[1] == 0.0:   # horizontal plane
         return _observer_step_planar(st, _vec3("x_m", x_m), float(q[2]), float(omega[2]),
                                      _vec3("a", a) - _vec3("a_c", a_c), hf, gains)
-    qv, wv = _vec3("q", q), _vec3("omega", omega)
-    R0 = J1(qv)
-    w_e = R0 @ wv                                         # earth-frame angular rate (rad/s)
+    R0 = J1(_vec3("q", q))
+    w_e = R0 @ _vec3("omega", omega)                      # earth-frame angular rate (rad/s)
     u_e = R0 @ (_vec3("a", a) - _vec3("a_c", a_c))        # earth-frame kinematic acceleration (m/s^2)
     Phi, Gm, Psi0 = _observer_constants(gains, hf)
     if w_e[0] == 0.0 and w_e[1] == 0.0 and w_e[2] == 0.0:

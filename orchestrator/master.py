@@ -31,6 +31,7 @@ import atexit
 import contextlib
 import ctypes
 import enum
+import functools
 import hashlib
 import math
 import os
@@ -220,7 +221,7 @@ class _Instance:
     fatal: bool = False
 
 
-_INTERFACES: dict = {}   # (path, size, mtime_ns) of the file read -> (model description, variables)
+_INTERFACES: dict = {}   # (path, size, mtime, inode, ctime) of the file read -> (model description, variables)
 _INTERFACES_LOCK = threading.Lock()
 
 
@@ -252,9 +253,7 @@ def read_interface(fmu_path, unzip_dir=None):
     return out
 
 
-_FUNCTION_TABLE: dict = {}   # FMU2Slave subclass -> ((name, argnames, argtypes, restype), ...)
-
-
+@functools.lru_cache(maxsize=None)
 def _fmu2_slave_class():
     """fmpy's ``FMU2Slave`` with its table of FMI functions derived once per process.
 
@@ -262,29 +261,23 @@ def _fmu2_slave_class():
     ``inspect.signature`` at every load (~2 ms per instance, 40 % of loading five FMUs). The derived
     (argnames, argtypes, restype) are the same for every library; this subclass computes them with
     fmpy's own code the first time and only binds them to the library afterwards."""
-    global _FMU2_FAST
-    if _FMU2_FAST is not None:
-        return _FMU2_FAST
     from fmpy.fmi2 import FMU2Slave
 
     class FMU2SlaveFast(FMU2Slave):   # the name must start with "FMU2": fmpy picks the prefix by it
+        _table = None                 # ((name, argnames, argtypes, restype), ...)
+
         def _loadFunctions(self):
-            table = _FUNCTION_TABLE.get(type(self))
-            if table is None:
+            cls = type(self)
+            if cls._table is None:
                 super()._loadFunctions()
-                _FUNCTION_TABLE[type(self)] = tuple((name, f.argnames, f.argtypes, f.restype)
-                                                    for name, f in self._functions.items())
+                cls._table = tuple((name, f.argnames, f.argtypes, f.restype) for name, f in self._functions.items())
                 return
-            for name, argnames, argtypes, restype in table:
+            for name, argnames, argtypes, restype in cls._table:
                 c_fun = getattr(self.dll, name)
                 c_fun.argnames, c_fun.argtypes, c_fun.restype = argnames, argtypes, restype
                 self._functions[name] = c_fun
 
-    _FMU2_FAST = FMU2SlaveFast
     return FMU2SlaveFast
-
-
-_FMU2_FAST = None
 
 
 def check_system(system: System, interfaces: Mapping[str, dict] | None = None) -> list[str]:
