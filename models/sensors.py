@@ -438,24 +438,39 @@ def next_sample_index(state) -> int:
 # whose state equals the stored words (exclusive use, so nobody else can advance it) and, after
 # drawing, parks it under the new words. A hit and a miss (a rebuild with rng_from_words) give the
 # same generator state, so results never depend on it; it only saves the rebuild (~45 us -> ~1 us).
-# Bounded; the oldest entries go first. Not shared beyond this module.
+# Bounded; the oldest entries go first. Shared with the 6-DOF sensor block (sensors6), whose second
+# generator is parked here too (words of different generators never coincide in practice; a
+# coincidence would only hand back a generator in exactly the requested state).
 _PARKED: dict = {}
 _PARKED_MAX = 256
 
 
-def _take_generator(words) -> np.random.Generator:
-    """A Generator(PCG64) in exactly the state of ``words`` (a float ndarray of 10 words)."""
+def take_generator(words) -> np.random.Generator:
+    """A Generator(PCG64) in exactly the state of ``words`` (a float ndarray of 10 words), for exclusive
+    use by the caller until it hands it back with :func:`park_generator` under its new words."""
     gen = _PARKED.pop(tuple(words.tolist()), None)
     return rng_from_words(words) if gen is None else gen
 
 
-def _park_generator(gen: np.random.Generator, words: tuple) -> None:
+def park_generator(gen: np.random.Generator, words: tuple) -> None:
+    """Keep ``gen`` (whose state is ``words``, a tuple of 10 ints) for the next :func:`take_generator`."""
     while len(_PARKED) >= _PARKED_MAX:
         try:
             _PARKED.pop(next(iter(_PARKED)))
         except (KeyError, RuntimeError, StopIteration):  # another thread changed it meanwhile
             break
     _PARKED[words] = gen
+
+
+def skip_variates(rng: np.random.Generator, n: int) -> None:
+    """Advance ``rng`` exactly as drawing ``n`` doubles would (n >= 0), without drawing them."""
+    if n > 0:
+        bg = rng.bit_generator
+        saved = bg.state
+        bg.advance(n)  # one PCG64 step per double; advance() clears the buffer...
+        advanced = bg.state
+        advanced["has_uint32"], advanced["uinteger"] = saved["has_uint32"], saved["uinteger"]
+        bg.state = advanced  # ...which drawing doubles would have kept, so restore it
 
 
 def sensor_step(state, truth, t: float, cfg: SensorConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -483,15 +498,8 @@ def sensor_step(state, truth, t: float, cfg: SensorConfig) -> tuple[np.ndarray, 
         return new_state, new_state[_I_HELD].copy()
     if k_last + 1 >= _MAX_INDEX:
         raise ValueError(f"sensor_step: t = {t!r} s gives sample index {k_last} beyond 2**53")
-    rng = _take_generator(st[_I_WORDS])
-    skipped = k_last - k_next  # instants passed between two communication points
-    if skipped > 0:
-        bg = rng.bit_generator
-        saved = bg.state
-        bg.advance(skipped * N_CHANNELS)  # one PCG64 step per double; advance() clears the buffer...
-        advanced = bg.state
-        advanced["has_uint32"], advanced["uinteger"] = saved["has_uint32"], saved["uinteger"]
-        bg.state = advanced  # ...which drawing doubles would have kept, so restore it
+    rng = take_generator(st[_I_WORDS])
+    skip_variates(rng, (k_last - k_next) * N_CHANNELS)  # instants passed between two communication points
     # = true_output(truth, cfg) + draw_noise(rng, cfg, 1)[0], the same operations elementwise
     new_state = np.empty(STATE_SIZE)
     tr = np.asarray(truth, dtype=float)
@@ -504,5 +512,5 @@ def sensor_step(state, truth, t: float, cfg: SensorConfig) -> tuple[np.ndarray, 
     new_state[_I_NEXT] = float(k_last + 1)
     words = rng_state_to_words(rng)
     new_state[_I_WORDS] = words
-    _park_generator(rng, words)
+    park_generator(rng, words)
     return new_state, meas.copy()

@@ -32,7 +32,7 @@ How each printed equation is used (the scan is garbled in places):
   (Fossen 1994) is used: ``g = -[f_g + f_b; r_G x f_g + r_B x f_b]`` with body-frame weight
   ``f_g = J1^T [0, 0, W]`` and buoyancy ``f_b = -J1^T [0, 0, B]``. It is the gradient of the
   potential energy of :func:`potential_energy` (``d V / dt = g(eta)^T nu``).
-* **J(eta), eqs. (59)-(61)** come from :mod:`.kinematics` (J2 raises at theta = +-pi/2).
+* **J(eta), eqs. (59)-(61)** as :mod:`.kinematics`, written out in :func:`kinematics_rhs` (raises at theta = +-pi/2).
 
 :func:`sixdof_from_nps` builds the 6-DOF set equivalent to a 3-DOF :class:`.params.NPSAUVParameters`;
 in the horizontal plane (z = phi = theta = w = p = q = 0) its right-hand side equals the 3-DOF
@@ -51,7 +51,7 @@ from typing import Mapping
 import numpy as np
 
 from .errors import ParameterError, check_finite, check_range
-from .kinematics import J, J1, skew
+from .kinematics import J1, skew
 from .params import NPSAUVParameters
 
 #: Layout of the 6-DOF state vector x = [eta, nu].
@@ -152,6 +152,7 @@ class SixDOFParameters:
     M_RB: np.ndarray = field(init=False, repr=False)    # rigid-body inertia (6, 6)
     M: np.ndarray = field(init=False, repr=False)       # M = M_RB + M_A, eq. (56)
     M_inv: np.ndarray = field(init=False, repr=False)   # M^-1 (6, 6)
+    restoring_coefficients: tuple = field(init=False, repr=False)  # (W - B, W r_G - B r_B) of (58) [N, N m]
 
     def __post_init__(self):
         problems: list[str] = []
@@ -229,6 +230,10 @@ class SixDOFParameters:
         object.__setattr__(self, "M_RB", _frozen(MRB))
         object.__setattr__(self, "M", _frozen(M))
         object.__setattr__(self, "M_inv", _frozen(np.linalg.inv(M)))
+        W, B = float(self.W), float(self.B)
+        (xg, yg, zg), (xb, yb, zb) = arrays["r_G"].tolist(), arrays["r_B"].tolist()
+        object.__setattr__(self, "restoring_coefficients",
+                           (W - B, xg * W - xb * B, yg * W - yb * B, zg * W - zb * B))
 
     def __eq__(self, other):
         if other.__class__ is not self.__class__:
@@ -299,11 +304,7 @@ def restoring(eta, p: SixDOFParameters) -> np.ndarray:
     """
     sphi, cphi = math.sin(eta[3]), math.cos(eta[3])
     sth, cth = math.sin(eta[4]), math.cos(eta[4])
-    W, B = float(p.W), float(p.B)
-    xg, yg, zg = (float(c) for c in p.r_G)
-    xb, yb, zb = (float(c) for c in p.r_B)
-    dWB = W - B
-    cx, cy, cz = xg * W - xb * B, yg * W - yb * B, zg * W - zb * B   # W r_G - B r_B [N m]
+    dWB, cx, cy, cz = p.restoring_coefficients   # W - B [N], W r_G - B r_B [N m]
     return np.array([
         dWB * sth,
         -dWB * cth * sphi,
@@ -319,10 +320,52 @@ def sixdof_nu_dot(eta, nu, tau, p: SixDOFParameters) -> np.ndarray:
 
     eta : shape (6,);  nu : shape (6,);  tau : shape (6,) -- [X, Y, Z, K, M, N]
     returns : new ndarray shape (6,) (m/s^2, rad/s^2)
+
+    C(nu) nu is formed without the matrix, as ``[omega x a, v x a + omega x b]`` with [a; b] = M nu
+    (the product of :func:`coriolis_matrix` with nu, written out), and D(nu) nu as
+    ``D_l nu + D_q (|nu| * nu)``: the same quantities, a few times faster than the matrices.
     """
     nu = np.asarray(nu, dtype=float)
-    f = np.asarray(tau, dtype=float) - p.C(nu) @ nu - p.D(nu) @ nu - restoring(eta, p)
+    f = (np.asarray(tau, dtype=float) - coriolis_force(p.M, nu) - (p.D_l @ nu + p.D_q @ (np.abs(nu) * nu))
+         - restoring(eta, p))
     return p.M_inv @ f
+
+
+def coriolis_force(M, nu) -> np.ndarray:
+    """C(nu) nu of (57) without forming C: ``[omega x a, v x a + omega x b]``, [a; b] = M nu, shape (6,).
+
+    M : ndarray (6, 6) symmetric;  nu : ndarray (6,). Equals ``coriolis_matrix(M, nu) @ nu`` to rounding.
+    """
+    nu = np.asarray(nu, dtype=float)
+    a0, a1, a2, b0, b1, b2 = (M @ nu).tolist()
+    v0, v1, v2, w0, w1, w2 = nu.tolist()
+    return np.array([w1 * a2 - w2 * a1, w2 * a0 - w0 * a2, w0 * a1 - w1 * a0,
+                     (v1 * a2 - v2 * a1) + (w1 * b2 - w2 * b1),
+                     (v2 * a0 - v0 * a2) + (w2 * b0 - w0 * b2),
+                     (v0 * a1 - v1 * a0) + (w0 * b1 - w1 * b0)])
+
+
+def kinematics_rhs(eta, nu) -> np.ndarray:
+    """eta' = J(eta) nu, eq. (59), written out (J1 (60), J2 (61)); shape (6,).
+
+    raises : ValueError at pitch theta = +-pi/2 (as :func:`.kinematics.J2`)
+    """
+    phi, th, psi = float(eta[3]), float(eta[4]), float(eta[5])
+    u, v, w, pp, q, r = (float(c) for c in nu)
+    cphi, sphi = math.cos(phi), math.sin(phi)
+    cth, sth = math.cos(th), math.sin(th)
+    cpsi, spsi = math.cos(psi), math.sin(psi)
+    if abs(cth) < 1e-12:
+        raise ValueError(f"J2: pitch theta = {th!r} rad is at the Euler-angle singularity +-pi/2")
+    tth = sth / cth
+    return np.array([
+        cpsi * cth * u + (-spsi * cphi + cpsi * sth * sphi) * v + (spsi * sphi + cpsi * cphi * sth) * w,
+        spsi * cth * u + (cpsi * cphi + sphi * sth * spsi) * v + (-cpsi * sphi + sth * spsi * cphi) * w,
+        -sth * u + cth * sphi * v + cth * cphi * w,
+        pp + sphi * tth * q + cphi * tth * r,
+        cphi * q - sphi * r,
+        sphi / cth * q + cphi / cth * r,
+    ])
 
 
 def sixdof_rhs(t: float, x, tau, p: SixDOFParameters) -> np.ndarray:
@@ -332,11 +375,11 @@ def sixdof_rhs(t: float, x, tau, p: SixDOFParameters) -> np.ndarray:
     x   : shape (12,) -- [eta, nu] in the layout of :data:`STATE_NAMES`
     tau : shape (6,) -- [X, Y, Z, K, M, N], held over the integration step
     returns : new ndarray shape (12,) -- [eta', nu']
-    raises : ValueError from :func:`.kinematics.J2` at pitch theta = +-pi/2
+    raises : ValueError at pitch theta = +-pi/2
     """
     x = np.asarray(x, dtype=float)
     eta, nu = x[:6], x[6:]
-    return np.concatenate((J(eta) @ nu, sixdof_nu_dot(eta, nu, tau, p)))
+    return np.concatenate((kinematics_rhs(eta, nu), sixdof_nu_dot(eta, nu, tau, p)))
 
 
 def kinetic_energy(nu, p: SixDOFParameters) -> float:

@@ -1,0 +1,308 @@
+"""ASB (28)-(31) and DCAL (32)-(35) in six degrees of freedom, through a map T(eta).
+
+Controlled coordinates. Each degree of freedom k = 0..5 is either *position controlled* (its
+coordinate is eta_k = x, y, z, phi, theta, psi, whose rate is row k of J(eta) nu, eq. (59)) or
+*velocity controlled* (its coordinate rate is nu_k itself). Stacking the rows gives
+
+    rho = T(eta) nu,     T = [row k of J(eta) if position controlled, else e_k^T]
+
+With every DOF position controlled T = J(eta) and the laws below are the paper's (28)-(35) as
+printed; the planar case study (u, v velocity, psi position, level attitude) is T = I; the 6-DOF
+mission controls u, v in velocity and z, phi, theta, psi in position (:data:`MISSION_COORDINATES`).
+
+Errors at sample k, with desired values ``pos_d`` (position rows), ``rate_d`` (eta_d' for position
+rows, nu_d for velocity rows) and ``acc_d`` (its derivative):
+
+    e_p = eta - pos_d on position rows (angles wrapped to [-pi, pi)), 0 on velocity rows
+    e_v = T(eta) nu - rate_d
+    s   = e_v + Lambda e_p                                                     (28)
+
+ASB (Slotine & Di Benedetto), eqs. (29)-(31):
+
+    rho_r  = rate_d - Lambda e_p,          rho_r' = acc_d - Lambda e_v (velocity rows: acc_d)
+    nu_r   = T^-1 rho_r,                   nu_r'  = T^-1 (rho_r' - T'(eta, nu) nu_r)
+    tau    = Y(nu_r', nu_r, nu) theta^ + g(eta) - T^T K_D s                                   (30)
+    theta^' = -Gamma Y^T T^-1 s                                                               (31)
+
+DCAL (Sadegh & Horowitz), eqs. (32)-(35), regressor on desired states only: with eta_d (the
+position-controlled components of eta replaced by pos_d), ``nu_d = T(eta_d)^-1 rate_d``,
+``nu_d' = T(eta_d)^-1 (acc_d - T'(eta_d, nu_d) nu_d)``, ``Y_d = Y(nu_d', nu_d, nu_d)``:
+
+    tau = Y_d theta^ + g(eta) - T(eta)^T (K_p e_p + K_d e_v + K_f |e_p|^2 s)                  (32)
+    theta^' = -Gamma Y_d^T T(eta)^-1 s                                                         (35)
+
+(the feed-forward is formed in body axes from the desired trajectory, the PD terms are
+coordinate forces mapped by T(eta)^T; with T = J this is (32) up to the factor
+J(eta)^T J(eta_d)^-T on the feed-forward, which is I on the desired trajectory). |e_p|^2 sums
+metres^2 and rad^2 as the paper's |eta~|^2 does. g(eta) is known (not adapted), as the paper assumes.
+Defaults K_p = Lambda K_D, K_d = K_D, K_f = 0, eqs. (33)-(35). sigma/e1 modifications and the
+discretisation (tau_k held over [t_k, t_k+1), forward-Euler theta^) exactly as the 3-DOF
+:mod:`.controllers`, whose conventions this module follows; with T = I and the embedding
+:func:`.sixdof.sixdof_from_nps` it reduces to :func:`.controllers.controller_step` (tested to
+rounding).
+
+T'(eta, nu): rows of J1' = J1 S(omega) and of J2' = dJ2/dphi phi' + dJ2/dtheta theta' with
+[phi', theta', psi'] = J2 omega. T(eta) is singular at theta = +-90 deg (and, with z position
+controlled and u, v velocity controlled, at phi = +-90 deg): outside |theta| < THETA_LIMIT, or when
+|det T| < DET_MIN, :class:`SingularTransformError` is raised -- never a NaN.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .controllers import ControlLaw, Modification, _vec
+from .errors import ModelError, ParameterError, check_range
+from .kinematics import J1, skew, wrap_angle
+from .regressor6 import RegressorStructure, regressor6
+from .sixdof import SixDOFParameters, restoring
+
+#: Pitch limit [rad] beyond which T(eta) with an Euler-angle row is refused (|theta| < 89 deg).
+THETA_LIMIT = math.radians(89.0)
+#: Smallest |det T(eta)| accepted.
+DET_MIN = 1e-6
+
+#: The 6-DOF mission: u, v velocity controlled; z, phi, theta, psi position controlled.
+MISSION_COORDINATES = (False, False, True, True, True, True)
+#: Every DOF position controlled: T = J(eta), the paper's general laws.
+ALL_POSITIONS = (True,) * 6
+
+#: Desired-input layout (18): pos_d (6), rate_d (6), acc_d (6), DOF order x/u, y/v, z/w, phi/p, theta/q, psi/r.
+DESIRED6_NAMES = (tuple(f"pos_d{k}" for k in range(6)) + tuple(f"rate_d{k}" for k in range(6))
+                  + tuple(f"acc_d{k}" for k in range(6)))
+
+
+class SingularTransformError(ModelError, ValueError):
+    """T(eta) is singular or too close to it (theta -> +-90 deg); names the angle and the limit."""
+
+
+def _check_attitude(eta, position) -> None:
+    if any(position[3:]) or any(position[:3]):
+        th = float(eta[4])
+        if not abs(math.cos(th)) >= math.cos(THETA_LIMIT):
+            raise SingularTransformError(
+                f"pitch theta = {math.degrees(th)!r} deg is outside the allowed range "
+                f"(-{math.degrees(THETA_LIMIT):g}, {math.degrees(THETA_LIMIT):g}) deg: T(eta) with Euler-angle "
+                "rows is singular at theta = +-90 deg")
+
+
+def transform(eta, position=MISSION_COORDINATES) -> np.ndarray:
+    """T(eta), shape (6, 6): row k = row k of J(eta) (position controlled) or e_k (velocity).
+
+    eta : shape (6,) [m, rad];  position : 6 bools.  raises SingularTransformError (see module doc).
+    """
+    _check_attitude(eta, position)
+    phi, th = float(eta[3]), float(eta[4])
+    T = np.eye(6)
+    if any(position[:3]):
+        R = J1(eta[3:6])
+        for k in range(3):
+            if position[k]:
+                T[k, :] = 0.0
+                T[k, :3] = R[k]
+    if any(position[3:]):
+        cphi, sphi, cth, tth = math.cos(phi), math.sin(phi), math.cos(th), math.tan(th)
+        J2 = ((1.0, sphi * tth, cphi * tth), (0.0, cphi, -sphi), (0.0, sphi / cth, cphi / cth))
+        for k in range(3, 6):
+            if position[k]:
+                T[k, :] = 0.0
+                T[k, 3:] = J2[k - 3]
+    det = float(np.linalg.det(T))
+    if not abs(det) >= DET_MIN:
+        raise SingularTransformError(
+            f"T(eta) is singular at phi = {math.degrees(phi)!r} deg, theta = {math.degrees(th)!r} deg "
+            f"(|det T| = {abs(det)!r} < {DET_MIN!r}); allowed: |det T| >= {DET_MIN!r}")
+    return T
+
+
+def transform_dot(eta, nu, position=MISSION_COORDINATES) -> np.ndarray:
+    """T'(eta, nu) = d T(eta(t)) / dt along eta' = J(eta) nu, shape (6, 6)."""
+    _check_attitude(eta, position)
+    Td = np.zeros((6, 6))
+    w = np.asarray(nu, dtype=float)[3:]
+    if any(position[:3]):
+        R = J1(eta[3:6]) @ skew(w)           # J1' = J1 S(omega)
+        for k in range(3):
+            if position[k]:
+                Td[k, :3] = R[k]
+    if any(position[3:]):
+        phi, th = float(eta[3]), float(eta[4])
+        c, s, ct, t = math.cos(phi), math.sin(phi), math.cos(th), math.tan(th)
+        p, q, r = (float(x) for x in w)
+        phid = p + s * t * q + c * t * r
+        thd = c * q - s * r
+        sec2 = 1.0 / (ct * ct)
+        dphi = ((0.0, c * t, -s * t), (0.0, -s, -c), (0.0, c / ct, -s / ct))
+        dth = ((0.0, s * sec2, c * sec2), (0.0, 0.0, 0.0), (0.0, s * t / ct, c * t / ct))
+        for k in range(3, 6):
+            if position[k]:
+                Td[k, 3:] = [dphi[k - 3][j] * phid + dth[k - 3][j] * thd for j in range(3)]
+    return Td
+
+
+@dataclass(frozen=True)
+class Controller6Config:
+    """Gains and options of the 6-DOF ASB/DCAL laws. Diagonal matrices are given by their diagonals
+    (a scalar broadcasts); defaults are the paper's tuning, written there for 6 DOF: Lambda = 0.1 I,
+    K_D = 5000 I (units per row: N s/m for x/y/z or u/v/w rows, N m s for attitude rows), K_p = Lambda
+    K_D, K_d = K_D, K_f = 0, Gamma = 100 I (SI units of theta; a scalar or one entry per parameter).
+    ``position`` selects the controlled coordinates (module docstring)."""
+
+    law: ControlLaw = ControlLaw.ASB
+    adaptive: bool = True
+    position: tuple = MISSION_COORDINATES
+    Lambda: object = 0.1
+    K_D: object = 5000.0
+    K_p: object = None
+    K_d: object = None
+    K_f: object = 0.0
+    Gamma: object = 100.0
+    modification: Modification = Modification.NONE
+    mod_gain: float = 0.0
+    theta_bar: object = None
+    _arrays: dict = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        problems: list[str] = []
+        for name, cls in (("law", ControlLaw), ("modification", Modification)):
+            try:
+                object.__setattr__(self, name, cls.parse(getattr(self, name)))
+            except ParameterError as exc:
+                problems.extend(exc.problems)
+        if not isinstance(self.adaptive, (bool, np.bool_)):
+            problems.append(f"adaptive = {self.adaptive!r} must be a bool")
+        pos = tuple(self.position)
+        if len(pos) != 6 or not all(isinstance(b, (bool, np.bool_)) for b in pos):
+            problems.append(f"position = {self.position!r} must be 6 bools (True: position controlled)")
+            pos = MISSION_COORDINATES
+        object.__setattr__(self, "position", tuple(bool(b) for b in pos))
+        lam = _vec("Lambda", self.Lambda, 6, problems, lo=0.0, lo_open=True)
+        kdb = _vec("K_D", self.K_D, 6, problems, lo=0.0, lo_open=True)
+        kp = lam * kdb if self.K_p is None else _vec("K_p", self.K_p, 6, problems, lo=0.0)
+        kd = kdb if self.K_d is None else _vec("K_d", self.K_d, 6, problems, lo=0.0, lo_open=True)
+        kf = _vec("K_f", self.K_f, 6, problems, lo=0.0)
+        gam = np.array(self.Gamma, dtype=float) if np.ndim(self.Gamma) else float(self.Gamma)
+        for i, g in enumerate(np.atleast_1d(gam)):
+            check_range(f"Gamma[{i}]", g, problems, lo=0.0)
+        check_range("mod_gain", self.mod_gain, problems, lo=0.0)
+        tbar = None if self.theta_bar is None else np.array(self.theta_bar, dtype=float)
+        if problems:
+            raise ParameterError(problems, "6-DOF controller configuration")
+        mask = np.array(self.position, dtype=float)
+        object.__setattr__(self, "_arrays", dict(Lambda=lam * mask, K_D=kdb, K_p=kp * mask, K_d=kd, K_f=kf,
+                                                 Gamma=gam, theta_bar=tbar, mask=mask))
+
+    def array(self, name: str):
+        """The validated gain ``name`` (diagonals with Lambda, K_p zero on velocity rows)."""
+        return self._arrays[name]
+
+    def gamma(self, n: int) -> np.ndarray:
+        """Gamma as an (n,) array for a theta of n parameters; ParameterError on a length mismatch."""
+        g = self._arrays["Gamma"]
+        if np.ndim(g) == 0:
+            return np.full(n, g)
+        if g.shape != (n,):
+            raise ParameterError(f"Gamma has shape {g.shape}, expected a scalar or ({n},) for this parameter set",
+                                 "6-DOF controller configuration")
+        return g
+
+
+def tracking_errors6(desired, eta, nu, T, position) -> tuple[np.ndarray, np.ndarray]:
+    """(e_p, e_v) at t_k, shapes (6,): e_p on position rows (angles wrapped), e_v = T nu - rate_d."""
+    d = np.asarray(desired, dtype=float)
+    e_p = np.zeros(6)
+    for k in range(6):
+        if position[k]:
+            diff = float(eta[k]) - float(d[k])
+            e_p[k] = wrap_angle(diff) if k >= 3 else diff
+    return e_p, T @ np.asarray(nu, dtype=float) - d[6:12]
+
+
+def desired_pose(desired, eta, position) -> np.ndarray:
+    """eta_d: eta with its position-controlled components replaced by pos_d."""
+    out = np.array(eta, dtype=float)
+    for k in range(6):
+        if position[k]:
+            out[k] = float(desired[k])
+    return out
+
+
+def controller6_step(theta_hat, desired, eta, nu, h: float, cfg: Controller6Config, p: SixDOFParameters,
+                     structure: RegressorStructure):
+    """One sample of the 6-DOF ASB or DCAL law.
+
+    theta_hat : shape (structure.size,) -- theta^_k (state), order of ``structure``
+    desired   : shape (18,) -- :data:`DESIRED6_NAMES` at t_k
+    eta, nu   : shape (6,) each -- measured (or estimated) pose [m, rad] and velocity [m/s, rad/s]
+    h         : sample period [s] (Euler update of theta^)
+    p         : the parameter set whose g(eta) is compensated (known); structure: of theta
+    returns   : (theta_hat_next, tau shape (6,) [N, N m], s shape (6,))
+    raises    : SingularTransformError near theta = +-90 deg
+    """
+    theta_hat = np.asarray(theta_hat, dtype=float)
+    d = np.asarray(desired, dtype=float)
+    eta = np.asarray(eta, dtype=float)
+    nu = np.asarray(nu, dtype=float)
+    a = cfg._arrays
+    pos = cfg.position
+    T = transform(eta, pos)
+    e_p, e_v = tracking_errors6(d, eta, nu, T, pos)
+    lam = a["Lambda"]
+    s = e_v + lam * e_p                                                 # (28)
+    if cfg.law is ControlLaw.ASB:
+        rho_r = d[6:12] - lam * e_p                                      # (29)
+        rho_r_dot = d[12:18] - lam * e_v
+        nu_r = np.linalg.solve(T, rho_r)
+        nu_r_dot = np.linalg.solve(T, rho_r_dot - transform_dot(eta, nu, pos) @ nu_r)   # T' along eta' = J(eta) nu
+        Y = regressor6(structure, nu_r_dot, nu_r, nu)
+        tau = Y @ theta_hat + restoring(eta, p) - T.T @ (a["K_D"] * s)    # (30)
+    else:
+        eta_d = desired_pose(d, eta, pos)
+        Td = transform(eta_d, pos)
+        nu_d = np.linalg.solve(Td, d[6:12])
+        nu_d_dot = np.linalg.solve(Td, d[12:18] - transform_dot(eta_d, nu_d, pos) @ nu_d)
+        Y = regressor6(structure, nu_d_dot, nu_d, nu_d)                  # desired states only
+        fb = a["K_p"] * e_p + a["K_d"] * e_v + a["K_f"] * float(e_p @ e_p) * s
+        tau = Y @ theta_hat + restoring(eta, p) - T.T @ fb              # (32)
+    if cfg.adaptive:
+        rate = -(Y.T @ np.linalg.solve(T, s))                           # (31) / (35), before Gamma
+        if cfg.modification is not Modification.NONE and cfg.mod_gain > 0.0:
+            tbar = a["theta_bar"]
+            if tbar is None:
+                raise ParameterError("theta_bar must be given when a modification is active", "controller")
+            gain = cfg.mod_gain if cfg.modification is Modification.SIGMA else cfg.mod_gain * math.sqrt(float(s @ s))
+            rate = rate - gain * (theta_hat - tbar)
+        theta_next = theta_hat + h * (cfg.gamma(theta_hat.shape[0]) * rate)
+    else:
+        theta_next = np.array(theta_hat, dtype=float)
+    return theta_next, tau, s
+
+
+def config_from_3dof(cfg3, structure: RegressorStructure, **vertical) -> Controller6Config:
+    """The 6-DOF configuration that runs a 3-DOF :class:`.controllers.ControllerConfig` in the plane:
+    surge/sway/yaw gains taken over (yaw -> DOF 5), heave/roll/pitch gains the paper's defaults
+    (or ``vertical`` = dict(Lambda=(z, phi, theta), K_D=(...))), Gamma mapped onto the planar entries
+    of ``structure`` (:func:`.regressor6.planar_theta_indices`), 100 elsewhere."""
+    from .regressor6 import planar_theta_indices
+
+    def six(name, default):
+        v3 = cfg3.array(name)
+        vert = vertical.get(name, (default,) * 3)
+        return (float(v3[0]), float(v3[1]), float(vert[0]), float(vert[1]), float(vert[2]), float(v3[2]))
+
+    gam = np.full(structure.size, 100.0)
+    gam[list(planar_theta_indices(structure))] = cfg3.array("Gamma")
+    tbar = cfg3.array("theta_bar")
+    if tbar is not None:
+        raise ParameterError("config_from_3dof: give theta_bar for the 6-DOF set, not the 3-DOF one",
+                             "6-DOF controller configuration")
+    lam, kdb = six("Lambda", 0.1), six("K_D", 5000.0)
+    if "K_p" not in vertical:   # heave/roll/pitch K_p = Lambda K_D (33) of their own gains
+        vertical = dict(vertical, K_p=tuple(lam[k] * kdb[k] for k in (2, 3, 4)))
+    if "K_d" not in vertical:
+        vertical = dict(vertical, K_d=kdb[2:5])
+    return Controller6Config(law=cfg3.law, adaptive=cfg3.adaptive, position=MISSION_COORDINATES, Lambda=lam,
+                             K_D=kdb, K_p=six("K_p", 0.0), K_d=six("K_d", 0.0), K_f=six("K_f", 0.0), Gamma=gam,
+                             modification=cfg3.modification, mod_gain=cfg3.mod_gain)

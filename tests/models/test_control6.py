@@ -1,0 +1,192 @@
+"""6-DOF regressor (models/regressor6.py) and the 6-DOF ASB/DCAL laws with T(eta) (models/control6.py)."""
+import math
+
+import numpy as np
+import pytest
+
+from auvcosim.models import controllers as ctl
+from auvcosim.models import control6 as c6
+from auvcosim.models.errors import ParameterError
+from auvcosim.models.integration import rk4_step
+from auvcosim.models.kinematics import J, skew
+from auvcosim.models.npsauv6 import NPSAUV_6DOF
+from auvcosim.models.params import HEALEY_LIENARD, PAPER
+from auvcosim.models.regressor import regressor
+from auvcosim.models.regressor6 import RegressorStructure, planar_theta_indices, regressor6
+from auvcosim.models.sixdof import SixDOFParameters, sixdof_from_nps, sixdof_nu_dot, sixdof_rhs
+
+PLANE = [0, 1, 5]
+
+
+def dense_set(rng):
+    """A fully coupled set: every entry of M and D_l non-zero, D_q with off-diagonal entries."""
+    m = 3000.0
+    r_G = rng.uniform(-0.1, 0.1, 3)
+    A = rng.normal(size=(3, 3))
+    S = skew(r_G)
+    I0 = 0.2 * m * (A @ A.T + np.eye(3)) - m * (S @ S)
+    B = rng.normal(size=(6, 6))
+    Cm, K = rng.normal(size=(6, 6)), rng.normal(size=(6, 6))
+    off = rng.uniform(-1, 1, (6, 6)) * 20.0
+    np.fill_diagonal(off, 0.0)
+    DQ = off + np.diag(np.abs(off).sum(1) / 3 + 2 * np.abs(off).sum(0) / 3 + 1.0)
+    return SixDOFParameters(m=m, Ix=I0[0, 0], Iy=I0[1, 1], Iz=I0[2, 2], Ixy=-I0[0, 1], Iyz=-I0[1, 2], Izx=-I0[0, 2],
+                            r_G=r_G, r_B=r_G, M_A=0.05 * m * (B @ B.T), D_l=100 * (Cm @ Cm.T + K - K.T), D_q=DQ,
+                            W=1e4, B=1e4)
+
+
+@pytest.mark.parametrize("which", ["npsauv", "dense", "embedding"])
+def test_regressor_identity_27_on_random_arguments(which):
+    rng = np.random.default_rng(hash(which) % 1000)
+    p = {"npsauv": NPSAUV_6DOF, "dense": dense_set(rng), "embedding": sixdof_from_nps(PAPER)}[which]
+    S = RegressorStructure.of(p)
+    theta = S.theta(p)
+    if which == "dense":
+        assert S.size == 21 + 36 + 36
+    for _ in range(200):
+        a, r, nu = rng.normal(size=(3, 6)) * rng.uniform(0.01, 3.0)
+        lhs = p.M @ a + p.C(nu) @ r + p.D(nu) @ r
+        np.testing.assert_allclose(regressor6(S, a, r, nu) @ theta, lhs, rtol=1e-12,
+                                   atol=1e-12 * np.abs(lhs).max())
+    assert len(S.names) == len(S.units) == S.size
+
+
+def test_regressor_of_the_embedding_reduces_to_the_3dof_regressor():
+    for base in (PAPER, HEALEY_LIENARD):
+        p = sixdof_from_nps(base)
+        S = RegressorStructure.of(p)
+        idx = list(planar_theta_indices(S))
+        assert np.array_equal(S.theta(p)[idx], base.theta)                   # bit-equal parameters
+        rng = np.random.default_rng(7)
+        lift = lambda z: np.array([z[0], z[1], 0, 0, 0, z[2]])  # noqa: E731
+        for _ in range(200):
+            a, r, nu = rng.normal(size=(3, 3))
+            Y6 = regressor6(S, lift(a), lift(r), lift(nu))
+            assert np.array_equal(Y6[PLANE][:, idx], regressor(a, r, nu))
+            assert not np.any(np.delete(Y6, idx, axis=1)) and not np.any(Y6[[2, 3, 4]])
+
+
+def test_theta_of_a_set_outside_the_structure_is_refused():
+    S = RegressorStructure.of(sixdof_from_nps(PAPER))
+    with pytest.raises(ValueError, match="outside"):
+        S.theta(NPSAUV_6DOF)
+
+
+def test_transform_rows_and_derivative():
+    rng = np.random.default_rng(8)
+    for _ in range(50):
+        eta = np.array([*rng.uniform(-5, 5, 3), *rng.uniform(-1, 1, 2), rng.uniform(-3, 3)])
+        nu = rng.normal(size=6)
+        assert np.array_equal(c6.transform(eta, c6.ALL_POSITIONS), J(eta))          # T = J(eta)
+        T = c6.transform(eta, c6.MISSION_COORDINATES)
+        assert np.array_equal(T[:2], np.eye(6)[:2]) and np.array_equal(T[2:], J(eta)[2:])
+        for pos in (c6.ALL_POSITIONS, c6.MISSION_COORDINATES):
+            dt = 1e-6                                                           # T' along eta' = J nu
+            e1 = eta + dt * (J(eta) @ nu)
+            e0 = eta - dt * (J(eta) @ nu)
+            fd = (c6.transform(e1, pos) - c6.transform(e0, pos)) / (2 * dt)
+            np.testing.assert_allclose(c6.transform_dot(eta, nu, pos), fd, rtol=1e-6, atol=1e-6)
+    level = np.array([3.0, 4.0, 10.0, 0.0, 0.0, 2.0])
+    assert np.array_equal(c6.transform(level, c6.MISSION_COORDINATES), np.eye(6))  # case study: T = I
+
+
+@pytest.mark.parametrize("theta", [math.radians(89.5), -math.pi / 2, math.pi / 2 + 1e-9])
+def test_singular_transform_is_a_clear_error_never_a_nan(theta):
+    eta = np.array([0, 0, 0, 0.1, theta, 0.3])
+    for pos in (c6.ALL_POSITIONS, c6.MISSION_COORDINATES):
+        with pytest.raises(c6.SingularTransformError, match=r"theta = .* deg is outside the allowed range \(-89, 89\)"):
+            c6.transform(eta, pos)
+    p = NPSAUV_6DOF
+    S = RegressorStructure.of(p)
+    with pytest.raises(ValueError, match="theta"):
+        c6.controller6_step(S.theta(p), np.zeros(18), eta, np.zeros(6), 0.5, c6.Controller6Config(), p, S)
+    with pytest.raises(c6.SingularTransformError, match="phi"):
+        c6.transform(np.array([0, 0, 0, math.pi / 2, 0.0, 0]), c6.MISSION_COORDINATES)
+
+
+@pytest.mark.parametrize("law", ["asb", "dcal"])
+@pytest.mark.parametrize("mod", ["none", "sigma", "e1"])
+def test_reduces_to_the_3dof_laws_in_the_plane(law, mod):
+    p = sixdof_from_nps(HEALEY_LIENARD)
+    S = RegressorStructure.of(p)
+    idx = list(planar_theta_indices(S))
+    rng = np.random.default_rng(9)
+    for _ in range(50):
+        th6 = S.theta(p) * rng.uniform(0.5, 1.5, S.size)
+        th3 = th6[idx]
+        cfg3 = ctl.ControllerConfig(law=law, Gamma=rng.uniform(1, 1e4, 8), K_f=rng.uniform(0, 100, 3),
+                                    modification=mod, mod_gain=0.01 if mod != "none" else 0.0,
+                                    theta_bar=tuple(th3) if mod != "none" else None)
+        cfg6 = c6.config_from_3dof(ctl.ControllerConfig(law=law, Gamma=cfg3.array("Gamma"), K_f=cfg3.array("K_f"),
+                                                        modification=mod, mod_gain=cfg3.mod_gain), S)
+        if mod != "none":
+            tb = np.array(th6)
+            tb[idx] = th3
+            from dataclasses import replace
+            cfg6 = replace(cfg6, theta_bar=tuple(tb))
+        des = rng.normal(size=7) * [1, 0.05, 0.01, 1, 0.02, 0.2, 0.02]
+        meas = rng.normal(size=4) * [3, 1, 0.2, 0.05]
+        t3, tau3, s3 = ctl.controller_step(th3, des, meas, 0.5, cfg3)
+        psi_d, r_d, rdot_d, u_d, udot_d, v_d, vdot_d = des
+        d6 = np.array([0, 0, 0, 0, 0, psi_d, u_d, v_d, 0, 0, 0, r_d, udot_d, vdot_d, 0, 0, 0, rdot_d])
+        eta = np.array([5, 6, 0, 0, 0, meas[0]])
+        nu = np.array([meas[1], meas[2], 0, 0, 0, meas[3]])
+        t6, tau6, s6 = c6.controller6_step(th6, d6, eta, nu, 0.5, cfg6, p, S)
+        np.testing.assert_allclose(tau6[PLANE], tau3, rtol=1e-13, atol=1e-10)
+        assert np.all(tau6[[2, 3, 4]] == 0.0) and np.all(s6[[2, 3, 4]] == 0.0)
+        np.testing.assert_allclose(s6[PLANE], s3, rtol=1e-15, atol=1e-15)
+        np.testing.assert_allclose(t6[idx], t3, rtol=1e-13)
+        rest = np.delete(np.arange(S.size), idx)
+        assert np.array_equal(t6[rest], th6[rest])                                 # nothing else adapts
+
+
+def test_asb_perfect_model_converges_with_all_positions_controlled():
+    """T = J(eta): the printed laws (28)-(31). From an offset pose and no motion, the perfect-model ASB
+    drives every coordinate to a constant set point (continuous-time-like: 0.05 s samples)."""
+    p = NPSAUV_6DOF
+    S = RegressorStructure.of(p)
+    cfg = c6.Controller6Config(position=c6.ALL_POSITIONS, adaptive=False, Lambda=0.5, K_D=2e4)
+    x = np.array([2.0, -1.0, 3.0, 0.3, -0.2, 0.5, 0, 0, 0, 0, 0, 0])
+    target = np.array([0.0, 0.0, 5.0, 0.0, 0.1, -0.4])
+    d = np.concatenate((target, np.zeros(12)))
+    th = S.theta(p)
+    h = 0.05
+    for k in range(1600):
+        th, tau, s = c6.controller6_step(th, d, x[:6], x[6:], h, cfg, p, S)
+        x = rk4_step(sixdof_rhs, k * h, x, h, tau, p, 1)
+    np.testing.assert_allclose(x[:6], target, atol=2e-3)
+    assert np.abs(x[6:]).max() < 1e-3
+
+
+def test_asb_perfect_model_error_dynamics():
+    """With the exact model, tau = Y theta + g - T^T K s gives M (nu' - nu_r') + (C + D)(nu - nu_r) = -T^T K s
+    at every sample: checked with the plant's own nu' (the identity behind (30))."""
+    p = NPSAUV_6DOF
+    S = RegressorStructure.of(p)
+    rng = np.random.default_rng(10)
+    cfg = c6.Controller6Config(adaptive=False, Lambda=rng.uniform(0.1, 1, 6), K_D=rng.uniform(1e3, 1e4, 6))
+    for _ in range(50):
+        eta = np.array([*rng.uniform(-5, 5, 3), *rng.uniform(-0.5, 0.5, 3)])
+        nu = rng.normal(size=6) * 0.3
+        d = rng.normal(size=18) * 0.2
+        _, tau, s = c6.controller6_step(S.theta(p), d, eta, nu, 0.5, cfg, p, S)
+        T = c6.transform(eta, cfg.position)
+        e_p, e_v = c6.tracking_errors6(d, eta, nu, T, cfg.position)
+        lam = cfg.array("Lambda")
+        nu_r = np.linalg.solve(T, d[6:12] - lam * e_p)
+        nu_r_dot = np.linalg.solve(T, d[12:18] - lam * e_v - c6.transform_dot(eta, nu, cfg.position) @ nu_r)
+        acc = sixdof_nu_dot(eta, nu, tau, p)
+        lhs = p.M @ (acc - nu_r_dot) + (p.C(nu) + p.D(nu)) @ (nu - nu_r)
+        np.testing.assert_allclose(lhs, -T.T @ (cfg.array("K_D") * s), rtol=1e-8, atol=1e-6)
+        np.testing.assert_allclose(T @ (nu - nu_r), s, rtol=1e-10, atol=1e-12)
+
+
+def test_bad_configuration_lists_every_problem():
+    with pytest.raises(ParameterError) as exc:
+        c6.Controller6Config(Lambda=-1.0, K_D=(1, 2), Gamma=-3.0, position=(True,) * 5)
+    text = str(exc.value)
+    for word in ("Lambda[0]", "K_D has shape", "Gamma[0]", "position"):
+        assert word in text
+    S = RegressorStructure.of(NPSAUV_6DOF)
+    with pytest.raises(ParameterError, match="Gamma has shape"):
+        c6.Controller6Config(Gamma=np.ones(3)).gamma(S.size)
