@@ -363,12 +363,17 @@ def accelerometer(nu1, omega, nu1_dot, omega_dot, q, r_a, g: float) -> np.ndarra
     q : shape (3,) -- [phi, theta, psi] (rad);  r_a : shape (3,) -- sensor location (m), eq. (4)
     returns : ndarray shape (3,) (m/s^2, body axes)
     """
-    nu1 = np.asarray(nu1, dtype=float)
-    w = np.asarray(omega, dtype=float)
-    ra = np.asarray(r_a, dtype=float)
-    return (np.asarray(nu1_dot, dtype=float) + np.cross(w, nu1)
-            + np.cross(np.asarray(omega_dot, dtype=float), ra)
-            + np.cross(w, np.cross(w, ra)) + gravity_g1(q, g))
+    # on Python floats, the cross products written out as np.cross computes them (a1 b2 - a2 b1, ...)
+    u, v, w_ = (float(c) for c in nu1)
+    p, q_, r = (float(c) for c in omega)
+    ud, vd, wd = (float(c) for c in nu1_dot)
+    pd, qd, rd = (float(c) for c in omega_dot)
+    xa, ya, za = (float(c) for c in r_a)
+    c0, c1, c2 = q_ * za - r * ya, r * xa - p * za, p * ya - q_ * xa             # omega x r_a
+    g0, g1, g2 = gravity_g1(q, g).tolist()
+    return np.array([ud + (q_ * w_ - r * v) + (qd * za - rd * ya) + (q_ * c2 - r * c1) + g0,
+                     vd + (r * u - p * w_) + (rd * xa - pd * za) + (r * c0 - p * c2) + g1,
+                     wd + (p * v - q_ * u) + (pd * ya - qd * xa) + (p * c1 - q_ * c0) + g2])
 
 
 def accelerometer_3dof(nu, nu_dot, r_a, g: float) -> np.ndarray:

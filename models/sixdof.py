@@ -351,7 +351,7 @@ def kinematics_rhs(eta, nu) -> np.ndarray:
     raises : ValueError at pitch theta = +-pi/2 (as :func:`.kinematics.J2`)
     """
     phi, th, psi = float(eta[3]), float(eta[4]), float(eta[5])
-    u, v, w, pp, q, r = (float(c) for c in nu)
+    u, v, w, pp, q, r = nu.tolist() if type(nu) is np.ndarray else (float(c) for c in nu)
     cphi, sphi = math.cos(phi), math.sin(phi)
     cth, sth = math.cos(th), math.sin(th)
     cpsi, spsi = math.cos(psi), math.sin(psi)
