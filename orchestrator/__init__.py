@@ -1,1 +1,1 @@
-"""Generic fmpy co-simulation master, the AUV scenarios, the reproduction and the command line."""
+"""auv-cosim orchestration in three floors: cosim (generic core), auv (the AUV system), study; then cli."""

@@ -17,12 +17,12 @@ import json
 import sys
 
 from auvcosim.models.errors import ModelError
-from auvcosim.orchestrator.errors import CosimError
+from auvcosim.orchestrator.cosim.errors import CosimError
 
 
 def _cmd_mission(args) -> int:
     from auvcosim.models import sensors as sn
-    from auvcosim.orchestrator.closed_loop import ControllerCase, MissionConfig, run_closed_loop
+    from auvcosim.orchestrator.auv.closed_loop import ControllerCase, MissionConfig, run_closed_loop
 
     noise = sn.SensorConfig(seed=args.seed) if args.noise else sn.NO_NOISE
     if args.position_noise and args.noise:
@@ -67,13 +67,13 @@ def _progress(total_label: str):
 
 
 def _load(args):
-    from auvcosim.orchestrator.scenario import Scenario, load_scenario
+    from auvcosim.orchestrator.auv.scenario import Scenario, load_scenario
 
     return load_scenario(args.scenario) if args.scenario else Scenario()
 
 
 def _cmd_build(args) -> int:
-    from auvcosim.orchestrator.auv_system import default_fmu_dir, ensure_fmus
+    from auvcosim.orchestrator.auv.auv_system import default_fmu_dir, ensure_fmus
 
     out = args.out or default_fmu_dir()
     paths = ensure_fmus(out, force=args.force)
@@ -83,9 +83,9 @@ def _cmd_build(args) -> int:
 
 
 def _cmd_export(args) -> int:
-    from auvcosim.orchestrator.auv_system import ensure_fmus
-    from auvcosim.orchestrator.runner import scenario_experiment, scenario_system
-    from auvcosim.orchestrator.ssp import export_ssp
+    from auvcosim.orchestrator.auv.auv_system import ensure_fmus
+    from auvcosim.orchestrator.auv.runner import scenario_experiment, scenario_system
+    from auvcosim.orchestrator.cosim.ssp import export_ssp
 
     sc = _load(args)
     fmus = ensure_fmus(args.fmu_dir)
@@ -97,8 +97,8 @@ def _cmd_export(args) -> int:
 def _cmd_run(args) -> int:
     from dataclasses import replace
 
-    from auvcosim.orchestrator.master import Algorithm
-    from auvcosim.orchestrator.runner import run_scenario
+    from auvcosim.orchestrator.cosim.master import Algorithm
+    from auvcosim.orchestrator.auv.runner import run_scenario
 
     sc = _load(args)
     if args.algorithm:
@@ -132,7 +132,7 @@ def _cmd_validate(args) -> int:
 
     path = Path(args.path)
     if path.suffix == ".ssp":
-        from auvcosim.orchestrator.ssp import load_ssp
+        from auvcosim.orchestrator.cosim.ssp import load_ssp
 
         with tempfile.TemporaryDirectory() as tmp:
             system, exp = load_ssp(path, tmp)
@@ -141,9 +141,9 @@ def _cmd_validate(args) -> int:
         return 0
     from fmpy.validation import validate_fmu
 
-    from auvcosim.orchestrator.archive import check_archive
+    from auvcosim.orchestrator.cosim.archive import check_archive
 
-    from auvcosim.orchestrator.integrity import check_fmu_integrity
+    from auvcosim.orchestrator.cosim.integrity import check_fmu_integrity
 
     check_archive(path)
     problems = check_fmu_integrity(path) + validate_fmu(str(path))
@@ -157,7 +157,7 @@ def _cmd_validate(args) -> int:
 
 
 def _cmd_reproduce(args) -> int:
-    from auvcosim.orchestrator.reproduce import ReproduceConfig, reproduce
+    from auvcosim.orchestrator.study.reproduce import ReproduceConfig, reproduce
 
     cfg = ReproduceConfig(seeds=args.seeds, workers=args.workers)
     progress, close = _progress("reproduce")
@@ -242,8 +242,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--fmu-dir", metavar="DIR", help="where the FMUs are built (default as for build-fmus)")
     r.set_defaults(func=_cmd_reproduce)
 
-    from auvcosim.orchestrator.bench import add_bench_arguments, bench_command
-    from auvcosim.orchestrator.sweep import add_sweep_arguments, sweep_command
+    from auvcosim.orchestrator.study.bench import add_bench_arguments, bench_command
+    from auvcosim.orchestrator.auv.sweep import add_sweep_arguments, sweep_command
 
     bn = sub.add_parser("bench", help="measure the performance figures (one run, medians, ratios)",
                         description="Measure cosim_over_inprocess, master_over_libcosim, realtime_factor, the "

@@ -26,9 +26,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from auvcosim.orchestrator.auv_system import auv_system
-from auvcosim.orchestrator.closed_loop import MissionConfig
-from auvcosim.orchestrator.master import Component, Connection, CoSimulation, Experiment, System
+from auvcosim.orchestrator.auv.auv_system import auv_system
+from auvcosim.orchestrator.auv.closed_loop import MissionConfig
+from auvcosim.orchestrator.cosim.master import Component, Connection, CoSimulation, Experiment, System
 
 CYCLES = 1000
 WARMUP = 100
@@ -125,7 +125,7 @@ def cycles_child(built_fmus):
 def relay_fmu(tmp_path_factory):
     from pythonfmu.builder import FmuBuilder
 
-    here = Path(__file__).parent / "fault_fmu" / "slave.py"
+    here = Path(__file__).parents[1] / "cosim" / "fault_fmu" / "slave.py"
     return FmuBuilder.build_FMU(here, dest=tmp_path_factory.mktemp("relay"))
 
 

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from auvcosim.models import sensors as sn
-from auvcosim.orchestrator.auv_system import SIGNAL_MAP, auv_system, run_cosim
-from auvcosim.orchestrator.closed_loop import SIGNALS, ControllerCase, MissionConfig, run_closed_loop
-from auvcosim.orchestrator.errors import ConfigurationError
-from auvcosim.orchestrator.master import (Algorithm, Component, Connection, CoSimulation, Experiment, System,
+from auvcosim.orchestrator.auv.auv_system import SIGNAL_MAP, auv_system, run_cosim
+from auvcosim.orchestrator.auv.closed_loop import SIGNALS, ControllerCase, MissionConfig, run_closed_loop
+from auvcosim.orchestrator.cosim.errors import ConfigurationError
+from auvcosim.orchestrator.cosim.master import (Algorithm, Component, Connection, CoSimulation, Experiment, System,
                                           causal_order)
 
 SHORT = MissionConfig(duration=60.0)
@@ -193,7 +193,7 @@ def test_modification_without_theta_bar_defaults_to_theta0_in_both_paths(built_f
 def test_model_descriptions_are_parsed_once_per_file_version(built_fmus, tmp_path):
     import os
 
-    from auvcosim.orchestrator.master import read_interface
+    from auvcosim.orchestrator.cosim.master import read_interface
 
     folder = tmp_path / "plant"
     with zipfile.ZipFile(built_fmus["plant"]) as z:
@@ -229,7 +229,7 @@ def test_fmus_are_extracted_once_per_process_by_default_and_per_run_on_request(b
     import tempfile
     from pathlib import Path
 
-    from auvcosim.orchestrator import master
+    from auvcosim.orchestrator.cosim import master
 
     system = auv_system(MissionConfig(duration=1.0), built_fmus)
     exp = Experiment(stop_time=1.0, record=(("plant", "x"),))

@@ -49,7 +49,7 @@ from typing import Sequence
 
 from auvcosim.models.indices import INDEX_NAMES
 
-from .errors import ConfigurationError
+from auvcosim.orchestrator.cosim.errors import ConfigurationError
 from .scenario import parse_scenario, read_toml, tomllib
 
 SWEEP_KEYS = ("base", "seeds", "n_seeds", "seed_start", "grid")
@@ -225,7 +225,7 @@ def run_task(task: _Task) -> dict:
     try:
         from .closed_loop import SIGNALS, mission_indices
         from .auv_system import SIGNAL_MAP
-        from .master import CoSimulation
+        from auvcosim.orchestrator.cosim.master import CoSimulation
         from .runner import scenario_experiment, scenario_system
 
         sc = parse_scenario(task.scenario, Path(task.base_dir) if task.base_dir else None)
@@ -264,7 +264,7 @@ def _serial(tasks, on_row):
 def _worker_main(conn, run=None):
     """A pool worker: receive tasks, send ``run(task)`` (default :func:`run_task`), until it receives
     None. It runs nothing but co-simulations, so it extracts each FMU once (master.reuse_extractions)."""
-    from .master import fmu_paths_last, reuse_extractions
+    from auvcosim.orchestrator.cosim.master import fmu_paths_last, reuse_extractions
 
     run = run or run_task
     fmu_paths_last()
@@ -285,7 +285,7 @@ def _pool(tasks, on_row, workers: int, start_method: str = "spawn", run=None, di
     to ``on_row`` as they arrive. The reproduction uses it with its own job functions."""
     from multiprocessing.connection import wait
 
-    from .master import fmu_paths_last
+    from auvcosim.orchestrator.cosim.master import fmu_paths_last
 
     ctx = multiprocessing.get_context(start_method)
     queue = list(reversed(tasks))

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from auvcosim.orchestrator import master
+from auvcosim.orchestrator.cosim import master
 
 
 @pytest.fixture

@@ -23,7 +23,7 @@ from auvcosim.models.params import PARAMETER_SETS
 from auvcosim.models.sensors import MEASUREMENT_NAMES, TRUTH_NAMES
 
 from .closed_loop import SIGNALS, MissionConfig, MissionResult, mission_indices
-from .master import Algorithm, Component, Connection, CoSimulation, Experiment, System
+from auvcosim.orchestrator.cosim.master import Algorithm, Component, Connection, CoSimulation, Experiment, System
 
 FMU_NAMES = ("plant", "sensors", "observer", "guidance", "controller")
 ORDER = FMU_NAMES

@@ -56,8 +56,8 @@ from auvcosim.models import sensors as sn
 from auvcosim.models.errors import ParameterError
 
 from .closed_loop import MissionConfig
-from .errors import ConfigurationError
-from .master import Algorithm
+from auvcosim.orchestrator.cosim.errors import ConfigurationError
+from auvcosim.orchestrator.cosim.master import Algorithm
 
 if sys.version_info >= (3, 11):
     import tomllib

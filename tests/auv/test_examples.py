@@ -3,9 +3,9 @@ from pathlib import Path
 
 import pytest
 
-from auvcosim.orchestrator.runner import run_scenario
-from auvcosim.orchestrator.scenario import load_scenario
-from auvcosim.orchestrator.sweep import load_sweep
+from auvcosim.orchestrator.auv.runner import run_scenario
+from auvcosim.orchestrator.auv.scenario import load_scenario
+from auvcosim.orchestrator.auv.sweep import load_sweep
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "docs" / "examples"
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from .auv_system import SIGNAL_MAP, auv_system, ensure_fmus
 from .closed_loop import SIGNALS, mission_indices
-from .master import CoSimulation, CosimResult, Experiment, System
+from auvcosim.orchestrator.cosim.master import CoSimulation, CosimResult, Experiment, System
 from .scenario import Scenario
 
 
@@ -23,7 +23,7 @@ def scenario_system(sc: Scenario, fmus: dict) -> System:
     system = auv_system(sc.mission, fmus)
     for name, (fmu, params) in sc.components.items():
         if name not in {c.name for c in system.components}:
-            from .errors import ConfigurationError
+            from auvcosim.orchestrator.cosim.errors import ConfigurationError
 
             raise ConfigurationError(f"[components.{name}]: the AUV system has no component {name!r} "
                                      f"(it has {[c.name for c in system.components]})", "scenario")
@@ -49,7 +49,7 @@ def run_scenario(sc: Scenario, out_dir=None, fmu_dir=None, progress=None, plots:
     system = scenario_system(sc, fmus)
     exp = scenario_experiment(sc, **experiment)
     if step_timeout is not None:
-        from .watchdog import run_watched
+        from auvcosim.orchestrator.cosim.watchdog import run_watched
 
         res = run_watched(system, exp, step_timeout, progress=progress)
     else:
@@ -75,7 +75,7 @@ def run_scenario(sc: Scenario, out_dir=None, fmu_dir=None, progress=None, plots:
         (out / "indices.json").write_text(json.dumps(meta, indent=2))
         files.append(out / "indices.json")
         if plots and have_all and len(res.time) > 1:
-            from .plots import plot_mission
+            from auvcosim.orchestrator.study.plots import plot_mission
 
             files += plot_mission(sig, sc.mission.waypoints, out, f"{sc.name} ({exp.algorithm.value})")
     return RunOutput(res, indices, files)

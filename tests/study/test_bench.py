@@ -10,8 +10,8 @@ from auvcosim.models import sensors as sn
 from auvcosim.models.integration import IntegratorConfig, integrate_step, rk4_step, substeps
 from auvcosim.models.params import parameter_set
 from auvcosim.models.plant import _vehicle_rk4, vehicle_rhs
-from auvcosim.orchestrator.auv_system import run_cosim
-from auvcosim.orchestrator.closed_loop import ControllerCase, MissionConfig
+from auvcosim.orchestrator.auv.auv_system import run_cosim
+from auvcosim.orchestrator.auv.closed_loop import ControllerCase, MissionConfig
 
 
 def _bits(a):
@@ -105,7 +105,7 @@ def test_step_profile_is_off_by_default_and_changes_no_result(built_fmus):
 
 
 def test_benchmarks_smoke(built_fmus):
-    from auvcosim.orchestrator.bench import TARGETS, format_table, run_benchmarks
+    from auvcosim.orchestrator.study.bench import TARGETS, format_table, run_benchmarks
 
     fmu_dir = next(iter(built_fmus.values())).parent
     res = run_benchmarks(repeats=1, duration=5.0, sweep_runs=2, sweep_duration=2.0, fmu_dir=fmu_dir,

@@ -17,16 +17,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from auvcosim.orchestrator.auv_system import auv_system
+from auvcosim.orchestrator.auv.auv_system import auv_system
 from auvcosim.orchestrator.cli import main
-from auvcosim.orchestrator.closed_loop import MissionConfig, run_closed_loop
-from auvcosim.orchestrator.errors import ArchiveError, ConfigurationError, StepTimeoutError
-from auvcosim.orchestrator.integrity import check_fmu_integrity, require_integrity
-from auvcosim.orchestrator.master import Component, Connection, CoSimulation, Experiment, System
-from auvcosim.orchestrator.runner import run_scenario
-from auvcosim.orchestrator.scenario import parse_scenario
-from auvcosim.orchestrator.ssp import export_ssp, load_ssp
-from auvcosim.orchestrator.watchdog import WatchdogConfig, run_watched
+from auvcosim.orchestrator.auv.closed_loop import MissionConfig, run_closed_loop
+from auvcosim.orchestrator.cosim.errors import ArchiveError, ConfigurationError, StepTimeoutError
+from auvcosim.orchestrator.cosim.integrity import check_fmu_integrity, require_integrity
+from auvcosim.orchestrator.cosim.master import Component, Connection, CoSimulation, Experiment, System
+from auvcosim.orchestrator.auv.runner import run_scenario
+from auvcosim.orchestrator.auv.scenario import parse_scenario
+from auvcosim.orchestrator.cosim.ssp import export_ssp, load_ssp
+from auvcosim.orchestrator.cosim.watchdog import WatchdogConfig, run_watched
 
 
 def _write(path: Path, text: str) -> Path:

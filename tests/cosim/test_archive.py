@@ -4,8 +4,8 @@ import zipfile
 
 import pytest
 
-from auvcosim.orchestrator.archive import check_archive, safe_extract
-from auvcosim.orchestrator.errors import ArchiveError
+from auvcosim.orchestrator.cosim.archive import check_archive, safe_extract
+from auvcosim.orchestrator.cosim.errors import ArchiveError
 
 
 def _zip(path, entries):

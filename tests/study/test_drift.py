@@ -1,4 +1,4 @@
-"""Drift of the ASB/DCAL update laws under bounded noise: the derivation in orchestrator/drift.py
+"""Drift of the ASB/DCAL update laws under bounded noise: the derivation in orchestrator/study/drift.py
 against the closed loop (claims 2-3 of the reproduction issue)."""
 import math
 
@@ -7,7 +7,7 @@ import pytest
 
 from auvcosim.models import controllers as ctl
 from auvcosim.models.params import parameter_set
-from auvcosim.orchestrator import drift as dr
+from auvcosim.orchestrator.study import drift as dr
 
 ASB = ctl.ControllerConfig(law="asb")
 DCAL = ctl.ControllerConfig(law="dcal")
@@ -77,7 +77,7 @@ def test_dcal_measured_rate_zero_on_cruise_and_small_on_turning_mission():
     noise-driven part of the slope (noisy minus noise-free) is below 15 % of ASB's on the same
     mission. It is not exactly zero there: the noise changes the trajectory and, at second order,
     the mean error E[s] that Y_d multiplies (docs/calibration.md, claim 3)."""
-    from auvcosim.orchestrator.closed_loop import ControllerCase, MissionConfig
+    from auvcosim.orchestrator.auv.closed_loop import ControllerCase, MissionConfig
 
     bounds = dr.NoiseBounds(u=0.0, v=0.0, psi=math.radians(3.0), r=math.radians(0.3))
     asb_pred = dr.predicted_drift_rate(parameter_set("paper"), ASB, bounds, u0=1.0).rate

@@ -11,7 +11,7 @@ One call of :func:`run_benchmarks` measures, each figure the median of ``repeats
 ``realtime_factor``        simulated seconds per wall second of one mission through the FMUs.
 ``step_breakdown``         one communication step, mean wall time [s]: per FMU in doStep, get and
                            set, and the master's own bookkeeping (``Experiment(profile=True)``).
-``reproduce_seconds``      wall time of the paper reproduction, only if ``auvcosim.orchestrator.reproduce``
+``reproduce_seconds``      wall time of the paper reproduction, only if ``auvcosim.orchestrator.study.reproduce``
                            provides an entry point; otherwise ``None`` and a note says why.
 ``sweep_efficiency``       speed-up of a ``sweep_runs``-run seed sweep from 1 to 2 local workers, / 2.
 
@@ -69,8 +69,8 @@ def _timed(fn, *args, **kwargs) -> tuple[float, object]:
 
 def bench_cosim(cfg, fmus, repeats: int) -> dict:
     """cosim_over_inprocess, realtime_factor and their raw times."""
-    from .auv_system import run_cosim
-    from .closed_loop import run_closed_loop
+    from auvcosim.orchestrator.auv.auv_system import run_cosim
+    from auvcosim.orchestrator.auv.closed_loop import run_closed_loop
 
     run_closed_loop(cfg)
     run_cosim(cfg, fmus)                     # warm-up: imports, FMU extraction, first loads
@@ -89,7 +89,7 @@ def bench_cosim(cfg, fmus, repeats: int) -> dict:
 
 def bench_step_breakdown(cfg, fmus, repeats: int) -> dict:
     """The profiled run with the median step time: per-FMU doStep/get/set and the master's share."""
-    from .auv_system import run_cosim
+    from auvcosim.orchestrator.auv.auv_system import run_cosim
 
     profiles = []
     for _ in range(repeats):
@@ -184,11 +184,11 @@ def bench_libcosim(cfg, fmus, repeats: int) -> dict:
     """master_over_libcosim: both hosts from the same SSP file to the same recorded variables."""
     from dataclasses import replace
 
-    from .auv_system import SIGNAL_MAP, auv_system
-    from .closed_loop import SIGNALS
-    from .foreign import run_libcosim
-    from .master import Algorithm, CoSimulation, Experiment
-    from .ssp import export_ssp, load_ssp
+    from auvcosim.orchestrator.auv.auv_system import SIGNAL_MAP, auv_system
+    from auvcosim.orchestrator.auv.closed_loop import SIGNALS
+    from auvcosim.orchestrator.cosim.foreign import run_libcosim
+    from auvcosim.orchestrator.cosim.master import Algorithm, CoSimulation, Experiment
+    from auvcosim.orchestrator.cosim.ssp import export_ssp, load_ssp
 
     variables = tuple(rv for rv in (SIGNAL_MAP[n] for n in SIGNALS[1:]) if rv[1] != "finished")  # Real/Integer
     with tempfile.TemporaryDirectory(prefix="auvcosim-bench-") as tmp:
@@ -221,7 +221,7 @@ def bench_libcosim(cfg, fmus, repeats: int) -> dict:
 
 def bench_sweep(fmu_dir, runs: int, duration: float, repeats: int) -> dict:
     """sweep_efficiency: a ``runs``-seed sweep of ``duration``-second noisy missions, 1 and 2 workers."""
-    from .sweep import Engine, parse_sweep, run_sweep
+    from auvcosim.orchestrator.auv.sweep import Engine, parse_sweep, run_sweep
 
     spec = parse_sweep({"name": "bench", "n_seeds": runs, "run": {"duration": duration}})
     one, two, eff = [], [], []
@@ -239,7 +239,7 @@ def bench_sweep(fmu_dir, runs: int, duration: float, repeats: int) -> dict:
 
 def bench_reproduce(fmu_dir) -> tuple[float | None, str | None]:
     """Wall time of the reproduction's entry point, if the module and a known entry point exist."""
-    name = "auvcosim.orchestrator.reproduce"
+    name = "auvcosim.orchestrator.study.reproduce"
     if importlib.util.find_spec(name) is None:
         return None, f"reproduce_seconds skipped: {name} does not exist yet"
     try:
@@ -269,12 +269,12 @@ def run_benchmarks(repeats: int = 5, duration: float = 400.0, sweep_runs: int = 
                    sweep_duration: float = 400.0, sweep_repeats: int | None = None, fmu_dir=None,
                    libcosim: bool = True, sweep: bool = True, reproduce: bool = True) -> dict:
     """Measure every figure (see the module docstring); returns a JSON-able dict."""
-    from .auv_system import ensure_fmus
-    from .closed_loop import MissionConfig
+    from auvcosim.orchestrator.auv.auv_system import ensure_fmus
+    from auvcosim.orchestrator.auv.closed_loop import MissionConfig
 
     if repeats < 1:
         raise ValueError(f"repeats = {repeats!r} must be >= 1")
-    from .master import reuse_extractions
+    from auvcosim.orchestrator.cosim.master import reuse_extractions
 
     fmus = ensure_fmus(fmu_dir)
     fmu_dir = str(Path(next(iter(fmus.values()))).parent)

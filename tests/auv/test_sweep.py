@@ -4,8 +4,8 @@ import math
 
 import pytest
 
-from auvcosim.orchestrator.errors import ConfigurationError
-from auvcosim.orchestrator.sweep import Engine, load_sweep, parse_sweep, run_sweep, sweep_main
+from auvcosim.orchestrator.cosim.errors import ConfigurationError
+from auvcosim.orchestrator.auv.sweep import Engine, load_sweep, parse_sweep, run_sweep, sweep_main
 
 SPEC = """
 name = "short"
@@ -142,7 +142,7 @@ def test_cli_entry_writes_the_table(spec, serial, built_fmus, tmp_path, capsys):
 def test_fmu_folders_go_to_the_end_of_sys_path_before_a_child_starts(tmp_path, monkeypatch):
     import sys
 
-    from auvcosim.orchestrator.master import fmu_paths_last
+    from auvcosim.orchestrator.cosim.master import fmu_paths_last
 
     fmu_resources = tmp_path / "resources"
     fmu_resources.mkdir()

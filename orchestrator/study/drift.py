@@ -78,7 +78,7 @@ from auvcosim.models.integration import IntegratorConfig, integrate_step
 from auvcosim.models.params import NPSAUVParameters
 from auvcosim.models.plant import vehicle_rhs
 
-from .closed_loop import MissionConfig, run_closed_loop
+from auvcosim.orchestrator.auv.closed_loop import MissionConfig, run_closed_loop
 
 #: Order of the linearised true state z and of the noise eta (same channels).
 LINEAR_STATE_NAMES = ("psi", "u", "v", "r")

@@ -21,7 +21,7 @@ from auvcosim.models import controllers as ctl
 from auvcosim.models import sensors as sn
 from auvcosim.models.kinematics import wrap_angle
 
-from .closed_loop import ControllerCase, MissionConfig
+from auvcosim.orchestrator.auv.closed_loop import ControllerCase, MissionConfig
 
 #: The paper's Tables 1-2 (PAPER-NOTES), rows J_uv, J_r, J_psi, J_tau; columns in CASES order.
 PAPER_TABLE1 = {
@@ -63,7 +63,7 @@ class JobResult:
 
 
 def _run_job(job: Job, fmus: dict) -> JobResult:
-    from .auv_system import run_cosim
+    from auvcosim.orchestrator.auv.auv_system import run_cosim
 
     res, raw = run_cosim(job.mission, fmus, bounds={(i, v): b for i, v, b in job.bounds})
     return JobResult(job.label, raw.status, res.indices, res.signals, str(raw.error or ""), raw.wall_time)
@@ -88,8 +88,8 @@ def run_jobs(jobs, fmu_dir, workers: int | None = None, progress=None) -> dict:
     serial run: every job is deterministic given its mission). With more than one worker they run on
     the sweep's process pool (``sweep._pool``: each worker extracts the FMUs once, a worker that dies
     is replaced and only the job it was running is reported, as ``worker-died``)."""
-    from .auv_system import ensure_fmus
-    from .sweep import _pool
+    from auvcosim.orchestrator.auv.auv_system import ensure_fmus
+    from auvcosim.orchestrator.auv.sweep import _pool
 
     workers = workers or min(len(jobs), os.cpu_count() or 1)
     # built (if needed) here, once: workers only load them -- a worker must never rebuild FMUs that
@@ -226,7 +226,7 @@ def table(results: dict, prefix: str) -> dict:
 
 def measured_table(results: dict, prefix: str) -> dict:
     """Like :func:`table` but with the indices computed on the measured states (u_m, v_m, r_m, psi_m)."""
-    from .closed_loop import mission_indices
+    from auvcosim.orchestrator.auv.closed_loop import mission_indices
 
     out = {row: [] for row in ROWS}
     for case in CASES:
@@ -306,8 +306,8 @@ def monte_carlo_table(results: dict, seeds: int) -> tuple[dict, dict]:
 # --------------------------------------------------------------------------------------------
 
 def observer_system(fmus: dict, method: str, duration: float = 400.0, seed: int = 0):
-    from .auv_system import auv_system
-    from .master import Component, Connection, Experiment, System
+    from auvcosim.orchestrator.auv.auv_system import auv_system
+    from auvcosim.orchestrator.cosim.master import Component, Connection, Experiment, System
 
     mission = replace(MissionConfig(duration=duration, initial_state=(0.0, 0.0, 0.0, 1.0, 0.0, 0.0), u_c=1.0,
                                     sensors=replace(sn.SensorConfig.observer_study(), seed=seed), observer=method),
@@ -328,7 +328,7 @@ def observer_system(fmus: dict, method: str, duration: float = 400.0, seed: int 
 def observer_study(fmus: dict, settle: float = 50.0, duration: float = 400.0) -> dict:
     """RMS body-velocity error of the nonlinear observer, the Kalman variant and of differencing the
     noisy positions, after ``settle`` seconds."""
-    from .master import CoSimulation
+    from auvcosim.orchestrator.cosim.master import CoSimulation
 
     out = {}
     for method in ("nonlinear", "kalman"):
@@ -559,7 +559,7 @@ def drift_analysis(seeds: int = 8, duration: float | None = None) -> list[dict]:
 def reproduce(out_dir, cfg: ReproduceConfig = ReproduceConfig(), fmu_dir=None, progress=None) -> dict:
     """Run everything, write DIR/table1.csv, table2.csv (+ per parameter set and variants), the
     figures, results.json and report.md. Returns the summary dict."""
-    from .auv_system import ensure_fmus
+    from auvcosim.orchestrator.auv.auv_system import ensure_fmus
 
     t0 = time.perf_counter()
     out = Path(out_dir)
@@ -779,7 +779,7 @@ def render_report(s: dict, cfg: ReproduceConfig) -> str:
     L += _claims(s)
     L += ["", f"### Drift rate of theta^3 and theta^6 (straight cruise at 1 m/s, theta^(0) = theta, {cfg.drift_seeds} seeds "
           f"× {min(200.0, cfg.duration or 200.0):g} s)", "",
-          "Predicted = the mean of (48) given the noise law and the closed loop's error moments (orchestrator/drift.py); "
+          "Predicted = the mean of (48) given the noise law and the closed loop's error moments (orchestrator/study/drift.py); "
           "direct = the noise-product terms alone (Gamma3 lambda b_r^2/3, Gamma6 lambda^2 b_psi^2/3).", "",
           "| case | theta3 direct | theta3 predicted | theta3 measured ± se | theta6 direct | theta6 predicted | theta6 measured ± se |",
           "|---|---|---|---|---|---|---|"]

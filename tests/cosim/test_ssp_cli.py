@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 
 from auvcosim.models import sensors as sn
-from auvcosim.orchestrator.auv_system import SIGNAL_MAP, auv_system
+from auvcosim.orchestrator.auv.auv_system import SIGNAL_MAP, auv_system
 from auvcosim.orchestrator.cli import main
-from auvcosim.orchestrator.closed_loop import SIGNALS, ControllerCase, MissionConfig
-from auvcosim.orchestrator.errors import ConfigurationError
-from auvcosim.orchestrator.master import Algorithm, CoSimulation, Experiment
-from auvcosim.orchestrator.scenario import load_scenario, parse_scenario
-from auvcosim.orchestrator.ssp import export_ssp, load_ssp
+from auvcosim.orchestrator.auv.closed_loop import SIGNALS, ControllerCase, MissionConfig
+from auvcosim.orchestrator.cosim.errors import ConfigurationError
+from auvcosim.orchestrator.cosim.master import Algorithm, CoSimulation, Experiment
+from auvcosim.orchestrator.auv.scenario import load_scenario, parse_scenario
+from auvcosim.orchestrator.cosim.ssp import export_ssp, load_ssp
 
 RECORD = tuple(SIGNAL_MAP[n] for n in SIGNALS[1:])
 
@@ -50,7 +50,7 @@ def test_export_is_reproducible(built_fmus, tmp_path):
 
 def test_libcosim_runs_the_ssp_like_our_jacobi_mode(noisy_ssp, tmp_path):
     pytest.importorskip("libcosimpy")
-    from auvcosim.orchestrator.foreign import run_libcosim
+    from auvcosim.orchestrator.cosim.foreign import run_libcosim
 
     system, exp = load_ssp(noisy_ssp, tmp_path / "x")
     from dataclasses import replace
@@ -66,7 +66,7 @@ def test_libcosim_runs_the_ssp_like_our_jacobi_mode(noisy_ssp, tmp_path):
 
 
 def test_fmpy_simulate_ssp_loads_and_runs_it(noisy_ssp):
-    from auvcosim.orchestrator.foreign import run_fmpy_ssp
+    from auvcosim.orchestrator.cosim.foreign import run_fmpy_ssp
 
     res = run_fmpy_ssp(noisy_ssp, 100.0, 0.5)
     assert len(res) == 200                      # rows labelled with the time before each step
@@ -149,7 +149,7 @@ fmu = "nowhere.fmu"
 def test_component_swap_is_one_entry(tmp_path, built_fmus):
     """Swapping the controller for another FMU is one scenario entry; a mismatching one is
     reported before the run with every problem."""
-    from auvcosim.orchestrator.runner import run_scenario
+    from auvcosim.orchestrator.auv.runner import run_scenario
 
     p = _write(tmp_path, f"""
 [run]
