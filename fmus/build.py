@@ -54,13 +54,13 @@ from . import interface as host_interface
 from .interface import Var
 from .normalize import Experiment, normalize_fmu
 
-__all__ = ["BuildError", "FmuConfig", "BUILD_RECORD", "FMUS_ROOT", "discover", "read_config", "source_hash",
+__all__ = ["BuildError", "FmuConfig", "BUILD_RECORD", "GUID_NAMESPACE", "FMUS_ROOT", "discover", "read_config", "source_hash",
            "build_fmu", "read_build_record", "is_stale", "build_all", "rewrite_imports"]
 
 FORMAT_VERSION = 1                    # bump when the layout of a built FMU changes
 BUILD_RECORD = "resources/auvcosim_build.json"
 FMUS_ROOT = Path(__file__).resolve().parent
-_GUID_NAMESPACE = uuid.UUID("6f1c2a52-7b0e-5d3c-9a41-2d5e8c7b9f10")
+GUID_NAMESPACE = uuid.UUID("6f1c2a52-7b0e-5d3c-9a41-2d5e8c7b9f10")
 _HERE = Path(__file__).resolve().parent
 _PYTHONFMU_DIR = Path(pythonfmu.__file__).resolve().parent
 # pythonfmu's runtime modules (csvbuilder/deploy/__main__ are tools that import 'pythonfmu' absolutely).
@@ -418,7 +418,7 @@ def build_fmu(folder: Path, out_dir: Path, embed: Sequence[str] | None = None) -
     src = _sources(cfg)
     digest = source_hash(cfg.folder, embed)
     slave_module, package = _module_names(cfg, digest)
-    guid = str(uuid.uuid5(_GUID_NAMESPACE, f"{cfg.name}:{digest}"))
+    guid = str(uuid.uuid5(GUID_NAMESPACE, f"{cfg.name}:{digest}"))
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="auvcosim_fmu_") as tmp:

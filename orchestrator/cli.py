@@ -16,14 +16,23 @@ import argparse
 import json
 import sys
 
+from auvcosim.models import sensors as sn
 from auvcosim.models.errors import ModelError
+from auvcosim.orchestrator.auv.auv_system import default_fmu_dir, ensure_fmus
+from auvcosim.orchestrator.auv.closed_loop import ControllerCase, MissionConfig, run_closed_loop
+from auvcosim.orchestrator.auv.runner import run_scenario, scenario_experiment, scenario_system
+from auvcosim.orchestrator.auv.scenario import Scenario, load_scenario
+from auvcosim.orchestrator.auv.sweep import add_sweep_arguments, sweep_command
+from auvcosim.orchestrator.cosim.archive import check_archive
 from auvcosim.orchestrator.cosim.errors import CosimError
+from auvcosim.orchestrator.cosim.integrity import check_fmu_integrity
+from auvcosim.orchestrator.cosim.master import Algorithm
+from auvcosim.orchestrator.cosim.ssp import export_ssp, load_ssp
+from auvcosim.orchestrator.study.bench import add_bench_arguments, bench_command
+from auvcosim.orchestrator.study.reproduce import ReproduceConfig, reproduce
 
 
 def _cmd_mission(args) -> int:
-    from auvcosim.models import sensors as sn
-    from auvcosim.orchestrator.auv.closed_loop import ControllerCase, MissionConfig, run_closed_loop
-
     noise = sn.SensorConfig(seed=args.seed) if args.noise else sn.NO_NOISE
     if args.position_noise and args.noise:
         noise = noise.with_values(bound_x=args.position_noise, bound_y=args.position_noise)
@@ -67,14 +76,10 @@ def _progress(total_label: str):
 
 
 def _load(args):
-    from auvcosim.orchestrator.auv.scenario import Scenario, load_scenario
-
     return load_scenario(args.scenario) if args.scenario else Scenario()
 
 
 def _cmd_build(args) -> int:
-    from auvcosim.orchestrator.auv.auv_system import default_fmu_dir, ensure_fmus
-
     out = args.out or default_fmu_dir()
     paths = ensure_fmus(out, force=args.force)
     for name, path in paths.items():
@@ -83,10 +88,6 @@ def _cmd_build(args) -> int:
 
 
 def _cmd_export(args) -> int:
-    from auvcosim.orchestrator.auv.auv_system import ensure_fmus
-    from auvcosim.orchestrator.auv.runner import scenario_experiment, scenario_system
-    from auvcosim.orchestrator.cosim.ssp import export_ssp
-
     sc = _load(args)
     fmus = ensure_fmus(args.fmu_dir)
     path = export_ssp(scenario_system(sc, fmus), scenario_experiment(sc), args.out)
@@ -96,9 +97,6 @@ def _cmd_export(args) -> int:
 
 def _cmd_run(args) -> int:
     from dataclasses import replace
-
-    from auvcosim.orchestrator.cosim.master import Algorithm
-    from auvcosim.orchestrator.auv.runner import run_scenario
 
     sc = _load(args)
     if args.algorithm:
@@ -132,18 +130,12 @@ def _cmd_validate(args) -> int:
 
     path = Path(args.path)
     if path.suffix == ".ssp":
-        from auvcosim.orchestrator.cosim.ssp import load_ssp
-
         with tempfile.TemporaryDirectory() as tmp:
             system, exp = load_ssp(path, tmp)
         print(f"{path}: valid SSP, {len(system.components)} components, {len(system.connections)} connections, "
               f"{exp.stop_time:g} s at {exp.step_size:g} s ({exp.algorithm.value})")
         return 0
     from fmpy.validation import validate_fmu
-
-    from auvcosim.orchestrator.cosim.archive import check_archive
-
-    from auvcosim.orchestrator.cosim.integrity import check_fmu_integrity
 
     check_archive(path)
     problems = check_fmu_integrity(path) + validate_fmu(str(path))
@@ -157,8 +149,6 @@ def _cmd_validate(args) -> int:
 
 
 def _cmd_reproduce(args) -> int:
-    from auvcosim.orchestrator.study.reproduce import ReproduceConfig, reproduce
-
     cfg = ReproduceConfig(seeds=args.seeds, workers=args.workers)
     progress, close = _progress("reproduce")
     try:
@@ -241,9 +231,6 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--workers", type=int, default=None, help="worker processes (default: CPU count)")
     r.add_argument("--fmu-dir", metavar="DIR", help="where the FMUs are built (default as for build-fmus)")
     r.set_defaults(func=_cmd_reproduce)
-
-    from auvcosim.orchestrator.study.bench import add_bench_arguments, bench_command
-    from auvcosim.orchestrator.auv.sweep import add_sweep_arguments, sweep_command
 
     bn = sub.add_parser("bench", help="measure the performance figures (one run, medians, ratios)",
                         description="Measure cosim_over_inprocess, master_over_libcosim, realtime_factor, the "

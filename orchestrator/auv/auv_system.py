@@ -18,12 +18,13 @@ from pathlib import Path
 
 import numpy as np
 
+from auvcosim.fmus.build import build_all
 from auvcosim.models import controllers as ctl
 from auvcosim.models.params import PARAMETER_SETS
 from auvcosim.models.sensors import MEASUREMENT_NAMES, TRUTH_NAMES
+from auvcosim.orchestrator.cosim.master import Algorithm, Component, Connection, CoSimulation, Experiment, System
 
 from .closed_loop import SIGNALS, MissionConfig, MissionResult, mission_indices
-from auvcosim.orchestrator.cosim.master import Algorithm, Component, Connection, CoSimulation, Experiment, System
 
 FMU_NAMES = ("plant", "sensors", "observer", "guidance", "controller")
 ORDER = FMU_NAMES
@@ -41,7 +42,6 @@ def default_fmu_dir() -> Path:
 
 def ensure_fmus(fmu_dir=None, force: bool = False) -> dict:
     """Build the five FMUs into ``fmu_dir`` if missing or stale; return {name: path}."""
-    from auvcosim.fmus.build import build_all
 
     fmu_dir = Path(fmu_dir) if fmu_dir is not None else default_fmu_dir()
     paths = build_all(fmu_dir, force=force)

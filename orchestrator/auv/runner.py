@@ -5,9 +5,13 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
+from auvcosim.orchestrator.auv.plots import plot_mission
+from auvcosim.orchestrator.cosim.errors import ConfigurationError
+from auvcosim.orchestrator.cosim.master import CosimResult, CoSimulation, Experiment, System
+from auvcosim.orchestrator.cosim.watchdog import run_watched
+
 from .auv_system import SIGNAL_MAP, auv_system, ensure_fmus
 from .closed_loop import SIGNALS, mission_indices
-from auvcosim.orchestrator.cosim.master import CoSimulation, CosimResult, Experiment, System
 from .scenario import Scenario
 
 
@@ -23,8 +27,6 @@ def scenario_system(sc: Scenario, fmus: dict) -> System:
     system = auv_system(sc.mission, fmus)
     for name, (fmu, params) in sc.components.items():
         if name not in {c.name for c in system.components}:
-            from auvcosim.orchestrator.cosim.errors import ConfigurationError
-
             raise ConfigurationError(f"[components.{name}]: the AUV system has no component {name!r} "
                                      f"(it has {[c.name for c in system.components]})", "scenario")
         system = system.replace_component(name, fmu, params)
@@ -49,8 +51,6 @@ def run_scenario(sc: Scenario, out_dir=None, fmu_dir=None, progress=None, plots:
     system = scenario_system(sc, fmus)
     exp = scenario_experiment(sc, **experiment)
     if step_timeout is not None:
-        from auvcosim.orchestrator.cosim.watchdog import run_watched
-
         res = run_watched(system, exp, step_timeout, progress=progress)
     else:
         res = CoSimulation(system).run(exp, progress=progress)
@@ -75,7 +75,5 @@ def run_scenario(sc: Scenario, out_dir=None, fmu_dir=None, progress=None, plots:
         (out / "indices.json").write_text(json.dumps(meta, indent=2))
         files.append(out / "indices.json")
         if plots and have_all and len(res.time) > 1:
-            from auvcosim.orchestrator.study.plots import plot_mission
-
             files += plot_mission(sig, sc.mission.waypoints, out, f"{sc.name} ({exp.algorithm.value})")
     return RunOutput(res, indices, files)

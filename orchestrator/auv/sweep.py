@@ -48,8 +48,12 @@ from pathlib import Path
 from typing import Sequence
 
 from auvcosim.models.indices import INDEX_NAMES
-
 from auvcosim.orchestrator.cosim.errors import ConfigurationError
+from auvcosim.orchestrator.cosim.master import CoSimulation, fmu_paths_last, reuse_extractions
+
+from .auv_system import SIGNAL_MAP, ensure_fmus
+from .closed_loop import SIGNALS, mission_indices
+from .runner import scenario_experiment, scenario_system
 from .scenario import parse_scenario, read_toml, tomllib
 
 SWEEP_KEYS = ("base", "seeds", "n_seeds", "seed_start", "grid")
@@ -211,8 +215,6 @@ def _locate_fmus(fmus: dict) -> dict:
     if not _WORKER_FMUS:
         import tempfile
 
-        from .auv_system import ensure_fmus
-
         _WORKER_FMUS.update(ensure_fmus(Path(tempfile.gettempdir()) / f"auvcosim-worker-fmus-{os.getpid()}"))
     return _WORKER_FMUS
 
@@ -223,11 +225,6 @@ def run_task(task: _Task) -> dict:
         os._exit(task.exit_code)
     row = {"index": task.index, "status": "failed", "error": ""}
     try:
-        from .closed_loop import SIGNALS, mission_indices
-        from .auv_system import SIGNAL_MAP
-        from auvcosim.orchestrator.cosim.master import CoSimulation
-        from .runner import scenario_experiment, scenario_system
-
         sc = parse_scenario(task.scenario, Path(task.base_dir) if task.base_dir else None)
         with _RUN_LOCK:
             system = scenario_system(sc, _locate_fmus(task.fmus))
@@ -264,7 +261,6 @@ def _serial(tasks, on_row):
 def _worker_main(conn, run=None):
     """A pool worker: receive tasks, send ``run(task)`` (default :func:`run_task`), until it receives
     None. It runs nothing but co-simulations, so it extracts each FMU once (master.reuse_extractions)."""
-    from auvcosim.orchestrator.cosim.master import fmu_paths_last, reuse_extractions
 
     run = run or run_task
     fmu_paths_last()
@@ -284,8 +280,6 @@ def _pool(tasks, on_row, workers: int, start_method: str = "spawn", run=None, di
     (default :func:`_died`) makes the result reported for a task whose worker died. Both results go
     to ``on_row`` as they arrive. The reproduction uses it with its own job functions."""
     from multiprocessing.connection import wait
-
-    from auvcosim.orchestrator.cosim.master import fmu_paths_last
 
     ctx = multiprocessing.get_context(start_method)
     queue = list(reversed(tasks))
@@ -456,7 +450,6 @@ def run_sweep(spec: SweepSpec, engine=Engine.POOL, workers: int | None = None, s
     progress : a tqdm bar on stderr (default: when stderr is a terminal).
     _exit_on : test hook, indices of runs whose worker calls ``os._exit(3)`` instead of running.
     """
-    from .auv_system import ensure_fmus
 
     engine = Engine(engine) if not isinstance(engine, Engine) else engine
     if scheduler is not None:

@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .ssp import NS, read_ssv
+
 
 def run_libcosim(ssp_path, stop_time: float, step_size: float, variables) -> dict:
     """Run ``ssp_path`` in libcosim; returns {'time': array, 'inst.var': array} for ``variables``
@@ -64,8 +66,6 @@ def run_fmpy_ssp(ssp_path, stop_time: float, step_size: float) -> np.ndarray:
 
     from fmpy.ssp.simulation import simulate_ssp
     from fmpy.ssp.ssd import Parameter, ParameterSet
-
-    from .ssp import NS, read_ssv
 
     params = []
     with zipfile.ZipFile(ssp_path) as zf:

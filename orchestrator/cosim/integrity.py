@@ -69,12 +69,21 @@ class _Tree:
             self.zip.close()
 
 
+_GUID_RULE: list = [None]   # the uuid namespace of the builder that writes build records (see register_guid_namespace)
+
+
+def register_guid_namespace(namespace: uuid.UUID | None) -> None:
+    """Tell the core how the builder of the build records derives a GUID: ``uuid5(namespace, "<fmu>:<hash>")``.
+
+    The builder lives above the core (``auvcosim.fmus.build``), so the core does not import it: the floor that
+    uses those FMUs registers the namespace (``auvcosim.orchestrator.auv`` does on import). Without one, a build
+    record's GUID is still compared with the modelDescription's, but not recomputed from its source hash.
+    """
+    _GUID_RULE[0] = namespace
+
+
 def _guid_namespace():
-    try:
-        from auvcosim.fmus import build
-    except ImportError:  # pragma: no cover - the build machinery is part of the package
-        return None
-    return getattr(build, "_GUID_NAMESPACE", None)
+    return _GUID_RULE[0]
 
 
 def check_fmu_integrity(path) -> list[str]:

@@ -17,7 +17,8 @@ from xml.etree import ElementTree as ET
 
 from .archive import check_archive, safe_extract
 from .errors import ConfigurationError
-from .master import Algorithm, Component, Connection, Experiment, System, read_interface
+from .integrity import check_fmu_integrity
+from .master import Algorithm, Component, Connection, Experiment, System, check_system, read_interface
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -122,7 +123,6 @@ def export_ssp(system: System, exp: Experiment, path, name: str = "auv-cosim") -
         _, variables = read_interface(comp.fmu)
         interfaces[comp.name] = variables
         types[comp.name] = {p: variables[p].type for p in comp.parameters if p in variables}
-    from .master import check_system
 
     problems = check_system(system, interfaces)
     if problems:
@@ -224,7 +224,6 @@ def load_ssp(path, dest) -> tuple[System, Experiment]:
     if stop is None:
         problems.append("DefaultExperiment has no stopTime")
     system = System(tuple(comps), conns, order)
-    from .master import check_system
 
     interfaces = {}
     for comp in system.components:
@@ -233,7 +232,6 @@ def load_ssp(path, dest) -> tuple[System, Experiment]:
                 interfaces[comp.name] = read_interface(comp.fmu)[1]
             except Exception as exc:
                 problems.append(f"component {comp.name!r}: cannot read {Path(comp.fmu).name}: {exc}")
-    from .integrity import check_fmu_integrity
 
     for comp in system.components:
         if Path(comp.fmu).is_file():

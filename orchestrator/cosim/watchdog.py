@@ -41,8 +41,9 @@ from typing import Callable
 import numpy as np
 
 from . import errors as _errors
-from .errors import CosimError, ConfigurationError, SimulationError, StepTimeoutError
-from .master import CoSimulation, CosimResult, Experiment, System, check_system, fmu_paths_last, read_interface
+from . import master
+from .errors import ConfigurationError, CosimError, SimulationError, StepTimeoutError
+from .master import CosimResult, CoSimulation, Experiment, System, check_system, fmu_paths_last, read_interface
 
 # layout of the shared array written by the child
 _START, _INSTANCE, _FUNCTION, _TIME, _PHASE = range(5)
@@ -141,8 +142,6 @@ def _child_main(conn, shared, system: System, exp: Experiment, workdir: str) -> 
     """Entry point of the child process (module level: ``spawn`` imports it)."""
     fmu_paths_last()
     import fmpy.fmi2 as fmi2
-
-    from . import master
 
     index = {c.name: float(i) for i, c in enumerate(system.components)}
     slaves: dict = {}

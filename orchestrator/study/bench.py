@@ -33,6 +33,13 @@ import tempfile
 import time
 from pathlib import Path
 
+from auvcosim.orchestrator.auv.auv_system import SIGNAL_MAP, auv_system, ensure_fmus, run_cosim
+from auvcosim.orchestrator.auv.closed_loop import SIGNALS, MissionConfig, run_closed_loop
+from auvcosim.orchestrator.auv.sweep import Engine, parse_sweep, run_sweep
+from auvcosim.orchestrator.cosim.foreign import run_libcosim
+from auvcosim.orchestrator.cosim.master import Algorithm, CoSimulation, Experiment, reuse_extractions
+from auvcosim.orchestrator.cosim.ssp import export_ssp, load_ssp
+
 TARGETS = {
     "cosim_over_inprocess": ("<=", 1.3),
     "master_over_libcosim": ("<=", 1.0),
@@ -69,8 +76,6 @@ def _timed(fn, *args, **kwargs) -> tuple[float, object]:
 
 def bench_cosim(cfg, fmus, repeats: int) -> dict:
     """cosim_over_inprocess, realtime_factor and their raw times."""
-    from auvcosim.orchestrator.auv.auv_system import run_cosim
-    from auvcosim.orchestrator.auv.closed_loop import run_closed_loop
 
     run_closed_loop(cfg)
     run_cosim(cfg, fmus)                     # warm-up: imports, FMU extraction, first loads
@@ -89,7 +94,6 @@ def bench_cosim(cfg, fmus, repeats: int) -> dict:
 
 def bench_step_breakdown(cfg, fmus, repeats: int) -> dict:
     """The profiled run with the median step time: per-FMU doStep/get/set and the master's share."""
-    from auvcosim.orchestrator.auv.auv_system import run_cosim
 
     profiles = []
     for _ in range(repeats):
@@ -184,12 +188,6 @@ def bench_libcosim(cfg, fmus, repeats: int) -> dict:
     """master_over_libcosim: both hosts from the same SSP file to the same recorded variables."""
     from dataclasses import replace
 
-    from auvcosim.orchestrator.auv.auv_system import SIGNAL_MAP, auv_system
-    from auvcosim.orchestrator.auv.closed_loop import SIGNALS
-    from auvcosim.orchestrator.cosim.foreign import run_libcosim
-    from auvcosim.orchestrator.cosim.master import Algorithm, CoSimulation, Experiment
-    from auvcosim.orchestrator.cosim.ssp import export_ssp, load_ssp
-
     variables = tuple(rv for rv in (SIGNAL_MAP[n] for n in SIGNALS[1:]) if rv[1] != "finished")  # Real/Integer
     with tempfile.TemporaryDirectory(prefix="auvcosim-bench-") as tmp:
         tmp = Path(tmp)
@@ -221,7 +219,6 @@ def bench_libcosim(cfg, fmus, repeats: int) -> dict:
 
 def bench_sweep(fmu_dir, runs: int, duration: float, repeats: int) -> dict:
     """sweep_efficiency: a ``runs``-seed sweep of ``duration``-second noisy missions, 1 and 2 workers."""
-    from auvcosim.orchestrator.auv.sweep import Engine, parse_sweep, run_sweep
 
     spec = parse_sweep({"name": "bench", "n_seeds": runs, "run": {"duration": duration}})
     one, two, eff = [], [], []
@@ -269,12 +266,9 @@ def run_benchmarks(repeats: int = 5, duration: float = 400.0, sweep_runs: int = 
                    sweep_duration: float = 400.0, sweep_repeats: int | None = None, fmu_dir=None,
                    libcosim: bool = True, sweep: bool = True, reproduce: bool = True) -> dict:
     """Measure every figure (see the module docstring); returns a JSON-able dict."""
-    from auvcosim.orchestrator.auv.auv_system import ensure_fmus
-    from auvcosim.orchestrator.auv.closed_loop import MissionConfig
 
     if repeats < 1:
         raise ValueError(f"repeats = {repeats!r} must be >= 1")
-    from auvcosim.orchestrator.cosim.master import reuse_extractions
 
     fmus = ensure_fmus(fmu_dir)
     fmu_dir = str(Path(next(iter(fmus.values()))).parent)

@@ -76,8 +76,8 @@ from auvcosim.models import controllers as ctl
 from auvcosim.models import sensors as sn
 from auvcosim.models.integration import IntegratorConfig, integrate_step
 from auvcosim.models.params import NPSAUVParameters
+from auvcosim.models.params import parameter_set as ps
 from auvcosim.models.plant import vehicle_rhs
-
 from auvcosim.orchestrator.auv.closed_loop import MissionConfig, run_closed_loop
 
 #: Order of the linearised true state z and of the noise eta (same channels).
@@ -256,7 +256,6 @@ def cruise_mission(parameter_set: str = "paper", u0: float = 1.0, bounds: NoiseB
                    ) -> MissionConfig:
     """Straight-line cruise north at u0 towards a way-point 100 km away, adaptive estimate starting at
     the true theta: the configuration :func:`predicted_drift_rate` describes."""
-    from auvcosim.models.params import parameter_set as ps
 
     return MissionConfig(parameter_set=parameter_set, controller=controller,
                          theta0=tuple(ps(parameter_set).theta), waypoints=((0.0, 0.0), (1.0e5, 0.0)),

@@ -20,8 +20,14 @@ import numpy as np
 from auvcosim.models import controllers as ctl
 from auvcosim.models import sensors as sn
 from auvcosim.models.kinematics import wrap_angle
+from auvcosim.models.params import PAPER, PARAMETER_SETS, THETA_NAMES, parameter_set
+from auvcosim.orchestrator.auv.auv_system import auv_system, ensure_fmus, run_cosim
+from auvcosim.orchestrator.auv.closed_loop import ControllerCase, MissionConfig, mission_indices
+from auvcosim.orchestrator.auv.plots import _plt  # the project's one matplotlib set-up (Agg)
+from auvcosim.orchestrator.auv.sweep import _pool
+from auvcosim.orchestrator.cosim.master import Component, Connection, CoSimulation, Experiment, System
 
-from auvcosim.orchestrator.auv.closed_loop import ControllerCase, MissionConfig
+from . import drift
 
 #: The paper's Tables 1-2 (PAPER-NOTES), rows J_uv, J_r, J_psi, J_tau; columns in CASES order.
 PAPER_TABLE1 = {
@@ -63,8 +69,6 @@ class JobResult:
 
 
 def _run_job(job: Job, fmus: dict) -> JobResult:
-    from auvcosim.orchestrator.auv.auv_system import run_cosim
-
     res, raw = run_cosim(job.mission, fmus, bounds={(i, v): b for i, v, b in job.bounds})
     return JobResult(job.label, raw.status, res.indices, res.signals, str(raw.error or ""), raw.wall_time)
 
@@ -88,8 +92,6 @@ def run_jobs(jobs, fmu_dir, workers: int | None = None, progress=None) -> dict:
     serial run: every job is deterministic given its mission). With more than one worker they run on
     the sweep's process pool (``sweep._pool``: each worker extracts the FMUs once, a worker that dies
     is replaced and only the job it was running is reported, as ``worker-died``)."""
-    from auvcosim.orchestrator.auv.auv_system import ensure_fmus
-    from auvcosim.orchestrator.auv.sweep import _pool
 
     workers = workers or min(len(jobs), os.cpu_count() or 1)
     # built (if needed) here, once: workers only load them -- a worker must never rebuild FMUs that
@@ -226,7 +228,6 @@ def table(results: dict, prefix: str) -> dict:
 
 def measured_table(results: dict, prefix: str) -> dict:
     """Like :func:`table` but with the indices computed on the measured states (u_m, v_m, r_m, psi_m)."""
-    from auvcosim.orchestrator.auv.closed_loop import mission_indices
 
     out = {row: [] for row in ROWS}
     for case in CASES:
@@ -306,9 +307,6 @@ def monte_carlo_table(results: dict, seeds: int) -> tuple[dict, dict]:
 # --------------------------------------------------------------------------------------------
 
 def observer_system(fmus: dict, method: str, duration: float = 400.0, seed: int = 0):
-    from auvcosim.orchestrator.auv.auv_system import auv_system
-    from auvcosim.orchestrator.cosim.master import Component, Connection, Experiment, System
-
     mission = replace(MissionConfig(duration=duration, initial_state=(0.0, 0.0, 0.0, 1.0, 0.0, 0.0), u_c=1.0,
                                     sensors=replace(sn.SensorConfig.observer_study(), seed=seed), observer=method),
                       controller=ctl.ControllerConfig(law="dcal", adaptive=False))
@@ -328,7 +326,6 @@ def observer_system(fmus: dict, method: str, duration: float = 400.0, seed: int 
 def observer_study(fmus: dict, settle: float = 50.0, duration: float = 400.0) -> dict:
     """RMS body-velocity error of the nonlinear observer, the Kalman variant and of differencing the
     noisy positions, after ``settle`` seconds."""
-    from auvcosim.orchestrator.cosim.master import CoSimulation
 
     out = {}
     for method in ("nonlinear", "kalman"):
@@ -362,8 +359,6 @@ def observer_study(fmus: dict, settle: float = 50.0, duration: float = 400.0) ->
 # --------------------------------------------------------------------------------------------
 
 _DEG = 180.0 / math.pi
-
-from .plots import _plt  # noqa: E402  (the project's one matplotlib set-up, Agg backend)
 
 
 def fig2(obs: dict, path: Path) -> None:
@@ -402,7 +397,6 @@ def fig_theta(results: dict, labels: dict, path: Path, title: str, mark=(3, 6)) 
     """theta^_i / theta_i for the given runs {legend: label}."""
     plt = _plt()
     fig, axs = plt.subplots(2, 4, figsize=(13, 5.5), sharex=True)
-    from auvcosim.models.params import THETA_NAMES, parameter_set
 
     for name, label in labels.items():
         res = results[label]
@@ -499,7 +493,6 @@ def fig_path(results: dict, path: Path) -> None:
 
 def fig_modifications(results: dict, path: Path) -> None:
     plt = _plt()
-    from auvcosim.models.params import PAPER
 
     fig, ax = plt.subplots(1, 2, figsize=(11, 4), sharex=True)
     for mod in ("none", "sigma", "e1"):
@@ -525,8 +518,6 @@ def fig_modifications(results: dict, path: Path) -> None:
 def drift_analysis(seeds: int = 8, duration: float | None = None) -> list[dict]:
     """Predicted (from (48) and the noise law) versus measured mean rates of theta^3, theta^6 on a
     straight cruise, for several noise levels and Gamma; DCAL's expected rate is zero."""
-    from . import drift
-    from auvcosim.models.params import PAPER
 
     b = drift.NoiseBounds()
     yaw_only = drift.NoiseBounds(psi=b.psi, u=0.0, v=0.0, r=b.r)
@@ -559,7 +550,6 @@ def drift_analysis(seeds: int = 8, duration: float | None = None) -> list[dict]:
 def reproduce(out_dir, cfg: ReproduceConfig = ReproduceConfig(), fmu_dir=None, progress=None) -> dict:
     """Run everything, write DIR/table1.csv, table2.csv (+ per parameter set and variants), the
     figures, results.json and report.md. Returns the summary dict."""
-    from auvcosim.orchestrator.auv.auv_system import ensure_fmus
 
     t0 = time.perf_counter()
     out = Path(out_dir)
@@ -696,7 +686,6 @@ def _claims(s: dict) -> list[str]:
     try:
         a = ext["paper/long/asb/none"]
         d = ext["paper/long/dcal/none"]
-        from auvcosim.models.params import PAPER
 
         lines.append(f"   Over {s['long_horizon']:g} s with noise and degree-unit yaw gains: ASB theta^3/theta3 ends at "
                      f"{a['theta3_final'] / PAPER.theta[2]:.3g} and theta^6/theta6 at {a['theta6_final'] / PAPER.theta[5]:.3g}; "
@@ -729,8 +718,6 @@ def _claims(s: dict) -> list[str]:
 
 
 def render_report(s: dict, cfg: ReproduceConfig) -> str:
-    from auvcosim.models.params import PARAMETER_SETS
-
     base = paper_scenario()
     L = ["# Reproduction of Fossen & Fjellstad, *Robust adaptive control of underwater vehicles*",
          "",
@@ -787,10 +774,9 @@ def render_report(s: dict, cfg: ReproduceConfig) -> str:
         a, b = r["theta3"], r["theta6"]
         L.append(f"| {r['case']} | {a['direct']:.3g} | {a['predicted']:.3g} | {a['measured']:.3g} ± {a['se']:.2g} | "
                  f"{b['direct']:.3g} | {b['predicted']:.3g} | {b['measured']:.3g} ± {b['se']:.2g} |")
-    from auvcosim.models.params import PAPER as _P
 
     L += ["", f"Units: kg m^2/s (theta3, per second of drift: kg m^2 per s) and kg m^2/s^2 (theta6). Compare with "
-          f"the parameters themselves, theta3 = {_P.theta[2]:.0f} kg m^2 and theta6 = {_P.theta[5]:.0f} kg m^2/s: at "
+          f"the parameters themselves, theta3 = {PAPER.theta[2]:.0f} kg m^2 and theta6 = {PAPER.theta[5]:.0f} kg m^2/s: at "
           "Gamma = 100 the drift over 400 s is invisible, as PAPER-NOTES warns.", ""]
     ext = s.get("extra", {})
     L += ["## Beyond the paper: DCAL with the observer in the loop", "",

@@ -126,7 +126,7 @@ def test_model_description_follows_the_declaration(demo_fmu):
     assert (md.defaultExperiment.startTime, md.defaultExperiment.stepSize) == ("0.0", "0.5")
     assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
     record = read_build_record(demo_fmu)
-    assert md.guid == record["guid"] == str(uuid.uuid5(build._GUID_NAMESPACE,
+    assert md.guid == record["guid"] == str(uuid.uuid5(build.GUID_NAMESPACE,
                                                        f"demo_fmu:{build.source_hash(DEMO)}"))
     assert md.generationDateAndTime == "1980-01-01T00:00:00Z"
 
