@@ -400,8 +400,60 @@ def _observer_constants(gains: ObserverGains, h: float):
 
 @functools.lru_cache(maxsize=4096)
 def _observer_forcing(gains: ObserverGains, h: float, omega_e_bytes: bytes) -> np.ndarray:
-    """Psi(omega_e) = int_0^h expm(A (h - s)) [I; 0] expm(S(omega_e) s) ds (6x3), exact."""
-    return _readonly(_forcing(gains, h, np.frombuffer(omega_e_bytes, dtype=float)))
+    """Psi(omega_e) = int_0^h expm(A (h - s)) [I; 0] expm(S(omega_e) s) ds (6x3), exact: in closed
+    form when the gains allow it (:func:`_forcing_closed`), else the 9x9 exponential."""
+    w_e = np.frombuffer(omega_e_bytes, dtype=float)
+    closed = _forcing_closed(gains, h, w_e)
+    return _readonly(closed if closed is not None else _forcing(gains, h, w_e))
+
+
+def _roots(k1: float, k2: float, h: float):
+    """Eigenvalues (l1, l2) of [[0, -k1], [1, -k2]], or None when too close for the divided difference
+    (the criterion of :func:`_axis_roots`)."""
+    disc = k2 * k2 - 4.0 * k1
+    if disc > 0.0:
+        l1 = complex(-(k2 + math.sqrt(disc)) / 2.0)
+        l2 = k1 / l1
+    else:
+        w = math.sqrt(-disc) / 2.0
+        l1, l2 = complex(-k2 / 2.0, w), complex(-k2 / 2.0, -w)
+    if abs(l1 - l2) * h < 1e-3 or abs(l1 - l2) < 1e-3 * max(abs(l1), abs(l2)):
+        return None
+    return l1, l2
+
+
+def _forcing_closed(gains: ObserverGains, h: float, omega_e: np.ndarray) -> np.ndarray | None:
+    """Psi(omega_e) for diagonal gains and any earth-frame rate, without a matrix exponential.
+
+    With omega = |omega_e|, n = omega_e / omega, Rodrigues gives expm(S(omega_e) s) = n n^T +
+    cos(omega s) (I - n n^T) + sin(omega s) S(n); axis i of the (decoupled, diagonal-gain) observer
+    then needs G_i = int_0^h expm(A_i (h - s)) e_1 ds (Psi_0's) and the complex F_i = int_0^h
+    expm(A_i (h - s)) e_1 exp(i omega s) ds of :func:`_planar_forcing_closed`:
+    Psi[(z_i, x_i), j] = G_i n_i n_j + Re F_i (delta_ij - n_i n_j) + Im F_i S(n)_ij. For
+    omega_e = [0, 0, r] this is the planar closed form. None when the gains are not diagonal or an
+    axis has (nearly) repeated eigenvalues."""
+    k10, k20 = gains.K10_m, gains.K20_m
+    if np.count_nonzero(k10 - np.diag(np.diag(k10))) or np.count_nonzero(k20 - np.diag(np.diag(k20))):
+        return None
+    omega = math.sqrt(float(omega_e @ omega_e))
+    if omega == 0.0:
+        return None
+    roots = [_roots(float(k10[i, i]), float(k20[i, i]), h) for i in range(3)]
+    if any(r is None for r in roots):
+        return None
+    n = omega_e / omega
+    P0 = _observer_constants(gains, h)[2]
+    rot = complex(math.cos(omega * h), math.sin(omega * h))
+    Sn = skew(n)
+    nn = np.outer(n, n)
+    out = np.empty((6, 3))
+    for i, (l1, l2) in enumerate(roots):
+        f1 = h * rot * _phi1((l1 - 1j * omega) * h)
+        f2 = h * rot * _phi1((l2 - 1j * omega) * h)
+        dd = (f1 - f2) / (l1 - l2)
+        for row, F, G in ((i, f1 - l1 * dd, P0[i, i]), (3 + i, dd, P0[3 + i, i])):
+            out[row] = G * nn[i] + F.real * (_I3[i] - nn[i]) + F.imag * Sn[i]
+    return out
 
 
 @functools.lru_cache(maxsize=64)

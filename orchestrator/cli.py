@@ -5,7 +5,8 @@
 - ``auv-cosim run [SCENARIO] [--algorithm gauss-seidel|jacobi] [--out DIR]`` -- co-simulate through
   the FMUs; writes DIR/results.csv, DIR/indices.json and plots
 - ``auv-cosim validate PATH`` -- check an FMU or an SSP archive
-- ``auv-cosim mission`` -- the same mission in-process (no FMI), the four controller cases
+- ``auv-cosim mission [--dof 3|6]`` -- the same mission in-process (no FMI), the four controller cases;
+  ``--dof 6`` runs the 6-DOF code path (the diving mission, or the planar one of a 3-DOF set)
 - ``auv-cosim reproduce [--out DIR]`` -- the paper's Tables 1-2, figures and report, through the FMUs
 - ``auv-cosim bench [--json]`` -- performance figures measured in one run (ratios, medians)
 - ``auv-cosim sweep SPEC [--scheduler tcp://...]`` -- Monte Carlo / grid studies on a pool or a Dask cluster
@@ -17,9 +18,10 @@ import json
 import sys
 
 from auvcosim.models import sensors as sn
-from auvcosim.models.errors import ModelError
+from auvcosim.models.errors import ModelError, ParameterError
 from auvcosim.orchestrator.auv.auv_system import default_fmu_dir, ensure_fmus
 from auvcosim.orchestrator.auv.closed_loop import ControllerCase, MissionConfig, run_closed_loop
+from auvcosim.orchestrator.auv.closed_loop6 import SIXDOF_SET, Mission6Config, Plant6, run_closed_loop6
 from auvcosim.orchestrator.auv.runner import run_scenario, scenario_experiment, scenario_system
 from auvcosim.orchestrator.auv.scenario import Scenario, load_scenario
 from auvcosim.orchestrator.auv.sweep import add_sweep_arguments, sweep_command
@@ -33,15 +35,14 @@ from auvcosim.orchestrator.study.reproduce import ReproduceConfig, reproduce
 
 
 def _cmd_mission(args) -> int:
-    noise = sn.SensorConfig(seed=args.seed) if args.noise else sn.NO_NOISE
-    if args.position_noise and args.noise:
-        noise = noise.with_values(bound_x=args.position_noise, bound_y=args.position_noise)
-    base = MissionConfig(parameter_set=args.parameter_set, sensors=noise, duration=args.duration,
-                         observer=args.observer if args.observer != "none" else "nonlinear",
-                         use_observer=args.observer != "none")
-    cases = list(ControllerCase) if args.case == "all" else [ControllerCase[args.case.upper()]]
+    if args.dof == 6:
+        return _cmd_mission6(args)
+    if args.parameter_set == SIXDOF_SET or args.plant is not None:
+        raise ParameterError(f"--parameter-set {SIXDOF_SET} and --plant need --dof 6", "mission options")
+    base = _mission3_config(args, args.parameter_set or "paper")
+    cases = _cases(args)
     rows = {}
-    print(f"in-process mission: parameter set {args.parameter_set!r}, noise {'on (seed %d)' % args.seed if args.noise else 'off'}, "
+    print(f"in-process mission: parameter set {base.parameter_set!r}, noise {'on (seed %d)' % args.seed if args.noise else 'off'}, "
           f"observer {base.observer.value if base.use_observer else 'not used'}, {base.duration:g} s at {1 / base.step:g} Hz, {base.n_steps} samples")
     print(f"{'case':<16}{'J_uv (m/s)^2':>14}{'J_r (deg/s)^2':>15}{'J_psi deg^2':>13}{'J_tau 1e6':>12}{'wall s':>8}")
     for case in cases:
@@ -50,6 +51,54 @@ def _cmd_mission(args) -> int:
         rows[case.name.lower()] = dict(J, wall_time_s=res.wall_time)
         print(f"{case.label:<16}{J['J_uv']:>14.4e}{J['J_r']:>15.4e}{J['J_psi']:>13.4e}{J['J_tau']:>12.4e}"
               f"{res.wall_time:>8.2f}")
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(rows, fh, indent=2)
+    return 0
+
+
+def _cases(args) -> list:
+    return list(ControllerCase) if args.case == "all" else [ControllerCase[args.case.upper()]]
+
+
+def _mission3_config(args, parameter_set: str) -> MissionConfig:
+    noise = sn.SensorConfig(seed=args.seed) if args.noise else sn.NO_NOISE
+    if args.position_noise and args.noise:
+        noise = noise.with_values(bound_x=args.position_noise, bound_y=args.position_noise)
+    return MissionConfig(parameter_set=parameter_set, sensors=noise, duration=args.duration,
+                         observer=args.observer if args.observer != "none" else "nonlinear",
+                         use_observer=args.observer != "none")
+
+
+def _cmd_mission6(args) -> int:
+    """``mission --dof 6``: the 6-DOF mission of the item-1 set, or a 3-DOF set's planar mission through
+    the 6-DOF code path (the same indices as ``--dof 3`` to rounding)."""
+    name = args.parameter_set or SIXDOF_SET
+    plant = Plant6.parse(args.plant or "appendix_a")
+    if name == SIXDOF_SET:
+        base3 = _mission3_config(args, "paper")      # noise, observer, duration as for --dof 3
+        from auvcosim.models.sensors6 import Sensor6Config
+
+        base = Mission6Config(plant=plant, sensors=Sensor6Config(planar=base3.sensors), duration=base3.duration,
+                              observer=base3.observer, use_observer=base3.use_observer)
+        what = f"6-DOF diving mission, parameter set {name!r}, plant {plant.value!r}"
+    else:
+        if plant is not Plant6.APPENDIX_A:
+            raise ParameterError(f"--plant {plant.value} needs --parameter-set {SIXDOF_SET}", "mission options")
+        base = Mission6Config.from_3dof(_mission3_config(args, name))
+        what = f"planar mission of parameter set {name!r} through the 6-DOF code path"
+    print(f"in-process {what}, noise {'on (seed %d)' % args.seed if args.noise else 'off'}, observer "
+          f"{base.observer.value if base.use_observer else 'not used'}, {base.duration:g} s at {1 / base.step:g} Hz, "
+          f"{base.n_steps} samples")
+    print(f"{'case':<16}{'J_uv (m/s)^2':>14}{'J_r (deg/s)^2':>15}{'J_psi deg^2':>13}{'J_tau 1e6':>12}"
+          f"{'J_z m^2':>12}{'J_phi deg^2':>13}{'J_theta deg^2':>15}{'wall s':>8}")
+    rows = {}
+    for case in _cases(args):
+        res = run_closed_loop6(base.with_case(case))
+        J = res.indices
+        rows[case.name.lower()] = dict(J, wall_time_s=res.wall_time)
+        print(f"{case.label:<16}{J['J_uv']:>14.4e}{J['J_r']:>15.4e}{J['J_psi']:>13.4e}{J['J_tau']:>12.4e}"
+              f"{J['J_z']:>12.4e}{J['J_phi']:>13.4e}{J['J_theta']:>15.4e}{res.wall_time:>8.2f}")
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(rows, fh, indent=2)
@@ -181,8 +230,14 @@ def build_parser() -> argparse.ArgumentParser:
                                    "J_tau (800 samples for the default 400 s).")
     m.add_argument("--case", default="all", choices=["all", "asb_adaptive", "asb_perfect", "dcal_adaptive",
                                                      "dcal_perfect"], help="controller case (default: all four)")
-    m.add_argument("--parameter-set", default="paper", choices=["paper", "healey_lienard"],
-                   help="vehicle parameter set (default: paper)")
+    m.add_argument("--dof", type=int, default=3, choices=[3, 6],
+                   help="3: the planar loop (default); 6: the 6-DOF code path -- the diving mission of the 6-DOF "
+                        "NPS AUV II, or with a 3-DOF --parameter-set its planar mission")
+    m.add_argument("--parameter-set", default=None, choices=["paper", "healey_lienard", SIXDOF_SET],
+                   help=f"vehicle parameter set (default: paper; with --dof 6: {SIXDOF_SET}, the 6-DOF NPS AUV II)")
+    m.add_argument("--plant", default=None, choices=[p.value for p in Plant6],
+                   help="with --dof 6 and the 6-DOF set: integrate the Appendix-A model (default) or the full "
+                        "Healey & Lienard equations (the true vehicle)")
     m.add_argument("--noise", action="store_true", help="add the measurement noise (51)-(54)")
     m.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
     m.add_argument("--observer", default="none", choices=["none", "nonlinear", "kalman", "acc-filter"],

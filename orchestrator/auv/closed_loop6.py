@@ -15,6 +15,11 @@ Two kinds of mission:
   (:meth:`Mission6Config.from_3dof`): the 6-DOF embedding of the set (:func:`sixdof_from_nps`),
   way-points at depth 0, no noise on the added channels (the paper's noise (50)-(53) has none); it
   gives the 3-DOF loop's indices to rounding (tested to 1e-9 relative).
+
+Integration: classical RK4 with 0.1 s sub-steps (five per sample) by default; on the ASB-adaptive
+diving mission the seven indices are then within 2e-6 (relative) of a 0.0125 s reference, for both
+plants (measured; 0.25 s gives 8e-5, 0.5 s 1e-3). The planar mission of a 3-DOF set keeps that
+set's integrator settings (0.05 s), so that it is the 3-DOF loop's computation.
 """
 from __future__ import annotations
 
@@ -53,10 +58,10 @@ MISSION6_LAMBDA = (0.1, 0.1, 0.3, 0.1, 0.3, 0.1)
 MISSION6_K_D = (5000.0, 5000.0, 13000.0, 5000.0, 27000.0, 5000.0)
 MISSION6_CONTROLLER = c6.Controller6Config(Lambda=MISSION6_LAMBDA, K_D=MISSION6_K_D)
 
-#: The diving-and-steering mission [m] (x north, y east, z down): dive to 10 m on the first leg,
-#: a zig-zag between 10 and 20 m depth, climb back to 5 m. About 400 s at 1 m/s.
-DIVE_WAYPOINTS = ((0.0, 0.0, 0.0), (60.0, 0.0, 10.0), (110.0, 40.0, 15.0), (160.0, 0.0, 20.0),
-                  (210.0, 40.0, 12.0), (260.0, 0.0, 10.0), (330.0, 0.0, 5.0))
+#: The diving-and-steering mission [m] (x north, y east, z down): dive to 10 m on the first leg, a
+#: zig-zag down to 20 m and back to 10 m, climb to 5 m on the last leg. 312 m of legs, finished in
+#: about 330 s at 1 m/s (the heading reference, w_n = 0.1 rad/s, needs legs this long to settle).
+DIVE_WAYPOINTS = ((0.0, 0.0, 0.0), (70.0, 0.0, 10.0), (140.0, 50.0, 20.0), (210.0, 0.0, 10.0), (280.0, 0.0, 5.0))
 
 
 class Plant6(enum.Enum):

@@ -163,3 +163,17 @@ def test_observer_in_3d_estimates_the_velocity_of_a_diving_turning_vehicle():
         acc = sixdof_nu_dot(x[:6], x[6:], tau, p)
     assert abs(x[3]) > 0.01 and abs(x[11]) > 0.01                               # it really rolls and turns
     assert errs[0] > 0.8 and max(errs[-40:]) < 0.02
+
+
+def test_observer_3d_forcing_in_closed_form_equals_the_exponential():
+    """The 3-D path's forcing term Psi(omega_e) (Rodrigues + per-axis closed form) against the 9x9
+    matrix exponential, for isotropic, diagonal and the paper's gains and rates from 1e-6 to 1 rad/s."""
+    rng = np.random.default_rng(11)
+    for g in (ob.PAPER_GAINS, ob.ObserverGains(K10=0.1, K20=1.0), ob.ObserverGains(K10=(0.1, 0.01, 0.2), K20=(1, 0.5, 2))):
+        for _ in range(30):
+            w = rng.normal(size=3) * 10.0 ** rng.uniform(-6, 0)
+            for h in (0.1, 0.5):
+                a, b = ob._forcing_closed(g, h, w), ob._forcing(g, h, w)
+                np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-14 * np.abs(b).max())
+    assert ob._forcing_closed(ob.ObserverGains(K10=[[0.1, 0.01, 0], [0.01, 0.1, 0], [0, 0, 0.1]]), 0.5,
+                              np.array([0.0, 0.1, 0.2])) is None                    # non-diagonal: exponential
