@@ -126,32 +126,40 @@ def desired6(state, hout: gd.GuidanceOutputs, params: Guidance6Parameters) -> np
                      hout.udot_d, hout.vdot_d, zdd, 0.0, thdd, hout.rdot_d])
 
 
+def vertical_commands(sampled, params: Guidance6Parameters) -> tuple[float, float]:
+    """(z_c [m], theta_c [rad]) held over [t_k, t_k+1): the active way-point's depth (the last one's once
+    finished) and the clipped flight-path angle -atan2(z_d', u_d) of the filter state at t_k.
+    ``sampled``: the state after the way-point switching at t_k (:func:`guidance6_sample`)."""
+    k = min(int(sampled[7]), len(params.depths) - 1)
+    if params.theta_max == 0.0:
+        return params.depths[k], 0.0
+    u_d = float(sampled[1])
+    theta_c = -math.atan2(float(sampled[_NH + 2]), u_d)
+    return params.depths[k], max(-params.theta_max, min(params.theta_max, theta_c))
+
+
 def guidance6_sample(state, x_m: float, y_m: float, params: Guidance6Parameters):
-    """Way-point switching, LOS, depth and pitch commands at t_k; returns (sampled state, horizontal
-    outputs, desired (18,), commands (z_c, theta_c)). The filters are still at t_k."""
+    """Way-point switching, LOS at t_k; returns (sampled state, horizontal outputs, desired (18,)).
+    The filters are still at t_k; :func:`guidance6_propagate` advances them (the pair equals
+    :func:`guidance6_step`, the split a co-simulation block needs: h is known only at the next doStep)."""
     st = np.asarray(state, dtype=float)
     if st.shape != (N_GUIDANCE6_STATES,):
         raise ParameterError(f"3-D guidance state has shape {st.shape}, expected ({N_GUIDANCE6_STATES},) "
                              f"{GUIDANCE6_STATE_NAMES}", "3-D guidance state")
     hs, hout = gd.guidance_sample(st[:_NH], x_m, y_m, params.horizontal)
-    k = min(int(hout.wp_index), len(params.depths) - 1)
-    z_c = params.depths[k]
-    zd_d, u_d = float(st[_NH + 2]), hout.u_d
-    theta_c = -math.atan2(zd_d, u_d) if params.theta_max > 0.0 else 0.0
-    theta_c = max(-params.theta_max, min(params.theta_max, theta_c))
     sampled = np.concatenate((hs, st[_NH:]))
-    return sampled, hout, desired6(st, hout, params), (z_c, theta_c)
+    return sampled, hout, desired6(st, hout, params)
 
 
-def guidance6_propagate(sampled, commands, h: float, params: Guidance6Parameters) -> np.ndarray:
-    """Filters from t_k to t_k + h (exact ZOH) with the commands held; ``commands`` = (z_c, theta_c)."""
+def guidance6_propagate(sampled, h: float, params: Guidance6Parameters) -> np.ndarray:
+    """Filters from t_k to t_k + h (exact ZOH) with the commands of :func:`vertical_commands` held."""
     new = np.array(sampled, dtype=float)
     new[:_NH] = gd.guidance_propagate(sampled[:_NH], h, params.horizontal)
     Phi, Gam = gd.discrete_matrices(float(h), params.zeta, params.w_n, params.T, params.T_f)
     Ph, Gh = Phi[4:7, 4:7], Gam[4:7, 2]          # the heading chain (41)/(36): the same equations
-    z_c, theta_c = commands
-    new[_NH:_NH + 3] = Ph @ sampled[_NH:_NH + 3] + Gh * float(z_c)
-    new[_NH + 3:_NH + 6] = Ph @ sampled[_NH + 3:_NH + 6] + Gh * float(theta_c)
+    z_c, theta_c = vertical_commands(sampled, params)
+    new[_NH:_NH + 3] = Ph @ sampled[_NH:_NH + 3] + Gh * z_c
+    new[_NH + 3:_NH + 6] = Ph @ sampled[_NH + 3:_NH + 6] + Gh * theta_c
     return new
 
 
@@ -160,5 +168,5 @@ def guidance6_step(state, x_m: float, y_m: float, h: float, params: Guidance6Par
 
     state : (16,) at t_k (not modified); x_m, y_m : measured horizontal position [m]; h > 0 [s].
     """
-    sampled, hout, des, cmd = guidance6_sample(state, x_m, y_m, params)
-    return guidance6_propagate(sampled, cmd, h, params), hout, des
+    sampled, hout, des = guidance6_sample(state, x_m, y_m, params)
+    return guidance6_propagate(sampled, h, params), hout, des

@@ -380,3 +380,50 @@ def hl_rhs(t: float, x, tau, p: HealeyLienardPlant = HL_PLANT) -> np.ndarray:
 
 #: The item-1 set with the defaults (U0 = 1 m/s, Healey & Lienard linearisation).
 NPSAUV_6DOF = npsauv_appendix_a()
+
+#: Names of the 6-DOF parameter sets, in the order of the plant/controller FMUs' ``parameter_set``
+#: codes: the item-1 set, then the 6-DOF embeddings (:func:`.sixdof.sixdof_from_nps`) of the 3-DOF sets.
+SIXDOF_SET = "npsauv_6dof"
+SIXDOF_PARAMETER_SETS = (SIXDOF_SET, "paper", "healey_lienard")
+
+
+def sixdof_parameter_set(name: str) -> SixDOFParameters:
+    """The 6-DOF set named ``name`` (:data:`SIXDOF_PARAMETER_SETS`)."""
+    from .params import PARAMETER_SETS
+    from .sixdof import sixdof_from_nps
+
+    if name == SIXDOF_SET:
+        return NPSAUV_6DOF
+    if name in PARAMETER_SETS:
+        return sixdof_from_nps(PARAMETER_SETS[name])
+    raise ParameterError(f"parameter_set = {name!r} is not one of {list(SIXDOF_PARAMETER_SETS)}")
+
+
+class Plant6(enum.Enum):
+    """Which 6-DOF plant is integrated (order = the plant FMU's ``plant`` code)."""
+
+    APPENDIX_A = "appendix_a"          # item 1: the controllers' own model structure
+    HEALEY_LIENARD = "healey_lienard"  # item 2: the full Healey & Lienard equations (true vehicle)
+
+    @classmethod
+    def parse(cls, value) -> "Plant6":
+        if isinstance(value, cls):
+            return value
+        try:
+            return cls(str(value).lower())
+        except ValueError:
+            raise ParameterError(f"plant = {value!r} is not one of {[m.value for m in cls]}") from None
+
+
+def plant6_functions(plant: Plant6, parameter_set_name: str):
+    """(rhs, nu_dot, p) of a 6-DOF plant: ``rhs(t, x, tau, p)``, ``nu_dot(eta, nu, tau, p)``.
+    The Healey & Lienard plant exists for the NPS AUV II set only (ParameterError otherwise)."""
+    from .sixdof import sixdof_nu_dot, sixdof_rhs
+
+    plant = Plant6.parse(plant)
+    if plant is Plant6.HEALEY_LIENARD:
+        if parameter_set_name != SIXDOF_SET:
+            raise ParameterError(f"plant = 'healey_lienard' needs parameter_set = {SIXDOF_SET!r} (got "
+                                 f"{parameter_set_name!r}): the true vehicle is the NPS AUV II")
+        return hl_rhs, hl_nu_dot, HL_PLANT
+    return sixdof_rhs, sixdof_nu_dot, sixdof_parameter_set(parameter_set_name)

@@ -23,7 +23,6 @@ set's integrator settings (0.05 s), so that it is the 3-DOF loop's computation.
 """
 from __future__ import annotations
 
-import enum
 import math
 import time
 from dataclasses import dataclass, field, replace
@@ -38,15 +37,11 @@ from auvcosim.models import sensors6 as s6
 from auvcosim.models.errors import ParameterError, check_range
 from auvcosim.models.indices6 import performance_indices6
 from auvcosim.models.integration import IntegratorConfig, integrate_step
-from auvcosim.models.npsauv6 import HL_PLANT, NPSAUV_6DOF, hl_nu_dot, hl_rhs
-from auvcosim.models.params import PARAMETER_SETS, parameter_set
+from auvcosim.models.npsauv6 import SIXDOF_SET, Plant6, plant6_functions, sixdof_parameter_set
 from auvcosim.models.regressor6 import RegressorStructure
-from auvcosim.models.sixdof import SixDOFParameters, sixdof_from_nps, sixdof_nu_dot, sixdof_rhs
+from auvcosim.models.sixdof import SixDOFParameters, sixdof_from_nps
 
 from .closed_loop import ControllerCase, MissionConfig, ObserverKind
-
-#: Name of the item-1 set (the default of ``mission --dof 6``).
-SIXDOF_SET = "npsauv_6dof"
 
 #: Gains of the 6-DOF mission. Surge, sway, yaw: the paper's Lambda = 0.1, K_D = 5000. Heave and pitch
 #: (the paper is silent): K_D = 0.55 M_ii, the bandwidth K_D / M of the paper's yaw channel
@@ -62,31 +57,6 @@ MISSION6_CONTROLLER = c6.Controller6Config(Lambda=MISSION6_LAMBDA, K_D=MISSION6_
 #: zig-zag down to 20 m and back to 10 m, climb to 5 m on the last leg. 312 m of legs, finished in
 #: about 330 s at 1 m/s (the heading reference, w_n = 0.1 rad/s, needs legs this long to settle).
 DIVE_WAYPOINTS = ((0.0, 0.0, 0.0), (70.0, 0.0, 10.0), (140.0, 50.0, 20.0), (210.0, 0.0, 10.0), (280.0, 0.0, 5.0))
-
-
-class Plant6(enum.Enum):
-    """Which 6-DOF plant is integrated."""
-
-    APPENDIX_A = "appendix_a"          # item 1: the controllers' own model structure
-    HEALEY_LIENARD = "healey_lienard"  # item 2: the full Healey & Lienard equations (true vehicle)
-
-    @classmethod
-    def parse(cls, value) -> "Plant6":
-        if isinstance(value, cls):
-            return value
-        try:
-            return cls(str(value).lower())
-        except ValueError:
-            raise ParameterError(f"plant = {value!r} is not one of {[m.value for m in cls]}") from None
-
-
-def sixdof_parameter_set(name: str) -> SixDOFParameters:
-    """The 6-DOF set of a name: the item-1 set, or the embedding of a 3-DOF set."""
-    if name == SIXDOF_SET:
-        return NPSAUV_6DOF
-    if name in PARAMETER_SETS:
-        return sixdof_from_nps(parameter_set(name))
-    raise ParameterError(f"parameter_set = {name!r} is not one of {[SIXDOF_SET] + sorted(PARAMETER_SETS)}")
 
 
 @dataclass(frozen=True)
@@ -131,9 +101,11 @@ class Mission6Config:
             p = sixdof_parameter_set(self.parameter_set)
         except ParameterError as exc:
             problems.extend(exc.problems)
-        if self.plant is Plant6.HEALEY_LIENARD and self.parameter_set != SIXDOF_SET:
-            problems.append(f"plant = 'healey_lienard' needs parameter_set = {SIXDOF_SET!r} "
-                            f"(got {self.parameter_set!r}): the true vehicle is the NPS AUV II")
+        if p is not None and isinstance(self.plant, Plant6):
+            try:
+                plant6_functions(self.plant, self.parameter_set)
+            except ParameterError as exc:
+                problems.extend(exc.problems)
         check_range("duration", self.duration, problems, lo=0.0, lo_open=True, unit="s")
         check_range("step", self.step, problems, lo=0.0, lo_open=True, unit="s")
         check_range("theta0_factor", self.theta0_factor, problems)
@@ -222,10 +194,7 @@ def run_closed_loop6(cfg: Mission6Config = Mission6Config()) -> Mission6Result:
     t_wall = time.perf_counter()
     p = cfg.vehicle_params
     S = cfg.structure
-    if cfg.plant is Plant6.HEALEY_LIENARD:
-        rhs, acc_fn, pp = hl_rhs, hl_nu_dot, HL_PLANT
-    else:
-        rhs, acc_fn, pp = sixdof_rhs, sixdof_nu_dot, p
+    rhs, acc_fn, pp = plant6_functions(cfg.plant, cfg.parameter_set)
     gp = cfg.guidance()
     h, n = cfg.step, cfg.n_steps
     x = np.array(cfg.initial_state, dtype=float)

@@ -1,0 +1,150 @@
+"""6-DOF controller FMU: ASB (28)-(31) and DCAL (32)-(35) through T(eta), adaptive or fixed-parameter.
+
+Wraps ``auvcosim.models.control6``. ``position[k]`` selects, per DOF, a position-controlled coordinate
+(row k of J(eta)) or a velocity-controlled one (default: u, v velocity; z, phi, theta, psi position).
+theta holds the independent entries of M and D of ``parameter_set`` (``models.regressor6``): 31 for
+the 6-DOF NPS AUV II, 14 for the embeddings of the 3-DOF sets; the vectors ``Gamma``, ``theta0``,
+``theta_bar`` and ``theta_hat`` have MAX_THETA entries of which the first ``n_theta`` (an output) are
+used. g(eta) of the set is compensated (known). Timing as the 3-DOF controller FMU: tau at a
+communication point uses the inputs sampled there (direct feedthrough) and the current estimate; the
+estimate advances by forward Euler over the next step with the inputs stored in ``held`` (declared
+state), by the same function call the in-process loop makes.
+"""
+from operator import attrgetter
+
+import numpy as np
+
+from auvcosim.fmus.interface import Causality, InterfaceSlave, Var, Variability, VarType, array_vars, real_params
+from auvcosim.models import control6 as c6
+from auvcosim.models import controllers as ctl
+from auvcosim.models.npsauv6 import NPSAUV_6DOF, SIXDOF_PARAMETER_SETS, sixdof_parameter_set
+from auvcosim.models.regressor6 import RegressorStructure
+
+LAWS = (ctl.ControlLaw.ASB, ctl.ControlLaw.DCAL)
+MODIFICATIONS = (ctl.Modification.NONE, ctl.Modification.SIGMA, ctl.Modification.E1)
+_STRUCTURE0 = RegressorStructure.of(NPSAUV_6DOF)
+MAX_THETA = _STRUCTURE0.size
+_P, _I, _O = Causality.parameter, Causality.input, Causality.output
+_FIXED, _CONT = Variability.fixed, Variability.continuous
+_DOF = ("surge", "sway", "heave", "roll", "pitch", "yaw")
+_POS_UNITS = ("m", "m", "m", "rad", "rad", "rad")
+_RATE_UNITS = ("m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s")
+_ACC_UNITS = ("m/s2", "m/s2", "m/s2", "rad/s2", "rad/s2", "rad/s2")
+MEASURED_NAMES = ("x_m", "y_m", "z_m", "phi_m", "theta_m", "psi_m", "u_m", "v_m", "w_m", "p_m", "q_m", "r_m")
+_DESIRED = tuple(f"{v}[{k}]" for v in ("pos_d", "rate_d", "acc_d") for k in range(1, 7))
+_INPUTS = _DESIRED + MEASURED_NAMES
+_GET_MEASURED = attrgetter(*MEASURED_NAMES)
+_THETA0 = [float(t) for t in _STRUCTURE0.theta(NPSAUV_6DOF)]
+_THETA_LABELS = tuple(f"{n} of the npsauv_6dof set" for n in _STRUCTURE0.names)
+_GAIN_UNITS = ("N.s/m", "N.s/m", "N.s/m", "N.m.s", "N.m.s", "N.m.s")
+
+INTERFACE = (
+    Var("law", _P, _FIXED, VarType.Integer, 0, min=0, max=1, description="0 = ASB (30)-(31), 1 = DCAL (32)-(35)"),
+    Var("adaptive", _P, _FIXED, VarType.Boolean, True,
+        description="true: update theta^ by (31)/(35); false: fixed theta^ = theta0"),
+    Var("parameter_set", _P, _FIXED, VarType.Integer, 0, min=0, max=len(SIXDOF_PARAMETER_SETS) - 1,
+        description="model of the regressor and g(eta): 0 = npsauv_6dof, 1 = paper, 2 = healey_lienard (6-DOF embeddings)"),
+    *(Var(f"position_{d}", _P, _FIXED, VarType.Boolean, bool(b),
+          description=f"{d}: true -> position controlled (row of J(eta)), false -> velocity controlled")
+      for d, b in zip(_DOF, c6.MISSION_COORDINATES)),
+    *array_vars("Lambda", [0.1] * 6, _P, _FIXED, units="1/s", labels=_DOF, min=1e-9, max=1e6,
+                description="diagonal of Lambda (acts on position-controlled rows), paper 0.1 I"),
+    *array_vars("K_D", [5000.0] * 6, _P, _FIXED, units=_GAIN_UNITS, labels=_DOF, min=1e-9, max=1e12,
+                description="diagonal of K_D, paper 5000 I"),
+    Var("dcal_paper_gains", _P, _FIXED, VarType.Boolean, True,
+        description="DCAL: true -> K_p = Lambda K_D, K_d = K_D (33)-(34); false -> the K_p, K_d below"),
+    *array_vars("K_p", [500.0] * 6, _P, _FIXED, labels=_DOF, min=0.0, max=1e12,
+                description="DCAL position gain diagonal (used when dcal_paper_gains is false)"),
+    *array_vars("K_d", [5000.0] * 6, _P, _FIXED, labels=_DOF, min=1e-9, max=1e12,
+                description="DCAL velocity gain diagonal (used when dcal_paper_gains is false)"),
+    *array_vars("K_f", [0.0] * 6, _P, _FIXED, labels=_DOF, min=0.0, max=1e12,
+                description="DCAL nonlinear gain diagonal K_f, (35): 0"),
+    *array_vars("Gamma", [100.0] * MAX_THETA, _P, _FIXED, labels=_THETA_LABELS, min=0.0, max=1e15,
+                description="diagonal of Gamma (SI units of theta), paper 100 I; first n_theta used"),
+    *array_vars("theta0", _THETA0, _P, _FIXED, labels=_THETA_LABELS,
+                description="initial estimate theta^(0), first n_theta used (default: the npsauv_6dof theta)"),
+    Var("modification", _P, _FIXED, VarType.Integer, 0, min=0, max=2,
+        description="robust modification: 0 none, 1 sigma, 2 e1 (Narendra & Annaswamy 1987)"),
+    *real_params([("mod_gain", 0.0, "", "gain of the sigma- or e1-modification", 0.0, 1e9)]),
+    Var("theta_bar_is_theta0", _P, _FIXED, VarType.Boolean, True,
+        description="the modification pulls towards theta0 (true) or towards theta_bar (false)"),
+    *array_vars("theta_bar", _THETA0, _P, _FIXED, labels=_THETA_LABELS, description="prior estimate of the modification"),
+    *array_vars("pos_d", [0.0] * 6, _I, _CONT, units=_POS_UNITS, labels=_DOF, description="desired pose (guidance)"),
+    *array_vars("rate_d", [0.0] * 6, _I, _CONT, units=_RATE_UNITS, labels=_DOF, description="desired rates"),
+    *array_vars("acc_d", [0.0] * 6, _I, _CONT, units=_ACC_UNITS, labels=_DOF, description="desired accelerations"),
+    *(Var(n, _I, _CONT, VarType.Real, 0.0, unit=u, description=f"measured or estimated {n[:-2]}")
+      for n, u in zip(MEASURED_NAMES, _POS_UNITS + _RATE_UNITS)),
+    *(Var(f"tau_{n}", _O, _CONT, VarType.Real, 0.0, unit=u, depends_on=_INPUTS, description=f"generalised force {n}")
+      for n, u in zip("XYZKMN", ("N", "N", "N", "N.m", "N.m", "N.m"))),
+    Var("n_theta", _O, Variability.discrete, VarType.Integer, MAX_THETA, depends_on=(),
+        description="number of parameters of the set (entries of theta_hat in use)"),
+    *array_vars("theta_hat", [0.0] * MAX_THETA, _O, _CONT, labels=_THETA_LABELS, depends_on=(),
+                description="estimate used for the current tau (first n_theta)"),
+    *array_vars("s", [0.0] * 6, _O, _CONT, labels=_DOF, depends_on=_INPUTS, description="measure of tracking s, (28)"),
+    *array_vars("held", [0.0] * len(_INPUTS), Causality.local, _CONT, labels=_INPUTS,
+                description="inputs sampled at the last communication point"),
+)
+
+
+class AuvController6(InterfaceSlave):
+    """6-DOF ASB / DCAL controller (see module docstring)."""
+
+    INTERFACE = INTERFACE
+    MODEL_NAME = "AuvController6"
+
+    def _setup(self):
+        self._p = sixdof_parameter_set(SIXDOF_PARAMETER_SETS[self.parameter_set])
+        self._S = RegressorStructure.of(self._p)
+        n = self._S.size
+        self.n_theta = n
+        kw = {}
+        if not self.dcal_paper_gains:
+            kw.update(K_p=tuple(self.K_p), K_d=tuple(self.K_d))
+        mod = MODIFICATIONS[self.modification]
+        tbar = None
+        if mod is not ctl.Modification.NONE:
+            tbar = tuple(self.theta0[:n]) if self.theta_bar_is_theta0 else tuple(self.theta_bar[:n])
+        self._cfg = c6.Controller6Config(law=LAWS[self.law], adaptive=bool(self.adaptive),
+                                         position=tuple(bool(getattr(self, f"position_{d}")) for d in _DOF), Lambda=tuple(self.Lambda),
+                                         K_D=tuple(self.K_D), K_f=tuple(self.K_f), Gamma=np.array(self.Gamma[:n]),
+                                         modification=mod, mod_gain=self.mod_gain, theta_bar=tbar, **kw)
+
+    def _call(self, theta, held, h):
+        return c6.controller6_step(theta, held[:18], held[18:24], held[24:30], h, self._cfg, self._p, self._S)
+
+    def _sample(self, theta):
+        held = np.concatenate((self.pos_d, self.rate_d, self.acc_d, np.array(_GET_MEASURED(self), dtype=float)))
+        h = getattr(self, "_h_last", 0.5)
+        theta = np.array(theta, dtype=float)
+        theta_next, tau, s = self._call(theta, held, h)
+        self.tau_X, self.tau_Y, self.tau_Z, self.tau_K, self.tau_M, self.tau_N = (float(v) for v in tau)
+        self.s = np.array(s, dtype=float)
+        out = np.zeros(MAX_THETA)
+        out[:theta.size] = theta
+        self.theta_hat = out
+        self.held = held
+        self._next = (h, theta.tobytes(), held.tobytes(), theta_next)
+
+    def initialize(self):
+        self._setup()
+        self._sample(np.array(self.theta0[:self._S.size], dtype=float))
+
+    def step(self, current_time, step_size):
+        if not hasattr(self, "_cfg"):   # restored from an FMU state into a fresh instance
+            self._setup()
+        n = self._S.size
+        theta = np.array(self.theta_hat[:n])
+        cached = getattr(self, "_next", None)
+        if (cached is not None and cached[0] == step_size and cached[1] == theta.tobytes()
+                and cached[2] == self.held.tobytes()):
+            theta_next = cached[3]
+        else:
+            theta_next, _, _ = self._call(theta, self.held, step_size)
+        self._h_last = step_size
+        self._sample(theta_next)
+        return True
+
+    def _set_fmu_state(self, state):
+        super()._set_fmu_state(state)
+        vars(self).pop("_cfg", None)
+        vars(self).pop("_next", None)

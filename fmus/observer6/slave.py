@@ -1,0 +1,124 @@
+"""6-DOF observer FMU: linear-velocity estimation in 3-D from position, attitude, body rates and the
+accelerometer -- eqs. (10)-(11) with x in R^3, q = [phi, theta, psi] and omega = [p, q, r] measured.
+
+Wraps ``auvcosim.models.observers`` (its general 3-D path): method 0 -- nonlinear observer (10)-(11)
+with gains (20); method 1 -- Kalman-filter observer (12)-(17); method 2 -- nonlinear observer with the
+acceleration filter (25). a_c of (9) uses the measured rates, the lever arm r_a and g1(q) (6).
+Timing as the 3-DOF observer FMU (a one-sample predictor, no direct feedthrough): the inputs sampled
+at a communication point are stored (``y_held``, declared state) and drive the next doStep.
+"""
+from operator import attrgetter
+
+import numpy as np
+
+from auvcosim.fmus.interface import Causality, InterfaceSlave, Var, Variability, VarType, array_vars, real_params
+from auvcosim.models import observers as ob
+
+_P, _I, _O = Causality.parameter, Causality.input, Causality.output
+_FIXED, _CONT = Variability.fixed, Variability.continuous
+INPUT_NAMES = ("x_m", "y_m", "z_m", "phi_m", "theta_m", "psi_m", "p_m", "q_m", "r_m", "ax_m", "ay_m", "az_m")
+INPUT_UNITS = ("m", "m", "m", "rad", "rad", "rad", "rad/s", "rad/s", "rad/s", "m/s2", "m/s2", "m/s2")
+_GET_INPUTS = attrgetter(*INPUT_NAMES)
+N_STATE = len(ob.KALMAN_STATE_NAMES)
+_K = ob.KalmanConfig()
+_XYZ = ("x", "y", "z")
+
+INTERFACE = (
+    Var("method", _P, _FIXED, VarType.Integer, 0, min=0, max=2,
+        description="0 = nonlinear observer (10)-(11), 1 = Kalman filter (12)-(17), 2 = nonlinear with filter (25)"),
+    *array_vars("K10", [0.001] * 3, _P, _FIXED, units="1/s2", labels=_XYZ, min=1e-12, max=1e6,
+                description="diagonal of K10, eq. (20) (paper: 0.001 I)"),
+    *array_vars("K20", [1.0] * 3, _P, _FIXED, units="1/s", labels=_XYZ, min=1e-12, max=1e6,
+                description="diagonal of K20, eq. (20) (paper: 1.0 I)"),
+    *real_params([("T", 10.0, "s", "low-pass time constant of filter (25)", 1e-6, 1e6)]),
+    *array_vars("K00", [0.1] * 3, _P, _FIXED, units="1/s2", labels=_XYZ, min=1e-12, max=1e6,
+                description="diagonal of K00 of filter (25), K0 = K00 / T"),
+    *array_vars("Q", [float(q) for q in np.diag(_K.Q_m)], _P, _FIXED, labels=ob.OBSERVER_STATE_NAMES,
+                min=0.0, max=1e6, description="diagonal of the Kalman process-noise density Q"),
+    *array_vars("R", [float(r) for r in np.diag(_K.R_m)], _P, _FIXED, units="m2", labels=_XYZ,
+                min=1e-12, max=1e6, description="diagonal of the Kalman position-noise covariance R"),
+    *array_vars("P0", [float(p) for p in np.diag(_K.P0_m)], _P, _FIXED, labels=ob.OBSERVER_STATE_NAMES,
+                min=0.0, max=1e9, description="diagonal of the initial Kalman covariance P(0)"),
+    *real_params([
+        ("r_a_x", 0.0, "m", "accelerometer lever arm x_a, (4)", -100.0, 100.0),
+        ("r_a_y", 0.0, "m", "accelerometer lever arm y_a, (4)", -100.0, 100.0),
+        ("r_a_z", 0.0, "m", "accelerometer lever arm z_a, (4)", -100.0, 100.0),
+        ("g", ob.G_DEFAULT, "m/s2", "gravity in g1(q), (6)", 0.0, 100.0),
+        ("u_hat0", 0.0, "m/s", "initial surge velocity estimate", -20.0, 20.0),
+        ("v_hat0", 0.0, "m/s", "initial sway velocity estimate", -20.0, 20.0),
+        ("w_hat0", 0.0, "m/s", "initial heave velocity estimate", -20.0, 20.0),
+        ("x_hat0", 0.0, "m", "initial north position estimate", None, None),
+        ("y_hat0", 0.0, "m", "initial east position estimate", None, None),
+        ("z_hat0", 0.0, "m", "initial depth estimate", None, None),
+    ]),
+    *(Var(n, _I, _CONT, VarType.Real, 0.0, unit=u, description=f"measured {n[:-2]}")
+      for n, u in zip(INPUT_NAMES, INPUT_UNITS)),
+    *(Var(n, _O, _CONT, VarType.Real, 0.0, unit=u, depends_on=(), description=f"{n[0]} estimate at t (samples up to t - h)")
+      for n, u in zip(ob.OBSERVER_STATE_NAMES, ob.OBSERVER_STATE_UNITS)),
+    *array_vars("xi", [0.0] * N_STATE, Causality.local, _CONT, labels=ob.KALMAN_STATE_NAMES,
+                description="observer state (first 6, 9 or 27 elements used by method 0, 2, 1)"),
+    *array_vars("y_held", [0.0] * len(INPUT_NAMES), Causality.local, _CONT, units=INPUT_UNITS,
+                labels=INPUT_NAMES, description="inputs sampled at the last communication point"),
+)
+
+
+def _estimate(i):
+    return property(lambda self: float(self.xi[i]))
+
+
+class AuvObserver6(InterfaceSlave):
+    """3-D velocity observer (see module docstring)."""
+
+    INTERFACE = INTERFACE
+    MODEL_NAME = "AuvObserver6"
+
+    def _setup(self):
+        self._gains = ob.ObserverGains(K10=tuple(self.K10), K20=tuple(self.K20), T=self.T, K00=tuple(self.K00))
+        self._kalman = ob.KalmanConfig(Q=tuple(self.Q), R=tuple(self.R), P0=tuple(self.P0))
+
+    def _n_state(self) -> int:
+        return (len(ob.OBSERVER_STATE_NAMES), N_STATE, len(ob.ACC_OBSERVER_STATE_NAMES))[self.method]
+
+    def _sample_inputs(self):
+        self.y_held = np.array(_GET_INPUTS(self))
+
+    def initialize(self):
+        self._setup()
+        v0, x0 = (self.u_hat0, self.v_hat0, self.w_hat0), (self.x_hat0, self.y_hat0, self.z_hat0)
+        if self.method == 1:
+            st = ob.kalman_initial_state(v0, x0, self._kalman)
+        elif self.method == 2:
+            st = ob.acc_observer_initial_state(v0, x0)
+        else:
+            st = ob.observer_initial_state(v0, x0)
+        xi = np.zeros(N_STATE)
+        xi[:st.size] = st
+        self.xi = xi
+        self._sample_inputs()
+
+    def step(self, current_time, step_size):
+        if not hasattr(self, "_gains"):   # restored from an FMU state into a fresh instance
+            self._setup()
+        x, y, z, phi, theta, psi, p, q, r, ax, ay, az = self.y_held.tolist()
+        n = self._n_state()
+        st = self.xi[:n]
+        att, omega, pos = (phi, theta, psi), (p, q, r), (x, y, z)
+        if self.method == 2:
+            new = ob.acc_observer_step(st, pos, att, omega, step_size, self._gains)
+        else:
+            a_c = ob.acceleration_correction(att, omega, (0.0, 0.0, 0.0), (self.r_a_x, self.r_a_y, self.r_a_z), self.g)
+            args = (st, pos, att, omega, (ax, ay, az), a_c, step_size)
+            new = ob.kalman_step(*args, self._kalman) if self.method == 1 else ob.observer_step(*args, self._gains)
+        xi = np.zeros(N_STATE)
+        xi[:n] = new
+        self.xi = xi
+        self._sample_inputs()
+        return True
+
+    def _set_fmu_state(self, state):
+        super()._set_fmu_state(state)
+        vars(self).pop("_gains", None)   # parameters come back with the state: step() rebuilds the configuration
+
+
+for _i, _n in enumerate(ob.OBSERVER_STATE_NAMES):   # outputs: views of the estimate
+    setattr(AuvObserver6, _n, _estimate(_i))

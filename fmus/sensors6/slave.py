@@ -1,0 +1,107 @@
+"""6-DOF sensor FMU: every pose and velocity channel, the accelerometer (5) in full, bounded noise on
+every channel, sample-and-hold.
+
+Wraps ``auvcosim.models.sensors6`` (no physics here); the timing is the 3-DOF sensor FMU's: at every
+communication point (end of initialisation, end of each doStep(t, h)) the block samples its inputs
+(the true eta, nu, nu' at that point) and takes a new measurement when the point reaches the next
+sample instant k T_s (integer counter), else holds the last one (direct feedthrough). Noise: the
+nine channels of the 3-DOF block draw from PCG64(seed) exactly as that block does; the six added
+channels (z, phi, theta, w, p, q) draw from a second, independent stream (PCG64(seed) jumped), so
+they never change the planar channels' draws. Both generators' states are declared state
+(``state[17..36]``): FMU state save/restore continues the noise bit for bit.
+"""
+import math
+from operator import attrgetter
+
+import numpy as np
+
+from auvcosim.fmus.interface import Causality, InterfaceSlave, Var, Variability, VarType, array_vars, real_params
+from auvcosim.models import sensors as sn
+from auvcosim.models import sensors6 as s6
+
+_P, _I, _O = Causality.parameter, Causality.input, Causality.output
+_FIXED, _CONT = Variability.fixed, Variability.continuous
+_CHANNELS = ("x", "y", "psi", "u", "v", "r", "ax", "ay", "az")
+_ADDED = ("z", "phi", "theta", "w", "p", "q")
+_DEFAULT = sn.SensorConfig()
+_DEFAULT6 = s6.Sensor6Config()
+_GET_TRUTH = attrgetter(*s6.TRUTH6_NAMES)
+
+INTERFACE = (
+    *real_params([
+        ("bound_x", 0.0, "m", "position noise bound |eta_x|", 0.0, 1e3),
+        ("bound_y", 0.0, "m", "position noise bound |eta_y|", 0.0, 1e3),
+        ("bound_psi", _DEFAULT.bound_psi, "rad", "heading noise bound |eta_psi|, (50): 1 deg", 0.0, math.pi),
+        ("bound_u", _DEFAULT.bound_u, "m/s", "surge velocity noise bound |eta_u|, (51)", 0.0, 100.0),
+        ("bound_v", _DEFAULT.bound_v, "m/s", "sway velocity noise bound |eta_v|, (52)", 0.0, 100.0),
+        ("bound_r", _DEFAULT.bound_r, "rad/s", "yaw rate noise bound |eta_r|: 0.1 deg/s", 0.0, 10.0),
+        ("bound_ax", 0.0, "m/s2", "accelerometer noise bound, x", 0.0, 1e3),
+        ("bound_ay", 0.0, "m/s2", "accelerometer noise bound, y", 0.0, 1e3),
+        ("bound_az", 0.0, "m/s2", "accelerometer noise bound, z", 0.0, 1e3),
+        ("bound_z", _DEFAULT6.bound_z, "m", "depth noise bound (chosen: 0.1 m)", 0.0, 1e3),
+        ("bound_phi", _DEFAULT6.bound_phi, "rad", "roll noise bound (chosen: 0.5 deg)", 0.0, math.pi),
+        ("bound_theta", _DEFAULT6.bound_theta, "rad", "pitch noise bound (chosen: 0.5 deg)", 0.0, math.pi),
+        ("bound_w", _DEFAULT6.bound_w, "m/s", "heave velocity noise bound (chosen: 0.1 m/s)", 0.0, 100.0),
+        ("bound_p", _DEFAULT6.bound_p, "rad/s", "roll rate noise bound (chosen: 0.1 deg/s)", 0.0, 10.0),
+        ("bound_q", _DEFAULT6.bound_q, "rad/s", "pitch rate noise bound (chosen: 0.1 deg/s)", 0.0, 10.0),
+    ]),
+    Var("noise_enabled", _P, _FIXED, VarType.Boolean, True, description="master switch of all noise"),
+    *(Var(f"enable_{c}", _P, _FIXED, VarType.Boolean, True, description=f"noise on channel {c}")
+      for c in _CHANNELS),
+    Var("enable_added", _P, _FIXED, VarType.Boolean, True,
+        description="noise on the added channels z, phi, theta, w, p, q"),
+    Var("seed", _P, _FIXED, VarType.Integer, 0, min=0, max=2 ** 31 - 1, description="PCG64 seed of the noise"),
+    *real_params([
+        ("sample_period", 0.5, "s", "sample period T_s (2 Hz in the paper)", 1e-6, 1e6),
+        ("r_a_x", 0.0, "m", "accelerometer lever arm x_a, (4)", -100.0, 100.0),
+        ("r_a_y", 0.0, "m", "accelerometer lever arm y_a, (4)", -100.0, 100.0),
+        ("r_a_z", 0.0, "m", "accelerometer lever arm z_a, (4)", -100.0, 100.0),
+        ("g", 9.81, "m/s2", "gravity in g1(q), (6)", 0.0, 100.0),
+    ]),
+    *(Var(n, _I, _CONT, VarType.Real, 0.0, unit=u, description=f"true {n}")
+      for n, u in zip(s6.TRUTH6_NAMES, s6.TRUTH6_UNITS)),
+    *(Var(n, _O, _CONT, VarType.Real, 0.0, unit=u, depends_on=None, description=f"measured {n[:-2]} (held sample)")
+      for n, u in zip(s6.MEASUREMENT6_NAMES, s6.MEASUREMENT6_UNITS)),
+    *array_vars("state", [0.0] * s6.STATE6_SIZE, Causality.local, _CONT, labels=s6.STATE6_NAMES,
+                description="sensor state: held measurement, next sample index, the two generators' words"),
+)
+
+
+class AuvSensors6(InterfaceSlave):
+    """6-DOF noise + sample-and-hold sensor block (see module docstring)."""
+
+    INTERFACE = INTERFACE
+    MODEL_NAME = "AuvSensors6"
+
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        self._t0 = float(start_time)
+
+    def _config(self) -> s6.Sensor6Config:
+        cfg = getattr(self, "_cfg", None)
+        if cfg is None:
+            kw = {f"bound_{c}": getattr(self, f"bound_{c}") for c in _CHANNELS}
+            kw.update({f"enable_{c}": getattr(self, f"enable_{c}") for c in _CHANNELS})
+            planar = sn.SensorConfig(noise_enabled=self.noise_enabled, seed=self.seed, sample_period=self.sample_period,
+                                     r_a=(self.r_a_x, self.r_a_y, self.r_a_z), g=self.g, **kw)
+            cfg = s6.Sensor6Config(planar=planar, enable_added=bool(self.enable_added),
+                                   **{f"bound_{c}": getattr(self, f"bound_{c}") for c in _ADDED})
+            self._cfg = cfg
+        return cfg
+
+    def _sample(self, t):
+        state, meas = s6.sensor6_step(self.state, np.array(_GET_TRUTH(self)), t, self._config())
+        vars(self).update(zip(s6.MEASUREMENT6_NAMES, meas.tolist()))   # plain float attributes
+        self.state = state
+
+    def initialize(self):
+        self._cfg = None
+        self.state = s6.sensor6_initial_state(self._config())
+        self._sample(getattr(self, "_t0", 0.0))
+
+    def step(self, current_time, step_size):
+        self._sample(current_time + step_size)
+        return True
+
+    def _set_fmu_state(self, state):
+        super()._set_fmu_state(state)
+        self._cfg = None   # parameters come back with the state: _config() rebuilds the configuration
