@@ -72,7 +72,8 @@ CASES = [(fmu, var) for fmu, iface in INTERFACES.items() for var in iface
 
 
 def test_the_table_covers_every_fmu_and_is_not_trivial():
-    assert set(INTERFACES) == {"plant", "sensors", "observer", "guidance", "controller", "reference"}
+    assert set(INTERFACES) == {"plant", "sensors", "observer", "guidance", "controller", "reference",
+                               "plant6", "sensors6", "observer6", "guidance6", "controller6"}
     per_fmu = {fmu: sum(1 for f, _ in CASES if f == fmu) for fmu in INTERFACES}
     assert all(n >= 4 for n in per_fmu.values()), per_fmu   # the reference FMU has 4 parameters
     n_values = sum(len(bad_values(v)) for _, v in CASES)
