@@ -32,6 +32,7 @@ from auvcosim.orchestrator.cosim.master import Algorithm
 from auvcosim.orchestrator.cosim.ssp import export_ssp, load_ssp
 from auvcosim.orchestrator.study.bench import add_bench_arguments, bench_command
 from auvcosim.orchestrator.study.reproduce import ReproduceConfig, reproduce
+from auvcosim.orchestrator.study.reproduce6 import Reproduce6Config, reproduce6
 
 
 def _cmd_mission(args) -> int:
@@ -198,6 +199,8 @@ def _cmd_validate(args) -> int:
 
 
 def _cmd_reproduce(args) -> int:
+    if args.dof == 6:
+        return _cmd_reproduce6(args)
     cfg = ReproduceConfig(seeds=args.seeds, workers=args.workers)
     progress, close = _progress("reproduce")
     try:
@@ -214,6 +217,21 @@ def _cmd_reproduce(args) -> int:
     print(f"report: {args.out}/report.md")
     if summary["failed_jobs"]:
         print(f"auv-cosim: {len(summary['failed_jobs'])} runs failed: {sorted(summary['failed_jobs'])}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _cmd_reproduce6(args) -> int:
+    summary = reproduce6(args.out, Reproduce6Config(), args.fmu_dir)
+    print(f"6-DOF study written to {args.out}/ in {summary['wall_time_s']:.1f} s ({summary['cosimulations']} co-simulations)")
+    for title, key in (("Table 1 (no noise)", "table1"), ("Table 2 (noise)", "table2")):
+        print(title)
+        print(f"{'':21}{'ASB adapt.':>12}{'ASB perf.':>12}{'DCAL adapt.':>12}{'DCAL perf.':>12}")
+        for row, cells in summary["tables"][key].items():
+            print(f"{row:<21}" + "".join(f"{c:>12.12}" for c in cells))
+    print(f"report: {args.out}/report.md")
+    if summary["failed"]:
+        print(f"auv-cosim: {len(summary['failed'])} runs failed: {summary['failed']}", file=sys.stderr)
         return 1
     return 0
 
@@ -282,6 +300,9 @@ def build_parser() -> argparse.ArgumentParser:
                                    "noise seeds through the five FMUs, and write table1.csv, table2.csv, the figures "
                                    "and report.md into DIR.")
     r.add_argument("--out", default="reproduction", metavar="DIR", help="output folder (default: ./reproduction)")
+    r.add_argument("--dof", type=int, default=3, choices=[3, 6],
+                   help="3: the paper's planar study (default); 6: the 6-DOF study of the diving NPS AUV II "
+                        "(tables, robustness, drift, figures, report)")
     r.add_argument("--seeds", type=int, default=20, help="noise seeds of the Monte Carlo table (default 20)")
     r.add_argument("--workers", type=int, default=None, help="worker processes (default: CPU count)")
     r.add_argument("--fmu-dir", metavar="DIR", help="where the FMUs are built (default as for build-fmus)")

@@ -1,0 +1,66 @@
+"""The 6-DOF study (orchestrator/study/reproduce6.py, drift6.py): the drift prediction against the
+measurement, and ``reproduce --dof 6`` on a short horizon."""
+import csv
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from auvcosim.models import sensors as sn
+from auvcosim.models import sensors6 as s6
+from auvcosim.orchestrator.auv.closed_loop6 import Mission6Config
+from auvcosim.orchestrator.cli import main
+from auvcosim.orchestrator.study.drift6 import cruise_mission6, measure_drift_rate6, predicted_drift_rate6
+from auvcosim.orchestrator.study.reproduce6 import degree_gamma
+
+NOISE6 = s6.Sensor6Config(planar=sn.PAPER_NOISE)
+
+
+@pytest.fixture(scope="module")
+def drift_runs():
+    base = Mission6Config(sensors=NOISE6)
+    out = {}
+    for law in ("asb", "dcal"):
+        ctrl = replace(base.controller, law=law, Gamma=degree_gamma(base))
+        cm = cruise_mission6(replace(base, controller=ctrl), duration=150.0)
+        out[law] = (cm, predicted_drift_rate6(cm), measure_drift_rate6(cm, seeds=range(4)))
+    return out
+
+
+def test_asb_rotational_estimates_drift_at_the_predicted_rate(drift_runs):
+    cm, pred, meas = drift_runs["asb"]
+    names = cm.structure.names
+    for name in ("M[q,q]", "M[r,r]", "D_l[q,q]", "D_l[r,r]"):
+        k = names.index(name)
+        assert pred.rate[k] > 0.0                                                  # upwards, like 3-DOF theta3, theta6
+        tol = max(4.0 * meas.std_error[k], 0.1 * abs(pred.rate[k]))
+        assert meas.rate[k] == pytest.approx(pred.rate[k], abs=tol), name
+        assert pred.direct[k] > 0.0                                                # the noise products' share
+
+
+def test_dcal_has_no_noise_driven_drift(drift_runs):
+    cm, pred, meas = drift_runs["dcal"]
+    assert np.all(pred.direct == 0.0)
+    asb = drift_runs["asb"][1]
+    th = np.abs(cm.true_theta())
+    assert np.max(np.abs(pred.rate) / th) < 1e-6 * np.max(np.abs(asb.rate) / th) + 1e-12
+    k = cm.structure.names.index("M[q,q]")
+    assert abs(meas.rate[k]) < 0.05 * drift_runs["asb"][2].rate[k]
+
+
+def test_reproduce_dof6_writes_the_study(tmp_path, capsys, monkeypatch):
+    from auvcosim.orchestrator.study import reproduce6 as r6
+
+    monkeypatch.setattr(r6, "Reproduce6Config", lambda: r6.Reproduce6Config(duration=30.0, drift_seeds=2,
+                                                                            drift_duration=30.0))
+    assert main(["reproduce", "--dof", "6", "--out", str(tmp_path)]) == 0
+    for f in ("table1.csv", "table2.csv", "robustness_table1.csv", "robustness_table2.csv", "drift_variants.csv",
+              "drift_rates.csv", "report.md", "results.json", "path3d.png", "depth.png", "attitude.png", "errors.png",
+              "estimates.png"):
+        assert (tmp_path / f).stat().st_size > 0, f
+    rows = list(csv.reader((tmp_path / "table1.csv").open()))
+    assert rows[0] == ["index", "ASB adaptive", "ASB perfect", "DCAL adaptive", "DCAL perfect"]
+    assert [r[0] for r in rows[1:]] == ["J_uv", "J_r", "J_psi", "J_tau", "J_z", "J_phi", "J_theta"]
+    assert all(math.isfinite(float(c)) for r in rows[1:] for c in r[1:])
+    assert "6-DOF study written" in capsys.readouterr().out
