@@ -54,7 +54,8 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 from .errors import ParameterError, check_range
-from .sixdof import SixDOFParameters, added_mass_from_sname, coriolis_force, coriolis_matrix, kinematics_rhs, restoring
+from .sixdof import (SixDOFParameters, rows_times, added_mass_from_sname, coriolis_force_floats, coriolis_matrix,
+                     kinematics_floats, restoring, restoring_floats, rk4_floats, sparse_rows)
 
 #: Where the numbers come from (recorded with every run).
 SOURCE = "Healey & Lienard (1993) via Fossen's MSS VESSELS/npsauv.m"
@@ -214,7 +215,12 @@ def hl_forces(nu, c: HealeyLienardCoefficients = HL_COEFFICIENTS) -> np.ndarray:
     restoring forces and the fin/propeller forces (module docstring for the two corrected
     cross-flow signs). nu : shape (6,) -- [u, v, w, p, q, r] (m/s, rad/s).
     """
-    u, v, w, p, q, r = (float(x) for x in nu)
+    return np.array(hl_forces_floats([float(x) for x in nu], c))
+
+
+def hl_forces_floats(nu, c: HealeyLienardCoefficients = HL_COEFFICIENTS) -> list:
+    """:func:`hl_forces` on Python floats (nu: 6 floats), a list of 6 floats."""
+    u, v, w, p, q, r = nu
     r2, r3, r4, r5 = c.r(2), c.r(3), c.r(4), c.r(5)
     X = (r3 * (c.Xvr * v * r + c.Xwq * w * q + c.Xvp * v * p)
          + r4 * (c.Xqq * q * q + c.Xrr * r * r + c.Xpr * p * r + c.Xpp * p * p)
@@ -235,7 +241,7 @@ def hl_forces(nu, c: HealeyLienardCoefficients = HL_COEFFICIENTS) -> np.ndarray:
          + r4 * (c.Np * u * p + c.Nr * u * r + c.Nvq * v * q + c.Nwp * w * p + c.Nwr * w * r)
          + r5 * (c.Npq * p * q + c.Nqr * q * r))
     cf = cross_flow_forces(v, w, q, r, c)
-    return np.array([X, Y + cf[0], Z + cf[1], K, Mm + cf[2], N + cf[3]])
+    return [X, Y + cf[0], Z + cf[1], K, Mm + cf[2], N + cf[3]]
 
 
 def cross_flow_forces(v: float, w: float, q: float, r: float,
@@ -339,6 +345,7 @@ class HealeyLienardPlant:
     rigid: SixDOFParameters = field(init=False, repr=False)
     M: np.ndarray = field(init=False, repr=False)
     M_inv: np.ndarray = field(init=False, repr=False)
+    float_program: tuple = field(init=False, repr=False)   # rows of M_RB, M^-1, g coefficients (hl_rhs)
 
     def __post_init__(self):
         c = self.coefficients
@@ -350,6 +357,8 @@ class HealeyLienardPlant:
         object.__setattr__(self, "rigid", rigid)
         object.__setattr__(self, "M", M)
         object.__setattr__(self, "M_inv", Mi)
+        object.__setattr__(self, "float_program", (sparse_rows(rigid.M_RB), sparse_rows(Mi),
+                                                   rigid.restoring_coefficients))
 
     @property
     def W(self) -> float:
@@ -363,19 +372,35 @@ class HealeyLienardPlant:
 HL_PLANT = HealeyLienardPlant()
 
 
+def _hl_accel(phi, theta, nu, tau, p: HealeyLienardPlant) -> list:
+    """nu' = M^-1 (tau + f_HL(nu) - C_RB(nu) nu - g(eta)) on Python floats."""
+    MRB_rows, Mi_rows, gc = p.float_program
+    fh = hl_forces_floats(nu, p.coefficients)
+    crb = coriolis_force_floats(MRB_rows, nu)
+    g = restoring_floats(phi, theta, gc)
+    return rows_times(Mi_rows, [tau[i] + fh[i] - crb[i] - g[i] for i in range(6)])
+
+
 def hl_nu_dot(eta, nu, tau, p: HealeyLienardPlant = HL_PLANT) -> np.ndarray:
     """nu' = M^-1 (tau + f_HL(nu) - C_RB(nu) nu - g(eta)), shape (6,)."""
-    nu = np.asarray(nu, dtype=float)
-    f = (np.asarray(tau, dtype=float) + hl_forces(nu, p.coefficients)
-         - coriolis_force(p.rigid.M_RB, nu) - restoring(eta, p.rigid))
-    return p.M_inv @ f
+    return np.array(_hl_accel(float(eta[3]), float(eta[4]), [float(c) for c in nu], [float(c) for c in tau], p))
+
+
+def _hl_deriv(x, tau, p) -> list:
+    return list(kinematics_floats(x)) + _hl_accel(x[3], x[4], x[6:12], tau, p)
 
 
 def hl_rhs(t: float, x, tau, p: HealeyLienardPlant = HL_PLANT) -> np.ndarray:
     """Pure right-hand side of item 2, layout of :data:`.sixdof.STATE_NAMES` (eta, nu), shape (12,)."""
-    x = np.asarray(x, dtype=float)
-    eta, nu = x[:6], x[6:]
-    return np.concatenate((kinematics_rhs(eta, nu), hl_nu_dot(eta, nu, tau, p)))
+    return np.array(_hl_deriv([float(c) for c in x], [float(c) for c in tau], p))
+
+
+def _hl_rk4(t0: float, x0, h: float, tau, p: HealeyLienardPlant, n_sub: int) -> np.ndarray:
+    """Fast private path of ``rk4_step(hl_rhs, ...)``, bit-identical (:func:`.sixdof.rk4_floats`)."""
+    return rk4_floats(_hl_deriv, x0, h, tau, p, n_sub)
+
+
+hl_rhs._rk4_fast = _hl_rk4
 
 
 #: The item-1 set with the defaults (U0 = 1 m/s, Healey & Lienard linearisation).

@@ -153,6 +153,7 @@ class SixDOFParameters:
     M: np.ndarray = field(init=False, repr=False)       # M = M_RB + M_A, eq. (56)
     M_inv: np.ndarray = field(init=False, repr=False)   # M^-1 (6, 6)
     restoring_coefficients: tuple = field(init=False, repr=False)  # (W - B, W r_G - B r_B) of (58) [N, N m]
+    float_program: tuple = field(init=False, repr=False)  # rows of M, M^-1, D_l, D_q for :func:`sixdof_rhs`
 
     def __post_init__(self):
         problems: list[str] = []
@@ -234,6 +235,9 @@ class SixDOFParameters:
         (xg, yg, zg), (xb, yb, zb) = arrays["r_G"].tolist(), arrays["r_B"].tolist()
         object.__setattr__(self, "restoring_coefficients",
                            (W - B, xg * W - xb * B, yg * W - yb * B, zg * W - zb * B))
+        object.__setattr__(self, "float_program", (sparse_rows(self.M), sparse_rows(self.M_inv),
+                                                   sparse_rows(self.D_l), sparse_rows(self.D_q),
+                                                   self.restoring_coefficients))
 
     def __eq__(self, other):
         if other.__class__ is not self.__class__:
@@ -315,20 +319,67 @@ def restoring(eta, p: SixDOFParameters) -> np.ndarray:
     ])
 
 
+def sparse_rows(A) -> tuple:
+    """The non-zero entries of a matrix row by row, ``((j, a_ij), ...)`` per row i, as Python floats."""
+    A = np.asarray(A, dtype=float)
+    return tuple(tuple((j, float(A[i, j])) for j in range(A.shape[1]) if A[i, j] != 0.0) for i in range(A.shape[0]))
+
+
+def rows_times(rows, x) -> list:
+    """sum_j a_ij x_j per row (``rows`` from :func:`sparse_rows`), in ascending j, on Python floats."""
+    out = []
+    for row in rows:
+        acc = 0.0
+        for j, a in row:
+            acc += a * x[j]
+        out.append(acc)
+    return out
+
+
+def coriolis_force_floats(M_rows, nu) -> tuple:
+    """C(nu) nu of (57) without forming C, ``[omega x a, v x a + omega x b]`` with [a; b] = M nu (M given
+    by :func:`sparse_rows`), on Python floats; nu a sequence of 6 floats."""
+    a0, a1, a2, b0, b1, b2 = rows_times(M_rows, nu)
+    v0, v1, v2, w0, w1, w2 = nu
+    return (w1 * a2 - w2 * a1, w2 * a0 - w0 * a2, w0 * a1 - w1 * a0,
+            (v1 * a2 - v2 * a1) + (w1 * b2 - w2 * b1),
+            (v2 * a0 - v0 * a2) + (w2 * b0 - w0 * b2),
+            (v0 * a1 - v1 * a0) + (w0 * b1 - w1 * b0))
+
+
+def restoring_floats(phi: float, theta: float, coefficients) -> tuple:
+    """g(eta) of (58) (:func:`restoring`) on Python floats from (W - B, W r_G - B r_B)."""
+    sphi, cphi = math.sin(phi), math.cos(phi)
+    sth, cth = math.sin(theta), math.cos(theta)
+    dWB, cx, cy, cz = coefficients
+    return (dWB * sth, -dWB * cth * sphi, -dWB * cth * cphi, -cy * cth * cphi + cz * cth * sphi,
+            cz * sth + cx * cth * cphi, -cx * cth * sphi - cy * sth)
+
+
+def _accel(phi, theta, nu, tau, program) -> list:
+    """nu' of eq. (1) on Python floats: M^-1 (tau - C(nu) nu - D_l nu - D_q (|nu| nu) - g(eta))."""
+    M_rows, Mi_rows, Dl_rows, Dq_rows, gc = program
+    cnu = coriolis_force_floats(M_rows, nu)
+    dl = rows_times(Dl_rows, nu)
+    dq = rows_times(Dq_rows, [abs(c) * c for c in nu])
+    g = restoring_floats(phi, theta, gc)
+    f = [tau[i] - cnu[i] - (dl[i] + dq[i]) - g[i] for i in range(6)]
+    return rows_times(Mi_rows, f)
+
+
 def sixdof_nu_dot(eta, nu, tau, p: SixDOFParameters) -> np.ndarray:
     """Body-fixed acceleration nu' = M^-1 (tau - C(nu) nu - D(nu) nu - g(eta)), eq. (1).
 
     eta : shape (6,);  nu : shape (6,);  tau : shape (6,) -- [X, Y, Z, K, M, N]
     returns : new ndarray shape (6,) (m/s^2, rad/s^2)
 
-    C(nu) nu is formed without the matrix, as ``[omega x a, v x a + omega x b]`` with [a; b] = M nu
-    (the product of :func:`coriolis_matrix` with nu, written out), and D(nu) nu as
-    ``D_l nu + D_q (|nu| * nu)``: the same quantities, a few times faster than the matrices.
+    Computed on Python floats from the non-zero entries of M, M^-1, D_l, D_q (``p.float_program``):
+    C(nu) nu as ``[omega x a, v x a + omega x b]`` with [a; b] = M nu (the product of
+    :func:`coriolis_matrix` with nu, written out) and D(nu) nu as ``D_l nu + D_q (|nu| * nu)``.
     """
-    nu = np.asarray(nu, dtype=float)
-    f = (np.asarray(tau, dtype=float) - coriolis_force(p.M, nu) - (p.D_l @ nu + p.D_q @ (np.abs(nu) * nu))
-         - restoring(eta, p))
-    return p.M_inv @ f
+    nu_f = [float(c) for c in nu]
+    tau_f = [float(c) for c in tau]
+    return np.array(_accel(float(eta[3]), float(eta[4]), nu_f, tau_f, p.float_program))
 
 
 def coriolis_force(M, nu) -> np.ndarray:
@@ -336,36 +387,37 @@ def coriolis_force(M, nu) -> np.ndarray:
 
     M : ndarray (6, 6) symmetric;  nu : ndarray (6,). Equals ``coriolis_matrix(M, nu) @ nu`` to rounding.
     """
-    nu = np.asarray(nu, dtype=float)
-    a0, a1, a2, b0, b1, b2 = (M @ nu).tolist()
-    v0, v1, v2, w0, w1, w2 = nu.tolist()
-    return np.array([w1 * a2 - w2 * a1, w2 * a0 - w0 * a2, w0 * a1 - w1 * a0,
-                     (v1 * a2 - v2 * a1) + (w1 * b2 - w2 * b1),
-                     (v2 * a0 - v0 * a2) + (w2 * b0 - w0 * b2),
-                     (v0 * a1 - v1 * a0) + (w0 * b1 - w1 * b0)])
+    return np.array(coriolis_force_floats(sparse_rows(M), [float(c) for c in nu]))
 
 
-def kinematics_rhs(eta, nu) -> np.ndarray:
-    """eta' = J(eta) nu, eq. (59), written out (J1 (60), J2 (61)); shape (6,).
+def kinematics_floats(x) -> tuple:
+    """eta' = J(eta) nu, eq. (59), written out (J1 (60), J2 (61)), for x = [eta, nu] as 12 Python floats.
 
     raises : ValueError at pitch theta = +-pi/2 (as :func:`.kinematics.J2`)
     """
-    phi, th, psi = float(eta[3]), float(eta[4]), float(eta[5])
-    u, v, w, pp, q, r = nu.tolist() if type(nu) is np.ndarray else (float(c) for c in nu)
+    phi, th, psi = x[3], x[4], x[5]
+    u, v, w, pp, q, r = x[6:12]
     cphi, sphi = math.cos(phi), math.sin(phi)
     cth, sth = math.cos(th), math.sin(th)
     cpsi, spsi = math.cos(psi), math.sin(psi)
     if abs(cth) < 1e-12:
         raise ValueError(f"J2: pitch theta = {th!r} rad is at the Euler-angle singularity +-pi/2")
     tth = sth / cth
-    return np.array([
-        cpsi * cth * u + (-spsi * cphi + cpsi * sth * sphi) * v + (spsi * sphi + cpsi * cphi * sth) * w,
-        spsi * cth * u + (cpsi * cphi + sphi * sth * spsi) * v + (-cpsi * sphi + sth * spsi * cphi) * w,
-        -sth * u + cth * sphi * v + cth * cphi * w,
-        pp + sphi * tth * q + cphi * tth * r,
-        cphi * q - sphi * r,
-        sphi / cth * q + cphi / cth * r,
-    ])
+    return (cpsi * cth * u + (-spsi * cphi + cpsi * sth * sphi) * v + (spsi * sphi + cpsi * cphi * sth) * w,
+            spsi * cth * u + (cpsi * cphi + sphi * sth * spsi) * v + (-cpsi * sphi + sth * spsi * cphi) * w,
+            -sth * u + cth * sphi * v + cth * cphi * w,
+            pp + sphi * tth * q + cphi * tth * r,
+            cphi * q - sphi * r,
+            sphi / cth * q + cphi / cth * r)
+
+
+def kinematics_rhs(eta, nu) -> np.ndarray:
+    """eta' = J(eta) nu, eq. (59), shape (6,) (:func:`kinematics_floats`)."""
+    return np.array(kinematics_floats([float(c) for c in eta] + [float(c) for c in nu]))
+
+
+def _sixdof_deriv(x, tau, p) -> list:
+    return list(kinematics_floats(x)) + _accel(x[3], x[4], x[6:12], tau, p.float_program)
 
 
 def sixdof_rhs(t: float, x, tau, p: SixDOFParameters) -> np.ndarray:
@@ -377,9 +429,36 @@ def sixdof_rhs(t: float, x, tau, p: SixDOFParameters) -> np.ndarray:
     returns : new ndarray shape (12,) -- [eta', nu']
     raises : ValueError at pitch theta = +-pi/2
     """
-    x = np.asarray(x, dtype=float)
-    eta, nu = x[:6], x[6:]
-    return np.concatenate((kinematics_rhs(eta, nu), sixdof_nu_dot(eta, nu, tau, p)))
+    return np.array(_sixdof_deriv([float(c) for c in x], [float(c) for c in tau], p))
+
+
+def rk4_floats(deriv, x0, h: float, tau, p, n_sub: int) -> np.ndarray:
+    """Classical RK4 of :func:`.integration.rk4_step` on Python floats for a right-hand side
+    ``deriv(x: list, tau: list, p) -> list``: the same IEEE operations in the same order, element by
+    element, as rk4_step does on arrays (x + half k1, ..., x + dt/6 (k1 + 2 (k2 + k3) + k4)), so it is
+    bit-identical to rk4_step on ``f(t, x, u, p) = np.array(deriv(x, u, p))`` (tested)."""
+    x = [float(c) for c in x0]
+    tau = [float(c) for c in tau]
+    dt = h / n_sub
+    half = 0.5 * dt
+    sixth = dt / 6.0
+    n = len(x)
+    rng = range(n)
+    for _ in range(n_sub):
+        k1 = deriv(x, tau, p)
+        k2 = deriv([x[i] + half * k1[i] for i in rng], tau, p)
+        k3 = deriv([x[i] + half * k2[i] for i in rng], tau, p)
+        k4 = deriv([x[i] + dt * k3[i] for i in rng], tau, p)
+        x = [x[i] + sixth * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]) for i in rng]
+    return np.array(x)
+
+
+def _sixdof_rk4(t0: float, x0, h: float, tau, p: SixDOFParameters, n_sub: int) -> np.ndarray:
+    """Fast private path of ``rk4_step(sixdof_rhs, ...)`` (bit-identical, :func:`rk4_floats`)."""
+    return rk4_floats(_sixdof_deriv, x0, h, tau, p, n_sub)
+
+
+sixdof_rhs._rk4_fast = _sixdof_rk4
 
 
 def kinetic_energy(nu, p: SixDOFParameters) -> float:

@@ -9,6 +9,8 @@ One call of :func:`run_benchmarks` measures, each figure the median of ``repeats
 ``master_over_libcosim``   our master in Jacobi mode / libcosim, both from the same exported SSP file
                            to the same recorded variables (load + run, alternately timed).
 ``realtime_factor``        simulated seconds per wall second of one mission through the FMUs.
+``cosim_over_inprocess_6dof``, ``realtime_factor_6dof``   the same two for the 6-DOF diving mission
+                           (ASB adaptive, :class:`Mission6Config`) through the five 6-DOF FMUs.
 ``step_breakdown``         one communication step, mean wall time [s]: per FMU in doStep, get and
                            set, and the master's own bookkeeping (``Experiment(profile=True)``).
 ``reproduce_seconds``      wall time of the paper reproduction, only if ``auvcosim.orchestrator.study.reproduce``
@@ -34,7 +36,9 @@ import time
 from pathlib import Path
 
 from auvcosim.orchestrator.auv.auv_system import SIGNAL_MAP, auv_system, ensure_fmus, run_cosim
+from auvcosim.orchestrator.auv.auv_system6 import run_cosim6
 from auvcosim.orchestrator.auv.closed_loop import SIGNALS, MissionConfig, run_closed_loop
+from auvcosim.orchestrator.auv.closed_loop6 import Mission6Config, run_closed_loop6
 from auvcosim.orchestrator.auv.sweep import Engine, parse_sweep, run_sweep
 from auvcosim.orchestrator.cosim.foreign import run_libcosim
 from auvcosim.orchestrator.cosim.master import Algorithm, CoSimulation, Experiment, reuse_extractions
@@ -45,6 +49,7 @@ TARGETS = {
     "master_over_libcosim": ("<=", 1.0),
     "realtime_factor": (">=", 2000.0),
     "sweep_efficiency": (">=", 0.85),
+    "realtime_factor_6dof": (">=", 1000.0),
 }
 
 
@@ -90,6 +95,24 @@ def bench_cosim(cfg, fmus, repeats: int) -> dict:
         ratios.append(a / b)
     return {"cosim_over_inprocess": _median(ratios), "realtime_factor": cfg.duration / _median(cos),
             "cosim_s": _median(cos), "inprocess_s": _median(inp), "cosim_all_s": cos, "inprocess_all_s": inp}
+
+
+def bench_cosim6(duration: float, fmus, repeats: int) -> dict:
+    """cosim_over_inprocess_6dof and realtime_factor_6dof on the 6-DOF diving mission (ASB adaptive)."""
+    cfg = Mission6Config(duration=duration)
+    run_closed_loop6(cfg)
+    run_cosim6(cfg, fmus)                    # warm-up
+    cos, inp, ratios = [], [], []
+    for _ in range(repeats):
+        a, (_, raw) = _timed(run_cosim6, cfg, fmus)
+        if raw.status != "ok":
+            raise RuntimeError(f"6-DOF benchmark mission failed: {raw.error}")
+        b, _ = _timed(run_closed_loop6, cfg)
+        cos.append(a)
+        inp.append(b)
+        ratios.append(a / b)
+    return {"cosim_over_inprocess_6dof": _median(ratios), "realtime_factor_6dof": duration / _median(cos),
+            "cosim_6dof_s": _median(cos), "inprocess_6dof_s": _median(inp)}
 
 
 def bench_step_breakdown(cfg, fmus, repeats: int) -> dict:
@@ -291,6 +314,7 @@ def _run_benchmarks(fmus, fmu_dir, cfg, repeats, sweep_runs, sweep_duration, swe
     out = {"repeats": repeats, "mission_s": duration, "targets": {k: list(v) for k, v in TARGETS.items()},
            "machine": machine(), "notes": ["each FMU extracted once per content, shared by all processes (the master's default)"]}
     out.update(bench_cosim(cfg, fmus, repeats))
+    out.update(bench_cosim6(duration, fmus, repeats))
     out["step_breakdown"] = bench_step_breakdown(cfg, fmus, repeats)
     try:
         out["fmi_floor"] = bench_fmi_floor()
@@ -317,7 +341,7 @@ def format_table(res: dict) -> str:
     """The figures with their targets, the step breakdown and the machine, as text."""
     lines = [f"{'figure':<24} {'value':>12} {'target':>10}  ok", "-" * 54]
     for key in ("cosim_over_inprocess", "master_over_libcosim", "realtime_factor", "sweep_efficiency",
-                "reproduce_seconds"):
+                "reproduce_seconds", "cosim_over_inprocess_6dof", "realtime_factor_6dof"):
         val = res.get(key)
         target = TARGETS.get(key)
         tgt = f"{target[0]} {target[1]:g}" if target else ""
@@ -331,6 +355,9 @@ def format_table(res: dict) -> str:
     lines.append("")
     lines.append(f"one mission ({res['mission_s']:g} s): through the FMUs {res['cosim_s']:.3f} s, "
                  f"in-process {res['inprocess_s']:.3f} s (medians of {res['repeats']})")
+    if res.get("cosim_6dof_s") is not None:
+        lines.append(f"the 6-DOF diving mission: through the 6-DOF FMUs {res['cosim_6dof_s']:.3f} s, "
+                     f"in-process {res['inprocess_6dof_s']:.3f} s")
     if res.get("master_jacobi_s") is not None:
         lines.append(f"SSP, Jacobi: our master {res['master_jacobi_s']:.3f} s, libcosim {res['libcosim_s']:.3f} s")
     if res.get("sweep_1_worker_s") is not None:

@@ -182,3 +182,19 @@ def test_healey_lienard_pure_surge_is_drag_only_and_rhs_is_pure():
 def test_bad_nominal_speed_is_a_clear_error():
     with pytest.raises(ParameterError, match="U0"):
         npsauv_appendix_a(U0=0.0)
+
+
+def test_fast_rk4_paths_are_the_generic_rk4_bit_for_bit():
+    """integrate_step takes the float RK4 of sixdof_rhs / hl_rhs (``_rk4_fast``): the same bits as the
+    generic rk4_step on the public right-hand sides."""
+    from auvcosim.models.integration import IntegratorConfig, integrate_step
+
+    rng = np.random.default_rng(6)
+    for rhs, p in ((sixdof_rhs, P), (hl_rhs, HL_PLANT)):
+        assert getattr(rhs, "_rk4_fast", None) is not None
+        for _ in range(30):
+            x = np.concatenate((rng.normal(size=3) * 10, rng.uniform(-0.5, 0.5, 3), random_nu(rng, 0.5)))
+            tau = rng.normal(size=6) * 500.0
+            a = integrate_step(rhs, 0.0, x, 0.5, tau, p, IntegratorConfig(max_step=0.1))
+            b = rk4_step(rhs, 0.0, x, 0.5, tau, p, 5)
+            assert np.array_equal(a, b)

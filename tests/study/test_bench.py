@@ -110,9 +110,11 @@ def test_benchmarks_smoke(built_fmus):
     fmu_dir = next(iter(built_fmus.values())).parent
     res = run_benchmarks(repeats=1, duration=5.0, sweep_runs=2, sweep_duration=2.0, fmu_dir=fmu_dir,
                          reproduce=False, libcosim=pytest.importorskip("libcosimpy") is not None)
-    for key in ("cosim_over_inprocess", "master_over_libcosim", "realtime_factor", "sweep_efficiency"):
+    for key in ("cosim_over_inprocess", "master_over_libcosim", "realtime_factor", "sweep_efficiency",
+                "realtime_factor_6dof"):
         assert key in TARGETS
         assert isinstance(res[key], float) and math.isfinite(res[key]) and res[key] > 0, key
+    assert res["cosim_over_inprocess_6dof"] > 0 and math.isfinite(res["cosim_over_inprocess_6dof"])
     assert res["reproduce_seconds"] is None and any("reproduce" in n for n in res["notes"])
     assert res["machine"]["cpu_count"] >= 1 and res["machine"]["numpy"]
     sb = res["step_breakdown"]
