@@ -80,3 +80,13 @@ def test_plant6_true_vehicle_with_an_embedding_set_is_refused(fmu_dirs, fmi_inst
     with pytest.raises(FMICallException):
         inst.step()
     assert any("healey_lienard" in m and "npsauv_6dof" in m for _, m in inst.messages)
+
+
+@pytest.mark.parametrize("folder", FOLDERS6)
+def test_readme_interface_table_is_the_declaration(folder):
+    from auvcosim.fmus.interface import interface_table
+    from auvcosim.fmus.references import FMUS_ROOT, INTERFACE_BEGIN, INTERFACE_END, load_interface
+
+    text = (FMUS_ROOT / folder / "README.md").read_text()
+    block = text[text.index(INTERFACE_BEGIN) + len(INTERFACE_BEGIN):text.index(INTERFACE_END)]
+    assert block == "\n" + interface_table(load_interface(folder))
