@@ -90,3 +90,27 @@ def test_readme_interface_table_is_the_declaration(folder):
     text = (FMUS_ROOT / folder / "README.md").read_text()
     block = text[text.index(INTERFACE_BEGIN) + len(INTERFACE_BEGIN):text.index(INTERFACE_END)]
     assert block == "\n" + interface_table(load_interface(folder))
+
+
+_C_HOST_CASES6 = {  # folder: (input, value, output, steps)
+    "plant6": ("tau_Z", 400.0, "w", 6),
+    "sensors6": ("w", 1.5, "w_m", 6),
+    "observer6": ("z_m", 10.0, "z_hat", 6),
+    "guidance6": ("y_m", 30.0, "pos_d[6]", 6),
+    "controller6": ("rate_d[1]", 1.0, "tau_X", 6),
+}
+
+
+def test_c_host_runs_each_6dof_fmu_twice_and_exits_cleanly(c_host, fmu_dirs):
+    import fmpy
+
+    procs = {}
+    for folder, (inp, value, out, steps) in _C_HOST_CASES6.items():
+        var = {v.name: v for v in fmpy.read_model_description(str(fmu_dirs[folder])).modelVariables}
+        procs[folder] = c_host.run(fmu_dirs[folder], var[inp].valueReference, value, var[out].valueReference, steps)
+    for folder, (inp, value, out, steps) in _C_HOST_CASES6.items():
+        values = c_host.values(procs[folder])
+        ref = fmpy.simulate_fmu(str(fmu_dirs[folder]), start_values={inp: value}, stop_time=0.5 * steps,
+                                output_interval=0.5)[out][-1]
+        assert ref != 0.0, folder
+        assert values == [ref, ref], folder
