@@ -260,7 +260,7 @@ def _serial(tasks, on_row):
 
 def _worker_main(conn, run=None):
     """A pool worker: receive tasks, send ``run(task)`` (default :func:`run_task`), until it receives
-    None. It runs nothing but co-simulations, so it extracts each FMU once (master.reuse_extractions)."""
+    None. It runs nothing but co-simulations, so it extracts each FMU once (extraction.reuse_extractions)."""
 
     run = run or run_task
     fmu_paths_last()

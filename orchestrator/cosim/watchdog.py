@@ -39,11 +39,15 @@ from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
+from fmpy.fmi2 import FMU2Slave
 
 from . import errors as _errors
-from . import master
 from .errors import ConfigurationError, CosimError, SimulationError, StepTimeoutError
-from .master import CosimResult, CoSimulation, Experiment, System, check_system, fmu_paths_last, read_interface
+from .fmi import wrap_functions
+from .hygiene import fmu_paths_last
+from .interface import check_system, read_interface
+from .master import CoSimulation
+from .system import CosimResult, Experiment, System, recorded_variables
 
 # layout of the shared array written by the child
 _START, _INSTANCE, _FUNCTION, _TIME, _PHASE = range(5)
@@ -52,8 +56,6 @@ _PHASE_LOADING, _PHASE_STEPPING = 0.0, 1.0
 
 def _fmi_names() -> tuple:
     """The fmi2 functions of fmpy's FMU2Slave, in a fixed order (the code written to the shared array)."""
-    from fmpy.fmi2 import FMU2Slave
-
     return tuple(sorted(n for n in dir(FMU2Slave) if n.startswith("fmi2")))
 
 
@@ -122,11 +124,7 @@ def _unpack_error(packed) -> BaseException | None:
 def _record_plan(system: System, exp: Experiment):
     """The master's recorded columns: (names, [(instance, type, [vr], [col])])."""
     variables = {c.name: read_interface(c.fmu) for c in system.components}
-    if exp.record is None:
-        record = [(name, v.name) for name, (md, _) in variables.items() for v in md.modelVariables
-                  if v.causality == "output"]
-    else:
-        record = list(exp.record)
+    record = recorded_variables({name: md.modelVariables for name, (md, _) in variables.items()}, exp)
     plan: dict = {}
     for col, (a, b) in enumerate(record):
         v = variables[a][1].get(b)
@@ -141,12 +139,9 @@ def _record_plan(system: System, exp: Experiment):
 def _child_main(conn, shared, system: System, exp: Experiment, workdir: str) -> None:
     """Entry point of the child process (module level: ``spawn`` imports it)."""
     fmu_paths_last()
-    import fmpy.fmi2 as fmi2
-
     index = {c.name: float(i) for i, c in enumerate(system.components)}
     slaves: dict = {}
     first_step = [True]
-    base = fmi2.FMU2Slave
     codes = {name: float(i) for i, name in enumerate(_FMI_NAMES)}
 
     class Reported:
@@ -172,20 +167,11 @@ def _child_main(conn, shared, system: System, exp: Experiment, workdir: str) -> 
             finally:
                 shared[_START] = 0.0
 
-    init = base.__init__
-
-    def __init__(self, *args, **kwargs):
-        init(self, *args, **kwargs)
-        slaves[self.instanceName] = self
-        inst = index.get(self.instanceName, -1.0)
-        for name, fn in list(self._functions.items()):
-            self._functions[name] = Reported(fn, name, inst)
-
-    # Every FMI call of fmpy goes through the instance's function table ``_functions`` (fmpy's own
-    # methods and a master calling the raw functions alike), so wrapping its entries sees them all.
-    # The class is patched, not subclassed: fmpy's constructors call super(FMU2Slave, self). This
-    # child exists for this one run only.
-    base.__init__ = __init__
+    def on_slave(slave) -> None:
+        # every FMI call of the instance goes through its function table: wrapping the entries sees them all
+        slaves[slave.instanceName] = slave
+        inst = index.get(slave.instanceName, -1.0)
+        wrap_functions(slave, lambda name, fn: Reported(fn, name, inst))
 
     try:
         names, plan = _record_plan(system, exp)
@@ -205,7 +191,7 @@ def _child_main(conn, shared, system: System, exp: Experiment, workdir: str) -> 
         def progress(k, n):
             send_row(k)
 
-        res = CoSimulation(system, workdir=workdir).run(exp, progress=progress)
+        res = CoSimulation(system, workdir=workdir, on_slave=on_slave).run(exp, progress=progress)
         error, res.error = res.error, None
         conn.send(("done", res, _pack_error(error)))
     except BaseException as exc:  # noqa: BLE001 -- reported to the parent, which raises it

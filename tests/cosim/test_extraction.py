@@ -1,4 +1,4 @@
-"""The extraction cache shared by content (master._ExtractedFMUs): atomic, repaired, swept."""
+"""The extraction cache shared by content (extraction._ExtractedFMUs): atomic, repaired, swept."""
 import multiprocessing
 import os
 import tempfile
@@ -7,27 +7,27 @@ from pathlib import Path
 
 import pytest
 
-from auvcosim.orchestrator.cosim import master
+from auvcosim.orchestrator.cosim import extraction
 
 
 @pytest.fixture
 def cache(tmp_path, monkeypatch):
     """A fresh cache object whose root lies under tmp_path."""
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
-    return master._ExtractedFMUs()
+    return extraction._ExtractedFMUs()
 
 
 def _extract_in_child(fmu, tmpdir, conn):
     tempfile.tempdir = tmpdir
-    conn.send(str(master._ExtractedFMUs().folder(fmu)))
+    conn.send(str(extraction._ExtractedFMUs().folder(fmu)))
     conn.close()
 
 
 def test_one_folder_per_content_complete_and_reused(cache, built_fmus):
     a = cache.folder(built_fmus["plant"])
-    assert (a / "modelDescription.xml").is_file() and (a / master._COMPLETE).is_file()
+    assert (a / "modelDescription.xml").is_file() and (a / extraction._COMPLETE).is_file()
     assert cache.folder(built_fmus["plant"]) == a
-    other = master._ExtractedFMUs()                     # another process's view of the same cache
+    other = extraction._ExtractedFMUs()                     # another process's view of the same cache
     assert other.folder(built_fmus["plant"]) == a
     assert cache.folder(built_fmus["sensors"]) != a
     assert not [p for p in cache.root().iterdir() if ".partial-" in p.name]
@@ -59,18 +59,18 @@ def test_concurrent_processes_share_one_extraction(tmp_path, built_fmus, monkeyp
 
 def test_a_damaged_folder_is_extracted_again(cache, built_fmus):
     a = cache.folder(built_fmus["plant"])
-    (a / master._COMPLETE).unlink()
+    (a / extraction._COMPLETE).unlink()
     (a / "modelDescription.xml").unlink()
-    fresh = master._ExtractedFMUs()
+    fresh = extraction._ExtractedFMUs()
     b = fresh.folder(built_fmus["plant"])
-    assert b == a and (b / "modelDescription.xml").is_file() and (b / master._COMPLETE).is_file()
+    assert b == a and (b / "modelDescription.xml").is_file() and (b / extraction._COMPLETE).is_file()
 
 
 def test_the_sweep_removes_unused_extractions_partials_and_dead_process_folders(cache, built_fmus):
     old = cache.folder(built_fmus["plant"])
     recent = cache.folder(built_fmus["sensors"])
-    stale = time.time() - master.CACHE_MAX_AGE_S - 60
-    os.utime(old / master._COMPLETE, (stale, stale))
+    stale = time.time() - extraction.CACHE_MAX_AGE_S - 60
+    os.utime(old / extraction._COMPLETE, (stale, stale))
     root = cache.root()
     partial = root / ".x.partial-abc"
     partial.mkdir()
@@ -79,7 +79,7 @@ def test_the_sweep_removes_unused_extractions_partials_and_dead_process_folders(
     dead.mkdir()
     alive = root / f"{os.getpid()}-mine"
     alive.mkdir()
-    master._sweep_cache(root)
+    extraction._sweep_cache(root)
     assert not old.exists() and not partial.exists() and not dead.exists()
     assert recent.exists() and alive.exists()
 
@@ -90,7 +90,7 @@ def test_an_extraction_named_like_a_process_folder_is_kept(cache, built_fmus, tm
     a = cache.folder(built_fmus["plant"])
     digits = a.with_name("2024-" + a.name.split("-", 1)[1])   # an FMU file called 2024.fmu
     shutil.copytree(a, digits)
-    master._sweep_cache(cache.root())
+    extraction._sweep_cache(cache.root())
     assert digits.exists() and a.exists()
 
 
@@ -100,7 +100,7 @@ def test_a_cache_root_owned_by_someone_else_is_not_used(tmp_path, monkeypatch, b
     shared = tmp_path / f"auvcosim-fmu-cache-{uid}"
     shared.mkdir(mode=0o777)
     os.chmod(shared, 0o777)                              # group/world writable: not ours to trust
-    cache = master._ExtractedFMUs()
+    cache = extraction._ExtractedFMUs()
     folder = cache.folder(built_fmus["plant"])
     assert shared not in folder.parents and (folder / "modelDescription.xml").is_file()
     assert folder.parent.name.startswith("auvcosim-fmu-cache-private-")

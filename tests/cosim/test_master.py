@@ -229,14 +229,14 @@ def test_fmus_are_extracted_once_per_process_by_default_and_per_run_on_request(b
     import tempfile
     from pathlib import Path
 
-    from auvcosim.orchestrator.cosim import master
+    from auvcosim.orchestrator.cosim import extraction, master
 
     system = auv_system(MissionConfig(duration=1.0), built_fmus)
     exp = Experiment(stop_time=1.0, record=(("plant", "x"),))
     first = CoSimulation(system).run(exp)
-    folders = dict(master._EXTRACTED._dirs)
+    folders = dict(extraction.EXTRACTED._dirs)
     second = CoSimulation(system).run(exp)
-    assert master._EXTRACTED._dirs == folders and len(folders) >= 5      # nothing extracted again
+    assert extraction.EXTRACTED._dirs == folders and len(folders) >= 5      # nothing extracted again
     assert all((f / "modelDescription.xml").is_file() and not f.name.endswith(".partial") for f in folders.values())
     assert np.array_equal(first.values, second.values)
     before = set(Path(tempfile.gettempdir()).glob("auvcosim-*"))
