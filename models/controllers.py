@@ -6,13 +6,13 @@ position (heading) controlled, and J(eta) = I (the paper, after (49)). Errors at
     u~ = u - u_d,  v~ = v - v_d,  r~ = r - r_d,  psi~ = wrap(psi - psi_d)
     s = [u~, v~, r~ + lambda psi~]                                                   (44)
 
-ASB, eqs. (30)-(31), (45), (46), (48) -- PAPER-NOTES: the first entries of v_r' are u_d', v_d':
+ASB, eqs. (30)-(31), (45), (46), (48) -- docs/paper-notes.md "Eq. (45)", "Eq. (48)": the first entries of v_r' are u_d', v_d':
 
     v_r  = [u_d, v_d, r_d - lambda psi~],   v_r' = [u_d', v_d', r_d' - lambda r~]
     tau  = Y(v_r', v_r, nu) theta^ - K_D s                                             (46)
     theta^' = -Gamma Y(v_r', v_r, nu)^T s                                              (48, an update *rate*)
 
-DCAL, eqs. (47), (49) and the general form of section 4.2 -- PAPER-NOTES: the regressor sees
+DCAL, eqs. (47), (49) and the general form of section 4.2 -- docs/paper-notes.md "Eqs. (47)-(49)": the regressor sees
 desired states only, Y_d = Y(v_d', v_d, v_d):
 
     e_p = [0, 0, psi~] (position errors of the position-controlled DOF),  e_v = [u~, v~, r~]
@@ -182,12 +182,12 @@ def controller_step(theta_hat, desired, measured, h: float, cfg: ControllerConfi
     if cfg.law is ControlLaw.ASB:
         nu = (float(measured[1]), float(measured[2]), float(measured[3]))
         vr = (u_d, v_d, r_d - lam * psi_e)                            # (30), (45)
-        vr_dot = (udot_d, vdot_d, rdot_d - lam * r_e)                 # (31), (45) with PAPER-NOTES fix
+        vr_dot = (udot_d, vdot_d, rdot_d - lam * r_e)                 # (31), (45) corrected (docs/paper-notes.md)
         Y = regressor(vr_dot, vr, nu)
         tau = Y @ theta_hat - a["K_D"] * s                            # (46)
     else:
         vd = (u_d, v_d, r_d)
-        Y = regressor((udot_d, vdot_d, rdot_d), vd, vd)               # Y(v_d', v_d, v_d), PAPER-NOTES
+        Y = regressor((udot_d, vdot_d, rdot_d), vd, vd)               # Y(v_d', v_d, v_d) (docs/paper-notes.md)
         e_p = np.array([0.0, 0.0, psi_e])
         e_v = np.array([u_e, v_e, r_e])
         tau = Y @ theta_hat - (a["K_p"] * e_p + a["K_d"] * e_v + a["K_f"] * (psi_e * psi_e) * s)

@@ -142,7 +142,7 @@ class GuidanceParameters:
     """Frozen, validated parameters of the way-point guidance, section 4.3.
 
     The paper gives zeta, w_n, T and T_f; way-points, u_c, v_c and rho0 are not given in the paper
-    (PAPER-NOTES "What the paper does not say") and must be chosen by every scenario.
+    (docs/paper-notes.md "Choices the paper leaves open") and must be chosen by every scenario.
 
     ``waypoints`` accepts any (N, 2) array-like, N >= 2, of finite [x_k, y_k] (m, earth-fixed NED);
     it is stored as a tuple of (x, y) float tuples so the dataclass is hashable and comparable.

@@ -2,7 +2,7 @@
 
     J_uv  = 1/N sum (u - u_d)^2 + (v - v_d)^2          [(m/s)^2]
     J_r   = 1/N sum (r - r_d)^2                        [(deg/s)^2]
-    J_psi = 1/N sum (psi - psi_d)^2                    [deg^2]  (PAPER-NOTES: printed phi - phi_d)
+    J_psi = 1/N sum (psi - psi_d)^2                    [deg^2]  (printed phi - phi_d: docs/paper-notes.md "The heading index")
     J_tau = 1/N sum tau^T tau / 1e6                    [10^6 force^2 units]
 
 The heading error is the smallest signed angle. Inputs are arrays over the N samples.

@@ -343,14 +343,14 @@ def error_matrix(gains: ObserverGains) -> np.ndarray:
     """First-order form of (21): ``d/dt [x~; x~'] = E [x~; x~']`` with E = [[0, I], [-K10, -K20]] (6x6).
 
     With K10, K20 symmetric positive definite E is Hurwitz; the convergence is asymptotic (LaSalle),
-    not in finite time as printed after (24) (PAPER-NOTES "Eq. (22)-(24)").
+    not in finite time as printed after (24) (docs/paper-notes.md "Eqs. (22)-(24)").
     """
     return np.block([[_Z3, _I3], [-gains.K10_m, -gains.K20_m]])
 
 
 def lyapunov_v(x_err, x_err_dot, gains: ObserverGains) -> float:
     """Lyapunov function (22), ``V = 1/2 (x~'^T x~' + x~^T K10 x~)``; along (21)
-    ``V' = -x~'^T K20 x~' <= 0`` (PAPER-NOTES "Eq. (22)-(24)": the print has K10 in V')."""
+    ``V' = -x~'^T K20 x~' <= 0`` (docs/paper-notes.md "Eqs. (22)-(24)": the print has K10 in V')."""
     xe = np.asarray(x_err, dtype=float)
     xd = np.asarray(x_err_dot, dtype=float)
     return 0.5 * float(xd @ xd + xe @ gains.K10_m @ xe)

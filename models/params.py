@@ -1,6 +1,6 @@
 """NPS AUV II parameter sets for the 3-DOF horizontal-plane model, paper Appendix B.
 
-Two named sets are shipped (PAPER-NOTES "Parameters"):
+Two named sets are shipped (docs/paper-notes.md "Parameters"):
 
 * ``paper`` -- Appendix B exactly as printed, with rho = 1000 kg/m^3 (implied by q = 14045 kg/m).
   The printed "Y_rdot = 1.2e-3 qL" is used as the sway-yaw damping Y_r, the only place the

@@ -2,7 +2,7 @@
 
 Derived from the identity (27) itself, ``M r' + C(nu) r + D(nu) r = Y(r', r, nu) theta`` with
 theta in the order of :data:`.params.THETA_NAMES`. The printed App. B ``Y_c``/``Y_d`` swap r and
-nu (PAPER-NOTES "Regressor"); they are not used.
+nu (docs/paper-notes.md "Regressor, Appendix B"); they are not used.
 """
 from __future__ import annotations
 

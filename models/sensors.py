@@ -14,7 +14,7 @@ i.e. the plant state ``[x, y, psi, u, v, r]`` followed by the plant's ``nu_dot =
 
 Each entry is ``truth_channel + eta_channel``: positions (observer study, "+-1.0 m"), yaw (50),
 surge/sway velocity (51)-(52), yaw rate (the r bound 0.1 deg/s is stated in the text; the scan
-does not show its equation, see PAPER-NOTES "Tuning stated in the paper"), and the three
+does not show its equation, see docs/paper-notes.md "Tuning stated in the paper"), and the three
 body-fixed accelerometer outputs of eq. (5). ``psi_m = psi + eta_psi`` is *not* wrapped: the
 plant's psi is continuous and (50) adds noise to it as it is; wrap downstream if needed.
 

@@ -376,12 +376,12 @@ class NPSVerticalPlaceholders:
 
     PLACEHOLDERS, not data: they only make the 6-DOF set complete and M, D positive. The defaults
     mirror the axisymmetric hull (heave like sway, pitch like yaw, no heave-pitch coupling); the
-    roll inertia is the value that PAPER-NOTES says MSS ``npsauv.m`` carries as Ix. They do not
+    roll inertia is the I_x of MSS ``npsauv.m`` (docs/paper-notes.md "Parameters"). They do not
     affect horizontal-plane motion of the equivalent set (its M and D are block diagonal).
     Nondimensional values are scaled like App. B (q = 0.5 rho L^2).
     """
 
-    Ix: float = 2038.0        # roll inertia [kg m^2] (placeholder; MSS Ix per PAPER-NOTES)
+    Ix: float = 2038.0        # roll inertia [kg m^2] (placeholder; MSS Ix, docs/paper-notes.md "Parameters")
     Iy: float = 13587.0       # pitch inertia [kg m^2] (placeholder; MSS yaw inertia, Iy = Iz for a body of revolution)
     Zwdot_nd: float = -5.5e-2  # Z_wdot / (q L) [-] (placeholder = Y_vdot)
     Kpdot_nd: float = 0.0     # K_pdot / (q L^3) [-] (placeholder; ~0 for a body of revolution)

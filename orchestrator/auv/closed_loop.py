@@ -80,14 +80,14 @@ class ControllerCase(enum.Enum):
 @dataclass(frozen=True)
 class MissionConfig:
     """Everything that defines one in-process mission. Choices the paper does not state are
-    defaults here and are recorded with every run (see ``describe``)."""
+    defaults here and are recorded with every run (:attr:`MissionResult.config`)."""
 
     parameter_set: str = "paper"
     controller: ctl.ControllerConfig = ctl.ControllerConfig()
     theta0_factor: float = 0.5            # adaptive cases start from theta^(0) = factor * theta_true
     theta0: tuple | None = None           # explicit theta^(0) overrides the factor
     waypoints: tuple = DEFAULT_WAYPOINTS
-    u_c: float = 1.0                      # commanded surge speed [m/s] (PAPER-NOTES: 2 m/s can destabilise DCAL)
+    u_c: float = 1.0                      # commanded surge speed [m/s] (2 m/s can destabilise DCAL: docs/paper-notes.md)
     v_c: float = 0.0                      # commanded sway speed [m/s]
     rho0: float = 10.0                    # circle of acceptance radius [m]
     initial_state: tuple = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # x, y, psi, u, v, r

@@ -29,7 +29,8 @@ from auvcosim.orchestrator.cosim.master import Component, Connection, CoSimulati
 
 from . import drift
 
-#: The paper's Tables 1-2 (PAPER-NOTES), rows J_uv, J_r, J_psi, J_tau; columns in CASES order.
+#: The paper's Tables 1-2, rows J_uv, J_r, J_psi, J_tau; columns in CASES order (the scan scrambles the row
+#: labels: docs/paper-notes.md, "Tables 1 and 2").
 PAPER_TABLE1 = {
     "J_uv": (0.0011, 3.9892e-8, 0.0011, 6.5414e-6),
     "J_r": (0.0003, 9.5260e-6, 0.0003, 1.3727e-5),
@@ -132,9 +133,10 @@ def paper_scenario(parameter_set: str = "paper", **changes) -> MissionConfig:
 
     u_c = 1.5 m/s and v_c = 0.33 m/s: the commanded sway gives the Munk moment and sway damping that
     put J_tau at the paper's level (about 4e6); DCAL stays stable (2 m/s surge alone can destabilise
-    it, PAPER-NOTES). rho0 = 30 m: the smallest radius that does not make the crabbing vehicle circle
-    a way-point. Start on the cruise condition (no start-up transient: the paper's ASB perfect
-    J_uv = 4e-8 rules one out). Adaptive cases start from theta^(0) = 0.8 theta (a 20 % prior error).
+    it: docs/paper-notes.md, "What is not reproduced"). rho0 = 30 m: the smallest radius that does
+    not make the crabbing vehicle circle a way-point. Start on the cruise condition (no start-up
+    transient: the paper's ASB perfect J_uv = 4e-8 rules one out). Adaptive cases start from
+    theta^(0) = 0.8 theta (a 20 % prior error).
     """
     base = MissionConfig(parameter_set=parameter_set, waypoints=WAYPOINTS, u_c=1.5, v_c=0.33, rho0=30.0,
                          initial_state=(0.0, 0.0, 0.0, 1.5, 0.33, 0.0), theta0_factor=0.8)
@@ -723,7 +725,7 @@ def render_report(s: dict, cfg: ReproduceConfig) -> str:
          "",
          f"Produced by `auv-cosim reproduce` in {s['wall_time_s']:.1f} s ({s['jobs']} co-simulation runs of the five "
          "FMUs, Gauss-Seidel master at 2 Hz, on a process pool; the drift-rate analysis in-process). Every number "
-         "below is computed by that command; the paper's values are transcribed from PAPER-NOTES.",
+         "below is computed by that command; the paper's values are transcribed in docs/paper-notes.md (\"Tables 1 and 2\").",
          "",
          "## Scenario (the paper does not state these)",
          "",
@@ -777,7 +779,7 @@ def render_report(s: dict, cfg: ReproduceConfig) -> str:
 
     L += ["", f"Units: kg m^2/s (theta3, per second of drift: kg m^2 per s) and kg m^2/s^2 (theta6). Compare with "
           f"the parameters themselves, theta3 = {PAPER.theta[2]:.0f} kg m^2 and theta6 = {PAPER.theta[5]:.0f} kg m^2/s: at "
-          "Gamma = 100 the drift over 400 s is invisible, as PAPER-NOTES warns.", ""]
+          "Gamma = 100 the drift over 400 s is invisible, as docs/paper-notes.md warns (\"What is not reproduced\").", ""]
     ext = s.get("extra", {})
     L += ["## Beyond the paper: DCAL with the observer in the loop", "",
           "u^, v^ from noisy positions (±1 m) and accelerations instead of the measured u, v (noise (51)-(54) on the rest).", "",

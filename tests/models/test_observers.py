@@ -124,7 +124,7 @@ def test_lyapunov_v_never_increases_along_the_error():
 
 
 def test_v_dot_is_minus_xdot_K20_xdot_not_K10():
-    """PAPER-NOTES (22)-(24): V' = -x~'^T K20 x~' (the print has K10)."""
+    """docs/paper-notes.md "Eqs. (22)-(24)": V' = -x~'^T K20 x~' (the print has K10)."""
     x0, xd0 = np.array([1.0, -0.5, 0.3]), np.array([0.2, 0.4, -1.0])
     eps = 1e-5
     for t in (0.3, 1.7, 4.0):

@@ -27,7 +27,7 @@ def test_healey_lienard_differs_in_exactly_three_values():
     diff = [f for f in ("m", "W", "Iz", "L", "rho", "Cd", "Xudot_nd", "Yvdot_nd", "Nrdot_nd",
                         "Yv_nd", "Nr_nd", "Yr_nd", "Nv_nd") if getattr(PAPER, f) != getattr(HEALEY_LIENARD, f)]
     assert diff == ["Iz", "Cd", "Yr_nd"]
-    # PAPER-NOTES: total yaw inertia differs by a factor of about 2.3
+    # docs/paper-notes.md "Parameters": total yaw inertia differs by a factor of about 2.3
     assert HEALEY_LIENARD.theta[2] / PAPER.theta[2] == pytest.approx(2.26, abs=0.02)
 
 
@@ -70,7 +70,7 @@ def test_rhs_is_pure():
 
 @pytest.mark.parametrize("p", SETS, ids=lambda p: p.name)
 def test_regressor_identity_27(p):
-    """Y(r', r, nu) theta == M r' + C(nu) r + D(nu) r on random arguments (PAPER-NOTES)."""
+    """Y(r', r, nu) theta == M r' + C(nu) r + D(nu) r on random arguments (docs/paper-notes.md "Regressor, Appendix B")."""
     for _ in range(500):
         rdot, r, nu = rng.normal(scale=2.0, size=(3, 3))
         lhs = regressor(rdot, r, nu) @ p.theta
