@@ -38,7 +38,6 @@ import io
 import itertools
 import json
 import math
-import multiprocessing
 import os
 import sys
 import threading
@@ -49,7 +48,8 @@ from typing import Sequence
 
 from auvcosim.models.indices import INDEX_NAMES
 from auvcosim.orchestrator.cosim.errors import ConfigurationError
-from auvcosim.orchestrator.cosim.master import CoSimulation, fmu_paths_last, reuse_extractions
+from auvcosim.orchestrator.cosim.master import CoSimulation
+from auvcosim.orchestrator.cosim.pool import run_pool
 
 from .auv_system import SIGNAL_MAP, ensure_fmus
 from .closed_loop import SIGNALS, mission_indices
@@ -258,100 +258,9 @@ def _serial(tasks, on_row):
         on_row(run_task(task))
 
 
-def _worker_main(conn, run=None):
-    """A pool worker: receive tasks, send ``run(task)`` (default :func:`run_task`), until it receives
-    None. It runs nothing but co-simulations, so it extracts each FMU once (extraction.reuse_extractions)."""
-
-    run = run or run_task
-    fmu_paths_last()
-    with reuse_extractions():
-        while True:
-            task = conn.recv()
-            if task is None:
-                return
-            conn.send(run(task))
-
-
-def _pool(tasks, on_row, workers: int, start_method: str = "spawn", run=None, died=None):
-    """A small process pool that survives its workers: one task per worker at a time, so a worker
-    that dies is charged exactly with the run it was doing, and a fresh worker takes its place.
-
-    ``run(task)`` (module level, default :func:`run_task`) must not raise; ``died(task, process)``
-    (default :func:`_died`) makes the result reported for a task whose worker died. Both results go
-    to ``on_row`` as they arrive. The reproduction uses it with its own job functions."""
-    from multiprocessing.connection import wait
-
-    ctx = multiprocessing.get_context(start_method)
-    queue = list(reversed(tasks))
-    busy = {}  # conn -> (process, task)
-    died = died or _died
-
-    def start():
-        fmu_paths_last()          # the child starts with this process's sys.path: FMU folders last
-        parent, child = ctx.Pipe()
-        proc = ctx.Process(target=_worker_main, args=(child, run), daemon=True)
-        proc.start()
-        child.close()
-        return parent, proc
-
-    idle = [start() for _ in range(min(workers, len(tasks)))]
-    try:
-        while queue or busy:
-            while queue and idle:
-                conn, proc = idle.pop()
-                task = queue.pop()
-                try:
-                    conn.send(task)
-                except (BrokenPipeError, OSError):
-                    on_row(died(task, proc))
-                    idle.append(start())
-                    continue
-                busy[conn] = (proc, task)
-            if not busy:
-                continue
-            ready = wait(list(busy) + [p.sentinel for p, _ in busy.values()])
-            for conn in list(busy):
-                proc, task = busy[conn]
-                if conn in ready:
-                    try:
-                        row = conn.recv()
-                    except (EOFError, OSError):
-                        pass
-                    else:                 # on_row's own errors are not a worker's death
-                        del busy[conn]
-                        idle.append((conn, proc))
-                        on_row(row)
-                        continue
-                elif proc.sentinel not in ready:
-                    continue
-                if conn.poll():   # the result arrived before the process ended
-                    try:
-                        row = conn.recv()
-                    except (EOFError, OSError):
-                        pass
-                    else:
-                        del busy[conn]
-                        idle.append(start())
-                        on_row(row)
-                        continue
-                proc.join(timeout=5)
-                on_row(died(task, proc))
-                del busy[conn]
-                conn.close()
-                if queue:
-                    idle.append(start())
-    finally:
-        for conn, proc in idle + [(c, p) for c, (p, _) in busy.items()]:
-            try:
-                conn.send(None)
-            except (BrokenPipeError, OSError):
-                pass
-        for conn, proc in idle + [(c, p) for c, (p, _) in busy.items()]:
-            proc.join(timeout=10)
-            if proc.is_alive():
-                proc.terminate()
-                proc.join()
-            conn.close()
+def _pool(tasks, on_row, workers: int, start_method: str = "spawn"):
+    """The sweep's tasks on the core's process pool (:func:`.cosim.pool.run_pool`)."""
+    run_pool(tasks, on_row, workers, run_task, _died, start_method)
 
 
 def _died(task: _Task, proc) -> dict:

@@ -24,8 +24,8 @@ from auvcosim.models.params import PAPER, PARAMETER_SETS, THETA_NAMES, parameter
 from auvcosim.orchestrator.auv.auv_system import auv_system, ensure_fmus, run_cosim
 from auvcosim.orchestrator.auv.closed_loop import ControllerCase, MissionConfig, mission_indices
 from auvcosim.orchestrator.auv.plots import _plt  # the project's one matplotlib set-up (Agg)
-from auvcosim.orchestrator.auv.sweep import _pool
 from auvcosim.orchestrator.cosim.master import Component, Connection, CoSimulation, Experiment, System
+from auvcosim.orchestrator.cosim.pool import run_pool
 
 from . import drift
 
@@ -91,7 +91,7 @@ def _job_died(task, proc) -> JobResult:
 def run_jobs(jobs, fmu_dir, workers: int | None = None, progress=None) -> dict:
     """Run ``jobs`` through the FMUs; returns {label: JobResult} (order-independent and identical to a
     serial run: every job is deterministic given its mission). With more than one worker they run on
-    the sweep's process pool (``sweep._pool``: each worker extracts the FMUs once, a worker that dies
+    the core's process pool (``cosim.pool.run_pool``: each worker extracts the FMUs once, a worker that dies
     is replaced and only the job it was running is reported, as ``worker-died``)."""
 
     workers = workers or min(len(jobs), os.cpu_count() or 1)
@@ -109,7 +109,7 @@ def run_jobs(jobs, fmu_dir, workers: int | None = None, progress=None) -> dict:
         for job in jobs:
             on_result(_run_job_task((job, fmus)))
         return out
-    _pool([(job, fmus) for job in jobs], on_result, workers, run=_run_job_task, died=_job_died)
+    run_pool([(job, fmus) for job in jobs], on_result, workers, run=_run_job_task, died=_job_died)
     return out
 
 
