@@ -54,9 +54,9 @@ from auvcosim.models import controllers as ctl
 from auvcosim.models import guidance as gd
 from auvcosim.models import observers as ob
 from auvcosim.models import sensors as sn
-from auvcosim.models.integration import IntegrationMethod, IntegratorConfig, integrate_step
+from auvcosim.models.integration import METHOD_CODES, IntegratorConfig, integrate_step
 from auvcosim.models.kinematics import wrap_angle
-from auvcosim.models.params import parameter_set
+from auvcosim.models.params import PARAMETER_SET_NAMES, parameter_set
 from auvcosim.models.plant import nu_dot, vehicle_rhs
 
 from .interface import Causality, Var, VarType, interface_table
@@ -72,10 +72,6 @@ MODEL_IDENTIFIERS = {"plant": "AuvPlant", "sensors": "AuvSensors", "observer": "
                      "guidance": "AuvGuidance", "controller": "AuvController"}
 
 # The meaning of the FMUs' Integer selectors (restated, see the module docstring).
-_PARAMETER_SETS = ("paper", "healey_lienard")
-_METHODS = (IntegrationMethod.RK4, IntegrationMethod.RK45, IntegrationMethod.DOP853)
-_LAWS = (ctl.ControlLaw.ASB, ctl.ControlLaw.DCAL)
-_MODIFICATIONS = (ctl.Modification.NONE, ctl.Modification.SIGMA, ctl.Modification.E1)
 
 
 # -- experiments and sets ---------------------------------------------------------------------------
@@ -374,8 +370,8 @@ def reference_inputs(folder: str, root: Path | None = None) -> Table:
 # t_k) and returns one dict of outputs per communication point, in the order fmpy records them.
 
 def _plant(p, times, rows):
-    vehicle = parameter_set(_PARAMETER_SETS[p["parameter_set"]])
-    cfg = IntegratorConfig(method=_METHODS[p["integration_method"]], max_step=p["max_step"], rtol=p["rtol"],
+    vehicle = parameter_set(PARAMETER_SET_NAMES[p["parameter_set"]])
+    cfg = IntegratorConfig(method=METHOD_CODES[p["integration_method"]], max_step=p["max_step"], rtol=p["rtol"],
                            atol=p["atol"])
 
     def out(x, acc):
@@ -481,11 +477,11 @@ def _controller(p, times, rows):
     kw = {}
     if not p["dcal_paper_gains"]:
         kw.update(K_p=_vec(p, "K_p", 3), K_d=_vec(p, "K_d", 3))
-    mod = _MODIFICATIONS[p["modification"]]
+    mod = ctl.MODIFICATION_CODES[p["modification"]]
     tbar = None
     if mod is not ctl.Modification.NONE:
         tbar = _vec(p, "theta0", 8) if p["theta_bar_is_theta0"] else _vec(p, "theta_bar", 8)
-    cfg = ctl.ControllerConfig(law=_LAWS[p["law"]], adaptive=bool(p["adaptive"]), Lambda=_vec(p, "Lambda", 3),
+    cfg = ctl.ControllerConfig(law=ctl.LAW_CODES[p["law"]], adaptive=bool(p["adaptive"]), Lambda=_vec(p, "Lambda", 3),
                                K_D=_vec(p, "K_D", 3), K_f=_vec(p, "K_f", 3), Gamma=_vec(p, "Gamma", 8),
                                modification=mod, mod_gain=p["mod_gain"], theta_bar=tbar, **kw)
 

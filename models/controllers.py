@@ -74,6 +74,11 @@ class Modification(enum.Enum):
         return _parse_enum(cls, value, "modification")
 
 
+#: Integer codes (index) of the laws and modifications: the controller FMU's ``law`` and ``modification``.
+LAW_CODES = (ControlLaw.ASB, ControlLaw.DCAL)
+MODIFICATION_CODES = (Modification.NONE, Modification.SIGMA, Modification.E1)
+
+
 def _parse_enum(cls, value, name):
     if isinstance(value, cls):
         return value

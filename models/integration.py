@@ -36,6 +36,10 @@ class IntegrationMethod(enum.Enum):
                                  f"{[m.value for m in cls]}") from None
 
 
+#: Integer codes (index) of the methods: the plant FMU's ``integration_method``.
+METHOD_CODES = (IntegrationMethod.RK4, IntegrationMethod.RK45, IntegrationMethod.DOP853)
+
+
 @dataclass(frozen=True)
 class IntegratorConfig:
     """Integration settings. ``max_step`` [s] is the RK4 internal step (the step is split into

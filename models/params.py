@@ -144,6 +144,8 @@ HEALEY_LIENARD = NPSAUVParameters(
 )
 
 PARAMETER_SETS = {"paper": PAPER, "healey_lienard": HEALEY_LIENARD}
+#: The shipped names; a name's index is its integer code (the plant FMU's ``parameter_set``).
+PARAMETER_SET_NAMES = tuple(PARAMETER_SETS)
 
 
 def parameter_set(name: str) -> NPSAUVParameters:

@@ -18,6 +18,7 @@ import sys
 
 from auvcosim.models import sensors as sn
 from auvcosim.models.errors import ModelError
+from auvcosim.models.params import PARAMETER_SET_NAMES
 from auvcosim.orchestrator.auv.auv_system import default_fmu_dir, ensure_fmus
 from auvcosim.orchestrator.auv.closed_loop import ControllerCase, MissionConfig, run_closed_loop
 from auvcosim.orchestrator.auv.runner import run_scenario, scenario_experiment, scenario_system
@@ -181,7 +182,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "J_tau (800 samples for the default 400 s).")
     m.add_argument("--case", default="all", choices=["all", "asb_adaptive", "asb_perfect", "dcal_adaptive",
                                                      "dcal_perfect"], help="controller case (default: all four)")
-    m.add_argument("--parameter-set", default="paper", choices=["paper", "healey_lienard"],
+    m.add_argument("--parameter-set", default="paper", choices=list(PARAMETER_SET_NAMES),
                    help="vehicle parameter set (default: paper)")
     m.add_argument("--noise", action="store_true", help="add the measurement noise (51)-(54)")
     m.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")

@@ -17,8 +17,6 @@ from auvcosim.fmus.interface import Causality, InterfaceSlave, Var, Variability,
 from auvcosim.models import controllers as ctl
 from auvcosim.models.params import PAPER, THETA_NAMES, THETA_UNITS
 
-LAWS = (ctl.ControlLaw.ASB, ctl.ControlLaw.DCAL)
-MODIFICATIONS = (ctl.Modification.NONE, ctl.Modification.SIGMA, ctl.Modification.E1)
 _P, _I, _O = Causality.parameter, Causality.input, Causality.output
 _FIXED, _CONT = Variability.fixed, Variability.continuous
 _DES_UNITS = ("rad", "rad/s", "rad/s2", "m/s", "m/s2", "m/s", "m/s2")
@@ -81,11 +79,11 @@ class AuvController(InterfaceSlave):
         kw = {}
         if not self.dcal_paper_gains:
             kw.update(K_p=tuple(self.K_p), K_d=tuple(self.K_d))
-        mod = MODIFICATIONS[self.modification]
+        mod = ctl.MODIFICATION_CODES[self.modification]
         tbar = None
         if mod is not ctl.Modification.NONE:
             tbar = tuple(self.theta0) if self.theta_bar_is_theta0 else tuple(self.theta_bar)
-        self._cfg = ctl.ControllerConfig(law=LAWS[self.law], adaptive=bool(self.adaptive), Lambda=tuple(self.Lambda),
+        self._cfg = ctl.ControllerConfig(law=ctl.LAW_CODES[self.law], adaptive=bool(self.adaptive), Lambda=tuple(self.Lambda),
                                          K_D=tuple(self.K_D), K_f=tuple(self.K_f), Gamma=tuple(self.Gamma),
                                          modification=mod, mod_gain=self.mod_gain, theta_bar=tbar, **kw)
 

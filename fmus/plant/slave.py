@@ -11,17 +11,15 @@ import numpy as np
 
 from auvcosim.fmus.interface import (Causality, InterfaceSlave, Var, Variability, VarType, array_vars,
                                      real_params)
-from auvcosim.models.integration import IntegrationMethod, IntegratorConfig, integrate_step
-from auvcosim.models.params import parameter_set
+from auvcosim.models.integration import METHOD_CODES, IntegratorConfig, integrate_step
+from auvcosim.models.params import PARAMETER_SET_NAMES, parameter_set
 from auvcosim.models.plant import STATE_NAMES, STATE_UNITS, nu_dot, vehicle_rhs
 
-PARAMETER_SETS = ("paper", "healey_lienard")
-METHODS = (IntegrationMethod.RK4, IntegrationMethod.RK45, IntegrationMethod.DOP853)
 _P, _I, _O = Causality.parameter, Causality.input, Causality.output
 _FIXED, _CONT = Variability.fixed, Variability.continuous
 
 INTERFACE = (
-    Var("parameter_set", _P, _FIXED, VarType.Integer, 0, min=0, max=len(PARAMETER_SETS) - 1,
+    Var("parameter_set", _P, _FIXED, VarType.Integer, 0, min=0, max=len(PARAMETER_SET_NAMES) - 1,
         description="vehicle parameters: 0 = paper (App. B as printed), 1 = healey_lienard (Iz, Y_r, Cd of H&L 1993)"),
     *real_params([
         ("x0", 0.0, "m", "initial north position", None, None),
@@ -31,7 +29,7 @@ INTERFACE = (
         ("v0", 0.0, "m/s", "initial sway velocity", -20.0, 20.0),
         ("r0", 0.0, "rad/s", "initial yaw rate", -5.0, 5.0),
     ]),
-    Var("integration_method", _P, _FIXED, VarType.Integer, 0, min=0, max=len(METHODS) - 1,
+    Var("integration_method", _P, _FIXED, VarType.Integer, 0, min=0, max=len(METHOD_CODES) - 1,
         description="0 = RK4 fixed step, 1 = scipy RK45 adaptive, 2 = scipy DOP853 adaptive"),
     *real_params([
         ("max_step", 0.05, "s", "RK4 internal step (step split in ceil(h/max_step) equal parts); max step of the adaptive methods", 1e-6, 10.0),
@@ -76,8 +74,8 @@ class AuvPlant(InterfaceSlave):
     r_dot = property(lambda self: float(self.acc[2]))
 
     def _setup(self):
-        self._p = parameter_set(PARAMETER_SETS[self.parameter_set])
-        self._cfg = IntegratorConfig(method=METHODS[self.integration_method], max_step=self.max_step,
+        self._p = parameter_set(PARAMETER_SET_NAMES[self.parameter_set])
+        self._cfg = IntegratorConfig(method=METHOD_CODES[self.integration_method], max_step=self.max_step,
                                      rtol=self.rtol, atol=self.atol)
 
     def initialize(self):

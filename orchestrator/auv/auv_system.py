@@ -20,15 +20,24 @@ import numpy as np
 
 from auvcosim.fmus.build import build_all
 from auvcosim.models import controllers as ctl
-from auvcosim.models.params import PARAMETER_SETS
+from auvcosim.models.integration import METHOD_CODES
+from auvcosim.models.params import PARAMETER_SET_NAMES
 from auvcosim.models.sensors import MEASUREMENT_NAMES, TRUTH_NAMES
-from auvcosim.orchestrator.cosim.master import Algorithm, Component, Connection, CoSimulation, Experiment, System
+from auvcosim.orchestrator.cosim.master import (
+    Algorithm,
+    Component,
+    Connection,
+    CosimResult,
+    CoSimulation,
+    Experiment,
+    RunStatus,
+    System,
+)
 
 from .closed_loop import SIGNALS, MissionConfig, MissionResult, mission_indices
 
 FMU_NAMES = ("plant", "sensors", "observer", "guidance", "controller")
 ORDER = FMU_NAMES
-_METHODS = {"rk4": 0, "rk45": 1, "dop853": 2}
 
 
 def default_fmu_dir() -> Path:
@@ -56,9 +65,9 @@ def component_parameters(cfg: MissionConfig) -> dict:
     """{fmu name: {variable: value}} realising ``cfg``."""
     x0 = cfg.initial_state
     integ = cfg.integrator
-    plant = {"parameter_set": list(PARAMETER_SETS).index(cfg.parameter_set),
+    plant = {"parameter_set": PARAMETER_SET_NAMES.index(cfg.parameter_set),
              "x0": x0[0], "y0": x0[1], "psi0": x0[2], "u0": x0[3], "v0": x0[4], "r0": x0[5],
-             "integration_method": _METHODS[integ.method.value], "max_step": integ.max_step,
+             "integration_method": METHOD_CODES.index(integ.method), "max_step": integ.max_step,
              "rtol": integ.rtol, "atol": integ.atol}
     s = cfg.sensors
     chans = ("x", "y", "psi", "u", "v", "r", "ax", "ay", "az")
@@ -80,9 +89,9 @@ def component_parameters(cfg: MissionConfig) -> dict:
     guidance.update(_vector("wp_x", wps[:, 0]))
     guidance.update(_vector("wp_y", wps[:, 1]))
     c = cfg.controller
-    controller = {"law": [ctl.ControlLaw.ASB, ctl.ControlLaw.DCAL].index(c.law), "adaptive": bool(c.adaptive),
+    controller = {"law": ctl.LAW_CODES.index(c.law), "adaptive": bool(c.adaptive),
                   "dcal_paper_gains": c.K_p is None and c.K_d is None,
-                  "modification": list(ctl.Modification).index(c.modification), "mod_gain": c.mod_gain,
+                  "modification": ctl.MODIFICATION_CODES.index(c.modification), "mod_gain": c.mod_gain,
                   "theta_bar_is_theta0": c.array("theta_bar") is None}
     for name in ("Lambda", "K_D", "K_p", "K_d", "K_f", "Gamma"):
         controller.update(_vector(name, c.array(name)))
@@ -125,6 +134,19 @@ SIGNAL_MAP = {
 }
 
 
+def signals_and_indices(res: CosimResult) -> tuple[dict, dict]:
+    """The mission signals found in a co-simulation result (in-process names, ``"t"`` first) and their
+    J indices -- ``{}`` unless the run ended ``ok`` with every signal recorded and more than one row.
+    The one path from a result to signals and indices (run_cosim, the runner, the sweep)."""
+    sig = {"t": res.time}
+    for name in SIGNALS[1:]:
+        key = "{}.{}".format(*SIGNAL_MAP[name])
+        if key in res.names:
+            sig[name] = res[key]
+    complete = len(sig) == len(SIGNALS) and res.status == RunStatus.OK and len(res.time) > 1
+    return sig, (mission_indices(sig) if complete else {})
+
+
 def run_cosim(cfg: MissionConfig, fmus: dict | None = None, algorithm=Algorithm.GAUSS_SEIDEL,
               progress=None, **experiment) -> tuple[MissionResult, object]:
     """Run ``cfg`` through the five FMUs. Returns (MissionResult with the in-process signal names,
@@ -134,8 +156,5 @@ def run_cosim(cfg: MissionConfig, fmus: dict | None = None, algorithm=Algorithm.
     record = tuple(SIGNAL_MAP[n] for n in SIGNALS[1:])
     exp = Experiment(stop_time=cfg.duration, step_size=cfg.step, algorithm=algorithm, record=record, **experiment)
     raw = CoSimulation(system).run(exp, progress=progress)
-    sig = {"t": raw.time}
-    for name, (inst, var) in zip(SIGNALS[1:], record):
-        sig[name] = raw[f"{inst}.{var}"]
-    indices = mission_indices(sig) if raw.status == "ok" else {}
+    sig, indices = signals_and_indices(raw)
     return MissionResult(cfg, sig, indices, raw.wall_time), raw

@@ -10,8 +10,8 @@ from auvcosim.orchestrator.cosim.errors import ConfigurationError
 from auvcosim.orchestrator.cosim.master import CosimResult, CoSimulation, Experiment, System
 from auvcosim.orchestrator.cosim.watchdog import run_watched
 
-from .auv_system import SIGNAL_MAP, auv_system, ensure_fmus
-from .closed_loop import SIGNALS, mission_indices
+from .auv_system import SIGNAL_MAP, auv_system, ensure_fmus, signals_and_indices
+from .closed_loop import SIGNALS
 from .scenario import Scenario
 
 
@@ -54,15 +54,8 @@ def run_scenario(sc: Scenario, out_dir=None, fmu_dir=None, progress=None, plots:
         res = run_watched(system, exp, step_timeout, progress=progress)
     else:
         res = CoSimulation(system).run(exp, progress=progress)
-    sig = {"t": res.time}
-    have_all = True
-    for name in SIGNALS[1:]:
-        key = "{}.{}".format(*SIGNAL_MAP[name])
-        if key in res.names:
-            sig[name] = res[key]
-        else:
-            have_all = False
-    indices = mission_indices(sig) if (have_all and res.status == "ok" and len(res.time) > 1) else {}
+    sig, indices = signals_and_indices(res)
+    have_all = len(sig) == len(SIGNALS)
     files = []
     if out_dir is not None:
         out = Path(out_dir)

@@ -54,10 +54,11 @@ from pathlib import Path
 from auvcosim.models import controllers as ctl
 from auvcosim.models import sensors as sn
 from auvcosim.models.errors import ParameterError
-
-from .closed_loop import MissionConfig
+from auvcosim.models.params import PARAMETER_SET_NAMES
 from auvcosim.orchestrator.cosim.errors import ConfigurationError
 from auvcosim.orchestrator.cosim.master import Algorithm
+
+from .closed_loop import MissionConfig
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -162,8 +163,8 @@ def parse_scenario(data: dict, base_dir: Path | None = None) -> Scenario:
     veh, con, gui, noi, obs, run = (sec[s] for s in ("vehicle", "controller", "guidance", "noise", "observer", "run"))
     if "parameter_set" in veh:
         kw["parameter_set"] = veh["parameter_set"]
-        if veh["parameter_set"] not in ("paper", "healey_lienard"):
-            problems.append(f"[vehicle] parameter_set = {veh['parameter_set']!r} is not 'paper' or 'healey_lienard'")
+        if veh["parameter_set"] not in PARAMETER_SET_NAMES:
+            problems.append(f"[vehicle] parameter_set = {veh['parameter_set']!r} is not one of {list(PARAMETER_SET_NAMES)}")
     if "initial_state" in veh:
         if len(veh["initial_state"]) != 6:
             problems.append(f"[vehicle] initial_state has {len(veh['initial_state'])} numbers, expected 6 "

@@ -51,8 +51,7 @@ from auvcosim.orchestrator.cosim.errors import ConfigurationError
 from auvcosim.orchestrator.cosim.master import CoSimulation
 from auvcosim.orchestrator.cosim.pool import run_pool
 
-from .auv_system import SIGNAL_MAP, ensure_fmus
-from .closed_loop import SIGNALS, mission_indices
+from .auv_system import ensure_fmus, signals_and_indices
 from .runner import scenario_experiment, scenario_system
 from .scenario import parse_scenario, read_toml, tomllib
 
@@ -231,14 +230,7 @@ def run_task(task: _Task) -> dict:
             res = CoSimulation(system).run(scenario_experiment(sc))
         row["status"] = res.status
         row["error"] = "" if res.error is None else _one_line(res.error)
-        if res.status == "ok":
-            sig = {"t": res.time}
-            for name in SIGNALS[1:]:
-                key = "{}.{}".format(*SIGNAL_MAP[name])
-                if key in res.names:
-                    sig[name] = res[key]
-            if len(sig) == len(SIGNALS) and len(res.time) > 1:
-                row.update(mission_indices(sig))
+        row.update(signals_and_indices(res)[1])
     except Exception as exc:  # noqa: BLE001 -- a failing run is a row of the table, not the end of the sweep
         row["status"], row["error"] = "failed", _one_line(f"{type(exc).__name__}: {exc}")
     return row

@@ -20,10 +20,11 @@ import numpy as np
 from auvcosim.models import controllers as ctl
 from auvcosim.models import sensors as sn
 from auvcosim.models.kinematics import wrap_angle
-from auvcosim.models.params import PAPER, PARAMETER_SETS, THETA_NAMES, parameter_set
+from auvcosim.models.params import PAPER, PARAMETER_SET_NAMES, THETA_NAMES, parameter_set
 from auvcosim.orchestrator.auv.auv_system import auv_system, ensure_fmus, run_cosim
 from auvcosim.orchestrator.auv.closed_loop import ControllerCase, MissionConfig, mission_indices
 from auvcosim.orchestrator.auv.plots import _plt  # the project's one matplotlib set-up (Agg)
+from auvcosim.orchestrator.cosim.errors import DivergenceError
 from auvcosim.orchestrator.cosim.master import Component, Connection, CoSimulation, Experiment, System
 from auvcosim.orchestrator.cosim.pool import run_pool
 
@@ -52,11 +53,23 @@ UNITS = {"J_uv": "(m/s)^2", "J_r": "(deg/s)^2", "J_psi": "deg^2", "J_tau": "1e6 
 
 @dataclass(frozen=True)
 class Job:
-    """One co-simulation run: a label, the mission, divergence bounds {(inst, var): bound}."""
+    """One co-simulation run: a label, the mission, divergence bounds ((inst, var, bound), ...).
+
+    ``parameter_set``, ``kind`` (``t1``, ``t2``, ``t1deg``, ``t2deg``, ``mc``, ``long``, ``t1mod``,
+    ``t2mod``, ``obsloop``) and ``variant`` say what the job is; the label is made from them
+    (:meth:`of`) and is only the job's key in the results."""
 
     label: str
     mission: MissionConfig
     bounds: tuple = ()          # ((instance, variable, bound), ...)
+    parameter_set: str = "paper"
+    kind: str = ""
+    variant: tuple = ()
+
+    @classmethod
+    def of(cls, parameter_set: str, kind: str, variant: tuple, mission: MissionConfig, bounds: tuple = ()) -> "Job":
+        label = "/".join((parameter_set, kind) + tuple(str(v) for v in variant))
+        return cls(label, mission, bounds, parameter_set, kind, tuple(variant))
 
 
 @dataclass
@@ -67,11 +80,16 @@ class JobResult:
     signals: dict
     error: str = ""
     wall_time: float = 0.0
+    stop: tuple = ()             # a divergence: (instance, variable, bound or None), read from the error
+    parameter_set: str = "paper"
 
 
 def _run_job(job: Job, fmus: dict) -> JobResult:
     res, raw = run_cosim(job.mission, fmus, bounds={(i, v): b for i, v, b in job.bounds})
-    return JobResult(job.label, raw.status, res.indices, res.signals, str(raw.error or ""), raw.wall_time)
+    err = raw.error
+    stop = (err.instance, err.variable, err.bound) if isinstance(err, DivergenceError) else ()
+    return JobResult(job.label, raw.status, res.indices, res.signals, str(err or ""), raw.wall_time, stop,
+                     job.parameter_set)
 
 
 def _run_job_task(task) -> JobResult:
@@ -80,12 +98,13 @@ def _run_job_task(task) -> JobResult:
     try:
         return _run_job(job, fmus)
     except Exception as exc:  # noqa: BLE001 -- reported as the job's result, the other jobs go on
-        return JobResult(job.label, "error", {}, {}, f"{type(exc).__name__}: {exc}")
+        return JobResult(job.label, "error", {}, {}, f"{type(exc).__name__}: {exc}", parameter_set=job.parameter_set)
 
 
 def _job_died(task, proc) -> JobResult:
     return JobResult(task[0].label, "worker-died", {}, {},
-                     f"the worker process died while running this job (exit code {proc.exitcode})")
+                     f"the worker process died while running this job (exit code {proc.exitcode})",
+                     parameter_set=task[0].parameter_set)
 
 
 def run_jobs(jobs, fmu_dir, workers: int | None = None, progress=None) -> dict:
@@ -143,9 +162,13 @@ def paper_scenario(parameter_set: str = "paper", **changes) -> MissionConfig:
     return replace(base, **changes)
 
 
+#: The (instance, variable) whose bound marks "par. drift".
+DRIFT_VARIABLE = ("controller", "theta_hat[3]")
+
+
 def _drift_bounds(mission: MissionConfig) -> tuple:
     th = mission.vehicle().theta
-    return (("controller", "theta_hat[3]", DRIFT_FACTOR * th[2]),)
+    return ((*DRIFT_VARIABLE, DRIFT_FACTOR * th[2]),)
 
 
 def _case(mission: MissionConfig, case: ControllerCase, gamma=None) -> MissionConfig:
@@ -157,7 +180,7 @@ def _case(mission: MissionConfig, case: ControllerCase, gamma=None) -> MissionCo
 
 @dataclass(frozen=True)
 class ReproduceConfig:
-    parameter_sets: tuple = ("paper", "healey_lienard")
+    parameter_sets: tuple = PARAMETER_SET_NAMES
     seeds: int = 20                 # Monte Carlo seeds for Table 2's confidence intervals
     workers: int | None = None      # process pool size (default: CPU count)
     long_horizon: float = 2000.0    # the drift / modification runs
@@ -172,15 +195,15 @@ def build_jobs(cfg: ReproduceConfig) -> list[Job]:
         base = paper_scenario(ps)
         for case in CASES:
             tag = case.name.lower()
-            jobs.append(Job(f"{ps}/t1/{tag}", _case(base, case), _drift_bounds(base)))
-            jobs.append(Job(f"{ps}/t2/{tag}", _case(replace(base, sensors=noise), case), _drift_bounds(base)))
-            jobs.append(Job(f"{ps}/t1deg/{tag}", _case(base, case, GAMMA_DEG), _drift_bounds(base)))
-            jobs.append(Job(f"{ps}/t2deg/{tag}", _case(replace(base, sensors=noise), case, GAMMA_DEG),
+            jobs.append(Job.of(ps, "t1", (tag,), _case(base, case), _drift_bounds(base)))
+            jobs.append(Job.of(ps, "t2", (tag,), _case(replace(base, sensors=noise), case), _drift_bounds(base)))
+            jobs.append(Job.of(ps, "t1deg", (tag,), _case(base, case, GAMMA_DEG), _drift_bounds(base)))
+            jobs.append(Job.of(ps, "t2deg", (tag,), _case(replace(base, sensors=noise), case, GAMMA_DEG),
                             _drift_bounds(base)))
     base = paper_scenario("paper")
     for seed in range(cfg.seeds):
         for case in CASES:
-            jobs.append(Job(f"paper/mc/{case.name.lower()}/{seed}",
+            jobs.append(Job.of("paper", "mc", (case.name.lower(), seed),
                             _case(replace(base, sensors=replace(noise, seed=seed)), case), _drift_bounds(base)))
     long = replace(base, sensors=noise, duration=cfg.long_horizon)
     th0 = tuple(0.8 * base.vehicle().theta)
@@ -188,17 +211,18 @@ def build_jobs(cfg: ReproduceConfig) -> list[Job]:
         for law in ("asb", "dcal"):
             ctrl = ctl.ControllerConfig(law=law, Gamma=GAMMA_DEG, modification=mod, mod_gain=gain,
                                         theta_bar=th0 if mod != "none" else None)
-            jobs.append(Job(f"paper/long/{law}/{mod}", replace(long, controller=ctrl)))
+            jobs.append(Job.of("paper", "long", (law, mod), replace(long, controller=ctrl)))
     for mod, gain in (("sigma", 1e-6), ("e1", 1e-4)):
         ctrl = ctl.ControllerConfig(law="asb", Gamma=GAMMA_DEG, modification=mod, mod_gain=gain, theta_bar=th0)
-        jobs.append(Job(f"paper/t1mod/{mod}", replace(base, controller=ctrl)))
-        jobs.append(Job(f"paper/t2mod/{mod}", replace(base, controller=ctrl, sensors=noise)))
+        jobs.append(Job.of("paper", "t1mod", (mod,), replace(base, controller=ctrl)))
+        jobs.append(Job.of("paper", "t2mod", (mod,), replace(base, controller=ctrl, sensors=noise)))
     pos_noise = replace(noise, bound_x=1.0, bound_y=1.0)
     for case in (ControllerCase.DCAL_ADAPTIVE, ControllerCase.DCAL_PERFECT):
         for kind in ("nonlinear", "kalman"):
-            jobs.append(Job(f"paper/obsloop/{kind}/{case.name.lower()}",
+            jobs.append(Job.of("paper", "obsloop", (kind, case.name.lower()),
                             _case(replace(base, sensors=pos_noise, observer=kind, use_observer=True), case)))
-        jobs.append(Job(f"paper/obsloop/measured/{case.name.lower()}", _case(replace(base, sensors=pos_noise), case)))
+        jobs.append(Job.of("paper", "obsloop", ("measured", case.name.lower()),
+                               _case(replace(base, sensors=pos_noise), case)))
     if cfg.duration is not None:
         jobs = [replace(j, mission=replace(j.mission, duration=min(j.mission.duration, cfg.duration))) for j in jobs]
     return jobs
@@ -210,7 +234,7 @@ def build_jobs(cfg: ReproduceConfig) -> list[Job]:
 
 def _is_drift(res: JobResult) -> bool:
     """Stopped by the "par. drift" bound on theta^3 (not by another divergence, e.g. a NaN)."""
-    return res.status == "diverged" and "theta_hat[3]" in res.error and "exceeds its bound" in res.error
+    return res.status == "diverged" and res.stop[:2] == DRIFT_VARIABLE and res.stop[2] is not None
 
 
 def _status_cell(res: JobResult) -> str:
@@ -404,7 +428,7 @@ def fig_theta(results: dict, labels: dict, path: Path, title: str, mark=(3, 6)) 
         res = results[label]
         if not res.signals:
             continue   # the run failed: it is listed under "Runs that failed"
-        th = parameter_set(res_parameter_set(label)).theta
+        th = parameter_set(res.parameter_set).theta
         t = res.signals["t"]
         for i, a in enumerate(axs.flat):
             a.plot(t, res.signals[f"theta_hat{i + 1}"] / th[i], label=name)
@@ -418,10 +442,6 @@ def fig_theta(results: dict, labels: dict, path: Path, title: str, mark=(3, 6)) 
     fig.suptitle(title)
     fig.savefig(path, dpi=100, bbox_inches="tight")
     plt.close(fig)
-
-
-def res_parameter_set(label: str) -> str:
-    return label.split("/")[0]
 
 
 def fig6(results: dict, path: Path) -> None:
@@ -584,7 +604,7 @@ def reproduce(out_dir, cfg: ReproduceConfig = ReproduceConfig(), fmu_dir=None, p
     for label in ("paper/t1mod/sigma", "paper/t1mod/e1", "paper/t2mod/sigma", "paper/t2mod/e1"):
         r = results[label]
         summary.setdefault("modifications", {})[label] = {"status": r.status, "indices": r.indices}
-    for label in [j.label for j in jobs if "/obsloop/" in j.label or "/long/" in j.label]:
+    for label in [j.label for j in jobs if j.kind in ("obsloop", "long")]:
         r = results[label]
         summary.setdefault("extra", {})[label] = {"status": r.status, "indices": r.indices, "error": r.error,
                                                    "theta3_final": float(r.signals["theta_hat3"][-1]) if r.signals else None,
@@ -797,7 +817,7 @@ def render_report(s: dict, cfg: ReproduceConfig) -> str:
           "![drift and modifications](drift_modifications.png)", "",
           "## Where we agree with the paper and where we cannot", ""]
     L += _agreement(s, cfg)
-    L += ["", f"Parameter sets: {', '.join(PARAMETER_SETS)} (paper = App. B as printed; healey_lienard = Iz 13587, "
+    L += ["", f"Parameter sets: {', '.join(PARAMETER_SET_NAMES)} (paper = App. B as printed; healey_lienard = Iz 13587, "
           "Y_r 3.0e-2 qL, Cd 0.00385).", ""]
     if s.get("failed_jobs"):
         L += ["## Runs that failed", ""] + [f"- `{k}`: {v}" for k, v in s["failed_jobs"].items()] + [""]
