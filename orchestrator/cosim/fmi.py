@@ -68,7 +68,11 @@ def wrap_functions(slave, wrap: Callable[[str, object], object]) -> None:
     call under way) through ``CoSimulation(..., on_slave=...)``."""
     table = slave._functions
     for name, fn in list(table.items()):
-        table[name] = wrap(name, fn)
+        wrapped = wrap(name, fn)
+        for attr in ("restype", "argtypes", "argnames"):   # fmpy reads the ctypes signature off the entry
+            if not hasattr(wrapped, attr) and hasattr(fn, attr):
+                setattr(wrapped, attr, getattr(fn, attr))
+        table[name] = wrapped
 
 
 class Caller:

@@ -19,6 +19,7 @@ import numpy as np
 
 from auvcosim.models import controllers as ctl
 from auvcosim.models import sensors as sn
+from auvcosim.models.indices import INDEX_NAMES, INDEX_UNITS
 from auvcosim.models.kinematics import wrap_angle
 from auvcosim.models.params import PAPER, PARAMETER_SET_NAMES, THETA_NAMES, parameter_set
 from auvcosim.orchestrator.auv.auv_system import auv_system, ensure_fmus, run_cosim
@@ -47,8 +48,8 @@ PAPER_TABLE2 = {
 CASES = (ControllerCase.ASB_ADAPTIVE, ControllerCase.ASB_PERFECT, ControllerCase.DCAL_ADAPTIVE,
          ControllerCase.DCAL_PERFECT)
 COLUMNS = ("ASB adaptive", "ASB perfect", "DCAL adaptive", "DCAL perfect")
-ROWS = ("J_uv", "J_r", "J_psi", "J_tau")
-UNITS = {"J_uv": "(m/s)^2", "J_r": "(deg/s)^2", "J_psi": "deg^2", "J_tau": "1e6 N^2"}
+ROWS = INDEX_NAMES                       # the table rows are the indices of models/indices.py
+UNITS = dict(zip(INDEX_NAMES, INDEX_UNITS))
 
 
 @dataclass(frozen=True)
