@@ -27,9 +27,10 @@ same block sees the value at t_{k+1}; the files describe the standalone case.
 
 The emulators below call the same ``models`` functions, with the same arguments, as the slaves do, so
 an FMU stepped by fmpy reproduces its reference bit for bit (tests/fmus/test_fmus.py). Default
-parameter values come from each FMU's declaration (``INTERFACE`` of its ``slave.py``); the meaning
-of the Integer selectors (``parameter_set``, ``method``, ``law`` ...) is restated here on purpose, so
-a change of the slave's mapping shows up as a difference.
+parameter values come from each FMU's declaration (``INTERFACE`` of its ``slave.py``); the Integer
+selectors (``parameter_set``, ``integration_method``, ``law``, ``modification``) are decoded through the
+code tables of ``models`` that the slaves use (``PARAMETER_SET_NAMES``, ``METHOD_CODES``, ``LAW_CODES``,
+``MODIFICATION_CODES``): a change of a table shows up against the committed ``_ref.csv`` files.
 
 Command line (rewrites the files beside this module, i.e. in the source tree of an editable install)::
 
@@ -70,9 +71,6 @@ FMUS_ROOT = Path(__file__).resolve().parent
 FMU_FOLDERS = ("plant", "sensors", "observer", "guidance", "controller")
 MODEL_IDENTIFIERS = {"plant": "AuvPlant", "sensors": "AuvSensors", "observer": "AuvObserver",
                      "guidance": "AuvGuidance", "controller": "AuvController"}
-
-# The meaning of the FMUs' Integer selectors (restated, see the module docstring).
-
 
 # -- experiments and sets ---------------------------------------------------------------------------
 
