@@ -615,7 +615,7 @@ def reproduce(out_dir, cfg: ReproduceConfig = ReproduceConfig(), fmu_dir=None, p
     _figures(results, obs, out)
     summary["wall_time_s"] = time.perf_counter() - t0
     (out / "results.json").write_text(json.dumps(summary, indent=2, default=float))
-    (out / "report.md").write_text(render_report(summary, cfg))
+    (out / "report.md").write_text(render_report(summary, cfg, {j.label: j for j in jobs}))
     return summary
 
 
@@ -678,7 +678,7 @@ def _num(cell):
         return None
 
 
-def _claims(s: dict) -> list[str]:
+def _claims(s: dict, jobs: dict) -> list[str]:
     t1, t2, t2d = s["tables"]["paper/t1"], s["tables"]["paper/t2"], s["tables"]["paper/t2deg"]
     lines = []
     ratios = {row: (_num(t1[row][0]), _num(t1[row][2])) for row in ROWS}
@@ -721,8 +721,9 @@ def _claims(s: dict) -> list[str]:
     if mods:
         parts = []
         for label, v in mods.items():
-            name = label.split("/")[-1]
-            noise = "noise" if "t2mod" in label else "no noise"
+            job = jobs[label]
+            name = job.variant[-1]
+            noise = "noise" if job.kind == "t2mod" else "no noise"
             parts.append(f"{name} ({noise}): {v['status']}, J_psi {v['indices'].get('J_psi', float('nan')):.4g}")
         base_nn, base_n = s["tables"]["paper/t1deg"]["J_psi"][0], t2d["J_psi"][0]
         lines.append("4. **sigma- and e1-modification** (yaw gains in degree units, theta_bar = theta^(0)): "
@@ -740,7 +741,7 @@ def _claims(s: dict) -> list[str]:
     return lines
 
 
-def render_report(s: dict, cfg: ReproduceConfig) -> str:
+def render_report(s: dict, cfg: ReproduceConfig, jobs: dict) -> str:
     base = paper_scenario()
     L = ["# Reproduction of Fossen & Fjellstad, *Robust adaptive control of underwater vehicles*",
          "",
@@ -786,7 +787,7 @@ def render_report(s: dict, cfg: ReproduceConfig) -> str:
           markdown_table(s["tables"]["paper/t2_measured"], PAPER_TABLE2)]
     L += [f"## Table 2 over {cfg.seeds} noise seeds (mean ± 95 % confidence half-width), `paper` set", "",
           markdown_table(s["tables"]["paper/mc"], None), "", "## The claims, measured", ""]
-    L += _claims(s)
+    L += _claims(s, jobs)
     L += ["", f"### Drift rate of theta^3 and theta^6 (straight cruise at 1 m/s, theta^(0) = theta, {cfg.drift_seeds} seeds "
           f"× {min(200.0, cfg.duration or 200.0):g} s)", "",
           "Predicted = the mean of (48) given the noise law and the closed loop's error moments (orchestrator/study/drift.py); "
@@ -806,11 +807,12 @@ def render_report(s: dict, cfg: ReproduceConfig) -> str:
           "u^, v^ from noisy positions (±1 m) and accelerations instead of the measured u, v (noise (51)-(54) on the rest).", "",
           "| estimate used | case | status | J_uv | J_r | J_psi | J_tau |", "|---|---|---|---|---|---|---|"]
     for label, v in ext.items():
-        if "/obsloop/" not in label:
+        job = jobs[label]
+        if job.kind != "obsloop":
             continue
-        parts = label.split("/")
+        estimate, case = job.variant
         J = v["indices"] or {}
-        L.append(f"| {parts[2]} | {parts[3]} | {v['status']} | " + " | ".join(f"{J.get(r, float('nan')):.4g}" for r in ROWS) + " |")
+        L.append(f"| {estimate} | {case} | {v['status']} | " + " | ".join(f"{J.get(r, float('nan')):.4g}" for r in ROWS) + " |")
     L += ["", "## Figures", "",
           "![Fig. 2](fig2_observer.png)", "", "![Fig. 5](fig5_parameters_no_noise.png)", "",
           "![Fig. 5, yaw gains in degrees](fig5_parameters_no_noise_yaw_deg.png)", "", "![Fig. 6](fig6_tracking.png)", "",
