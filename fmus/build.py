@@ -52,15 +52,14 @@ from pythonfmu.builder import FmuBuilder
 
 from . import interface as host_interface
 from .interface import Var
+from .record import BUILD_RECORD, GUID_NAMESPACE
 from .normalize import Experiment, normalize_fmu
 
 __all__ = ["BuildError", "FmuConfig", "BUILD_RECORD", "GUID_NAMESPACE", "FMUS_ROOT", "discover", "read_config", "source_hash",
            "build_fmu", "read_build_record", "is_stale", "build_all", "rewrite_imports"]
 
 FORMAT_VERSION = 1                    # bump when the layout of a built FMU changes
-BUILD_RECORD = "resources/auvcosim_build.json"
 FMUS_ROOT = Path(__file__).resolve().parent
-GUID_NAMESPACE = uuid.UUID("6f1c2a52-7b0e-5d3c-9a41-2d5e8c7b9f10")
 _HERE = Path(__file__).resolve().parent
 _PYTHONFMU_DIR = Path(pythonfmu.__file__).resolve().parent
 # pythonfmu's runtime modules (csvbuilder/deploy/__main__ are tools that import 'pythonfmu' absolutely).

@@ -18,7 +18,6 @@ from pathlib import Path
 
 import numpy as np
 
-from auvcosim.fmus.build import build_all
 from auvcosim.models import controllers as ctl
 from auvcosim.models.integration import METHOD_CODES
 from auvcosim.models.params import PARAMETER_SET_NAMES
@@ -51,6 +50,10 @@ def default_fmu_dir() -> Path:
 
 def ensure_fmus(fmu_dir=None, force: bool = False) -> dict:
     """Build the five FMUs into ``fmu_dir`` if missing or stale; return {name: path}."""
+    # Deliberately lazy: pythonfmu's builder stays out of processes that only run FMUs (pool workers,
+    # watchdog and endurance children): with it loaded, the endurance test's child aborted at exit (glibc:
+    # "corrupted double-linked list") after 1000 instantiate/free cycles.
+    from auvcosim.fmus.build import build_all
 
     fmu_dir = Path(fmu_dir) if fmu_dir is not None else default_fmu_dir()
     paths = build_all(fmu_dir, force=force)
