@@ -26,7 +26,7 @@ from auvcosim.models import guidance6 as g6
 from auvcosim.models import observers as ob
 from auvcosim.models import sensors as sn
 from auvcosim.models import sensors6 as s6
-from auvcosim.models.integration import IntegrationMethod, IntegratorConfig, integrate_step
+from auvcosim.models.integration import METHOD_CODES, IntegratorConfig, integrate_step
 from auvcosim.models.npsauv6 import NPSAUV_6DOF, SIXDOF_PARAMETER_SETS, Plant6, plant6_functions, sixdof_parameter_set
 from auvcosim.models.regressor6 import RegressorStructure
 from auvcosim.models.sixdof import sixdof_nu_dot, sixdof_rhs
@@ -38,10 +38,10 @@ FMU6_FOLDERS = ("plant6", "sensors6", "observer6", "guidance6", "controller6")
 MODEL_IDENTIFIERS6 = {"plant6": "AuvPlant6", "sensors6": "AuvSensors6", "observer6": "AuvObserver6",
                       "guidance6": "AuvGuidance6", "controller6": "AuvController6"}
 EXPERIMENTS6 = {f: ReferenceExperiment(0.0, 60.0) for f in FMU6_FOLDERS}
-# The meaning of the FMUs' Integer selectors (restated on purpose, as in references.py).
-_METHODS = (IntegrationMethod.RK4, IntegrationMethod.RK45, IntegrationMethod.DOP853)
-_LAWS = (ctl.ControlLaw.ASB, ctl.ControlLaw.DCAL)
-_MODIFICATIONS = (ctl.Modification.NONE, ctl.Modification.SIGMA, ctl.Modification.E1)
+# The FMUs' Integer selectors are decoded through the models' code tables, as the slaves do.
+_METHODS = METHOD_CODES
+_LAWS = ctl.LAW_CODES
+_MODIFICATIONS = ctl.MODIFICATION_CODES
 _DOF = ("surge", "sway", "heave", "roll", "pitch", "yaw")
 
 

@@ -54,8 +54,10 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 from .errors import ParameterError, check_range
+from .params import PARAMETER_SET_NAMES, PARAMETER_SETS
 from .sixdof import (SixDOFParameters, rows_times, added_mass_from_sname, coriolis_force_floats, coriolis_matrix,
-                     kinematics_floats, restoring, restoring_floats, rk4_floats, sparse_rows)
+                     kinematics_floats, restoring, restoring_floats, rk4_floats, sixdof_from_nps, sixdof_nu_dot,
+                     sixdof_rhs, sparse_rows)
 
 #: Where the numbers come from (recorded with every run).
 SOURCE = "Healey & Lienard (1993) via Fossen's MSS VESSELS/npsauv.m"
@@ -409,14 +411,11 @@ NPSAUV_6DOF = npsauv_appendix_a()
 #: Names of the 6-DOF parameter sets, in the order of the plant/controller FMUs' ``parameter_set``
 #: codes: the item-1 set, then the 6-DOF embeddings (:func:`.sixdof.sixdof_from_nps`) of the 3-DOF sets.
 SIXDOF_SET = "npsauv_6dof"
-SIXDOF_PARAMETER_SETS = (SIXDOF_SET, "paper", "healey_lienard")
+SIXDOF_PARAMETER_SETS = (SIXDOF_SET,) + PARAMETER_SET_NAMES
 
 
 def sixdof_parameter_set(name: str) -> SixDOFParameters:
     """The 6-DOF set named ``name`` (:data:`SIXDOF_PARAMETER_SETS`)."""
-    from .params import PARAMETER_SETS
-    from .sixdof import sixdof_from_nps
-
     if name == SIXDOF_SET:
         return NPSAUV_6DOF
     if name in PARAMETER_SETS:
@@ -443,8 +442,6 @@ class Plant6(enum.Enum):
 def plant6_functions(plant: Plant6, parameter_set_name: str):
     """(rhs, nu_dot, p) of a 6-DOF plant: ``rhs(t, x, tau, p)``, ``nu_dot(eta, nu, tau, p)``.
     The Healey & Lienard plant exists for the NPS AUV II set only (ParameterError otherwise)."""
-    from .sixdof import sixdof_nu_dot, sixdof_rhs
-
     plant = Plant6.parse(plant)
     if plant is Plant6.HEALEY_LIENARD:
         if parameter_set_name != SIXDOF_SET:

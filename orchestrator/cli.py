@@ -19,6 +19,7 @@ import sys
 
 from auvcosim.models import sensors as sn
 from auvcosim.models.errors import ModelError, ParameterError
+from auvcosim.models.params import PARAMETER_SET_NAMES
 from auvcosim.orchestrator.auv.auv_system import default_fmu_dir, ensure_fmus
 from auvcosim.orchestrator.auv.closed_loop import ControllerCase, MissionConfig, run_closed_loop
 from auvcosim.orchestrator.auv.closed_loop6 import SIXDOF_SET, Mission6Config, Plant6, run_closed_loop6
@@ -251,7 +252,7 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--dof", type=int, default=3, choices=[3, 6],
                    help="3: the planar loop (default); 6: the 6-DOF code path -- the diving mission of the 6-DOF "
                         "NPS AUV II, or with a 3-DOF --parameter-set its planar mission")
-    m.add_argument("--parameter-set", default=None, choices=["paper", "healey_lienard", SIXDOF_SET],
+    m.add_argument("--parameter-set", default=None, choices=list(PARAMETER_SET_NAMES) + [SIXDOF_SET],
                    help=f"vehicle parameter set (default: paper; with --dof 6: {SIXDOF_SET}, the 6-DOF NPS AUV II)")
     m.add_argument("--plant", default=None, choices=[p.value for p in Plant6],
                    help="with --dof 6 and the 6-DOF set: integrate the Appendix-A model (default) or the full "

@@ -20,8 +20,8 @@ from auvcosim.models import controllers as ctl
 from auvcosim.models.npsauv6 import NPSAUV_6DOF, SIXDOF_PARAMETER_SETS, sixdof_parameter_set
 from auvcosim.models.regressor6 import RegressorStructure
 
-LAWS = (ctl.ControlLaw.ASB, ctl.ControlLaw.DCAL)
-MODIFICATIONS = (ctl.Modification.NONE, ctl.Modification.SIGMA, ctl.Modification.E1)
+LAWS = ctl.LAW_CODES
+MODIFICATIONS = ctl.MODIFICATION_CODES
 _STRUCTURE0 = RegressorStructure.of(NPSAUV_6DOF)
 MAX_THETA = _STRUCTURE0.size
 _P, _I, _O = Causality.parameter, Causality.input, Causality.output

@@ -12,12 +12,12 @@ import numpy as np
 
 from auvcosim.fmus.interface import (Causality, InterfaceSlave, Var, Variability, VarType, array_vars,
                                      real_params)
-from auvcosim.models.integration import IntegrationMethod, IntegratorConfig, integrate_step
+from auvcosim.models.integration import METHOD_CODES, IntegratorConfig, integrate_step
 from auvcosim.models.npsauv6 import SIXDOF_PARAMETER_SETS, Plant6, plant6_functions
 from auvcosim.models.sensors6 import TRUTH6_NAMES, TRUTH6_UNITS
 from auvcosim.models.sixdof import INPUT_NAMES, STATE_NAMES, STATE_UNITS
 
-METHODS = (IntegrationMethod.RK4, IntegrationMethod.RK45, IntegrationMethod.DOP853)
+METHODS = METHOD_CODES
 PLANTS = tuple(Plant6)
 _P, _I, _O = Causality.parameter, Causality.input, Causality.output
 _FIXED, _CONT = Variability.fixed, Variability.continuous

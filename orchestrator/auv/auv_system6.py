@@ -17,7 +17,7 @@ import numpy as np
 from auvcosim.models import controllers as ctl
 from auvcosim.models import sensors6 as s6
 from auvcosim.models.control6 import DESIRED6_NAMES
-from auvcosim.models.integration import IntegrationMethod
+from auvcosim.models.integration import METHOD_CODES
 from auvcosim.models.npsauv6 import SIXDOF_PARAMETER_SETS, Plant6
 from auvcosim.orchestrator.cosim.master import Algorithm, Component, Connection, CoSimulation, Experiment, System
 
@@ -41,7 +41,7 @@ def component_parameters6(cfg: Mission6Config) -> dict:
     x0 = cfg.initial_state
     integ = cfg.integrator
     plant = {"parameter_set": SIXDOF_PARAMETER_SETS.index(cfg.parameter_set),
-             "plant": list(Plant6).index(cfg.plant), "integration_method": list(IntegrationMethod).index(integ.method),
+             "plant": list(Plant6).index(cfg.plant), "integration_method": METHOD_CODES.index(integ.method),
              "max_step": integ.max_step, "rtol": integ.rtol, "atol": integ.atol}
     plant.update({f"{n}0": float(v) for n, v in zip(_STATE, x0)})
     sp, sc = cfg.sensors.planar, cfg.sensors
@@ -66,10 +66,10 @@ def component_parameters6(cfg: Mission6Config) -> dict:
     for k, axis in enumerate("xyz"):
         guidance.update(_vector(f"wp_{axis}", wps[:, k]))
     c = cfg.controller
-    controller = {"law": [ctl.ControlLaw.ASB, ctl.ControlLaw.DCAL].index(c.law), "adaptive": bool(c.adaptive),
+    controller = {"law": ctl.LAW_CODES.index(c.law), "adaptive": bool(c.adaptive),
                   "parameter_set": SIXDOF_PARAMETER_SETS.index(cfg.parameter_set),
                   "dcal_paper_gains": c.K_p is None and c.K_d is None,
-                  "modification": list(ctl.Modification).index(c.modification), "mod_gain": c.mod_gain,
+                  "modification": ctl.MODIFICATION_CODES.index(c.modification), "mod_gain": c.mod_gain,
                   "theta_bar_is_theta0": c.array("theta_bar") is None}
     controller.update({f"position_{d}": bool(b) for d, b in zip(_DOF, c.position)})
     controller.update(_vector("Lambda", _lambda_given(c)))
