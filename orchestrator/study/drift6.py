@@ -94,13 +94,15 @@ def cruise_equilibrium(cfg: Mission6Config, u0: float = 1.0, z0: float = 10.0, s
     return np.array([res[n][-1] for n in s6.TRUTH6_NAMES[:12]])
 
 
-def predicted_drift_rate6(cfg: Mission6Config, u0: float = 1.0, z0: float = 10.0) -> DriftPrediction6:
+def predicted_drift_rate6(cfg: Mission6Config, u0: float = 1.0, z0: float = 10.0,
+                          settle: float = 300.0) -> DriftPrediction6:
     """Predicted mean noise-driven rate of theta^ on the cruise (module docstring). ``cfg`` gives the
-    controller, the parameter set, the plant and the sensors' bounds."""
+    controller, the parameter set, the plant and the sensors' bounds; ``settle`` [s] the noise-free run
+    that finds the equilibrium."""
     rhs, _, pp = plant6_functions(cfg.plant, cfg.parameter_set)
     theta = np.array(cfg.true_theta())
     d = _cruise_desired(u0, z0)
-    x0 = cruise_equilibrium(cfg, u0, z0)
+    x0 = cruise_equilibrium(cfg, u0, z0, settle)
     z0v = x0[list(LOOP_STATE)]
     zero = np.zeros(10)
     eps = 1e-6

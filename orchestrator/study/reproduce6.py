@@ -51,6 +51,7 @@ class Reproduce6Config:
     seed: int = 0
     drift_seeds: int = 4
     drift_duration: float = 200.0
+    drift_settle: float = 300.0     # noise-free run to the cruise equilibrium of the prediction [s]
 
 
 def degree_gamma(base: Mission6Config, gamma: float = 100.0) -> np.ndarray:
@@ -238,8 +239,8 @@ def reproduce6(out_dir, cfg: Reproduce6Config = Reproduce6Config(), fmu_dir=None
     for law in ("asb", "dcal"):
         ctrl = replace(base.controller, law=law, adaptive=True, Gamma=gam)
         cm = cruise_mission6(replace(base, sensors=noise, controller=ctrl), duration=cfg.drift_duration)
-        pred = predicted_drift_rate6(cm)
-        meas = measure_drift_rate6(cm, seeds=range(cfg.drift_seeds))
+        pred = predicted_drift_rate6(cm, settle=cfg.drift_settle)
+        meas = measure_drift_rate6(cm, seeds=range(cfg.drift_seeds), settle=min(40.0, 0.5 * cfg.drift_duration))
         th = cm.true_theta()
         for k, name in enumerate(cm.structure.names):
             rate_rows.append(dict(law=law, parameter=name, theta=float(th[k]), predicted=float(pred.rate[k]),
