@@ -63,6 +63,9 @@ def degree_gamma(base: Mission6Config, gamma: float = 100.0) -> np.ndarray:
     return np.array([gamma * (DEG2 if (i == j and i >= 3) else 1.0) for i, j in entries])
 
 
+#: The rotational parameters whose final estimate the drift variants report (theta^(T) / theta).
+WATCHED = ("M[q,q]", "M[r,r]", "D_l[q,q]", "D_l[r,r]")
+
 #: An estimate drifts when |theta^| exceeds DRIFT_FACTOR |theta| (the 3-DOF study's criterion); the run is
 #: then stopped by the master's divergence bound on that estimate.
 DRIFT_FACTOR = 2.0
@@ -82,6 +85,12 @@ def drifting(res: Mission6Result) -> list[str]:
     th = cfg.true_theta()
     return [name for k, name in enumerate(cfg.structure.names)
             if np.any(np.abs(res[f"theta_hat{k + 1}"]) > DRIFT_FACTOR * abs(th[k]))]
+
+
+def final_ratios(res: Mission6Result) -> dict:
+    """theta^(T) / theta of the :data:`WATCHED` parameters."""
+    S, th = res.config.structure, res.config.true_theta()
+    return {w: float(res[f"theta_hat{S.names.index(w) + 1}"][-1] / th[S.names.index(w)]) for w in WATCHED}
 
 
 def _row_cells(res: Mission6Result) -> dict:
@@ -227,11 +236,13 @@ def reproduce6(out_dir, cfg: Reproduce6Config = Reproduce6Config(), fmu_dir=None
                                   ("ASB, Gamma deg, e1", "asb", "e1", E1_GAIN)):
         ctrl = replace(base.controller, law=law, adaptive=True, Gamma=gam, modification=mod, mod_gain=gain)
         variants[label] = cosim(replace(base, sensors=noise, controller=ctrl))
-    lines = ["variant," + ",".join(INDEX6_NAMES) + ",drifting parameters,stopped at t [s]"]
+    lines = ["variant," + ",".join(INDEX6_NAMES) + ",drifting parameters,stopped at t [s],"
+             + ",".join(f"final {w} / true" for w in WATCHED)]
     for label, res in variants.items():
         cells = _row_cells(res)
         lines.append(f"{label}," + ",".join(cells[k] for k in INDEX6_NAMES)
-                     + f",{' '.join(drifting(res)) or '-'},{res['t'][-1]:g}")
+                     + f",{' '.join(drifting(res)) or '-'},{res['t'][-1]:g},"
+                     + ",".join(f"{r:.4f}" for r in final_ratios(res).values()))
     (out / "drift_variants.csv").write_text("\n".join(lines) + "\n")
 
     # drift rate: prediction from the update law against the measurement, straight level cruise
@@ -256,8 +267,8 @@ def reproduce6(out_dir, cfg: Reproduce6Config = Reproduce6Config(), fmu_dir=None
                                       "DCAL adaptive, noise, Gamma deg": variants["DCAL, Gamma deg"]}, out))
     summary = {
         "tables": tables,
-        "variants": {k: dict(_row_cells(v), drifting=drifting(v), stopped_at=float(v["t"][-1]))
-                     for k, v in variants.items()},
+        "variants": {k: dict(_row_cells(v), drifting=drifting(v), stopped_at=float(v["t"][-1]),
+                             final_ratio=final_ratios(v)) for k, v in variants.items()},
         "drift_rates": rate_rows,
         "figures": figures,
         "cosimulations": runs,
@@ -313,12 +324,14 @@ def render_report6(s: dict, cfg: Reproduce6Config) -> str:
         "With the paper's Gamma = 100 I in SI units the estimates move little in 400 s (Table 2's row "
         "'drifting parameters'). With the rotational parameters adapted in degree units:",
         "",
-        "| variant | J_psi | J_theta | J_z | drifting parameters (|theta^| > 2 |theta|; the run stops there) |",
-        "|---|---|---|---|---|",
+        "| variant | J_psi | J_theta | J_z | drifting parameters (|theta^| > 2 |theta|; the run stops there) | "
+        + " | ".join(f"{w}(T)/{w}" for w in WATCHED) + " |",
+        "|---|---|---|---|---|" + "---|" * len(WATCHED),
     ]
     for k, v in s["variants"].items():
         stop = f" (stopped at {v['stopped_at']:g} s)" if v["J_psi"] == "drift" else ""
-        out.append(f"| {k} | {v['J_psi']} | {v['J_theta']} | {v['J_z']} | {', '.join(v['drifting']) or 'none'}{stop} |")
+        out.append(f"| {k} | {v['J_psi']} | {v['J_theta']} | {v['J_z']} | {', '.join(v['drifting']) or 'none'}{stop} | "
+                   + " | ".join(f"{r:.3f}" for r in v["final_ratio"].values()) + " |")
     out += ["", "Mean noise-driven rate of the estimates on a straight, level cruise at 10 m (Gamma in degree units): "
             "predicted from the update law (second-order expansion over the noise, `orchestrator/study/drift6.py`) "
             "against measured (mean slope over seeds, noise-free slope subtracted). The six largest relative rates:", ""]
@@ -329,7 +342,10 @@ def render_report6(s: dict, cfg: Reproduce6Config) -> str:
             out.append(f"| {r['parameter']} | {r['theta']:.4g} | {r['predicted']:.3g} | {r['direct']:.3g} | "
                        f"{r['measured']:.3g} | {r['std_error']:.2g} |")
         out.append("")
-    out += ["DCAL's regressor sees desired states only, so no product of two noise terms enters its update and "
+    out += ["Time for a predicted ASB rate to carry an estimate from theta to 2 theta (theta / rate): "
+            + ", ".join(f"{r['parameter']} {r['theta'] / r['predicted']:.0f} s" for r in s["drift_rates"]
+                        if r["law"] == "asb" and r["parameter"] in WATCHED and r["predicted"] > 0) + ".", "",
+            "DCAL's regressor sees desired states only, so no product of two noise terms enters its update and "
             "its predicted rate is zero; ASB's takes the measured velocity and the measured pose errors.", "",
             "## Figures", ""] + [f"![{f}]({f})" for f in s["figures"]] + [""]
     return "\n".join(out)
