@@ -1,6 +1,6 @@
 """Command line entry point ``auv-cosim`` (a stable contract: other tools call it).
 
-- ``auv-cosim build-fmus [--out DIR] [--force]`` -- build the five FMUs into DIR (missing/stale only)
+- ``auv-cosim build-fmus [--out DIR] [--force]`` -- build every FMU of fmus/ into DIR (missing/stale only)
 - ``auv-cosim export-ssp [SCENARIO] OUT.ssp`` -- the AUV system as an SSP 1.0 archive
 - ``auv-cosim run [SCENARIO] [--algorithm gauss-seidel|jacobi] [--out DIR]`` -- co-simulate through
   the FMUs; writes DIR/results.csv, DIR/indices.json and plots
@@ -267,7 +267,7 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--json", metavar="FILE", help="also write the indices to FILE as JSON")
     m.set_defaults(func=_cmd_mission)
 
-    b = sub.add_parser("build-fmus", help="build the five FMUs (only missing or stale ones)",
+    b = sub.add_parser("build-fmus", help="build every FMU of fmus/ (only missing or stale ones)",
                        description="Build plant, sensors, observer, guidance and controller FMUs with pythonfmu "
                                    "and normalise them (validated, reproducible). Missing or stale FMUs only, "
                                    "unless --force.")

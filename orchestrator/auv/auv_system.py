@@ -49,7 +49,8 @@ def default_fmu_dir() -> Path:
 
 
 def ensure_fmus(fmu_dir=None, force: bool = False) -> dict:
-    """Build the five FMUs into ``fmu_dir`` if missing or stale; return {name: path}."""
+    """Build every FMU folder of fmus/ (the five 3-DOF blocks, the reference FMU, the five 6-DOF blocks)
+    into ``fmu_dir`` if missing or stale; return {name: path}."""
     # Deliberately lazy: pythonfmu's builder stays out of processes that only run FMUs (pool workers,
     # watchdog and endurance children): with it loaded, the endurance test's child aborted at exit (glibc:
     # "corrupted double-linked list") after 1000 instantiate/free cycles.
