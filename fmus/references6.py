@@ -43,6 +43,8 @@ _METHODS = METHOD_CODES
 _LAWS = ctl.LAW_CODES
 _MODIFICATIONS = ctl.MODIFICATION_CODES
 _DOF = ("surge", "sway", "heave", "roll", "pitch", "yaw")
+#: The desired values' FMU variables (guidance6 outputs, controller6 inputs), DESIRED6_NAMES order.
+_DESIRED = tuple(f"{v}_{k}" for v in ("pos_d", "rate_d", "acc_d") for k in _DOF)
 
 
 @dataclass(frozen=True)
@@ -184,9 +186,8 @@ def _inputs(folder: str, times) -> dict:
         des = _guidance(p, times, [{"x_m": x, "y_m": y} for x, y in _track(times)])
         truth = smooth_truth6(times)
         cols = {}
-        for k, name in enumerate(c6.DESIRED6_NAMES):
-            v = ("pos_d", "rate_d", "acc_d")[k // 6]
-            cols[f"{v}[{k % 6 + 1}]"] = np.array([r[f"{v}[{k % 6 + 1}]"] for r in des])
+        for name in _DESIRED:
+            cols[name] = np.array([r[name] for r in des])
         for i, n in enumerate(("x_m", "y_m", "z_m", "phi_m", "theta_m", "psi_m", "u_m", "v_m", "w_m", "p_m", "q_m",
                                "r_m")):
             cols[n] = truth[:, i]
@@ -280,7 +281,7 @@ def _guidance(p, times, rows):
                                 zeta=p["zeta"], w_n=p["w_n"], T=p["T"], T_f=p["T_f"])
 
     def out(hout, des):
-        d = {f"{v}[{j % 6 + 1}]": float(des[j]) for j, v in enumerate(["pos_d"] * 6 + ["rate_d"] * 6 + ["acc_d"] * 6)}
+        d = {name: float(des[j]) for j, name in enumerate(_DESIRED)}
         d.update(wp_index=int(hout.wp_index), finished=bool(hout.finished), psi_c=float(hout.psi_c))
         return d
 
@@ -294,8 +295,7 @@ def _guidance(p, times, rows):
     return result
 
 
-_CTRL_INPUTS = (tuple(f"{v}[{k}]" for v in ("pos_d", "rate_d", "acc_d") for k in range(1, 7))
-                + ("x_m", "y_m", "z_m", "phi_m", "theta_m", "psi_m", "u_m", "v_m", "w_m", "p_m", "q_m", "r_m"))
+_CTRL_INPUTS = (_DESIRED + ("x_m", "y_m", "z_m", "phi_m", "theta_m", "psi_m", "u_m", "v_m", "w_m", "p_m", "q_m", "r_m"))
 
 
 def _controller(p, times, rows):

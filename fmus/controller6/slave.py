@@ -31,9 +31,11 @@ _POS_UNITS = ("m", "m", "m", "rad", "rad", "rad")
 _RATE_UNITS = ("m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s")
 _ACC_UNITS = ("m/s2", "m/s2", "m/s2", "rad/s2", "rad/s2", "rad/s2")
 MEASURED_NAMES = ("x_m", "y_m", "z_m", "phi_m", "theta_m", "psi_m", "u_m", "v_m", "w_m", "p_m", "q_m", "r_m")
-_DESIRED = tuple(f"{v}[{k}]" for v in ("pos_d", "rate_d", "acc_d") for k in range(1, 7))
-_INPUTS = _DESIRED + MEASURED_NAMES
-_GET_MEASURED = attrgetter(*MEASURED_NAMES)
+#: The 18 desired inputs (scalars), in the order of ``models.control6.DESIRED6_NAMES``.
+DESIRED_INPUTS = tuple(f"{v}_{k}" for v in ("pos_d", "rate_d", "acc_d") for k in _DOF)
+_WORD = {"pos": "pose", "rate": "rate", "acc": "acceleration"}
+_INPUTS = DESIRED_INPUTS + MEASURED_NAMES
+_GET_INPUTS = attrgetter(*_INPUTS)
 _THETA0 = [float(t) for t in _STRUCTURE0.theta(NPSAUV_6DOF)]
 _THETA_LABELS = tuple(f"{n} of the npsauv_6dof set" for n in _STRUCTURE0.names)
 _GAIN_UNITS = ("N.s/m", "N.s/m", "N.s/m", "N.m.s", "N.m.s", "N.m.s")
@@ -69,9 +71,9 @@ INTERFACE = (
     Var("theta_bar_is_theta0", _P, _FIXED, VarType.Boolean, True,
         description="the modification pulls towards theta0 (true) or towards theta_bar (false)"),
     *array_vars("theta_bar", _THETA0, _P, _FIXED, labels=_THETA_LABELS, description="prior estimate of the modification"),
-    *array_vars("pos_d", [0.0] * 6, _I, _CONT, units=_POS_UNITS, labels=_DOF, description="desired pose (guidance)"),
-    *array_vars("rate_d", [0.0] * 6, _I, _CONT, units=_RATE_UNITS, labels=_DOF, description="desired rates"),
-    *array_vars("acc_d", [0.0] * 6, _I, _CONT, units=_ACC_UNITS, labels=_DOF, description="desired accelerations"),
+    *(Var(n, _I, _CONT, VarType.Real, 0.0, unit=u,
+          description=f"desired {_WORD[n.split('_')[0]]} of the {n.split('_')[-1]} coordinate (guidance)")
+      for n, u in zip(DESIRED_INPUTS, _POS_UNITS + _RATE_UNITS + _ACC_UNITS)),
     *(Var(n, _I, _CONT, VarType.Real, 0.0, unit=u, description=f"measured or estimated {n[:-2]}")
       for n, u in zip(MEASURED_NAMES, _POS_UNITS + _RATE_UNITS)),
     *(Var(f"tau_{n}", _O, _CONT, VarType.Real, 0.0, unit=u, depends_on=_INPUTS, description=f"generalised force {n}")
@@ -113,7 +115,7 @@ class AuvController6(InterfaceSlave):
         return c6.controller6_step(theta, held[:18], held[18:24], held[24:30], h, self._cfg, self._p, self._S)
 
     def _sample(self, theta):
-        held = np.concatenate((self.pos_d, self.rate_d, self.acc_d, np.array(_GET_MEASURED(self), dtype=float)))
+        held = np.array(_GET_INPUTS(self), dtype=float)
         h = getattr(self, "_h_last", 0.5)
         theta = np.array(theta, dtype=float)
         theta_next, tau, s = self._call(theta, held, h)

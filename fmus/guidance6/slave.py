@@ -4,13 +4,15 @@ from way-points with depth, a pitch reference, phi_d = 0.
 Wraps ``auvcosim.models.guidance6`` (its horizontal part is ``models.guidance``, bit for bit). Way-points
 are Real parameters ``wp_x[i]``, ``wp_y[i]``, ``wp_z[i]`` (i = 1 .. MAX_WAYPOINTS), the first
 ``n_waypoints`` used. Outputs, for the 6-DOF controller's coordinates (u, v velocity; z, phi, theta, psi
-position): ``pos_d[1..6]`` = [0, 0, z_d, 0, theta_d, psi_d], ``rate_d[1..6]`` = [u_d, v_d, z_d', 0,
-theta_d', psi_d'], ``acc_d[1..6]`` their derivatives. Timing as the 3-DOF guidance FMU: at every
+position): ``pos_d_<dof>`` = [0, 0, z_d, 0, theta_d, psi_d], ``rate_d_<dof>`` = [u_d, v_d, z_d', 0,
+theta_d', psi_d'], ``acc_d_<dof>`` their derivatives, dof = surge, sway, heave, roll, pitch, yaw. Timing as the 3-DOF guidance FMU: at every
 communication point the block samples x_m, y_m, switches way-points and outputs the references held
 in its filter state (no direct feedthrough); the filters are propagated exactly (ZOH) at the next
 doStep, when the step size is known.
 """
 import math
+
+import numpy as np
 
 from auvcosim.fmus.interface import Causality, InterfaceSlave, Var, Variability, VarType, array_vars, real_params
 from auvcosim.models import guidance as gd
@@ -24,6 +26,8 @@ _DOF = ("surge", "sway", "heave", "roll", "pitch", "yaw")
 _POS_UNITS = ("m", "m", "m", "rad", "rad", "rad")
 _RATE_UNITS = ("m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s")
 _ACC_UNITS = ("m/s2", "m/s2", "m/s2", "rad/s2", "rad/s2", "rad/s2")
+#: The 18 desired values, scalar outputs in the order of ``models.control6.DESIRED6_NAMES``.
+DESIRED_OUTPUTS = tuple(f"{v}_{k}" for v in ("pos_d", "rate_d", "acc_d") for k in _DOF)
 
 
 def _pad(values):
@@ -54,18 +58,19 @@ INTERFACE = (
     ]),
     Var("x_m", _I, _CONT, VarType.Real, 0.0, unit="m", description="measured north position"),
     Var("y_m", _I, _CONT, VarType.Real, 0.0, unit="m", description="measured east position"),
-    *array_vars("pos_d", [0.0] * 6, _O, _CONT, units=_POS_UNITS, labels=_DOF, depends_on=(),
-                description="desired pose of the position-controlled coordinates"),
-    *array_vars("rate_d", [0.0] * 6, _O, _CONT, units=_RATE_UNITS, labels=_DOF, depends_on=(),
-                description="desired rates (u_d, v_d, z_d', 0, theta_d', psi_d')"),
-    *array_vars("acc_d", [0.0] * 6, _O, _CONT, units=_ACC_UNITS, labels=_DOF, depends_on=(),
-                description="derivatives of rate_d"),
+    *(Var(n, _O, _CONT, VarType.Real, 0.0, unit=u, depends_on=(), description=d)
+      for n, u, d in zip(DESIRED_OUTPUTS, _POS_UNITS + _RATE_UNITS + _ACC_UNITS,
+                         [f"desired pose, {k} (0, 0, z_d, 0, theta_d, psi_d)" for k in _DOF]
+                         + [f"desired rate, {k} (u_d, v_d, z_d', 0, theta_d', psi_d')" for k in _DOF]
+                         + [f"derivative of the desired rate, {k}" for k in _DOF])),
     Var("wp_index", _O, Variability.discrete, VarType.Integer, 0, depends_on=("x_m", "y_m"),
         description="active way-point (0-based); n_waypoints once the last one is accepted"),
     Var("finished", _O, Variability.discrete, VarType.Boolean, False, depends_on=("x_m", "y_m"),
         description="true once the last way-point is accepted"),
     Var("psi_c", _O, _CONT, VarType.Real, 0.0, unit="rad", depends_on=("x_m", "y_m"),
         description="LOS commanded heading (42), wrapped to [-pi, pi]"),
+    *array_vars("out", [0.0] * 18, Causality.local, _CONT, units=_POS_UNITS + _RATE_UNITS + _ACC_UNITS,
+                labels=DESIRED_OUTPUTS, description="desired values at the last communication point"),
     *array_vars("z", [0.0] * g6.N_GUIDANCE6_STATES, Causality.local, _CONT,
                 units=gd.GUIDANCE_STATE_UNITS + g6.VERTICAL_STATE_UNITS, labels=g6.GUIDANCE6_STATE_NAMES,
                 description="guidance state (sampled at the last point, propagated at the next doStep)"),
@@ -87,7 +92,7 @@ class AuvGuidance6(InterfaceSlave):
 
     def _sample(self):
         z, hout, des = g6.guidance6_sample(self.z, self.x_m, self.y_m, self._params)
-        self.pos_d, self.rate_d, self.acc_d = des[:6].copy(), des[6:12].copy(), des[12:].copy()
+        self.out = np.array(des, dtype=float)
         self.wp_index, self.finished, self.psi_c = int(hout.wp_index), bool(hout.finished), float(hout.psi_c)
         self.z = z
 
@@ -107,3 +112,11 @@ class AuvGuidance6(InterfaceSlave):
     def _set_fmu_state(self, state):
         super()._set_fmu_state(state)
         vars(self).pop("_params", None)   # parameters come back with the state: step() rebuilds them
+
+
+def _desired_output(i):
+    return property(lambda self: float(self.out[i]))
+
+
+for _i, _n in enumerate(DESIRED_OUTPUTS):   # outputs: views of the desired values
+    setattr(AuvGuidance6, _n, _desired_output(_i))

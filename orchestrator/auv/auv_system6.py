@@ -30,6 +30,8 @@ _DOF = ("surge", "sway", "heave", "roll", "pitch", "yaw")
 _CHANNELS = ("x", "y", "psi", "u", "v", "r", "ax", "ay", "az")
 _ADDED = ("z", "phi", "theta", "w", "p", "q")
 _STATE = s6.TRUTH6_NAMES[:12]
+#: The FMU variables of the 18 desired values (guidance6 outputs = controller6 inputs), DESIRED6_NAMES order.
+DESIRED_VARIABLES = tuple(f"{v}_{k}" for v in ("pos_d", "rate_d", "acc_d") for k in _DOF)
 
 
 def _vector(prefix: str, values) -> dict:
@@ -103,8 +105,7 @@ def connections6(use_observer: bool) -> tuple[Connection, ...]:
     conns += [Connection(("sensors6", n), ("observer6", n))
               for n in ("x_m", "y_m", "z_m", "phi_m", "theta_m", "psi_m", "p_m", "q_m", "r_m", "ax_m", "ay_m", "az_m")]
     conns += [Connection(("sensors6", n), ("guidance6", n)) for n in ("x_m", "y_m")]
-    conns += [Connection(("guidance6", f"{v}[{k}]"), ("controller6", f"{v}[{k}]"))
-              for v in ("pos_d", "rate_d", "acc_d") for k in range(1, 7)]
+    conns += [Connection(("guidance6", n), ("controller6", n)) for n in DESIRED_VARIABLES]
     conns += [Connection(("sensors6", n), ("controller6", n))
               for n in ("x_m", "y_m", "z_m", "phi_m", "theta_m", "psi_m", "p_m", "q_m", "r_m")]
     if use_observer:
@@ -126,8 +127,7 @@ def signal_map6(n_theta: int) -> dict:
     """in-process signal name (:func:`.closed_loop6.signal_names`) -> (instance, variable)."""
     out = {n: ("plant6", n) for n in s6.TRUTH6_NAMES}
     out.update({n: ("sensors6", n) for n in s6.MEASUREMENT6_NAMES})
-    for k, name in enumerate(DESIRED6_NAMES):
-        out[name] = ("guidance6", f"{('pos_d', 'rate_d', 'acc_d')[k // 6]}[{k % 6 + 1}]")
+    out.update({name: ("guidance6", var) for name, var in zip(DESIRED6_NAMES, DESIRED_VARIABLES)})
     out.update({"wp_index": ("guidance6", "wp_index"), "finished": ("guidance6", "finished")})
     out.update({f"tau_{n}": ("controller6", f"tau_{n}") for n in "XYZKMN"})
     out.update({f"theta_hat{i}": ("controller6", f"theta_hat[{i}]") for i in range(1, n_theta + 1)})

@@ -104,8 +104,8 @@ _C_HOST_CASES6 = {  # folder: (input, value, output, steps)
     "plant6": ("tau_Z", 400.0, "w", 6),
     "sensors6": ("w", 1.5, "w_m", 6),
     "observer6": ("z_m", 10.0, "z_hat", 6),
-    "guidance6": ("y_m", 30.0, "pos_d[6]", 6),
-    "controller6": ("rate_d[1]", 1.0, "tau_X", 6),
+    "guidance6": ("y_m", 30.0, "pos_d_yaw", 6),
+    "controller6": ("rate_d_surge", 1.0, "tau_X", 6),
 }
 
 
