@@ -188,8 +188,15 @@ class Controller6Config:
             check_range(f"Gamma[{i}]", g, problems, lo=0.0)
         check_range("mod_gain", self.mod_gain, problems, lo=0.0)
         tbar = None if self.theta_bar is None else np.array(self.theta_bar, dtype=float)
+        if tbar is not None and not np.all(np.isfinite(tbar)):
+            problems.append(f"theta_bar = {self.theta_bar!r} is not finite (allowed: finite real numbers)")
         if problems:
             raise ParameterError(problems, "6-DOF controller configuration")
+        # arrays given for Gamma / theta_bar are kept as tuples, so the configuration compares and hashes
+        if np.ndim(self.Gamma):
+            object.__setattr__(self, "Gamma", tuple(float(g) for g in np.ravel(self.Gamma)))
+        if tbar is not None:
+            object.__setattr__(self, "theta_bar", tuple(float(t) for t in np.ravel(tbar)))
         mask = np.array(self.position, dtype=float)
         object.__setattr__(self, "_arrays", dict(Lambda=lam * mask, K_D=kdb, K_p=kp * mask, K_d=kd, K_f=kf,
                                                  Gamma=gam, theta_bar=tbar, mask=mask))
