@@ -1,25 +1,20 @@
-"""Properties of the five AUV FMUs (fmus/plant, sensors, observer, guidance, controller).
+"""Checks that apply to every AUV FMU alike (fmus/plant, sensors, observer, guidance, controller, and the
+reference FMU where it has the artefact): validation, byte-identical rebuilds, the README tables, the
+cross-check references (fmpy, libcosim, all instances side by side), the plain C host, bad parameter values.
 
-The FMUs are built once per session (``built_fmus``, tests/conftest.py). Their reference results
-(auvcosim.fmus.references; ``<Model>_in.csv``, ``<Model>[_<variant>]_ref.csv``, ``<Model>_ref.opt`` in each
-FMU folder) are computed from the pure models/ functions by emulating how fmpy.simulate_fmu drives a
-co-simulation FMU. Two kinds of comparison:
-
-* an FMU against the reference computed *now* from the committed inputs: bit for bit. The FMU runs
-  the same models code with the same numpy in the same process, so anything else is a bug (timing,
-  a parameter not passed on, state lost in a save/restore ...);
-* the FMU and a fresh generation against the committed ``_ref.csv``: within ``RTOL`` = 1e-12 of each
-  column's largest magnitude. This is what keeps the committed files from going stale; another
-  platform's libm or BLAS may move last bits, hence a tolerance and not equality (on the machine that
-  wrote them ``python -m auvcosim.fmus.references --check`` finds them byte-identical).
+Each FMU's own behaviour through FMI -- what it computes against its models/ function, its parameters and
+selectors, its timing, its FMU state -- is in its own module ``test_<folder>_fmu.py`` (plant, sensors,
+observer, guidance, controller, reference); bad values of every variable of every FMU are in
+test_bad_input.py. The FMUs are built once per session (``built_fmus``, tests/conftest.py); the reference
+data and the way fmpy drives an FMU are in fmu_helpers.py.
 """
 from __future__ import annotations
 
-import functools
 import math
 import subprocess
 import sys
 import zipfile
+from pathlib import Path
 
 import fmpy
 import numpy as np
@@ -30,93 +25,21 @@ from fmpy.util import read_csv, read_ref_opt_file
 from fmpy.validation import validate_fmu
 
 from auvcosim.fmus import references as refs
-from auvcosim.fmus.build import BuildError, build_fmu, is_stale
+from auvcosim.fmus.build import build_fmu, discover, is_stale
 from auvcosim.fmus.interface import Causality, VarType, check_value, interface_table
+from fmu_helpers import (DEFAULT, FOLDERS, SETS, assert_bits_equal, assert_close_to_scale, committed, expected,
+                         inputs, output_names, outputs, path, row, run, set_id, start)
 
-FOLDERS = refs.FMU_FOLDERS
-SETS = refs.REFERENCE_SETS
-DEFAULT = {s.folder: s for s in SETS if not s.variant}
-RTOL = 1e-12
-
-
-def set_id(ref):
-    return ref.name
+HERE = Path(__file__).parent
+REFERENCE_FMU = "reference"   # the observer study's heading profile: an FMU folder without reference sets
 
 
-# -- reference data -------------------------------------------------------------------------------------
-
-def _path(folder, file):
-    return refs.FMUS_ROOT / folder / file
-
-
-@functools.lru_cache(maxsize=None)
-def inputs(folder: str) -> refs.Table:
-    """The committed ``_in.csv``."""
-    return refs.Table.from_csv(_path(folder, DEFAULT[folder].in_file).read_text())
-
-
-@functools.lru_cache(maxsize=None)
-def committed(ref: refs.ReferenceSet) -> refs.Table:
-    return refs.Table.from_csv(_path(ref.folder, ref.ref_file).read_text())
-
-
-@functools.lru_cache(maxsize=None)
-def expected(ref: refs.ReferenceSet) -> refs.Table:
-    """The reference computed now from the models, with the committed inputs."""
-    return refs.reference_outputs(ref, inputs(ref.folder))
-
-
-def output_names(ref) -> tuple[str, ...]:
-    return expected(ref).names[1:]
-
-
-def assert_bits_equal(actual, wanted, what: str):
-    actual, wanted = np.asarray(actual, dtype=float), np.asarray(wanted, dtype=float)
-    assert actual.shape == wanted.shape, what
-    if actual.tobytes() != wanted.tobytes():
-        bad = np.argwhere(actual != wanted)
-        i, j = bad[0]
-        pytest.fail(f"{what}: {len(bad)} values differ, first at row {i} column {j}: "
-                    f"{actual[i, j]!r} != {wanted[i, j]!r} (max |diff| {np.max(np.abs(actual - wanted))!r})")
-
-
-def assert_close_to_scale(actual, wanted, what: str, rtol: float = RTOL):
-    """|actual - wanted| <= rtol * max|wanted| per column (so near-zero entries of a column are judged
-    against the column's scale, not against themselves)."""
-    actual, wanted = np.asarray(actual, dtype=float), np.asarray(wanted, dtype=float)
-    assert actual.shape == wanted.shape, what
-    scale = np.max(np.abs(wanted), axis=0)
-    scale[scale == 0.0] = 1.0
-    worst = float(np.max(np.abs(actual - wanted) / scale))
-    assert worst <= rtol, f"{what}: max deviation {worst!r} of the column scale > {rtol!r}"
-
-
-# -- driving an instance the way fmpy.simulate_fmu does ------------------------------------------------------
-
-def row(folder: str, k: int) -> dict:
-    table = inputs(folder)
-    return dict(zip(table.names[1:], (float(v) for v in table.values[k, 1:])))
-
-
-def start(fmi_instance, fmu_dirs, ref, name="inst"):
-    """An instance of ``ref``'s FMU initialised with its start values and the inputs of t_0."""
-    return fmi_instance(fmu_dirs[ref.folder], name, **ref.start(), **row(ref.folder, 0))
-
-
-def outputs(inst, ref) -> list[float]:
-    return [float(v) for v in inst.get(*output_names(ref))]
-
-
-def run(inst, ref, k_from: int = 0, k_to: int | None = None) -> np.ndarray:
-    """Steps k_from .. k_to-1: inputs of t_k, doStep(t_k, t_k+1 - t_k); outputs at t_k+1, one row per step."""
-    times = inputs(ref.folder).column("time")
-    k_to = len(times) - 1 if k_to is None else k_to
-    out = []
-    for k in range(k_from, k_to):
-        inst.set(**row(ref.folder, k))
-        inst.fmu.doStep(currentCommunicationPoint=times[k], communicationStepSize=times[k + 1] - times[k])
-        out.append(outputs(inst, ref))
-    return np.array(out).reshape(-1, len(output_names(ref)))
+def test_every_fmu_has_its_own_test_module():
+    """Someone adding an FMU finds where its own tests go: one ``test_<folder>_fmu.py`` per FMU folder."""
+    folders = set(FOLDERS) | {REFERENCE_FMU}
+    assert folders <= {f.name for f in discover()}
+    missing = sorted(f for f in folders if not (HERE / f"test_{f}_fmu.py").is_file())
+    assert missing == [], f"no tests/fmus/test_<folder>_fmu.py for {missing}"
 
 
 # -- the build ----------------------------------------------------------------------------------------------
@@ -130,8 +53,6 @@ def test_rebuild_in_another_process_is_byte_identical(built_fmus, tmp_path):
     code = "import sys; from auvcosim.fmus.build import build_all; build_all(sys.argv[1], force=True)"
     subprocess.run([sys.executable, "-c", code, str(tmp_path)], check=True, capture_output=True, timeout=300)
     again = sorted(tmp_path.glob("*.fmu"))
-    from auvcosim.fmus.build import discover
-
     assert sorted(p.stem for p in again) == sorted(f.name for f in discover())   # the five + the reference FMU
     assert set(FOLDERS) <= {p.stem for p in again}
     for path in again:
@@ -148,7 +69,7 @@ def test_build_in_a_process_that_already_runs_the_fmu(fmu_dirs, fmi_instance, bu
 
 @pytest.mark.parametrize("folder", FOLDERS)
 def test_readme_interface_table_is_the_generated_one(built_fmus, folder):
-    text = _path(folder, "README.md").read_text()
+    text = path(folder, "README.md").read_text()
     i = text.index(refs.INTERFACE_BEGIN) + len(refs.INTERFACE_BEGIN) + 1
     j = text.index(refs.INTERFACE_END)
     assert text[i:j] == interface_table(refs.load_interface(folder))
@@ -164,7 +85,7 @@ def test_committed_references_are_current(folder):
     fresh_in = refs.reference_inputs(folder)
     assert inputs(folder).names == fresh_in.names
     assert_close_to_scale(inputs(folder).values, fresh_in.values, f"{folder} inputs")
-    opt = _path(folder, DEFAULT[folder].opt_file)
+    opt = path(folder, DEFAULT[folder].opt_file)
     assert opt.read_text() == refs.opt_text(refs.EXPERIMENTS[folder])
     opts = read_ref_opt_file(str(opt))
     assert (opts["StartTime"], opts["StopTime"], opts["StepSize"]) == (
@@ -177,32 +98,16 @@ def test_committed_references_are_current(folder):
         assert_close_to_scale(committed(ref).values, fresh.values, ref.name)
 
 
-def test_reference_inputs_exercise_what_they_claim():
-    """The guidance track crosses +-pi in psi_c and finishes; the controller's measured heading is wrapped
-    while psi_d is not; the sensors' default noise is on and bounded."""
-    g = committed(DEFAULT["guidance"])
-    psi_c = g.column("psi_c")
-    assert np.any(np.abs(np.diff(psi_c)) > math.pi)          # the LOS angle jumps across +-pi ...
-    assert np.max(np.abs(np.diff(g.column("psi_d")))) < 0.1   # ... the desired heading does not
-    assert g.column("finished")[-1] == 1 and g.column("wp_index")[-1] == 6
-    c = inputs("controller")
-    assert np.max(c.column("psi_d")) > math.pi and np.max(np.abs(c.column("psi_m"))) <= math.pi
-    s, truth = committed(DEFAULT["sensors"]), inputs("sensors")
-    err = s.column("psi_m")[1:] - truth.column("psi")[:-1]   # standalone: the output at t_k+1 sees row t_k
-    assert 0.0 < np.max(np.abs(err)) <= math.radians(1.0)
-    assert np.array_equal(s.column("x_m")[1:], truth.column("x")[:-1])  # no position noise by default
-
-
 # -- running the FMUs ------------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("ref", SETS, ids=set_id)
 def test_fmpy_simulate_fmu_reproduces_the_reference(fmu_dirs, ref):
     """fmpy.simulate_fmu with the committed _in.csv and _ref.opt: bit-equal to the models, and within
     RTOL of the committed _ref.csv."""
-    opts = read_ref_opt_file(str(_path(ref.folder, ref.opt_file)))
+    opts = read_ref_opt_file(str(path(ref.folder, ref.opt_file)))
     res = fmpy.simulate_fmu(str(fmu_dirs[ref.folder]), start_time=opts["StartTime"], stop_time=opts["StopTime"],
                             output_interval=opts["StepSize"], relative_tolerance=opts["RelTol"],
-                            input=read_csv(str(_path(ref.folder, ref.in_file))), start_values=ref.start())
+                            input=read_csv(str(path(ref.folder, ref.in_file))), start_values=ref.start())
     names = expected(ref).names
     got = np.column_stack([np.asarray(res[n], dtype=float) for n in names])
     assert_bits_equal(got, expected(ref).values, ref.name)
@@ -286,34 +191,6 @@ def test_c_host_runs_each_fmu_twice_and_exits_cleanly(c_host, c_host_runs, fmu_d
                             output_interval=0.5)[out][-1]
     assert ref != 0.0  # the chosen input reaches the output
     assert values == [ref, ref]
-
-
-# -- FMU state --------------------------------------------------------------------------------------------
-
-@pytest.mark.parametrize("ref", SETS, ids=set_id)
-def test_fmu_state_restore_continues_bit_identically(fmu_dirs, fmi_instance, ref):
-    """getFMUstate at mid-run, continue, setFMUstate, continue again: same bits. Then serialize, and
-    deserialize into a fresh instance initialised with *default* parameters and zero inputs: it continues
-    like the original (parameters, the sensors' generator words, the controller's theta^ and held
-    inputs, the observer's held samples all travel with the state)."""
-    n = len(inputs(ref.folder).values) - 1
-    mid = n // 2
-    inst = start(fmi_instance, fmu_dirs, ref)
-    first = run(inst, ref, 0, mid)
-    state = inst.fmu.getFMUstate()
-    second = run(inst, ref, mid, n)
-    assert_bits_equal(np.vstack([first, second]), expected(ref).values[1:, 1:], ref.name)
-    inst.fmu.setFMUstate(state)
-    assert_bits_equal(run(inst, ref, mid, n), second, f"{ref.name} after setFMUstate")
-    blob = inst.fmu.serializeFMUstate(state)
-    inst.fmu.freeFMUstate(state)
-    fresh = fmi_instance(fmu_dirs[ref.folder], "fresh")
-    run(fresh, DEFAULT[ref.folder], 0, 3)  # a fresh instance that has already run a little, with defaults
-    restored = fresh.fmu.deSerializeFMUstate(blob)
-    fresh.fmu.setFMUstate(restored)
-    fresh.fmu.freeFMUstate(restored)
-    assert_bits_equal(run(fresh, ref, mid, n), second, f"{ref.name} deserialized into a fresh instance")
-    assert fresh.errors() == [] and inst.errors() == []
 
 
 # -- bad values -------------------------------------------------------------------------------------------

@@ -1,9 +1,11 @@
-"""The plant FMU's own behaviour through FMI: its Integer selectors are the code tables of models/.
+"""The plant FMU's own behaviour through FMI: its Integer selectors are the code tables of models/, and its
+FMU state.
 
 ``parameter_set`` = k selects ``PARAMETER_SET_NAMES[k]`` and ``integration_method`` = k selects
 ``METHOD_CODES[k]`` (models/params.py, models/integration.py): one step of the FMU equals one
 ``integrate_step`` of the model with that choice, bit for bit, and different codes give different motion.
-Checks common to all five FMUs (references, state, bad values, hosts) are in test_fmus.py.
+A saved FMU state (the vehicle state and the parameters) continues bit for bit, also in a fresh instance.
+Checks common to all FMUs (validation, references, hosts, bad values) are in test_all_fmus.py.
 """
 from __future__ import annotations
 
@@ -13,6 +15,7 @@ import pytest
 from auvcosim.models.integration import METHOD_CODES, IntegratorConfig, integrate_step
 from auvcosim.models.params import PARAMETER_SET_NAMES, parameter_set
 from auvcosim.models.plant import vehicle_rhs
+from fmu_helpers import check_state_restore, set_id, sets_of
 
 STATE = ("x", "y", "psi", "u", "v", "r")
 START = {"psi0": 0.3, "u0": 1.2, "v0": 0.1, "r0": 0.02}
@@ -47,3 +50,8 @@ def test_integration_method_code_selects_the_method(fmu_dirs, fmi_instance, code
 def test_the_codes_matter(fmu_dirs, fmi_instance):
     runs = [fmu_step(fmu_dirs, fmi_instance, parameter_set=k) for k in range(len(PARAMETER_SET_NAMES))]
     assert len({r.tobytes() for r in runs}) == len(runs)     # each parameter set moves the vehicle differently
+
+
+@pytest.mark.parametrize("ref", sets_of("plant"), ids=set_id)
+def test_fmu_state_restore_continues_bit_identically(fmu_dirs, fmi_instance, ref):
+    check_state_restore(fmu_dirs, fmi_instance, ref)
