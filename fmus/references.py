@@ -26,7 +26,7 @@ before a step). In a Gauss-Seidel co-simulation the upstream FMU has already ste
 same block sees the value at t_{k+1}; the files describe the standalone case.
 
 The emulators below call the same ``models`` functions, with the same arguments, as the slaves do, so
-an FMU stepped by fmpy reproduces its reference bit for bit (tests/fmus/test_fmus.py). Default
+an FMU stepped by fmpy reproduces its reference bit for bit (tests/fmus/test_all_fmus.py). Default
 parameter values come from each FMU's declaration (``INTERFACE`` of its ``slave.py``); the Integer
 selectors (``parameter_set``, ``integration_method``, ``law``, ``modification``) are decoded through the
 code tables of ``models`` that the slaves use (``PARAMETER_SET_NAMES``, ``METHOD_CODES``, ``LAW_CODES``,
