@@ -43,19 +43,20 @@ def sets_of(folder: str) -> tuple:
 
 # -- reference data -------------------------------------------------------------------------------------
 
-def path(folder, file):
+def folder_file(folder, file):
+    """A file of the FMU folder fmus/<folder>/."""
     return refs.FMUS_ROOT / folder / file
 
 
 @functools.lru_cache(maxsize=None)
 def inputs(folder: str) -> refs.Table:
     """The committed ``_in.csv``."""
-    return refs.Table.from_csv(path(folder, DEFAULT[folder].in_file).read_text())
+    return refs.Table.from_csv(folder_file(folder, DEFAULT[folder].in_file).read_text())
 
 
 @functools.lru_cache(maxsize=None)
 def committed(ref: refs.ReferenceSet) -> refs.Table:
-    return refs.Table.from_csv(path(ref.folder, ref.ref_file).read_text())
+    return refs.Table.from_csv(folder_file(ref.folder, ref.ref_file).read_text())
 
 
 @functools.lru_cache(maxsize=None)

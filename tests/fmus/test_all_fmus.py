@@ -1,6 +1,7 @@
-"""Checks that apply to every AUV FMU alike (fmus/plant, sensors, observer, guidance, controller, and the
-reference FMU where it has the artefact): validation, byte-identical rebuilds, the README tables, the
-cross-check references (fmpy, libcosim, all instances side by side), the plain C host, bad parameter values.
+"""Checks that apply to every FMU alike: validation, byte-identical rebuilds and the README tables (the five
+FMUs of the AUV system -- fmus/plant, sensors, observer, guidance, controller -- and the reference FMU), the
+cross-check references (fmpy, libcosim, all instances side by side), the plain C host and bad parameter
+values (the five, which have reference sets and inputs).
 
 Each FMU's own behaviour through FMI -- what it computes against its models/ function, its parameters and
 selectors, its timing, its FMU state -- is in its own module ``test_<folder>_fmu.py`` (plant, sensors,
@@ -28,23 +29,23 @@ from auvcosim.fmus import references as refs
 from auvcosim.fmus.build import build_fmu, discover, is_stale
 from auvcosim.fmus.interface import Causality, VarType, check_value, interface_table
 from fmu_helpers import (DEFAULT, FOLDERS, SETS, assert_bits_equal, assert_close_to_scale, committed, expected,
-                         inputs, output_names, outputs, path, row, run, set_id, start)
+                         folder_file, inputs, output_names, outputs, row, run, set_id, start)
 
 HERE = Path(__file__).parent
 REFERENCE_FMU = "reference"   # the observer study's heading profile: an FMU folder without reference sets
+ALL_FMUS = FOLDERS + (REFERENCE_FMU,)
 
 
 def test_every_fmu_has_its_own_test_module():
     """Someone adding an FMU finds where its own tests go: one ``test_<folder>_fmu.py`` per FMU folder."""
-    folders = set(FOLDERS) | {REFERENCE_FMU}
-    assert folders <= {f.name for f in discover()}
-    missing = sorted(f for f in folders if not (HERE / f"test_{f}_fmu.py").is_file())
+    assert set(ALL_FMUS) <= {f.name for f in discover()}
+    missing = sorted(f for f in ALL_FMUS if not (HERE / f"test_{f}_fmu.py").is_file())
     assert missing == [], f"no tests/fmus/test_<folder>_fmu.py for {missing}"
 
 
 # -- the build ----------------------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("folder", FOLDERS)
+@pytest.mark.parametrize("folder", ALL_FMUS)
 def test_validate_fmu_finds_no_problem(built_fmus, folder):
     assert validate_fmu(str(built_fmus[folder])) == []
 
@@ -67,13 +68,14 @@ def test_build_in_a_process_that_already_runs_the_fmu(fmu_dirs, fmi_instance, bu
     assert path.read_bytes() == built_fmus["controller"].read_bytes()
 
 
-@pytest.mark.parametrize("folder", FOLDERS)
+@pytest.mark.parametrize("folder", ALL_FMUS)
 def test_readme_interface_table_is_the_generated_one(built_fmus, folder):
-    text = path(folder, "README.md").read_text()
+    text = folder_file(folder, "README.md").read_text()
     i = text.index(refs.INTERFACE_BEGIN) + len(refs.INTERFACE_BEGIN) + 1
     j = text.index(refs.INTERFACE_END)
     assert text[i:j] == interface_table(refs.load_interface(folder))
-    assert refs.readme_text(folder, text) == text  # the reference block too
+    if folder in FOLDERS:
+        assert refs.readme_text(folder, text) == text  # the reference block too
     with zipfile.ZipFile(built_fmus[folder]) as zf:  # and the FMU ships this README
         assert zf.read("documentation/README.md").decode() == text
 
@@ -85,7 +87,7 @@ def test_committed_references_are_current(folder):
     fresh_in = refs.reference_inputs(folder)
     assert inputs(folder).names == fresh_in.names
     assert_close_to_scale(inputs(folder).values, fresh_in.values, f"{folder} inputs")
-    opt = path(folder, DEFAULT[folder].opt_file)
+    opt = folder_file(folder, DEFAULT[folder].opt_file)
     assert opt.read_text() == refs.opt_text(refs.EXPERIMENTS[folder])
     opts = read_ref_opt_file(str(opt))
     assert (opts["StartTime"], opts["StopTime"], opts["StepSize"]) == (
@@ -104,10 +106,10 @@ def test_committed_references_are_current(folder):
 def test_fmpy_simulate_fmu_reproduces_the_reference(fmu_dirs, ref):
     """fmpy.simulate_fmu with the committed _in.csv and _ref.opt: bit-equal to the models, and within
     RTOL of the committed _ref.csv."""
-    opts = read_ref_opt_file(str(path(ref.folder, ref.opt_file)))
+    opts = read_ref_opt_file(str(folder_file(ref.folder, ref.opt_file)))
     res = fmpy.simulate_fmu(str(fmu_dirs[ref.folder]), start_time=opts["StartTime"], stop_time=opts["StopTime"],
                             output_interval=opts["StepSize"], relative_tolerance=opts["RelTol"],
-                            input=read_csv(str(path(ref.folder, ref.in_file))), start_values=ref.start())
+                            input=read_csv(str(folder_file(ref.folder, ref.in_file))), start_values=ref.start())
     names = expected(ref).names
     got = np.column_stack([np.asarray(res[n], dtype=float) for n in names])
     assert_bits_equal(got, expected(ref).values, ref.name)
