@@ -1,9 +1,10 @@
-"""The five 6-DOF FMUs (fmus/plant6, sensors6, observer6, guidance6, controller6): validation, the
-noise generators in the FMU state, the Healey & Lienard swap-in, bad parameters, the README tables,
-the C host, and the cross-check references (fmpy and libcosim give the models' bits). (Bad inputs of every
-variable: tests/fmus/test_bad_input.py; byte-reproducible builds: test_fmus.py; the 6-DOF system
+"""Checks that apply to the five 6-DOF FMUs alike (fmus/plant6, sensors6, observer6, guidance6, controller6):
+validation, the README tables, the plain C host and the cross-check references (fmpy and libcosim give the
+models' bits). Each FMU's own behaviour is in its ``test_<folder>_fmu.py``. (Bad inputs of every
+variable: tests/fmus/test_bad_input.py; byte-reproducible builds: test_all_fmus.py; the 6-DOF system
 against the in-process loop: tests/auv/test_cosim6.py.)"""
 import functools
+from pathlib import Path
 
 import fmpy
 import numpy as np
@@ -14,80 +15,19 @@ from fmpy.validation import validate_fmu
 from auvcosim.fmus import references6 as refs6
 from auvcosim.fmus.references import FMUS_ROOT, Table
 
-from auvcosim.models import sensors as sn
-from auvcosim.models import sensors6 as s6
-from auvcosim.models.integration import IntegratorConfig, integrate_step
-from auvcosim.models.npsauv6 import HL_PLANT, hl_nu_dot, hl_rhs
 
 FOLDERS6 = ("plant6", "sensors6", "observer6", "guidance6", "controller6")
+HERE = Path(__file__).parent
+
+
+def test_every_6dof_fmu_has_its_own_test_module():
+    missing = sorted(f for f in FOLDERS6 if not (HERE / f"test_{f}_fmu.py").is_file())
+    assert missing == [], f"no tests/fmus/test_<folder>_fmu.py for {missing}"
 
 
 @pytest.mark.parametrize("folder", FOLDERS6)
 def test_validate_fmu_finds_no_problem(built_fmus, folder):
     assert validate_fmu(str(built_fmus[folder])) == []
-
-
-def test_sensors6_state_with_both_generators_restores_bit_for_bit(fmu_dirs, fmi_instance):
-    inst = fmi_instance(fmu_dirs["sensors6"], seed=5, bound_x=1.0, bound_z=0.2)
-    truth = dict(zip(s6.TRUTH6_NAMES, np.linspace(0.1, 1.8, 18)))
-    for _ in range(10):
-        inst.set(**truth)
-        inst.step()
-    saved = inst.fmu.getFMUstate()
-    blob = inst.fmu.serializeFMUstate(saved)
-    first = []
-    for _ in range(20):
-        inst.set(**truth)
-        inst.step()
-        first.append(inst.get(*s6.MEASUREMENT6_NAMES))
-    inst.fmu.setFMUstate(saved)
-    inst.t = 5.0
-    again = []
-    for _ in range(20):
-        inst.set(**truth)
-        inst.step()
-        again.append(inst.get(*s6.MEASUREMENT6_NAMES))
-    assert first == again and len(set(map(tuple, first))) == 20            # fresh noise every sample
-    other = fmi_instance(fmu_dirs["sensors6"], "fresh", seed=99)
-    other.fmu.setFMUstate(other.fmu.deSerializeFMUstate(blob))
-    other.t = 5.0
-    third = []
-    for _ in range(20):
-        other.set(**truth)
-        other.step()
-        third.append(other.get(*s6.MEASUREMENT6_NAMES))
-    assert third == first
-    # the model: the same 30 samples from the same seed (planar channels also the 3-DOF block's)
-    cfg = s6.Sensor6Config(planar=sn.PAPER_NOISE.with_values(seed=5, bound_x=1.0), bound_z=0.2)
-    st = s6.sensor6_initial_state(cfg)
-    tr = np.array(list(truth.values()))
-    st, _ = s6.sensor6_step(st, np.zeros(18), 0.0, cfg)
-    for k in range(1, 31):
-        st, m = s6.sensor6_step(st, tr, 0.5 * k, cfg)
-    assert m.tolist() == first[-1]
-
-
-def test_plant6_healey_lienard_swap_in_is_the_model(fmu_dirs, fmi_instance):
-    inst = fmi_instance(fmu_dirs["plant6"], plant=1, u0=1.0, z0=5.0, max_step=0.05)
-    tau = np.array([120.0, 300.0, -200.0, 40.0, -500.0, 800.0])
-    x = np.zeros(12)
-    x[6], x[2] = 1.0, 5.0
-    cfg = IntegratorConfig(max_step=0.05)
-    for k in range(40):
-        inst.set(**{f"tau_{n}": v for n, v in zip("XYZKMN", tau)})
-        inst.step()
-        x = integrate_step(hl_rhs, 0.5 * k, x, 0.5, tau, HL_PLANT, cfg)
-    assert inst.get(*s6.TRUTH6_NAMES[:12]) == x.tolist()
-    assert inst.get(*s6.TRUTH6_NAMES[12:]) == hl_nu_dot(x[:6], x[6:], tau, HL_PLANT).tolist()
-
-
-def test_plant6_true_vehicle_with_an_embedding_set_is_refused(fmu_dirs, fmi_instance):
-    from fmpy.fmi1 import FMICallException
-
-    inst = fmi_instance(fmu_dirs["plant6"], parameter_set=1, plant=1)
-    with pytest.raises(FMICallException):
-        inst.step()
-    assert any("healey_lienard" in m and "npsauv_6dof" in m for _, m in inst.messages)
 
 
 @pytest.mark.parametrize("folder", FOLDERS6)
