@@ -377,9 +377,8 @@ def sixdof_nu_dot(eta, nu, tau, p: SixDOFParameters) -> np.ndarray:
     C(nu) nu as ``[omega x a, v x a + omega x b]`` with [a; b] = M nu (the product of
     :func:`coriolis_matrix` with nu, written out) and D(nu) nu as ``D_l nu + D_q (|nu| * nu)``.
     """
-    nu_f = [float(c) for c in nu]
-    tau_f = [float(c) for c in tau]
-    return np.array(_accel(float(eta[3]), float(eta[4]), nu_f, tau_f, p.float_program))
+    x = [0.0, 0.0, 0.0, float(eta[3]), float(eta[4]), 0.0] + [float(c) for c in nu]
+    return np.array(compiled_deriv(p, kinematics=False)(x, [float(c) for c in tau]))
 
 
 def coriolis_force(M, nu) -> np.ndarray:
@@ -453,9 +452,73 @@ def rk4_floats(deriv, x0, h: float, tau, p, n_sub: int) -> np.ndarray:
     return np.array(x)
 
 
+def _dot_source(rows, i: int, var: str) -> str:
+    """Row i of :func:`rows_times` as one Python expression over the names ``<var><j>``: the same
+    operations in the same order (``0.0 + a_i0 x_0 + ...``, left to right), constants as exact literals."""
+    return "".join([f" + ({a!r}) * {var}{j}" for j, a in rows[i]]).join(("(0.0", ")"))
+
+
+def _deriv_source(program, kinematics: bool = True) -> str:
+    """Source of ``deriv(x, tau, p) -> list`` equal to :func:`_sixdof_deriv` operation for operation
+    (:func:`kinematics_floats`, then :func:`_accel` with :func:`rows_times` unrolled on ``program``'s
+    non-zero entries, :func:`coriolis_force_floats` and :func:`restoring_floats` inlined). Without
+    ``kinematics``: ``deriv(x, tau)`` -> nu' alone (the 6 entries of :func:`_accel`, no pitch check)."""
+    M_rows, Mi_rows, Dl_rows, Dq_rows, (dWB, cx, cy, cz) = program
+    dq_cols = sorted({j for row in Dq_rows for j, _ in row})
+    ln = ["def deriv(x, tau, p=None):",
+          "    x0, x1, x2, phi, th, psi, n0, n1, n2, n3, n4, n5 = x",
+          "    cphi = cos(phi); sphi = sin(phi); cth = cos(th); sth = sin(th)"]
+    if kinematics:
+        ln += ["    cpsi = cos(psi); spsi = sin(psi)",
+               "    if abs(cth) < 1e-12:",
+               "        raise ValueError(f'J2: pitch theta = {th!r} rad is at the Euler-angle singularity +-pi/2')",
+               "    tth = sth / cth"]
+    ln += [f"    q{j} = abs(n{j}) * n{j}" for j in dq_cols]
+    ln += ["    a0 = " + _dot_source(M_rows, 0, "n"), "    a1 = " + _dot_source(M_rows, 1, "n"),
+           "    a2 = " + _dot_source(M_rows, 2, "n"), "    b0 = " + _dot_source(M_rows, 3, "n"),
+           "    b1 = " + _dot_source(M_rows, 4, "n"), "    b2 = " + _dot_source(M_rows, 5, "n")]
+    cnu = ("n4 * a2 - n5 * a1", "n5 * a0 - n3 * a2", "n3 * a1 - n4 * a0",
+           "(n1 * a2 - n2 * a1) + (n4 * b2 - n5 * b1)", "(n2 * a0 - n0 * a2) + (n5 * b0 - n3 * b2)",
+           "(n0 * a1 - n1 * a0) + (n3 * b1 - n4 * b0)")
+    g = (f"({dWB!r}) * sth", f"-({dWB!r}) * cth * sphi", f"-({dWB!r}) * cth * cphi",
+         f"-({cy!r}) * cth * cphi + ({cz!r}) * cth * sphi", f"({cz!r}) * sth + ({cx!r}) * cth * cphi",
+         f"-({cx!r}) * cth * sphi - ({cy!r}) * sth")
+    for i in range(6):
+        ln.append(f"    f{i} = tau[{i}] - ({cnu[i]}) - ({_dot_source(Dl_rows, i, 'n')} + "
+                  f"{_dot_source(Dq_rows, i, 'q')}) - ({g[i]})")
+    ln.append("    return [")
+    if kinematics:
+        ln += ["            cpsi * cth * n0 + (-spsi * cphi + cpsi * sth * sphi) * n1 + (spsi * sphi + cpsi * cphi * sth) * n2,",
+               "            spsi * cth * n0 + (cpsi * cphi + sphi * sth * spsi) * n1 + (-cpsi * sphi + sth * spsi * cphi) * n2,",
+               "            -sth * n0 + cth * sphi * n1 + cth * cphi * n2,",
+               "            n3 + sphi * tth * n4 + cphi * tth * n5,",
+               "            cphi * n4 - sphi * n5,",
+               "            sphi / cth * n4 + cphi / cth * n5,"]
+    ln += [f"            {_dot_source(Mi_rows, i, 'f')}," for i in range(6)]
+    ln.append("            ]")
+    return "\n".join(ln) + "\n"
+
+
+_COMPILED_DERIVS: dict = {}
+
+
+def compiled_deriv(p: SixDOFParameters, kinematics: bool = True):
+    """:func:`_sixdof_deriv` for set ``p`` (or, without ``kinematics``, nu' of :func:`_accel` alone) as
+    one generated Python function (constants inlined, no loops; bit-identical, tested), compiled once
+    per ``float_program`` and cached."""
+    key = (p.float_program, kinematics)
+    fn = _COMPILED_DERIVS.get(key)
+    if fn is None:
+        namespace = {"cos": math.cos, "sin": math.sin}
+        exec(compile(_deriv_source(p.float_program, kinematics), f"<sixdof deriv {p.name}>", "exec"), namespace)  # noqa: S102
+        fn = _COMPILED_DERIVS.setdefault(key, namespace["deriv"])
+    return fn
+
+
 def _sixdof_rk4(t0: float, x0, h: float, tau, p: SixDOFParameters, n_sub: int) -> np.ndarray:
-    """Fast private path of ``rk4_step(sixdof_rhs, ...)`` (bit-identical, :func:`rk4_floats`)."""
-    return rk4_floats(_sixdof_deriv, x0, h, tau, p, n_sub)
+    """Fast private path of ``rk4_step(sixdof_rhs, ...)`` (bit-identical, :func:`rk4_floats` on
+    :func:`compiled_deriv`)."""
+    return rk4_floats(compiled_deriv(p), x0, h, tau, p, n_sub)
 
 
 sixdof_rhs._rk4_fast = _sixdof_rk4

@@ -400,3 +400,26 @@ def test_nps_equivalent_coasts_down_like_the_3dof_plant():
             x6 = rk4_step(sixdof_rhs, 0.05 * k, x6, 0.05, tau_from_3dof(tau3), p, 1)
         np.testing.assert_allclose(x6[H3], x3, rtol=1e-10, atol=1e-10)
         assert np.all(x6[[2, 3, 4, 8, 9, 10]] == 0.0)
+
+
+def test_compiled_deriv_is_the_loop_formulation_bit_for_bit():
+    """The generated right-hand side (constants inlined) equals _sixdof_deriv / _accel exactly, on
+    random states of every 6-DOF set (signed zeros included), and keeps the pitch-singularity error."""
+    from auvcosim.models import sixdof as sd
+    from auvcosim.models.npsauv6 import SIXDOF_PARAMETER_SETS, sixdof_parameter_set
+
+    rng = np.random.default_rng(12)
+    for name in SIXDOF_PARAMETER_SETS:
+        p = sixdof_parameter_set(name)
+        deriv = sd.compiled_deriv(p)
+        for k in range(300):
+            x = rng.normal(size=12) * rng.choice([1e-3, 1.0, 30.0], 12)
+            tau = rng.normal(size=6) * 1e3
+            if k % 5 == 0:
+                x[8:12] = (0.0, -0.0, 0.0, -0.0)
+            ref = sd._sixdof_deriv(x.tolist(), tau.tolist(), p)
+            assert np.array(deriv(x.tolist(), tau.tolist())).tobytes() == np.array(ref).tobytes()
+            acc = sd._accel(float(x[3]), float(x[4]), x[6:].tolist(), tau.tolist(), p.float_program)
+            assert sd.sixdof_nu_dot(x[:6], x[6:], tau, p).tobytes() == np.array(acc).tobytes()
+        with pytest.raises(ValueError, match="pitch theta"):
+            deriv([0.0] * 4 + [math.pi / 2] + [0.0] * 7, [0.0] * 6)
