@@ -56,8 +56,8 @@ import numpy as np
 from .controllers import ControlLaw, Modification, _vec
 from .errors import ModelError, ParameterError, check_range
 from .kinematics import J1, skew, wrap_angle
-from .regressor6 import RegressorStructure, regressor6
-from .sixdof import SixDOFParameters, restoring
+from .regressor6 import RegressorStructure, regressor6, regressor6_times, regressor6_transpose_times
+from .sixdof import SixDOFParameters, restoring, restoring_floats
 
 #: Pitch limit [rad] beyond which T(eta) with an Euler-angle row is refused (|theta| < 89 deg).
 THETA_LIMIT = math.radians(89.0)
@@ -236,9 +236,10 @@ def desired_pose(desired, eta, position) -> np.ndarray:
     return out
 
 
-def controller6_step(theta_hat, desired, eta, nu, h: float, cfg: Controller6Config, p: SixDOFParameters,
-                     structure: RegressorStructure):
-    """One sample of the 6-DOF ASB or DCAL law.
+def controller6_step_reference(theta_hat, desired, eta, nu, h: float, cfg: Controller6Config,
+                               p: SixDOFParameters, structure: RegressorStructure):
+    """One sample of the 6-DOF ASB or DCAL law, the numpy formulation (matrices T, T', Y formed and
+    multiplied as written); :func:`controller6_step` is the same law on Python floats.
 
     theta_hat : shape (structure.size,) -- theta^_k (state), order of ``structure``
     desired   : shape (18,) -- :data:`DESIRED6_NAMES` at t_k
@@ -285,6 +286,180 @@ def controller6_step(theta_hat, desired, eta, nu, h: float, cfg: Controller6Conf
     else:
         theta_next = np.array(theta_hat, dtype=float)
     return theta_next, tau, s
+
+
+def _float_gains(cfg: Controller6Config) -> tuple:
+    """(Lambda, K_D, K_p, K_d, K_f) of ``cfg`` as tuples of Python floats (cached in the configuration)."""
+    a = cfg._arrays
+    g = a.get("floats")
+    if g is None:
+        g = a["floats"] = tuple(tuple(float(v) for v in a[n]) for n in ("Lambda", "K_D", "K_p", "K_d", "K_f"))
+    return g
+
+
+def _float_gamma(cfg: Controller6Config, n: int) -> tuple:
+    key = ("gamma_floats", n)
+    g = cfg._arrays.get(key)
+    if g is None:
+        g = cfg._arrays[key] = tuple(float(v) for v in cfg.gamma(n))
+    return g
+
+
+def _blocks(eta, position) -> tuple:
+    """T(eta) (:func:`transform`) as its two 3x3 diagonal blocks (rows/columns 0-2 and 3-5; T has no
+    other entries), tuples of row tuples of Python floats, and det T; SingularTransformError as transform."""
+    _check_attitude(eta, position)
+    phi, th, psi = eta[3], eta[4], eta[5]
+    cphi, sphi = math.cos(phi), math.sin(phi)
+    cth, sth = math.cos(th), math.sin(th)
+    e = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+    A = e
+    if position[0] or position[1] or position[2]:
+        cpsi, spsi = math.cos(psi), math.sin(psi)
+        R = ((cpsi * cth, -spsi * cphi + cpsi * sth * sphi, spsi * sphi + cpsi * cphi * sth),
+             (spsi * cth, cpsi * cphi + sphi * sth * spsi, -cpsi * sphi + sth * spsi * cphi),
+             (-sth, cth * sphi, cth * cphi))
+        A = tuple(R[k] if position[k] else e[k] for k in range(3))
+    B = e
+    if position[3] or position[4] or position[5]:
+        tth = math.tan(th)
+        J2 = ((1.0, sphi * tth, cphi * tth), (0.0, cphi, -sphi), (0.0, sphi / cth, cphi / cth))
+        B = tuple(J2[k] if position[k + 3] else e[k] for k in range(3))
+    det = _det3(A) * _det3(B)
+    if not abs(det) >= DET_MIN:
+        raise SingularTransformError(
+            f"T(eta) is singular at phi = {math.degrees(phi)!r} deg, theta = {math.degrees(th)!r} deg "
+            f"(|det T| = {abs(det)!r} < {DET_MIN!r}); allowed: |det T| >= {DET_MIN!r}")
+    return A, B, det
+
+
+def _det3(A) -> float:
+    (a, b, c), (d, e, f), (g, h, i) = A
+    return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+
+
+def _inv3(A) -> tuple:
+    """Inverse of a 3x3 block by its adjugate (blocks of T: well conditioned where T is accepted)."""
+    (a, b, c), (d, e, f), (g, h, i) = A
+    if A == ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)):
+        return A
+    k = 1.0 / _det3(A)
+    return (((e * i - f * h) * k, (c * h - b * i) * k, (b * f - c * e) * k),
+            ((f * g - d * i) * k, (a * i - c * g) * k, (c * d - a * f) * k),
+            ((d * h - e * g) * k, (b * g - a * h) * k, (a * e - b * d) * k))
+
+
+def _mul(A, B, x) -> list:
+    """diag(A, B) x for 3x3 blocks A, B and a 6-sequence x."""
+    x0, x1, x2, x3, x4, x5 = x
+    return [A[0][0] * x0 + A[0][1] * x1 + A[0][2] * x2, A[1][0] * x0 + A[1][1] * x1 + A[1][2] * x2,
+            A[2][0] * x0 + A[2][1] * x1 + A[2][2] * x2, B[0][0] * x3 + B[0][1] * x4 + B[0][2] * x5,
+            B[1][0] * x3 + B[1][1] * x4 + B[1][2] * x5, B[2][0] * x3 + B[2][1] * x4 + B[2][2] * x5]
+
+
+def _mul_t(A, B, x) -> list:
+    """diag(A, B)^T x."""
+    x0, x1, x2, x3, x4, x5 = x
+    return [A[0][0] * x0 + A[1][0] * x1 + A[2][0] * x2, A[0][1] * x0 + A[1][1] * x1 + A[2][1] * x2,
+            A[0][2] * x0 + A[1][2] * x1 + A[2][2] * x2, B[0][0] * x3 + B[1][0] * x4 + B[2][0] * x5,
+            B[0][1] * x3 + B[1][1] * x4 + B[2][1] * x5, B[0][2] * x3 + B[1][2] * x4 + B[2][2] * x5]
+
+
+def _dot_blocks(eta, nu, A, position) -> tuple:
+    """T'(eta, nu) (:func:`transform_dot`) as two 3x3 blocks; A = the first block of T (rows of J1)."""
+    z = (0.0, 0.0, 0.0)
+    p, q, r = nu[3], nu[4], nu[5]
+    Ad = (z, z, z)
+    if position[0] or position[1] or position[2]:     # rows of J1' = J1 S(omega)
+        Ad = tuple((A[k][1] * r - A[k][2] * q, A[k][2] * p - A[k][0] * r, A[k][0] * q - A[k][1] * p)
+                   if position[k] else z for k in range(3))
+    Bd = (z, z, z)
+    if position[3] or position[4] or position[5]:
+        phi, th = eta[3], eta[4]
+        c, s, ct, t = math.cos(phi), math.sin(phi), math.cos(th), math.tan(th)
+        phid = p + s * t * q + c * t * r
+        thd = c * q - s * r
+        sec2 = 1.0 / (ct * ct)
+        rows = ((0.0, c * t * phid + s * sec2 * thd, -s * t * phid + c * sec2 * thd),
+                (0.0, -s * phid, -c * phid),
+                (0.0, c / ct * phid + s * t / ct * thd, -s / ct * phid + c * t / ct * thd))
+        Bd = tuple(rows[k] if position[k + 3] else z for k in range(3))
+    return Ad, Bd
+
+
+def controller6_step(theta_hat, desired, eta, nu, h: float, cfg: Controller6Config, p: SixDOFParameters,
+                     structure: RegressorStructure):
+    """One sample of the 6-DOF ASB or DCAL law (module docstring), on Python floats.
+
+    theta_hat : shape (structure.size,) -- theta^_k (state), order of ``structure``
+    desired   : shape (18,) -- :data:`DESIRED6_NAMES` at t_k
+    eta, nu   : shape (6,) each -- measured (or estimated) pose [m, rad] and velocity [m/s, rad/s]
+    h         : sample period [s] (Euler update of theta^)
+    p         : the parameter set whose g(eta) is compensated (known); structure: of theta
+    returns   : (theta_hat_next, tau shape (6,) [N, N m], s shape (6,)), new ndarrays
+    raises    : SingularTransformError near theta = +-90 deg
+
+    The same law as :func:`controller6_step_reference` (equal to ~1e-14 relative, tested), computed
+    with the block structure of T = diag(T_1, T_2) (3x3 blocks, inverted by their adjugates) and the
+    regressor products of :func:`.regressor6.regressor6_times` instead of forming the 6 x n matrix Y.
+    """
+    th = np.asarray(theta_hat, dtype=float).tolist()
+    d = np.asarray(desired, dtype=float).tolist()
+    e = np.asarray(eta, dtype=float).tolist()
+    n = np.asarray(nu, dtype=float).tolist()
+    lam, K_D, K_p, K_d, K_f = _float_gains(cfg)
+    pos = cfg.position
+    A, B, _ = _blocks(e, pos)
+    Ai, Bi = _inv3(A), _inv3(B)
+    two_pi = 2.0 * math.pi
+    e_p = [0.0] * 6
+    for k in range(6):
+        if pos[k]:
+            diff = e[k] - d[k]
+            e_p[k] = (diff + math.pi) % two_pi - math.pi if k >= 3 else diff
+    Tn = _mul(A, B, n)
+    e_v = [Tn[k] - d[6 + k] for k in range(6)]
+    s = [e_v[k] + lam[k] * e_p[k] for k in range(6)]                         # (28)
+    if cfg.law is ControlLaw.ASB:
+        rho_r = [d[6 + k] - lam[k] * e_p[k] for k in range(6)]                  # (29)
+        nu_r = _mul(Ai, Bi, rho_r)
+        Ad, Bd = _dot_blocks(e, n, A, pos)
+        tdn = _mul(Ad, Bd, nu_r)
+        nu_r_dot = _mul(Ai, Bi, [d[12 + k] - lam[k] * e_v[k] - tdn[k] for k in range(6)])
+        args = (nu_r_dot, nu_r, n)
+        fb = [K_D[k] * s[k] for k in range(6)]
+    else:
+        eta_d = [d[k] if pos[k] else e[k] for k in range(6)]
+        Ad_, Bd_, _ = _blocks(eta_d, pos)
+        Adi, Bdi = _inv3(Ad_), _inv3(Bd_)
+        nu_d = _mul(Adi, Bdi, d[6:12])
+        Ad, Bd = _dot_blocks(eta_d, nu_d, Ad_, pos)
+        tdn = _mul(Ad, Bd, nu_d)
+        nu_d_dot = _mul(Adi, Bdi, [d[12 + k] - tdn[k] for k in range(6)])
+        args = (nu_d_dot, nu_d, nu_d)                                            # desired states only
+        ep2 = sum(x * x for x in e_p)
+        fb = [K_p[k] * e_p[k] + K_d[k] * e_v[k] + K_f[k] * ep2 * s[k] for k in range(6)]
+    y = regressor6_times(structure, th, *args)
+    g = restoring_floats(e[3], e[4], p.restoring_coefficients)
+    tfb = _mul_t(A, B, fb)
+    tau = [y[k] + g[k] - tfb[k] for k in range(6)]                               # (30) / (32)
+    if cfg.adaptive:
+        z = _mul(Ai, Bi, s)
+        yz = regressor6_transpose_times(structure, z, *args)                    # (31) / (35), before Gamma
+        rate = [-v for v in yz]
+        if cfg.modification is not Modification.NONE and cfg.mod_gain > 0.0:
+            tbar = cfg._arrays["theta_bar"]
+            if tbar is None:
+                raise ParameterError("theta_bar must be given when a modification is active", "controller")
+            gain = (cfg.mod_gain if cfg.modification is Modification.SIGMA
+                    else cfg.mod_gain * math.sqrt(sum(x * x for x in s)))
+            tb = tbar.tolist()
+            rate = [rate[k] - gain * (th[k] - tb[k]) for k in range(len(th))]
+        gam = _float_gamma(cfg, len(th))
+        theta_next = np.array([th[k] + h * (gam[k] * rate[k]) for k in range(len(th))])
+    else:
+        theta_next = np.array(th)
+    return theta_next, np.array(tau), np.array(s)
 
 
 def config_from_3dof(cfg3, structure: RegressorStructure, **vertical) -> Controller6Config:

@@ -37,6 +37,7 @@ class RegressorStructure:
     dl_entries: tuple     # ((i, j), ...)
     dq_entries: tuple     # ((i, j), ...)
     _idx: dict = field(init=False, repr=False, compare=False)
+    _float_entries: tuple = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
         m = np.array(self.m_entries, dtype=int).reshape(-1, 2)
@@ -44,6 +45,10 @@ class RegressorStructure:
         dl = np.array(self.dl_entries, dtype=int).reshape(-1, 2)
         dq = np.array(self.dq_entries, dtype=int).reshape(-1, 2)
         nm, nl = len(m), len(dl)
+        object.__setattr__(self, "_float_entries", (  # (column, i, j) per kind, Python ints (regressor6_times)
+            tuple((k, int(i), int(j)) for k, (i, j) in enumerate(self.m_entries)),
+            tuple((nm + k, int(i), int(j)) for k, (i, j) in enumerate(self.dl_entries)),
+            tuple((nm + nl + k, int(i), int(j)) for k, (i, j) in enumerate(self.dq_entries))))
         object.__setattr__(self, "_idx", dict(
             m_i=m[:, 0], m_j=m[:, 1], m_cols=np.arange(nm), off_i=m[off, 0], off_j=m[off, 1],
             off_cols=np.arange(nm)[off], dl_i=dl[:, 0], dl_j=dl[:, 1], dl_cols=nm + np.arange(nl),
@@ -140,6 +145,64 @@ def regressor6(structure: RegressorStructure, nu_r_dot, nu_r, nu) -> np.ndarray:
     Y[ix["dl_i"], ix["dl_cols"]] = r[ix["dl_j"]]
     Y[ix["dq_i"], ix["dq_cols"]] = np.abs(n[ix["dq_j"]]) * r[ix["dq_j"]]
     return Y
+
+
+def _cross(a0, a1, a2, b0, b1, b2) -> tuple:
+    return (a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0)
+
+
+def regressor6_times(structure: RegressorStructure, theta, nu_r_dot, nu_r, nu) -> list:
+    """Y(nu_r', nu_r, nu) theta on Python floats without forming Y (6 floats; equals
+    ``regressor6(...) @ theta`` to rounding, tested): ``M^ nu_r' + P(nu_r) M^ nu + D_l^ nu_r +
+    D_q^ (|nu| nu_r)`` with M^, D_l^, D_q^ the matrices of ``theta`` (only the structure's entries).
+
+    theta, nu_r_dot, nu_r, nu : sequences of Python floats (size, 6, 6, 6)."""
+    m_entries, dl_entries, dq_entries = structure._float_entries
+    a, r, n = nu_r_dot, nu_r, nu
+    ma = [0.0] * 6
+    mn = [0.0] * 6
+    for k, i, j in m_entries:
+        t = theta[k]
+        ma[i] += t * a[j]
+        mn[i] += t * n[j]
+        if i != j:
+            ma[j] += t * a[i]
+            mn[j] += t * n[i]
+    v0, v1, v2, w0, w1, w2 = r
+    c0, c1, c2 = _cross(w0, w1, w2, mn[0], mn[1], mn[2])     # P(r) [x; y] = [w x x; v x x + w x y]
+    d0, d1, d2 = _cross(v0, v1, v2, mn[0], mn[1], mn[2])
+    e0, e1, e2 = _cross(w0, w1, w2, mn[3], mn[4], mn[5])
+    out = [ma[0] + c0, ma[1] + c1, ma[2] + c2, ma[3] + (d0 + e0), ma[4] + (d1 + e1), ma[5] + (d2 + e2)]
+    for k, i, j in dl_entries:
+        out[i] += theta[k] * r[j]
+    for k, i, j in dq_entries:
+        out[i] += theta[k] * (abs(n[j]) * r[j])
+    return out
+
+
+def regressor6_transpose_times(structure: RegressorStructure, z, nu_r_dot, nu_r, nu) -> list:
+    """Y(nu_r', nu_r, nu)^T z on Python floats without forming Y (``structure.size`` floats; equals
+    ``regressor6(...).T @ z`` to rounding, tested). Column k of Y for an M entry (i, j) is
+    ``e_i a_j + e_j a_i + P[:, i] n_j + P[:, j] n_i`` (one of each on the diagonal), so its product
+    with z needs ``P(nu_r)^T z = [-(w x z1) - (v x z2); -(w x z2)]`` once."""
+    m_entries, dl_entries, dq_entries = structure._float_entries
+    a, r, n = nu_r_dot, nu_r, nu
+    v0, v1, v2, w0, w1, w2 = r
+    c0, c1, c2 = _cross(w0, w1, w2, z[0], z[1], z[2])
+    d0, d1, d2 = _cross(v0, v1, v2, z[3], z[4], z[5])
+    e0, e1, e2 = _cross(w0, w1, w2, z[3], z[4], z[5])
+    pz = (-c0 - d0, -c1 - d1, -c2 - d2, -e0, -e1, -e2)
+    out = [0.0] * structure.size
+    for k, i, j in m_entries:
+        if i == j:
+            out[k] = z[i] * a[i] + pz[i] * n[i]
+        else:
+            out[k] = (z[i] * a[j] + z[j] * a[i]) + (pz[i] * n[j] + pz[j] * n[i])
+    for k, i, j in dl_entries:
+        out[k] = z[i] * r[j]
+    for k, i, j in dq_entries:
+        out[k] = z[i] * (abs(n[j]) * r[j])
+    return out
 
 
 def planar_theta_indices(structure: RegressorStructure) -> tuple:

@@ -190,3 +190,49 @@ def test_bad_configuration_lists_every_problem():
     S = RegressorStructure.of(NPSAUV_6DOF)
     with pytest.raises(ParameterError, match="Gamma has shape"):
         c6.Controller6Config(Gamma=np.ones(3)).gamma(S.size)
+
+
+def test_float_regressor_products_equal_the_matrix_ones():
+    """regressor6_times / regressor6_transpose_times = Y theta / Y^T z to 1e-13 of |Y| |x| (dense set too)."""
+    from auvcosim.models.regressor6 import regressor6_times, regressor6_transpose_times
+
+    rng = np.random.default_rng(21)
+    for p in (NPSAUV_6DOF, sixdof_from_nps(PAPER), dense_set(rng)):
+        S = RegressorStructure.of(p)
+        th = np.array(S.theta(p)) * rng.uniform(0.5, 1.5, S.size)
+        for _ in range(100):
+            a, r, nu, z = (rng.normal(size=6) * rng.choice([1e-3, 1.0, 10.0], 6) for _ in range(4))
+            Y = regressor6(S, a, r, nu)
+            y = np.array(regressor6_times(S, th.tolist(), a.tolist(), r.tolist(), nu.tolist()))
+            yt = np.array(regressor6_transpose_times(S, z.tolist(), a.tolist(), r.tolist(), nu.tolist()))
+            assert np.all(np.abs(y - Y @ th) <= 1e-13 * (np.abs(Y) @ np.abs(th)))
+            assert np.all(np.abs(yt - Y.T @ z) <= 1e-13 * (np.abs(Y.T) @ np.abs(z)))
+
+
+@pytest.mark.parametrize("law", ["asb", "dcal"])
+def test_float_controller_equals_the_numpy_formulation(law):
+    """controller6_step (floats, block T) = controller6_step_reference (numpy) to 1e-12 of each output's
+    largest entry, on random states, gains and controlled coordinates, adaptive with each modification."""
+    rng = np.random.default_rng(22 if law == "asb" else 23)
+    for p in (NPSAUV_6DOF, sixdof_from_nps(PAPER), dense_set(rng)):
+        S = RegressorStructure.of(p)
+        th0 = np.array(S.theta(p))
+        for k, pos in enumerate((c6.MISSION_COORDINATES, c6.ALL_POSITIONS, (False,) * 6,
+                                 (True, False, True, False, True, False))):
+            mod = list(ctl.Modification)[k % 3]
+            cfg = c6.Controller6Config(law=law, adaptive=k != 3, position=pos, Lambda=rng.uniform(0.05, 0.5, 6),
+                                       K_D=rng.uniform(1e3, 3e4, 6), K_f=rng.uniform(0.0, 10.0, 6),
+                                       Gamma=rng.uniform(1.0, 100.0, S.size), modification=mod,
+                                       mod_gain=0.0 if mod is ctl.Modification.NONE else 0.1,
+                                       theta_bar=tuple(0.9 * th0))
+            for _ in range(25):
+                d = rng.normal(size=18) * rng.choice([0.01, 1.0, 10.0], 18)
+                d[3:6] = rng.uniform(-1.2, 1.2, 3)          # desired attitude inside the accepted pitch range
+                eta = np.concatenate((rng.normal(size=3) * 10.0, rng.uniform(-1.2, 1.2, 3) * (1.0, 1.0, 3.0)))
+                nu = rng.normal(size=6) * rng.choice([0.01, 1.0], 6)
+                th = th0 * rng.uniform(0.5, 1.5, S.size)
+                ref = c6.controller6_step_reference(th, d, eta, nu, 0.5, cfg, p, S)
+                out = c6.controller6_step(th, d, eta, nu, 0.5, cfg, p, S)
+                for a, b in zip(ref, out):
+                    assert b.shape == a.shape
+                    assert np.max(np.abs(a - b)) <= 1e-12 * np.max(np.abs(a))
