@@ -122,8 +122,9 @@ def true_output6(truth, cfg: Sensor6Config) -> np.ndarray:
     tr = np.asarray(truth, dtype=float)
     if tr.shape != (len(TRUTH6_NAMES),):
         raise ValueError(f"truth has shape {tr.shape}, expected ({len(TRUTH6_NAMES)},) = {TRUTH6_NAMES}")
-    acc = sn.accelerometer(tr[6:9], tr[9:12], tr[12:15], tr[15:18], tr[3:6], cfg.planar.r_a, cfg.planar.g)
-    return np.concatenate((tr[list(_PLANAR_TRUTH)], acc, tr[list(_ADDED_TRUTH)]))
+    t = tr.tolist()
+    a0, a1, a2 = sn.accelerometer(t[6:9], t[9:12], t[12:15], t[15:18], t[3:6], cfg.planar.r_a, cfg.planar.g).tolist()
+    return np.array((t[0], t[1], t[5], t[6], t[7], t[11], a0, a1, a2, t[2], t[3], t[4], t[8], t[9], t[10]))
 
 
 def sensor6_step(state, truth, t: float, cfg: Sensor6Config) -> tuple[np.ndarray, np.ndarray]:

@@ -499,7 +499,39 @@ def _deriv_source(program, kinematics: bool = True) -> str:
     return "\n".join(ln) + "\n"
 
 
+def _rk4_source(n: int = 12) -> str:
+    """Source of ``rk4(x0, h, tau, n_sub)``: :func:`rk4_floats` on ``deriv`` with its element loops
+    unrolled (the same operations in the same order, so bit-identical)."""
+    xs = [f"x{i}" for i in range(n)]
+    lst = lambda names: "[" + ", ".join(names) + "]"  # noqa: E731
+    ln = ["def rk4(x0, h, tau, n_sub):",
+          f"    {', '.join(xs)} = [float(c) for c in x0]",
+          "    tau = [float(c) for c in tau]",
+          "    dt = h / n_sub", "    half = 0.5 * dt", "    sixth = dt / 6.0",
+          "    for _ in range(n_sub):",
+          f"        {', '.join(f'a{i}' for i in range(n))} = deriv({lst(xs)}, tau)",
+          f"        {', '.join(f'b{i}' for i in range(n))} = deriv({lst(f'x{i} + half * a{i}' for i in range(n))}, tau)",
+          f"        {', '.join(f'c{i}' for i in range(n))} = deriv({lst(f'x{i} + half * b{i}' for i in range(n))}, tau)",
+          f"        {', '.join(f'd{i}' for i in range(n))} = deriv({lst(f'x{i} + dt * c{i}' for i in range(n))}, tau)",
+          f"        {', '.join(xs)} = "
+          + ", ".join(f"x{i} + sixth * (a{i} + 2.0 * (b{i} + c{i}) + d{i})" for i in range(n)),
+          f"    return {lst(xs)}"]
+    return "\n".join(ln) + "\n"
+
+
 _COMPILED_DERIVS: dict = {}
+_COMPILED_RK4: dict = {}
+
+
+def compiled_rk4(p: SixDOFParameters):
+    """``rk4(x0, h, tau, n_sub) -> list``: :func:`rk4_floats` on :func:`compiled_deriv` with the
+    element loops unrolled (bit-identical, tested); compiled once per ``float_program``."""
+    fn = _COMPILED_RK4.get(p.float_program)
+    if fn is None:
+        namespace = {"deriv": compiled_deriv(p)}
+        exec(compile(_rk4_source(), f"<sixdof rk4 {p.name}>", "exec"), namespace)  # noqa: S102
+        fn = _COMPILED_RK4.setdefault(p.float_program, namespace["rk4"])
+    return fn
 
 
 def compiled_deriv(p: SixDOFParameters, kinematics: bool = True):
@@ -516,9 +548,9 @@ def compiled_deriv(p: SixDOFParameters, kinematics: bool = True):
 
 
 def _sixdof_rk4(t0: float, x0, h: float, tau, p: SixDOFParameters, n_sub: int) -> np.ndarray:
-    """Fast private path of ``rk4_step(sixdof_rhs, ...)`` (bit-identical, :func:`rk4_floats` on
-    :func:`compiled_deriv`)."""
-    return rk4_floats(compiled_deriv(p), x0, h, tau, p, n_sub)
+    """Fast private path of ``rk4_step(sixdof_rhs, ...)`` (bit-identical to :func:`rk4_floats` on
+    :func:`_sixdof_deriv`: :func:`compiled_rk4`)."""
+    return np.array(compiled_rk4(p)(x0, h, tau, n_sub))
 
 
 sixdof_rhs._rk4_fast = _sixdof_rk4

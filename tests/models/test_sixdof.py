@@ -423,3 +423,16 @@ def test_compiled_deriv_is_the_loop_formulation_bit_for_bit():
             assert sd.sixdof_nu_dot(x[:6], x[6:], tau, p).tobytes() == np.array(acc).tobytes()
         with pytest.raises(ValueError, match="pitch theta"):
             deriv([0.0] * 4 + [math.pi / 2] + [0.0] * 7, [0.0] * 6)
+
+
+def test_compiled_rk4_is_rk4_floats_bit_for_bit():
+    from auvcosim.models import sixdof as sd
+    from auvcosim.models.npsauv6 import NPSAUV_6DOF
+
+    rng = np.random.default_rng(13)
+    for p in (NPSAUV_6DOF, sixdof_from_nps(PAPER)):
+        for n_sub in (1, 5):
+            x0, tau = rng.normal(size=12) * 0.5, rng.normal(size=6) * 1e3
+            ref = sd.rk4_floats(sd._sixdof_deriv, x0, 0.5, tau, p, n_sub)
+            assert np.array(sd.compiled_rk4(p)(x0, 0.5, tau, n_sub)).tobytes() == ref.tobytes()
+            assert sd._sixdof_rk4(0.0, x0, 0.5, tau, p, n_sub).tobytes() == ref.tobytes()
