@@ -74,7 +74,7 @@ MODEL_IDENTIFIERS = {"plant": "AuvPlant", "sensors": "AuvSensors", "observer": "
 # The meaning of the FMUs' Integer selectors (restated, see the module docstring).
 _PARAMETER_SETS = ("paper", "healey_lienard")
 _METHODS = (IntegrationMethod.RK4, IntegrationMethod.RK45, IntegrationMethod.DOP853)
-_LAWS = (ctl.ControlLaw.ASB, ctl.ControlLaw.DCAL)
+_LAWS = (ctl.ControlLaw.ASB, ctl.ControlLaw.DCAL, ctl.ControlLaw.PD)
 _MODIFICATIONS = (ctl.Modification.NONE, ctl.Modification.SIGMA, ctl.Modification.E1)
 
 
@@ -166,6 +166,7 @@ REFERENCE_SETS = (
     ReferenceSet("controller"),
     ReferenceSet("controller", "dcal", (("law", 1),), "DCAL (47)/(49)"),
     ReferenceSet("controller", "dcal_fixed", (("law", 1), ("adaptive", False)), "DCAL, fixed theta^ = theta0"),
+    ReferenceSet("controller", "pd", (("law", 2),), "PD baseline tau = -K_D s"),
     ReferenceSet("controller", "asb_sigma", (("modification", 1), ("mod_gain", 0.05)),
                  "ASB with the sigma-modification, gain 0.05"),
 )

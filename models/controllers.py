@@ -21,6 +21,14 @@ desired states only, Y_d = Y(v_d', v_d, v_d):
 
 With K_p = Lambda K_D, K_d = K_D, K_f = 0 (eqs. (33)-(35)) this is tau = Y_d theta^ - K_D s, eq. (47).
 
+PD baseline (the PD law named in the caption of the paper's Table 2): the same s and K_D, no model
+feedforward,
+
+    tau = -K_D s = -(K_D [u~, v~, r~] + K_D Lambda [0, 0, psi~])
+
+i.e. a P law on the velocity errors and a PD law on heading. It has no parameter estimate: theta^ is
+carried unchanged (``adaptive`` and ``Gamma`` do not act), so all laws share one state layout.
+
 Robustness modifications (Narendra & Annaswamy 1987), added to the update rate:
 sigma: -Gamma sigma (theta^ - theta_bar);  e1: -Gamma nu_e1 |s| (theta^ - theta_bar), with theta_bar the
 prior estimate (leakage towards zero would bias entries of size 1e1..1e4). ``controller_step`` requires
@@ -58,6 +66,12 @@ STATE_NAMES = tuple(f"theta_hat{i}" for i in range(1, 9))
 class ControlLaw(enum.Enum):
     ASB = "asb"    # Slotine & Di Benedetto (1990), eqs. (46), (48)
     DCAL = "dcal"  # Sadegh & Horowitz (1990), eqs. (47), (49)
+    PD = "pd"      # baseline tau = -K_D s, no model feedforward, no adaptation
+
+    @property
+    def has_estimate(self) -> bool:
+        """True for the laws that use (and may adapt) theta^."""
+        return self is not ControlLaw.PD
 
     @classmethod
     def parse(cls, value) -> "ControlLaw":
@@ -98,8 +112,9 @@ def _vec(name, value, n, problems, *, lo=None, lo_open=False):
 
 @dataclass(frozen=True)
 class ControllerConfig:
-    """Gains and options of the ASB/DCAL controllers. Matrices are diagonal; give their diagonals
-    (a scalar broadcasts). Defaults are the paper's tuning (32)-(35), Gamma = 100 I.
+    """Gains and options of the ASB/DCAL/PD controllers. Matrices are diagonal; give their diagonals
+    (a scalar broadcasts). Defaults are the paper's tuning (32)-(35), Gamma = 100 I. The PD law uses
+    Lambda and K_D only.
 
     Lambda  : (3,) [1/s]  -- only the yaw entry (lambda) acts, surge/sway are velocity controlled
     K_D     : (3,) [N s/m, N s/m, N m s]  ASB K_d; DCAL defaults K_p = Lambda K_D, K_d = K_D
@@ -166,7 +181,7 @@ def tracking_errors(desired, measured):
 
 
 def controller_step(theta_hat, desired, measured, h: float, cfg: ControllerConfig):
-    """One sample of the ASB or DCAL law.
+    """One sample of the ASB, DCAL or PD law.
 
     theta_hat : shape (8,) -- estimate theta^_k (state)
     desired   : sequence of 7 -- DESIRED_NAMES at t_k (rad, rad/s, rad/s^2, m/s, m/s^2, m/s, m/s^2)
@@ -185,6 +200,8 @@ def controller_step(theta_hat, desired, measured, h: float, cfg: ControllerConfi
         vr_dot = (udot_d, vdot_d, rdot_d - lam * r_e)                 # (31), (45) with PAPER-NOTES fix
         Y = regressor(vr_dot, vr, nu)
         tau = Y @ theta_hat - a["K_D"] * s                            # (46)
+    elif cfg.law is ControlLaw.PD:
+        return np.array(theta_hat, dtype=float), -(a["K_D"] * s), s    # PD baseline: no feedforward, no estimate
     else:
         vd = (u_d, v_d, r_d)
         Y = regressor((udot_d, vdot_d, rdot_d), vd, vd)               # Y(v_d', v_d, v_d), PAPER-NOTES

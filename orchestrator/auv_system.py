@@ -80,7 +80,7 @@ def component_parameters(cfg: MissionConfig) -> dict:
     guidance.update(_vector("wp_x", wps[:, 0]))
     guidance.update(_vector("wp_y", wps[:, 1]))
     c = cfg.controller
-    controller = {"law": [ctl.ControlLaw.ASB, ctl.ControlLaw.DCAL].index(c.law), "adaptive": bool(c.adaptive),
+    controller = {"law": [ctl.ControlLaw.ASB, ctl.ControlLaw.DCAL, ctl.ControlLaw.PD].index(c.law), "adaptive": bool(c.adaptive),
                   "dcal_paper_gains": c.K_p is None and c.K_d is None,
                   "modification": list(ctl.Modification).index(c.modification), "mod_gain": c.mod_gain,
                   "theta_bar_is_theta0": c.array("theta_bar") is None}

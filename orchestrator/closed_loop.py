@@ -64,17 +64,25 @@ class ObserverKind(enum.Enum):
 
 
 class ControllerCase(enum.Enum):
-    """The paper's four cases (section 4.3)."""
+    """The paper's four cases (section 4.3) and the PD baseline tau = -K_D s (no model, no estimate)."""
 
     ASB_ADAPTIVE = ("asb", True)
     ASB_PERFECT = ("asb", False)
     DCAL_ADAPTIVE = ("dcal", True)
     DCAL_PERFECT = ("dcal", False)
+    PD = ("pd", False)
 
     @property
     def label(self) -> str:
         law, adaptive = self.value
+        if law == "pd":
+            return "PD"
         return f"{law.upper()} {'adaptive' if adaptive else 'perfect'}"
+
+
+#: The paper's four cases, in the column order of its Tables 1-2.
+PAPER_CASES = (ControllerCase.ASB_ADAPTIVE, ControllerCase.ASB_PERFECT, ControllerCase.DCAL_ADAPTIVE,
+               ControllerCase.DCAL_PERFECT)
 
 
 @dataclass(frozen=True)
@@ -236,4 +244,4 @@ def run_closed_loop(cfg: MissionConfig = MissionConfig()) -> MissionResult:
 
 def run_four_cases(base: MissionConfig = MissionConfig()) -> dict:
     """The paper's four controller cases on one mission; returns {case: MissionResult}."""
-    return {case: run_closed_loop(base.with_case(case)) for case in ControllerCase}
+    return {case: run_closed_loop(base.with_case(case)) for case in PAPER_CASES}

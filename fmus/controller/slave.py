@@ -1,4 +1,5 @@
-"""Controller FMU: the ASB (46)/(48) and DCAL (47)/(49) adaptive laws, adaptive or fixed-parameter.
+"""Controller FMU: the ASB (46)/(48) and DCAL (47)/(49) adaptive laws, adaptive or fixed-parameter, and the
+PD baseline tau = -K_D s (no model feedforward, no estimate).
 
 Wraps ``auvcosim.models.controllers`` (J(eta) = I, surge/sway velocity control, heading control).
 Timing: at every communication point (end of initialisation, end of each doStep) the block
@@ -17,7 +18,7 @@ from auvcosim.fmus.interface import Causality, InterfaceSlave, Var, Variability,
 from auvcosim.models import controllers as ctl
 from auvcosim.models.params import PAPER, THETA_NAMES, THETA_UNITS
 
-LAWS = (ctl.ControlLaw.ASB, ctl.ControlLaw.DCAL)
+LAWS = (ctl.ControlLaw.ASB, ctl.ControlLaw.DCAL, ctl.ControlLaw.PD)
 MODIFICATIONS = (ctl.Modification.NONE, ctl.Modification.SIGMA, ctl.Modification.E1)
 _P, _I, _O = Causality.parameter, Causality.input, Causality.output
 _FIXED, _CONT = Variability.fixed, Variability.continuous
@@ -29,7 +30,8 @@ _INPUTS = ctl.DESIRED_NAMES + _MEAS
 _GET_INPUTS = attrgetter(*_INPUTS)
 
 INTERFACE = (
-    Var("law", _P, _FIXED, VarType.Integer, 0, min=0, max=1, description="0 = ASB (46), 1 = DCAL (47)"),
+    Var("law", _P, _FIXED, VarType.Integer, 0, min=0, max=2,
+        description="0 = ASB (46), 1 = DCAL (47), 2 = PD baseline tau = -K_D s (theta^ unused, not adapted)"),
     Var("adaptive", _P, _FIXED, VarType.Boolean, True,
         description="true: update theta^ by (48)/(49); false: fixed theta^ = theta0 ('perfect model' when theta0 = theta)"),
     *array_vars("Lambda", [0.1] * 3, _P, _FIXED, units="1/s", labels=_DOF, min=1e-9, max=1e6,
@@ -72,7 +74,7 @@ INTERFACE = (
 
 
 class AuvController(InterfaceSlave):
-    """ASB / DCAL controller (see module docstring)."""
+    """ASB / DCAL / PD controller (see module docstring)."""
 
     INTERFACE = INTERFACE
     MODEL_NAME = "AuvController"
