@@ -1,0 +1,377 @@
+"""Compare controllers on one scenario through the FMUs: ``auv-cosim compare``.
+
+``auv-cosim compare [--scenario FILE] [--noise] [--seeds N] --controller NAME[=FMU] ... [--out DIR]``
+
+runs one scenario (default: the reproduction's, :func:`.reproduce.paper_scenario`) once per controller
+-- a built-in case (``asb_adaptive``, ``asb_perfect``, ``dcal_adaptive``, ``dcal_perfect``, ``pd``) or
+``label=path/to/controller.fmu`` -- through the master, with N noise seeds when asked (seeds 0 .. N-1), and
+writes into DIR
+
+* ``compare.csv``: rows J_uv, J_r, J_psi, J_tau, a column per controller (with N > 1 two: the mean and the
+  95 % confidence half-width, Student t, over the runs that finished);
+* ``compare_errors.png`` (u~, v~, r~, psi~ against time) and ``compare_tau.png`` (tau) for every controller
+  (the first seed's run);
+* ``compare.md``: what was run, the table, the figures.
+
+A controller FMU must offer the controller interface (docs/controller-interface.md,
+:mod:`.controller_interface`); one that does not is refused before anything runs, with every mismatch of
+every FMU listed. A foreign controller gets no parameters from the system (it runs on its own defaults)
+and the scenario's divergence bounds on the controller instance apply to the built-in cases only. Runs go
+on the sweep's process pool: a worker that dies costs only the run it was doing (status ``worker-died``).
+"""
+from __future__ import annotations
+
+import csv
+import io
+import math
+import re
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from auvcosim.models.indices import INDEX_NAMES, INDEX_UNITS
+from auvcosim.models.kinematics import wrap_angle
+
+from .closed_loop import ControllerCase, MissionConfig, mission_indices
+from .controller_interface import INTERFACE_DOC, controller_problems
+from .errors import ConfigurationError
+
+#: Built-in controllers by command-line name.
+BUILTIN = {case.name.lower(): case for case in ControllerCase}
+#: Signals recorded in every run (in-process names; see auv_system.SIGNAL_MAP), enough for the indices
+#: and the figures, and offered by any controller that fits the interface.
+RECORDED = ("x", "y", "psi", "u", "v", "r", "psi_d", "r_d", "u_d", "v_d", "tau_X", "tau_Y", "tau_N")
+_LABEL = re.compile(r"[A-Za-z0-9_.+-]+")
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """One controller of a comparison: a built-in ``case`` or a controller ``fmu`` file, and its label."""
+
+    label: str
+    case: ControllerCase | None = None
+    fmu: str | None = None
+
+    @classmethod
+    def parse(cls, text: str) -> "ControllerSpec":
+        """``NAME`` (a built-in) or ``LABEL=path/to/controller.fmu``."""
+        if "=" in text:
+            label, _, path = text.partition("=")
+            if not _LABEL.fullmatch(label) or not path:
+                raise ConfigurationError(f"--controller {text!r}: expected LABEL=path/to/controller.fmu with a "
+                                         "label of letters, digits and _.+-", "compare")
+            return cls(label, fmu=path)
+        if text not in BUILTIN:
+            raise ConfigurationError(f"--controller {text!r} is not a built-in controller ({', '.join(BUILTIN)}) "
+                                     "nor LABEL=path/to/controller.fmu", "compare")
+        return cls(text, case=BUILTIN[text])
+
+
+@dataclass(frozen=True)
+class CompareConfig:
+    """What to compare: the controllers, the scenario (None: the reproduction's), noise and seeds."""
+
+    controllers: tuple
+    scenario: object = None           # a scenario.Scenario, or None for reproduce.paper_scenario()
+    noise: bool = False               # switch the measurement noise (51)-(54) on
+    seeds: int = 1                    # noise seeds 0 .. seeds-1 (needs noise when > 1)
+    duration: float | None = None     # override the scenario's duration [s]
+    workers: int | None = None        # pool size (default: CPU count, at most the runs)
+
+    def __post_init__(self):
+        problems = []
+        specs = tuple(ControllerSpec.parse(c) if isinstance(c, str) else c for c in self.controllers)
+        object.__setattr__(self, "controllers", specs)
+        if not specs:
+            problems.append("give at least one --controller")
+        labels = [s.label for s in specs]
+        twice = sorted({x for x in labels if labels.count(x) > 1})
+        if twice:
+            problems.append(f"controller labels {twice} are given more than once")
+        if not (isinstance(self.seeds, int) and self.seeds >= 1):
+            problems.append(f"seeds = {self.seeds!r} must be an integer >= 1")
+        elif self.seeds > 1 and not self.noise and not self._scenario_noise():
+            problems.append(f"seeds = {self.seeds} without noise: every seed would give the same run (add --noise)")
+        if self.duration is not None and not (self.duration > 0):
+            problems.append(f"duration = {self.duration!r} s must be > 0")
+        if self.scenario is not None and "controller" in self.scenario.components:
+            problems.append("the scenario swaps the controller ([components.controller]); compare chooses the "
+                            "controllers itself")
+        if problems:
+            raise ConfigurationError(problems, "compare")
+
+    def _scenario_noise(self) -> bool:
+        return self.scenario is not None and self.scenario.mission.sensors.noise_enabled
+
+    def base_scenario(self):
+        """The scenario every controller runs (duration override applied)."""
+        from .reproduce import paper_scenario
+        from .scenario import Scenario
+
+        sc = self.scenario if self.scenario is not None else Scenario(mission=paper_scenario(), name="reproduction")
+        if self.duration is not None:
+            sc = replace(sc, mission=replace(sc.mission, duration=float(self.duration)))
+        return sc
+
+    @property
+    def noisy(self) -> bool:
+        return self.noise or self._scenario_noise()
+
+
+@dataclass(frozen=True)
+class CompareTask:
+    """One run: a controller, a seed (None: the scenario's noise setting) and the system to run."""
+
+    index: int
+    label: str
+    seed: int | None
+    system: object = field(repr=False)      # master.System
+    experiment: object = field(repr=False)  # master.Experiment
+    keep_signals: bool = False
+
+
+def run_compare_task(task: CompareTask) -> dict:
+    """Run one task (in a pool worker or here); never raises. {index, label, seed, status, error, J..., signals}."""
+    row = {"index": task.index, "label": task.label, "seed": task.seed, "status": "failed", "error": ""}
+    try:
+        from .auv_system import SIGNAL_MAP
+        from .master import CoSimulation
+
+        res = CoSimulation(task.system).run(task.experiment)
+        row["status"] = res.status
+        row["error"] = "" if res.error is None else str(res.error).strip().splitlines()[0]
+        sig = {"t": np.asarray(res.time)}
+        for name in RECORDED:
+            sig[name] = np.asarray(res["{}.{}".format(*SIGNAL_MAP[name])])
+        if res.status == "ok" and len(res.time) > 1:
+            row.update(mission_indices(sig))
+        if task.keep_signals:
+            row["signals"] = sig
+    except Exception as exc:  # noqa: BLE001 -- a failing run is a cell of the table, not the end of the comparison
+        row["status"], row["error"] = "failed", f"{type(exc).__name__}: {exc}".splitlines()[0]
+    return row
+
+
+def _task_died(task: CompareTask, proc) -> dict:
+    return {"index": task.index, "label": task.label, "seed": task.seed, "status": "worker-died",
+            "error": f"the worker process died while running this run (exit code {proc.exitcode})"}
+
+
+def build_tasks(cfg: CompareConfig, fmus: dict) -> list[CompareTask]:
+    """The runs of ``cfg``, controllers outermost, seeds innermost; refuses misfitting FMUs first."""
+    from .auv_system import SIGNAL_MAP
+    from .master import Experiment
+    from .runner import scenario_system
+
+    problems = []
+    for spec in cfg.controllers:
+        if spec.fmu is not None:
+            problems += controller_problems(spec.fmu, fmus, spec.label)
+    if problems:
+        raise ConfigurationError(problems + [f"the controller interface is described in {INTERFACE_DOC}"],
+                                 "compare: controller interface")
+    sc = cfg.base_scenario()
+    seeds = list(range(cfg.seeds)) if cfg.noise else [None]
+    record = tuple(SIGNAL_MAP[n] for n in RECORDED)
+    tasks = []
+    for spec in cfg.controllers:
+        for j, seed in enumerate(seeds):
+            mission = sc.mission
+            if seed is not None:
+                mission = replace(mission, sensors=replace(mission.sensors, noise_enabled=True, seed=seed))
+            if spec.case is not None:
+                mission = mission.with_case(spec.case)
+            system = scenario_system(replace(sc, mission=mission), fmus)
+            bounds = dict(sc.bounds)
+            if spec.fmu is not None:
+                system = system.replace_component("controller", str(Path(spec.fmu).resolve()), {})
+                bounds = {k: b for k, b in bounds.items() if k[0] != "controller"}
+            rec = record + tuple(k for k in bounds if k not in record)
+            exp = Experiment(stop_time=mission.duration, step_size=mission.step, algorithm=sc.algorithm,
+                             record=rec, bounds=bounds, logging_on=True)
+            tasks.append(CompareTask(len(tasks), spec.label, seed, system, exp, keep_signals=j == 0))
+    return tasks
+
+
+@dataclass
+class CompareResult:
+    """Rows of every run, the table {index: {label: (mean, half-width or None, note)}}, written files."""
+
+    config: CompareConfig
+    rows: list
+    table: dict
+    files: list = field(default_factory=list)
+    wall_time: float = 0.0
+
+    @property
+    def failed(self) -> list:
+        return [r for r in self.rows if r["status"] != "ok"]
+
+    def value(self, label: str, index: str) -> float:
+        return self.table[index][label][0]
+
+
+def summarise(rows: list, labels: list) -> dict:
+    """{index: {label: (mean, 95 % half-width or None, note)}} over the finished runs of each controller;
+    ``note`` counts the runs that did not finish (mean NaN when none did)."""
+    from scipy.stats import t as student
+
+    table = {}
+    for name in INDEX_NAMES:
+        table[name] = {}
+        for label in labels:
+            mine = [r for r in rows if r["label"] == label]
+            ok = np.array([r[name] for r in mine if r["status"] == "ok"])
+            bad = {}
+            for r in mine:
+                if r["status"] != "ok":
+                    bad[r["status"]] = bad.get(r["status"], 0) + 1
+            note = ", ".join(f"{n} {s}" for s, n in sorted(bad.items()))
+            mean = float(ok.mean()) if len(ok) else math.nan
+            half = None
+            if len(mine) > 1:
+                half = (float(student.ppf(0.975, len(ok) - 1) * ok.std(ddof=1) / math.sqrt(len(ok)))
+                        if len(ok) >= 2 else math.nan)
+            table[name][label] = (mean, half, note)
+    return table
+
+
+def table_csv(table: dict, labels: list, seeds: int) -> str:
+    """compare.csv: ``index`` then a column per controller (``<label> mean``, ``<label> ci95`` with seeds > 1)."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    head = ["index"]
+    for label in labels:
+        head += [label] if seeds == 1 else [f"{label} mean", f"{label} ci95"]
+    w.writerow(head)
+    for name in INDEX_NAMES:
+        line = [name]
+        for label in labels:
+            mean, half, note = table[name][label]
+            cell = repr(mean) if math.isfinite(mean) else (note or "nan")
+            line += [cell] if seeds == 1 else [cell, repr(half) if half is not None and math.isfinite(half) else ""]
+        w.writerow(line)
+    return buf.getvalue()
+
+
+def _cell_md(mean, half, note) -> str:
+    if not math.isfinite(mean):
+        return note or "—"
+    text = f"{mean:.4g}" + (f" ± {half:.2g}" if half is not None and math.isfinite(half) else "")
+    return text + (f" ({note})" if note else "")
+
+
+def markdown(result: CompareResult, scenario_name: str, paper: dict | None) -> str:
+    cfg = result.config
+    labels = [s.label for s in cfg.controllers]
+    sc = cfg.base_scenario()
+    m = sc.mission
+    lines = [f"# Controller comparison: {scenario_name}", ""]
+    noise = (f"noise (51)-(54) on, seeds 0..{cfg.seeds - 1}" if cfg.noise else
+             "noise as the scenario sets it" if cfg.noisy else "no noise")
+    lines += [f"{m.duration:g} s at {1 / m.step:g} Hz ({m.n_steps} samples), {sc.algorithm.value} master, "
+              f"parameter set `{m.parameter_set}`, {noise}. Indices over samples 1..N on the true states.", ""]
+    lines += ["| controller | what |", "|---|---|"]
+    for s in cfg.controllers:
+        lines.append(f"| {s.label} | " + (f"built-in `{s.case.name.lower()}` ({s.case.label})" if s.case is not None
+                                         else f"FMU `{s.fmu}`") + " |")
+    lines += ["", "| index | " + " | ".join(labels) + (" | paper (same case) |" if paper else " |"),
+              "|---|" + "---|" * (len(labels) + (1 if paper else 0))]
+    for name, unit in zip(INDEX_NAMES, INDEX_UNITS):
+        cells = [_cell_md(*result.table[name][label]) for label in labels]
+        extra = ""
+        if paper:
+            refs = [f"{s.label}: {paper[name][s.case]}" for s in cfg.controllers
+                    if s.case is not None and paper[name].get(s.case) is not None]
+            extra = " | " + ("; ".join(refs) if refs else "—")
+        lines.append(f"| {name} [{unit}] | " + " | ".join(cells) + extra + " |")
+    if cfg.seeds > 1:
+        lines += ["", f"Mean ± 95 % confidence half-width (Student t) over {cfg.seeds} seeds."]
+    bad = result.failed
+    if bad:
+        lines += ["", "Runs that did not finish:", ""]
+        lines += [f"- {r['label']} (seed {r['seed']}): {r['status']}: {r['error']}" for r in bad]
+    lines += ["", "![tracking errors](compare_errors.png)", "", "![tau](compare_tau.png)", "",
+              f"Controller interface: {INTERFACE_DOC} in the repository.", ""]
+    return "\n".join(lines)
+
+
+def figures(rows: list, labels: list, out: Path) -> list[Path]:
+    from .plots import _plt
+
+    plt = _plt()
+    runs = {r["label"]: r["signals"] for r in rows if "signals" in r and len(r["signals"]["t"]) > 1}
+    files = []
+    specs = (("compare_errors.png", (("u~ [m/s]", lambda s: s["u"] - s["u_d"]),
+                                     ("v~ [m/s]", lambda s: s["v"] - s["v_d"]),
+                                     ("r~ [deg/s]", lambda s: np.degrees(s["r"] - s["r_d"])),
+                                     ("psi~ [deg]", lambda s: np.degrees(wrap_angle(s["psi"] - s["psi_d"]))))),
+             ("compare_tau.png", (("tau_X [N]", lambda s: s["tau_X"]), ("tau_Y [N]", lambda s: s["tau_Y"]),
+                                  ("tau_N [N m]", lambda s: s["tau_N"]))))
+    for fname, panels in specs:
+        fig, axes = plt.subplots(len(panels), 1, figsize=(8, 2.2 * len(panels)), sharex=True)
+        for ax, (ylabel, f) in zip(axes, panels):
+            for label in labels:
+                if label in runs:
+                    ax.plot(runs[label]["t"], f(runs[label]), label=label, lw=0.9)
+            ax.set_ylabel(ylabel)
+            ax.grid(alpha=0.3)
+        axes[0].legend(fontsize="small", ncol=min(len(labels), 5))
+        axes[-1].set_xlabel("t [s]")
+        fig.tight_layout()
+        fig.savefig(out / fname, dpi=110)
+        plt.close(fig)
+        files.append(out / fname)
+    return files
+
+
+def compare(cfg: CompareConfig, out_dir=None, fmu_dir=None, progress=None) -> CompareResult:
+    """Run the comparison; with ``out_dir`` write compare.csv, compare.md and the figures there."""
+    import os
+    import time
+
+    from .auv_system import ensure_fmus
+    from .sweep import _pool
+
+    t0 = time.perf_counter()
+    fmus = {k: str(v) for k, v in ensure_fmus(fmu_dir).items()}   # built here, once: workers only load
+    tasks = build_tasks(cfg, fmus)
+    rows = {}
+
+    def on_row(row):
+        rows[row["index"]] = row
+        if progress:
+            progress(len(rows), len(tasks))
+
+    workers = max(1, min(cfg.workers or os.cpu_count() or 1, len(tasks)))
+    if workers == 1:
+        for task in tasks:
+            on_row(run_compare_task(task))
+    else:
+        _pool(tasks, on_row, workers, run=run_compare_task, died=_task_died)
+    ordered = [rows[t.index] for t in tasks]
+    labels = [s.label for s in cfg.controllers]
+    result = CompareResult(cfg, ordered, summarise(ordered, labels))
+    if out_dir is not None:
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "compare.csv").write_text(table_csv(result.table, labels, cfg.seeds))
+        result.files = [out / "compare.csv"] + figures(ordered, labels, out)
+        sc = cfg.base_scenario()
+        (out / "compare.md").write_text(markdown(result, sc.name, _paper_reference(cfg)))
+        result.files.append(out / "compare.md")
+    result.wall_time = time.perf_counter() - t0
+    return result
+
+
+def _paper_reference(cfg: CompareConfig) -> dict | None:
+    """The paper's Table 1 (no noise) or 2 (noise) cell of each built-in paper case, on the reproduction's
+    scenario only (elsewhere the paper has no number to compare with)."""
+    if cfg.scenario is not None:
+        return None
+    from .reproduce import CASES, PAPER_TABLE1, PAPER_TABLE2
+
+    src = PAPER_TABLE2 if cfg.noisy else PAPER_TABLE1
+    return {name: {case: (src[name][i] if src[name][i] is not None else "par. drift")
+                   for i, case in enumerate(CASES)} for name in INDEX_NAMES}
