@@ -375,3 +375,54 @@ def _paper_reference(cfg: CompareConfig) -> dict | None:
     src = PAPER_TABLE2 if cfg.noisy else PAPER_TABLE1
     return {name: {case: (src[name][i] if src[name][i] is not None else "par. drift")
                    for i, case in enumerate(CASES)} for name in INDEX_NAMES}
+
+
+# --------------------------------------------------------------------------------------------
+# Command line: auv-cosim compare [--scenario FILE] [--noise] [--seeds N] --controller NAME[=FMU] ... [--out DIR]
+# --------------------------------------------------------------------------------------------
+
+def add_compare_arguments(parser) -> None:
+    """The options of ``auv-cosim compare`` on an argparse (sub)parser."""
+    parser.add_argument("--controller", action="append", default=[], metavar="NAME[=FMU]", required=True,
+                        help=f"a built-in controller ({', '.join(BUILTIN)}) or LABEL=path/to/controller.fmu "
+                             f"(the interface: {INTERFACE_DOC}); repeat for each controller")
+    parser.add_argument("--scenario", metavar="FILE", help="scenario TOML file (default: the reproduction's)")
+    parser.add_argument("--noise", action="store_true", help="switch the measurement noise (51)-(54) on")
+    parser.add_argument("--seeds", type=int, default=1, metavar="N",
+                        help="with --noise: run seeds 0..N-1 and report mean and 95 %% confidence half-width")
+    parser.add_argument("--duration", type=float, metavar="S", help="override the scenario's duration (s)")
+    parser.add_argument("--out", default="compare", metavar="DIR",
+                        help="write compare.csv, compare.md and the figures here (default: ./compare)")
+    parser.add_argument("--workers", type=int, default=None, help="worker processes (default: CPU count)")
+    parser.add_argument("--fmu-dir", metavar="DIR", help="where the five FMUs are built (default as for build-fmus)")
+
+
+def compare_command(args) -> int:
+    """Run ``auv-cosim compare``: 0 if every run finished, 1 if some did not, 2 on a bad configuration."""
+    import sys
+
+    from .scenario import load_scenario
+
+    try:
+        scenario = load_scenario(args.scenario) if args.scenario else None
+        cfg = CompareConfig(tuple(args.controller), scenario, noise=args.noise, seeds=args.seeds,
+                            duration=args.duration, workers=args.workers)
+        res = compare(cfg, args.out, args.fmu_dir)
+    except ConfigurationError as exc:
+        print(f"auv-cosim compare: {exc}", file=sys.stderr)
+        return 2
+    labels = [s.label for s in cfg.controllers]
+    width = max(14, *(len(x) + 2 for x in labels))
+    print(f"{'index':<8}" + "".join(f"{x:>{width}}" for x in labels))
+    for name in INDEX_NAMES:
+        cells = []
+        for label in labels:
+            mean, half, note = res.table[name][label]
+            text = f"{mean:.4g}" if math.isfinite(mean) else (note or "nan")
+            cells.append(text + (f"±{half:.2g}" if half is not None and math.isfinite(half) else ""))
+        print(f"{name:<8}" + "".join(f"{c:>{width}}" for c in cells))
+    print(f"{len(res.rows)} runs in {res.wall_time:.1f} s -> {args.out}/compare.csv, compare.md, "
+          "compare_errors.png, compare_tau.png")
+    for r in res.failed:
+        print(f"{r['label']} (seed {r['seed']}): {r['status']}: {r['error']}", file=sys.stderr)
+    return 0 if not res.failed else 1
