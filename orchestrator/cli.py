@@ -1,6 +1,7 @@
 """Command line entry point ``auv-cosim`` (a stable contract: other tools call it).
 
-- ``auv-cosim build-fmus [--out DIR] [--force]`` -- build the five FMUs into DIR (missing/stale only)
+- ``auv-cosim build-fmus [--out DIR] [--force] [--source DIR]`` -- build the five FMUs (or your FMU folder) into DIR
+  (missing/stale only)
 - ``auv-cosim export-ssp [SCENARIO] OUT.ssp`` -- the AUV system as an SSP 1.0 archive
 - ``auv-cosim run [SCENARIO] [--algorithm gauss-seidel|jacobi] [--out DIR]`` -- co-simulate through
   the FMUs; writes DIR/results.csv, DIR/indices.json and plots
@@ -9,6 +10,7 @@
 - ``auv-cosim reproduce [--out DIR]`` -- the paper's Tables 1-2, figures and report, through the FMUs
 - ``auv-cosim bench [--json]`` -- performance figures measured in one run (ratios, medians)
 - ``auv-cosim sweep SPEC [--scheduler tcp://...]`` -- Monte Carlo / grid studies on a pool or a Dask cluster
+- ``auv-cosim compare --controller NAME[=FMU] ...`` -- controllers side by side on one scenario (docs/your-controller.md)
 """
 from __future__ import annotations
 
@@ -76,6 +78,31 @@ def _cmd_build(args) -> int:
     from auvcosim.orchestrator.auv_system import default_fmu_dir, ensure_fmus
 
     out = args.out or default_fmu_dir()
+    if args.source:
+        from pathlib import Path
+
+        from auvcosim.fmus.build import BuildError, build_all, build_fmu, is_stale
+
+        src, out = Path(args.source), Path(out)
+        if not src.is_dir():
+            print(f"auv-cosim build-fmus: --source {args.source!r} is not a folder", file=sys.stderr)
+            return 2
+        try:   # one FMU folder (it has a slave.py), or every FMU folder under it
+            if (src / "slave.py").is_file():
+                paths = [out / f"{src.resolve().name}.fmu"]
+                if args.force or is_stale(src, paths[0]):
+                    build_fmu(src, out)
+            else:
+                paths = build_all(out, src, force=args.force)
+        except BuildError as exc:
+            print(f"auv-cosim build-fmus: {exc}", file=sys.stderr)
+            return 2
+        if not paths:
+            print(f"auv-cosim build-fmus: no FMU folder (a folder with a slave.py) in {args.source!r}", file=sys.stderr)
+            return 2
+        for path in paths:
+            print(f"{path.stem}: {path}")
+        return 0
     paths = ensure_fmus(out, force=args.force)
     for name, path in paths.items():
         print(f"{name}: {path}")
@@ -190,7 +217,8 @@ def build_parser() -> argparse.ArgumentParser:
                                    "at 2 Hz, no FMI) for the paper's controller cases and print J_uv, J_r, J_psi, "
                                    "J_tau (800 samples for the default 400 s).")
     m.add_argument("--case", default="all", choices=["all", "asb_adaptive", "asb_perfect", "dcal_adaptive",
-                                                     "dcal_perfect"], help="controller case (default: all four)")
+                                                     "dcal_perfect", "pd"],
+                   help="controller case (default: all: the paper's four and the PD baseline)")
     m.add_argument("--parameter-set", default="paper", choices=["paper", "healey_lienard"],
                    help="vehicle parameter set (default: paper)")
     m.add_argument("--noise", action="store_true", help="add the measurement noise (51)-(54)")
@@ -209,6 +237,8 @@ def build_parser() -> argparse.ArgumentParser:
                                    "unless --force.")
     b.add_argument("--out", metavar="DIR", help="output folder (default: $AUVCOSIM_FMU_DIR or ~/.cache/auv-cosim/fmus)")
     b.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    b.add_argument("--source", metavar="DIR", help="build the FMU folder DIR (a folder with a slave.py), or every "
+                   "FMU folder under DIR, instead of the project's five (see docs/your-controller.md)")
     b.set_defaults(func=_cmd_build)
 
     for name, func, helptext in (("run", _cmd_run, "co-simulate a scenario through the five FMUs"),
@@ -257,6 +287,17 @@ def build_parser() -> argparse.ArgumentParser:
                                     "cluster with --scheduler; one CSV row per run.")
     add_sweep_arguments(sw)
     sw.set_defaults(func=sweep_command)
+    from auvcosim.orchestrator.compare import add_compare_arguments, compare_command
+
+    cp = sub.add_parser("compare", help="run controllers side by side on one scenario through the FMUs",
+                        description="Run one scenario (default: the reproduction's) once per controller -- built-in "
+                                    "cases or your controller FMUs (label=path.fmu) -- through the FMUs, optionally "
+                                    "over noise seeds, and write compare.csv (J_uv, J_r, J_psi, J_tau per "
+                                    "controller), figures and compare.md. A controller FMU that does not fit the "
+                                    "controller interface (docs/controller-interface.md) is refused before "
+                                    "anything runs.")
+    add_compare_arguments(cp)
+    cp.set_defaults(func=compare_command)
 
     v = sub.add_parser("validate", help="check an FMU (.fmu) or an SSP archive (.ssp)",
                        description="Validate an FMU with fmpy's checks, or an SSP archive against the SSP schema and "

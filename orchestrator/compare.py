@@ -412,14 +412,16 @@ def compare_command(args) -> int:
         print(f"auv-cosim compare: {exc}", file=sys.stderr)
         return 2
     labels = [s.label for s in cfg.controllers]
-    width = max(14, *(len(x) + 2 for x in labels))
-    print(f"{'index':<8}" + "".join(f"{x:>{width}}" for x in labels))
+    lines = {}
     for name in INDEX_NAMES:
-        cells = []
+        lines[name] = []
         for label in labels:
             mean, half, note = res.table[name][label]
             text = f"{mean:.4g}" if math.isfinite(mean) else (note or "nan")
-            cells.append(text + (f"±{half:.2g}" if half is not None and math.isfinite(half) else ""))
+            lines[name].append(text + (f" ± {half:.2g}" if half is not None and math.isfinite(half) else ""))
+    width = 2 + max(len(x) for x in labels + [c for cells in lines.values() for c in cells])
+    print(f"{'index':<8}" + "".join(f"{x:>{width}}" for x in labels))
+    for name, cells in lines.items():
         print(f"{name:<8}" + "".join(f"{c:>{width}}" for c in cells))
     print(f"{len(res.rows)} runs in {res.wall_time:.1f} s -> {args.out}/compare.csv, compare.md, "
           "compare_errors.png, compare_tau.png")
