@@ -116,7 +116,8 @@ def _cmd_build(args) -> int:
 def _cmd_export(args) -> int:
     sc = _load(args)
     fmus = ensure_fmus(args.fmu_dir)
-    path = export_ssp(scenario_system(sc, fmus), scenario_experiment(sc), args.out)
+    system = scenario_system(sc, fmus)
+    path = export_ssp(system, scenario_experiment(sc, system), args.out)
     print(f"wrote {path}")
     return 0
 

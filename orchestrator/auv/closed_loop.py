@@ -166,6 +166,10 @@ class MissionResult:
         return self.signals[name]
 
 
+#: The signals the J indices are computed from (true states; the measured variant adds the *_m ones).
+INDEX_SIGNALS = ("u", "v", "r", "psi", "u_d", "v_d", "r_d", "psi_d", "tau_X", "tau_Y", "tau_N")
+
+
 def mission_indices(sig: dict, first: int = 1, measured: bool = False) -> dict:
     """J indices over samples ``first`` .. end: true states against desired (default), or the
     *measured* states u_m, v_m, r_m, psi_m against desired (what a rig without ground truth computes)."""

@@ -60,8 +60,9 @@ def plot_mission(sig: dict, waypoints, out_dir, title: str = "") -> list[Path]:
     axs[2, 0].plot(t, sig["tau_N"], label="N")
     axs[2, 0].set_ylabel("tau [N, N m]")
     for i in range(1, 9):
-        th = sig[f"theta_hat{i}"]
-        axs[2, 1].plot(t, th / (abs(th[0]) if th[0] else 1.0), label=f"theta{i}")
+        th = sig.get(f"theta_hat{i}")      # absent for a controller FMU of your own
+        if th is not None:
+            axs[2, 1].plot(t, th / (abs(th[0]) if th[0] else 1.0), label=f"theta{i}")
     axs[2, 1].set_ylabel("theta^ / theta^(0)")
     for a in axs.flat:
         a.grid(True, alpha=0.3)

@@ -7,7 +7,7 @@ Example (every key optional; the defaults are the documented default mission)::
     parameter_set = "paper"            # or "healey_lienard"
     initial_state = [0, 0, 0, 0, 0, 0] # x, y, psi, u, v, r
     [controller]
-    law = "dcal"                       # "asb" | "dcal"
+    law = "dcal"                       # "asb" | "dcal" | "pd" (PD baseline: tau = -K_D s)
     adaptive = true
     theta0_factor = 0.5                # or theta0 = [8 numbers]
     Lambda = 0.1

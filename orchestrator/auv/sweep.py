@@ -52,7 +52,7 @@ from auvcosim.orchestrator.cosim.errors import ConfigurationError
 from auvcosim.orchestrator.cosim.master import CoSimulation, fmu_paths_last, reuse_extractions
 
 from .auv_system import SIGNAL_MAP, ensure_fmus
-from .closed_loop import SIGNALS, mission_indices
+from .closed_loop import INDEX_SIGNALS, SIGNALS, mission_indices
 from .runner import scenario_experiment, scenario_system
 from .scenario import parse_scenario, read_toml, tomllib
 
@@ -228,7 +228,7 @@ def run_task(task: _Task) -> dict:
         sc = parse_scenario(task.scenario, Path(task.base_dir) if task.base_dir else None)
         with _RUN_LOCK:
             system = scenario_system(sc, _locate_fmus(task.fmus))
-            res = CoSimulation(system).run(scenario_experiment(sc))
+            res = CoSimulation(system).run(scenario_experiment(sc, system))
         row["status"] = res.status
         row["error"] = "" if res.error is None else _one_line(res.error)
         if res.status == "ok":
@@ -237,7 +237,7 @@ def run_task(task: _Task) -> dict:
                 key = "{}.{}".format(*SIGNAL_MAP[name])
                 if key in res.names:
                     sig[name] = res[key]
-            if len(sig) == len(SIGNALS) and len(res.time) > 1:
+            if all(n in sig for n in INDEX_SIGNALS) and len(res.time) > 1:
                 row.update(mission_indices(sig))
     except Exception as exc:  # noqa: BLE001 -- a failing run is a row of the table, not the end of the sweep
         row["status"], row["error"] = "failed", _one_line(f"{type(exc).__name__}: {exc}")

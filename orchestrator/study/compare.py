@@ -37,7 +37,7 @@ from scipy.stats import t as student
 from auvcosim.models.indices import INDEX_NAMES, INDEX_UNITS
 from auvcosim.models.kinematics import wrap_angle
 from auvcosim.orchestrator.auv.auv_system import SIGNAL_MAP, ensure_fmus
-from auvcosim.orchestrator.auv.closed_loop import ControllerCase, mission_indices
+from auvcosim.orchestrator.auv.closed_loop import INDEX_SIGNALS, ControllerCase, mission_indices
 from auvcosim.orchestrator.auv.controller_interface import INTERFACE_DOC, controller_problems
 from auvcosim.orchestrator.auv.plots import _plt  # the project's one matplotlib set-up (Agg)
 from auvcosim.orchestrator.auv.runner import scenario_system
@@ -52,7 +52,7 @@ from .reproduce import CASES, PAPER_TABLE1, PAPER_TABLE2, paper_scenario
 BUILTIN = {case.name.lower(): case for case in ControllerCase}
 #: Signals recorded in every run (in-process names; see auv_system.SIGNAL_MAP), enough for the indices
 #: and the figures, and offered by any controller that fits the interface.
-RECORDED = ("x", "y", "psi", "u", "v", "r", "psi_d", "r_d", "u_d", "v_d", "tau_X", "tau_Y", "tau_N")
+RECORDED = ("x", "y") + INDEX_SIGNALS
 _LABEL = re.compile(r"[A-Za-z0-9_.+-]+")
 
 

@@ -18,7 +18,7 @@ from auvcosim.orchestrator.cosim.errors import ConfigurationError
 from auvcosim.orchestrator.cosim.master import read_interface
 
 ROOT = Path(__file__).resolve().parents[2]
-PLAIN = Path(__file__).resolve().parent / "plain_controller"
+PLAIN = Path(__file__).resolve().parents[1] / "auv" / "plain_controller"
 
 
 @pytest.fixture(scope="module")

@@ -55,6 +55,7 @@ def tutorial_run(built_fmus, tmp_path_factory):
     """Run every ```sh block of the tutorial in a fresh folder holding what the tutorial starts from."""
     work = tmp_path_factory.mktemp("tutorial")
     shutil.copytree(ROOT / "docs" / "examples" / "pid_controller", work / "docs" / "examples" / "pid_controller")
+    shutil.copy(ROOT / "docs" / "examples" / "pid_scenario.toml", work / "docs" / "examples")
     env = dict(os.environ, AUVCOSIM_FMU_DIR=str(built_fmus["plant"].parent),
                PATH=str(Path(sys.executable).parent) + os.pathsep + os.environ.get("PATH", ""))
     text = DOC.read_text()
@@ -84,6 +85,15 @@ def test_the_listing_is_the_example_file():
         code = _blocks(body, "python")
         assert len(code) == 1 and code[0] == (ROOT / path).read_text(), path
     assert len((ROOT / sections[0][0]).read_text().splitlines()) <= 60   # "about 50 lines"
+
+
+def test_the_scenario_shown_is_the_example_file_and_its_run_has_indices(tutorial_run):
+    work, _, text, runs = tutorial_run
+    (toml,) = _blocks(text, "toml")
+    assert toml in (ROOT / "docs" / "examples" / "pid_scenario.toml").read_text()
+    assert "J_psi = " in runs[-1].stdout
+    for f in ("results.csv", "indices.json", "path.png", "states.png"):
+        assert (work / "results" / f).stat().st_size > 0
 
 
 def test_the_tables_are_what_the_commands_wrote(tutorial_run):
