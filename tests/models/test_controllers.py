@@ -64,7 +64,7 @@ def test_dcal_regressor_sees_desired_states_only():
     np.testing.assert_allclose(tau2 - tau1, -5000.0 * (s2 - s1), rtol=1e-12, atol=1e-9)
 
 
-@pytest.mark.parametrize("law", list(ControlLaw))
+@pytest.mark.parametrize("law", [law for law in ControlLaw if law.has_estimate])  # PD: tests/models/test_pd.py
 def test_update_law_is_minus_gamma_Y_transpose_s(law):
     gam = rng.uniform(1, 100, size=8)
     cfg = ControllerConfig(law=law, Gamma=gam)
@@ -105,7 +105,7 @@ def _constant_command_loop(law, adaptive, theta0, p=PAPER, steps=600, psi_cmd=0.
     return np.array(errs), x, th
 
 
-@pytest.mark.parametrize("law", list(ControlLaw))
+@pytest.mark.parametrize("law", [law for law in ControlLaw if law.has_estimate])  # PD: tests/models/test_pd.py
 def test_perfect_model_drives_tracking_error_to_zero(law):
     errs, x, _ = _constant_command_loop(law, False, PAPER.theta)
     assert errs[0] > 0.05
@@ -113,7 +113,7 @@ def test_perfect_model_drives_tracking_error_to_zero(law):
     assert abs(x[3] - 1.0) < 1e-8 and abs(x[4]) < 1e-8 and abs(math.remainder(x[2] - 0.4, 2 * math.pi)) < 1e-7
 
 
-@pytest.mark.parametrize("law", list(ControlLaw))
+@pytest.mark.parametrize("law", [law for law in ControlLaw if law.has_estimate])  # PD: tests/models/test_pd.py
 def test_adaptive_law_from_wrong_estimate_still_converges(law):
     errs, x, th = _constant_command_loop(law, True, 0.5 * PAPER.theta, steps=1200)
     assert errs[-1] < 1e-3 * errs[0]
