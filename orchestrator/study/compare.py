@@ -126,6 +126,11 @@ class CompareConfig:
     def noisy(self) -> bool:
         return self.noise or self._scenario_noise()
 
+    def seed_list(self) -> list:
+        """The noise seeds run per controller: 0 .. seeds-1 with noise, else [None] (the scenario as it is,
+        including its own seed when it has noise and one run is asked for)."""
+        return list(range(self.seeds)) if self.noisy and (self.noise or self.seeds > 1) else [None]
+
 
 @dataclass(frozen=True)
 class CompareTask:
@@ -173,7 +178,7 @@ def build_tasks(cfg: CompareConfig, fmus: dict) -> list[CompareTask]:
         raise ConfigurationError(problems + [f"the controller interface is described in {INTERFACE_DOC}"],
                                  "compare: controller interface")
     sc = cfg.base_scenario()
-    seeds = list(range(cfg.seeds)) if cfg.noise else [None]
+    seeds = cfg.seed_list()
     record = tuple(SIGNAL_MAP[n] for n in RECORDED)
     tasks = []
     for spec in cfg.controllers:
@@ -267,7 +272,8 @@ def markdown(result: CompareResult, scenario_name: str, paper: dict | None) -> s
     sc = cfg.base_scenario()
     m = sc.mission
     lines = [f"# Controller comparison: {scenario_name}", ""]
-    noise = (f"noise (51)-(54) on, seeds 0..{cfg.seeds - 1}" if cfg.noise else
+    seeds = cfg.seed_list()
+    noise = (f"noise (51)-(54) on, seeds {seeds[0]}..{seeds[-1]}" if seeds != [None] else
              "noise as the scenario sets it" if cfg.noisy else "no noise")
     lines += [f"{m.duration:g} s at {1 / m.step:g} Hz ({m.n_steps} samples), {sc.algorithm.value} master, "
               f"parameter set `{m.parameter_set}`, {noise}. Indices over samples 1..N on the true states.", ""]

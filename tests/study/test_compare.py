@@ -173,3 +173,19 @@ def test_cli_compare_exit_status_and_table(built_fmus, tmp_path, capsys):
     assert compare_command(bad) == 2
     assert "does not exist" in capsys.readouterr().err
     assert not (tmp_path / "b").exists()        # refused before anything ran or was written
+
+
+def test_a_scenario_file_with_its_own_noise_and_seeds(built_fmus):
+    from auvcosim.orchestrator.auv.scenario import parse_scenario
+
+    sc = parse_scenario({"noise": {"enabled": True, "seed": 9}, "run": {"duration": 20.0}})
+    one = build_tasks(CompareConfig(("pd",), sc), built_fmus)
+    assert [t.seed for t in one] == [None]                            # the scenario as it is: its seed 9
+    many = build_tasks(CompareConfig(("pd", "dcal_perfect"), sc, seeds=2), built_fmus)
+    assert [(t.label, t.seed) for t in many] == [("pd", 0), ("pd", 1), ("dcal_perfect", 0), ("dcal_perfect", 1)]
+    rows = [run_compare_task(t) for t in many[:2]]
+    assert rows[0]["J_uv"] != rows[1]["J_uv"]
+    assert build_tasks(CompareConfig(("pd",), sc, duration=10.0), built_fmus)[0].experiment.stop_time == 10.0
+    swapped = parse_scenario({"components": {"controller": {"fmu": str(built_fmus["controller"])}}})
+    with pytest.raises(ConfigurationError, match="compare chooses the controllers itself"):
+        CompareConfig(("pd",), swapped)
