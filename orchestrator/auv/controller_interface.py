@@ -25,12 +25,12 @@ INTERFACE_DOC = "docs/controller-interface.md"
 
 @dataclass(frozen=True)
 class Port:
-    """One variable of the contract: FMI name, causality, unit, where an input comes from, meaning."""
+    """One variable of the contract: FMI name, causality, unit, what it is connected to, meaning."""
 
     name: str
     causality: str      # "input" | "output"
     unit: str
-    source: str         # inputs: the producing instance.variable; outputs: the consumer
+    peer: str           # the instance.variable at the other end: the producer of an input, the consumer of an output
     description: str
 
 

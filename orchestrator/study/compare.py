@@ -214,9 +214,6 @@ class CompareResult:
     def failed(self) -> list:
         return [r for r in self.rows if r["status"] != "ok"]
 
-    def value(self, label: str, index: str) -> float:
-        return self.table[index][label][0]
-
 
 def summarise(rows: list, labels: list) -> dict:
     """{index: {label: (mean, 95 % half-width or None, note)}} over the finished runs of each controller;
@@ -320,7 +317,8 @@ def figures(rows: list, labels: list, out: Path) -> list[Path]:
                     ax.plot(runs[label]["t"], f(runs[label]), label=label, lw=0.9)
             ax.set_ylabel(ylabel)
             ax.grid(alpha=0.3)
-        axes[0].legend(fontsize="small", ncol=min(len(labels), 5))
+        if runs:
+            axes[0].legend(fontsize="small", ncol=min(len(labels), 5))
         axes[-1].set_xlabel("t [s]")
         fig.tight_layout()
         fig.savefig(out / fname, dpi=110)

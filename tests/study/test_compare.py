@@ -44,14 +44,14 @@ def test_the_contract_is_what_the_auv_system_connects():
         for port in ci.CONTROLLER_PORTS:
             ends = [f"{c.start[0]}.{c.start[1]}" if port.causality == "input" else f"{c.end[0]}.{c.end[1]}"
                     for c in conns if ("controller", port.name) in (c.start, c.end)]
-            assert len(ends) == 1 and ends[0] in port.source.split(" or "), (port, ends)
+            assert len(ends) == 1 and ends[0] in port.peer.split(" or "), (port, ends)
 
 
 def test_the_interface_page_shows_the_contract():
     text = (ROOT / ci.INTERFACE_DOC).read_text()
     block = text.split("<!-- ports:begin -->\n")[1].split("<!-- ports:end -->")[0]
     rows = [[c.strip() for c in line.strip("|").split("|")] for line in block.splitlines()[2:]]
-    assert rows == [[f"`{p.name}`", p.causality, p.unit, p.source, p.description] for p in ci.CONTROLLER_PORTS]
+    assert rows == [[f"`{p.name}`", p.causality, p.unit, p.peer, p.description] for p in ci.CONTROLLER_PORTS]
 
 
 def test_the_project_controller_fmu_fits_the_contract_with_its_units(built_fmus):
