@@ -129,6 +129,14 @@ def test_a_plain_pythonfmu_controller_runs_and_equals_the_builtin_pd(built_fmus,
     assert "| plain | FMU" in md and "±" in md
 
 
+def test_a_raw_pythonfmu_fmu_fails_only_the_initial_unknowns_check(plain_fmus):
+    """As docs/controller-interface.md says: pythonfmu 0.7.0 leaves ModelStructure/InitialUnknowns empty."""
+    from fmpy.validation import validate_fmu
+
+    problems = validate_fmu(str(plain_fmus["plain_pd"]))
+    assert len(problems) == 1 and "InitialUnknowns" in problems[0] and "tau_X" in problems[0]
+
+
 def test_a_dying_worker_costs_only_its_run(built_fmus, plain_fmus, tmp_path):
     cfg = CompareConfig(("dcal_perfect", f"crash={plain_fmus['plain_crash']}", "pd"), duration=20.0, workers=2)
     res = compare(cfg, tmp_path, fmu_dir=built_fmus["plant"].parent)
