@@ -17,7 +17,8 @@ A controller FMU must offer the controller interface (docs/controller-interface.
 :mod:`auvcosim.orchestrator.auv.controller_interface`); one that does not is refused before anything runs, with every mismatch of
 every FMU listed. A foreign controller gets no parameters from the system (it runs on its own defaults)
 and the scenario's divergence bounds on the controller instance apply to the built-in cases only. Runs go
-on the sweep's process pool: a worker that dies costs only the run it was doing (status ``worker-died``).
+on the core's process pool (the sweep's, :func:`auvcosim.orchestrator.cosim.pool.run_pool`): a worker
+that dies costs only the run it was doing (status ``worker-died``).
 """
 from __future__ import annotations
 
@@ -42,9 +43,9 @@ from auvcosim.orchestrator.auv.controller_interface import INTERFACE_DOC, contro
 from auvcosim.orchestrator.auv.plots import _plt  # the project's one matplotlib set-up (Agg)
 from auvcosim.orchestrator.auv.runner import scenario_system
 from auvcosim.orchestrator.auv.scenario import Scenario, load_scenario
-from auvcosim.orchestrator.auv.sweep import _pool
 from auvcosim.orchestrator.cosim.errors import ConfigurationError
 from auvcosim.orchestrator.cosim.master import CoSimulation, Experiment
+from auvcosim.orchestrator.cosim.pool import run_pool
 
 from .reproduce import CASES, PAPER_TABLE1, PAPER_TABLE2, paper_scenario
 
@@ -344,7 +345,7 @@ def compare(cfg: CompareConfig, out_dir=None, fmu_dir=None, progress=None) -> Co
         for task in tasks:
             on_row(run_compare_task(task))
     else:
-        _pool(tasks, on_row, workers, run=run_compare_task, died=_task_died)
+        run_pool(tasks, on_row, workers, run=run_compare_task, died=_task_died)
     ordered = [rows[t.index] for t in tasks]
     labels = [s.label for s in cfg.controllers]
     result = CompareResult(cfg, ordered, summarise(ordered, labels))
