@@ -69,3 +69,26 @@ def test_pd_steady_heading_error_on_the_reproduction_cruise_condition():
     np.testing.assert_allclose(residual((u, v, psi_e)), 0.0, atol=1e-9)
     assert -math.pi < psi_e < -math.radians(160.0)
     assert 1.4 < u < 1.5 and 0.2 < v < 0.33
+
+
+def test_pd_in_six_dof_is_g_minus_t_transpose_kd_s():
+    """6 DOF: tau = g(eta) - T(eta)^T K_D s with the 6-DOF s (28) of the ASB/DCAL laws; theta^ unchanged."""
+    from auvcosim.models import control6 as c6
+    from auvcosim.models.npsauv6 import NPSAUV_6DOF
+    from auvcosim.models.regressor6 import RegressorStructure
+    from auvcosim.models.sixdof import restoring
+
+    S = RegressorStructure.of(NPSAUV_6DOF)
+    pd = c6.Controller6Config(law="pd")
+    asb = c6.Controller6Config(law="asb")
+    for _ in range(50):
+        eta = np.concatenate([rng.normal(0, 10, 3), rng.normal(0, 0.3, 3)])
+        nu = rng.normal(0, 0.5, 6)
+        desired = rng.normal(0, 0.5, 18)
+        theta = rng.uniform(-1e3, 1e3, S.size)
+        theta_next, tau, s = c6.controller6_step(theta, desired, eta, nu, 0.5, pd, NPSAUV_6DOF, S)
+        _, _, s_asb = c6.controller6_step(theta, desired, eta, nu, 0.5, asb, NPSAUV_6DOF, S)
+        T = c6.transform(eta, pd.position)
+        np.testing.assert_array_equal(s, s_asb)
+        np.testing.assert_allclose(tau, restoring(eta, NPSAUV_6DOF) - T.T @ (pd.array("K_D") * s), rtol=1e-13, atol=1e-9)
+        np.testing.assert_array_equal(theta_next, theta)
