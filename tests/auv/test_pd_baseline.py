@@ -42,3 +42,16 @@ def test_pd_follows_the_way_points_where_no_sway_is_commanded():
     assert np.abs(psi_e).max() < math.radians(10.0)
     assert res["wp_index"][-1] >= 4
     assert res.indices["J_psi"] < 20.0
+
+
+def test_pd_in_six_dof_on_the_diving_mission_is_bounded_and_worse_than_the_perfect_model_law():
+    """g(eta) compensated, no model: it dives (depth within 1 m of the 20 m way-point depth) but tracks
+    every DOF worse than ASB with the perfect model."""
+    from auvcosim.orchestrator.auv.closed_loop6 import Mission6Config, run_closed_loop6
+
+    pd = run_closed_loop6(Mission6Config().with_case(ControllerCase.PD))
+    assert all(np.all(np.isfinite(pd[n])) for n in ("z", "phi", "theta", "u", "w", "q", "tau_M"))
+    assert np.abs(pd["theta"]).max() < math.radians(45.0) and 19.0 < pd["z"].max() < 21.0
+    pf = run_closed_loop6(Mission6Config().with_case(ControllerCase.ASB_PERFECT)).indices
+    for row in ("J_uv", "J_r", "J_psi", "J_z", "J_phi", "J_theta"):
+        assert pd.indices[row] > 100.0 * pf[row], (row, pd.indices[row], pf[row])
