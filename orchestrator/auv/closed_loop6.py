@@ -41,7 +41,7 @@ from auvcosim.models.npsauv6 import SIXDOF_SET, Plant6, plant6_functions, sixdof
 from auvcosim.models.regressor6 import RegressorStructure
 from auvcosim.models.sixdof import SixDOFParameters, sixdof_from_nps
 
-from .closed_loop import ControllerCase, MissionConfig, ObserverKind
+from .closed_loop import PAPER_CASES, ControllerCase, MissionConfig, ObserverKind
 
 #: Gains of the 6-DOF mission. Surge, sway, yaw: the paper's Lambda = 0.1, K_D = 5000. Heave and pitch
 #: (the paper is silent): K_D = 0.55 M_ii, the bandwidth K_D / M of the paper's yaw channel
@@ -264,4 +264,4 @@ def run_closed_loop6(cfg: Mission6Config = Mission6Config()) -> Mission6Result:
 
 def run_four_cases6(base: Mission6Config = Mission6Config()) -> dict:
     """The paper's four controller cases on one 6-DOF mission; {case: Mission6Result}."""
-    return {case: run_closed_loop6(base.with_case(case)) for case in ControllerCase}
+    return {case: run_closed_loop6(base.with_case(case)) for case in PAPER_CASES}
