@@ -97,6 +97,7 @@ REFERENCE_SETS6 = (
     ReferenceSet6("guidance6", "level", (("theta_max", 0.0), ("rho0", 5.0)), "no pitch reference, rho0 5 m"),
     ReferenceSet6("controller6"),
     ReferenceSet6("controller6", "dcal", (("law", 1),), "DCAL (32)-(35)"),
+    ReferenceSet6("controller6", "pd", (("law", 2),), "PD baseline tau = g(eta) - T^T K_D s"),
 )
 
 

@@ -31,6 +31,11 @@ position-controlled components of eta replaced by pos_d), ``nu_d = T(eta_d)^-1 r
     tau = Y_d theta^ + g(eta) - T(eta)^T (K_p e_p + K_d e_v + K_f |e_p|^2 s)                  (32)
     theta^' = -Gamma Y_d^T T(eta)^-1 s                                                         (35)
 
+PD baseline (the PD law of the paper's Table 2 caption), the same s, g(eta) compensated, no model
+feed-forward and no estimate (theta^ carried unchanged):
+
+    tau = g(eta) - T(eta)^T K_D s
+
 (the feed-forward is formed in body axes from the desired trajectory, the PD terms are
 coordinate forces mapped by T(eta)^T; with T = J this is (32) up to the factor
 J(eta)^T J(eta_d)^-T on the feed-forward, which is I on the desired trajectory). |e_p|^2 sums
@@ -238,7 +243,7 @@ def desired_pose(desired, eta, position) -> np.ndarray:
 
 def controller6_step_reference(theta_hat, desired, eta, nu, h: float, cfg: Controller6Config,
                                p: SixDOFParameters, structure: RegressorStructure):
-    """One sample of the 6-DOF ASB or DCAL law, the numpy formulation (matrices T, T', Y formed and
+    """One sample of the 6-DOF ASB, DCAL or PD law, the numpy formulation (matrices T, T', Y formed and
     multiplied as written); :func:`controller6_step` is the same law on Python floats.
 
     theta_hat : shape (structure.size,) -- theta^_k (state), order of ``structure``
@@ -259,6 +264,8 @@ def controller6_step_reference(theta_hat, desired, eta, nu, h: float, cfg: Contr
     e_p, e_v = tracking_errors6(d, eta, nu, T, pos)
     lam = a["Lambda"]
     s = e_v + lam * e_p                                                 # (28)
+    if cfg.law is ControlLaw.PD:                                        # PD baseline: g(eta) compensated, no model
+        return np.array(theta_hat, dtype=float), restoring(eta, p) - T.T @ (a["K_D"] * s), s
     if cfg.law is ControlLaw.ASB:
         rho_r = d[6:12] - lam * e_p                                      # (29)
         rho_r_dot = d[12:18] - lam * e_v
@@ -389,7 +396,7 @@ def _dot_blocks(eta, nu, A, position) -> tuple:
 
 def controller6_step(theta_hat, desired, eta, nu, h: float, cfg: Controller6Config, p: SixDOFParameters,
                      structure: RegressorStructure):
-    """One sample of the 6-DOF ASB or DCAL law (module docstring), on Python floats.
+    """One sample of the 6-DOF ASB, DCAL or PD law (module docstring), on Python floats.
 
     theta_hat : shape (structure.size,) -- theta^_k (state), order of ``structure``
     desired   : shape (18,) -- :data:`DESIRED6_NAMES` at t_k
@@ -420,6 +427,10 @@ def controller6_step(theta_hat, desired, eta, nu, h: float, cfg: Controller6Conf
     Tn = _mul(A, B, n)
     e_v = [Tn[k] - d[6 + k] for k in range(6)]
     s = [e_v[k] + lam[k] * e_p[k] for k in range(6)]                         # (28)
+    g = restoring_floats(e[3], e[4], p.restoring_coefficients)
+    if cfg.law is ControlLaw.PD:                                  # PD baseline: g(eta) compensated, no model
+        tfb = _mul_t(A, B, [K_D[k] * s[k] for k in range(6)])
+        return np.array(th), np.array([g[k] - tfb[k] for k in range(6)]), np.array(s)
     if cfg.law is ControlLaw.ASB:
         rho_r = [d[6 + k] - lam[k] * e_p[k] for k in range(6)]                  # (29)
         nu_r = _mul(Ai, Bi, rho_r)
@@ -440,7 +451,6 @@ def controller6_step(theta_hat, desired, eta, nu, h: float, cfg: Controller6Conf
         ep2 = sum(x * x for x in e_p)
         fb = [K_p[k] * e_p[k] + K_d[k] * e_v[k] + K_f[k] * ep2 * s[k] for k in range(6)]
     y = regressor6_times(structure, th, *args)
-    g = restoring_floats(e[3], e[4], p.restoring_coefficients)
     tfb = _mul_t(A, B, fb)
     tau = [y[k] + g[k] - tfb[k] for k in range(6)]                               # (30) / (32)
     if cfg.adaptive:

@@ -33,7 +33,7 @@ from auvcosim.orchestrator.cosim.master import (
     System,
 )
 
-from .closed_loop import SIGNALS, MissionConfig, MissionResult, mission_indices
+from .closed_loop import INDEX_SIGNALS, SIGNALS, MissionConfig, MissionResult, mission_indices
 
 FMU_NAMES = ("plant", "sensors", "observer", "guidance", "controller")
 ORDER = FMU_NAMES
@@ -140,14 +140,15 @@ SIGNAL_MAP = {
 
 def signals_and_indices(res: CosimResult) -> tuple[dict, dict]:
     """The mission signals found in a co-simulation result (in-process names, ``"t"`` first) and their
-    J indices -- ``{}`` unless the run ended ``ok`` with every signal recorded and more than one row.
+    J indices -- ``{}`` unless the run ended ``ok`` with the signals of the indices (:data:`INDEX_SIGNALS`)
+    recorded and more than one row (a controller FMU of your own has no theta_hat: its indices count).
     The one path from a result to signals and indices (run_cosim, the runner, the sweep)."""
     sig = {"t": res.time}
     for name in SIGNALS[1:]:
         key = "{}.{}".format(*SIGNAL_MAP[name])
         if key in res.names:
             sig[name] = res[key]
-    complete = len(sig) == len(SIGNALS) and res.status == RunStatus.OK and len(res.time) > 1
+    complete = all(n in sig for n in INDEX_SIGNALS) and res.status == RunStatus.OK and len(res.time) > 1
     return sig, (mission_indices(sig) if complete else {})
 
 

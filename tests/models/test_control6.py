@@ -209,11 +209,11 @@ def test_float_regressor_products_equal_the_matrix_ones():
             assert np.all(np.abs(yt - Y.T @ z) <= 1e-13 * (np.abs(Y.T) @ np.abs(z)))
 
 
-@pytest.mark.parametrize("law", ["asb", "dcal"])
+@pytest.mark.parametrize("law", ["asb", "dcal", "pd"])
 def test_float_controller_equals_the_numpy_formulation(law):
     """controller6_step (floats, block T) = controller6_step_reference (numpy) to 1e-12 of each output's
     largest entry, on random states, gains and controlled coordinates, adaptive with each modification."""
-    rng = np.random.default_rng(22 if law == "asb" else 23)
+    rng = np.random.default_rng({"asb": 22, "dcal": 23, "pd": 24}[law])
     for p in (NPSAUV_6DOF, sixdof_from_nps(PAPER), dense_set(rng)):
         S = RegressorStructure.of(p)
         th0 = np.array(S.theta(p))
