@@ -18,7 +18,8 @@ The FMU is written to ``<out_dir>/<name>.fmu``. How the code is embedded (see fm
 every module the FMU executes, except the standard library and numpy/scipy from the host's environment,
 lives under one private package ``P = fmu_<name>_<hash12>_lib`` in ``resources/``: ``P.interface``,
 ``P.pythonfmu`` (the runtime part of pythonfmu 0.7.0) and ``P.<last name component>`` for each embed.
-The slave itself is the top-level module ``fmu_<name>_<hash12>`` (the name pythonfmu's loader imports).
+The slave is ``P.slave``; the top-level module ``fmu_<name>_<hash12>`` (the name pythonfmu's loader imports)
+only imports its class (see :func:`_entry_module`).
 Absolute imports of embedded names are rewritten to the private names in every embedded file (``import
 a.b`` without ``as`` must be written ``from a import b`` or ``import a.b as b``); an import of any other
 ``auvcosim`` module is a :class:`BuildError` (it would silently come from the host). ``<hash12>`` is the
@@ -57,7 +58,7 @@ from .normalize import Experiment, normalize_fmu
 __all__ = ["BuildError", "FmuConfig", "BUILD_RECORD", "GUID_NAMESPACE", "FMUS_ROOT", "discover", "read_config", "source_hash",
            "build_fmu", "read_build_record", "is_stale", "build_all", "rewrite_imports"]
 
-FORMAT_VERSION = 1                    # bump when the layout of a built FMU changes
+FORMAT_VERSION = 2                    # bump when the layout of a built FMU changes
 BUILD_RECORD = "resources/auvcosim_build.json"
 FMUS_ROOT = Path(__file__).resolve().parent
 GUID_NAMESPACE = uuid.UUID("6f1c2a52-7b0e-5d3c-9a41-2d5e8c7b9f10")
@@ -341,12 +342,30 @@ def _stage(cfg: FmuConfig, src: _Sources, stage: Path, slave_module: str, packag
         dest.parent.mkdir(parents=True, exist_ok=True)
         dest.write_text(text, "utf-8")
     try:
-        (stage / f"{slave_module}.py").write_text(
-            rewrite_imports(src.slave.read_text("utf-8"), mapping, "slave.py"), "utf-8")
+        (pkg / "slave.py").write_text(rewrite_imports(src.slave.read_text("utf-8"), mapping, "slave.py"), "utf-8")
     except BuildError as exc:
         problems.extend(exc.problems)
     if problems:
         raise BuildError(problems, cfg.folder)
+
+
+def _entry_module(name: str, package: str, class_name: str) -> str:
+    """Source of the FMU's top-level module, the one pythonfmu 0.7.0 loads: an import of the slave class.
+
+    pythonfmu's wrapper, at every fmi2Instantiate, imports this module, then compiles its file from source
+    (not from the bytecode cache) and runs it once more, in the module's namespace with fresh locals, to
+    find the class; it keeps the class of that run alive for good (a list of the class's MRO is never
+    released) and releases one reference to the module's namespace that it never took. With the slave's
+    own source here each instantiation compiled it again (0.7-1.1 ms), rebuilt its interface table and
+    leaked that class with its table; with this module (the slave lives in ``P.slave``, imported once per
+    process) it finds the same class every time, and the last line holds one more reference to the
+    namespace per run, so the released ones never free it."""
+    return (f'"""Entry module of FMU {name!r}: the slave class lives in {package}.slave.\n\n'
+            f"pythonfmu runs this file again at every instantiation (see auvcosim.fmus.build._entry_module).\n"
+            f'"""\n'
+            f"from {package}.slave import {class_name}  # noqa: F401\n\n"
+            f"# each run holds one reference to this namespace: pythonfmu 0.7.0 releases one it never took\n"
+            f'globals().setdefault("_held_by_runs", []).append(globals())\n')
 
 
 @contextlib.contextmanager
@@ -430,10 +449,11 @@ def build_fmu(folder: Path, out_dir: Path, embed: Sequence[str] | None = None) -
             (doc_dir / rel).write_bytes(p.read_bytes())
         with _staged_import(stage, slave_module, package):
             try:
-                module = importlib.import_module(slave_module)
+                module = importlib.import_module(f"{package}.slave")
             except Exception as exc:
                 raise BuildError(f"importing slave.py failed: {type(exc).__name__}: {exc}", cfg.folder) from exc
             cls = _slave_class(module, cfg.folder)
+            (stage / f"{slave_module}.py").write_text(_entry_module(cfg.name, package, cls.__name__), "utf-8")
             variables = tuple(_host_var(v) for v in cls.INTERFACE)
             raw = FmuBuilder.build_FMU(stage / f"{slave_module}.py", dest=raw_dir,
                                        project_files=[stage / package],

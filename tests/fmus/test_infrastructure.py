@@ -276,6 +276,29 @@ def test_fmu_code_runs_under_its_private_names_with_the_exit_fix_installed(demo_
     inst.free()
 
 
+def test_repeated_instantiation_reuses_the_slave_class_and_keeps_the_entry_module(demo_fmu, demo_dir, fmi_instance):
+    """pythonfmu 0.7.0 runs the FMU's entry module again at every fmi2Instantiate, keeps the class of that run
+    alive and releases one reference to the module's namespace each time: the entry module only imports the
+    slave class, so no class is rebuilt (or leaked) and the namespace keeps its references (without the ones
+    it holds it would be freed after the first instantiation -- the host crashes)."""
+    import gc
+
+    record = read_build_record(demo_fmu)
+    fmi_instance(demo_dir, "first").free()
+    entry = sys.modules[record["slave_module"]]
+    (cls,) = [v for v in vars(entry).values() if isinstance(v, type)]
+    assert cls.__module__ == record["package"] + ".slave"
+    namespace = vars(entry)
+    gc.collect()
+    refs = sys.getrefcount(namespace)
+    for i in range(25):
+        fmi_instance(demo_dir, f"again{i}", u=float(i)).free()
+    gc.collect()
+    after = sys.getrefcount(namespace)
+    assert after == refs
+    assert [o for o in gc.get_objects() if isinstance(o, type) and o.__name__ == cls.__name__] == [cls]
+
+
 def test_two_instances_in_one_process_do_not_interfere(demo_dir, fmi_instance):
     a = fmi_instance(demo_dir, "a", u=1.0, K=1.0)
     b = fmi_instance(demo_dir, "b", u=-3.0, K=0.5, T=4.0)
