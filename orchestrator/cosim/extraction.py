@@ -48,6 +48,7 @@ class _ExtractedFMUs:
         self._swept = False
         self._private = None
         self._dirs: dict = {}
+        self._digests: dict = {}     # (path, size, mtime, ctime, inode) -> sha256 of the archive
 
     def root(self) -> Path:
         """The shared cache folder, if it is this user's own (not a link, owned by us, mode 0700);
@@ -70,7 +71,7 @@ class _ExtractedFMUs:
 
     def folder(self, fmu_path) -> Path:
         src = Path(fmu_path).resolve()
-        digest = hashlib.sha256(src.read_bytes()).hexdigest()
+        digest = self._digest(src)
         with self._lock:
             if self._pid != os.getpid():   # a forked child re-checks what it inherited
                 self._pid, self._dirs, self._swept = os.getpid(), {}, False
@@ -88,6 +89,21 @@ class _ExtractedFMUs:
             _touch(marker)                       # last use, for the sweep
             self._dirs[digest] = folder
             return folder
+
+    def _digest(self, src: Path) -> str:
+        """SHA-256 of the archive, computed once per process and file version (hashing the five FMUs cost
+        ~0.5 ms each per run): kept under the path, size, modification and change times and inode of the
+        file, so a rebuilt or replaced FMU is hashed again."""
+        st = src.stat()
+        key = (str(src), st.st_size, st.st_mtime_ns, st.st_ctime_ns, st.st_ino)
+        digest = self._digests.get(key)
+        if digest is None:
+            digest = hashlib.sha256(src.read_bytes()).hexdigest()
+            with self._lock:
+                if len(self._digests) > 256:
+                    self._digests.clear()
+                self._digests[key] = digest
+        return digest
 
     @staticmethod
     def _extract(src: Path, digest: str, parent: Path, folder: Path) -> None:
