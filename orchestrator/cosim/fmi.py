@@ -27,6 +27,7 @@ class Instance:
     md: object
     unzip_dir: str
     variables: dict
+    kept: bool = False          # from the shared extraction cache: its library stays loaded (keep_loaded)
     slave: object = None
     callbacks: object = None
     log: list = field(default_factory=list)
@@ -58,6 +59,43 @@ def slave_class():
                 self._functions[name] = c_fun
 
     return FMU2SlaveFast
+
+
+_KEPT: dict = {}   # library path -> ctypes.CDLL, the FMU libraries kept loaded (see keep_loaded)
+
+
+def keep_loaded(slave) -> None:
+    """Keep the library of ``slave`` loaded for the rest of the process (one more dlopen of the same file).
+
+    fmpy unloads an FMU's library when its instance is freed, so every run loaded the five libraries
+    again: mapping, relocation and the lazy binding of every symbol on first call, looked up through all
+    the libraries the process has loaded (numpy, scipy, ...) -- most of the ~3-4 ms per FMU that
+    instantiating took in a run against ~1 ms for a library still loaded. For FMUs of the shared
+    extraction cache only (a folder that lives on), not for per-run temporary extractions."""
+    path = slave.dll._name
+    if path not in _KEPT:
+        lib = ctypes.CDLL(path)
+        _finalize_before_exit(lib)
+        _KEPT[path] = lib
+
+
+def _finalize_before_exit(lib) -> None:
+    """For a pythonfmu 0.7.0 library kept loaded until the process exits: register its own exported
+    ``finalizePythonInterpreter`` to run at exit before the library's static destructors.
+
+    0.7.0 keeps its interpreter guard in a static ``std::shared_ptr`` and resets it again from a
+    destructor hook; at exit the second release corrupts the heap ("corrupted double-linked list",
+    the process aborts). Registered now, after the library's statics, the function runs first and
+    leaves both later releases an empty pointer (the FMU-side copy of this fix, in the FMUs' embedded
+    interface module, covers the first such library only). Nothing happens for other libraries."""
+    try:
+        finalize = ctypes.cast(lib.finalizePythonInterpreter, ctypes.c_void_p)
+        cxa_atexit = ctypes.CDLL(None).__cxa_atexit
+    except (AttributeError, OSError):
+        return
+    cxa_atexit.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
+    cxa_atexit.restype = ctypes.c_int
+    cxa_atexit(finalize, None, None)
 
 
 def wrap_functions(slave, wrap: Callable[[str, object], object]) -> None:

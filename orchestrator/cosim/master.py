@@ -41,7 +41,7 @@ import numpy as np
 from .archive import safe_extract
 from .errors import ConfigurationError, DivergenceError, FMUCallError, SimulationError
 from .extraction import CACHE_MAX_AGE_S, EXTRACTED, reuse_extractions, reusing_extractions
-from .fmi import Caller, Instance, make_callbacks, slave_class
+from .fmi import Caller, Instance, keep_loaded, make_callbacks, slave_class
 from .hygiene import fmu_paths_last, single_threaded_blas
 from .interface import causal_order, check_system, has_feedthrough, read_interface
 from .steploop import StepLoop, all_finite, check_row
@@ -100,7 +100,7 @@ class CoSimulation:
             if md.coSimulation is None:
                 problems.append(f"component {c.name!r}: {c.fmu!r} does not support co-simulation")
                 continue
-            insts[c.name] = Instance(c, md, str(unzip), variables)
+            insts[c.name] = Instance(c, md, str(unzip), variables, kept=root is None)
             interfaces[c.name] = variables
         problems += check_system(self.system, interfaces)
         if problems:
@@ -117,14 +117,16 @@ class CoSimulation:
             tmp = tempfile.mkdtemp(prefix="auvcosim-")
             root = Path(tmp)
         try:
+            t_load = time.perf_counter()
             insts = self._load(root)
+            load_s = time.perf_counter() - t_load
             with single_threaded_blas():
-                return self._run(insts, exp, progress)
+                return self._run(insts, exp, progress, load_s)
         finally:
             if tmp is not None:
                 shutil.rmtree(tmp, ignore_errors=True)
 
-    def _run(self, insts: dict, exp: Experiment, progress) -> CosimResult:
+    def _run(self, insts: dict, exp: Experiment, progress, load_s: float = 0.0) -> CosimResult:
         wall0 = time.perf_counter()
         h, t0, n = float(exp.step_size), float(exp.start_time), exp.n_steps
         order = causal_order(self.system, {name: has_feedthrough(i.md) for name, i in insts.items()})
@@ -137,13 +139,16 @@ class CoSimulation:
         rt = RealtimeStats(exp.realtime_factor) if exp.realtime_factor else None
         step_times: list = []
         k_done, phase = -1, "instantiate"
+        marks = [time.perf_counter()]   # phase boundaries: instantiate, initialise (+ row 0), step, release
         try:
             run.instantiate(order, self.on_slave)
             phase = "initialise"
+            marks.append(time.perf_counter())
             run.initialise(order)
             k_done = 0                   # row 0 is recorded (and kept if it diverged)
             run.record_row(0, t0)
             phase = "step"
+            marks.append(time.perf_counter())
             loop = StepLoop(insts, order, record, self.system.connections, run.latest, exp, values, times)
             try:
                 k_done = loop.run(n, t0, h, exp.algorithm is Algorithm.GAUSS_SEIDEL, rt, step_times, progress,
@@ -163,10 +168,16 @@ class CoSimulation:
             result.status = RunStatus.ERROR
             result.error = exc
         finally:
+            marks.append(time.perf_counter())
             result.abandoned = _release(insts, order, terminate=phase != "instantiate")
+            marks.append(time.perf_counter())
+            if result.step_profile is not None and len(marks) == 5:
+                result.step_profile["phases"] = _phases(load_s, marks, len(insts))
         rows = k_done + 1
-        result.time = times[:rows].copy()
-        result.values = values[:rows].copy()
+        # a complete run hands over its buffers (no second copy of what was recorded); a partial one a
+        # copy of the rows reached, so the unused rest is freed
+        result.time = times if rows == len(times) else times[:rows].copy()
+        result.values = values if rows == len(values) else values[:rows].copy()
         result.wall_time = time.perf_counter() - wall0
         if rt is not None and len(step_times) > 1:
             dts = np.diff(step_times)
@@ -174,6 +185,13 @@ class CoSimulation:
         result.realtime = rt
         result.order = order
         return result
+
+
+def _phases(load_s: float, marks: list, n: int) -> dict:
+    """Wall time of each phase of a run [s] and the set-up per FMU (load + instantiate + initialise) / n."""
+    inst, init, step, release = (b - a for a, b in zip(marks, marks[1:]))
+    return {"load_s": load_s, "instantiate_s": inst, "initialise_s": init, "step_loop_s": step,
+            "release_s": release, "n_fmus": n, "setup_per_fmu_s": (load_s + inst + init) / max(n, 1)}
 
 
 def _checked_record(insts: dict, exp: Experiment) -> list:
@@ -248,6 +266,8 @@ class _Run:
             md = inst.md
             inst.slave = FMU2Slave(guid=md.guid, unzipDirectory=inst.unzip_dir,
                                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+            if inst.kept:
+                keep_loaded(inst.slave)
             if on_slave is not None:
                 on_slave(inst.slave)
             inst.callbacks = make_callbacks(inst, self.router)

@@ -357,9 +357,11 @@ class StepLoop:
         fmi_total = 0.0
         for (name, function), (secs, calls) in self.timing.items():
             kind = "doStep" if function == "fmi2DoStep" else ("get" if "Get" in function else "set")
-            d = fmus.setdefault(name, {"doStep": 0.0, "get": 0.0, "set": 0.0, "calls": 0})
+            d = fmus.setdefault(name, {"doStep": 0.0, "get": 0.0, "set": 0.0, "calls": 0,
+                                       "n_doStep": 0, "n_get": 0, "n_set": 0})
             d[kind] += secs / steps
             d["calls"] += calls
+            d["n_" + kind] += calls
             fmi_total += secs
         loop = getattr(self, "loop_time", 0.0)
         return {"steps": self.k_done, "step_s": loop / steps,

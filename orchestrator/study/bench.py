@@ -40,11 +40,15 @@ from auvcosim.orchestrator.cosim.foreign import run_libcosim
 from auvcosim.orchestrator.cosim.master import Algorithm, CoSimulation, Experiment, reuse_extractions
 from auvcosim.orchestrator.cosim.ssp import export_ssp, load_ssp
 
+# The goals of the current round (issue 17); each is printed beside its figure.
 TARGETS = {
-    "cosim_over_inprocess": ("<=", 1.3),
-    "master_over_libcosim": ("<=", 1.0),
-    "realtime_factor": (">=", 2000.0),
-    "sweep_efficiency": (">=", 0.85),
+    "cosim_over_inprocess": ("<=", 1.8),
+    "above_floor_per_step_s": ("<=", 30e-6),
+    "setup_per_fmu_s": ("<=", 2e-3),
+    "realtime_factor": (">=", 3500.0),
+    "reproduce_seconds": ("<=", 15.0),
+    "master_over_libcosim": ("<=", 0.3),
+    "sweep_efficiency": (">=", 0.9),
 }
 
 
@@ -93,14 +97,107 @@ def bench_cosim(cfg, fmus, repeats: int) -> dict:
 
 
 def bench_step_breakdown(cfg, fmus, repeats: int) -> dict:
-    """The profiled run with the median step time: per-FMU doStep/get/set and the master's share."""
+    """The profiled run with the median step time: per-FMU doStep/get/set and the master's share; and
+    ``setup_per_fmu_s``, the median over the profiled runs of load + instantiate + initialise per FMU
+    (with the median of each phase)."""
 
     profiles = []
-    for _ in range(repeats):
+    for _ in range(max(repeats, 3)):
         _, raw = run_cosim(cfg, fmus, profile=True)
         profiles.append(raw.step_profile)
+    phases = {k: _median(p["phases"][k] for p in profiles)
+              for k in ("load_s", "instantiate_s", "initialise_s", "release_s", "setup_per_fmu_s")}
+    phases["n_fmus"] = profiles[0]["phases"]["n_fmus"]
     profiles.sort(key=lambda p: p["step_s"])
-    return profiles[len(profiles) // 2]
+    return {"step_breakdown": profiles[len(profiles) // 2], "setup": phases,
+            "setup_per_fmu_s": phases["setup_per_fmu_s"]}
+
+
+# The model calls each FMU's doStep makes, as the in-process loop makes them: (module, function name)
+# per FMU. Timing them inside run_closed_loop gives what the in-process loop spends per block.
+MODEL_CALLS = {
+    "plant": (("closed_loop", "integrate_step"), ("closed_loop", "nu_dot")),
+    "sensors": (("sensors", "sensor_step"), ("sensors", "truth_vector")),
+    "observer": (("observers", "acceleration_correction"), ("observers", "observer_step"),
+                 ("observers", "kalman_step"), ("observers", "acc_observer_step")),
+    "guidance": (("guidance", "guidance_step"), ("guidance", "initial_guidance_state")),
+    "controller": (("controllers", "controller_step"),),
+}
+
+
+def bench_model_time(cfg, repeats: int) -> dict:
+    """Seconds per step the in-process loop spends in each block's model calls (:data:`MODEL_CALLS`),
+    the median over ``repeats`` missions, each call timed by a wrapper whose own cost (measured on a
+    function that does nothing, ~0.1-0.2 us) is subtracted; ``loop_s``, the rest of the loop per step."""
+    import auvcosim.orchestrator.auv.closed_loop as cl_mod
+    from auvcosim.models import controllers, guidance, observers, sensors
+
+    modules = {"closed_loop": cl_mod, "sensors": sensors, "observers": observers, "guidance": guidance,
+               "controllers": controllers}
+    pc = time.perf_counter
+
+    def timed(fn, acc):
+        def wrapper(*args, **kwargs):
+            t = pc()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                acc[0] += pc() - t
+                acc[1] += 1
+        return wrapper
+
+    def noop():
+        return None
+
+    acc = [0.0, 0]
+    w = timed(noop, acc)
+    t = pc()
+    for _ in range(20000):
+        noop()
+    bare = pc() - t
+    t = pc()
+    for _ in range(20000):
+        w()
+    overhead = max((pc() - t - bare) / 20000, 0.0)
+    per_run = []
+    for _ in range(repeats):
+        accs = {(name, m, f): [0.0, 0] for name, calls in MODEL_CALLS.items() for m, f in calls}
+        saved = [(modules[m], f, getattr(modules[m], f)) for name, calls in MODEL_CALLS.items() for m, f in calls]
+        try:
+            for (name, m, f), a in accs.items():
+                setattr(modules[m], f, timed(getattr(modules[m], f), a))
+            t = pc()
+            run_closed_loop(cfg)
+            wall = pc() - t
+        finally:
+            for mod, f, fn in saved:
+                setattr(mod, f, fn)
+        steps = cfg.n_steps
+        blocks = {}
+        for (name, m, f), (secs, calls) in accs.items():
+            blocks[name] = blocks.get(name, 0.0) + max(secs - calls * overhead, 0.0) / steps
+        total_calls = sum(c for _, c in accs.values())
+        blocks["loop_s"] = (wall - total_calls * overhead) / steps - sum(blocks.values())
+        per_run.append(blocks)
+    out = {k: _median(b[k] for b in per_run) for k in per_run[0]}
+    out["timer_overhead_s"] = overhead
+    return out
+
+
+def above_floor_figures(breakdown: dict, floor: dict, model: dict) -> dict:
+    """Time per step above pythonfmu's dispatch floor, by item: each FMU's wrapper (its doStep less
+    the trivial doStep and less the same model calls in-process), get/set (less the trivial calls)
+    and the master's own bookkeeping (all of it above the floor). ``above_floor_per_step_s`` is their
+    sum (the target); the in-process loop's own bookkeeping (``model['loop_s']``) is not counted."""
+    items = {}
+    get_set = 0.0
+    for name, d in breakdown["fmus"].items():
+        steps = max(breakdown["steps"], 1)
+        items[f"wrapper_{name}"] = d["doStep"] - floor["doStep_s"] * d["n_doStep"] / steps - model.get(name, 0.0)
+        get_set += d["get"] + d["set"] - (floor["get_s"] * d["n_get"] + floor["set_s"] * d["n_set"]) / steps
+    items["get_set"] = get_set
+    items["master"] = breakdown["master_s"]
+    return {"above_floor_items_s": items, "above_floor_per_step_s": sum(items.values())}
 
 
 _TRIVIAL_SLAVE = '''
@@ -234,6 +331,123 @@ def bench_sweep(fmu_dir, runs: int, duration: float, repeats: int) -> dict:
             "sweep_runs": runs, "sweep_mission_s": duration}
 
 
+# -- how cost grows ------------------------------------------------------------------------------
+
+def mission_cost(duration: float, fmu_dir=None) -> dict:
+    """One ``duration``-second mission through the FMUs in this process, after a one-step warm-up run:
+    wall time, time per step, the run's set-up (the one-step run's wall time), the recorded bytes, and
+    the growth of the peak resident memory (``ru_maxrss``) the mission caused. Meant for a fresh
+    process (:func:`bench_mission_lengths`), where the peak is the mission's own."""
+    import resource
+
+    fmus = ensure_fmus(fmu_dir)
+    short = MissionConfig(duration=0.5)
+    run_cosim(short, fmus)
+    setup_s, _ = _timed(run_cosim, short, fmus)
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    cfg = MissionConfig(duration=duration)
+    wall, (_, raw) = _timed(run_cosim, cfg, fmus)
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    if raw.status != "ok":
+        raise RuntimeError(f"the {duration:g} s mission failed: {raw.error}")
+    steps = cfg.n_steps
+    return {"duration_s": duration, "steps": steps, "wall_s": wall, "per_step_s": wall / steps,
+            "loop_per_step_s": max(wall - setup_s, 0.0) / steps, "setup_s": setup_s,
+            "recorded_bytes": int(raw.values.nbytes + raw.time.nbytes), "peak_rss_before_bytes": before,
+            "peak_rss_bytes": peak, "peak_rss_growth_bytes": peak - before}
+
+
+def bench_mission_lengths(fmu_dir, durations=(400.0, 4000.0, 40000.0)) -> dict:
+    """:func:`mission_cost` of each duration in its own fresh Python process (a clean peak RSS), run
+    one after the other. ``per_step_flatness``: the largest per-step loop time / the smallest."""
+    import subprocess
+
+    out = []
+    for d in durations:
+        code = ("import json, sys; from auvcosim.orchestrator.study.bench import mission_cost; "
+                f"print(json.dumps(mission_cost({float(d)!r}, {str(fmu_dir)!r})))")
+        proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
+        if proc.returncode != 0:
+            raise RuntimeError(f"the {d:g} s mission process failed ({proc.returncode}): {proc.stderr[-2000:]}")
+        out.append(json.loads(proc.stdout.strip().splitlines()[-1]))
+    per_step = [r["loop_per_step_s"] for r in out]
+    return {"missions": out, "per_step_flatness": max(per_step) / min(per_step)}
+
+
+def _worker_memory() -> dict:
+    """Peak and current resident memory of this (worker) process [bytes]."""
+    import resource
+
+    current = None
+    try:
+        with open("/proc/self/statm") as fh:
+            current = int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError, IndexError):  # pragma: no cover - not Linux
+        pass
+    return {"peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024, "rss_bytes": current}
+
+
+def _warm_worker(fmus: dict) -> float:
+    """First run in a worker (imports, first FMU loads): a one-step mission; its wall time [s]."""
+    t = time.perf_counter()
+    run_cosim(MissionConfig(duration=0.5), {k: Path(v) for k, v in fmus.items()})
+    return time.perf_counter() - t
+
+
+def _dask_sweep(fmu_dir, runs: int, workers: int, duration: float) -> dict:
+    """A ``runs``-seed sweep on a fresh local Dask cluster of ``workers`` single-threaded worker processes:
+    the cluster's start-up and each worker's first run (the fixed costs) timed apart from the sweep."""
+    from distributed import Client, LocalCluster
+
+    fmus = {k: str(v) for k, v in ensure_fmus(fmu_dir).items()}
+    spec = parse_sweep({"name": "bench-scaling", "n_seeds": runs, "run": {"duration": duration}})
+    t = time.perf_counter()
+    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
+            Client(cluster) as client:
+        client.wait_for_workers(workers)
+        start_s = time.perf_counter() - t
+        warm = client.run(_warm_worker, fmus)
+        mem0 = client.run(_worker_memory)
+        res = run_sweep(spec, scheduler=client, fmu_dir=fmu_dir, progress=False)
+        mem1 = client.run(_worker_memory)
+    bad = [r for r in res.rows if r["status"] != "ok"]
+    if bad:
+        raise RuntimeError(f"{len(bad)} of {runs} sweep runs failed, e.g. {bad[0]}")
+    per_worker = [{"peak_rss_bytes": mem1[w]["peak_rss_bytes"], "rss_after_warmup_bytes": mem0[w]["rss_bytes"],
+                   "rss_after_bytes": mem1[w]["rss_bytes"]} for w in sorted(mem1)]
+    return {"runs": runs, "workers": workers, "mission_s": duration, "wall_s": res.wall_time,
+            "runs_per_s": runs / res.wall_time, "cluster_start_s": start_s,
+            "worker_first_run_s": _median(warm.values()), "per_worker": per_worker, "table_csv": res.to_csv()}
+
+
+def bench_runs(fmu_dir, runs: int = 1000, workers: int = 2, duration: float = 400.0,
+               runs_one: int | None = None) -> dict:
+    """Cost against the number of runs: a ``runs``-run Monte Carlo (noise seeds) through ``sweep`` on a local
+    Dask cluster of ``workers`` workers, and ``runs_one`` (default ``runs // 5``) runs on one worker for the
+    efficiency (runs/s with ``workers`` / (``workers`` x runs/s with one)); both clusters' fixed start-up
+    (cluster, then each worker's first run) reported apart. The first ``runs_one`` rows of both tables
+    must be equal (every run is deterministic)."""
+    runs_one = max(1, runs_one or runs // 5)
+    many = _dask_sweep(fmu_dir, runs, workers, duration)
+    one = _dask_sweep(fmu_dir, runs_one, 1, duration)
+    if many.pop("table_csv").splitlines()[:runs_one + 1] != one.pop("table_csv").splitlines():
+        raise RuntimeError("the sweep gave different rows on 1 and on several Dask workers")
+    per_run = 1.0 / one["runs_per_s"]
+    return {"dask": many, "dask_one_worker": one, "per_run_s_one_worker": per_run,
+            "dask_efficiency": many["runs_per_s"] / (workers * one["runs_per_s"]),
+            "peak_rss_per_worker_bytes": max(w["peak_rss_bytes"] for w in many["per_worker"])}
+
+
+def study_cost(n_runs: int, workers: int, scaling: dict) -> float:
+    """Wall time [s] a ``n_runs``-run study would take on ``workers`` workers, from the measured figures:
+    cluster start-up + one worker's first run + n_runs x the per-run cost on one worker / (workers x the
+    measured efficiency). Valid while each worker has a core of its own (the measured efficiency is that
+    of the measured worker count)."""
+    d = scaling["runs"]
+    fixed = d["dask"]["cluster_start_s"] + d["dask"]["worker_first_run_s"]
+    return fixed + n_runs * d["per_run_s_one_worker"] / (workers * d["dask_efficiency"])
+
+
 def bench_reproduce(fmu_dir) -> tuple[float | None, str | None]:
     """Wall time of the reproduction's entry point, if the module and a known entry point exist."""
     name = "auvcosim.orchestrator.study.reproduce"
@@ -264,8 +478,11 @@ def bench_reproduce(fmu_dir) -> tuple[float | None, str | None]:
 
 def run_benchmarks(repeats: int = 5, duration: float = 400.0, sweep_runs: int = 40,
                    sweep_duration: float = 400.0, sweep_repeats: int | None = None, fmu_dir=None,
-                   libcosim: bool = True, sweep: bool = True, reproduce: bool = True) -> dict:
-    """Measure every figure (see the module docstring); returns a JSON-able dict."""
+                   libcosim: bool = True, sweep: bool = True, reproduce: bool = True, scaling: bool = False,
+                   scaling_durations=(400.0, 4000.0, 40000.0), scaling_runs: int = 1000,
+                   scaling_workers: int = 2, scaling_runs_one: int | None = None) -> dict:
+    """Measure every figure (see the module docstring); returns a JSON-able dict. ``scaling`` adds
+    ``scaling`` (how cost grows: :func:`bench_mission_lengths`, :func:`bench_runs`, minutes long)."""
 
     if repeats < 1:
         raise ValueError(f"repeats = {repeats!r} must be >= 1")
@@ -275,6 +492,12 @@ def run_benchmarks(repeats: int = 5, duration: float = 400.0, sweep_runs: int = 
     with reuse_extractions():   # the default, stated: the figures are for FMUs extracted once per process
         out = _run_benchmarks(fmus, fmu_dir, MissionConfig(duration=duration), repeats, sweep_runs, sweep_duration,
                               sweep_repeats, libcosim, sweep)
+    if scaling:
+        out["scaling"] = {"mission_lengths": bench_mission_lengths(fmu_dir, scaling_durations),
+                          "runs": bench_runs(fmu_dir, scaling_runs, scaling_workers, sweep_duration, scaling_runs_one)}
+        out["scaling"]["study_10000_runs_s"] = {str(w): study_cost(10000, w, out["scaling"]) for w in (1, 2, 8, 32)}
+    else:
+        out["notes"].append("scaling skipped: pass --scaling (minutes)")
     out["reproduce_seconds"] = None
     if reproduce:
         seconds, note = bench_reproduce(fmu_dir)
@@ -291,10 +514,13 @@ def _run_benchmarks(fmus, fmu_dir, cfg, repeats, sweep_runs, sweep_duration, swe
     out = {"repeats": repeats, "mission_s": duration, "targets": {k: list(v) for k, v in TARGETS.items()},
            "machine": machine(), "notes": ["each FMU extracted once per content, shared by all processes (the master's default)"]}
     out.update(bench_cosim(cfg, fmus, repeats))
-    out["step_breakdown"] = bench_step_breakdown(cfg, fmus, repeats)
+    out.update(bench_step_breakdown(cfg, fmus, repeats))
+    out["model_per_step_s"] = bench_model_time(cfg, repeats)
+    out["above_floor_per_step_s"] = None
     try:
         out["fmi_floor"] = bench_fmi_floor()
         out.update(fmi_floor_figures(out["fmi_floor"], out["step_breakdown"], out["inprocess_s"], cfg.n_steps))
+        out.update(above_floor_figures(out["step_breakdown"], out["fmi_floor"], out["model_per_step_s"]))
     except Exception as exc:  # noqa: BLE001 -- reported, the other figures stand
         out["notes"].append(f"fmi floor skipped: {type(exc).__name__}: {exc}")
     out["master_over_libcosim"] = None
@@ -313,21 +539,38 @@ def _run_benchmarks(fmus, fmu_dir, cfg, repeats, sweep_runs, sweep_duration, swe
     return out
 
 
+def _verdict(key: str, val) -> tuple[str, str]:
+    target = TARGETS.get(key)
+    if target is None:
+        return "", ""
+    op, goal = target
+    tgt = f"{op} {goal * 1e6:g} us" if key.endswith("_per_step_s") else (
+        f"{op} {goal * 1e3:g} ms" if key.endswith("_per_fmu_s") else f"{op} {goal:g}")
+    if val is None:
+        return tgt, ""
+    return tgt, "yes" if (val <= goal if op == "<=" else val >= goal) else "NO"
+
+
+def _shown(key: str, val) -> str:
+    if key.endswith("_per_step_s"):
+        return f"{val * 1e6:.1f} us"
+    if key.endswith("_per_fmu_s"):
+        return f"{val * 1e3:.2f} ms"
+    return f"{val:.4g}"
+
+
+def _mb(n) -> str:
+    return "?" if n is None else f"{n / 2**20:.1f} MB"
+
+
 def format_table(res: dict) -> str:
-    """The figures with their targets, the step breakdown and the machine, as text."""
-    lines = [f"{'figure':<24} {'value':>12} {'target':>10}  ok", "-" * 54]
-    for key in ("cosim_over_inprocess", "master_over_libcosim", "realtime_factor", "sweep_efficiency",
-                "reproduce_seconds"):
+    """The figures with their targets, the step breakdown, the scaling and the machine, as text."""
+    lines = [f"{'figure':<24} {'value':>12} {'target':>12}  ok", "-" * 56]
+    for key in TARGETS:
         val = res.get(key)
-        target = TARGETS.get(key)
-        tgt = f"{target[0]} {target[1]:g}" if target else ""
-        if val is None:
-            lines.append(f"{key:<24} {'skipped':>12} {tgt:>10}")
-            continue
-        ok = ""
-        if target:
-            ok = "yes" if (val <= target[1] if target[0] == "<=" else val >= target[1]) else "NO"
-        lines.append(f"{key:<24} {val:>12.4g} {tgt:>10}  {ok}")
+        tgt, ok = _verdict(key, val)
+        shown = "skipped" if val is None else _shown(key, val)
+        lines.append(f"{key:<24} {shown:>12} {tgt:>12}  {ok}")
     lines.append("")
     lines.append(f"one mission ({res['mission_s']:g} s): through the FMUs {res['cosim_s']:.3f} s, "
                  f"in-process {res['inprocess_s']:.3f} s (medians of {res['repeats']})")
@@ -336,6 +579,12 @@ def format_table(res: dict) -> str:
     if res.get("sweep_1_worker_s") is not None:
         lines.append(f"sweep of {res['sweep_runs']} x {res['sweep_mission_s']:g} s: 1 worker "
                      f"{res['sweep_1_worker_s']:.2f} s, 2 workers {res['sweep_2_workers_s']:.2f} s")
+    su = res.get("setup")
+    if su:
+        n = su["n_fmus"]
+        lines.append(f"set-up per FMU {su['setup_per_fmu_s'] * 1e3:.2f} ms = load {su['load_s'] / n * 1e3:.2f} + "
+                     f"instantiate {su['instantiate_s'] / n * 1e3:.2f} + initialise {su['initialise_s'] / n * 1e3:.2f} "
+                     f"ms (release {su['release_s'] / n * 1e3:.2f} ms, not counted)")
     fl = res.get("fmi_floor")
     if fl:
         lines.append(f"pythonfmu dispatch floor (an FMU that does nothing, raw calls): set {fl['set_s'] * 1e6:.2f}, "
@@ -344,6 +593,16 @@ def format_table(res: dict) -> str:
                      f"per step and one instance per FMU = {res['fmi_dispatch_per_mission_s']:.3f} s per mission "
                      f"-> cosim_over_inprocess cannot go below {res['cosim_over_inprocess_floor']:.2f} "
                      f"with pythonfmu 0.7.0 FMUs")
+    items = res.get("above_floor_items_s")
+    if items:
+        target = TARGETS["above_floor_per_step_s"][1]
+        lines.append(f"above the floor per step: {res['above_floor_per_step_s'] * 1e6:.1f} us "
+                     f"(target <= {target * 1e6:g} us in all) = "
+                     + ", ".join(f"{k} {v * 1e6:.1f}" for k, v in items.items()) + " us")
+    mt = res.get("model_per_step_s")
+    if mt:
+        lines.append("model calls in-process per step: " + ", ".join(
+            f"{k} {mt[k] * 1e6:.1f}" for k in MODEL_CALLS) + f" us; the loop's own {mt['loop_s'] * 1e6:.1f} us")
     sb = res.get("step_breakdown")
     if sb:
         lines.append("")
@@ -352,6 +611,23 @@ def format_table(res: dict) -> str:
         lines.append(f"  {'FMU':<12} {'doStep us':>10} {'get us':>8} {'set us':>8}")
         for name, d in sb["fmus"].items():
             lines.append(f"  {name:<12} {d['doStep'] * 1e6:>10.1f} {d['get'] * 1e6:>8.1f} {d['set'] * 1e6:>8.1f}")
+    sc = res.get("scaling")
+    if sc:
+        lines.append("")
+        lines.append("how cost grows -- mission length (each in a fresh process):")
+        for r in sc["mission_lengths"]["missions"]:
+            lines.append(f"  {r['duration_s']:>8g} s: {r['steps']:>6} steps, {r['loop_per_step_s'] * 1e6:6.1f} us per step, "
+                         f"peak RSS {_mb(r['peak_rss_bytes'])} (+{_mb(r['peak_rss_growth_bytes'])} for "
+                         f"{_mb(r['recorded_bytes'])} recorded)")
+        ru = sc["runs"]
+        d, one = ru["dask"], ru["dask_one_worker"]
+        lines.append(f"how cost grows -- number of runs (Dask, {d['mission_s']:g} s missions): {d['runs']} runs on "
+                     f"{d['workers']} workers {d['wall_s']:.1f} s = {d['runs_per_s']:.2f} runs/s; {one['runs']} on 1 worker "
+                     f"{one['runs_per_s']:.2f} runs/s ({ru['per_run_s_one_worker']:.3f} s per run); efficiency "
+                     f"{ru['dask_efficiency']:.2f}; fixed: cluster start {d['cluster_start_s']:.2f} s, first run per "
+                     f"worker {d['worker_first_run_s']:.2f} s; peak RSS per worker {_mb(ru['peak_rss_per_worker_bytes'])}")
+        lines.append("  a 10 000-run study, estimated: " + ", ".join(
+            f"{w} worker{'s' if w != '1' else ''} {t / 60:.1f} min" for w, t in sc["study_10000_runs_s"].items()))
     m = res["machine"]
     lines.append("")
     lines.append(f"machine: {m['cpu_count']} CPUs, Python {m['python']}, numpy {m['numpy']}, {m['platform']}"
@@ -372,13 +648,19 @@ def add_bench_arguments(parser) -> None:
     parser.add_argument("--no-sweep", action="store_true", help="skip sweep_efficiency")
     parser.add_argument("--no-reproduce", action="store_true", help="skip reproduce_seconds")
     parser.add_argument("--fmu-dir", default=None, help="where the FMUs are built (default: the cache)")
+    parser.add_argument("--scaling", action="store_true",
+                        help="also measure how cost grows: missions of 400/4000/40000 s in fresh processes, and "
+                             "a 1000-run sweep on a local Dask cluster of 2 workers (minutes)")
+    parser.add_argument("--scaling-runs", type=int, default=1000, help="runs of the scaling sweep, default 1000")
+    parser.add_argument("--scaling-workers", type=int, default=2, help="Dask workers of the scaling sweep, default 2")
 
 
 def bench_command(args) -> int:
     """Run the benchmarks for parsed ``args`` (see :func:`add_bench_arguments`) and print them."""
     res = run_benchmarks(repeats=args.repeats, duration=args.duration, sweep_runs=args.sweep_runs,
                          sweep_duration=args.sweep_duration, fmu_dir=args.fmu_dir, libcosim=not args.no_libcosim,
-                         sweep=not args.no_sweep, reproduce=not args.no_reproduce)
+                         sweep=not args.no_sweep, reproduce=not args.no_reproduce, scaling=args.scaling,
+                         scaling_runs=args.scaling_runs, scaling_workers=args.scaling_workers)
     if args.json:
         print(json.dumps(res, indent=2, default=float))
     else:
