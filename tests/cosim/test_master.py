@@ -250,3 +250,29 @@ def test_bounds_accept_numpy_numbers_and_refuse_huge_ones():
     Experiment(stop_time=1.0, bounds={("plant", "u"): np.float32(2.0), ("plant", "v"): np.int64(3)})
     with pytest.raises(ConfigurationError, match="is not a finite number >= 0"):
         Experiment(stop_time=1.0, bounds={("plant", "u"): 10 ** 400})
+
+
+def test_cached_fmu_libraries_stay_loaded_and_the_process_exits_cleanly(built_fmus):
+    """The libraries of cached extractions are kept loaded across runs (fmpy would unload and reload them
+    every run); with several pythonfmu libraries loaded at exit the process must still exit with 0 (each
+    kept library's interpreter guard is released before its static destructors run)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import json, sys\n"
+        "from auvcosim.orchestrator.auv.auv_system import auv_system\n"
+        "from auvcosim.orchestrator.auv.closed_loop import MissionConfig\n"
+        "from auvcosim.orchestrator.cosim import fmi\n"
+        "from auvcosim.orchestrator.cosim.master import CoSimulation, Experiment\n"
+        "fmus = json.loads(sys.argv[1])\n"
+        "system = auv_system(MissionConfig(duration=1.0), fmus)\n"
+        "handles = []\n"
+        "for _ in range(2):\n"
+        "    sim = CoSimulation(system, on_slave=lambda s: handles.append(s.dll._handle))\n"
+        "    assert sim.run(Experiment(stop_time=1.0, record=(('plant', 'x'),))).status == 'ok'\n"
+        "print(handles[:5] == handles[5:], len(fmi._KEPT))\n")
+    fmus = {k: str(v) for k, v in built_fmus.items()}
+    proc = subprocess.run([sys.executable, "-c", code, json.dumps(fmus)], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stdout.split() == ["True", "5"]
