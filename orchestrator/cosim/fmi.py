@@ -53,6 +53,10 @@ def slave_class():
                 super()._loadFunctions()
                 cls._table = tuple((name, f.argnames, f.argtypes, f.restype) for name, f in self._functions.items())
                 return
+            kept = _KEPT.get(self.dll._name)
+            if kept is not None:         # a library kept loaded: its bound functions stay valid
+                self._functions.update(kept[1])
+                return
             for name, argnames, argtypes, restype in cls._table:
                 c_fun = getattr(self.dll, name)
                 c_fun.argnames, c_fun.argtypes, c_fun.restype = argnames, argtypes, restype
@@ -61,7 +65,7 @@ def slave_class():
     return FMU2SlaveFast
 
 
-_KEPT: dict = {}   # library path -> ctypes.CDLL, the FMU libraries kept loaded (see keep_loaded)
+_KEPT: dict = {}   # library path -> (ctypes.CDLL, its bound FMI functions): the libraries kept loaded
 
 
 def keep_loaded(slave) -> None:
@@ -71,12 +75,14 @@ def keep_loaded(slave) -> None:
     again: mapping, relocation and the lazy binding of every symbol on first call, looked up through all
     the libraries the process has loaded (numpy, scipy, ...) -- most of the ~3-4 ms per FMU that
     instantiating took in a run against ~1 ms for a library still loaded. For FMUs of the shared
-    extraction cache only (a folder that lives on), not for per-run temporary extractions."""
+    extraction cache only (a folder that lives on), not for per-run temporary extractions. The bound
+    function table is kept with it (later instances of that library skip binding it again); call this
+    before anything wraps the slave's functions."""
     path = slave.dll._name
     if path not in _KEPT:
         lib = ctypes.CDLL(path)
         _finalize_before_exit(lib)
-        _KEPT[path] = lib
+        _KEPT[path] = (lib, dict(slave._functions))
 
 
 def _finalize_before_exit(lib) -> None:
