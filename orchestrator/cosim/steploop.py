@@ -211,7 +211,8 @@ class StepLoop:
         check_finite, all_real, real_cols = exp.check_finite, self.all_real, self.real_cols
         bounds = self.bounds
         strings = bool(self.string_links or self.string_cols)
-        take, perf = np.take, time.perf_counter
+        perf = time.perf_counter
+        rec_buf, rec_src = rec[0][:2] if rec_direct else (None, None)
         cur, function, mark = None, "", 0
         wall_start = perf()
         self.wall_start = wall_start
@@ -274,7 +275,7 @@ class StepLoop:
                 self.t = t
                 row = values[k + 1]
                 if rec_direct:
-                    take(rec[0][0], rec[0][1], out=row)
+                    rec_buf.take(rec_src, out=row)      # the method: np.take's dispatch costs ~0.7 us
                 else:
                     for buf, src, cols in rec:
                         row[cols] = buf[src]
