@@ -1,4 +1,4 @@
-"""Performance figures of the co-simulation: ``auv-cosim bench [--json]``.
+"""Performance figures of the co-simulation: ``auv-cosim bench [--json] [--scaling]``.
 
 One call of :func:`run_benchmarks` measures, each figure the median of ``repeats`` repetitions
 (after one warm-up run that is not counted), and returns one JSON-able dict, one key per figure:
@@ -6,18 +6,28 @@ One call of :func:`run_benchmarks` measures, each figure the median of ``repeats
 ``cosim_over_inprocess``   wall time of one mission through the five FMUs (Gauss-Seidel, the whole
                            ``run_cosim`` call) / the same mission in-process (``run_closed_loop``);
                            the two are timed alternately and the median of the per-pair ratios is taken.
-``master_over_libcosim``   our master in Jacobi mode / libcosim, both from the same exported SSP file
-                           to the same recorded variables (load + run, alternately timed).
+``above_floor_per_step_s`` time per step above pythonfmu's dispatch floor, by item
+                           (``above_floor_items_s``): each FMU's wrapper (its doStep less the trivial
+                           doStep and less the same model calls timed inside the in-process loop,
+                           ``model_per_step_s``), get/set less the trivial calls, the master.
+``setup_per_fmu_s``        load + instantiate + initialise per FMU (``setup``: each phase).
 ``realtime_factor``        simulated seconds per wall second of one mission through the FMUs.
 ``step_breakdown``         one communication step, mean wall time [s]: per FMU in doStep, get and
                            set, and the master's own bookkeeping (``Experiment(profile=True)``).
-``reproduce_seconds``      wall time of the paper reproduction, only if ``auvcosim.orchestrator.study.reproduce``
-                           provides an entry point; otherwise ``None`` and a note says why.
+``reproduce_seconds``      wall time of the paper reproduction (``study.reproduce``).
+``master_over_libcosim``   our master in Jacobi mode / libcosim, both from the same exported SSP file
+                           to the same recorded variables (load + run, alternately timed).
 ``sweep_efficiency``       speed-up of a ``sweep_runs``-run seed sweep from 1 to 2 local workers, / 2.
+``scaling`` (``--scaling``) how cost grows: 400, 4 000 and 40 000 s missions, each in a fresh process
+                           (time per step, peak resident memory against what is recorded), and a
+                           1 000-run sweep on a local Dask cluster of 2 workers (runs/s, efficiency
+                           against 1 worker, peak memory per worker, the fixed start-up apart), with
+                           the estimated cost of a 10 000-run study (:func:`study_cost`).
 
-``targets`` holds the goals (issue 6), ``machine`` the CPU count and versions, ``notes`` anything
-skipped. Each FMU is extracted once per process (the master's default; the sweep's workers do the same),
-which is noted in the output. The figures are wall times on whatever machine runs them: they are not asserted anywhere.
+``targets`` holds the goals (:data:`TARGETS`), ``machine`` the CPU count, versions and load, ``notes``
+anything skipped. Each FMU is extracted once per process (the master's default; the sweep's workers do the
+same), which is noted in the output. The figures are wall times on whatever machine runs them: they are not
+asserted anywhere.
 """
 from __future__ import annotations
 
@@ -335,7 +345,8 @@ def bench_sweep(fmu_dir, runs: int, duration: float, repeats: int) -> dict:
 
 def mission_cost(duration: float, fmu_dir=None) -> dict:
     """One ``duration``-second mission through the FMUs in this process, after a one-step warm-up run:
-    wall time, time per step, the run's set-up (the one-step run's wall time), the recorded bytes, and
+    wall time, time per step (``loop_per_step_s``: less the one-step run, which is set-up and one step),
+    the run's set-up (the one-step run's wall time), the recorded bytes, and
     the growth of the peak resident memory (``ru_maxrss``) the mission caused. Meant for a fresh
     process (:func:`bench_mission_lengths`), where the peak is the mission's own."""
     import resource
@@ -352,7 +363,7 @@ def mission_cost(duration: float, fmu_dir=None) -> dict:
         raise RuntimeError(f"the {duration:g} s mission failed: {raw.error}")
     steps = cfg.n_steps
     return {"duration_s": duration, "steps": steps, "wall_s": wall, "per_step_s": wall / steps,
-            "loop_per_step_s": max(wall - setup_s, 0.0) / steps, "setup_s": setup_s,
+            "loop_per_step_s": max(wall - setup_s, 0.0) / max(steps - 1, 1), "setup_s": setup_s,
             "recorded_bytes": int(raw.values.nbytes + raw.time.nbytes), "peak_rss_before_bytes": before,
             "peak_rss_bytes": peak, "peak_rss_growth_bytes": peak - before}
 
@@ -371,7 +382,8 @@ def bench_mission_lengths(fmu_dir, durations=(400.0, 4000.0, 40000.0)) -> dict:
             raise RuntimeError(f"the {d:g} s mission process failed ({proc.returncode}): {proc.stderr[-2000:]}")
         out.append(json.loads(proc.stdout.strip().splitlines()[-1]))
     per_step = [r["loop_per_step_s"] for r in out]
-    return {"missions": out, "per_step_flatness": max(per_step) / min(per_step)}
+    flat = max(per_step) / min(per_step) if min(per_step) > 0 else None   # None: missions too short to tell
+    return {"missions": out, "per_step_flatness": flat}
 
 
 def _worker_memory() -> dict:

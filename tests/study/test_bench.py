@@ -110,9 +110,18 @@ def test_benchmarks_smoke(built_fmus):
     fmu_dir = next(iter(built_fmus.values())).parent
     res = run_benchmarks(repeats=1, duration=5.0, sweep_runs=2, sweep_duration=2.0, fmu_dir=fmu_dir,
                          reproduce=False, libcosim=pytest.importorskip("libcosimpy") is not None)
-    for key in ("cosim_over_inprocess", "master_over_libcosim", "realtime_factor", "sweep_efficiency"):
+    for key in ("cosim_over_inprocess", "master_over_libcosim", "realtime_factor", "sweep_efficiency",
+                "setup_per_fmu_s"):
         assert key in TARGETS
         assert isinstance(res[key], float) and math.isfinite(res[key]) and res[key] > 0, key
+    # the items above the floor add up to the figure that has the target, one wrapper per FMU
+    items = res["above_floor_items_s"]
+    assert set(items) == {f"wrapper_{n}" for n in res["step_breakdown"]["fmus"]} | {"get_set", "master"}
+    assert res["above_floor_per_step_s"] == pytest.approx(sum(items.values()))
+    assert all(res["model_per_step_s"][n] > 0 for n in res["step_breakdown"]["fmus"])
+    su = res["setup"]
+    assert su["n_fmus"] == 5 and su["setup_per_fmu_s"] == pytest.approx(
+        (su["load_s"] + su["instantiate_s"] + su["initialise_s"]) / 5, rel=0.5)   # medians of each phase
     assert res["reproduce_seconds"] is None and any("reproduce" in n for n in res["notes"])
     assert res["machine"]["cpu_count"] >= 1 and res["machine"]["numpy"]
     sb = res["step_breakdown"]
@@ -122,8 +131,30 @@ def test_benchmarks_smoke(built_fmus):
     assert all(res["fmi_floor"][k] > 0 for k in ("set_s", "doStep_s", "get_s", "instantiate_s"))
     assert res["cosim_over_inprocess_floor"] > 1.0
     text = format_table(res)
-    for word in ("cosim_over_inprocess", "realtime_factor", "master", "plant", "CPUs"):
+    for word in ("cosim_over_inprocess", "realtime_factor", "master", "plant", "CPUs", "wrapper_guidance",
+                 "setup_per_fmu_s", "--scaling"):
         assert word in text
     import json
 
     json.dumps(res)            # JSON-able as it is
+
+
+def test_scaling_figures_from_fresh_processes_and_a_dask_cluster(built_fmus):
+    """The scaling machinery on tiny inputs: missions in fresh processes report steps and memory against
+    what they record; the Dask sweep reports both clusters, start-up apart, and equal tables."""
+    pytest.importorskip("distributed")
+    from auvcosim.orchestrator.study.bench import bench_mission_lengths, bench_runs, study_cost
+
+    fmu_dir = next(iter(built_fmus.values())).parent
+    lengths = bench_mission_lengths(fmu_dir, (1.0, 3.0))
+    assert [m["steps"] for m in lengths["missions"]] == [2, 6]
+    for m in lengths["missions"]:
+        assert m["recorded_bytes"] == (m["steps"] + 1) * 43 * 8       # time + 42 signals, float64
+        assert m["peak_rss_bytes"] >= m["peak_rss_before_bytes"] > 0
+    runs = bench_runs(fmu_dir, runs=3, workers=2, duration=1.0, runs_one=2)
+    assert runs["dask"]["workers"] == 2 and len(runs["dask"]["per_worker"]) == 2
+    assert runs["dask_one_worker"]["runs"] == 2
+    assert runs["dask"]["cluster_start_s"] > 0 and runs["dask"]["worker_first_run_s"] > 0
+    assert runs["peak_rss_per_worker_bytes"] > 0
+    one, two = study_cost(100, 1, {"runs": runs}), study_cost(100, 2, {"runs": runs})
+    assert one > two > 0
