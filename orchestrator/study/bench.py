@@ -356,16 +356,19 @@ def mission_cost(duration: float, fmu_dir=None) -> dict:
     run_cosim(short, fmus)
     setup_s, _ = _timed(run_cosim, short, fmus)
     before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    rss_before = _worker_memory()["rss_bytes"]
     cfg = MissionConfig(duration=duration)
     wall, (_, raw) = _timed(run_cosim, cfg, fmus)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    rss_after = _worker_memory()["rss_bytes"]            # the result (what was recorded) still held
     if raw.status != "ok":
         raise RuntimeError(f"the {duration:g} s mission failed: {raw.error}")
     steps = cfg.n_steps
     return {"duration_s": duration, "steps": steps, "wall_s": wall, "per_step_s": wall / steps,
             "loop_per_step_s": max(wall - setup_s, 0.0) / max(steps - 1, 1), "setup_s": setup_s,
             "recorded_bytes": int(raw.values.nbytes + raw.time.nbytes), "peak_rss_before_bytes": before,
-            "peak_rss_bytes": peak, "peak_rss_growth_bytes": peak - before}
+            "peak_rss_bytes": peak, "peak_rss_growth_bytes": peak - before,
+            "rss_growth_bytes": None if rss_before is None else rss_after - rss_before}
 
 
 def bench_mission_lengths(fmu_dir, durations=(400.0, 4000.0, 40000.0)) -> dict:
@@ -414,7 +417,7 @@ def _dask_sweep(fmu_dir, runs: int, workers: int, duration: float) -> dict:
     fmus = {k: str(v) for k, v in ensure_fmus(fmu_dir).items()}
     spec = parse_sweep({"name": "bench-scaling", "n_seeds": runs, "run": {"duration": duration}})
     t = time.perf_counter()
-    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
+    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0") as cluster, \
             Client(cluster) as client:
         client.wait_for_workers(workers)
         start_s = time.perf_counter() - t
@@ -629,8 +632,8 @@ def format_table(res: dict) -> str:
         lines.append("how cost grows -- mission length (each in a fresh process):")
         for r in sc["mission_lengths"]["missions"]:
             lines.append(f"  {r['duration_s']:>8g} s: {r['steps']:>6} steps, {r['loop_per_step_s'] * 1e6:6.1f} us per step, "
-                         f"peak RSS {_mb(r['peak_rss_bytes'])} (+{_mb(r['peak_rss_growth_bytes'])} for "
-                         f"{_mb(r['recorded_bytes'])} recorded)")
+                         f"peak RSS {_mb(r['peak_rss_bytes'])}; resident memory +{_mb(r['rss_growth_bytes'])} "
+                         f"holding the {_mb(r['recorded_bytes'])} recorded")
         ru = sc["runs"]
         d, one = ru["dask"], ru["dask_one_worker"]
         lines.append(f"how cost grows -- number of runs (Dask, {d['mission_s']:g} s missions): {d['runs']} runs on "
