@@ -66,14 +66,6 @@ class AuvGuidance(InterfaceSlave):
     INTERFACE = INTERFACE
     MODEL_NAME = "AuvGuidance"
 
-    psi_d = property(lambda self: float(self.out[0]))
-    r_d = property(lambda self: float(self.out[1]))
-    rdot_d = property(lambda self: float(self.out[2]))
-    u_d = property(lambda self: float(self.out[3]))
-    udot_d = property(lambda self: float(self.out[4]))
-    v_d = property(lambda self: float(self.out[5]))
-    vdot_d = property(lambda self: float(self.out[6]))
-
     def _setup(self):
         n = self.n_waypoints
         wps = tuple((float(x), float(y)) for x, y in zip(self.wp_x[:n], self.wp_y[:n]))
@@ -83,6 +75,7 @@ class AuvGuidance(InterfaceSlave):
     def _sample(self):
         z, out = gd.guidance_sample(self.z, self.x_m, self.y_m, self._params)
         self.out = np.array(out[:7], dtype=float)
+        vars(self).update(zip(_REFERENCE, self.out.tolist()))   # the outputs psi_d .. vdot_d, plain floats
         self.wp_index, self.finished, self.psi_c = int(out.wp_index), bool(out.finished), float(out.psi_c)
         self.z = z
 

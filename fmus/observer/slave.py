@@ -73,10 +73,10 @@ class AuvObserver(InterfaceSlave):
     INTERFACE = INTERFACE
     MODEL_NAME = "AuvObserver"
 
-    u_hat = property(lambda self: float(self.xi[0]))
-    v_hat = property(lambda self: float(self.xi[1]))
-    x_hat = property(lambda self: float(self.xi[3]))
-    y_hat = property(lambda self: float(self.xi[4]))
+    def _publish(self, xi):
+        """Store the state and the outputs u_hat, v_hat, x_hat, y_hat (xi[0, 1, 3, 4]) as plain floats."""
+        self.xi = xi
+        self.u_hat, self.v_hat, _, self.x_hat, self.y_hat = xi[:5].tolist()
 
     def _setup(self):
         self._gains = ob.ObserverGains(K10=tuple(self.K10), K20=tuple(self.K20), T=self.T, K00=tuple(self.K00))
@@ -99,7 +99,7 @@ class AuvObserver(InterfaceSlave):
             st = ob.observer_initial_state(v0, x0)
         xi = np.zeros(N_STATE)
         xi[:st.size] = st
-        self.xi = xi
+        self._publish(xi)
         self._sample_inputs()
 
     def step(self, current_time, step_size):
@@ -117,7 +117,7 @@ class AuvObserver(InterfaceSlave):
             new = ob.kalman_step(*args, self._kalman) if self.method == 1 else ob.observer_step(*args, self._gains)
         xi = np.zeros(N_STATE)
         xi[:n] = new
-        self.xi = xi
+        self._publish(xi)
         self._sample_inputs()
         return True
 

@@ -16,6 +16,7 @@ from auvcosim.models.params import PARAMETER_SET_NAMES, parameter_set
 from auvcosim.models.plant import STATE_NAMES, STATE_UNITS, nu_dot, vehicle_rhs
 
 _P, _I, _O = Causality.parameter, Causality.input, Causality.output
+_OUTPUTS = ("x", "y", "psi", "u", "v", "r", "u_dot", "v_dot", "r_dot")   # state[0:6], acc[0:3]
 _FIXED, _CONT = Variability.fixed, Variability.continuous
 
 INTERFACE = (
@@ -63,15 +64,11 @@ class AuvPlant(InterfaceSlave):
     INTERFACE = INTERFACE
     MODEL_NAME = "AuvPlant"
 
-    x = property(lambda self: float(self.state[0]))
-    y = property(lambda self: float(self.state[1]))
-    psi = property(lambda self: float(self.state[2]))
-    u = property(lambda self: float(self.state[3]))
-    v = property(lambda self: float(self.state[4]))
-    r = property(lambda self: float(self.state[5]))
-    u_dot = property(lambda self: float(self.acc[0]))
-    v_dot = property(lambda self: float(self.acc[1]))
-    r_dot = property(lambda self: float(self.acc[2]))
+    def _publish(self, state, acc):
+        """Store the state and acceleration, and the outputs x .. r_dot as plain floats copied from them
+        (every fmi2GetReal and the finiteness screen read them: 8 us per step as properties, ~1 us so)."""
+        self.state, self.acc = state, acc
+        vars(self).update(zip(_OUTPUTS, state.tolist() + acc.tolist()))
 
     def _setup(self):
         self._p = parameter_set(PARAMETER_SET_NAMES[self.parameter_set])
@@ -81,16 +78,14 @@ class AuvPlant(InterfaceSlave):
     def initialize(self):
         self._setup()
         state = np.array([self.x0, self.y0, self.psi0, self.u0, self.v0, self.r0])
-        self.acc = nu_dot(state[3:], np.zeros(3), self._p)
-        self.state = state
+        self._publish(state, nu_dot(state[3:], np.zeros(3), self._p))
 
     def step(self, current_time, step_size):
         if not hasattr(self, "_p"):   # restored from an FMU state into a fresh instance
             self._setup()
         tau = np.array([self.tau_X, self.tau_Y, self.tau_N])
         state = integrate_step(vehicle_rhs, current_time, self.state, step_size, tau, self._p, self._cfg)
-        acc = nu_dot(state[3:], tau, self._p)
-        self.state, self.acc = state, acc
+        self._publish(state, nu_dot(state[3:], tau, self._p))
         return True
 
     def _set_fmu_state(self, state):
