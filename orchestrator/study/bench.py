@@ -123,27 +123,43 @@ def bench_step_breakdown(cfg, fmus, repeats: int) -> dict:
             "setup_per_fmu_s": phases["setup_per_fmu_s"]}
 
 
-# The model calls each FMU's doStep makes, as the in-process loop makes them: (module, function name)
-# per FMU. Timing them inside run_closed_loop gives what the in-process loop spends per block.
+# The model calls each FMU's doStep makes, as attributes reached from the FMU's private slave module
+# (``P.slave``): names it imported, or ``module.function`` of a models module it imported as a module.
 MODEL_CALLS = {
-    "plant": (("closed_loop", "integrate_step"), ("closed_loop", "nu_dot")),
-    "sensors": (("sensors", "sensor_step"), ("sensors", "truth_vector")),
-    "observer": (("observers", "acceleration_correction"), ("observers", "observer_step"),
-                 ("observers", "kalman_step"), ("observers", "acc_observer_step")),
-    "guidance": (("guidance", "guidance_step"), ("guidance", "initial_guidance_state")),
-    "controller": (("controllers", "controller_step"),),
+    "plant": ("integrate_step", "nu_dot"),
+    "sensors": ("sensor_step",),
+    "observer": ("ob.acceleration_correction", "ob.observer_step", "ob.kalman_step", "ob.acc_observer_step"),
+    "guidance": ("gd.guidance_sample", "gd.guidance_propagate"),
+    "controller": ("ctl.controller_step",),
 }
 
 
-def bench_model_time(cfg, repeats: int) -> dict:
-    """Seconds per step the in-process loop spends in each block's model calls (:data:`MODEL_CALLS`),
-    the median over ``repeats`` missions, each call timed by a wrapper whose own cost (measured on a
-    function that does nothing, ~0.1-0.2 us) is subtracted; ``loop_s``, the rest of the loop per step."""
-    import auvcosim.orchestrator.auv.closed_loop as cl_mod
-    from auvcosim.models import controllers, guidance, observers, sensors
+def _timer_overhead(timed) -> float:
+    """Cost of one call through ``timed``'s wrapper, beyond the call itself [s] (a function of two
+    arguments that does nothing, 20 000 calls each way)."""
+    def noop(a, b):
+        return None
 
-    modules = {"closed_loop": cl_mod, "sensors": sensors, "observers": observers, "guidance": guidance,
-               "controllers": controllers}
+    acc = [0.0, 0]
+    w = timed(noop, acc)
+    t = time.perf_counter()
+    for _ in range(20000):
+        noop(1, 2)
+    bare = time.perf_counter() - t
+    t = time.perf_counter()
+    for _ in range(20000):
+        w(1, 2)
+    return max((time.perf_counter() - t - bare) / 20000, 0.0)
+
+
+def bench_model_time(cfg, fmus, repeats: int) -> dict:
+    """Inside the FMUs: per FMU and step, the seconds its doStep spends in the model calls
+    (:data:`MODEL_CALLS`, each timed by a wrapper on the FMU's own private copy of the function, the
+    wrapper's cost subtracted) and, in the same profiled runs, its doStep and doStep count. The median
+    over ``repeats`` runs of the mission. The FMUs must have run in this process before (their private
+    modules are looked up in ``sys.modules`` by their build records)."""
+    from auvcosim.fmus.build import read_build_record
+
     pc = time.perf_counter
 
     def timed(fn, acc):
@@ -156,54 +172,68 @@ def bench_model_time(cfg, repeats: int) -> dict:
                 acc[1] += 1
         return wrapper
 
-    def noop():
-        return None
+    overhead = _timer_overhead(timed)
+    targets = {}
+    for name, paths in MODEL_CALLS.items():
+        record = read_build_record(Path(fmus[name]))
+        slave_mod = sys.modules.get(f"{record['package']}.slave") if record else None
+        if slave_mod is None:
+            raise RuntimeError(f"the {name} FMU's slave module is not loaded in this process")
+        for path in paths:
+            *owner, attr = path.split(".")
+            obj = slave_mod
+            for part in owner:
+                obj = getattr(obj, part)
+            targets[(name, path)] = (obj, attr)
+    from dataclasses import replace
 
-    acc = [0.0, 0]
-    w = timed(noop, acc)
-    t = pc()
-    for _ in range(20000):
-        noop()
-    bare = pc() - t
-    t = pc()
-    for _ in range(20000):
-        w()
-    overhead = max((pc() - t - bare) / 20000, 0.0)
+    def patched_run(c):
+        accs = {key: [0.0, 0] for key in targets}
+        saved = [(obj, attr, getattr(obj, attr)) for obj, attr in targets.values()]
+        try:
+            for key, (obj, attr) in targets.items():
+                setattr(obj, attr, timed(getattr(obj, attr), accs[key]))
+            _, raw = run_cosim(c, fmus, profile=True)
+        finally:
+            for obj, attr, fn in saved:
+                setattr(obj, attr, fn)
+        return raw.step_profile, {name: (sum(accs[(name, p)][0] for p in paths) - sum(accs[(name, p)][1] for p in paths)
+                                         * overhead, sum(accs[(name, p)][1] for p in paths))
+                                  for name, paths in MODEL_CALLS.items()}
+
+    one = replace(cfg, duration=cfg.step)     # initialisation and one step: what the step loop does not do
     per_run = []
     for _ in range(repeats):
-        accs = {(name, m, f): [0.0, 0] for name, calls in MODEL_CALLS.items() for m, f in calls}
-        saved = [(modules[m], f, getattr(modules[m], f)) for name, calls in MODEL_CALLS.items() for m, f in calls]
-        try:
-            for (name, m, f), a in accs.items():
-                setattr(modules[m], f, timed(getattr(modules[m], f), a))
-            t = pc()
-            run_closed_loop(cfg)
-            wall = pc() - t
-        finally:
-            for mod, f, fn in saved:
-                setattr(mod, f, fn)
-        steps = cfg.n_steps
-        blocks = {}
-        for (name, m, f), (secs, calls) in accs.items():
-            blocks[name] = blocks.get(name, 0.0) + max(secs - calls * overhead, 0.0) / steps
-        total_calls = sum(c for _, c in accs.values())
-        blocks["loop_s"] = (wall - total_calls * overhead) / steps - sum(blocks.values())
-        per_run.append(blocks)
-    out = {k: _median(b[k] for b in per_run) for k in per_run[0]}
+        prof1, model1 = patched_run(one)
+        prof, model = patched_run(cfg)
+        steps = max(prof["steps"], 2)
+        run = {}
+        for name, d in prof["fmus"].items():
+            if name not in model:
+                continue
+            secs = model[name][0] - model1[name][0]               # the model calls of steps 2 .. n
+            calls = model[name][1] - (model1[name][1] if steps > 1 else 0)
+            run[name] = {"model_s": max(secs, 0.0) / (steps - 1),
+                         "doStep_s": d["doStep"] - model[name][1] * overhead / steps,
+                         "n_doStep": d["n_doStep"] / steps, "model_calls": calls / (steps - 1)}
+        per_run.append(run)
+    out = {name: {k: _median(r[name][k] for r in per_run) for k in per_run[0][name]} for name in per_run[0]}
     out["timer_overhead_s"] = overhead
     return out
 
 
 def above_floor_figures(breakdown: dict, floor: dict, model: dict) -> dict:
-    """Time per step above pythonfmu's dispatch floor, by item: each FMU's wrapper (its doStep less
-    the trivial doStep and less the same model calls in-process), get/set (less the trivial calls)
-    and the master's own bookkeeping (all of it above the floor). ``above_floor_per_step_s`` is their
-    sum (the target); the in-process loop's own bookkeeping (``model['loop_s']``) is not counted."""
+    """Time per step above pythonfmu's dispatch floor, by item: each FMU's wrapper (its doStep less the
+    trivial doStep and less its model calls, both timed inside the FMU in the same runs: ``model``, from
+    :func:`bench_model_time`), get/set less the trivial calls (``breakdown``, the unpatched profiled run)
+    and the master's own bookkeeping (all of it above the floor). ``above_floor_per_step_s`` is their sum."""
     items = {}
     get_set = 0.0
+    steps = max(breakdown["steps"], 1)
     for name, d in breakdown["fmus"].items():
-        steps = max(breakdown["steps"], 1)
-        items[f"wrapper_{name}"] = d["doStep"] - floor["doStep_s"] * d["n_doStep"] / steps - model.get(name, 0.0)
+        m = model.get(name)
+        if m is not None:
+            items[f"wrapper_{name}"] = m["doStep_s"] - floor["doStep_s"] * m["n_doStep"] - m["model_s"]
         get_set += d["get"] + d["set"] - (floor["get_s"] * d["n_get"] + floor["set_s"] * d["n_set"]) / steps
     items["get_set"] = get_set
     items["master"] = breakdown["master_s"]
@@ -530,7 +560,7 @@ def _run_benchmarks(fmus, fmu_dir, cfg, repeats, sweep_runs, sweep_duration, swe
            "machine": machine(), "notes": ["each FMU extracted once per content, shared by all processes (the master's default)"]}
     out.update(bench_cosim(cfg, fmus, repeats))
     out.update(bench_step_breakdown(cfg, fmus, repeats))
-    out["model_per_step_s"] = bench_model_time(cfg, repeats)
+    out["model_per_step_s"] = bench_model_time(cfg, fmus, repeats)
     out["above_floor_per_step_s"] = None
     try:
         out["fmi_floor"] = bench_fmi_floor()
@@ -616,8 +646,8 @@ def format_table(res: dict) -> str:
                      + ", ".join(f"{k} {v * 1e6:.1f}" for k, v in items.items()) + " us")
     mt = res.get("model_per_step_s")
     if mt:
-        lines.append("model calls in-process per step: " + ", ".join(
-            f"{k} {mt[k] * 1e6:.1f}" for k in MODEL_CALLS) + f" us; the loop's own {mt['loop_s'] * 1e6:.1f} us")
+        lines.append("inside the FMUs per step, doStep / its model calls: " + ", ".join(
+            f"{k} {mt[k]['doStep_s'] * 1e6:.1f} / {mt[k]['model_s'] * 1e6:.1f}" for k in MODEL_CALLS if k in mt) + " us")
     sb = res.get("step_breakdown")
     if sb:
         lines.append("")

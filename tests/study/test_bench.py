@@ -118,7 +118,9 @@ def test_benchmarks_smoke(built_fmus):
     items = res["above_floor_items_s"]
     assert set(items) == {f"wrapper_{n}" for n in res["step_breakdown"]["fmus"]} | {"get_set", "master"}
     assert res["above_floor_per_step_s"] == pytest.approx(sum(items.values()))
-    assert all(res["model_per_step_s"][n] > 0 for n in res["step_breakdown"]["fmus"])
+    for n in res["step_breakdown"]["fmus"]:
+        m = res["model_per_step_s"][n]
+        assert m["model_s"] >= 0 and m["doStep_s"] > 0 and m["n_doStep"] == 1 and m["model_calls"] >= 1, n
     su = res["setup"]
     assert su["n_fmus"] == 5 and su["setup_per_fmu_s"] == pytest.approx(
         (su["load_s"] + su["instantiate_s"] + su["initialise_s"]) / 5, rel=0.5)   # medians of each phase
