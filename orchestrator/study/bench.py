@@ -8,10 +8,12 @@ One call of :func:`run_benchmarks` measures, each figure the median of ``repeats
                            the two are timed alternately and the median of the per-pair ratios is taken.
 ``above_floor_per_step_s`` time per step above pythonfmu's dispatch floor, by item
                            (``above_floor_items_s``): each FMU's wrapper (its doStep less the trivial
-                           doStep and less the same model calls timed inside the in-process loop,
-                           ``model_per_step_s``), get/set less the trivial calls, the master.
+                           doStep and less its model calls, timed inside the FMU: ``model_per_step_s``),
+                           get/set less the trivial calls, the master.
 ``setup_per_fmu_s``        load + instantiate + initialise per FMU (``setup``: each phase).
 ``realtime_factor``        simulated seconds per wall second of one mission through the FMUs.
+``cosim_over_inprocess_6dof``, ``realtime_factor_6dof``   the same two for the 6-DOF diving mission
+                           (ASB adaptive, :class:`Mission6Config`) through the five 6-DOF FMUs.
 ``step_breakdown``         one communication step, mean wall time [s]: per FMU in doStep, get and
                            set, and the master's own bookkeeping (``Experiment(profile=True)``).
 ``reproduce_seconds``      wall time of the paper reproduction (``study.reproduce``).
@@ -44,7 +46,9 @@ import time
 from pathlib import Path
 
 from auvcosim.orchestrator.auv.auv_system import SIGNAL_MAP, auv_system, ensure_fmus, run_cosim
+from auvcosim.orchestrator.auv.auv_system6 import run_cosim6
 from auvcosim.orchestrator.auv.closed_loop import SIGNALS, MissionConfig, run_closed_loop
+from auvcosim.orchestrator.auv.closed_loop6 import Mission6Config, run_closed_loop6
 from auvcosim.orchestrator.auv.sweep import Engine, parse_sweep, run_sweep
 from auvcosim.orchestrator.cosim.foreign import run_libcosim
 from auvcosim.orchestrator.cosim.master import Algorithm, CoSimulation, Experiment, reuse_extractions
@@ -59,6 +63,7 @@ TARGETS = {
     "reproduce_seconds": ("<=", 15.0),
     "master_over_libcosim": ("<=", 0.3),
     "sweep_efficiency": (">=", 0.9),
+    "realtime_factor_6dof": (">=", 1000.0),      # issue 12's goal for the 6-DOF mission
 }
 
 
@@ -104,6 +109,24 @@ def bench_cosim(cfg, fmus, repeats: int) -> dict:
         ratios.append(a / b)
     return {"cosim_over_inprocess": _median(ratios), "realtime_factor": cfg.duration / _median(cos),
             "cosim_s": _median(cos), "inprocess_s": _median(inp), "cosim_all_s": cos, "inprocess_all_s": inp}
+
+
+def bench_cosim6(duration: float, fmus, repeats: int) -> dict:
+    """cosim_over_inprocess_6dof and realtime_factor_6dof on the 6-DOF diving mission (ASB adaptive)."""
+    cfg = Mission6Config(duration=duration)
+    run_closed_loop6(cfg)
+    run_cosim6(cfg, fmus)                    # warm-up
+    cos, inp, ratios = [], [], []
+    for _ in range(repeats):
+        a, (_, raw) = _timed(run_cosim6, cfg, fmus)
+        if raw.status != "ok":
+            raise RuntimeError(f"6-DOF benchmark mission failed: {raw.error}")
+        b, _ = _timed(run_closed_loop6, cfg)
+        cos.append(a)
+        inp.append(b)
+        ratios.append(a / b)
+    return {"cosim_over_inprocess_6dof": _median(ratios), "realtime_factor_6dof": duration / _median(cos),
+            "cosim_6dof_s": _median(cos), "inprocess_6dof_s": _median(inp)}
 
 
 def bench_step_breakdown(cfg, fmus, repeats: int) -> dict:
@@ -559,6 +582,7 @@ def _run_benchmarks(fmus, fmu_dir, cfg, repeats, sweep_runs, sweep_duration, swe
     out = {"repeats": repeats, "mission_s": duration, "targets": {k: list(v) for k, v in TARGETS.items()},
            "machine": machine(), "notes": ["each FMU extracted once per content, shared by all processes (the master's default)"]}
     out.update(bench_cosim(cfg, fmus, repeats))
+    out.update(bench_cosim6(duration, fmus, repeats))
     out.update(bench_step_breakdown(cfg, fmus, repeats))
     out["model_per_step_s"] = bench_model_time(cfg, fmus, repeats)
     out["above_floor_per_step_s"] = None
@@ -611,7 +635,8 @@ def _mb(n) -> str:
 def format_table(res: dict) -> str:
     """The figures with their targets, the step breakdown, the scaling and the machine, as text."""
     lines = [f"{'figure':<24} {'value':>12} {'target':>12}  ok", "-" * 56]
-    for key in TARGETS:
+    keys = [k for k in TARGETS if k != "realtime_factor_6dof"] + ["cosim_over_inprocess_6dof", "realtime_factor_6dof"]
+    for key in keys:
         val = res.get(key)
         tgt, ok = _verdict(key, val)
         shown = "skipped" if val is None else _shown(key, val)
@@ -619,6 +644,9 @@ def format_table(res: dict) -> str:
     lines.append("")
     lines.append(f"one mission ({res['mission_s']:g} s): through the FMUs {res['cosim_s']:.3f} s, "
                  f"in-process {res['inprocess_s']:.3f} s (medians of {res['repeats']})")
+    if res.get("cosim_6dof_s") is not None:
+        lines.append(f"the 6-DOF diving mission: through the 6-DOF FMUs {res['cosim_6dof_s']:.3f} s, "
+                     f"in-process {res['inprocess_6dof_s']:.3f} s")
     if res.get("master_jacobi_s") is not None:
         lines.append(f"SSP, Jacobi: our master {res['master_jacobi_s']:.3f} s, libcosim {res['libcosim_s']:.3f} s")
     if res.get("sweep_1_worker_s") is not None:

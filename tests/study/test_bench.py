@@ -111,9 +111,10 @@ def test_benchmarks_smoke(built_fmus):
     res = run_benchmarks(repeats=1, duration=5.0, sweep_runs=2, sweep_duration=2.0, fmu_dir=fmu_dir,
                          reproduce=False, libcosim=pytest.importorskip("libcosimpy") is not None)
     for key in ("cosim_over_inprocess", "master_over_libcosim", "realtime_factor", "sweep_efficiency",
-                "setup_per_fmu_s"):
+                "setup_per_fmu_s", "realtime_factor_6dof"):
         assert key in TARGETS
         assert isinstance(res[key], float) and math.isfinite(res[key]) and res[key] > 0, key
+    assert res["cosim_over_inprocess_6dof"] > 0 and math.isfinite(res["cosim_over_inprocess_6dof"])
     # the items above the floor add up to the figure that has the target, one wrapper per FMU
     items = res["above_floor_items_s"]
     assert set(items) == {f"wrapper_{n}" for n in res["step_breakdown"]["fmus"]} | {"get_set", "master"}
