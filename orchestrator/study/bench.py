@@ -180,8 +180,8 @@ def bench_model_time(cfg, fmus, repeats: int) -> dict:
     (:data:`MODEL_CALLS`, each timed by a wrapper on the FMU's own private copy of the function, the
     wrapper's cost subtracted) and, in the same profiled runs, its doStep and doStep count. The median
     over ``repeats`` runs of the mission. The FMUs must have run in this process before (their private
-    modules are looked up in ``sys.modules`` by their build records)."""
-    from auvcosim.fmus.build import read_build_record
+    modules are found in ``sys.modules`` from the entry module their ``slavemodule.txt`` names)."""
+    from auvcosim.orchestrator.cosim.extraction import EXTRACTED
 
     pc = time.perf_counter
 
@@ -198,8 +198,10 @@ def bench_model_time(cfg, fmus, repeats: int) -> dict:
     overhead = _timer_overhead(timed)
     targets = {}
     for name, paths in MODEL_CALLS.items():
-        record = read_build_record(Path(fmus[name]))
-        slave_mod = sys.modules.get(f"{record['package']}.slave") if record else None
+        entry = (EXTRACTED.folder(fmus[name]) / "resources" / "slavemodule.txt").read_text().split()[0]
+        classes = [v for v in vars(sys.modules.get(entry, sys)).values()
+                   if isinstance(v, type) and hasattr(v, "INTERFACE")]
+        slave_mod = sys.modules.get(classes[0].__module__) if classes else None
         if slave_mod is None:
             raise RuntimeError(f"the {name} FMU's slave module is not loaded in this process")
         for path in paths:
