@@ -115,7 +115,11 @@ def _validate_xml(data: bytes, schema: str, what: str) -> None:
 
 
 def export_ssp(system: System, exp: Experiment, path, name: str = "auv-cosim") -> Path:
-    """Write ``system`` + ``exp`` as an SSP archive at ``path`` (reproducible: sorted, fixed dates)."""
+    """Write ``system`` + ``exp`` as an SSP archive at ``path`` (reproducible: sorted, fixed dates).
+
+    ``name`` names the system and every component's parameter set (``.ssv``): one name for the whole
+    parameterisation, so a host that applies one named set (ecos: ``init(parameter_set=name)``) applies
+    all of it, and libcosim and fmpy, which apply every bound set, are not affected."""
     interfaces = {}
     types = {}
     for comp in system.components:
@@ -133,7 +137,7 @@ def export_ssp(system: System, exp: Experiment, path, name: str = "auv-cosim") -
     for comp in system.components:
         entries[f"resources/{comp.name}.fmu"] = Path(comp.fmu).read_bytes()
         if comp.parameters:
-            ssv = write_ssv(comp.parameters, comp.name, types[comp.name])
+            ssv = write_ssv(comp.parameters, name, types[comp.name])
             _validate_xml(ssv, "SystemStructureParameterValues.xsd", f"resources/{comp.name}.ssv")
             entries[f"resources/{comp.name}.ssv"] = ssv
     path = Path(path)
