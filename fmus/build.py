@@ -40,7 +40,7 @@ import tempfile
 import uuid
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Iterator, Sequence
+from typing import Iterator, Mapping, Sequence
 
 try:
     import tomllib
@@ -51,7 +51,7 @@ import pythonfmu
 from pythonfmu.builder import FmuBuilder
 
 from . import interface as host_interface
-from .interface import Var
+from .interface import START_OVERRIDES, InterfaceError, Var, with_starts
 from .normalize import Experiment, normalize_fmu
 
 __all__ = ["BuildError", "FmuConfig", "BUILD_RECORD", "FMUS_ROOT", "discover", "read_config", "source_hash",
@@ -196,8 +196,19 @@ def _sources(cfg: FmuConfig) -> _Sources:
     return _Sources(cfg.folder / "slave.py", docs, tuple(embeds), is_package)
 
 
-def _hash_items(cfg: FmuConfig, src: _Sources) -> Iterator[tuple[str, bytes]]:
+def _starts_bytes(starts: Mapping[str, object] | None) -> bytes | None:
+    """The canonical JSON of start overrides (None: a default build)."""
+    if not starts:
+        return None
+    return (json.dumps(dict(starts), indent=1, sort_keys=True, default=lambda x: x.item())  # numpy scalars
+            + "\n").encode()
+
+
+def _hash_items(cfg: FmuConfig, src: _Sources, starts: Mapping[str, object] | None = None
+                ) -> Iterator[tuple[str, bytes]]:
     yield "format", str(FORMAT_VERSION).encode()
+    if _starts_bytes(starts) is not None:   # only then: a default build keeps its hash
+        yield "starts", _starts_bytes(starts)
     yield "slave.py", src.slave.read_bytes()
     if (cfg.folder / "fmu.toml").is_file():
         yield "fmu.toml", (cfg.folder / "fmu.toml").read_bytes()
@@ -230,13 +241,15 @@ def _check_pythonfmu() -> None:
                          "before loading FMUs, or remove that folder from sys.path.")
 
 
-def source_hash(folder: Path, embed: Sequence[str] | None = None) -> str:
+def source_hash(folder: Path, embed: Sequence[str] | None = None,
+                starts: Mapping[str, object] | None = None) -> str:
     """sha256 (hex) of everything that goes into the FMU: its folder's sources, the embedded packages, this
-    build machinery and pythonfmu's runtime and binaries. Equal hashes give byte-identical FMUs."""
+    build machinery, pythonfmu's runtime and binaries, and the start overrides of a scenario build.
+    Equal hashes give byte-identical FMUs."""
     _check_pythonfmu()
     cfg = read_config(folder, embed)
     h = hashlib.sha256()
-    for name, data in _hash_items(cfg, _sources(cfg)):
+    for name, data in _hash_items(cfg, _sources(cfg), starts):
         h.update(len(name).to_bytes(8, "little") + name.encode() + len(data).to_bytes(8, "little") + data)
     return h.hexdigest()
 
@@ -408,15 +421,20 @@ def _slave_class(module, folder: Path):
     return cls
 
 
-def build_fmu(folder: Path, out_dir: Path, embed: Sequence[str] | None = None) -> Path:
+def build_fmu(folder: Path, out_dir: Path, embed: Sequence[str] | None = None,
+              starts: Mapping[str, object] | None = None, scenario: str | None = None) -> Path:
     """Build the FMU folder into ``<out_dir>/<folder name>.fmu`` and return that path.
 
-    ``embed`` adds import names to those listed in ``fmu.toml``. The result validates with
-    ``fmpy.validation.validate_fmu`` and is byte-identical for identical sources (see :func:`source_hash`).
+    ``embed`` adds import names to those listed in ``fmu.toml``. ``starts`` ({parameter: value})
+    replaces declared start values -- in modelDescription.xml and, through
+    ``resources/auvcosim_starts.json``, in the slave's own defaults -- so a host that sets no
+    parameters runs them; the build record names ``scenario``. The result validates with
+    ``fmpy.validation.validate_fmu`` and is byte-identical for identical sources and starts (see
+    :func:`source_hash`, which includes the starts: a scenario build never passes for a default one).
     """
     cfg = read_config(folder, embed)
     src = _sources(cfg)
-    digest = source_hash(cfg.folder, embed)
+    digest = source_hash(cfg.folder, embed, starts)
     slave_module, package = _module_names(cfg, digest)
     guid = str(uuid.uuid5(_GUID_NAMESPACE, f"{cfg.name}:{digest}"))
     out_dir = Path(out_dir)
@@ -435,6 +453,11 @@ def build_fmu(folder: Path, out_dir: Path, embed: Sequence[str] | None = None) -
                 raise BuildError(f"importing slave.py failed: {type(exc).__name__}: {exc}", cfg.folder) from exc
             cls = _slave_class(module, cfg.folder)
             variables = tuple(_host_var(v) for v in cls.INTERFACE)
+            if starts:
+                try:
+                    variables = with_starts(variables, starts, cfg.name)
+                except InterfaceError as exc:
+                    raise BuildError(exc.problems, cfg.folder) from None
             raw = FmuBuilder.build_FMU(stage / f"{slave_module}.py", dest=raw_dir,
                                        project_files=[stage / package],
                                        documentation_folder=doc_dir if src.docs else None)
@@ -444,11 +467,15 @@ def build_fmu(folder: Path, out_dir: Path, embed: Sequence[str] | None = None) -
             "guid": guid, "source_hash": digest, "slave_module": slave_module, "package": package,
             "embed": list(cfg.embed), "pythonfmu": pythonfmu.__version__,
         }
+        extra = {}
+        if starts:
+            record.update(scenario=scenario, start_overrides=sorted(starts))
+            extra[f"resources/{START_OVERRIDES}"] = _starts_bytes(starts)
         out = normalize_fmu(
             raw, out_dir / f"{cfg.name}.fmu", variables, guid=guid,
             generation_tool=f"PythonFMU {pythonfmu.__version__} + auvcosim.fmus.build {FORMAT_VERSION}",
             experiment=cfg.experiment,
-            extra_entries={BUILD_RECORD: (json.dumps(record, indent=1, sort_keys=True) + "\n").encode()},
+            extra_entries={BUILD_RECORD: (json.dumps(record, indent=1, sort_keys=True) + "\n").encode(), **extra},
             drop_prefixes=("resources/pythonfmu/",))  # pythonfmu's shared copy; ours is private
     return out
 
@@ -464,10 +491,12 @@ def read_build_record(fmu: Path) -> dict | None:
         return None
 
 
-def is_stale(folder: Path, fmu: Path, embed: Sequence[str] | None = None) -> bool:
-    """True if ``fmu`` is missing, unreadable, or was built from other sources than ``folder`` now has."""
+def is_stale(folder: Path, fmu: Path, embed: Sequence[str] | None = None,
+             starts: Mapping[str, object] | None = None) -> bool:
+    """True if ``fmu`` is missing, unreadable, or was built from other sources (or other start
+    overrides: a scenario build is stale as a default build and vice versa) than ``folder`` now has."""
     record = read_build_record(Path(fmu))
-    return record is None or record.get("source_hash") != source_hash(folder, embed)
+    return record is None or record.get("source_hash") != source_hash(folder, embed, starts)
 
 
 def build_all(out_dir: Path, root: Path | None = None, force: bool = False) -> list[Path]:

@@ -42,7 +42,7 @@ import functools
 import math
 import re
 from abc import abstractmethod
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import Enum
 from typing import Any, Callable, Mapping, Sequence
 
@@ -58,7 +58,7 @@ __all__ = [
     "Causality", "Variability", "Initial", "Status", "VarType", "Var", "InterfaceError",
     "Binding", "binding", "check_interface", "check_value", "default_initial", "has_start",
     "output_dependencies", "register_variables", "interface_table", "InterfaceSlave", "array_vars",
-    "real_params",
+    "real_params", "START_OVERRIDES", "with_starts", "read_start_overrides",
 ]
 
 
@@ -426,6 +426,48 @@ def register_variables(slave: Fmi2Slave, variables: tuple[Var, ...],
         slave.register_variable(_PY_TYPES[v.type](v.name, **kwargs))
 
 
+#: file in an FMU's resources folder: {parameter name: start value} replacing declared starts
+#: (written by the build for a scenario, see fmus/README.md "Scenario-built FMUs")
+START_OVERRIDES = "auvcosim_starts.json"
+
+
+def with_starts(variables: tuple[Var, ...], starts: Mapping[str, Any], owner: str = "") -> tuple[Var, ...]:
+    """``variables`` with the start values of the parameters named in ``starts`` replaced.
+
+    Only parameters may be overridden; each value is converted to the variable's type and checked
+    against its range like a value set by a host. Raises :class:`InterfaceError` listing every
+    unknown name, non-parameter and bad value."""
+    by_name = {v.name: v for v in variables}
+    problems = []
+    for name, value in starts.items():
+        v = by_name.get(name)
+        if v is None:
+            problems.append(f"start override {name!r}: no such variable")
+        elif v.causality != Causality.parameter:
+            problems.append(f"start override {name!r}: {v.causality.name}, only parameters can be overridden")
+        else:
+            problem = check_value(v, value, what="start override")
+            if problem:
+                problems.append(problem)
+    if problems:
+        raise InterfaceError(problems, owner)
+    return tuple(replace(v, start=_coerce(v, starts[v.name])) if v.name in starts else v for v in variables)
+
+
+def read_start_overrides(resources: str | None) -> dict[str, Any]:
+    """The start overrides shipped in the FMU's ``resources`` folder ({} when there are none)."""
+    import json
+    import os
+
+    if not resources:
+        return {}
+    path = os.path.join(resources, START_OVERRIDES)
+    if not os.path.isfile(path):
+        return {}
+    with open(path, encoding="utf-8") as fh:
+        return json.load(fh)
+
+
 def _fmt_cell(value: Any) -> str:
     if value is None:
         return ""
@@ -522,6 +564,9 @@ class InterfaceSlave(Fmi2Slave):
         seen: set = set()
         sys.path[:] = [p for p in sys.path if not (p in seen or seen.add(p))]
         self.modelName = getattr(type(self), "MODEL_NAME", type(self).__name__)
+        starts = read_start_overrides(self.resources)   # a scenario build: its start values are the defaults
+        if starts:
+            self.INTERFACE = with_starts(type(self).INTERFACE, starts, type(self).__name__)
         self._problems: dict[str, str] = {}  # variable name -> message, while a rejected value is pending
         self._init_mode = False
         self._init_dirty = False

@@ -72,3 +72,24 @@ def export_fmu(sc: Scenario, out, fmi_version: int = 2, algorithm: Algorithm | N
         system, _ = load_ssp(ssp, Path(tmp) / "ssp")
         have = {c.name: set(read_interface(c.fmu)[1]) for c in system.components}
         return build_container(system, container_spec(sc, fmi_version, algorithm, have), out)
+
+
+def build_scenario_fmus(sc: Scenario, out_dir, force: bool = False) -> dict:
+    """Build the FMUs of ``sc`` with the scenario's parameters as their start values (in
+    modelDescription.xml and in the slaves' own defaults) into ``out_dir``, missing or stale ones
+    only; returns {name: path}. A component the scenario swaps for its own FMU is not built."""
+    from auvcosim.fmus.build import FMUS_ROOT, build_fmu, is_stale
+
+    from .auv_system import FMU_NAMES, component_parameters
+
+    params = component_parameters(sc.mission)
+    out_dir = Path(out_dir)
+    paths = {}
+    for name in FMU_NAMES:
+        if name in sc.components:
+            continue
+        folder, target = FMUS_ROOT / name, out_dir / f"{name}.fmu"
+        if force or is_stale(folder, target, starts=params[name]):
+            build_fmu(folder, out_dir, starts=params[name], scenario=sc.name)
+        paths[name] = target
+    return paths

@@ -464,6 +464,28 @@ def _make_callbacks(inst: _Instance, router: dict):
     return cb
 
 
+_FMPY_PRINT_LOGGER = []   # fmpy's printing logger as a C callback, kept alive for the process
+
+
+def _restore_fmpy_logger() -> None:
+    """Point fmpy's native logger proxy back at a logger that lives as long as the process.
+
+    fmpy's proxy (``fmpy.logging.addLoggerProxy``, which formats the variadic arguments) forwards
+    every message to ONE global Python callback: the one registered last -- here the run's own
+    (:func:`_make_callbacks`), garbage after the run. An FMU that logs through fmpy's default
+    callbacks later in the process (``fmpy.simulate_fmu`` of an FMU Container logs at
+    fmi2Instantiate) then called freed memory and crashed the process (measured). Called after
+    every run."""
+    from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, printLogMessage
+    from fmpy.logging import addLoggerProxy
+
+    if not _FMPY_PRINT_LOGGER:
+        _FMPY_PRINT_LOGGER.append(fmi2CallbackLoggerTYPE(printLogMessage))
+    cb = fmi2CallbackFunctions()
+    cb.logger = _FMPY_PRINT_LOGGER[0]
+    addLoggerProxy(ctypes.byref(cb))
+
+
 def _single_threaded_blas():
     """Limit BLAS thread pools to one thread for the run: FMU matrices are tiny, and OpenBLAS worker
     threads contending with the embedded interpreter made scipy's expm 50x slower (measured:
@@ -909,6 +931,7 @@ class CoSimulation:
                 except Exception:
                     pass
                 inst.instantiated = False
+            _restore_fmpy_logger()
         rows = k_done + 1
         result.time = times[:rows].copy()
         result.values = values[:rows].copy()
