@@ -6,11 +6,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from auvcosim.orchestrator import hosts
-from auvcosim.orchestrator.master import Algorithm, CoSimulation, Component, System, read_interface
-from auvcosim.orchestrator.runner import run_scenario, scenario_experiment, scenario_system
-from auvcosim.orchestrator.scenario import load_scenario
-from auvcosim.orchestrator.ssp import export_ssp
+from auvcosim.orchestrator.cosim import hosts
+from auvcosim.orchestrator.cosim.master import Algorithm, CoSimulation, Component, System, read_interface
+from auvcosim.orchestrator.auv.runner import run_scenario, scenario_experiment, scenario_system
+from auvcosim.orchestrator.auv.scenario import load_scenario
+from auvcosim.orchestrator.cosim.ssp import export_ssp
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "docs" / "examples" / "dcal_noise.toml"
 
@@ -69,9 +69,9 @@ def test_scenario_built_fmus_run_the_scenario_without_parameters(scenario, built
     from fmpy.validation import validate_fmu
 
     from auvcosim.fmus.build import FMUS_ROOT, is_stale, read_build_record
-    from auvcosim.orchestrator.auv_system import component_parameters
-    from auvcosim.orchestrator.integrity import check_fmu_integrity
-    from auvcosim.orchestrator.interop import build_scenario_fmus
+    from auvcosim.orchestrator.auv.auv_system import component_parameters
+    from auvcosim.orchestrator.cosim.integrity import check_fmu_integrity
+    from auvcosim.orchestrator.auv.interop import build_scenario_fmus
 
     fmus = build_scenario_fmus(scenario, tmp_path)
     params = component_parameters(scenario.mission)
@@ -108,7 +108,7 @@ def test_the_closed_loop_as_one_fmu_equals_our_master(scenario, built_fmus, tmp_
     from fmpy import simulate_fmu
     from fmpy.validation import validate_fmu
 
-    from auvcosim.orchestrator.interop import CONTAINER_OUTPUTS, TUNABLE, export_fmu
+    from auvcosim.orchestrator.auv.interop import CONTAINER_OUTPUTS, TUNABLE, export_fmu
 
     sc = replace(scenario, algorithm=algorithm)
     build = export_fmu(sc, tmp_path / "loop.fmu", fmu_dir=built_fmus["plant"].parent)
@@ -146,7 +146,7 @@ def test_the_closed_loop_as_one_fmu_equals_our_master(scenario, built_fmus, tmp_
 
 def test_the_one_fmu_form_in_libcosim_ecos_and_a_c_host(scenario, built_fmus, tmp_path):
     _need("fmu_manipulation_toolbox")
-    from auvcosim.orchestrator.interop import CONTAINER_OUTPUTS, export_fmu
+    from auvcosim.orchestrator.auv.interop import CONTAINER_OUTPUTS, export_fmu
 
     sc = replace(scenario, algorithm=Algorithm.JACOBI, mission=replace(scenario.mission, duration=100.0))
     build = export_fmu(sc, tmp_path / "loop.fmu", fmu_dir=built_fmus["plant"].parent)

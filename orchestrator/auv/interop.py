@@ -20,13 +20,15 @@ from pathlib import Path
 
 import numpy as np
 
-from .auv_system import SIGNAL_MAP, ensure_fmus
+from auvcosim.fmus.build import FMUS_ROOT, build_fmu, is_stale
+from auvcosim.orchestrator.cosim.container import ContainerBuild, ContainerSpec, build_container
+from auvcosim.orchestrator.cosim.master import Algorithm, read_interface
+from auvcosim.orchestrator.cosim.ssp import export_ssp, load_ssp
+
+from .auv_system import FMU_NAMES, SIGNAL_MAP, component_parameters, ensure_fmus
 from .closed_loop import SIGNALS
-from .container import ContainerBuild, ContainerSpec, build_container
-from .master import Algorithm
 from .runner import scenario_experiment, scenario_system
 from .scenario import Scenario
-from .ssp import export_ssp, load_ssp
 
 #: container output name (the FMU variable's own name) -> (instance, variable): the mission signals
 CONTAINER_OUTPUTS = {SIGNAL_MAP[n][1]: SIGNAL_MAP[n] for n in SIGNALS[1:]}
@@ -64,8 +66,6 @@ def export_fmu(sc: Scenario, out, fmi_version: int = 2, algorithm: Algorithm | N
                fmu_dir=None) -> ContainerBuild:
     """Build the closed loop of ``sc`` as one FMU at ``out``: exported as an SSP, read back, packed by
     the FMU Container (see the module docstring)."""
-    from .master import read_interface
-
     fmus = ensure_fmus(fmu_dir)
     with tempfile.TemporaryDirectory(prefix="auvcosim_export_fmu_") as tmp:
         ssp = export_ssp(scenario_system(sc, fmus), scenario_experiment(sc), Path(tmp) / "system.ssp", name=sc.name)
@@ -78,10 +78,6 @@ def build_scenario_fmus(sc: Scenario, out_dir, force: bool = False) -> dict:
     """Build the FMUs of ``sc`` with the scenario's parameters as their start values (in
     modelDescription.xml and in the slaves' own defaults) into ``out_dir``, missing or stale ones
     only; returns {name: path}. A component the scenario swaps for its own FMU is not built."""
-    from auvcosim.fmus.build import FMUS_ROOT, build_fmu, is_stale
-
-    from .auv_system import FMU_NAMES, component_parameters
-
     params = component_parameters(sc.mission)
     out_dir = Path(out_dir)
     paths = {}
