@@ -6,15 +6,21 @@
 Semantics compared with ours (see README "Other hosts"):
 libcosim initialises by propagating values while every FMU is in initialisation mode, then steps
 all FMUs on the outputs of the previous communication point -- our Jacobi mode; the results agree
-to the last bit. fmpy's simulate_ssp does not propagate connected values during initialisation,
-starts every connector at 0.0, steps all FMUs and then copies outputs to inputs (Jacobi), labels
-each row with the time *before* the step, and applies parameters only when they are passed as a
-parameter set with component-prefixed names (it ignores the SSD's ParameterBindings).
+to the last bit. fmpy's simulate_ssp (fmpy 0.3.x, read in its source and measured): it sets no
+input during initialisation (each FMU initialises with its inputs' start values) and starts every
+connector at 0.0, so the first step sees 0 on every connected input; each step it sets every FMU's
+inputs from the connectors, steps all FMUs, reads their outputs, then copies outputs to inputs
+(Jacobi); it records one row per step, after the step, labelled with the time *before* it (no row
+at t0, the last row labelled stop - h); and it applies parameters only when they are passed as
+``parameter_set`` with component-prefixed names: it parses the SSD's ParameterBindings (file or
+inline values) but never applies them, so no way of writing the SSP makes it apply them.
+:func:`fmpy_ssp_semantics` reproduces its numbers with our master (``InitialInputs.ZERO``, Jacobi).
 """
 from __future__ import annotations
 
 import numpy as np
 
+from .master import Algorithm, CoSimulation, Experiment, InitialInputs, System
 from .ssp import NS, read_ssv
 
 
@@ -80,3 +86,18 @@ def run_fmpy_ssp(ssp_path, stop_time: float, step_size: float) -> np.ndarray:
                                             value=float(value) if typ != "String" else value))
     pset = ParameterSet(name="all", parameters=params)
     return simulate_ssp(str(ssp_path), stop_time=stop_time, step_size=step_size, parameter_set=pset)
+
+
+def fmpy_ssp_semantics(system: System, exp: Experiment) -> dict:
+    """Our master run the way fmpy's ``simulate_ssp`` runs ``system``: Jacobi, every connected input 0
+    for the first step, no propagation at initialisation (``InitialInputs.ZERO``), and its results
+    relabelled as simulate_ssp labels them: the row after step k+1 under t_k, no row at t0.
+    Returns {'time': array, 'inst.var': array} for ``exp.record``."""
+    from dataclasses import replace
+
+    res = CoSimulation(system).run(replace(exp, algorithm=Algorithm.JACOBI, initial_inputs=InitialInputs.ZERO))
+    if res.status != "ok":
+        raise RuntimeError(f"the fmpy.ssp-semantics run stopped: {res.status}: {res.error}")
+    out = {"time": res.time[:-1]}
+    out.update({name: res[name][1:] for name in res.names})
+    return out

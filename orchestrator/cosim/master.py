@@ -68,6 +68,18 @@ class Algorithm(enum.Enum):
             raise ConfigurationError(f"algorithm = {value!r} is not one of {[a.value for a in cls]}") from None
 
 
+class InitialInputs(enum.Enum):
+    """What the connected inputs hold at initialisation and for the first step.
+
+    PROPAGATED (default): values are propagated in causal order during initialisation, then once more,
+    so the first step sees the outputs at t0 -- libcosim and ecos do the same.
+    ZERO: nothing is propagated during initialisation (each FMU initialises with its inputs' start
+    values) and every connected input is 0 for the first step -- fmpy's ``simulate_ssp``."""
+
+    PROPAGATED = "propagated"
+    ZERO = "zero"
+
+
 @dataclass(frozen=True)
 class Component:
     """One FMU instance: instance ``name``, path of the ``.fmu`` and start/parameter values."""
@@ -128,6 +140,7 @@ class Experiment:
     realtime_factor: float | None = None   # simulated s per wall s; None: as fast as possible
     logging_on: bool = True                # instantiate with loggingOn (FMU messages reach the report)
     profile: bool = False                  # time every FMI call of the step loop (CosimResult.step_profile)
+    initial_inputs: InitialInputs = InitialInputs.PROPAGATED   # see InitialInputs
 
     def __post_init__(self):
         object.__setattr__(self, "algorithm", Algorithm.parse(self.algorithm))
@@ -879,10 +892,15 @@ class CoSimulation:
                 for typ, (vrs, vals) in by_type.items():
                     set_(name, typ, vrs, vals, t)
                 callers[name]("fmi2EnterInitializationMode", t, inst.slave.enterInitializationMode)
+            zero = exp.initial_inputs is InitialInputs.ZERO
             for name in order:
-                apply_inputs(name, t)
+                if not zero:
+                    apply_inputs(name, t)
                 callers[name]("fmi2ExitInitializationMode", t, insts[name].slave.exitInitializationMode)
                 refresh_outputs(name, t)
+            if zero:   # the first step sees 0 on every connected input (the outputs read stay recorded)
+                for key in latest:
+                    latest[key] = {REAL: 0.0, INTEGER: 0, BOOLEAN: False}.get(key[1], "")
             for name in order:   # final propagation: inputs from FMUs later in the order
                 apply_inputs(name, t)
             try:
