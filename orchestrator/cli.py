@@ -1,7 +1,10 @@
 """Command line entry point ``auv-cosim`` (a stable contract: other tools call it).
 
-- ``auv-cosim build-fmus [--out DIR] [--force]`` -- build the five FMUs into DIR (missing/stale only)
+- ``auv-cosim build-fmus [--out DIR] [--force] [--scenario FILE]`` -- build the five FMUs into DIR
+  (missing/stale only); with a scenario, its parameters become the FMUs' start values
 - ``auv-cosim export-ssp [SCENARIO] OUT.ssp`` -- the AUV system as an SSP 1.0 archive
+- ``auv-cosim export-fmu [SCENARIO] OUT.fmu [--fmi 2|3] [--algorithm ...]`` -- the closed loop as one FMU
+- ``auv-cosim interop [SCENARIO] [--out DIR] [--duration S]`` -- the scenario in every importer installed
 - ``auv-cosim run [SCENARIO] [--algorithm gauss-seidel|jacobi] [--out DIR]`` -- co-simulate through
   the FMUs; writes DIR/results.csv, DIR/indices.json and plots
 - ``auv-cosim validate PATH`` -- check an FMU or an SSP archive
@@ -20,6 +23,7 @@ from auvcosim.models import sensors as sn
 from auvcosim.models.errors import ModelError
 from auvcosim.orchestrator.auv.auv_system import default_fmu_dir, ensure_fmus
 from auvcosim.orchestrator.auv.closed_loop import ControllerCase, MissionConfig, run_closed_loop
+from auvcosim.orchestrator.auv.interop import build_scenario_fmus, export_fmu, format_rows, interop
 from auvcosim.orchestrator.auv.runner import run_scenario, scenario_experiment, scenario_system
 from auvcosim.orchestrator.auv.scenario import Scenario, load_scenario
 from auvcosim.orchestrator.auv.sweep import add_sweep_arguments, sweep_command
@@ -80,6 +84,19 @@ def _load(args):
 
 
 def _cmd_build(args) -> int:
+    if args.scenario:
+        if not args.out:
+            print("auv-cosim: error: build-fmus --scenario needs --out DIR (the default folder holds the default "
+                  "build)", file=sys.stderr)
+            return 2
+        sc = load_scenario(args.scenario)
+        paths = build_scenario_fmus(sc, args.out, force=args.force)
+        skipped = sorted(sc.components)
+        print(f"scenario {sc.name!r}: its parameters are the start values of these FMUs"
+              + (f" (not built: {', '.join(skipped)}, swapped for the scenario's own FMUs)" if skipped else ""))
+        for name, path in paths.items():
+            print(f"{name}: {path}")
+        return 0
     out = args.out or default_fmu_dir()
     paths = ensure_fmus(out, force=args.force)
     for name, path in paths.items():
@@ -90,8 +107,35 @@ def _cmd_build(args) -> int:
 def _cmd_export(args) -> int:
     sc = _load(args)
     fmus = ensure_fmus(args.fmu_dir)
-    path = export_ssp(scenario_system(sc, fmus), scenario_experiment(sc), args.out)
-    print(f"wrote {path}")
+    path = export_ssp(scenario_system(sc, fmus), scenario_experiment(sc), args.out, name=sc.name)
+    print(f"wrote {path} (parameter set {sc.name!r} on every component)")
+    return 0
+
+
+def _cmd_export_fmu(args) -> int:
+    sc = _load(args)
+    alg = Algorithm.parse(args.algorithm) if args.algorithm else None
+    build = export_fmu(sc, args.out, fmi_version=args.fmi, algorithm=alg, fmu_dir=args.fmu_dir)
+    print(f"wrote {build.path}: scenario {sc.name!r}, FMI {args.fmi}, {(alg or sc.algorithm).value} "
+          f"(fmu-manipulation-toolbox {build.toolbox_version})")
+    for w in build.warnings:
+        print(f"  toolbox: {w}")
+    return 0
+
+
+def _cmd_interop(args) -> int:
+    sc = _load(args)
+    out = args.out or "interop"
+    print(f"scenario {sc.name!r} in every importer installed ({args.duration or sc.mission.duration:g} s):")
+    rows = interop(sc, out, duration=args.duration, fmu_dir=args.fmu_dir)
+    print(format_rows(rows))
+    print(f"written: {out}/interop.csv")
+    bad = [r.importer for r in rows if r.status == "failed"
+           or (r.max_rel_diff is not None and not r.max_rel_diff <= args.tolerance)]
+    if bad:
+        print(f"auv-cosim: {len(bad)} importer(s) failed or differ by more than {args.tolerance:g}: {bad}",
+              file=sys.stderr)
+        return 1
     return 0
 
 
@@ -199,7 +243,40 @@ def build_parser() -> argparse.ArgumentParser:
                                    "unless --force.")
     b.add_argument("--out", metavar="DIR", help="output folder (default: $AUVCOSIM_FMU_DIR or ~/.cache/auv-cosim/fmus)")
     b.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    b.add_argument("--scenario", metavar="FILE", help="build the FMUs with this scenario's parameters as their start "
+                   "values (in modelDescription.xml and in the FMUs' own defaults), so a host that sets no "
+                   "parameters runs the scenario; needs --out")
     b.set_defaults(func=_cmd_build)
+
+    e = sub.add_parser("export-fmu", help="the closed loop of a scenario as one FMU (FMU Container)",
+                       description="Export the scenario's system as an SSP archive and pack it into one "
+                                   "co-simulation FMU with fmu-manipulation-toolbox's FMU Container: outputs the "
+                                   "mission signals (true state, measurements, desired states, tau, theta^, "
+                                   "observer estimates), exposes the parameters worth tuning, starts from the "
+                                   "scenario's values. Without SCENARIO the default mission.")
+    e.add_argument("scenario", nargs="?", metavar="SCENARIO", help="scenario TOML file (default: the default mission)")
+    e.add_argument("out", metavar="OUT.fmu", help="FMU to write")
+    e.add_argument("--fmi", type=int, choices=[2, 3], default=2, help="FMI version of the container's own interface "
+                   "(the five FMUs inside stay FMI 2.0; default 2)")
+    e.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], help="how the container steps the FMUs: "
+                   "gauss-seidel (its sequential mode, causal order) or jacobi (its parallel mode); default: the "
+                   "scenario's")
+    e.add_argument("--fmu-dir", metavar="DIR", help="where the FMUs are built (default as for build-fmus)")
+    e.set_defaults(func=_cmd_export_fmu)
+
+    io = sub.add_parser("interop", help="run a scenario in every co-simulation importer installed and compare",
+                        description="Run one scenario in our Gauss-Seidel and Jacobi masters, libcosim, ecos and "
+                                    "fmpy.ssp (the exported SSP), and the closed loop as one FMU in fmpy, libcosim, "
+                                    "ecos and a plain C host; compare each with the reference run of matching "
+                                    "semantics; write DIR/interop.csv and print it. An importer that is not "
+                                    "installed is listed as skipped with its install command. Exit status 1 if "
+                                    "one fails or differs by more than --tolerance.")
+    io.add_argument("scenario", nargs="?", metavar="SCENARIO", help="scenario TOML file (default: the default mission)")
+    io.add_argument("--out", metavar="DIR", help="output folder (default: ./interop)")
+    io.add_argument("--duration", type=float, metavar="S", help="simulated time (default: the scenario's)")
+    io.add_argument("--tolerance", type=float, default=1e-9, help="largest relative difference accepted (default 1e-9)")
+    io.add_argument("--fmu-dir", metavar="DIR", help="where the FMUs are built (default as for build-fmus)")
+    io.set_defaults(func=_cmd_interop)
 
     for name, func, helptext in (("run", _cmd_run, "co-simulate a scenario through the five FMUs"),
                                  ("export-ssp", _cmd_export, "write the AUV system of a scenario as an SSP 1.0 archive")):

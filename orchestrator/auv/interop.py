@@ -261,7 +261,24 @@ def interop(sc: Scenario, out_dir, duration: float | None = None, fmu_dir=None, 
 
         timed(InteropRow(f"one FMU ({alg.value}) in C host", "gcc, LD_PRELOAD=libpython", label, rref,
                          note="Real outputs"), c_run, cmp)
-    assert n >= 1
+    # an FMI 3.0 container of the same five FMI 2.0 FMUs (the toolbox cannot expose their Booleans in FMI 3)
+    alg = sc.algorithm
+    fmu3 = out / f"closed_loop_{alg.value}_fmi3.fmu"
+    build3 = export_fmu(sc, fmu3, fmi_version=3, fmu_dir=fmu_dir)
+    ref3 = gs if alg is Algorithm.GAUSS_SEIDEL else jac
+    dropped = sorted(k for k in CONTAINER_OUTPUTS if any(f"'{k}'" in w for w in build3.warnings))
+    note3 = f"FMI 3.0 container; not exposed (Boolean): {', '.join(dropped)}" if dropped else "FMI 3.0 container"
+    names3 = [k for k in names if k not in dropped]
+    cmp3 = (lambda r: (max_rel_diff(ref3, r, short)[0], len(r["time"]) - 1))
+    label3 = (GS + " (sequential)") if alg is Algorithm.GAUSS_SEIDEL else (JAC + " (parallel)")
+    timed(InteropRow(f"one FMU FMI 3 ({alg.value}) in fmpy", f"{fmpy_version}; {tool}", label3,
+                     f"auv-cosim {alg.value}", note=note3), lambda: hosts.run_fmu_fmpy(fmu3, stop, h), cmp3)
+    timed(InteropRow(f"one FMU FMI 3 ({alg.value}) in ecos", hosts.host_version("ecospy") or "", label3,
+                     f"auv-cosim {alg.value}", note=note3),
+          lambda: hosts.run_fmu_ecos(fmu3, names3, ctypes_, stop, h), cmp3)
+    rows.append(InteropRow(f"one FMU FMI 3 ({alg.value}) in libcosim", hosts.host_version("libcosimpy") or "",
+                           label3, "", status="skipped",
+                           note="not run: libcosim loads FMI 2.0 FMUs (an FMI 3.0 one crashed the process here)"))
     _write(out, rows)
     return rows
 

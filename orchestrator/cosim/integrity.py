@@ -91,7 +91,7 @@ def check_fmu_integrity(path) -> list[str]:
 
     An empty list means consistent. The checks are described in the module docstring.
     """
-    from fmpy import platform, sharedLibraryExtension
+    from fmpy import platform, platform_tuple, sharedLibraryExtension
     from fmpy.model_description import read_model_description
 
     path = Path(path)
@@ -116,7 +116,8 @@ def check_fmu_integrity(path) -> list[str]:
         if md.coSimulation is None:
             return problems + [f"{label}: does not support co-simulation"]
         mi = md.coSimulation.modelIdentifier
-        binary = f"binaries/{platform}/{mi}{sharedLibraryExtension}"
+        folder = platform_tuple if str(md.fmiVersion).startswith("3") else platform  # FMI 3: x86_64-linux
+        binary = f"binaries/{folder}/{mi}{sharedLibraryExtension}"
         if not tree.has(binary) and not tree.has_dir("sources"):
             problems.append(f"{label}: no binary {binary} for this platform (modelIdentifier {mi!r}) and no sources")
         slave_module = None

@@ -1,5 +1,6 @@
 """Other importers get the scenario: the one-name SSP parameter set in ecos, scenario-built FMUs,
-the closed loop as one FMU (fmpy, libcosim, ecos, the plain C host) and the interop matrix."""
+the closed loop as one FMU, fmpy.ssp's semantics, and the interop matrix (every importer installed,
+the one-FMU form in fmpy, libcosim, ecos and the plain C host)."""
 from dataclasses import replace
 from pathlib import Path
 
@@ -144,28 +145,60 @@ def test_the_closed_loop_as_one_fmu_equals_our_master(scenario, built_fmus, tmp_
         assert not np.array_equal(tuned["tau_N"], ours["controller.tau_N"][:101])
 
 
-def test_the_one_fmu_form_in_libcosim_ecos_and_a_c_host(scenario, built_fmus, tmp_path):
-    _need("fmu_manipulation_toolbox")
-    from auvcosim.orchestrator.auv.interop import CONTAINER_OUTPUTS, export_fmu
+def test_fmpy_simulate_ssp_is_our_jacobi_master_with_zero_initial_inputs(scenario, built_fmus, tmp_path):
+    """fmpy's simulate_ssp: no propagation at initialisation, 0 on every connected input for the first
+    step, rows labelled with the time before the step -- reproduced bit for bit by
+    InitialInputs.ZERO; the default (propagated) Jacobi run differs."""
+    from auvcosim.orchestrator.cosim.foreign import fmpy_ssp_semantics, run_fmpy_ssp
 
-    sc = replace(scenario, algorithm=Algorithm.JACOBI, mission=replace(scenario.mission, duration=100.0))
-    build = export_fmu(sc, tmp_path / "loop.fmu", fmu_dir=built_fmus["plant"].parent)
-    ours = run_scenario(sc, fmu_dir=built_fmus["plant"].parent, plots=False).result
-    names = list(CONTAINER_OUTPUTS)
-    types = {n: read_interface(built_fmus[i])[1][v].type for n, (i, v) in CONTAINER_OUTPUTS.items()}
-    runs = {}
-    if hosts.host_version("libcosimpy"):
-        runs["libcosim"] = hosts.run_fmu_libcosim(build.path, names, types, 100.0, 0.5)
-    try:
-        runs["ecos"] = hosts.run_fmu_ecos(build.path, names, types, 100.0, 0.5)
-    except hosts.HostMissing:
-        pass
-    try:
-        runs["C host"] = hosts.run_fmu_c(build.path, names, 100.0, 0.5)
-    except hosts.HostMissing:
-        pass
-    if not runs:
-        pytest.skip("no other importer installed")
-    for host, theirs in runs.items():
-        np.testing.assert_allclose(theirs["time"], ours.time, rtol=0, atol=1e-9, err_msg=host)
-        _assert_bits(ours, theirs, key=lambda i, v: v, what=host)
+    sc = replace(scenario, algorithm=Algorithm.JACOBI, mission=replace(scenario.mission, duration=50.0))
+    system = scenario_system(sc, built_fmus)
+    exp = scenario_experiment(sc)
+    ssp = export_ssp(system, exp, tmp_path / "s.ssp", name=sc.name)
+    theirs = run_fmpy_ssp(ssp, 50.0, 0.5)
+    mine = fmpy_ssp_semantics(system, exp)
+    assert len(theirs) == 100 and theirs["time"][-1] == 49.5
+    np.testing.assert_array_equal(theirs["time"], mine["time"])
+    compared = 0
+    for name in mine:
+        if name != "time" and name in theirs.dtype.names:
+            np.testing.assert_array_equal(theirs[name], mine[name], err_msg=name)
+            compared += 1
+    assert compared >= 30
+    plain = CoSimulation(system).run(exp)
+    assert not np.array_equal(plain["plant.x"][1:], theirs["plant.x"])
+
+
+def test_cli_build_fmus_scenario_export_fmu_and_interop(built_fmus, tmp_path, monkeypatch, capsys):
+    import csv
+
+    from auvcosim.orchestrator.cli import main
+
+    monkeypatch.setenv("AUVCOSIM_FMU_DIR", str(built_fmus["plant"].parent))
+    assert main(["build-fmus", "--scenario", str(EXAMPLE)]) == 2           # needs its own folder
+    assert "needs --out" in capsys.readouterr().err
+    assert main(["export-fmu", str(EXAMPLE), str(tmp_path / "loop3.fmu"), "--fmi", "3"]) == 0
+    assert "FMI 3" in capsys.readouterr().out
+    assert main(["validate", str(tmp_path / "loop3.fmu")]) == 0
+    assert main(["interop", str(EXAMPLE), "--out", str(tmp_path / "io"), "--duration", "20"]) == 0
+    printed = capsys.readouterr().out
+    rows = list(csv.DictReader(open(tmp_path / "io" / "interop.csv")))
+    assert rows[0]["importer"] == "auv-cosim gauss-seidel" and rows[0]["reference"] == "in-process loop"
+    assert len(rows) == 16 and all(r["importer"] in printed for r in rows)
+    for r in rows:
+        if r["status"] == "ok":
+            assert r["steps"] == "40", r
+            assert r["max_rel_diff"] in ("", "0"), r      # every importer: bit for bit
+        else:
+            assert r["status"] == "skipped" and r["note"], r   # never failed; says why / how to install
+    ok = {r["importer"] for r in rows if r["status"] == "ok"}
+    assert {"auv-cosim jacobi", "fmpy.ssp (SSP)", "one FMU (gauss-seidel) in fmpy"} <= ok
+
+
+@pytest.mark.parametrize("verb", ["export-fmu", "interop"])
+def test_help_of_the_new_verbs(verb, capsys):
+    from auvcosim.orchestrator.cli import main
+
+    with pytest.raises(SystemExit) as info:
+        main([verb, "--help"])
+    assert info.value.code == 0 and "usage: auv-cosim" in capsys.readouterr().out
