@@ -19,6 +19,8 @@ Algorithms
 Initialisation: all instances enter initialisation mode; then, in causal order, each gets its
 connected inputs from upstream outputs and exits initialisation mode, so its outputs at t0 are
 valid for the next one. A final propagation sets every input before the first step.
+``Experiment(initial_inputs=InitialInputs.ZERO)`` instead propagates nothing during initialisation
+and starts every connected input at 0 (fmpy's ``simulate_ssp`` does that).
 
 Statuses: warning -> logged; discard -> the run stops cleanly (``status = 'discarded'``); error or
 fatal, or an exception -> the run stops and :class:`FMUCallError` names the FMU, time, call and the

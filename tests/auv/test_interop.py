@@ -174,6 +174,7 @@ def test_cli_build_fmus_scenario_export_fmu_and_interop(built_fmus, tmp_path, mo
 
     from auvcosim.orchestrator.cli import main
 
+    _need("fmu_manipulation_toolbox")
     monkeypatch.setenv("AUVCOSIM_FMU_DIR", str(built_fmus["plant"].parent))
     assert main(["build-fmus", "--scenario", str(EXAMPLE)]) == 2           # needs its own folder
     assert "needs --out" in capsys.readouterr().err
