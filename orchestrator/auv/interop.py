@@ -21,12 +21,14 @@ from pathlib import Path
 import numpy as np
 
 from auvcosim.fmus.build import FMUS_ROOT, build_fmu, is_stale
+from auvcosim.orchestrator.cosim import hosts
 from auvcosim.orchestrator.cosim.container import ContainerBuild, ContainerSpec, build_container
-from auvcosim.orchestrator.cosim.master import Algorithm, read_interface
+from auvcosim.orchestrator.cosim.foreign import fmpy_ssp_semantics, run_fmpy_ssp, run_libcosim
+from auvcosim.orchestrator.cosim.master import Algorithm, CoSimulation, read_interface
 from auvcosim.orchestrator.cosim.ssp import export_ssp, load_ssp
 
 from .auv_system import FMU_NAMES, SIGNAL_MAP, component_parameters, ensure_fmus
-from .closed_loop import SIGNALS
+from .closed_loop import SIGNALS, run_closed_loop
 from .runner import scenario_experiment, scenario_system
 from .scenario import Scenario
 
@@ -143,144 +145,152 @@ def interop(sc: Scenario, out_dir, duration: float | None = None, fmu_dir=None, 
     every Jacobi host with our Jacobi master, the one-FMU forms with our master of their algorithm,
     fmpy.ssp with our Jacobi master in its semantics (see :data:`FMPY_SSP`). Divergence bounds of
     the scenario are not applied (the other hosts have none)."""
-    from auvcosim.orchestrator.cosim import hosts
-    from auvcosim.orchestrator.cosim.foreign import fmpy_ssp_semantics, run_fmpy_ssp, run_libcosim
-    from auvcosim.orchestrator.cosim.master import CoSimulation
-
-    from .closed_loop import run_closed_loop
-
     if duration is not None:
         sc = replace(sc, mission=replace(sc.mission, duration=float(duration)))
-    sc = replace(sc, bounds={}, record=None)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    fmus = ensure_fmus(fmu_dir)
-    system, h, stop = scenario_system(sc, fmus), sc.mission.step, sc.mission.duration
-    rows: list[InteropRow] = []
-    refs: dict = {}
+    matrix = _Matrix(replace(sc, bounds={}, record=None), Path(out_dir), fmu_dir, progress)
+    if matrix.our_masters():
+        matrix.ssp_hosts()
+        matrix.one_fmu_hosts()
+    _write(matrix.out, matrix.rows)
+    return matrix.rows
 
-    def timed(row: InteropRow, run, compare):
-        """Run ``run()``; compare its result with ``compare(result) -> (diff, steps)``; append the row."""
+
+class _Matrix:
+    """The runs of :func:`interop`: one method per group of importers, one :meth:`row` per importer."""
+
+    def __init__(self, sc: Scenario, out: Path, fmu_dir, progress):
+        self.sc, self.out, self.fmu_dir, self.progress = sc, out, fmu_dir, progress
+        out.mkdir(parents=True, exist_ok=True)
+        self.fmus = ensure_fmus(fmu_dir)
+        self.system = scenario_system(sc, self.fmus)
+        self.h, self.stop = sc.mission.step, sc.mission.duration
+        self.signals = [SIGNAL_MAP[n] for n in SIGNALS[1:]]
+        self.full = [(f"{i}.{v}",) * 2 for i, v in self.signals]        # (reference key, host key)
+        self.types = {f"{i}.{v}": read_interface(self.fmus[i])[1][v].type for i, v in self.signals}
+        self.rows: list[InteropRow] = []
+        self.refs: dict = {}                                            # Algorithm -> our run's signals
+        self.c_host = None
+
+    def row(self, row: InteropRow, run, reference, keys) -> None:
+        """Run ``run()``, compare its signals ``keys`` with ``reference`` (a dict, a function giving one,
+        or None: not compared), append the row."""
         t0 = time.perf_counter()
         try:
             res = run()
             row.wall_s = time.perf_counter() - t0
-            row.max_rel_diff, row.steps = compare(res)
+            # rows t_0 .. t_n; fmpy.ssp has no row at t_0
+            row.steps = len(res["time"]) - (row.semantics != FMPY_SSP)
+            reference = reference() if callable(reference) else reference
+            if reference is not None:
+                row.max_rel_diff = max_rel_diff(reference, res, keys)[0]
         except hosts.HostMissing as exc:
             row.status, row.note = "skipped", f"install: {exc.install}"
         except Exception as exc:  # noqa: BLE001 -- a failing importer is a row of the matrix, not a crash
             row.status, row.note = "failed", f"{type(exc).__name__}: {exc}"[:300]
-        rows.append(row)
-        if progress:
-            progress(f"  {row.importer}: {row.status}" + (f", max rel. diff {row.max_rel_diff:.3g}"
-                                                           if row.max_rel_diff is not None else ""))
+        self.rows.append(row)
+        if self.progress:
+            diff = f", max rel. diff {row.max_rel_diff:.3g}" if row.max_rel_diff is not None else ""
+            self.progress(f"  {row.importer}: {row.status}{diff}")
 
-    signals = [SIGNAL_MAP[n] for n in SIGNALS[1:]]
-    full = [(f"{i}.{v}",) * 2 for i, v in signals]
-    ours_version = _version()
-    fmpy_version = hosts.host_version("fmpy") or "?"
+    def _ours(self, algorithm: Algorithm) -> dict:
+        res = CoSimulation(self.system).run(replace(scenario_experiment(self.sc), algorithm=algorithm))
+        if res.status != "ok":
+            raise RuntimeError(f"our {algorithm.value} run: {res.status}: {res.error}")
+        self.refs[algorithm] = res.as_dict()
+        return self.refs[algorithm]
 
-    # our two masters (the references)
-    mission = run_closed_loop(sc.mission) if not sc.components else None
-    for alg, label in ((Algorithm.GAUSS_SEIDEL, GS), (Algorithm.JACOBI, JAC)):
-        exp = replace(scenario_experiment(sc), algorithm=alg)
+    def our_masters(self) -> bool:
+        """Our two masters, the references of everything else; True if both ran."""
+        version = _version()
+        if self.sc.components:   # a swapped component: no in-process twin to compare with
+            inproc, ref = None, "(reference)"
+        else:
+            mission = run_closed_loop(self.sc.mission)
+            inproc = {f"{i}.{v}": mission[n] for n, (i, v) in zip(SIGNALS[1:], self.signals)}
+            ref = "in-process loop"
+        self.row(InteropRow("auv-cosim gauss-seidel", version, GS, ref),
+                 lambda: self._ours(Algorithm.GAUSS_SEIDEL), inproc, self.full)
+        self.row(InteropRow("auv-cosim jacobi", version, JAC, "(reference)"),
+                 lambda: self._ours(Algorithm.JACOBI), None, ())
+        return len(self.refs) == 2
 
-        def run(exp=exp):
-            res = CoSimulation(system).run(exp)
-            if res.status != "ok":
-                raise RuntimeError(f"our {exp.algorithm.value} run: {res.status}: {res.error}")
-            refs[exp.algorithm] = res.as_dict()
-            return res
+    def ssp_hosts(self) -> None:
+        """The exported SSP in libcosim, ecos and fmpy.ssp."""
+        sc, jac = self.sc, self.refs[Algorithm.JACOBI]
+        ssp = export_ssp(self.system, scenario_experiment(sc), self.out / "system.ssp", name=sc.name)
+        real_int = [(i, v) for i, v in self.signals if self.types[f"{i}.{v}"] != "Boolean"]
 
-        def compare(res, alg=alg):
-            if alg is Algorithm.GAUSS_SEIDEL and mission is not None:
-                sig = {f"{i}.{v}": mission[n] for n, (i, v) in zip(SIGNALS[1:], signals)}
-                return max_rel_diff(sig, refs[alg], full)[0], len(res.time) - 1
-            return None, len(res.time) - 1
+        def libcosim():
+            hosts.require("libcosimpy")
+            return run_libcosim(ssp, self.stop, self.h, real_int)
 
-        ref = "in-process loop" if alg is Algorithm.GAUSS_SEIDEL and mission is not None else "(reference)"
-        timed(InteropRow(f"auv-cosim {alg.value}", ours_version, label, ref), run, compare)
-    if Algorithm.JACOBI not in refs or Algorithm.GAUSS_SEIDEL not in refs:
-        _write(out, rows)
-        return rows
-    types = {f"{i}.{v}": read_interface(fmus[i])[1][v].type for i, v in signals}
-    jac, gs = refs[Algorithm.JACOBI], refs[Algorithm.GAUSS_SEIDEL]
-    n = int(round(stop / h))
+        self.row(InteropRow("libcosim (SSP)", hosts.host_version("libcosimpy") or "", JAC, "auv-cosim jacobi"),
+                 libcosim, jac, self.full)
+        self.row(InteropRow("ecos (SSP)", hosts.host_version("ecospy") or "", JAC, "auv-cosim jacobi",
+                            note=f"init(parameter_set={sc.name!r})"),
+                 lambda: hosts.run_ecos_ssp(ssp, self.signals, self.types, self.stop, self.h, sc.name), jac, self.full)
+        exp = replace(scenario_experiment(sc), algorithm=Algorithm.JACOBI)
+        self.row(InteropRow("fmpy.ssp (SSP)", hosts.host_version("fmpy") or "?", FMPY_SSP,
+                            "auv-cosim jacobi, fmpy.ssp semantics",
+                            note="parameters passed as parameter_set (it ignores the SSD's bindings)"),
+                 lambda: _as_dict(run_fmpy_ssp(ssp, self.stop, self.h)), lambda: fmpy_ssp_semantics(self.system, exp),
+                 self.full)
 
-    # the exported SSP in other masters
-    ssp = export_ssp(system, scenario_experiment(sc), out / "system.ssp", name=sc.name)
-    real_int = [(i, v) for i, v in signals if types[f"{i}.{v}"] != "Boolean"]
-    timed(InteropRow("libcosim (SSP)", hosts.host_version("libcosimpy") or "", JAC, "auv-cosim jacobi"),
-          lambda: (hosts._need("libcosimpy"), run_libcosim(ssp, stop, h, real_int))[1],
-          lambda r: (max_rel_diff(jac, r, full)[0], len(r["time"]) - 1))
-    timed(InteropRow("ecos (SSP)", hosts.host_version("ecospy") or "", JAC, "auv-cosim jacobi",
-                     note=f"init(parameter_set={sc.name!r})"),
-          lambda: hosts.run_ecos_ssp(ssp, signals, types, stop, h, sc.name),
-          lambda r: (max_rel_diff(jac, r, full)[0], len(r["time"]) - 1))
+    def one_fmu_hosts(self) -> None:
+        """The closed loop as one FMU (both algorithms; FMI 3 for the scenario's) in every host."""
+        toolbox = hosts.host_version("fmu_manipulation_toolbox")
+        if toolbox is None:
+            for host in ("fmpy", "libcosim", "ecos", "C host"):
+                self.rows.append(InteropRow(f"one FMU in {host}", "", "", "", status="skipped",
+                                            note=f"install: {hosts.INSTALL['fmu_manipulation_toolbox']}"))
+            return
+        sc, stop, h = self.sc, self.stop, self.h
+        keys = [(f"{i}.{v}", k) for k, (i, v) in CONTAINER_OUTPUTS.items()]
+        types = {k: self.types[f"{i}.{v}"] for k, (i, v) in CONTAINER_OUTPUTS.items()}
+        fmpy_version = f"{hosts.host_version('fmpy')}; fmu-manipulation-toolbox {toolbox}"
+        for alg in (Algorithm.GAUSS_SEIDEL, Algorithm.JACOBI):
+            fmu = self.out / f"closed_loop_{alg.value}.fmu"
+            export_fmu(replace(sc, algorithm=alg), fmu, fmu_dir=self.fmu_dir)
+            label, ref, rname = _container_semantics(alg), self.refs[alg], f"auv-cosim {alg.value}"
+            names = list(CONTAINER_OUTPUTS)
+            self.row(InteropRow(f"one FMU ({alg.value}) in fmpy", fmpy_version, label, rname),
+                     lambda: hosts.run_fmu_fmpy(fmu, stop, h), ref, keys)
+            self.row(InteropRow(f"one FMU ({alg.value}) in libcosim", hosts.host_version("libcosimpy") or "", label,
+                                rname), lambda: hosts.run_fmu_libcosim(fmu, names, types, stop, h), ref, keys)
+            self.row(InteropRow(f"one FMU ({alg.value}) in ecos", hosts.host_version("ecospy") or "", label, rname),
+                     lambda: hosts.run_fmu_ecos(fmu, names, types, stop, h), ref, keys)
+            self.row(InteropRow(f"one FMU ({alg.value}) in C host", "gcc, LD_PRELOAD=libpython", label, rname,
+                                note="Real outputs"), lambda: hosts.run_fmu_c(fmu, names, stop, h, exe=self._c_host()),
+                     ref, keys)
+        # an FMI 3.0 container of the same five FMI 2.0 FMUs (the toolbox cannot expose their Booleans there)
+        alg = sc.algorithm
+        fmu3 = self.out / f"closed_loop_{alg.value}_fmi3.fmu"
+        build3 = export_fmu(sc, fmu3, fmi_version=3, fmu_dir=self.fmu_dir)
+        dropped = sorted(k for k in CONTAINER_OUTPUTS if any(f"'{k}'" in w for w in build3.warnings))
+        note = "FMI 3.0 container" + (f"; not exposed (Boolean): {', '.join(dropped)}" if dropped else "")
+        names3 = [k for k in CONTAINER_OUTPUTS if k not in dropped]
+        label, ref, rname = _container_semantics(alg), self.refs[alg], f"auv-cosim {alg.value}"
+        self.row(InteropRow(f"one FMU FMI 3 ({alg.value}) in fmpy", fmpy_version, label, rname, note=note),
+                 lambda: hosts.run_fmu_fmpy(fmu3, stop, h), ref, keys)
+        self.row(InteropRow(f"one FMU FMI 3 ({alg.value}) in ecos", hosts.host_version("ecospy") or "", label, rname,
+                            note=note), lambda: hosts.run_fmu_ecos(fmu3, names3, types, stop, h), ref, keys)
+        self.rows.append(InteropRow(f"one FMU FMI 3 ({alg.value}) in libcosim", hosts.host_version("libcosimpy") or "",
+                                    label, "", status="skipped",
+                                    note="not run: libcosim loads FMI 2.0 FMUs (an FMI 3.0 one crashed the process "
+                                         "here)"))
 
-    def fmpy_ssp_compare(r):
-        ref = refs.get("fmpy-ssp")
-        if ref is None:
-            exp = replace(scenario_experiment(sc), algorithm=Algorithm.JACOBI)
-            ref = refs["fmpy-ssp"] = fmpy_ssp_semantics(system, exp)
-        return max_rel_diff(ref, {k: r[k] for k in r.dtype.names}, full)[0], len(r)
+    def _c_host(self):
+        if self.c_host is None:
+            self.c_host = hosts.compile_c_host(self.out)
+        return self.c_host
 
-    timed(InteropRow("fmpy.ssp (SSP)", fmpy_version, FMPY_SSP, "auv-cosim jacobi, fmpy.ssp semantics",
-                     note="parameters passed as parameter_set (it ignores the SSD's bindings)"),
-          lambda: run_fmpy_ssp(ssp, stop, h), fmpy_ssp_compare)
 
-    # the closed loop as one FMU
-    if hosts.host_version("fmu_manipulation_toolbox") is None:
-        for host in ("fmpy", "libcosim", "ecos", "C host"):
-            rows.append(InteropRow(f"one FMU in {host}", "", "", "", status="skipped",
-                                   note=f"install: {hosts.INSTALL['fmu_manipulation_toolbox']}"))
-        _write(out, rows)
-        return rows
-    names = list(CONTAINER_OUTPUTS)
-    ctypes_ = {k: types[f"{i}.{v}"] for k, (i, v) in CONTAINER_OUTPUTS.items()}
-    short = [(f"{i}.{v}", k) for k, (i, v) in CONTAINER_OUTPUTS.items()]
-    tool = f"fmu-manipulation-toolbox {hosts.host_version('fmu_manipulation_toolbox')}"
-    exe = None
-    for alg, label, ref in ((Algorithm.GAUSS_SEIDEL, GS + " (sequential)", gs), (Algorithm.JACOBI, JAC + " (parallel)", jac)):
-        fmu = out / f"closed_loop_{alg.value}.fmu"
-        export_fmu(replace(sc, algorithm=alg), fmu, fmu_dir=fmu_dir)
-        cmp = (lambda r, ref=ref: (max_rel_diff(ref, r, short)[0], len(r["time"]) - 1))
-        rref = f"auv-cosim {alg.value}"
-        timed(InteropRow(f"one FMU ({alg.value}) in fmpy", f"{fmpy_version}; {tool}", label, rref),
-              lambda fmu=fmu: hosts.run_fmu_fmpy(fmu, stop, h), cmp)
-        timed(InteropRow(f"one FMU ({alg.value}) in libcosim", hosts.host_version("libcosimpy") or "", label, rref),
-              lambda fmu=fmu: hosts.run_fmu_libcosim(fmu, names, ctypes_, stop, h), cmp)
-        timed(InteropRow(f"one FMU ({alg.value}) in ecos", hosts.host_version("ecospy") or "", label, rref),
-              lambda fmu=fmu: hosts.run_fmu_ecos(fmu, names, ctypes_, stop, h), cmp)
+def _container_semantics(alg: Algorithm) -> str:
+    return GS + " (sequential)" if alg is Algorithm.GAUSS_SEIDEL else JAC + " (parallel)"
 
-        def c_run(fmu=fmu):
-            nonlocal exe
-            if exe is None:
-                exe = hosts.compile_c_host(out)
-            return hosts.run_fmu_c(fmu, names, stop, h, exe=exe)
 
-        timed(InteropRow(f"one FMU ({alg.value}) in C host", "gcc, LD_PRELOAD=libpython", label, rref,
-                         note="Real outputs"), c_run, cmp)
-    # an FMI 3.0 container of the same five FMI 2.0 FMUs (the toolbox cannot expose their Booleans in FMI 3)
-    alg = sc.algorithm
-    fmu3 = out / f"closed_loop_{alg.value}_fmi3.fmu"
-    build3 = export_fmu(sc, fmu3, fmi_version=3, fmu_dir=fmu_dir)
-    ref3 = gs if alg is Algorithm.GAUSS_SEIDEL else jac
-    dropped = sorted(k for k in CONTAINER_OUTPUTS if any(f"'{k}'" in w for w in build3.warnings))
-    note3 = f"FMI 3.0 container; not exposed (Boolean): {', '.join(dropped)}" if dropped else "FMI 3.0 container"
-    names3 = [k for k in names if k not in dropped]
-    cmp3 = (lambda r: (max_rel_diff(ref3, r, short)[0], len(r["time"]) - 1))
-    label3 = (GS + " (sequential)") if alg is Algorithm.GAUSS_SEIDEL else (JAC + " (parallel)")
-    timed(InteropRow(f"one FMU FMI 3 ({alg.value}) in fmpy", f"{fmpy_version}; {tool}", label3,
-                     f"auv-cosim {alg.value}", note=note3), lambda: hosts.run_fmu_fmpy(fmu3, stop, h), cmp3)
-    timed(InteropRow(f"one FMU FMI 3 ({alg.value}) in ecos", hosts.host_version("ecospy") or "", label3,
-                     f"auv-cosim {alg.value}", note=note3),
-          lambda: hosts.run_fmu_ecos(fmu3, names3, ctypes_, stop, h), cmp3)
-    rows.append(InteropRow(f"one FMU FMI 3 ({alg.value}) in libcosim", hosts.host_version("libcosimpy") or "",
-                           label3, "", status="skipped",
-                           note="not run: libcosim loads FMI 2.0 FMUs (an FMI 3.0 one crashed the process here)"))
-    _write(out, rows)
-    return rows
+def _as_dict(structured) -> dict:
+    return {name: structured[name] for name in structured.dtype.names}
 
 
 def _version() -> str:

@@ -61,8 +61,11 @@ def host_version(module: str) -> str | None:
         return "?"
 
 
-def _need(module: str):
-    if importlib.util.find_spec(module) is None:
+def require(module: str) -> None:
+    """Raise :class:`HostMissing` (with the install command) unless importer ``module`` can be used."""
+    if module == "ecospy":
+        _ecos()
+    elif importlib.util.find_spec(module) is None:
         raise HostMissing(module, INSTALL[module])
 
 
@@ -71,7 +74,8 @@ def _steps(stop_time: float, step_size: float, start_time: float = 0.0) -> int:
 
 
 def _ecos():
-    _need("ecospy")
+    if importlib.util.find_spec("ecospy") is None:
+        raise HostMissing("ecospy", INSTALL["ecospy"])
     try:
         import ecospy
     except OSError as exc:   # the engine's shared library needs libtbb.so.12
@@ -143,7 +147,7 @@ def run_fmu_fmpy(fmu_path, stop_time: float, step_size: float, start_values=None
 
 def run_fmu_libcosim(fmu_path, variables, types, stop_time: float, step_size: float) -> dict:
     """Run one co-simulation FMU (no inputs) in libcosim; ``variables`` are its variable names."""
-    _need("libcosimpy")
+    require("libcosimpy")
     from libcosimpy.CosimEnums import CosimVariableType
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level

@@ -19,10 +19,7 @@ EXAMPLE = Path(__file__).resolve().parents[2] / "docs" / "examples" / "dcal_nois
 def _need(module):
     """Skip (with the install command) when an importer is missing -- CI installs every one."""
     try:
-        if module == "ecospy":
-            hosts._ecos()
-        elif hosts.host_version(module) is None:
-            raise hosts.HostMissing(module, hosts.INSTALL[module])
+        hosts.require(module)
     except hosts.HostMissing as exc:
         pytest.skip(str(exc))
 
