@@ -20,7 +20,6 @@ from pathlib import Path
 
 import numpy as np
 
-from auvcosim.fmus.build import FMUS_ROOT, build_fmu, is_stale
 from auvcosim.orchestrator.cosim import hosts
 from auvcosim.orchestrator.cosim.container import ContainerBuild, ContainerSpec, build_container
 from auvcosim.orchestrator.cosim.foreign import fmpy_ssp_semantics, run_fmpy_ssp, run_libcosim
@@ -80,6 +79,9 @@ def build_scenario_fmus(sc: Scenario, out_dir, force: bool = False) -> dict:
     """Build the FMUs of ``sc`` with the scenario's parameters as their start values (in
     modelDescription.xml and in the slaves' own defaults) into ``out_dir``, missing or stale ones
     only; returns {name: path}. A component the scenario swaps for its own FMU is not built."""
+    # lazy, like ensure_fmus: pythonfmu's builder stays out of processes that only run FMUs
+    from auvcosim.fmus.build import FMUS_ROOT, build_fmu, is_stale
+
     params = component_parameters(sc.mission)
     out_dir = Path(out_dir)
     paths = {}

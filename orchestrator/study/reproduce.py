@@ -19,17 +19,20 @@ import numpy as np
 
 from auvcosim.models import controllers as ctl
 from auvcosim.models import sensors as sn
+from auvcosim.models.indices import INDEX_NAMES, INDEX_UNITS
 from auvcosim.models.kinematics import wrap_angle
-from auvcosim.models.params import PAPER, PARAMETER_SETS, THETA_NAMES, parameter_set
+from auvcosim.models.params import PAPER, PARAMETER_SET_NAMES, THETA_NAMES, parameter_set
 from auvcosim.orchestrator.auv.auv_system import auv_system, ensure_fmus, run_cosim
 from auvcosim.orchestrator.auv.closed_loop import ControllerCase, MissionConfig, mission_indices
 from auvcosim.orchestrator.auv.plots import _plt  # the project's one matplotlib set-up (Agg)
-from auvcosim.orchestrator.auv.sweep import _pool
+from auvcosim.orchestrator.cosim.errors import DivergenceError
 from auvcosim.orchestrator.cosim.master import Component, Connection, CoSimulation, Experiment, System
+from auvcosim.orchestrator.cosim.pool import run_pool
 
 from . import drift
 
-#: The paper's Tables 1-2 (PAPER-NOTES), rows J_uv, J_r, J_psi, J_tau; columns in CASES order.
+#: The paper's Tables 1-2, rows J_uv, J_r, J_psi, J_tau; columns in CASES order (the scan scrambles the row
+#: labels: docs/paper-notes.md, "Tables 1 and 2").
 PAPER_TABLE1 = {
     "J_uv": (0.0011, 3.9892e-8, 0.0011, 6.5414e-6),
     "J_r": (0.0003, 9.5260e-6, 0.0003, 1.3727e-5),
@@ -45,17 +48,29 @@ PAPER_TABLE2 = {
 CASES = (ControllerCase.ASB_ADAPTIVE, ControllerCase.ASB_PERFECT, ControllerCase.DCAL_ADAPTIVE,
          ControllerCase.DCAL_PERFECT)
 COLUMNS = ("ASB adaptive", "ASB perfect", "DCAL adaptive", "DCAL perfect")
-ROWS = ("J_uv", "J_r", "J_psi", "J_tau")
-UNITS = {"J_uv": "(m/s)^2", "J_r": "(deg/s)^2", "J_psi": "deg^2", "J_tau": "1e6 N^2"}
+ROWS = INDEX_NAMES                       # the table rows are the indices of models/indices.py
+UNITS = dict(zip(INDEX_NAMES, INDEX_UNITS))
 
 
 @dataclass(frozen=True)
 class Job:
-    """One co-simulation run: a label, the mission, divergence bounds {(inst, var): bound}."""
+    """One co-simulation run: a label, the mission, divergence bounds ((inst, var, bound), ...).
+
+    ``parameter_set``, ``kind`` (``t1``, ``t2``, ``t1deg``, ``t2deg``, ``mc``, ``long``, ``t1mod``,
+    ``t2mod``, ``obsloop``) and ``variant`` say what the job is; the label is made from them
+    (:meth:`of`) and is only the job's key in the results."""
 
     label: str
     mission: MissionConfig
     bounds: tuple = ()          # ((instance, variable, bound), ...)
+    parameter_set: str = "paper"
+    kind: str = ""
+    variant: tuple = ()
+
+    @classmethod
+    def of(cls, parameter_set: str, kind: str, variant: tuple, mission: MissionConfig, bounds: tuple = ()) -> "Job":
+        label = "/".join((parameter_set, kind) + tuple(str(v) for v in variant))
+        return cls(label, mission, bounds, parameter_set, kind, tuple(variant))
 
 
 @dataclass
@@ -66,11 +81,16 @@ class JobResult:
     signals: dict
     error: str = ""
     wall_time: float = 0.0
+    stop: tuple = ()             # a divergence: (instance, variable, bound or None), read from the error
+    parameter_set: str = "paper"
 
 
 def _run_job(job: Job, fmus: dict) -> JobResult:
     res, raw = run_cosim(job.mission, fmus, bounds={(i, v): b for i, v, b in job.bounds})
-    return JobResult(job.label, raw.status, res.indices, res.signals, str(raw.error or ""), raw.wall_time)
+    err = raw.error
+    stop = (err.instance, err.variable, err.bound) if isinstance(err, DivergenceError) else ()
+    return JobResult(job.label, raw.status, res.indices, res.signals, str(err or ""), raw.wall_time, stop,
+                     job.parameter_set)
 
 
 def _run_job_task(task) -> JobResult:
@@ -79,18 +99,19 @@ def _run_job_task(task) -> JobResult:
     try:
         return _run_job(job, fmus)
     except Exception as exc:  # noqa: BLE001 -- reported as the job's result, the other jobs go on
-        return JobResult(job.label, "error", {}, {}, f"{type(exc).__name__}: {exc}")
+        return JobResult(job.label, "error", {}, {}, f"{type(exc).__name__}: {exc}", parameter_set=job.parameter_set)
 
 
 def _job_died(task, proc) -> JobResult:
     return JobResult(task[0].label, "worker-died", {}, {},
-                     f"the worker process died while running this job (exit code {proc.exitcode})")
+                     f"the worker process died while running this job (exit code {proc.exitcode})",
+                     parameter_set=task[0].parameter_set)
 
 
 def run_jobs(jobs, fmu_dir, workers: int | None = None, progress=None) -> dict:
     """Run ``jobs`` through the FMUs; returns {label: JobResult} (order-independent and identical to a
     serial run: every job is deterministic given its mission). With more than one worker they run on
-    the sweep's process pool (``sweep._pool``: each worker extracts the FMUs once, a worker that dies
+    the core's process pool (``cosim.pool.run_pool``: each worker extracts the FMUs once, a worker that dies
     is replaced and only the job it was running is reported, as ``worker-died``)."""
 
     workers = workers or min(len(jobs), os.cpu_count() or 1)
@@ -108,7 +129,7 @@ def run_jobs(jobs, fmu_dir, workers: int | None = None, progress=None) -> dict:
         for job in jobs:
             on_result(_run_job_task((job, fmus)))
         return out
-    _pool([(job, fmus) for job in jobs], on_result, workers, run=_run_job_task, died=_job_died)
+    run_pool([(job, fmus) for job in jobs], on_result, workers, run=_run_job_task, died=_job_died)
     return out
 
 
@@ -132,18 +153,23 @@ def paper_scenario(parameter_set: str = "paper", **changes) -> MissionConfig:
 
     u_c = 1.5 m/s and v_c = 0.33 m/s: the commanded sway gives the Munk moment and sway damping that
     put J_tau at the paper's level (about 4e6); DCAL stays stable (2 m/s surge alone can destabilise
-    it, PAPER-NOTES). rho0 = 30 m: the smallest radius that does not make the crabbing vehicle circle
-    a way-point. Start on the cruise condition (no start-up transient: the paper's ASB perfect
-    J_uv = 4e-8 rules one out). Adaptive cases start from theta^(0) = 0.8 theta (a 20 % prior error).
+    it: docs/paper-notes.md, "What is not reproduced"). rho0 = 30 m: the smallest radius that does
+    not make the crabbing vehicle circle a way-point. Start on the cruise condition (no start-up
+    transient: the paper's ASB perfect J_uv = 4e-8 rules one out). Adaptive cases start from
+    theta^(0) = 0.8 theta (a 20 % prior error).
     """
     base = MissionConfig(parameter_set=parameter_set, waypoints=WAYPOINTS, u_c=1.5, v_c=0.33, rho0=30.0,
                          initial_state=(0.0, 0.0, 0.0, 1.5, 0.33, 0.0), theta0_factor=0.8)
     return replace(base, **changes)
 
 
+#: The (instance, variable) whose bound marks "par. drift".
+DRIFT_VARIABLE = ("controller", "theta_hat[3]")
+
+
 def _drift_bounds(mission: MissionConfig) -> tuple:
     th = mission.vehicle().theta
-    return (("controller", "theta_hat[3]", DRIFT_FACTOR * th[2]),)
+    return ((*DRIFT_VARIABLE, DRIFT_FACTOR * th[2]),)
 
 
 def _case(mission: MissionConfig, case: ControllerCase, gamma=None) -> MissionConfig:
@@ -155,7 +181,7 @@ def _case(mission: MissionConfig, case: ControllerCase, gamma=None) -> MissionCo
 
 @dataclass(frozen=True)
 class ReproduceConfig:
-    parameter_sets: tuple = ("paper", "healey_lienard")
+    parameter_sets: tuple = PARAMETER_SET_NAMES
     seeds: int = 20                 # Monte Carlo seeds for Table 2's confidence intervals
     workers: int | None = None      # process pool size (default: CPU count)
     long_horizon: float = 2000.0    # the drift / modification runs
@@ -170,15 +196,15 @@ def build_jobs(cfg: ReproduceConfig) -> list[Job]:
         base = paper_scenario(ps)
         for case in CASES:
             tag = case.name.lower()
-            jobs.append(Job(f"{ps}/t1/{tag}", _case(base, case), _drift_bounds(base)))
-            jobs.append(Job(f"{ps}/t2/{tag}", _case(replace(base, sensors=noise), case), _drift_bounds(base)))
-            jobs.append(Job(f"{ps}/t1deg/{tag}", _case(base, case, GAMMA_DEG), _drift_bounds(base)))
-            jobs.append(Job(f"{ps}/t2deg/{tag}", _case(replace(base, sensors=noise), case, GAMMA_DEG),
+            jobs.append(Job.of(ps, "t1", (tag,), _case(base, case), _drift_bounds(base)))
+            jobs.append(Job.of(ps, "t2", (tag,), _case(replace(base, sensors=noise), case), _drift_bounds(base)))
+            jobs.append(Job.of(ps, "t1deg", (tag,), _case(base, case, GAMMA_DEG), _drift_bounds(base)))
+            jobs.append(Job.of(ps, "t2deg", (tag,), _case(replace(base, sensors=noise), case, GAMMA_DEG),
                             _drift_bounds(base)))
     base = paper_scenario("paper")
     for seed in range(cfg.seeds):
         for case in CASES:
-            jobs.append(Job(f"paper/mc/{case.name.lower()}/{seed}",
+            jobs.append(Job.of("paper", "mc", (case.name.lower(), seed),
                             _case(replace(base, sensors=replace(noise, seed=seed)), case), _drift_bounds(base)))
     long = replace(base, sensors=noise, duration=cfg.long_horizon)
     th0 = tuple(0.8 * base.vehicle().theta)
@@ -186,17 +212,18 @@ def build_jobs(cfg: ReproduceConfig) -> list[Job]:
         for law in ("asb", "dcal"):
             ctrl = ctl.ControllerConfig(law=law, Gamma=GAMMA_DEG, modification=mod, mod_gain=gain,
                                         theta_bar=th0 if mod != "none" else None)
-            jobs.append(Job(f"paper/long/{law}/{mod}", replace(long, controller=ctrl)))
+            jobs.append(Job.of("paper", "long", (law, mod), replace(long, controller=ctrl)))
     for mod, gain in (("sigma", 1e-6), ("e1", 1e-4)):
         ctrl = ctl.ControllerConfig(law="asb", Gamma=GAMMA_DEG, modification=mod, mod_gain=gain, theta_bar=th0)
-        jobs.append(Job(f"paper/t1mod/{mod}", replace(base, controller=ctrl)))
-        jobs.append(Job(f"paper/t2mod/{mod}", replace(base, controller=ctrl, sensors=noise)))
+        jobs.append(Job.of("paper", "t1mod", (mod,), replace(base, controller=ctrl)))
+        jobs.append(Job.of("paper", "t2mod", (mod,), replace(base, controller=ctrl, sensors=noise)))
     pos_noise = replace(noise, bound_x=1.0, bound_y=1.0)
     for case in (ControllerCase.DCAL_ADAPTIVE, ControllerCase.DCAL_PERFECT):
         for kind in ("nonlinear", "kalman"):
-            jobs.append(Job(f"paper/obsloop/{kind}/{case.name.lower()}",
+            jobs.append(Job.of("paper", "obsloop", (kind, case.name.lower()),
                             _case(replace(base, sensors=pos_noise, observer=kind, use_observer=True), case)))
-        jobs.append(Job(f"paper/obsloop/measured/{case.name.lower()}", _case(replace(base, sensors=pos_noise), case)))
+        jobs.append(Job.of("paper", "obsloop", ("measured", case.name.lower()),
+                               _case(replace(base, sensors=pos_noise), case)))
     if cfg.duration is not None:
         jobs = [replace(j, mission=replace(j.mission, duration=min(j.mission.duration, cfg.duration))) for j in jobs]
     return jobs
@@ -208,7 +235,7 @@ def build_jobs(cfg: ReproduceConfig) -> list[Job]:
 
 def _is_drift(res: JobResult) -> bool:
     """Stopped by the "par. drift" bound on theta^3 (not by another divergence, e.g. a NaN)."""
-    return res.status == "diverged" and "theta_hat[3]" in res.error and "exceeds its bound" in res.error
+    return res.status == "diverged" and res.stop[:2] == DRIFT_VARIABLE and res.stop[2] is not None
 
 
 def _status_cell(res: JobResult) -> str:
@@ -402,7 +429,7 @@ def fig_theta(results: dict, labels: dict, path: Path, title: str, mark=(3, 6)) 
         res = results[label]
         if not res.signals:
             continue   # the run failed: it is listed under "Runs that failed"
-        th = parameter_set(res_parameter_set(label)).theta
+        th = parameter_set(res.parameter_set).theta
         t = res.signals["t"]
         for i, a in enumerate(axs.flat):
             a.plot(t, res.signals[f"theta_hat{i + 1}"] / th[i], label=name)
@@ -416,10 +443,6 @@ def fig_theta(results: dict, labels: dict, path: Path, title: str, mark=(3, 6)) 
     fig.suptitle(title)
     fig.savefig(path, dpi=100, bbox_inches="tight")
     plt.close(fig)
-
-
-def res_parameter_set(label: str) -> str:
-    return label.split("/")[0]
 
 
 def fig6(results: dict, path: Path) -> None:
@@ -582,7 +605,7 @@ def reproduce(out_dir, cfg: ReproduceConfig = ReproduceConfig(), fmu_dir=None, p
     for label in ("paper/t1mod/sigma", "paper/t1mod/e1", "paper/t2mod/sigma", "paper/t2mod/e1"):
         r = results[label]
         summary.setdefault("modifications", {})[label] = {"status": r.status, "indices": r.indices}
-    for label in [j.label for j in jobs if "/obsloop/" in j.label or "/long/" in j.label]:
+    for label in [j.label for j in jobs if j.kind in ("obsloop", "long")]:
         r = results[label]
         summary.setdefault("extra", {})[label] = {"status": r.status, "indices": r.indices, "error": r.error,
                                                    "theta3_final": float(r.signals["theta_hat3"][-1]) if r.signals else None,
@@ -592,7 +615,7 @@ def reproduce(out_dir, cfg: ReproduceConfig = ReproduceConfig(), fmu_dir=None, p
     _figures(results, obs, out)
     summary["wall_time_s"] = time.perf_counter() - t0
     (out / "results.json").write_text(json.dumps(summary, indent=2, default=float))
-    (out / "report.md").write_text(render_report(summary, cfg))
+    (out / "report.md").write_text(render_report(summary, cfg, {j.label: j for j in jobs}))
     return summary
 
 
@@ -655,7 +678,7 @@ def _num(cell):
         return None
 
 
-def _claims(s: dict) -> list[str]:
+def _claims(s: dict, jobs: dict) -> list[str]:
     t1, t2, t2d = s["tables"]["paper/t1"], s["tables"]["paper/t2"], s["tables"]["paper/t2deg"]
     lines = []
     ratios = {row: (_num(t1[row][0]), _num(t1[row][2])) for row in ROWS}
@@ -698,8 +721,9 @@ def _claims(s: dict) -> list[str]:
     if mods:
         parts = []
         for label, v in mods.items():
-            name = label.split("/")[-1]
-            noise = "noise" if "t2mod" in label else "no noise"
+            job = jobs[label]
+            name = job.variant[-1]
+            noise = "noise" if job.kind == "t2mod" else "no noise"
             parts.append(f"{name} ({noise}): {v['status']}, J_psi {v['indices'].get('J_psi', float('nan')):.4g}")
         base_nn, base_n = s["tables"]["paper/t1deg"]["J_psi"][0], t2d["J_psi"][0]
         lines.append("4. **sigma- and e1-modification** (yaw gains in degree units, theta_bar = theta^(0)): "
@@ -717,13 +741,13 @@ def _claims(s: dict) -> list[str]:
     return lines
 
 
-def render_report(s: dict, cfg: ReproduceConfig) -> str:
+def render_report(s: dict, cfg: ReproduceConfig, jobs: dict) -> str:
     base = paper_scenario()
     L = ["# Reproduction of Fossen & Fjellstad, *Robust adaptive control of underwater vehicles*",
          "",
          f"Produced by `auv-cosim reproduce` in {s['wall_time_s']:.1f} s ({s['jobs']} co-simulation runs of the five "
          "FMUs, Gauss-Seidel master at 2 Hz, on a process pool; the drift-rate analysis in-process). Every number "
-         "below is computed by that command; the paper's values are transcribed from PAPER-NOTES.",
+         "below is computed by that command; the paper's values are transcribed in docs/paper-notes.md (\"Tables 1 and 2\").",
          "",
          "## Scenario (the paper does not state these)",
          "",
@@ -763,7 +787,7 @@ def render_report(s: dict, cfg: ReproduceConfig) -> str:
           markdown_table(s["tables"]["paper/t2_measured"], PAPER_TABLE2)]
     L += [f"## Table 2 over {cfg.seeds} noise seeds (mean ± 95 % confidence half-width), `paper` set", "",
           markdown_table(s["tables"]["paper/mc"], None), "", "## The claims, measured", ""]
-    L += _claims(s)
+    L += _claims(s, jobs)
     L += ["", f"### Drift rate of theta^3 and theta^6 (straight cruise at 1 m/s, theta^(0) = theta, {cfg.drift_seeds} seeds "
           f"× {min(200.0, cfg.duration or 200.0):g} s)", "",
           "Predicted = the mean of (48) given the noise law and the closed loop's error moments (orchestrator/study/drift.py); "
@@ -777,17 +801,18 @@ def render_report(s: dict, cfg: ReproduceConfig) -> str:
 
     L += ["", f"Units: kg m^2/s (theta3, per second of drift: kg m^2 per s) and kg m^2/s^2 (theta6). Compare with "
           f"the parameters themselves, theta3 = {PAPER.theta[2]:.0f} kg m^2 and theta6 = {PAPER.theta[5]:.0f} kg m^2/s: at "
-          "Gamma = 100 the drift over 400 s is invisible, as PAPER-NOTES warns.", ""]
+          "Gamma = 100 the drift over 400 s is invisible, as docs/paper-notes.md warns (\"What is not reproduced\").", ""]
     ext = s.get("extra", {})
     L += ["## Beyond the paper: DCAL with the observer in the loop", "",
           "u^, v^ from noisy positions (±1 m) and accelerations instead of the measured u, v (noise (51)-(54) on the rest).", "",
           "| estimate used | case | status | J_uv | J_r | J_psi | J_tau |", "|---|---|---|---|---|---|---|"]
     for label, v in ext.items():
-        if "/obsloop/" not in label:
+        job = jobs[label]
+        if job.kind != "obsloop":
             continue
-        parts = label.split("/")
+        estimate, case = job.variant
         J = v["indices"] or {}
-        L.append(f"| {parts[2]} | {parts[3]} | {v['status']} | " + " | ".join(f"{J.get(r, float('nan')):.4g}" for r in ROWS) + " |")
+        L.append(f"| {estimate} | {case} | {v['status']} | " + " | ".join(f"{J.get(r, float('nan')):.4g}" for r in ROWS) + " |")
     L += ["", "## Figures", "",
           "![Fig. 2](fig2_observer.png)", "", "![Fig. 5](fig5_parameters_no_noise.png)", "",
           "![Fig. 5, yaw gains in degrees](fig5_parameters_no_noise_yaw_deg.png)", "", "![Fig. 6](fig6_tracking.png)", "",
@@ -795,7 +820,7 @@ def render_report(s: dict, cfg: ReproduceConfig) -> str:
           "![drift and modifications](drift_modifications.png)", "",
           "## Where we agree with the paper and where we cannot", ""]
     L += _agreement(s, cfg)
-    L += ["", f"Parameter sets: {', '.join(PARAMETER_SETS)} (paper = App. B as printed; healey_lienard = Iz 13587, "
+    L += ["", f"Parameter sets: {', '.join(PARAMETER_SET_NAMES)} (paper = App. B as printed; healey_lienard = Iz 13587, "
           "Y_r 3.0e-2 qL, Cd 0.00385).", ""]
     if s.get("failed_jobs"):
         L += ["## Runs that failed", ""] + [f"- `{k}`: {v}" for k, v in s["failed_jobs"].items()] + [""]
