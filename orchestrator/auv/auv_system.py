@@ -13,15 +13,19 @@ in-process loop (``closed_loop``), which the co-simulation reproduces bit for bi
 """
 from __future__ import annotations
 
+import json
 import os
+import zipfile
 from pathlib import Path
 
 import numpy as np
 
+from auvcosim.fmus.record import BUILD_RECORD
 from auvcosim.models import controllers as ctl
 from auvcosim.models.integration import METHOD_CODES
 from auvcosim.models.params import PARAMETER_SET_NAMES
 from auvcosim.models.sensors import MEASUREMENT_NAMES, TRUTH_NAMES
+from auvcosim.orchestrator.cosim.errors import ConfigurationError
 from auvcosim.orchestrator.cosim.master import (
     Algorithm,
     Component,
@@ -56,8 +60,29 @@ def ensure_fmus(fmu_dir=None, force: bool = False) -> dict:
     from auvcosim.fmus.build import build_all
 
     fmu_dir = Path(fmu_dir) if fmu_dir is not None else default_fmu_dir()
+    scenario_built = scenario_builds(fmu_dir)
+    if scenario_built and not force:
+        raise ConfigurationError(
+            [f"{fmu_dir / name}.fmu was built for scenario {sc!r} (build-fmus --scenario); the default FMUs "
+             "would replace it: use another folder (--fmu-dir), or build-fmus --force to replace it"
+             for name, sc in sorted(scenario_built.items())], "FMU folder")
     paths = build_all(fmu_dir, force=force)
     return {p.stem: p for p in paths}
+
+
+def scenario_builds(fmu_dir) -> dict:
+    """{FMU name: scenario} of the FMUs in ``fmu_dir`` that ``build-fmus --scenario`` built (their build
+    record names the scenario)."""
+    found = {}
+    for fmu in sorted(Path(fmu_dir).glob("*.fmu")) if Path(fmu_dir).is_dir() else ():
+        try:
+            with zipfile.ZipFile(fmu) as zf:
+                record = json.loads(zf.read(BUILD_RECORD))
+        except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+            continue
+        if isinstance(record, dict) and record.get("scenario") is not None:
+            found[fmu.stem] = record["scenario"]
+    return found
 
 
 def _vector(prefix: str, values) -> dict:

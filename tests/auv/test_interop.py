@@ -200,3 +200,15 @@ def test_help_of_the_new_verbs(verb, capsys):
     with pytest.raises(SystemExit) as info:
         main([verb, "--help"])
     assert info.value.code == 0 and "usage: auv-cosim" in capsys.readouterr().out
+
+
+def test_the_default_build_never_overwrites_a_scenario_build_silently(scenario, tmp_path):
+    from auvcosim.orchestrator.auv.auv_system import ensure_fmus, scenario_builds
+    from auvcosim.orchestrator.auv.interop import build_scenario_fmus
+    from auvcosim.orchestrator.cosim.errors import ConfigurationError
+
+    build_scenario_fmus(replace(scenario, components={n: ("x", None) for n in ("sensors", "observer", "guidance",
+                                                                                  "controller")}), tmp_path)
+    assert scenario_builds(tmp_path) == {"plant": "dcal-noise"}
+    with pytest.raises(ConfigurationError, match=r"plant.fmu was built for scenario 'dcal-noise'"):
+        ensure_fmus(tmp_path)
