@@ -122,22 +122,20 @@ GS, JAC = "Gauss-Seidel", "Jacobi"
 FMPY_SSP = "Jacobi; inputs start at 0 (no propagation at initialisation); row k labelled t_k-1"
 
 
-def max_rel_diff(ref: dict, theirs: dict, keys) -> tuple[float, int]:
-    """(max over ``keys`` and rows of |a - b| / max(|a|, 1), number of signals compared); rows must agree."""
-    worst, n = 0.0, 0
+def max_rel_diff(ref: dict, theirs: dict, keys) -> float:
+    """Max over the (reference key, host key) pairs ``keys`` and all rows of |a - b| / max(|a|, 1);
+    inf when the rows do not line up or only one side is NaN. Keys the host lacks are left out."""
+    worst = 0.0
     for key_ref, key_theirs in keys:
         if key_theirs not in theirs:
             continue
         a, b = np.asarray(ref[key_ref], dtype=float), np.asarray(theirs[key_theirs], dtype=float)
-        if a.shape != b.shape:
-            return float("inf"), n + 1
+        if a.shape != b.shape or np.any(np.isnan(a) != np.isnan(b)):
+            return float("inf")
         with np.errstate(invalid="ignore"):
             d = np.abs(a - b) / np.maximum(np.abs(a), 1.0)
         worst = max(worst, float(np.nanmax(d)) if d.size else 0.0)
-        if np.any(np.isnan(a) != np.isnan(b)):
-            worst = float("inf")
-        n += 1
-    return worst, n
+    return worst
 
 
 def interop(sc: Scenario, out_dir, duration: float | None = None, fmu_dir=None, progress=print) -> list[InteropRow]:
@@ -184,7 +182,7 @@ class _Matrix:
             row.steps = len(res["time"]) - (row.semantics != FMPY_SSP)
             reference = reference() if callable(reference) else reference
             if reference is not None:
-                row.max_rel_diff = max_rel_diff(reference, res, keys)[0]
+                row.max_rel_diff = max_rel_diff(reference, res, keys)
         except hosts.HostMissing as exc:
             row.status, row.note = "skipped", f"install: {exc.install}"
         except Exception as exc:  # noqa: BLE001 -- a failing importer is a row of the matrix, not a crash

@@ -83,7 +83,7 @@ def _ecos():
     return ecospy
 
 
-def _ecos_record(sim, variables, types, n: int, h: float) -> dict:
+def _ecos_record(sim, variables, types, n: int) -> dict:
     getters = {"Real": sim.get_real, "Integer": sim.get_integer, "Boolean": sim.get_bool}
     plan = [(key, getters[types[key]], ident) for key, ident in variables]
     values = np.empty((n + 1, len(plan)))
@@ -112,7 +112,7 @@ def run_ecos_ssp(ssp_path, variables, types, stop_time: float, step_size: float,
         if not sim.init(parameter_set=parameter_set):
             raise CosimError(f"ecos could not initialise {ssp_path}: {EcosLib.get_last_error()}")
         return _ecos_record(sim, [(f"{i}.{v}", f"{i}::{v}") for i, v in variables], types,
-                            _steps(stop_time, step_size), step_size)
+                            _steps(stop_time, step_size))
     finally:
         sim.terminate()
         sim.free()
@@ -130,7 +130,7 @@ def run_fmu_ecos(fmu_path, variables, types, stop_time: float, step_size: float)
     try:
         if not sim.init():
             raise CosimError(f"ecos could not initialise {fmu_path}: {EcosLib.get_last_error()}")
-        return _ecos_record(sim, [(v, f"m::{v}") for v in variables], types, _steps(stop_time, step_size), step_size)
+        return _ecos_record(sim, [(v, f"m::{v}") for v in variables], types, _steps(stop_time, step_size))
     finally:
         sim.terminate()
         sim.free()

@@ -212,3 +212,15 @@ def test_the_default_build_never_overwrites_a_scenario_build_silently(scenario, 
     assert scenario_builds(tmp_path) == {"plant": "dcal-noise"}
     with pytest.raises(ConfigurationError, match=r"plant.fmu was built for scenario 'dcal-noise'"):
         ensure_fmus(tmp_path)
+
+
+def test_max_rel_diff_is_relative_above_one_absolute_below():
+    from auvcosim.orchestrator.auv.interop import max_rel_diff
+
+    ref = {"a": np.array([0.0, 1e-3, 200.0]), "b": np.array([5.0, 5.0, 5.0])}
+    keys = [("a", "a"), ("b", "b"), ("c", "c")]          # 'c': not in the host's result, left out
+    assert max_rel_diff(ref, {"a": ref["a"].copy(), "b": ref["b"] + 0.0}, keys) == 0.0
+    assert max_rel_diff(ref, {"a": ref["a"] + [0, 0, 2e-6], "b": ref["b"]}, keys) == pytest.approx(1e-8)
+    assert max_rel_diff(ref, {"a": ref["a"] + [0, 4e-9, 0], "b": ref["b"]}, keys) == pytest.approx(4e-9)
+    assert max_rel_diff(ref, {"a": ref["a"][:2]}, keys) == np.inf
+    assert max_rel_diff(ref, {"a": np.array([np.nan, 1e-3, 200.0])}, keys) == np.inf
