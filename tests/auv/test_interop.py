@@ -164,6 +164,11 @@ def test_fmpy_simulate_ssp_is_our_jacobi_master_with_zero_initial_inputs(scenari
     assert compared >= 30
     plain = CoSimulation(system).run(exp)
     assert not np.array_equal(plain["plant.x"][1:], theirs["plant.x"])
+    # without parameter_set it applies none of the SSD's bindings (fmpy 0.3.x): the FMUs' defaults run
+    from fmpy.ssp.simulation import simulate_ssp
+
+    bare = simulate_ssp(str(ssp), stop_time=1.0, step_size=0.5)
+    assert bare["controller.theta_hat[1]"][0] != theirs["controller.theta_hat[1]"][0]
 
 
 def test_cli_build_fmus_scenario_export_fmu_and_interop(built_fmus, tmp_path, monkeypatch, capsys):
