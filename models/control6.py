@@ -31,6 +31,11 @@ position-controlled components of eta replaced by pos_d), ``nu_d = T(eta_d)^-1 r
     tau = Y_d theta^ + g(eta) - T(eta)^T (K_p e_p + K_d e_v + K_f |e_p|^2 s)                  (32)
     theta^' = -Gamma Y_d^T T(eta)^-1 s                                                         (35)
 
+PD baseline (the PD law of the paper's Table 2 caption), the same s, g(eta) compensated, no model
+feed-forward and no estimate (theta^ carried unchanged):
+
+    tau = g(eta) - T(eta)^T K_D s
+
 (the feed-forward is formed in body axes from the desired trajectory, the PD terms are
 coordinate forces mapped by T(eta)^T; with T = J this is (32) up to the factor
 J(eta)^T J(eta_d)^-T on the feed-forward, which is I on the desired trajectory). |e_p|^2 sums
@@ -238,7 +243,7 @@ def desired_pose(desired, eta, position) -> np.ndarray:
 
 def controller6_step(theta_hat, desired, eta, nu, h: float, cfg: Controller6Config, p: SixDOFParameters,
                      structure: RegressorStructure):
-    """One sample of the 6-DOF ASB or DCAL law.
+    """One sample of the 6-DOF ASB, DCAL or PD law.
 
     theta_hat : shape (structure.size,) -- theta^_k (state), order of ``structure``
     desired   : shape (18,) -- :data:`DESIRED6_NAMES` at t_k
@@ -258,6 +263,8 @@ def controller6_step(theta_hat, desired, eta, nu, h: float, cfg: Controller6Conf
     e_p, e_v = tracking_errors6(d, eta, nu, T, pos)
     lam = a["Lambda"]
     s = e_v + lam * e_p                                                 # (28)
+    if cfg.law is ControlLaw.PD:                                        # PD baseline: g(eta) compensated, no model
+        return np.array(theta_hat, dtype=float), restoring(eta, p) - T.T @ (a["K_D"] * s), s
     if cfg.law is ControlLaw.ASB:
         rho_r = d[6:12] - lam * e_p                                      # (29)
         rho_r_dot = d[12:18] - lam * e_v

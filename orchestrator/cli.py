@@ -1,7 +1,8 @@
 """Command line entry point ``auv-cosim`` (a stable contract: other tools call it).
 
-- ``auv-cosim build-fmus [--out DIR] [--force] [--scenario FILE]`` -- build every FMU of fmus/ into DIR
-  (missing/stale only); with a scenario, the five 3-DOF FMUs with its parameters as their start values
+- ``auv-cosim build-fmus [--out DIR] [--force] [--source DIR] [--scenario FILE]`` -- build every FMU of
+  fmus/ (or your FMU folder) into DIR (missing/stale only); with a scenario, the five 3-DOF FMUs with
+  its parameters as their start values
 - ``auv-cosim export-ssp [SCENARIO] OUT.ssp`` -- the AUV system as an SSP 1.0 archive
 - ``auv-cosim export-fmu [SCENARIO] OUT.fmu [--fmi 2|3] [--algorithm ...]`` -- the closed loop as one FMU
 - ``auv-cosim interop [SCENARIO] [--out DIR] [--duration S]`` -- the scenario in every importer installed
@@ -13,13 +14,16 @@
 - ``auv-cosim reproduce [--out DIR]`` -- the paper's Tables 1-2, figures and report, through the FMUs
 - ``auv-cosim bench [--json]`` -- performance figures measured in one run (ratios, medians)
 - ``auv-cosim sweep SPEC [--scheduler tcp://...]`` -- Monte Carlo / grid studies on a pool or a Dask cluster
+- ``auv-cosim compare --controller NAME[=FMU] ...`` -- controllers side by side on one scenario (docs/your-controller.md)
 """
 from __future__ import annotations
 
 import argparse
 import json
 import sys
+from pathlib import Path
 
+from auvcosim.fmus.build import BuildError, build_all, build_fmu, is_stale
 from auvcosim.models import sensors as sn
 from auvcosim.models.errors import ModelError, ParameterError
 from auvcosim.models.params import PARAMETER_SET_NAMES
@@ -36,6 +40,7 @@ from auvcosim.orchestrator.cosim.integrity import check_fmu_integrity
 from auvcosim.orchestrator.cosim.master import Algorithm
 from auvcosim.orchestrator.cosim.ssp import export_ssp, load_ssp
 from auvcosim.orchestrator.study.bench import add_bench_arguments, bench_command
+from auvcosim.orchestrator.study.compare import add_compare_arguments, compare_command
 from auvcosim.orchestrator.study.reproduce import ReproduceConfig, reproduce
 from auvcosim.orchestrator.study.reproduce6 import Reproduce6Config, reproduce6
 
@@ -149,6 +154,27 @@ def _cmd_build(args) -> int:
             print(f"{name}: {path}")
         return 0
     out = args.out or default_fmu_dir()
+    if args.source:
+        src, out = Path(args.source), Path(out)
+        if not src.is_dir():
+            print(f"auv-cosim build-fmus: --source {args.source!r} is not a folder", file=sys.stderr)
+            return 2
+        try:   # one FMU folder (it has a slave.py), or every FMU folder under it
+            if (src / "slave.py").is_file():
+                paths = [out / f"{src.resolve().name}.fmu"]
+                if args.force or is_stale(src, paths[0]):
+                    build_fmu(src, out)
+            else:
+                paths = build_all(out, src, force=args.force)
+        except BuildError as exc:
+            print(f"auv-cosim build-fmus: {exc}", file=sys.stderr)
+            return 2
+        if not paths:
+            print(f"auv-cosim build-fmus: no FMU folder (a folder with a slave.py) in {args.source!r}", file=sys.stderr)
+            return 2
+        for path in paths:
+            print(f"{path.stem}: {path}")
+        return 0
     paths = ensure_fmus(out, force=args.force)
     for name, path in paths.items():
         print(f"{name}: {path}")
@@ -158,7 +184,8 @@ def _cmd_build(args) -> int:
 def _cmd_export(args) -> int:
     sc = _load(args)
     fmus = ensure_fmus(args.fmu_dir)
-    path = export_ssp(scenario_system(sc, fmus), scenario_experiment(sc), args.out, name=sc.name)
+    system = scenario_system(sc, fmus)
+    path = export_ssp(system, scenario_experiment(sc, system), args.out, name=sc.name)
     print(f"wrote {path} (parameter set {sc.name!r} on every component)")
     return 0
 
@@ -221,7 +248,6 @@ def _cmd_run(args) -> int:
 
 def _cmd_validate(args) -> int:
     import tempfile
-    from pathlib import Path
 
     path = Path(args.path)
     if path.suffix == ".ssp":
@@ -292,7 +318,8 @@ def build_parser() -> argparse.ArgumentParser:
                                    "at 2 Hz, no FMI) for the paper's controller cases and print J_uv, J_r, J_psi, "
                                    "J_tau (800 samples for the default 400 s).")
     m.add_argument("--case", default="all", choices=["all", "asb_adaptive", "asb_perfect", "dcal_adaptive",
-                                                     "dcal_perfect"], help="controller case (default: all four)")
+                                                     "dcal_perfect", "pd"],
+                   help="controller case (default: all: the paper's four and the PD baseline)")
     m.add_argument("--dof", type=int, default=3, choices=[3, 6],
                    help="3: the planar loop (default); 6: the 6-DOF code path -- the diving mission of the 6-DOF "
                         "NPS AUV II, or with a 3-DOF --parameter-set its planar mission")
@@ -317,6 +344,8 @@ def build_parser() -> argparse.ArgumentParser:
                                    "unless --force.")
     b.add_argument("--out", metavar="DIR", help="output folder (default: $AUVCOSIM_FMU_DIR or ~/.cache/auv-cosim/fmus)")
     b.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    b.add_argument("--source", metavar="DIR", help="build the FMU folder DIR (a folder with a slave.py), or every "
+                   "FMU folder under DIR, instead of the project's five (see docs/your-controller.md)")
     b.add_argument("--scenario", metavar="FILE", help="build the FMUs with this scenario's parameters as their start "
                    "values (in modelDescription.xml and in the FMUs' own defaults), so a host that sets no "
                    "parameters runs the scenario; needs --out")
@@ -398,6 +427,15 @@ def build_parser() -> argparse.ArgumentParser:
                                     "cluster with --scheduler; one CSV row per run.")
     add_sweep_arguments(sw)
     sw.set_defaults(func=sweep_command)
+    cp = sub.add_parser("compare", help="run controllers side by side on one scenario through the FMUs",
+                        description="Run one scenario (default: the reproduction's) once per controller -- built-in "
+                                    "cases or your controller FMUs (label=path.fmu) -- through the FMUs, optionally "
+                                    "over noise seeds, and write compare.csv (J_uv, J_r, J_psi, J_tau per "
+                                    "controller), figures and compare.md. A controller FMU that does not fit the "
+                                    "controller interface (docs/controller-interface.md) is refused before "
+                                    "anything runs.")
+    add_compare_arguments(cp)
+    cp.set_defaults(func=compare_command)
 
     v = sub.add_parser("validate", help="check an FMU (.fmu) or an SSP archive (.ssp)",
                        description="Validate an FMU with fmpy's checks, or an SSP archive against the SSP schema and "

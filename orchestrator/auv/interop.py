@@ -69,7 +69,8 @@ def export_fmu(sc: Scenario, out, fmi_version: int = 2, algorithm: Algorithm | N
     the FMU Container (see the module docstring)."""
     fmus = ensure_fmus(fmu_dir)
     with tempfile.TemporaryDirectory(prefix="auvcosim_export_fmu_") as tmp:
-        ssp = export_ssp(scenario_system(sc, fmus), scenario_experiment(sc), Path(tmp) / "system.ssp", name=sc.name)
+        system = scenario_system(sc, fmus)
+        ssp = export_ssp(system, scenario_experiment(sc, system), Path(tmp) / "system.ssp", name=sc.name)
         system, _ = load_ssp(ssp, Path(tmp) / "ssp")
         have = {c.name: set(read_interface(c.fmu)[1]) for c in system.components}
         return build_container(system, container_spec(sc, fmi_version, algorithm, have), out)
@@ -193,7 +194,7 @@ class _Matrix:
             self.progress(f"  {row.importer}: {row.status}{diff}")
 
     def _ours(self, algorithm: Algorithm) -> dict:
-        res = CoSimulation(self.system).run(replace(scenario_experiment(self.sc), algorithm=algorithm))
+        res = CoSimulation(self.system).run(replace(scenario_experiment(self.sc, self.system), algorithm=algorithm))
         if res.status != "ok":
             raise RuntimeError(f"our {algorithm.value} run: {res.status}: {res.error}")
         self.refs[algorithm] = res.as_dict()
@@ -217,7 +218,7 @@ class _Matrix:
     def ssp_hosts(self) -> None:
         """The exported SSP in libcosim, ecos and fmpy.ssp."""
         sc, jac = self.sc, self.refs[Algorithm.JACOBI]
-        ssp = export_ssp(self.system, scenario_experiment(sc), self.out / "system.ssp", name=sc.name)
+        ssp = export_ssp(self.system, scenario_experiment(sc, self.system), self.out / "system.ssp", name=sc.name)
         real_int = [(i, v) for i, v in self.signals if self.types[f"{i}.{v}"] != "Boolean"]
 
         def libcosim():
@@ -229,7 +230,7 @@ class _Matrix:
         self.row(InteropRow("ecos (SSP)", hosts.host_version("ecospy") or "", JAC, "auv-cosim jacobi",
                             note=f"init(parameter_set={sc.name!r})"),
                  lambda: hosts.run_ecos_ssp(ssp, self.signals, self.types, self.stop, self.h, sc.name), jac, self.full)
-        exp = replace(scenario_experiment(sc), algorithm=Algorithm.JACOBI)
+        exp = replace(scenario_experiment(sc, self.system), algorithm=Algorithm.JACOBI)
         self.row(InteropRow("fmpy.ssp (SSP)", hosts.host_version("fmpy") or "?", FMPY_SSP,
                             "auv-cosim jacobi, fmpy.ssp semantics",
                             note="parameters passed as parameter_set (it ignores the SSD's bindings)"),
