@@ -149,6 +149,27 @@ class Caller:
                                detail=f"{type(exc).__name__}: {exc}") from None
 
 
+_FMPY_PRINT_LOGGER = []   # fmpy's printing logger as a C callback, kept alive for the process
+
+
+def restore_fmpy_logger() -> None:
+    """Point fmpy's native logger proxy back at a logger that lives as long as the process.
+
+    fmpy's proxy (``fmpy.logging.addLoggerProxy``, which formats the variadic arguments) forwards
+    every message to ONE global Python callback: the one registered last -- here a run's own
+    (:func:`make_callbacks`), garbage after the run. An FMU that logs through fmpy's default
+    callbacks later in the process (``fmpy.simulate_fmu`` of an FMU Container logs at
+    fmi2Instantiate) then called freed memory and crashed the process (measured). Called after
+    every run."""
+    from fmpy.fmi2 import printLogMessage
+
+    if not _FMPY_PRINT_LOGGER:
+        _FMPY_PRINT_LOGGER.append(fmi2CallbackLoggerTYPE(printLogMessage))
+    cb = fmi2CallbackFunctions()
+    cb.logger = _FMPY_PRINT_LOGGER[0]
+    addLoggerProxy(ctypes.byref(cb))
+
+
 def make_callbacks(inst: Instance, router: dict):
     """fmi2 callbacks whose logger files each message under the instance name the FMU passes.
 

@@ -19,6 +19,8 @@ Algorithms
 Initialisation: all instances enter initialisation mode; then, in causal order, each gets its
 connected inputs from upstream outputs and exits initialisation mode, so its outputs at t0 are
 valid for the next one. A final propagation sets every input before the first step.
+``Experiment(initial_inputs=InitialInputs.ZERO)`` instead propagates nothing during initialisation
+and starts every connected input at 0 (fmpy's ``simulate_ssp`` does that).
 
 Statuses: warning -> logged; discard -> the run stops cleanly (``status = 'discarded'``); error or
 fatal, or an exception -> the run stops and :class:`FMUCallError` names the FMU, time, call and the
@@ -41,7 +43,7 @@ import numpy as np
 from .archive import safe_extract
 from .errors import ConfigurationError, DivergenceError, FMUCallError, SimulationError
 from .extraction import CACHE_MAX_AGE_S, EXTRACTED, reuse_extractions, reusing_extractions
-from .fmi import Caller, Instance, keep_loaded, make_callbacks, slave_class
+from .fmi import Caller, Instance, keep_loaded, make_callbacks, restore_fmpy_logger, slave_class
 from .hygiene import fmu_paths_last, single_threaded_blas
 from .interface import causal_order, check_system, has_feedthrough, read_interface
 from .steploop import StepLoop, all_finite, check_row
@@ -55,6 +57,7 @@ from .system import (
     Connection,
     CosimResult,
     Experiment,
+    InitialInputs,
     RealtimeStats,
     RunStatus,
     System,
@@ -65,7 +68,7 @@ from .system import (
 # The core's public API in one import (each name lives in the module named above).
 __all__ = ["Algorithm", "Component", "Connection", "CoSimulation", "CosimResult", "Experiment", "RealtimeStats",
            "RunStatus", "System", "CACHE_MAX_AGE_S", "causal_order", "check_system", "fmu_paths_last",
-           "read_interface", "reuse_extractions"]
+           "read_interface", "reuse_extractions", "InitialInputs"]
 
 
 class CoSimulation:
@@ -295,10 +298,15 @@ class _Run:
             for typ, (vrs, vals) in by_type.items():
                 self.set(name, typ, vrs, vals, t)
             self.callers[name]("fmi2EnterInitializationMode", t, inst.slave.enterInitializationMode)
+        zero = exp.initial_inputs is InitialInputs.ZERO
         for name in order:
-            self.apply_inputs(name, t)
+            if not zero:
+                self.apply_inputs(name, t)
             self.callers[name]("fmi2ExitInitializationMode", t, self.insts[name].slave.exitInitializationMode)
             self.refresh_outputs(name, t)
+        if zero:   # the first step sees 0 on every connected input (the outputs read stay recorded)
+            for key in self.latest:
+                self.latest[key] = {REAL: 0.0, INTEGER: 0, BOOLEAN: False}.get(key[1], "")
         for name in order:   # final propagation: inputs from FMUs later in the order
             self.apply_inputs(name, t)
 
@@ -351,4 +359,5 @@ def _release(insts: dict, order, terminate: bool) -> list:
         except Exception:
             pass
         inst.instantiated = False
+    restore_fmpy_logger()
     return abandoned

@@ -30,6 +30,18 @@ class RunStatus(str, enum.Enum):
     __format__ = str.__format__
 
 
+class InitialInputs(enum.Enum):
+    """What the connected inputs hold at initialisation and for the first step.
+
+    PROPAGATED (default): values are propagated in causal order during initialisation, then once more,
+    so the first step sees the outputs at t0 -- libcosim and ecos do the same.
+    ZERO: nothing is propagated during initialisation (each FMU initialises with its inputs' start
+    values) and every connected input is 0 for the first step -- fmpy's ``simulate_ssp``."""
+
+    PROPAGATED = "propagated"
+    ZERO = "zero"
+
+
 class Algorithm(enum.Enum):
     GAUSS_SEIDEL = "gauss-seidel"
     JACOBI = "jacobi"
@@ -104,6 +116,7 @@ class Experiment:
     realtime_factor: float | None = None   # simulated s per wall s; None: as fast as possible
     logging_on: bool = True                # instantiate with loggingOn (FMU messages reach the report)
     profile: bool = False                  # time every FMI call of the step loop (CosimResult.step_profile)
+    initial_inputs: InitialInputs = InitialInputs.PROPAGATED   # see InitialInputs
 
     def __post_init__(self):
         object.__setattr__(self, "algorithm", Algorithm.parse(self.algorithm))

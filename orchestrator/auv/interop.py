@@ -1,0 +1,326 @@
+"""The AUV system in other tools: the closed loop as one FMU, and one scenario in every importer.
+
+* :func:`export_fmu` -- ``auv-cosim export-fmu``: the scenario's system, exported as an SSP archive,
+  read back and built into one FMU Container (:mod:`.container`) exposing the recorded signals
+  (:data:`CONTAINER_OUTPUTS`: true state, measurements, desired states, tau, theta^, observer
+  estimates, way-point index) and the parameters worth tuning (:data:`TUNABLE`), with the
+  scenario's values as start values.
+* :func:`interop` -- ``auv-cosim interop``: one scenario in our Gauss-Seidel and Jacobi masters,
+  libcosim, ecos and fmpy.ssp on the exported SSP, and the one-FMU form in fmpy, libcosim, ecos and
+  the plain C host; each compared with the reference run of matching semantics (one row each of
+  ``interop.csv``).
+"""
+from __future__ import annotations
+
+import csv
+import tempfile
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from auvcosim.orchestrator.cosim import hosts
+from auvcosim.orchestrator.cosim.container import ContainerBuild, ContainerSpec, build_container
+from auvcosim.orchestrator.cosim.foreign import fmpy_ssp_semantics, run_fmpy_ssp, run_libcosim
+from auvcosim.orchestrator.cosim.master import Algorithm, CoSimulation, read_interface
+from auvcosim.orchestrator.cosim.ssp import export_ssp, load_ssp
+
+from .auv_system import FMU_NAMES, SIGNAL_MAP, component_parameters, ensure_fmus
+from .closed_loop import SIGNALS, run_closed_loop
+from .runner import scenario_experiment, scenario_system
+from .scenario import Scenario
+
+#: container output name (the FMU variable's own name) -> (instance, variable): the mission signals
+CONTAINER_OUTPUTS = {SIGNAL_MAP[n][1]: SIGNAL_MAP[n] for n in SIGNALS[1:]}
+
+
+def _vec(name: str, n: int) -> tuple[str, ...]:
+    return tuple(f"{name}[{i}]" for i in range(1, n + 1))
+
+
+#: instance -> parameters exposed by the one-FMU form (name there: "instance.parameter")
+TUNABLE = {
+    "plant": ("parameter_set",),
+    "sensors": ("noise_enabled", "seed"),
+    "guidance": ("u_c", "rho0"),
+    "controller": ("law", "adaptive", *_vec("Lambda", 3), *_vec("K_D", 3), *_vec("Gamma", 8), "modification",
+                   "mod_gain"),
+}
+
+
+def container_spec(sc: Scenario, fmi_version: int = 2, algorithm: Algorithm | None = None,
+                   components=None) -> ContainerSpec:
+    """The :class:`ContainerSpec` of the one-FMU form of ``sc``. A swapped component (``components``:
+    names present in the system) exposes only the outputs and parameters its FMU has."""
+    alg = Algorithm.parse(algorithm) if algorithm is not None else sc.algorithm
+    outputs = dict(CONTAINER_OUTPUTS)
+    params = {f"{inst}.{p}": (inst, p) for inst, names in TUNABLE.items() for p in names}
+    if components is not None:
+        outputs = {k: v for k, v in outputs.items() if v[1] in components.get(v[0], ())}
+        params = {k: v for k, v in params.items() if v[1] in components.get(v[0], ())}
+    return ContainerSpec(outputs=outputs, parameters=params, step_size=sc.mission.step, algorithm=alg,
+                         fmi_version=fmi_version, stop_time=sc.mission.duration)
+
+
+def export_fmu(sc: Scenario, out, fmi_version: int = 2, algorithm: Algorithm | None = None,
+               fmu_dir=None) -> ContainerBuild:
+    """Build the closed loop of ``sc`` as one FMU at ``out``: exported as an SSP, read back, packed by
+    the FMU Container (see the module docstring)."""
+    fmus = ensure_fmus(fmu_dir)
+    with tempfile.TemporaryDirectory(prefix="auvcosim_export_fmu_") as tmp:
+        system = scenario_system(sc, fmus)
+        ssp = export_ssp(system, scenario_experiment(sc, system), Path(tmp) / "system.ssp", name=sc.name)
+        system, _ = load_ssp(ssp, Path(tmp) / "ssp")
+        have = {c.name: set(read_interface(c.fmu)[1]) for c in system.components}
+        return build_container(system, container_spec(sc, fmi_version, algorithm, have), out)
+
+
+def build_scenario_fmus(sc: Scenario, out_dir, force: bool = False) -> dict:
+    """Build the FMUs of ``sc`` with the scenario's parameters as their start values (in
+    modelDescription.xml and in the slaves' own defaults) into ``out_dir``, missing or stale ones
+    only; returns {name: path}. A component the scenario swaps for its own FMU is not built."""
+    # lazy, like ensure_fmus: pythonfmu's builder stays out of processes that only run FMUs
+    from auvcosim.fmus.build import FMUS_ROOT, build_fmu, is_stale
+
+    params = component_parameters(sc.mission)
+    out_dir = Path(out_dir)
+    paths = {}
+    for name in FMU_NAMES:
+        if name in sc.components:
+            continue
+        folder, target = FMUS_ROOT / name, out_dir / f"{name}.fmu"
+        if force or is_stale(folder, target, starts=params[name]):
+            build_fmu(folder, out_dir, starts=params[name], scenario=sc.name)
+        paths[name] = target
+    return paths
+
+
+# -- the interop matrix -------------------------------------------------------------------------------
+
+@dataclass
+class InteropRow:
+    """One importer's run of the scenario, compared with the reference run of matching semantics."""
+
+    importer: str
+    version: str
+    semantics: str
+    reference: str
+    steps: int | None = None
+    max_rel_diff: float | None = None      # max over signals and steps of |a - b| / max(|a|, 1)
+    wall_s: float | None = None
+    status: str = "ok"                     # ok | skipped | failed
+    note: str = ""
+
+    FIELDS = ("importer", "version", "semantics", "steps", "max_rel_diff", "reference", "wall_s", "status", "note")
+
+    def cells(self) -> list[str]:
+        fmt = {"max_rel_diff": lambda v: f"{v:.3g}", "wall_s": lambda v: f"{v:.2f}"}
+        return ["" if getattr(self, f) is None else fmt.get(f, str)(getattr(self, f)) for f in self.FIELDS]
+
+
+GS, JAC = "Gauss-Seidel", "Jacobi"
+FMPY_SSP = "Jacobi; inputs start at 0 (no propagation at initialisation); row k labelled t_k-1"
+
+
+def max_rel_diff(ref: dict, theirs: dict, keys) -> float:
+    """Max over the (reference key, host key) pairs ``keys`` and all rows of |a - b| / max(|a|, 1);
+    inf when the rows do not line up or only one side is NaN. Keys the host lacks are left out."""
+    worst = 0.0
+    for key_ref, key_theirs in keys:
+        if key_theirs not in theirs:
+            continue
+        a, b = np.asarray(ref[key_ref], dtype=float), np.asarray(theirs[key_theirs], dtype=float)
+        if a.shape != b.shape or np.any(np.isnan(a) != np.isnan(b)):
+            return float("inf")
+        with np.errstate(invalid="ignore"):
+            d = np.abs(a - b) / np.maximum(np.abs(a), 1.0)
+        worst = max(worst, float(np.nanmax(d)) if d.size else 0.0)
+    return worst
+
+
+def interop(sc: Scenario, out_dir, duration: float | None = None, fmu_dir=None, progress=print) -> list[InteropRow]:
+    """Run ``sc`` in every importer installed; write ``out_dir/interop.csv``; return the rows.
+
+    References: our Gauss-Seidel master is compared with the in-process loop (its bit-for-bit twin),
+    every Jacobi host with our Jacobi master, the one-FMU forms with our master of their algorithm,
+    fmpy.ssp with our Jacobi master in its semantics (see :data:`FMPY_SSP`). Divergence bounds of
+    the scenario are not applied (the other hosts have none)."""
+    if duration is not None:
+        sc = replace(sc, mission=replace(sc.mission, duration=float(duration)))
+    matrix = _Matrix(replace(sc, bounds={}, record=None), Path(out_dir), fmu_dir, progress)
+    if matrix.our_masters():
+        matrix.ssp_hosts()
+        matrix.one_fmu_hosts()
+    _write(matrix.out, matrix.rows)
+    return matrix.rows
+
+
+class _Matrix:
+    """The runs of :func:`interop`: one method per group of importers, one :meth:`row` per importer."""
+
+    def __init__(self, sc: Scenario, out: Path, fmu_dir, progress):
+        self.sc, self.out, self.fmu_dir, self.progress = sc, out, fmu_dir, progress
+        out.mkdir(parents=True, exist_ok=True)
+        self.fmus = ensure_fmus(fmu_dir)
+        self.system = scenario_system(sc, self.fmus)
+        self.h, self.stop = sc.mission.step, sc.mission.duration
+        self.signals = [SIGNAL_MAP[n] for n in SIGNALS[1:]]
+        self.full = [(f"{i}.{v}",) * 2 for i, v in self.signals]        # (reference key, host key)
+        self.types = {f"{i}.{v}": read_interface(self.fmus[i])[1][v].type for i, v in self.signals}
+        self.rows: list[InteropRow] = []
+        self.refs: dict = {}                                            # Algorithm -> our run's signals
+        self.c_host = None
+
+    def row(self, row: InteropRow, run, reference, keys) -> None:
+        """Run ``run()``, compare its signals ``keys`` with ``reference`` (a dict, a function giving one,
+        or None: not compared), append the row."""
+        t0 = time.perf_counter()
+        try:
+            res = run()
+            row.wall_s = time.perf_counter() - t0
+            # rows t_0 .. t_n; fmpy.ssp has no row at t_0
+            row.steps = len(res["time"]) - (row.semantics != FMPY_SSP)
+            reference = reference() if callable(reference) else reference
+            if reference is not None:
+                row.max_rel_diff = max_rel_diff(reference, res, keys)
+        except hosts.HostMissing as exc:
+            row.status, row.note = "skipped", f"install: {exc.install}"
+        except Exception as exc:  # noqa: BLE001 -- a failing importer is a row of the matrix, not a crash
+            row.status, row.note = "failed", f"{type(exc).__name__}: {exc}"[:300]
+        self.rows.append(row)
+        if self.progress:
+            diff = f", max rel. diff {row.max_rel_diff:.3g}" if row.max_rel_diff is not None else ""
+            self.progress(f"  {row.importer}: {row.status}{diff}")
+
+    def _ours(self, algorithm: Algorithm) -> dict:
+        res = CoSimulation(self.system).run(replace(scenario_experiment(self.sc, self.system), algorithm=algorithm))
+        if res.status != "ok":
+            raise RuntimeError(f"our {algorithm.value} run: {res.status}: {res.error}")
+        self.refs[algorithm] = res.as_dict()
+        return self.refs[algorithm]
+
+    def our_masters(self) -> bool:
+        """Our two masters, the references of everything else; True if both ran."""
+        version = _version()
+        if self.sc.components:   # a swapped component: no in-process twin to compare with
+            inproc, ref = None, "(reference)"
+        else:
+            mission = run_closed_loop(self.sc.mission)
+            inproc = {f"{i}.{v}": mission[n] for n, (i, v) in zip(SIGNALS[1:], self.signals)}
+            ref = "in-process loop"
+        self.row(InteropRow("auv-cosim gauss-seidel", version, GS, ref),
+                 lambda: self._ours(Algorithm.GAUSS_SEIDEL), inproc, self.full)
+        self.row(InteropRow("auv-cosim jacobi", version, JAC, "(reference)"),
+                 lambda: self._ours(Algorithm.JACOBI), None, ())
+        return len(self.refs) == 2
+
+    def ssp_hosts(self) -> None:
+        """The exported SSP in libcosim, ecos and fmpy.ssp."""
+        sc, jac = self.sc, self.refs[Algorithm.JACOBI]
+        ssp = export_ssp(self.system, scenario_experiment(sc, self.system), self.out / "system.ssp", name=sc.name)
+        real_int = [(i, v) for i, v in self.signals if self.types[f"{i}.{v}"] != "Boolean"]
+
+        def libcosim():
+            hosts.require("libcosimpy")
+            return run_libcosim(ssp, self.stop, self.h, real_int)
+
+        self.row(InteropRow("libcosim (SSP)", hosts.host_version("libcosimpy") or "", JAC, "auv-cosim jacobi"),
+                 libcosim, jac, self.full)
+        self.row(InteropRow("ecos (SSP)", hosts.host_version("ecospy") or "", JAC, "auv-cosim jacobi",
+                            note=f"init(parameter_set={sc.name!r})"),
+                 lambda: hosts.run_ecos_ssp(ssp, self.signals, self.types, self.stop, self.h, sc.name), jac, self.full)
+        exp = replace(scenario_experiment(sc, self.system), algorithm=Algorithm.JACOBI)
+        self.row(InteropRow("fmpy.ssp (SSP)", hosts.host_version("fmpy") or "?", FMPY_SSP,
+                            "auv-cosim jacobi, fmpy.ssp semantics",
+                            note="parameters passed as parameter_set (it ignores the SSD's bindings)"),
+                 lambda: _as_dict(run_fmpy_ssp(ssp, self.stop, self.h)), lambda: fmpy_ssp_semantics(self.system, exp),
+                 self.full)
+
+    def one_fmu_hosts(self) -> None:
+        """The closed loop as one FMU (both algorithms; FMI 3 for the scenario's) in every host."""
+        toolbox = hosts.host_version("fmu_manipulation_toolbox")
+        if toolbox is None:
+            for host in ("fmpy", "libcosim", "ecos", "C host"):
+                self.rows.append(InteropRow(f"one FMU in {host}", "", "", "", status="skipped",
+                                            note=f"install: {hosts.INSTALL['fmu_manipulation_toolbox']}"))
+            return
+        sc, stop, h = self.sc, self.stop, self.h
+        keys = [(f"{i}.{v}", k) for k, (i, v) in CONTAINER_OUTPUTS.items()]
+        types = {k: self.types[f"{i}.{v}"] for k, (i, v) in CONTAINER_OUTPUTS.items()}
+        fmpy_version = f"{hosts.host_version('fmpy')}; fmu-manipulation-toolbox {toolbox}"
+        for alg in (Algorithm.GAUSS_SEIDEL, Algorithm.JACOBI):
+            fmu = self.out / f"closed_loop_{alg.value}.fmu"
+            export_fmu(replace(sc, algorithm=alg), fmu, fmu_dir=self.fmu_dir)
+            label, ref, rname = _container_semantics(alg), self.refs[alg], f"auv-cosim {alg.value}"
+            names = list(CONTAINER_OUTPUTS)
+            self.row(InteropRow(f"one FMU ({alg.value}) in fmpy", fmpy_version, label, rname),
+                     lambda: hosts.run_fmu_fmpy(fmu, stop, h), ref, keys)
+            self.row(InteropRow(f"one FMU ({alg.value}) in libcosim", hosts.host_version("libcosimpy") or "", label,
+                                rname), lambda: hosts.run_fmu_libcosim(fmu, names, types, stop, h), ref, keys)
+            self.row(InteropRow(f"one FMU ({alg.value}) in ecos", hosts.host_version("ecospy") or "", label, rname),
+                     lambda: hosts.run_fmu_ecos(fmu, names, types, stop, h), ref, keys)
+            self.row(InteropRow(f"one FMU ({alg.value}) in C host", "gcc, LD_PRELOAD=libpython", label, rname,
+                                note="Real outputs"), lambda: hosts.run_fmu_c(fmu, names, stop, h, exe=self._c_host()),
+                     ref, keys)
+        # an FMI 3.0 container of the same five FMI 2.0 FMUs (the toolbox cannot expose their Booleans there)
+        alg = sc.algorithm
+        fmu3 = self.out / f"closed_loop_{alg.value}_fmi3.fmu"
+        build3 = export_fmu(sc, fmu3, fmi_version=3, fmu_dir=self.fmu_dir)
+        dropped = sorted(k for k in CONTAINER_OUTPUTS if any(f"'{k}'" in w for w in build3.warnings))
+        note = "FMI 3.0 container" + (f"; not exposed (Boolean): {', '.join(dropped)}" if dropped else "")
+        names3 = [k for k in CONTAINER_OUTPUTS if k not in dropped]
+        label, ref, rname = _container_semantics(alg), self.refs[alg], f"auv-cosim {alg.value}"
+        self.row(InteropRow(f"one FMU FMI 3 ({alg.value}) in fmpy", fmpy_version, label, rname, note=note),
+                 lambda: hosts.run_fmu_fmpy(fmu3, stop, h), ref, keys)
+        self.row(InteropRow(f"one FMU FMI 3 ({alg.value}) in ecos", hosts.host_version("ecospy") or "", label, rname,
+                            note=note), lambda: hosts.run_fmu_ecos(fmu3, names3, types, stop, h), ref, keys)
+        self.rows.append(InteropRow(f"one FMU FMI 3 ({alg.value}) in libcosim", hosts.host_version("libcosimpy") or "",
+                                    label, "", status="skipped",
+                                    note="not run: libcosim loads FMI 2.0 FMUs (an FMI 3.0 one crashed the process "
+                                         "here)"))
+
+    def _c_host(self):
+        if self.c_host is None:
+            self.c_host = hosts.compile_c_host(self.out)
+        return self.c_host
+
+
+def _container_semantics(alg: Algorithm) -> str:
+    return GS + " (sequential)" if alg is Algorithm.GAUSS_SEIDEL else JAC + " (parallel)"
+
+
+def _as_dict(structured) -> dict:
+    return {name: structured[name] for name in structured.dtype.names}
+
+
+def _version() -> str:
+    from importlib import metadata
+
+    try:
+        return metadata.version("auv-cosim")
+    except metadata.PackageNotFoundError:  # pragma: no cover
+        return "?"
+
+
+def _write(out: Path, rows: list[InteropRow]) -> Path:
+    path = out / "interop.csv"
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(InteropRow.FIELDS)
+        for r in rows:
+            w.writerow(r.cells())
+    return path
+
+
+def format_rows(rows: list[InteropRow]) -> str:
+    """The matrix as an aligned text table (what ``auv-cosim interop`` prints)."""
+    table = [list(InteropRow.FIELDS)] + [r.cells() for r in rows]
+    cols = [f for f in range(len(InteropRow.FIELDS)) if InteropRow.FIELDS[f] != "note"]
+    widths = [max(len(row[c]) for row in table) for c in cols]
+    lines = []
+    for row in table:
+        line = "  ".join(row[c].ljust(w) for c, w in zip(cols, widths))
+        note = row[InteropRow.FIELDS.index("note")]
+        lines.append(line + (f"  {note}" if note else ""))
+    return "\n".join(lines)
