@@ -14,10 +14,16 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
+import tempfile
+from pathlib import Path
 
 from auvcosim.models.errors import ModelError
-from auvcosim.orchestrator.errors import CosimError
+from auvcosim.orchestrator.errors import ArchiveError, ConfigurationError, CosimError
+
+#: exit statuses: bad input (nothing ran) and a failed run; an interrupted run exits 128 + the signal
+EXIT_BAD_INPUT, EXIT_FAILED = 2, 1
 
 
 def _cmd_mission(args) -> int:
@@ -87,9 +93,13 @@ def _cmd_export(args) -> int:
     from auvcosim.orchestrator.runner import scenario_experiment, scenario_system
     from auvcosim.orchestrator.ssp import export_ssp
 
+    from auvcosim.orchestrator.output import check_target, publish_file
+
     sc = _load(args)
+    check_target(args.out, "file", option="OUT.ssp")
     fmus = ensure_fmus(args.fmu_dir)
-    path = export_ssp(scenario_system(sc, fmus), scenario_experiment(sc), args.out)
+    system, exp = scenario_system(sc, fmus), scenario_experiment(sc)
+    path = publish_file(args.out, lambda tmp: export_ssp(system, exp, tmp), option="OUT.ssp")
     print(f"wrote {path}")
     return 0
 
@@ -110,7 +120,8 @@ def _cmd_run(args) -> int:
     finally:
         close()
     res = out.result
-    print(f"scenario {sc.name!r}: {res.status}, {len(res.time) - 1} steps of {sc.mission.step:g} s "
+    steps = f"{len(res.time) - 1} steps" if len(res.time) else "no step"
+    print(f"scenario {sc.name!r}: {res.status}, {steps} of {sc.mission.step:g} s "
           f"({sc.algorithm.value}) in {res.wall_time:.2f} s wall")
     if res.realtime is not None:
         rt = res.realtime
@@ -119,11 +130,23 @@ def _cmd_run(args) -> int:
     for k, v in out.indices.items():
         print(f"  {k} = {v:.6g}")
     if args.out:
-        print(f"results in {args.out}/ (results.csv, indices.json, plots)")
+        print(f"results in {args.out}/ ({', '.join(p.name for p in out.files)})")
+    if res.status == "interrupted":
+        print(f"auv-cosim: {res.error}", file=sys.stderr)
+        return 128 + _signal_number(getattr(res, "stopped_by", None))
     if res.status != "ok":
         print(f"auv-cosim: run stopped: {res.error}", file=sys.stderr)
         return 1
     return 0
+
+
+def _signal_number(name) -> int:
+    import signal
+
+    try:
+        return int(signal.Signals[name]) if name else int(signal.SIGINT)
+    except KeyError:
+        return int(signal.SIGINT)
 
 
 def _cmd_validate(args) -> int:
@@ -159,12 +182,15 @@ def _cmd_validate(args) -> int:
 def _cmd_reproduce(args) -> int:
     from auvcosim.orchestrator.reproduce import ReproduceConfig, reproduce
 
+    from auvcosim.orchestrator.output import OutputDir
+
     cfg = ReproduceConfig(seeds=args.seeds, workers=args.workers)
-    progress, close = _progress("reproduce")
-    try:
-        summary = reproduce(args.out, cfg, args.fmu_dir, progress=progress)
-    finally:
-        close()
+    with OutputDir(args.out):      # checked and locked before anything runs
+        progress, close = _progress("reproduce")
+        try:
+            summary = reproduce(args.out, cfg, args.fmu_dir, progress=progress)
+        finally:
+            close()
     t1, t2 = summary["tables"]["paper/t1"], summary["tables"]["paper/t2deg"]
     print(f"reproduction written to {args.out}/ in {summary['wall_time_s']:.1f} s ({summary['jobs']} co-simulations)")
     print(f"{'':8}{'ASB adapt.':>12}{'ASB perf.':>12}{'DCAL adapt.':>12}{'DCAL perf.':>12}")
@@ -274,9 +300,30 @@ def main(argv=None) -> int:
         return 2
     try:
         return args.func(args)
-    except (ModelError, CosimError) as exc:
+    except (ConfigurationError, ArchiveError, ModelError) as exc:     # bad input: nothing ran
         print(f"auv-cosim: error: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_BAD_INPUT
+    except CosimError as exc:                            # a run or its output failed
+        print(f"auv-cosim: error: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    except KeyboardInterrupt:                            # outside a run (a run stops by itself)
+        print("auv-cosim: interrupted", file=sys.stderr)
+        return 130
+    except OSError as exc:
+        where = f" {exc.filename!r}" if exc.filename else ""
+        print(f"auv-cosim: error:{where} {exc.strerror or exc}", file=sys.stderr)
+        return EXIT_FAILED
+    except Exception as exc:  # noqa: BLE001 -- the contract is one message, never a traceback
+        import traceback
+
+        log = Path(tempfile.gettempdir()) / f"auv-cosim-error-{os.getpid()}.txt"
+        try:
+            log.write_text(traceback.format_exc())
+            where = f" (traceback in {log})"
+        except OSError:
+            where = ""
+        print(f"auv-cosim: internal error: {type(exc).__name__}: {exc}{where}", file=sys.stderr)
+        return EXIT_FAILED
 
 
 if __name__ == "__main__":

@@ -77,6 +77,13 @@ class ControllerCase(enum.Enum):
         return f"{law.upper()} {'adaptive' if adaptive else 'perfect'}"
 
 
+#: Limits of one mission (checked before anything runs). A simulated second costs the plant 20
+#: internal RK4 steps, so MAX_DURATION bounds the work whatever the communication step; MAX_STEPS
+#: bounds the rows every recorder holds in memory (2e6 rows x 42 signals x 8 bytes = 0.67 GB).
+MAX_DURATION = 1.0e6   # [s] (11.6 simulated days)
+MAX_STEPS = 2_000_000  # communication steps per run
+
+
 @dataclass(frozen=True)
 class MissionConfig:
     """Everything that defines one in-process mission. Choices the paper does not state are
@@ -106,8 +113,12 @@ class MissionConfig:
             object.__setattr__(self, "observer", ObserverKind.parse(self.observer))
         except ParameterError as exc:
             problems.extend(exc.problems)
-        check_range("duration", self.duration, problems, lo=0.0, lo_open=True, unit="s")
-        check_range("step", self.step, problems, lo=0.0, lo_open=True, unit="s")
+        ok = check_range("duration", self.duration, problems, lo=0.0, lo_open=True, hi=MAX_DURATION, unit="s")
+        ok &= check_range("step", self.step, problems, lo=0.0, lo_open=True, hi=MAX_DURATION, unit="s")
+        if ok and self.duration / self.step > MAX_STEPS:
+            problems.append(f"duration = {self.duration!r} s at step = {self.step!r} s is "
+                            f"{self.duration / self.step:.4g} steps, more than the limit of {MAX_STEPS} steps "
+                            f"(every step is recorded in memory); use a longer step or a shorter duration")
         check_range("theta0_factor", self.theta0_factor, problems)
         if len(self.initial_state) != 6:
             problems.append(f"initial_state has {len(self.initial_state)} entries, expected 6 (x, y, psi, u, v, r)")

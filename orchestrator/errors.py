@@ -31,6 +31,10 @@ class ArchiveError(CosimError, ValueError):
     """An FMU or SSP archive is unsafe or malformed (path traversal, links, zip bomb, missing file)."""
 
 
+class OutputError(CosimError):
+    """Results could not be written (a full disk, an I/O error); the previous results are unchanged."""
+
+
 class SimulationError(CosimError):
     """A run stopped before its stop time. ``time`` is the simulation time of the failure and
     ``instance`` the FMU instance responsible (None if the master itself failed)."""

@@ -7,7 +7,9 @@ from pathlib import Path
 
 from .auv_system import SIGNAL_MAP, auv_system, ensure_fmus
 from .closed_loop import SIGNALS, mission_indices
-from .master import CoSimulation, CosimResult, Experiment, System
+from .errors import ConfigurationError, OutputError
+from .master import CoSimulation, CosimResult, Experiment, System, read_interface
+from .output import OutputDir
 from .scenario import Scenario
 
 
@@ -23,18 +25,50 @@ def scenario_system(sc: Scenario, fmus: dict) -> System:
     system = auv_system(sc.mission, fmus)
     for name, (fmu, params) in sc.components.items():
         if name not in {c.name for c in system.components}:
-            from .errors import ConfigurationError
-
             raise ConfigurationError(f"[components.{name}]: the AUV system has no component {name!r} "
                                      f"(it has {[c.name for c in system.components]})", "scenario")
         system = system.replace_component(name, fmu, params)
+    _check_waypoint_capacity(sc, system)
     return system
+
+
+def _check_waypoint_capacity(sc: Scenario, system: System) -> None:
+    """The guidance FMU holds at most ``n_waypoints``' declared maximum way-points (32 for ours)."""
+    comp = system.component("guidance")
+    n = len(sc.mission.waypoints)
+    try:
+        _, variables = read_interface(comp.fmu)
+    except Exception:  # noqa: BLE001 -- an unreadable FMU is reported by the master's checks
+        return
+    v = variables.get("n_waypoints")
+    cap = getattr(v, "max", None) if v is not None else None
+    try:
+        cap = int(cap) if cap is not None else None
+    except (TypeError, ValueError):
+        cap = None
+    if cap is not None and n > cap:
+        raise ConfigurationError(f"[guidance] waypoints has {n} way-points; the guidance FMU {comp.fmu!r} "
+                                 f"holds at most {cap} (its n_waypoints maximum)", "scenario")
 
 
 def scenario_experiment(sc: Scenario, **extra) -> Experiment:
     record = sc.record if sc.record is not None else tuple(SIGNAL_MAP[n] for n in SIGNALS[1:])
     return Experiment(stop_time=sc.mission.duration, step_size=sc.mission.step, algorithm=sc.algorithm,
                       record=record, bounds=dict(sc.bounds), logging_on=True, **extra)
+
+
+def _simulate(system, exp, progress, step_timeout):
+    if step_timeout is not None:
+        from .watchdog import run_watched
+
+        return run_watched(system, exp, step_timeout, progress=progress)
+    return CoSimulation(system).run(exp, progress=progress)
+
+
+def csv_bytes_estimate(exp: Experiment) -> int:
+    """An upper estimate of results.csv's size: rows x columns x 25 bytes (a 17-digit repr and a comma)."""
+    cols = 1 + (len(exp.record) if exp.record is not None else 64)
+    return (exp.n_steps + 1) * cols * 25
 
 
 def run_scenario(sc: Scenario, out_dir=None, fmu_dir=None, progress=None, plots: bool = True,
@@ -44,16 +78,46 @@ def run_scenario(sc: Scenario, out_dir=None, fmu_dir=None, progress=None, plots:
     With ``step_timeout`` (s) the FMUs run in a watched child process that is killed when one FMI
     call takes longer (status 'timeout'). Results recorded before a failure are written too; the
     caller inspects ``result.status``.
-    """
-    fmus = ensure_fmus(fmu_dir)
-    system = scenario_system(sc, fmus)
-    exp = scenario_experiment(sc, **experiment)
-    if step_timeout is not None:
-        from .watchdog import run_watched
 
-        res = run_watched(system, exp, step_timeout, progress=progress)
-    else:
-        res = CoSimulation(system).run(exp, progress=progress)
+    ``out_dir`` is checked before anything runs (see :mod:`.output`): a file there, a folder that
+    cannot be created or written, or too little free space for the estimated results is a
+    ConfigurationError; another run writing into the same folder is refused (a lock held for the
+    whole run). The files are written into a staging folder inside ``out_dir`` and moved into place
+    only when all are complete, so a failure while writing (OutputError) leaves the previous results
+    as they were.
+    """
+    exp = scenario_experiment(sc, **experiment)
+    if out_dir is None:
+        system = scenario_system(sc, ensure_fmus(fmu_dir))
+        res = _simulate(system, exp, progress, step_timeout)
+        return RunOutput(res, _indices(res)[0], [])
+    with OutputDir(out_dir, need_bytes=csv_bytes_estimate(exp)) as out:
+        system = scenario_system(sc, ensure_fmus(fmu_dir))
+        res = _simulate(system, exp, progress, step_timeout)
+        indices, sig, have_all = _indices(res)
+        out.write("results.csv", res.write_csv)
+        meta = {"scenario": sc.name, "status": res.status, "algorithm": exp.algorithm.value,
+                "parameter_set": sc.mission.parameter_set, "samples": max(len(res.time) - 1, 0),
+                "indices": indices, "wall_time_s": res.wall_time,
+                "error": str(res.error) if res.error else None}
+        stopped_by = getattr(res, "stopped_by", None)
+        if stopped_by:
+            meta["stopped_by"] = stopped_by
+        out.write("indices.json", lambda p: p.write_text(json.dumps(meta, indent=2)))
+        if plots and have_all and len(res.time) > 1:
+            from .plots import plot_mission
+
+            try:
+                plot_mission(sig, sc.mission.waypoints, out.staging_folder(), f"{sc.name} ({exp.algorithm.value})")
+            except OSError as exc:
+                raise OutputError(f"could not write the plots into {str(out.path)!r}: {exc.strerror or exc}; "
+                                  "the folder's previous results are unchanged") from None
+        files = out.commit()
+    return RunOutput(res, indices, files)
+
+
+def _indices(res: CosimResult):
+    """(indices or {}, the mission signals found, whether all were recorded)."""
     sig = {"t": res.time}
     have_all = True
     for name in SIGNALS[1:]:
@@ -63,19 +127,4 @@ def run_scenario(sc: Scenario, out_dir=None, fmu_dir=None, progress=None, plots:
         else:
             have_all = False
     indices = mission_indices(sig) if (have_all and res.status == "ok" and len(res.time) > 1) else {}
-    files = []
-    if out_dir is not None:
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        files.append(res.write_csv(out / "results.csv"))
-        meta = {"scenario": sc.name, "status": res.status, "algorithm": exp.algorithm.value,
-                "parameter_set": sc.mission.parameter_set, "samples": max(len(res.time) - 1, 0),
-                "indices": indices, "wall_time_s": res.wall_time,
-                "error": str(res.error) if res.error else None}
-        (out / "indices.json").write_text(json.dumps(meta, indent=2))
-        files.append(out / "indices.json")
-        if plots and have_all and len(res.time) > 1:
-            from .plots import plot_mission
-
-            files += plot_mission(sig, sc.mission.waypoints, out, f"{sc.name} ({exp.algorithm.value})")
-    return RunOutput(res, indices, files)
+    return indices, sig, have_all

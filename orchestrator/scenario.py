@@ -52,6 +52,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from auvcosim.models import controllers as ctl
+from auvcosim.models import guidance as gd
 from auvcosim.models import sensors as sn
 from auvcosim.models.errors import ParameterError
 
@@ -130,8 +131,8 @@ def parse_scenario(data: dict, base_dir: Path | None = None) -> Scenario:
     """Validate a scenario dict (parsed TOML); raise ConfigurationError listing every problem."""
     problems: list[str] = []
     for key, value in data.items():
-        if isinstance(value, dict) and key in SCHEMA and key != "":
-            continue
+        if key in SCHEMA and key != "":
+            continue                  # a section (one that is not a table is reported below)
         if key in SCHEMA[""]:
             if not _type_ok(value, SCHEMA[""][key]):
                 problems.append(f"{key} = {value!r} must be a string")
@@ -160,9 +161,11 @@ def parse_scenario(data: dict, base_dir: Path | None = None) -> Scenario:
 
     kw = {}
     veh, con, gui, noi, obs, run = (sec[s] for s in ("vehicle", "controller", "guidance", "noise", "observer", "run"))
+    ps_ok = True
     if "parameter_set" in veh:
         kw["parameter_set"] = veh["parameter_set"]
         if veh["parameter_set"] not in ("paper", "healey_lienard"):
+            ps_ok = False
             problems.append(f"[vehicle] parameter_set = {veh['parameter_set']!r} is not 'paper' or 'healey_lienard'")
     if "initial_state" in veh:
         if len(veh["initial_state"]) != 6:
@@ -179,7 +182,8 @@ def parse_scenario(data: dict, base_dir: Path | None = None) -> Scenario:
     if "theta0" in con:
         if len(con["theta0"]) != 8:
             problems.append(f"[controller] theta0 has {len(con['theta0'])} numbers, expected 8")
-        kw["theta0"] = tuple(con["theta0"])
+        else:
+            kw["theta0"] = tuple(con["theta0"])
     if "theta0_factor" in con:
         kw["theta0_factor"] = float(con["theta0_factor"])
     if "waypoints" in gui:
@@ -212,11 +216,19 @@ def parse_scenario(data: dict, base_dir: Path | None = None) -> Scenario:
     mission = None
     try:
         mission = MissionConfig(**kw)
-        mission.guidance()       # validates way-points, speeds, rho0
-        mission.initial_theta()  # validates theta0
     except ParameterError as exc:
-        problems.extend(f"[guidance] {p}" if p.split(" ")[0] in ("waypoints", "u_c", "v_c", "rho0") else p
-                        for p in exc.problems)
+        problems.extend(f"[run] {p}" if p.split(" ")[0] in ("duration", "step") else p for p in exc.problems)
+    # the guidance and theta0 are checked whatever the rest gave (one round reports every fault)
+    defaults = MissionConfig()
+    try:
+        gd.GuidanceParameters(**{k: kw.get(k, getattr(defaults, k)) for k in ("waypoints", "u_c", "v_c", "rho0")})
+    except ParameterError as exc:
+        problems.extend(f"[guidance] {p}" for p in exc.problems)
+    try:
+        theta_keys = ("controller", "theta0", "theta0_factor") + (("parameter_set",) if ps_ok else ())
+        MissionConfig(**{k: kw[k] for k in theta_keys if k in kw}).initial_theta()
+    except ParameterError as exc:
+        problems.extend(f"[controller] {p}" for p in exc.problems if not p.startswith("theta0_factor"))
     algorithm = Algorithm.GAUSS_SEIDEL
     if "algorithm" in run:
         try:
@@ -249,7 +261,9 @@ def parse_scenario(data: dict, base_dir: Path | None = None) -> Scenario:
         path = Path(fmu)
         if not path.is_absolute() and base_dir is not None:
             path = base_dir / path
-        if not path.is_file():
+        if path.is_dir():
+            problems.append(f"[components.{name}] fmu = {str(path)!r} is a directory, not an .fmu file")
+        elif not path.is_file():
             problems.append(f"[components.{name}] FMU file {str(path)!r} does not exist")
         params = table.get("parameters")
         if params is not None and not isinstance(params, dict):
@@ -267,8 +281,15 @@ def read_toml(path, what: str) -> dict:
     path = Path(path)
     if not path.is_file():
         raise ConfigurationError(f"{what} file {str(path)!r} does not exist", what)
+    if path.is_dir():
+        raise ConfigurationError(f"{what} file {str(path)!r} is a directory", what)
     try:
-        return tomllib.loads(path.read_text())
+        return tomllib.loads(path.read_bytes().decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise ConfigurationError(f"{path.name} is not UTF-8 text (TOML files are UTF-8): byte "
+                                 f"0x{exc.object[exc.start]:02x} at offset {exc.start}", what) from None
+    except OSError as exc:
+        raise ConfigurationError(f"cannot read {what} file {str(path)!r}: {exc.strerror}", what) from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigurationError(f"{path.name} is not valid TOML: {exc}", what) from None
 

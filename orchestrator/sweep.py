@@ -53,6 +53,8 @@ from .errors import ConfigurationError
 from .scenario import parse_scenario, read_toml, tomllib
 
 SWEEP_KEYS = ("base", "seeds", "n_seeds", "seed_start", "grid")
+#: most runs one sweep may have (grid points x seeds), checked before any run is built
+MAX_RUNS = 100_000
 STATUS_COLUMNS = ("status", "error")
 
 
@@ -151,8 +153,8 @@ def parse_sweep(data: dict, base_dir: Path | None = None) -> SweepSpec:
             seeds = tuple(s)
     elif "n_seeds" in sweep:
         n, start = sweep["n_seeds"], sweep.get("seed_start", 0)
-        if not (isinstance(n, int) and not isinstance(n, bool) and n >= 1):
-            problems.append(f"n_seeds = {n!r} must be an integer >= 1")
+        if not (isinstance(n, int) and not isinstance(n, bool) and 1 <= n <= MAX_RUNS):
+            problems.append(f"n_seeds = {n!r} must be an integer in [1, {MAX_RUNS}] (the limit of runs per sweep)")
         elif not (isinstance(start, int) and not isinstance(start, bool) and start >= 0):
             problems.append(f"seed_start = {start!r} must be an integer >= 0")
         else:
@@ -171,10 +173,33 @@ def parse_sweep(data: dict, base_dir: Path | None = None) -> SweepSpec:
         if key in ("noise.seed",) and seeds is not None:
             problems.append("[grid] 'noise.seed' together with seeds / n_seeds")
         grid.append((key, tuple(values)))
+    n_runs = math.prod(len(v) for _, v in grid) * (len(seeds) if seeds is not None else 1)
+    if n_runs > MAX_RUNS:
+        sizes = " x ".join([str(len(v)) for _, v in grid] + ([f"{len(seeds)} seeds"] if seeds is not None else []))
+        problems.append(f"the sweep has {n_runs} runs ({sizes}), more than the limit of {MAX_RUNS}")
+    problems += _seed_without_noise(data, grid, seeds)
     if problems:
         raise ConfigurationError(problems, "sweep")
     name = data.get("name", "sweep") if isinstance(data.get("name", "sweep"), str) else "sweep"
     return SweepSpec(name=name, base=data, grid=tuple(grid), seeds=seeds, base_dir=base_dir)
+
+
+def _seed_without_noise(data: dict, grid: list, seeds) -> list:
+    """A sweep over the noise seed in which the noise stays off would give identical rows."""
+    noise = data.get("noise", {}) if isinstance(data.get("noise", {}), dict) else {}
+    keys = {k for k, _ in grid}
+    varies_seed = seeds is not None or "noise.seed" in keys
+    if not varies_seed or "noise.enabled" in keys:
+        return []
+    enabled = noise.get("enabled")
+    if enabled is False:
+        what = "seeds / n_seeds" if seeds is not None else "[grid] 'noise.seed'"
+        return [f"{what} varies the noise seed, but [noise] enabled = false: every run would give the same "
+                "result (remove enabled = false, or vary something else)"]
+    if seeds is None and enabled is not True:
+        return ["[grid] 'noise.seed' varies the noise seed, but the noise is off (the default): every run would "
+                "give the same result; set [noise] enabled = true (seeds / n_seeds switch it on by themselves)"]
+    return []
 
 
 def load_sweep(path) -> SweepSpec:
@@ -431,9 +456,11 @@ class SweepResult:
         return buf.getvalue()
 
     def write_csv(self, path) -> Path:
-        path = Path(path)
-        path.write_text(self.to_csv())
-        return path
+        """Write the table to ``path`` atomically (a staged copy renamed into place)."""
+        from .output import publish_file
+
+        text = self.to_csv()
+        return publish_file(path, lambda tmp: tmp.write_text(text))
 
 
 def _cell(v) -> str:
@@ -552,8 +579,13 @@ def sweep_main(argv=None) -> int:
 
 def sweep_command(args) -> int:
     """Run the sweep described by parsed ``args`` (see :func:`add_sweep_arguments`)."""
+    from .errors import OutputError
+    from .output import check_target
+
     try:
         spec = load_sweep(args.spec)
+        if args.out:
+            check_target(args.out, "file")
         engine = Engine.SERIAL if args.serial else Engine.POOL
         res = run_sweep(spec, engine=engine, workers=args.workers, scheduler=args.scheduler,
                         fmu_dir=args.fmu_dir, progress=False if args.no_progress else None)
@@ -561,7 +593,12 @@ def sweep_command(args) -> int:
         print(f"auv-cosim sweep: {exc}", file=sys.stderr)
         return 2
     if args.out:
-        res.write_csv(args.out)
+        try:
+            res.write_csv(args.out)
+        except OutputError as exc:
+            sys.stdout.write(res.to_csv())
+            print(f"auv-cosim sweep: {exc} (the table is printed above)", file=sys.stderr)
+            return 1
         print(f"{len(res.rows)} runs ({len(res.failed)} not ok) in {res.wall_time:.1f} s -> {args.out}")
     else:
         sys.stdout.write(res.to_csv())
