@@ -79,3 +79,13 @@ class DivergenceError(SimulationError):
 
 class StepTimeoutError(SimulationError):
     """An FMU call did not return within the configured step timeout."""
+
+
+class Interrupted(SimulationError):
+    """The run was asked to stop (SIGINT, SIGTERM) and stopped at a step boundary; ``signal`` names it."""
+
+    def __init__(self, signal_name: str, time: float, steps: int):
+        self.signal = signal_name
+        self.steps = steps
+        super().__init__(f"interrupted by {signal_name} at t = {time:g} s after {steps} steps; the rows recorded "
+                         "so far are kept", time=time)
