@@ -5,11 +5,14 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
+from auvcosim.orchestrator.auv.plots import plot_mission
+from auvcosim.orchestrator.cosim.errors import ConfigurationError, OutputError
+from auvcosim.orchestrator.cosim.master import CosimResult, CoSimulation, Experiment, System, read_interface
+from auvcosim.orchestrator.cosim.output import OutputDir
+from auvcosim.orchestrator.cosim.watchdog import run_watched
+
 from .auv_system import SIGNAL_MAP, auv_system, ensure_fmus
 from .closed_loop import SIGNALS, mission_indices
-from .errors import ConfigurationError, OutputError
-from .master import CoSimulation, CosimResult, Experiment, System, read_interface
-from .output import OutputDir
 from .scenario import Scenario
 
 
@@ -59,8 +62,6 @@ def scenario_experiment(sc: Scenario, **extra) -> Experiment:
 
 def _simulate(system, exp, progress, step_timeout):
     if step_timeout is not None:
-        from .watchdog import run_watched
-
         return run_watched(system, exp, step_timeout, progress=progress)
     return CoSimulation(system).run(exp, progress=progress)
 
@@ -105,8 +106,6 @@ def run_scenario(sc: Scenario, out_dir=None, fmu_dir=None, progress=None, plots:
             meta["stopped_by"] = stopped_by
         out.write("indices.json", lambda p: p.write_text(json.dumps(meta, indent=2)))
         if plots and have_all and len(res.time) > 1:
-            from .plots import plot_mission
-
             try:
                 plot_mission(sig, sc.mission.waypoints, out.staging_folder(), f"{sc.name} ({exp.algorithm.value})")
             except OSError as exc:

@@ -98,10 +98,10 @@ def test_unusual_characters_in_the_fmu_name_and_in_tmpdir(fmu_dir, tmp_path):
 
 _WORKDIR_RUN = """
 import sys
-from auvcosim.orchestrator.auv_system import auv_system
-from auvcosim.orchestrator.closed_loop import MissionConfig
-from auvcosim.orchestrator.master import CoSimulation, Experiment
-from auvcosim.orchestrator.errors import ConfigurationError
+from auvcosim.orchestrator.auv.auv_system import auv_system
+from auvcosim.orchestrator.auv.closed_loop import MissionConfig
+from auvcosim.orchestrator.cosim.master import CoSimulation, Experiment
+from auvcosim.orchestrator.cosim.errors import ConfigurationError
 fmus = {n: f"%(fmu_dir)s/{n}.fmu" for n in ("plant", "sensors", "observer", "guidance", "controller")}
 system = auv_system(MissionConfig(duration=2.0), fmus)
 res = CoSimulation(system, workdir=sys.argv[1]).run(Experiment(stop_time=2.0))
@@ -126,7 +126,7 @@ def test_an_explicit_work_folder_with_unusual_characters(fmu_dir, tmp_path):
 
 
 def test_resource_uri_forms(tmp_path):
-    from auvcosim.orchestrator.fmu_paths import resource_uri, safe_name
+    from auvcosim.orchestrator.cosim.fmu_paths import resource_uri, safe_name
 
     py = tmp_path / f"py {ODD}"
     (py / "resources").mkdir(parents=True)
@@ -183,7 +183,7 @@ def test_a_damaged_cache_entry_is_extracted_again(fmu_dir, tmp_path, damage):
 def test_build_fmus_force_and_cache_clean_repair_the_cache(fmu_dir, tmp_path, monkeypatch, capsys):
     import tempfile
 
-    from auvcosim.orchestrator import extraction_cache as ec
+    from auvcosim.orchestrator.cosim import extraction as ec
 
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
     monkeypatch.setenv("AUVCOSIM_FMU_DIR", str(fmu_dir))
@@ -276,10 +276,10 @@ def test_signals_stop_a_watched_run_and_its_child(fmu_dir, tmp_path, sig):
 
 def test_a_stop_request_ends_the_step_loop_at_a_boundary(built_fmus):
     """In-process: the flag set by the handler stops the loop; every instance is freed; rows kept."""
-    from auvcosim.orchestrator import interrupt
-    from auvcosim.orchestrator.auv_system import auv_system
-    from auvcosim.orchestrator.closed_loop import MissionConfig
-    from auvcosim.orchestrator.master import CoSimulation, Experiment
+    from auvcosim.orchestrator.cosim import interrupt
+    from auvcosim.orchestrator.auv.auv_system import auv_system
+    from auvcosim.orchestrator.auv.closed_loop import MissionConfig
+    from auvcosim.orchestrator.cosim.master import CoSimulation, Experiment
 
     system = auv_system(MissionConfig(duration=50.0), built_fmus)
     calls = []
@@ -367,7 +367,7 @@ def test_a_full_disk_keeps_the_previous_result(fmu_dir, tmp_path, capsys, monkey
             assert main(["run", str(_write(tmp_path / "l.toml", "[run]\nduration = 2000.0\n")), "--out", str(out)]) == 2
             err = capsys.readouterr().err
             assert "MB free" in err and err.count("\n") == 1
-        from auvcosim.orchestrator.master import CosimResult
+        from auvcosim.orchestrator.cosim.master import CosimResult
 
         real = CosimResult.write_csv
 
@@ -417,7 +417,7 @@ def test_concurrent_runs_into_one_folder_do_not_interleave(fmu_dir, tmp_path):
 
 
 def test_a_held_folder_is_refused_at_once(fmu_dir, tmp_path, capsys, monkeypatch):
-    from auvcosim.orchestrator.output import OutputDir
+    from auvcosim.orchestrator.cosim.output import OutputDir
 
     monkeypatch.setenv("AUVCOSIM_FMU_DIR", str(fmu_dir))
     with OutputDir(tmp_path / "busy"):
@@ -450,10 +450,10 @@ def test_durations_and_steps_beyond_the_limits_are_refused(tmp_path, capsys, cas
 
 
 def test_the_recorder_refuses_more_rows_than_memory_holds(built_fmus):
-    from auvcosim.orchestrator.auv_system import auv_system
-    from auvcosim.orchestrator.closed_loop import MissionConfig
-    from auvcosim.orchestrator.errors import ConfigurationError
-    from auvcosim.orchestrator.master import CoSimulation, Experiment
+    from auvcosim.orchestrator.auv.auv_system import auv_system
+    from auvcosim.orchestrator.auv.closed_loop import MissionConfig
+    from auvcosim.orchestrator.cosim.errors import ConfigurationError
+    from auvcosim.orchestrator.cosim.master import CoSimulation, Experiment
 
     system = auv_system(MissionConfig(duration=5.0), built_fmus)
     with pytest.raises(ConfigurationError, match=r"memory") as info:
