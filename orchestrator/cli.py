@@ -15,8 +15,10 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import sys
 import tempfile
+import threading
 from pathlib import Path
 
 from auvcosim.models import sensors as sn
@@ -114,7 +116,9 @@ def _cmd_run(args) -> int:
     progress, close = _progress(f"{sc.name} ({sc.algorithm.value})")
     extra = {"realtime_factor": args.realtime} if args.realtime else {}
     try:
-        out = run_scenario(sc, args.out, args.fmu_dir, progress=progress, step_timeout=args.step_timeout, **extra)
+        with stop_on_signals():   # SIGINT / SIGTERM: the run stops at its next step and keeps its rows
+            out = run_scenario(sc, args.out, args.fmu_dir, progress=progress, step_timeout=args.step_timeout,
+                               **extra)
     finally:
         close()
     res = out.result
@@ -139,8 +143,6 @@ def _cmd_run(args) -> int:
 
 
 def _signal_number(name) -> int:
-    import signal
-
     try:
         return int(signal.Signals[name]) if name else int(signal.SIGINT)
     except KeyError:
@@ -277,12 +279,31 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _Terminated(BaseException):
+    """SIGTERM outside a run (within one, the run stops by itself and reports it)."""
+
+
+def _terminated(signum, frame):
+    raise _Terminated()
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    previous = None
+    if threading.current_thread() is threading.main_thread() and signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
+        previous = signal.signal(signal.SIGTERM, _terminated)
+    try:
+        return _dispatch(args)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _dispatch(args) -> int:
     try:
         return args.func(args)
     except (ConfigurationError, ArchiveError, ModelError) as exc:     # bad input: nothing ran
@@ -292,8 +313,11 @@ def main(argv=None) -> int:
         print(f"auv-cosim: error: {exc}", file=sys.stderr)
         return EXIT_FAILED
     except KeyboardInterrupt:                            # outside a run (a run stops by itself)
-        print("auv-cosim: interrupted", file=sys.stderr)
-        return 130
+        print("auv-cosim: interrupted (SIGINT)", file=sys.stderr)
+        return 128 + signal.SIGINT
+    except _Terminated:
+        print("auv-cosim: interrupted (SIGTERM)", file=sys.stderr)
+        return 128 + signal.SIGTERM
     except OSError as exc:
         where = f" {exc.filename!r}" if exc.filename else ""
         print(f"auv-cosim: error:{where} {exc.strerror or exc}", file=sys.stderr)
