@@ -28,6 +28,7 @@ from auvcosim.orchestrator.auv.closed_loop import ControllerCase, MissionConfig,
 from auvcosim.orchestrator.auv.runner import run_scenario, scenario_experiment, scenario_system
 from auvcosim.orchestrator.auv.scenario import Scenario, load_scenario
 from auvcosim.orchestrator.auv.sweep import add_sweep_arguments, sweep_command
+from auvcosim.orchestrator.cosim import extraction
 from auvcosim.orchestrator.cosim.archive import check_archive
 from auvcosim.orchestrator.cosim.errors import ArchiveError, ConfigurationError, CosimError
 from auvcosim.orchestrator.cosim.integrity import check_fmu_integrity
@@ -92,9 +93,31 @@ def _load(args):
 def _cmd_build(args) -> int:
     out = args.out or default_fmu_dir()
     paths = ensure_fmus(out, force=args.force)
+    if args.force:   # same content, same cache entry: a damaged extraction must not outlive a rebuild
+        removed = extraction.forget(paths.values())
+        if removed:
+            print(f"removed {len(removed)} cached extraction(s) of these FMUs")
     for name, path in paths.items():
         print(f"{name}: {path}")
     return 0
+
+
+def _cmd_cache(args) -> int:
+    root = extraction.EXTRACTED.root()
+    if args.action == "path":
+        print(root)
+        return 0
+    if args.action == "clean":
+        count, size = extraction.clean_cache(root)
+        print(f"removed {count} cached extraction(s), {size / 1e6:.1f} MB, from {root}")
+        return 0
+    entries = extraction.cache_entries(root)
+    bad = extraction.verify_cache(root)
+    for folder, files in bad.items():
+        print(f"damaged: {folder.name}: {', '.join(files[:5])}{' ...' if len(files) > 5 else ''}")
+    print(f"{len(entries)} cached extraction(s) in {root}, {len(bad)} damaged"
+          + (" (run 'auv-cosim cache clean', or just run: damaged entries are extracted again)" if bad else ""))
+    return 1 if bad else 0
 
 
 def _cmd_export(args) -> int:
@@ -270,6 +293,14 @@ def build_parser() -> argparse.ArgumentParser:
                                     "cluster with --scheduler; one CSV row per run.")
     add_sweep_arguments(sw)
     sw.set_defaults(func=sweep_command)
+
+    c = sub.add_parser("cache", help="check or empty the cache of extracted FMUs",
+                       description="The extracted FMUs shared by all runs of this user: 'verify' hashes every file "
+                                   "of every entry against the record made at extraction (exit 1 if one differs), "
+                                   "'clean' removes them all (they are extracted again when needed), 'path' prints "
+                                   "the cache folder.")
+    c.add_argument("action", choices=["verify", "clean", "path"])
+    c.set_defaults(func=_cmd_cache)
 
     v = sub.add_parser("validate", help="check an FMU (.fmu) or an SSP archive (.ssp)",
                        description="Validate an FMU with fmpy's checks, or an SSP archive against the SSP schema and "

@@ -1,4 +1,11 @@
-"""The extraction cache: each FMU archive extracted once per content, shared by all processes."""
+"""The extraction cache: each FMU archive extracted once per content, shared by all processes.
+
+What is checked before a cached folder is used (:mod:`.extraction_manifest`): once per process and
+folder, every file extracted or compiled into it is compared with the manifest written when it was
+extracted -- size, mtime and ctime (one ``stat`` each); on any difference, the SHA-256 of every
+file. A folder that fails is extracted again. ``auv-cosim cache verify`` hashes every file of every
+entry, ``auv-cosim cache clean`` removes them all, ``auv-cosim build-fmus --force`` removes the
+entries of the FMUs it builds."""
 from __future__ import annotations
 
 import atexit
@@ -14,14 +21,19 @@ import time
 from pathlib import Path
 
 from .archive import safe_extract
+from .extraction_manifest import full_check, make_manifest, quick_check, read_manifest, restamp, write_manifest
+from .fmu_paths import safe_name, safe_temp_root
 
 _COMPLETE = ".auvcosim-extracted"     # marker written last into a complete extraction (holds the digest)
+_MANIFEST = ".auvcosim-manifest"      # the record of its files, written just before the marker
 CACHE_MAX_AGE_S = 7 * 24 * 3600         # an extraction no run has used for this long is removed
 
 
 class _ExtractedFMUs:
     """FMU archives extracted once per machine and user, by content (SHA-256), into
-    ``$TMPDIR/auvcosim-fmu-cache-<uid>/<stem>-<digest>/``, shared by every process.
+    ``$TMPDIR/auvcosim-fmu-cache-<uid>/<stem>-<digest>/``, shared by every process (``<stem>`` with
+    every character outside ``A-Za-z0-9_.-`` replaced, and an unsafe ``$TMPDIR`` replaced by /tmp:
+    see :mod:`.fmu_paths`; the content is verified before use, see the module docstring).
 
     Extracting five FMUs and removing them again took ~0.25 s per run -- more than a whole 400 s
     mission in-process. With one folder per content, a run extracts nothing that any process has
@@ -49,12 +61,17 @@ class _ExtractedFMUs:
         self._private = None
         self._dirs: dict = {}
 
+    def forget_all(self) -> None:
+        """Drop this process's record of verified folders (the next use verifies again)."""
+        with self._lock:
+            self._dirs = {}
+
     def root(self) -> Path:
         """The shared cache folder, if it is this user's own (not a link, owned by us, mode 0700);
         otherwise -- e.g. another user created that name in a shared /tmp -- a private folder for this
         process, removed at exit."""
         uid = os.getuid() if hasattr(os, "getuid") else 0
-        parent = Path(tempfile.gettempdir()) / f"auvcosim-fmu-cache-{uid}"
+        parent = safe_temp_root() / f"auvcosim-fmu-cache-{uid}"
         try:
             parent.mkdir(mode=0o700, exist_ok=True)
             st = os.lstat(parent)
@@ -63,7 +80,7 @@ class _ExtractedFMUs:
         except OSError:
             pass
         if self._private is None or self._private[0] != os.getpid():
-            private = Path(tempfile.mkdtemp(prefix="auvcosim-fmu-cache-private-"))
+            private = Path(tempfile.mkdtemp(prefix="auvcosim-fmu-cache-private-", dir=safe_temp_root()))
             atexit.register(shutil.rmtree, str(private), True)
             self._private = (os.getpid(), private)
         return self._private[1]
@@ -81,10 +98,10 @@ class _ExtractedFMUs:
             if not self._swept:
                 self._swept = True
                 _sweep_cache(parent)
-            folder = parent / f"{src.stem}-{digest[:24]}"
-            marker = folder / _COMPLETE
-            if not _is_complete(marker, digest):
+            folder = parent / f"{safe_name(src.stem)}-{digest[:24]}"
+            if not _verified(folder, digest):
                 self._extract(src, digest, parent, folder)
+            marker = folder / _COMPLETE
             _touch(marker)                       # last use, for the sweep
             self._dirs[digest] = folder
             return folder
@@ -95,15 +112,16 @@ class _ExtractedFMUs:
         try:
             safe_extract(src, partial)
             _precompile(partial)
+            write_manifest(partial / _MANIFEST, make_manifest(partial, digest, (_COMPLETE, _MANIFEST)))
             (partial / _COMPLETE).write_text(digest)
             for _ in range(3):
                 try:
                     os.rename(partial, folder)
                     return
                 except OSError:
-                    if _is_complete(folder / _COMPLETE, digest):
+                    if _verified(folder, digest):
                         return                  # another process finished the same extraction first
-                # a damaged folder (no or wrong marker): move it aside under a unique name first, so
+                # a damaged folder (no manifest, or content that differs from it): move it aside under a unique name first, so
                 # a concurrent repair that just installed a complete copy is never deleted
                 aside = Path(tempfile.mkdtemp(prefix=f".{folder.name}.damaged-", dir=parent))
                 try:
@@ -142,11 +160,88 @@ def _touch(marker: Path) -> bool:
         return False
 
 
-def _is_complete(marker: Path, digest: str) -> bool:
+def _verified(folder: Path, digest: str) -> bool:
+    """The folder holds a complete extraction of ``digest`` whose files match its manifest (the quick
+    check, then the full one if that differs; a full pass records the files' times anew)."""
     try:
-        return marker.read_text() == digest
+        if (folder / _COMPLETE).read_text() != digest:
+            return False
     except OSError:
         return False
+    manifest = read_manifest(folder / _MANIFEST, digest)
+    if manifest is None:
+        return False          # an extraction by an earlier version, without the record: extracted again
+    if quick_check(folder, manifest):
+        return True
+    if full_check(folder, manifest):
+        return False
+    try:
+        write_manifest(folder / _MANIFEST, restamp(folder, manifest))
+    except OSError:
+        pass
+    return True
+
+
+def cache_entries(root: Path | None = None) -> list[Path]:
+    """The extractions in the cache (folders with a marker), sorted by name."""
+    root = EXTRACTED.root() if root is None else root
+    return sorted(p for p in root.iterdir() if (p / _COMPLETE).exists())
+
+
+def verify_cache(root: Path | None = None) -> dict:
+    """{folder: [damaged or missing files]} for every extraction whose files do not all match their
+    manifest by SHA-256 (the full check; an entry without a manifest is listed with ['manifest'])."""
+    bad = {}
+    for folder in cache_entries(root):
+        try:
+            digest = (folder / _COMPLETE).read_text()
+        except OSError:
+            digest = ""
+        manifest = read_manifest(folder / _MANIFEST, digest)
+        problems = ["no record of its files (an earlier version's extraction)"] if manifest is None \
+            else full_check(folder, manifest)
+        if problems:
+            bad[folder] = problems
+    return bad
+
+
+def clean_cache(root: Path | None = None) -> tuple[int, int]:
+    """Remove every extraction (and unfinished copy) from the cache: (folders removed, bytes freed).
+    Runs in progress keep the files they have open; do not clean under running co-simulations."""
+    root = EXTRACTED.root() if root is None else root
+    count = size = 0
+    for child in root.iterdir():
+        size += sum(f.stat().st_size for f in child.rglob("*") if f.is_file() and not f.is_symlink())
+        _remove(child, root)
+        count += 1
+    EXTRACTED.forget_all()
+    return count, size
+
+
+def forget(fmu_paths, root: Path | None = None) -> list[Path]:
+    """Remove the cache entries of the given FMU files' contents (``build-fmus --force``)."""
+    root = EXTRACTED.root() if root is None else root
+    removed = []
+    for path in fmu_paths:
+        try:
+            digest = hashlib.sha256(Path(path).read_bytes()).hexdigest()
+        except OSError:
+            continue
+        for folder in root.glob(f"*-{digest[:24]}"):
+            _remove(folder, root)
+            removed.append(folder)
+    EXTRACTED.forget_all()
+    return removed
+
+
+def _remove(folder: Path, root: Path) -> None:
+    """Move ``folder`` aside (atomically out of use), then delete it."""
+    aside = Path(tempfile.mkdtemp(prefix=".removed-", dir=root))
+    try:
+        os.rename(folder, aside / "x")
+    except OSError:
+        pass
+    shutil.rmtree(aside, ignore_errors=True)
 
 
 def _sweep_cache(parent: Path) -> None:
@@ -160,7 +255,7 @@ def _sweep_cache(parent: Path) -> None:
             if marker.exists():                           # an extraction (whatever its name)
                 if now - marker.stat().st_mtime > CACHE_MAX_AGE_S:
                     shutil.rmtree(child, ignore_errors=True)
-            elif name.startswith(".") and (".partial-" in name or ".damaged-" in name):
+            elif name.startswith(".") and (".partial-" in name or ".damaged-" in name or name.startswith(".removed-")):
                 if now - child.stat().st_mtime > 3600:
                     shutil.rmtree(child, ignore_errors=True)
             elif name.split("-", 1)[0].isdigit():         # the earlier per-process layout

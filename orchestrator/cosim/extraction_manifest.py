@@ -1,6 +1,6 @@
 """The record of a complete FMU extraction, and its verification.
 
-When an extraction is complete, its marker file receives a manifest (JSON): the SHA-256 of the
+When an extraction is complete, it receives a manifest file (JSON): the SHA-256 of the
 archive it came from and, for every file extracted or compiled into the folder, its size, SHA-256,
 modification time and inode change time. A folder is served only if it matches:
 
@@ -25,13 +25,13 @@ from pathlib import Path
 FORMAT = 1
 
 
-def _files(folder: Path, skip: str):
+def _files(folder: Path, skip):
     for root, dirs, files in os.walk(folder):
         dirs.sort()
         for name in sorted(files):
             path = os.path.join(root, name)
             rel = os.path.relpath(path, folder)
-            if rel != skip:
+            if rel not in skip:
                 yield rel, path
 
 
@@ -43,10 +43,10 @@ def _sha256(path: str) -> str:
     return h.hexdigest()
 
 
-def make_manifest(folder: Path, digest: str, marker_name: str) -> dict:
-    """The manifest of ``folder`` as it is now (every file but the marker)."""
+def make_manifest(folder: Path, digest: str, skip=()) -> dict:
+    """The manifest of ``folder`` as it is now (every file but those named in ``skip``)."""
     files = {}
-    for rel, path in _files(folder, marker_name):
+    for rel, path in _files(folder, set(skip)):
         st = os.lstat(path)
         files[rel] = [st.st_size, _sha256(path), st.st_mtime_ns, st.st_ctime_ns]
     return {"format": FORMAT, "digest": digest, "files": files}

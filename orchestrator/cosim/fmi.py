@@ -10,6 +10,8 @@ from typing import Callable
 from fmpy.fmi1 import FMICallException, calloc, free
 from fmpy.fmi2 import (
     FMU2Slave,
+    defaultCallbacks,
+    fmi2CoSimulation,
     fmi2CallbackAllocateMemoryTYPE,
     fmi2CallbackFreeMemoryTYPE,
     fmi2CallbackFunctions,
@@ -18,6 +20,7 @@ from fmpy.fmi2 import (
 from fmpy.logging import addLoggerProxy
 
 from .errors import FMUCallError, SimulationError
+from .fmu_paths import resource_uri
 from .system import Component
 
 
@@ -56,6 +59,19 @@ def slave_class():
                 c_fun = getattr(self.dll, name)
                 c_fun.argnames, c_fun.argtypes, c_fun.restype = argnames, argtypes, restype
                 self._functions[name] = c_fun
+
+        def instantiate(self, visible=False, callbacks=None, loggingOn=False):
+            """fmpy's ``instantiate`` with the resource URI of :func:`.fmu_paths.resource_uri`: the
+            standard one, except for a pythonfmu FMU in a folder whose escaped URI pythonfmu 0.7.0
+            cannot decode (it would crash the host)."""
+            self.callbacks = defaultCallbacks if callbacks is None else callbacks
+            self.component = self.fmi2Instantiate(self.instanceName.encode("utf-8"), fmi2CoSimulation,
+                                                  self.guid.encode("utf-8"),
+                                                  resource_uri(self.unzipDirectory).encode("utf-8"),
+                                                  ctypes.byref(self.callbacks), visible, loggingOn)
+            if not self.component:
+                raise RuntimeError("fmi2Instantiate returned no instance (the FMU could not be instantiated; "
+                                   "its log lines follow)")
 
     return FMU2SlaveFast
 

@@ -8,8 +8,16 @@ type.
 """
 from __future__ import annotations
 
-import os
+import importlib.util
+import zipfile
 from pathlib import Path
+from xml.etree import ElementTree
+
+from fmpy import platform, sharedLibraryExtension
+
+from .errors import ConfigurationError
+from .interface import read_interface
+from .system import coerce_value
 
 #: FMI versions the master steps
 SUPPORTED_FMI_VERSIONS = ("2.0",)
@@ -17,53 +25,107 @@ SUPPORTED_FMI_VERSIONS = ("2.0",)
 
 def binary_path(unzip_dir, model_identifier: str) -> Path:
     """Where fmpy looks for the FMU's shared library on this platform."""
-    from fmpy import platform, sharedLibraryExtension
-
     return Path(unzip_dir, "binaries", platform, model_identifier + sharedLibraryExtension)
 
 
-def read_checked_interface(name: str, fmu, unzip_dir, read_interface):
-    """``read_interface(fmu, unzip_dir)`` -> (model description, variables), or (None, problems).
+def _fmi_version(fmu, unzip_dir) -> str | None:
+    """The ``fmiVersion`` attribute of the model description's root element."""
+    if unzip_dir is None:
+        with zipfile.ZipFile(fmu) as zf:
+            data = zf.read("modelDescription.xml")
+    else:
+        data = Path(unzip_dir, "modelDescription.xml").read_bytes()
+    return ElementTree.fromstring(data).get("fmiVersion")
 
-    ``name`` is the component; every problem string names it and the FMU file."""
+
+def read_checked_interface(name: str, fmu, unzip_dir=None):
+    """:func:`.interface.read_interface` -> ((model description, variables), []), or (None, problems).
+
+    ``unzip_dir``: the extracted folder (then the binary for this platform is required too); without
+    it the archive ``fmu`` is read. ``name`` is the component; every problem names it and the file."""
     where = f"component {name!r}: FMU {str(fmu)!r}"
-    md_file = Path(unzip_dir, "modelDescription.xml")
-    if not md_file.is_file():
+    if unzip_dir is None:
+        try:
+            with zipfile.ZipFile(fmu) as zf:
+                has_md = "modelDescription.xml" in zf.namelist()
+        except (OSError, zipfile.BadZipFile) as exc:
+            return None, [f"{where} is not a readable zip archive ({exc})"]
+    else:
+        has_md = Path(unzip_dir, "modelDescription.xml").is_file()
+    if not has_md:
         return None, [f"{where} has no modelDescription.xml (not an FMU, or a damaged one)"]
     try:
+        version = _fmi_version(fmu, unzip_dir)   # first: fmpy parses by version and fails obscurely
+        if version not in SUPPORTED_FMI_VERSIONS:
+            return None, [f"{where} is an FMI {version} FMU; the master runs FMI "
+                          f"{' / '.join(SUPPORTED_FMI_VERSIONS)} co-simulation FMUs"]
         md, variables = read_interface(fmu, unzip_dir)
-    except Exception as exc:  # noqa: BLE001 -- lxml, fmpy and ValueError messages alike
+    except Exception as exc:  # noqa: BLE001 -- ElementTree, lxml, fmpy and ValueError messages alike
         msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         return None, [f"{where}: its modelDescription.xml cannot be read ({type(exc).__name__}: {msg})"]
-    problems = []
-    version = getattr(md, "fmiVersion", None)
-    if version not in SUPPORTED_FMI_VERSIONS:
-        problems.append(f"{where} is an FMI {version} FMU; the master runs FMI "
-                        f"{' / '.join(SUPPORTED_FMI_VERSIONS)} co-simulation FMUs")
-        return None, problems
     if md.coSimulation is None:
         return None, [f"{where} does not support co-simulation"]
-    lib = binary_path(unzip_dir, md.coSimulation.modelIdentifier)
-    if not lib.is_file():
-        have = sorted(p.name for p in Path(unzip_dir, "binaries").iterdir()) if Path(unzip_dir, "binaries").is_dir() else []
-        from fmpy import platform
-
-        problems.append(f"{where} has no binary for this platform ({platform}: "
-                        f"binaries/{platform}/{lib.name}); it has {', '.join(have) if have else 'no binaries'}")
-        return None, problems
+    if unzip_dir is not None:
+        lib = binary_path(unzip_dir, md.coSimulation.modelIdentifier)
+        if not lib.is_file():
+            folder = Path(unzip_dir, "binaries")
+            have = sorted(p.name for p in folder.iterdir()) if folder.is_dir() else []
+            return None, [f"{where} has no binary for this platform ({platform}: binaries/{platform}/{lib.name}); "
+                          f"it has {', '.join(have) if have else 'no binaries'}"]
+    if unzip_dir is not None:
+        problem = _python_problem(unzip_dir)
+        if problem:
+            return None, [f"{where}: {problem}"]
     return (md, variables), []
 
 
-def coerce_value(name: str, variable, value, coerce):
-    """``coerce(value, variable.type)``; a value that does not fit raises ConfigurationError naming the
-    component, the variable, the value and the type."""
-    from .errors import ConfigurationError
+_COMPILES: dict = {}    # (source path, size, mtime) -> problem or None, per process
 
+
+def _python_problem(unzip_dir) -> str | None:
+    """For a pythonfmu FMU: a Python source under ``resources`` that does not compile, or a missing
+    slave module. pythonfmu 0.7.0's fmi2Instantiate does not survive a failed import of its slave
+    (it releases a module it does not own: the host crashes), so this is found before it is called.
+    A source whose bytecode was compiled at extraction (the cache) costs one stat."""
+    res = Path(unzip_dir, "resources")
+    listed = res / "slavemodule.txt"
+    if not listed.is_file():
+        return None
+    name = listed.read_text().strip()
+    if not (res / f"{name}.py").is_file():
+        return f"its slavemodule.txt names {name!r}, but resources/{name}.py is missing"
+    for src in sorted(res.rglob("*.py")):
+        st = src.stat()
+        key = (str(src), st.st_size, st.st_mtime_ns)
+        if key not in _COMPILES:
+            pyc = Path(importlib.util.cache_from_source(str(src)))
+            try:
+                fresh = pyc.stat().st_mtime_ns >= st.st_mtime_ns
+            except OSError:
+                fresh = False
+            problem = None
+            if not fresh:
+                try:
+                    compile(src.read_bytes(), str(src), "exec", dont_inherit=True)
+                except (SyntaxError, ValueError) as exc:
+                    where = f"line {getattr(exc, 'lineno', '?')}: " if getattr(exc, "lineno", None) else ""
+                    problem = (f"its Python source {src.relative_to(Path(unzip_dir)).as_posix()} does not compile "
+                               f"({where}{getattr(exc, 'msg', exc)}); pythonfmu would crash loading it")
+            _COMPILES[key] = problem
+        if _COMPILES[key]:
+            return _COMPILES[key]
+    return None
+
+
+def checked_value(name: str, variable, value):
+    """``value`` converted for ``variable``; one that does not fit (a string for a number, 2 for a
+    Boolean, 1.5 for an Integer) raises ConfigurationError naming the component, the variable, the
+    value and the type."""
     numeric = variable.type in ("Real", "Integer", "Boolean", "Enumeration")
     try:
         if numeric and (isinstance(value, (str, bytes)) or (variable.type == "Boolean" and value not in (0, 1))):
             raise TypeError(value)
-        return coerce(value, variable.type)
+        return coerce_value(value, variable.type)
     except (TypeError, ValueError, OverflowError):
         raise ConfigurationError(f"component {name!r}: {variable.name} = {value!r} is not a valid "
                                  f"{variable.type} value", "system") from None

@@ -22,21 +22,33 @@ import threading
 #: the signals a run stops on, and the exit status a command line gives for each (128 + number)
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
-_STATE = {"signal": None, "depth": 0}
+class StopFlag:
+    """``signal``: the name of the signal that asked the run to stop ('SIGINT', 'SIGTERM'), or None.
+    The step loop reads this attribute once per step (tens of nanoseconds)."""
+
+    __slots__ = ("signal", "depth")
+
+    def __init__(self):
+        self.signal: str | None = None
+        self.depth = 0
+
+
+#: the process's one stop flag
+STOP = StopFlag()
 
 
 def stop_requested() -> str | None:
-    """The name of the signal that asked the current run to stop ('SIGINT', 'SIGTERM'), or None."""
-    return _STATE["signal"]
+    """The name of the signal that asked the current run to stop, or None."""
+    return STOP.signal
 
 
 def request_stop(name: str = "SIGINT") -> None:
     """Ask the run in progress to stop at its next step boundary (what the signal handler does)."""
-    _STATE["signal"] = name
+    STOP.signal = name
 
 
 def _handler(signum, frame) -> None:
-    _STATE["signal"] = signal.Signals(signum).name
+    STOP.signal = signal.Signals(signum).name
 
 
 def install_stop_handlers(force: bool = False) -> None:
@@ -53,22 +65,22 @@ def stop_on_signals():
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    outer = _STATE["depth"] == 0
+    outer = STOP.depth == 0
     previous = {}
     if outer:
-        _STATE["signal"] = None
+        STOP.signal = None
         for sig in STOP_SIGNALS:
             old = signal.getsignal(sig)
             if old is signal.SIG_IGN or old is None:
                 continue
             previous[sig] = old
             signal.signal(sig, _handler)
-    _STATE["depth"] += 1
+    STOP.depth += 1
     try:
         yield
     finally:
-        _STATE["depth"] -= 1
+        STOP.depth -= 1
         for sig, old in previous.items():
             signal.signal(sig, old)
         if outer:
-            _STATE["signal"] = None   # the interrupted run has reported it; later runs start afresh
+            STOP.signal = None   # the interrupted run has reported it; later runs start afresh

@@ -28,6 +28,7 @@ freed (``finally``).
 from __future__ import annotations
 
 import math
+import os
 import shutil
 import sys
 import tempfile
@@ -39,11 +40,14 @@ from typing import Callable
 import numpy as np
 
 from .archive import safe_extract
-from .errors import ConfigurationError, DivergenceError, FMUCallError, SimulationError
+from .errors import ConfigurationError, DivergenceError, FMUCallError, Interrupted, SimulationError
 from .extraction import CACHE_MAX_AGE_S, EXTRACTED, reuse_extractions, reusing_extractions
 from .fmi import Caller, Instance, make_callbacks, slave_class
+from .fmu_checks import checked_value, read_checked_interface
+from .fmu_paths import resource_uri, safe_name, safe_temp_root
 from .hygiene import fmu_paths_last, single_threaded_blas
 from .interface import causal_order, check_system, has_feedthrough, read_interface
+from .interrupt import STOP
 from .steploop import StepLoop, all_finite, check_row
 from .system import (
     BOOLEAN,
@@ -58,7 +62,6 @@ from .system import (
     RealtimeStats,
     RunStatus,
     System,
-    coerce_value,
     recorded_variables,
 )
 
@@ -94,11 +97,17 @@ class CoSimulation:
             src = str(Path(c.fmu).resolve())
             if src not in cache:
                 cache[src] = (EXTRACTED.folder(src) if root is None
-                              else safe_extract(src, root / f"{len(cache):02d}_{Path(src).stem}"))
+                              else safe_extract(src, root / f"{len(cache):02d}_{safe_name(Path(src).stem)}"))
             unzip = cache[src]
-            md, variables = read_interface(c.fmu, unzip)
-            if md.coSimulation is None:
-                problems.append(f"component {c.name!r}: {c.fmu!r} does not support co-simulation")
+            interface, found = read_checked_interface(c.name, c.fmu, unzip)
+            if interface is None:
+                problems += found
+                continue
+            md, variables = interface
+            try:
+                resource_uri(unzip)      # a folder pythonfmu could not be told about is refused here
+            except ConfigurationError as exc:
+                problems += [f"component {c.name!r}: {p}" for p in exc.problems]
                 continue
             insts[c.name] = Instance(c, md, str(unzip), variables)
             interfaces[c.name] = variables
@@ -114,7 +123,7 @@ class CoSimulation:
             root = Path(self.workdir)
             root.mkdir(parents=True, exist_ok=True)
         elif not reusing_extractions():
-            tmp = tempfile.mkdtemp(prefix="auvcosim-")
+            tmp = tempfile.mkdtemp(prefix="auvcosim-", dir=safe_temp_root())
             root = Path(tmp)
         try:
             insts = self._load(root)
@@ -129,6 +138,7 @@ class CoSimulation:
         h, t0, n = float(exp.step_size), float(exp.start_time), exp.n_steps
         order = causal_order(self.system, {name: has_feedthrough(i.md) for name, i in insts.items()})
         record = _checked_record(insts, exp)
+        _check_memory(n + 1, len(record))
         values = np.full((n + 1, len(record)), np.nan)
         times = t0 + h * np.arange(n + 1)
         result = CosimResult([f"{a}.{b}" for a, b in record], times[:0], values[:0],
@@ -138,6 +148,7 @@ class CoSimulation:
         step_times: list = []
         k_done, phase = -1, "instantiate"
         try:
+            _stop_point(t0, 0)
             run.instantiate(order, self.on_slave)
             phase = "initialise"
             run.initialise(order)
@@ -153,6 +164,10 @@ class CoSimulation:
                 if exp.profile:
                     result.step_profile = loop.profile_report()
             result.status = RunStatus.OK
+        except Interrupted as exc:
+            result.status = RunStatus.INTERRUPTED
+            result.error = exc
+            result.stopped_by = exc.signal
         except FMUCallError as exc:
             result.status = RunStatus.DISCARDED if exc.status == 2 else RunStatus.ERROR
             result.error = exc
@@ -174,6 +189,43 @@ class CoSimulation:
         result.realtime = rt
         result.order = order
         return result
+
+
+#: at most this share of the memory available may hold a run's recorded rows (they exist twice at
+#: the end of a run: the recorder and the returned copy)
+RECORD_MEMORY_SHARE = 0.5
+
+
+def available_memory() -> int | None:
+    """Bytes of memory available to a new allocation (Linux MemAvailable), or None if unknown."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def _check_memory(rows: int, columns: int) -> None:
+    """Refuse, before the first step, a run whose recorded rows would not fit in memory."""
+    need = 2 * rows * max(columns, 1) * 8
+    avail = available_memory()
+    if avail is not None and need > RECORD_MEMORY_SHARE * avail:
+        raise ConfigurationError(f"the run would record {rows} rows x {columns} columns ({need / 2 ** 30:.3g} GiB with "
+                                 f"the copy it returns), more than {RECORD_MEMORY_SHARE:.0%} of the "
+                                 f"{avail / 2 ** 30:.3g} GiB of memory available; use a longer step, a shorter run or "
+                                 "fewer recorded variables", "experiment")
+
+
+def _stop_point(t: float, steps: int) -> None:
+    """Raise Interrupted if a signal asked the run to stop (checked between phases and steps)."""
+    if STOP.signal is not None:
+        raise Interrupted(STOP.signal, t, steps)
 
 
 def _checked_record(insts: dict, exp: Experiment) -> list:
@@ -271,7 +323,7 @@ class _Run:
                 v = inst.variables[pname]
                 vrs, vals = by_type[v.type]
                 vrs.append(v.valueReference)
-                vals.append(coerce_value(pval, v.type))
+                vals.append(checked_value(name, v, pval))
             for typ, (vrs, vals) in by_type.items():
                 self.set(name, typ, vrs, vals, t)
             self.callers[name]("fmi2EnterInitializationMode", t, inst.slave.enterInitializationMode)

@@ -17,6 +17,7 @@ from xml.etree import ElementTree as ET
 
 from .archive import check_archive, safe_extract
 from .errors import ConfigurationError
+from .fmu_checks import checked_value, read_checked_interface
 from .integrity import check_fmu_integrity
 from .master import Algorithm, Component, Connection, Experiment, System, check_system, read_interface
 
@@ -119,11 +120,25 @@ def export_ssp(system: System, exp: Experiment, path, name: str = "auv-cosim") -
     """Write ``system`` + ``exp`` as an SSP archive at ``path`` (reproducible: sorted, fixed dates)."""
     interfaces = {}
     types = {}
+    problems = []
     for comp in system.components:
-        _, variables = read_interface(comp.fmu)
+        if not Path(comp.fmu).is_file():
+            continue                      # check_system reports it
+        interface, found = read_checked_interface(comp.name, comp.fmu)
+        if interface is None:
+            problems += found
+            continue
+        _, variables = interface
         interfaces[comp.name] = variables
         types[comp.name] = {p: variables[p].type for p in comp.parameters if p in variables}
-
+        for pname, value in comp.parameters.items():
+            if pname in variables:
+                try:
+                    checked_value(comp.name, variables[pname], value)
+                except ConfigurationError as exc:
+                    problems += exc.problems
+    if problems:
+        raise ConfigurationError(problems, "system")
     problems = check_system(system, interfaces)
     if problems:
         raise ConfigurationError(problems, "system")

@@ -15,7 +15,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .errors import DivergenceError, FMUCallError, SimulationError
+from .errors import DivergenceError, FMUCallError, Interrupted, SimulationError
+from .interrupt import STOP
 from .system import BOOLEAN, INTEGER, REAL, STRING, Experiment
 
 
@@ -249,10 +250,13 @@ class StepLoop:
             if strings:
                 self._strings_out(name, t, callers)
 
+        stop = STOP
         try:
             for k in range(n):
                 t = t0 + k * h
                 self.t = t
+                if stop.signal is not None:    # a signal asked to stop: here, between two steps
+                    raise Interrupted(stop.signal, t, k)
                 if gs:
                     for name, comp, sts, step, gts, fin in blocks:       # Block fields
                         cur, mark = name, len(run_log)

@@ -25,6 +25,7 @@ class RunStatus(str, enum.Enum):
     DISCARDED = "discarded"    # an FMU returned fmi2Discard: stopped cleanly
     ERROR = "error"            # an FMU call failed (error, fatal, an exception)
     DIVERGED = "diverged"      # a recorded value became non-finite or left its bound
+    INTERRUPTED = "interrupted"  # a signal (SIGINT, SIGTERM) asked to stop: stopped at a step boundary
 
     __str__ = str.__str__
     __format__ = str.__format__
@@ -160,6 +161,7 @@ class CosimResult:
     realtime: RealtimeStats | None = None
     step_profile: dict | None = None
     abandoned: list = field(default_factory=list)  # instances not freed because their FMU returned fatal
+    stopped_by: str | None = None  # with status 'interrupted': the signal's name ('SIGINT', 'SIGTERM')
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.values[:, self.names.index(name)]

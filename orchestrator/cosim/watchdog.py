@@ -29,10 +29,14 @@ the same FMI getters the master uses, between steps, so the values are the maste
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import multiprocessing as mp
+import os
 import shutil
+import signal
 import tempfile
+import threading
 import time
 import traceback
 from dataclasses import dataclass
@@ -42,12 +46,14 @@ import numpy as np
 from fmpy.fmi2 import FMU2Slave
 
 from . import errors as _errors
-from .errors import ConfigurationError, CosimError, SimulationError, StepTimeoutError
+from .errors import ConfigurationError, CosimError, Interrupted, SimulationError, StepTimeoutError
 from .fmi import wrap_functions
+from .fmu_paths import safe_temp_root
 from .hygiene import fmu_paths_last
 from .interface import check_system, read_interface
+from .interrupt import STOP, STOP_SIGNALS, install_stop_handlers, stop_on_signals
 from .master import CoSimulation
-from .system import CosimResult, Experiment, System, recorded_variables
+from .system import CosimResult, Experiment, RunStatus, System, recorded_variables
 
 # layout of the shared array written by the child
 _START, _INSTANCE, _FUNCTION, _TIME, _PHASE = range(5)
@@ -93,7 +99,7 @@ class WatchdogConfig:
 # --------------------------------------------------------------------------------------------
 
 _ERROR_ATTRS = ("instance", "time", "log", "function", "status", "variable", "value", "bound", "problems", "what",
-                "timeout")
+                "timeout", "signal", "steps")
 
 
 def _pack_error(exc: BaseException | None):
@@ -138,6 +144,8 @@ def _record_plan(system: System, exp: Experiment):
 
 def _child_main(conn, shared, system: System, exp: Experiment, workdir: str) -> None:
     """Entry point of the child process (module level: ``spawn`` imports it)."""
+    install_stop_handlers(force=True)   # started with SIGINT/SIGTERM ignored: from here they stop the run
+    _die_with_parent()
     fmu_paths_last()
     index = {c.name: float(i) for i, c in enumerate(system.components)}
     slaves: dict = {}
@@ -219,7 +227,7 @@ def run_watched(system: System, exp: Experiment, config: WatchdogConfig | float,
     ctx = mp.get_context("spawn")
     shared = ctx.Array("d", 5, lock=False)
     recv_conn, send_conn = ctx.Pipe(duplex=False)
-    workdir = tempfile.mkdtemp(prefix="auvcosim-watch-")
+    workdir = tempfile.mkdtemp(prefix="auvcosim-watch-", dir=safe_temp_root())
     proc = ctx.Process(target=_child_main, args=(send_conn, shared, system, exp, workdir),
                        name="auv-cosim watched run", daemon=True)
     names: list = []
@@ -227,56 +235,69 @@ def run_watched(system: System, exp: Experiment, config: WatchdogConfig | float,
     final = None
     timeout_error = None
     t_start = time.monotonic()
-    try:
-        fmu_paths_last()          # the child starts with this process's sys.path: FMU folders last
-        proc.start()
-        send_conn.close()
+    forwarded = [0.0, None]       # when the stop request was last passed to the child, and since when
+    with stop_on_signals():     # a signal now asks the child to stop; this process then cleans up
+        try:
+            fmu_paths_last()          # the child starts with this process's sys.path: FMU folders last
+            with _signals_ignored():  # ... and with SIGINT/SIGTERM ignored until its own handlers are in place
+                proc.start()
+            send_conn.close()
 
-        def handle(msg) -> None:
-            nonlocal names, final
-            if msg[0] == "names":
-                names = msg[1]
-            elif msg[0] == "row":
-                rows[msg[1]] = msg[2]
-                if progress is not None and msg[1] > 0:
-                    progress(msg[1], exp.n_steps)
-            else:
-                final = msg
+            def handle(msg) -> None:
+                nonlocal names, final
+                if msg[0] == "names":
+                    names = msg[1]
+                elif msg[0] == "row":
+                    rows[msg[1]] = msg[2]
+                    if progress is not None and msg[1] > 0:
+                        progress(msg[1], exp.n_steps)
+                else:
+                    final = msg
 
-        while final is None:
-            try:
-                while final is None and recv_conn.poll(cfg.poll_interval):
-                    handle(recv_conn.recv())
-            except EOFError:
-                break                                    # the child closed the pipe (died or finished)
-            if final is not None or not proc.is_alive():
-                break
-            now = time.monotonic()
-            started = shared[_START]
-            if shared[_PHASE] == _PHASE_STEPPING:
-                stuck, limit, what = (started > 0 and now - started > cfg.step_timeout), cfg.step_timeout, "step"
-            else:
-                stuck, limit, what = now - t_start > cfg.start_timeout, cfg.start_timeout, "start"
-            if stuck:
-                proc.kill()
-                timeout_error = _timeout_error(system, shared, limit, what, started > 0)
-                break
-        while final is None:                              # drain what the child sent before it ended
-            try:
-                if not recv_conn.poll(0.0 if not proc.is_alive() else cfg.poll_interval):
-                    if not proc.is_alive():
+            while final is None:
+                try:
+                    while final is None and recv_conn.poll(cfg.poll_interval):
+                        handle(recv_conn.recv())
+                except EOFError:
+                    break                                    # the child closed the pipe (died or finished)
+                if final is not None or not proc.is_alive():
+                    break
+                now = time.monotonic()
+                if STOP.signal is not None:
+                    if forwarded[1] is None:
+                        forwarded[1] = now
+                    if now - forwarded[0] > 0.2:      # again until it answers: it may not be listening yet
+                        forwarded[0] = now
+                        _send(proc, STOP.signal)
+                    if now - forwarded[1] > cfg.exit_timeout:
+                        proc.kill()               # it did not stop within the grace time: its rows so far
                         break
-                    continue
-                handle(recv_conn.recv())
-            except (EOFError, OSError):
-                break
-    finally:
-        proc.join(cfg.exit_timeout)
-        if proc.is_alive():
-            proc.kill()
-            proc.join()
-        recv_conn.close()
-        shutil.rmtree(workdir, ignore_errors=True)
+                started = shared[_START]
+                if shared[_PHASE] == _PHASE_STEPPING:
+                    stuck, limit, what = (started > 0 and now - started > cfg.step_timeout), cfg.step_timeout, "step"
+                else:
+                    stuck, limit, what = now - t_start > cfg.start_timeout, cfg.start_timeout, "start"
+                if stuck:
+                    proc.kill()
+                    timeout_error = _timeout_error(system, shared, limit, what, started > 0)
+                    break
+            while final is None:                              # drain what the child sent before it ended
+                try:
+                    if not recv_conn.poll(0.0 if not proc.is_alive() else cfg.poll_interval):
+                        if not proc.is_alive():
+                            break
+                        continue
+                    handle(recv_conn.recv())
+                except (EOFError, OSError):
+                    break
+        finally:
+            proc.join(cfg.exit_timeout)
+            if proc.is_alive():
+                proc.kill()
+                proc.join()
+            recv_conn.close()
+            shutil.rmtree(workdir, ignore_errors=True)
+            stopped_by = STOP.signal
 
     if final is not None and final[0] == "raise":
         raise _unpack_error(final[1])
@@ -285,7 +306,11 @@ def run_watched(system: System, exp: Experiment, config: WatchdogConfig | float,
         res.error = _unpack_error(final[2])
     else:
         res = _partial(names, rows, exp)
-        if timeout_error is not None:
+        if stopped_by is not None:
+            res.status, res.stopped_by = RunStatus.INTERRUPTED, stopped_by
+            res.error = Interrupted(stopped_by, exp.start_time + exp.step_size * max(len(res.time) - 1, 0),
+                                    max(len(res.time) - 1, 0))
+        elif timeout_error is not None:
             res.status, res.error = "timeout", timeout_error
         else:
             res.status = "error"
@@ -295,6 +320,38 @@ def run_watched(system: System, exp: Experiment, config: WatchdogConfig | float,
     res.child_pid = proc.pid
     res.child_exitcode = proc.exitcode
     return res
+
+
+def _send(proc, name: str) -> None:
+    try:
+        os.kill(proc.pid, getattr(signal, name))
+    except (OSError, AttributeError, TypeError):
+        pass
+
+
+@contextlib.contextmanager
+def _signals_ignored():
+    """SIGINT and SIGTERM ignored in this block (main thread only): a child started here inherits that,
+    so a Ctrl-C cannot kill it while it imports, before it installs its own handlers."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = {sig: signal.signal(sig, signal.SIG_IGN) for sig in STOP_SIGNALS}
+    try:
+        yield
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+
+
+def _die_with_parent() -> None:
+    """Linux: the kernel kills this child if the watching process dies (even by SIGKILL)."""
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL))   # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
 
 
 def _instance_name(system: System, shared) -> str | None:

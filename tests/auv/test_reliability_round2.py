@@ -120,9 +120,9 @@ def test_an_explicit_work_folder_with_unusual_characters(fmu_dir, tmp_path):
     proc = subprocess.run([sys.executable, str(script), str(tmp_path / f"work {ODD}")], env=_env(fmu_dir),
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, (proc.returncode, proc.stderr)
-    lines = proc.stdout.splitlines()
-    assert lines[0] == "ok 5"
-    assert lines[1].startswith("refused:") and "%20" in lines[1]
+    first, refused = proc.stdout.split("\n", 1)
+    assert first == "ok 5"
+    assert refused.startswith("refused:") and "cannot be loaded from a path containing '%20'" in refused
 
 
 def test_resource_uri_forms(tmp_path):
@@ -187,7 +187,7 @@ def test_build_fmus_force_and_cache_clean_repair_the_cache(fmu_dir, tmp_path, mo
 
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
     monkeypatch.setenv("AUVCOSIM_FMU_DIR", str(fmu_dir))
-    cache = ec.ExtractedFMUs()
+    cache = type(ec.EXTRACTED)()
     folder = cache.folder(fmu_dir / "plant.fmu")
     (target,) = folder.rglob("params.py")
     target.write_text("damaged = True\n")
@@ -198,7 +198,7 @@ def test_build_fmus_force_and_cache_clean_repair_the_cache(fmu_dir, tmp_path, mo
     # build-fmus --force drops the cache entries of the FMUs it (re)builds
     assert main(["build-fmus", "--force", "--out", str(tmp_path / "fmus")]) == 0
     assert not folder.exists()
-    folder = ec.ExtractedFMUs().folder(fmu_dir / "plant.fmu")
+    folder = type(ec.EXTRACTED)().folder(fmu_dir / "plant.fmu")
     assert "damaged" not in next(folder.rglob("params.py")).read_text()
     # cache clean removes every entry
     assert main(["cache", "clean"]) == 0
@@ -504,6 +504,11 @@ def test_unreadable_swapped_fmus_and_scenarios_give_one_message(fmu_dir, tmp_pat
         path = tmp_path / f"{name.replace(' ', '_')}.toml"
         path.write_bytes(text if isinstance(text, bytes) else text.encode())
         for command in (["run", str(path)], ["export-ssp", str(path), str(tmp_path / "x.ssp")]):
+            if name == "no linux64 binary" and command[0] == "export-ssp":
+                assert main(command) == 0          # an SSP may carry FMUs for another platform
+                (tmp_path / "x.ssp").unlink()
+                capsys.readouterr()
+                continue
             assert main(command) == 2, (name, command)
             captured = capsys.readouterr()
             err = captured.err
@@ -551,22 +556,38 @@ def test_a_directory_given_as_fmu(tmp_path, capsys):
     assert "is a directory, not an .fmu file" in capsys.readouterr().err
 
 
-def test_a_run_that_fails_before_its_first_step_reports_what_it_wrote(fmu_dir, tmp_path, capsys, monkeypatch):
-    """A controller whose slave module does not import: fmi2Instantiate fails, no row is recorded."""
+def _broken_controller(fmu_dir: Path, dst: Path, tail: bytes) -> Path:
+    def edit(name, data):
+        top = name.startswith("resources/fmu_controller") and name.endswith(".py") and name.count("/") == 1
+        return data + tail if top else data
+
+    return _rezip(fmu_dir / "controller.fmu", dst, edit=edit)
+
+
+def test_a_slave_module_that_does_not_compile_is_refused_before_instantiation(fmu_dir, tmp_path, capsys, monkeypatch):
+    """pythonfmu 0.7.0 does not survive a failed import of its slave module once a module of that name
+    was loaded in the process (SIGSEGV in fmi2Instantiate): a source that does not compile is a
+    configuration error found before the call."""
     monkeypatch.setenv("AUVCOSIM_FMU_DIR", str(fmu_dir))
+    bad = _broken_controller(fmu_dir, tmp_path / "syntax.fmu", b"\ndef broken(:\n")
+    assert main(["run", str(_write(tmp_path / "ok.toml", SHORT))]) == 0          # the good one is loaded now
+    assert main(["run", str(_write(tmp_path / "s.toml", SHORT + f'[components.controller]\nfmu = "{bad}"\n'))]) == 2
+    err = capsys.readouterr().err
+    assert "does not compile (line" in err and "invalid syntax" in err
 
-    def broken(name, data):
-        return data + b"\ndef broken(:\n" if name.startswith("resources/fmu_controller") and name.endswith(".py") \
-            and "/" not in name[len("resources/"):] else data
 
-    bad = _rezip(fmu_dir / "controller.fmu", tmp_path / "broken.fmu", edit=broken)
-    text = SHORT + f'[components.controller]\nfmu = "{bad}"\n'
+def test_a_run_that_fails_before_its_first_step_reports_what_it_wrote(fmu_dir, tmp_path):
+    """A controller whose slave module raises when imported: fmi2Instantiate fails, no row is recorded;
+    the summary says so (it printed "-1 steps") and lists only the files written (it listed plots)."""
+    bad = _broken_controller(fmu_dir, tmp_path / "boom.fmu", b"\nraise RuntimeError('boom at import')\n")
     out = tmp_path / "out"
-    assert main(["run", str(_write(tmp_path / "s.toml", text)), "--out", str(out)]) == 1
-    captured = capsys.readouterr()
-    assert "-1 steps" not in captured.out and "no step" in captured.out
-    assert "plots" not in captured.out and "png" not in captured.out
-    listed = captured.out.split("(")[-1].split(")")[0].split(", ")
+    run = _cli(["run", _write(tmp_path / "s.toml", SHORT + f'[components.controller]\nfmu = "{bad}"\n'), "--out", out],
+               _env(fmu_dir))
+    assert run.returncode == 1, run.stderr
+    assert "-1 steps" not in run.stdout and "no step" in run.stdout
+    assert "plots" not in run.stdout and "png" not in run.stdout
+    assert "fmi2Instantiate" in run.stderr and "boom at import" in run.stderr
+    listed = run.stdout.split("(")[-1].split(")")[0].split(", ")
     assert sorted(listed) == sorted(p.name for p in out.iterdir() if not p.name.startswith("."))
 
 
