@@ -258,6 +258,8 @@ def run_watched(system: System, exp: Experiment, config: WatchdogConfig | float,
                 try:
                     while final is None and recv_conn.poll(cfg.poll_interval):
                         handle(recv_conn.recv())
+                        if STOP.signal is not None and time.monotonic() - forwarded[0] > 0.2:
+                            break                            # pass the stop request on (below)
                 except EOFError:
                     break                                    # the child closed the pipe (died or finished)
                 if final is not None or not proc.is_alive():

@@ -25,6 +25,7 @@ from auvcosim.orchestrator.auv.auv_system import auv_system, ensure_fmus, run_co
 from auvcosim.orchestrator.auv.closed_loop import ControllerCase, MissionConfig, mission_indices
 from auvcosim.orchestrator.auv.plots import _plt  # the project's one matplotlib set-up (Agg)
 from auvcosim.orchestrator.auv.sweep import _pool
+from auvcosim.orchestrator.cosim.errors import ConfigurationError
 from auvcosim.orchestrator.cosim.master import Component, Connection, CoSimulation, Experiment, System
 
 from . import drift
@@ -153,6 +154,10 @@ def _case(mission: MissionConfig, case: ControllerCase, gamma=None) -> MissionCo
     return m
 
 
+#: most noise seeds of the Monte Carlo table (each is four 400 s co-simulations per parameter set)
+MAX_SEEDS = 10_000
+
+
 @dataclass(frozen=True)
 class ReproduceConfig:
     parameter_sets: tuple = ("paper", "healey_lienard")
@@ -161,6 +166,18 @@ class ReproduceConfig:
     long_horizon: float = 2000.0    # the drift / modification runs
     duration: float | None = None   # cap every mission (smoke tests); None: the paper's 400 s
     drift_seeds: int = 8            # seeds of the in-process drift-rate measurement
+
+    def __post_init__(self):
+        problems = []
+        for name, lo in (("seeds", 2), ("drift_seeds", 1)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= MAX_SEEDS:
+                problems.append(f"{name} = {v!r} must be an integer in [{lo}, {MAX_SEEDS}]")
+        if self.workers is not None and (isinstance(self.workers, bool) or not isinstance(self.workers, int)
+                                         or self.workers < 1):
+            problems.append(f"workers = {self.workers!r} must be an integer >= 1 (or unset: the CPU count)")
+        if problems:
+            raise ConfigurationError(problems, "reproduction")
 
 
 def build_jobs(cfg: ReproduceConfig) -> list[Job]:

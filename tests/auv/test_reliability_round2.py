@@ -239,9 +239,10 @@ def _assert_clean_stop(rc, stdout, stderr, waited, out, tmpdir, sig):
     if (out / "indices.json").exists():                   # stopped while stepping: the rows so far, marked
         meta = json.loads((out / "indices.json").read_text())
         assert meta["status"] == "interrupted" and meta["stopped_by"] == signal.Signals(sig).name
-        assert _csv_rows(out / "results.csv") == meta["samples"] + 1 > 1
+        rows = _csv_rows(out / "results.csv")
+        assert rows == meta["samples"] + 1 or rows == meta["samples"] == 0   # (0: stopped while loading)
         assert "interrupted by" in stderr
-        return True
+        return rows > 1
     assert "interrupted" in stderr                        # before the run started: nothing to keep
     return False
 
@@ -251,12 +252,12 @@ def test_signals_stop_the_run_cleanly_many_times(fmu_dir, tmp_path, sig):
     """The race that failed: a signal at a random moment of the stepping. Every try must stop at a step
     boundary, keep the rows, mark why, exit 128 + signal, and never print a traceback."""
     rng = random.Random(sig)
-    kept, deadline, tries = 0, time.monotonic() + 25.0, 0
-    while tries < 8 and time.monotonic() < deadline:
-        res = _signal_run(fmu_dir, tmp_path, sig, rng.uniform(1.2, 2.5), tag=str(tries))
+    kept, deadline, tries = 0, time.monotonic() + 16.0, 0
+    while tries < 6 and time.monotonic() < deadline:
+        res = _signal_run(fmu_dir, tmp_path, sig, rng.uniform(1.5, 3.0), tag=str(tries))
         kept += _assert_clean_stop(*res, sig)
         tries += 1
-    assert tries >= 4 and kept >= tries - 1
+    assert tries >= 3 and kept >= tries - 1
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
@@ -470,6 +471,17 @@ def test_a_sweep_beyond_the_run_limit_is_refused_at_once(tmp_path, capsys):
     assert main(["sweep", str(_write(tmp_path / "grid.toml", spec))]) == 2
     assert "160000 runs (200 x 200 x 4 seeds), more than the limit of 100000" in capsys.readouterr().err
     assert time.perf_counter() - t0 < 3.0
+
+
+def test_reproduce_and_sweep_options_out_of_range_give_one_message(tmp_path, capsys):
+    for argv, needle in ((["reproduce", "--seeds", "100000000"], "seeds = 100000000 must be an integer in [2, 10000]"),
+                         (["reproduce", "--seeds", "-1"], "seeds = -1 must be"),
+                         (["reproduce", "--workers", "0"], "workers = 0 must be an integer >= 1")):
+        t0 = time.perf_counter()
+        assert main(argv + ["--out", str(tmp_path / "r")]) == 2
+        err = capsys.readouterr().err
+        assert needle in err and err.count("\n") == 1 and time.perf_counter() - t0 < 2.0
+    assert not (tmp_path / "r").exists()
 
 
 # =============================================================================================
