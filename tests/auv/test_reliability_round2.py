@@ -28,6 +28,7 @@ from pathlib import Path
 import pytest
 
 from auvcosim.orchestrator.cli import main
+from auvcosim.orchestrator.cosim.master import reuse_extractions
 
 SHORT = "[run]\nduration = 5.0\n"
 ODD = "odd ü%#x"          # every kind of character that broke instantiation, and a space
@@ -211,7 +212,8 @@ def test_build_fmus_force_and_cache_clean_repair_the_cache(fmu_dir, tmp_path, mo
 # 3. Interruptions
 # =============================================================================================
 
-LONG = "[run]\nduration = 40000.0\n"      # ~10 s of stepping: every signal arrives mid-run
+# ~10 s of stepping (every signal arrives mid-run); two recorded signals: no plots, a quick write
+LONG = '[run]\nduration = 40000.0\nrecord = ["plant.x", "plant.y"]\n'
 
 
 def _signal_run(fmu_dir, tmp_path, sig, delay, extra=(), tag="") -> tuple:
@@ -262,10 +264,12 @@ def test_signals_stop_the_run_cleanly_many_times(fmu_dir, tmp_path, sig):
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_signals_stop_a_watched_run_and_its_child(fmu_dir, tmp_path, sig):
-    """With --step-timeout: no 10 s wait, the rows kept, the child and its folder gone."""
-    for tries in range(2):
-        res = _signal_run(fmu_dir, tmp_path, sig, 2.5 + tries * 0.5, ["--step-timeout", "20"], tag=f"w{tries}")
-        assert _assert_clean_stop(*res, sig)
+    """With --step-timeout: no 10 s wait, the rows kept, the child and its folder gone. The child takes
+    seconds to start (spawn, imports): each try waits longer, until one lands in the stepping."""
+    kept = False
+    for tries, delay in enumerate((3.0, 4.5, 6.5)):
+        res = _signal_run(fmu_dir, tmp_path, sig, delay, ["--step-timeout", "20"], tag=f"w{tries}")
+        kept = _assert_clean_stop(*res, sig)      # clean also when it lands in the loading
         tmpdir = res[-1]
         # no process of this run is left (the child would carry the private TMPDIR in its environment)
         for env in Path("/proc").glob("[0-9]*/environ"):
@@ -273,6 +277,9 @@ def test_signals_stop_a_watched_run_and_its_child(fmu_dir, tmp_path, sig):
                 assert f"TMPDIR={tmpdir}".encode() not in env.read_bytes()
             except (OSError, PermissionError):
                 continue
+        if kept:
+            break
+    assert kept
 
 
 def test_a_stop_request_ends_the_step_loop_at_a_boundary(built_fmus):
@@ -512,21 +519,22 @@ def test_unreadable_swapped_fmus_and_scenarios_give_one_message(fmu_dir, tmp_pat
     cases["string parameter"] = (SHORT + f'[components.controller]\nfmu = "{fmu_dir / "controller.fmu"}"\n'
                                  'parameters = { law = "dcal" }\n', "law = 'dcal' is not a valid Integer value")
     cases["scenario not UTF-8"] = (b'name = "\xff\xfe"\n', "is not UTF-8 text")
-    for name, (text, needle) in cases.items():
-        path = tmp_path / f"{name.replace(' ', '_')}.toml"
-        path.write_bytes(text if isinstance(text, bytes) else text.encode())
-        for command in (["run", str(path)], ["export-ssp", str(path), str(tmp_path / "x.ssp")]):
-            if name == "no linux64 binary" and command[0] == "export-ssp":
-                assert main(command) == 0          # an SSP may carry FMUs for another platform
-                (tmp_path / "x.ssp").unlink()
-                capsys.readouterr()
-                continue
-            assert main(command) == 2, (name, command)
-            captured = capsys.readouterr()
-            err = captured.err
-            assert needle in err, (name, command, err)
-            assert err.startswith("auv-cosim: error:") and "Traceback" not in err and "internal error" not in err
-        assert not (tmp_path / "x.ssp").exists()
+    with reuse_extractions(False):   # these archives stay out of the process's record of cache folders
+        for name, (text, needle) in cases.items():
+            path = tmp_path / f"{name.replace(' ', '_')}.toml"
+            path.write_bytes(text if isinstance(text, bytes) else text.encode())
+            for command in (["run", str(path)], ["export-ssp", str(path), str(tmp_path / "x.ssp")]):
+                if name == "no linux64 binary" and command[0] == "export-ssp":
+                    assert main(command) == 0          # an SSP may carry FMUs for another platform
+                    (tmp_path / "x.ssp").unlink()
+                    capsys.readouterr()
+                    continue
+                assert main(command) == 2, (name, command)
+                captured = capsys.readouterr()
+                err = captured.err
+                assert needle in err, (name, command, err)
+                assert err.startswith("auv-cosim: error:") and "Traceback" not in err and "internal error" not in err
+            assert not (tmp_path / "x.ssp").exists()
     # the sweep reports a non-UTF-8 spec the same way
     sw = tmp_path / "sw.toml"
     sw.write_bytes(b'seeds = [1]\nname = "\xff"\n')
