@@ -398,30 +398,30 @@ def test_a_full_disk_keeps_the_previous_result(fmu_dir, tmp_path, capsys, monkey
 
 
 def test_concurrent_runs_into_one_folder_do_not_interleave(fmu_dir, tmp_path):
-    """Two runs of different seeds into one --out: one is refused while the other holds the folder
-    (or they run one after the other); results.csv is always one run's file, whole."""
+    """Two runs of different seeds started together into one --out (each ~1.5 s of stepping, so they
+    overlap): the second is refused while the first holds the folder; results.csv is one run's file,
+    whole (before: both exit 0, and 1 try in 5 left rows of one and the tail of the other)."""
     env = _env(fmu_dir)
     out = tmp_path / "shared"
-    scen = {s: _write(tmp_path / f"seed{s}.toml", f"[run]\nduration = 600.0\n[noise]\nenabled = true\nseed = {s}\n")
+    scen = {s: _write(tmp_path / f"seed{s}.toml", f'[run]\nduration = 3000.0\nrecord = ["plant.x", "plant.y"]\n'
+                                                          f"[noise]\nenabled = true\nseed = {s}\n")
             for s in (1, 2)}
     refs = {}
     for s, path in scen.items():
         assert _cli(["run", path, "--out", tmp_path / f"ref{s}"], env).returncode == 0
         refs[s] = (tmp_path / f"ref{s}" / "results.csv").read_bytes()
     assert refs[1] != refs[2]
-    for attempt in range(2):
-        procs = [subprocess.Popen([sys.executable, "-m", "auvcosim.orchestrator.cli", "run", str(scen[s]), "--out",
-                                   str(out)], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-                 for s in (1, 2)]
-        results = [(p.wait(timeout=120), p.stderr.read()) for p in procs]
-        for p in procs:
-            p.stdout.close()
-            p.stderr.close()
-        codes = sorted(rc for rc, _ in results)
-        assert codes in ([0, 0], [0, 2]), results
-        if codes == [0, 2]:
-            assert any("in use by another auv-cosim run" in err for rc, err in results if rc == 2)
-        assert (out / "results.csv").read_bytes() in refs.values()
+    procs = [subprocess.Popen([sys.executable, "-m", "auvcosim.orchestrator.cli", "run", str(scen[s]), "--out",
+                               str(out)], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for s in (1, 2)]
+    results = [(p.wait(timeout=120), p.stderr.read()) for p in procs]
+    for p in procs:
+        p.stdout.close()
+        p.stderr.close()
+    codes = sorted(rc for rc, _ in results)
+    assert codes == [0, 2], results
+    assert any("in use by another auv-cosim run" in err for rc, err in results if rc == 2)
+    assert (out / "results.csv").read_bytes() in refs.values()
 
 
 def test_a_held_folder_is_refused_at_once(fmu_dir, tmp_path, capsys, monkeypatch):
