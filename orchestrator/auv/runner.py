@@ -11,8 +11,8 @@ from auvcosim.orchestrator.cosim.master import CosimResult, CoSimulation, Experi
 from auvcosim.orchestrator.cosim.output import OutputDir
 from auvcosim.orchestrator.cosim.watchdog import run_watched
 
-from .auv_system import SIGNAL_MAP, auv_system, ensure_fmus
-from .closed_loop import SIGNALS, mission_indices
+from .auv_system import SIGNAL_MAP, auv_system, ensure_fmus, signals_and_indices
+from .closed_loop import SIGNALS
 from .scenario import Scenario
 
 
@@ -91,11 +91,12 @@ def run_scenario(sc: Scenario, out_dir=None, fmu_dir=None, progress=None, plots:
     if out_dir is None:
         system = scenario_system(sc, ensure_fmus(fmu_dir))
         res = _simulate(system, exp, progress, step_timeout)
-        return RunOutput(res, _indices(res)[0], [])
+        return RunOutput(res, signals_and_indices(res)[1], [])
     with OutputDir(out_dir, need_bytes=csv_bytes_estimate(exp)) as out:
         system = scenario_system(sc, ensure_fmus(fmu_dir))
         res = _simulate(system, exp, progress, step_timeout)
-        indices, sig, have_all = _indices(res)
+        sig, indices = signals_and_indices(res)
+        have_all = len(sig) == len(SIGNALS)
         out.write("results.csv", res.write_csv)
         meta = {"scenario": sc.name, "status": res.status, "algorithm": exp.algorithm.value,
                 "parameter_set": sc.mission.parameter_set, "samples": max(len(res.time) - 1, 0),
@@ -113,17 +114,3 @@ def run_scenario(sc: Scenario, out_dir=None, fmu_dir=None, progress=None, plots:
                                   "the folder's previous results are unchanged") from None
         files = out.commit()
     return RunOutput(res, indices, files)
-
-
-def _indices(res: CosimResult):
-    """(indices or {}, the mission signals found, whether all were recorded)."""
-    sig = {"t": res.time}
-    have_all = True
-    for name in SIGNALS[1:]:
-        key = "{}.{}".format(*SIGNAL_MAP[name])
-        if key in res.names:
-            sig[name] = res[key]
-        else:
-            have_all = False
-    indices = mission_indices(sig) if (have_all and res.status == "ok" and len(res.time) > 1) else {}
-    return indices, sig, have_all
