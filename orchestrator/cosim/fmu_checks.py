@@ -44,6 +44,9 @@ def read_checked_interface(name: str, fmu, unzip_dir=None):
     ``unzip_dir``: the extracted folder (then the binary for this platform is required too); without
     it the archive ``fmu`` is read. ``name`` is the component; every problem names it and the file."""
     where = f"component {name!r}: FMU {str(fmu)!r}"
+    key = _folder_key(unzip_dir)
+    if key is not None and key in _FOLDERS_OK:     # checked before in this process, unchanged since
+        return read_interface(fmu, unzip_dir), []
     if unzip_dir is None:
         try:
             with zipfile.ZipFile(fmu) as zf:
@@ -76,7 +79,26 @@ def read_checked_interface(name: str, fmu, unzip_dir=None):
         problem = _python_problem(unzip_dir)
         if problem:
             return None, [f"{where}: {problem}"]
+    if key is not None:
+        if len(_FOLDERS_OK) > 256:
+            _FOLDERS_OK.clear()
+        _FOLDERS_OK.add(key)
     return (md, variables), []
+
+
+_FOLDERS_OK: set = set()   # extracted folders that passed, by their modelDescription's path and stat
+
+
+def _folder_key(unzip_dir):
+    """(path, size, mtime, inode, ctime) of the folder's modelDescription.xml, or None."""
+    if unzip_dir is None:
+        return None
+    probe = Path(unzip_dir, "modelDescription.xml")
+    try:
+        st = probe.stat()
+    except OSError:
+        return None
+    return (str(probe), st.st_size, st.st_mtime_ns, st.st_ino, st.st_ctime_ns)
 
 
 _COMPILES: dict = {}    # (source path, size, mtime) -> problem or None, per process
