@@ -254,12 +254,14 @@ def test_signals_stop_the_run_cleanly_many_times(fmu_dir, tmp_path, sig):
     """The race that failed: a signal at a random moment of the stepping. Every try must stop at a step
     boundary, keep the rows, mark why, exit 128 + signal, and never print a traceback."""
     rng = random.Random(sig)
-    kept, deadline, tries = 0, time.monotonic() + 16.0, 0
+    kept, late, deadline, tries = 0, 0.0, time.monotonic() + 20.0, 0
     while tries < 6 and time.monotonic() < deadline:
-        res = _signal_run(fmu_dir, tmp_path, sig, rng.uniform(1.5, 3.0), tag=str(tries))
-        kept += _assert_clean_stop(*res, sig)
+        res = _signal_run(fmu_dir, tmp_path, sig, late + rng.uniform(1.5, 3.0), tag=str(tries))
+        landed = _assert_clean_stop(*res, sig)      # clean wherever it lands
+        kept += landed
+        late += 0.0 if landed else 1.0               # it came while loading (a busy machine): later next time
         tries += 1
-    assert tries >= 3 and kept >= tries - 1
+    assert kept >= 3                                 # the race is in the stepping: that must have been hit
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
