@@ -22,8 +22,14 @@ valid for the next one. A final propagation sets every input before the first st
 
 Statuses: warning -> logged; discard -> the run stops cleanly (``status = 'discarded'``); error or
 fatal, or an exception -> the run stops and :class:`FMUCallError` names the FMU, time, call and the
-FMU's own log lines. Recorded results are kept in every case, and every instance is terminated and
-freed (``finally``).
+FMU's own log lines. A stop request (SIGINT/SIGTERM inside :func:`.interrupt.stop_on_signals`) is read
+before instantiation and between steps: ``status = 'interrupted'``, ``stopped_by`` names the signal.
+Recorded results are kept in every case, and every instance is terminated and freed (``finally``).
+
+Before anything is instantiated, each FMU is checked (:mod:`.fmu_checks`: a readable modelDescription
+of FMI 2.0 with co-simulation, a binary for this platform, Python sources that compile, parameter
+values of the right type) and the recorder's rows must fit in memory; every problem is a
+:class:`ConfigurationError`, never a crash of the host.
 """
 from __future__ import annotations
 
