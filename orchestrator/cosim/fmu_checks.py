@@ -11,9 +11,9 @@ from __future__ import annotations
 import importlib.util
 import zipfile
 from pathlib import Path
-from xml.etree import ElementTree
 
 from fmpy import platform, sharedLibraryExtension
+from lxml import etree
 
 from .errors import ConfigurationError
 from .interface import read_interface
@@ -35,7 +35,7 @@ def _fmi_version(fmu, unzip_dir) -> str | None:
             data = zf.read("modelDescription.xml")
     else:
         data = Path(unzip_dir, "modelDescription.xml").read_bytes()
-    return ElementTree.fromstring(data).get("fmiVersion")
+    return etree.fromstring(data).get("fmiVersion")     # lxml: the parser fmpy uses (no second one loaded)
 
 
 def read_checked_interface(name: str, fmu, unzip_dir=None):
@@ -63,7 +63,7 @@ def read_checked_interface(name: str, fmu, unzip_dir=None):
             return None, [f"{where} is an FMI {version} FMU; the master runs FMI "
                           f"{' / '.join(SUPPORTED_FMI_VERSIONS)} co-simulation FMUs"]
         md, variables = read_interface(fmu, unzip_dir)
-    except Exception as exc:  # noqa: BLE001 -- ElementTree, lxml, fmpy and ValueError messages alike
+    except Exception as exc:  # noqa: BLE001 -- lxml, fmpy and ValueError messages alike
         msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         return None, [f"{where}: its modelDescription.xml cannot be read ({type(exc).__name__}: {msg})"]
     if md.coSimulation is None:
