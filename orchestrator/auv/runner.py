@@ -37,7 +37,10 @@ def scenario_system(sc: Scenario, fmus: dict) -> System:
 
 def _check_waypoint_capacity(sc: Scenario, system: System) -> None:
     """The guidance FMU holds at most ``n_waypoints``' declared maximum way-points (32 for ours)."""
-    comp = system.component("guidance")
+    try:
+        comp = system.component("guidance")
+    except KeyError:
+        return
     n = len(sc.mission.waypoints)
     try:
         _, variables = read_interface(comp.fmu)
