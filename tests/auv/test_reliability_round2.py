@@ -216,7 +216,25 @@ def test_build_fmus_force_and_cache_clean_repair_the_cache(fmu_dir, tmp_path, mo
 LONG = '[run]\nduration = 40000.0\nrecord = ["plant.x", "plant.y"]\n'
 
 
+def _stepping(pid: int) -> bool:
+    """The process or one of its children has loaded the controller FMU, the last one instantiated:
+    the stepping starts right after (the shared library is in its memory map)."""
+    pids = [pid]
+    try:
+        pids += [int(c) for c in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
+    except OSError:
+        pass
+    for p in pids:
+        try:
+            if "AuvController.so" in Path(f"/proc/{p}/maps").read_text():
+                return True
+        except OSError:
+            continue
+    return False
+
+
 def _signal_run(fmu_dir, tmp_path, sig, delay, extra=(), tag="") -> tuple:
+    """Start a long run, wait until its FMUs are loaded, then ``delay`` s more, and send ``sig``."""
     tmpdir = tmp_path / f"tmp{tag}"
     out = tmp_path / f"out{tag}"
     scen = tmp_path / "long.toml"
@@ -225,6 +243,9 @@ def _signal_run(fmu_dir, tmp_path, sig, delay, extra=(), tag="") -> tuple:
     proc = subprocess.Popen([sys.executable, "-m", "auvcosim.orchestrator.cli", "run", str(scen), "--out", str(out),
                              *extra], env=_env(fmu_dir, tmpdir), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    t0 = time.monotonic()
+    while not _stepping(proc.pid) and proc.poll() is None and time.monotonic() - t0 < 60:
+        time.sleep(0.02)
     time.sleep(delay)
     sent = time.monotonic()
     proc.send_signal(sig)
@@ -254,24 +275,17 @@ def test_signals_stop_the_run_cleanly_many_times(fmu_dir, tmp_path, sig):
     """The race that failed: a signal at a random moment of the stepping. Every try must stop at a step
     boundary, keep the rows, mark why, exit 128 + signal, and never print a traceback."""
     rng = random.Random(sig)
-    kept, late, deadline, tries = 0, 0.0, time.monotonic() + 20.0, 0
-    while tries < 6 and time.monotonic() < deadline:
-        res = _signal_run(fmu_dir, tmp_path, sig, late + rng.uniform(1.5, 3.0), tag=str(tries))
-        landed = _assert_clean_stop(*res, sig)      # clean wherever it lands
-        kept += landed
-        late += 0.0 if landed else 1.0               # it came while loading (a busy machine): later next time
-        tries += 1
-    assert kept >= 3                                 # the race is in the stepping: that must have been hit
+    for tries in range(5):
+        res = _signal_run(fmu_dir, tmp_path, sig, rng.uniform(0.05, 0.5), tag=str(tries))
+        assert _assert_clean_stop(*res, sig)          # stopped in the stepping, rows kept
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_signals_stop_a_watched_run_and_its_child(fmu_dir, tmp_path, sig):
-    """With --step-timeout: no 10 s wait, the rows kept, the child and its folder gone. The child takes
-    seconds to start (spawn, imports): each try waits longer, until one lands in the stepping."""
-    kept = False
-    for tries, delay in enumerate((3.0, 4.5, 6.5)):
-        res = _signal_run(fmu_dir, tmp_path, sig, delay, ["--step-timeout", "20"], tag=f"w{tries}")
-        kept = _assert_clean_stop(*res, sig)      # clean also when it lands in the loading
+    """With --step-timeout: no 10 s wait, the rows kept, the child and its folder gone."""
+    for tries in range(2):
+        res = _signal_run(fmu_dir, tmp_path, sig, 0.1 + 0.3 * tries, ["--step-timeout", "20"], tag=f"w{tries}")
+        assert _assert_clean_stop(*res, sig)
         tmpdir = res[-1]
         # no process of this run is left (the child would carry the private TMPDIR in its environment)
         for env in Path("/proc").glob("[0-9]*/environ"):
@@ -279,9 +293,6 @@ def test_signals_stop_a_watched_run_and_its_child(fmu_dir, tmp_path, sig):
                 assert f"TMPDIR={tmpdir}".encode() not in env.read_bytes()
             except (OSError, PermissionError):
                 continue
-        if kept:
-            break
-    assert kept
 
 
 def test_a_stop_request_ends_the_step_loop_at_a_boundary(built_fmus):
