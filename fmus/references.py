@@ -160,6 +160,7 @@ REFERENCE_SETS = (
     ReferenceSet("controller"),
     ReferenceSet("controller", "dcal", (("law", 1),), "DCAL (47)/(49)"),
     ReferenceSet("controller", "dcal_fixed", (("law", 1), ("adaptive", False)), "DCAL, fixed theta^ = theta0"),
+    ReferenceSet("controller", "pd", (("law", 2),), "PD baseline tau = -K_D s"),
     ReferenceSet("controller", "asb_sigma", (("modification", 1), ("mod_gain", 0.05)),
                  "ASB with the sigma-modification, gain 0.05"),
 )

@@ -1,6 +1,7 @@
 """Command line entry point ``auv-cosim`` (a stable contract: other tools call it).
 
-- ``auv-cosim build-fmus [--out DIR] [--force]`` -- build every FMU of fmus/ into DIR (missing/stale only)
+- ``auv-cosim build-fmus [--out DIR] [--force] [--source DIR]`` -- build every FMU of fmus/ (or your FMU folder) into DIR
+  (missing/stale only)
 - ``auv-cosim export-ssp [SCENARIO] OUT.ssp`` -- the AUV system as an SSP 1.0 archive
 - ``auv-cosim run [SCENARIO] [--algorithm gauss-seidel|jacobi] [--out DIR]`` -- co-simulate through
   the FMUs; writes DIR/results.csv, DIR/indices.json and plots
@@ -10,6 +11,7 @@
 - ``auv-cosim reproduce [--out DIR]`` -- the paper's Tables 1-2, figures and report, through the FMUs
 - ``auv-cosim bench [--json]`` -- performance figures measured in one run (ratios, medians)
 - ``auv-cosim sweep SPEC [--scheduler tcp://...]`` -- Monte Carlo / grid studies on a pool or a Dask cluster
+- ``auv-cosim compare --controller NAME[=FMU] ...`` -- controllers side by side on one scenario (docs/your-controller.md)
 """
 from __future__ import annotations
 
@@ -22,6 +24,7 @@ import tempfile
 import threading
 from pathlib import Path
 
+from auvcosim.fmus.build import BuildError, build_all, build_fmu, is_stale
 from auvcosim.models import sensors as sn
 from auvcosim.models.errors import ModelError, ParameterError
 from auvcosim.models.params import PARAMETER_SET_NAMES
@@ -40,6 +43,7 @@ from auvcosim.orchestrator.cosim.master import Algorithm
 from auvcosim.orchestrator.cosim.output import OutputDir, check_target, publish_file
 from auvcosim.orchestrator.cosim.ssp import export_ssp, load_ssp
 from auvcosim.orchestrator.study.bench import add_bench_arguments, bench_command
+from auvcosim.orchestrator.study.compare import add_compare_arguments, compare_command
 from auvcosim.orchestrator.study.reproduce import ReproduceConfig, reproduce
 from auvcosim.orchestrator.study.reproduce6 import Reproduce6Config, reproduce6
 
@@ -143,6 +147,27 @@ def _load(args):
 
 def _cmd_build(args) -> int:
     out = args.out or default_fmu_dir()
+    if args.source:
+        src, out = Path(args.source), Path(out)
+        if not src.is_dir():
+            print(f"auv-cosim build-fmus: --source {args.source!r} is not a folder", file=sys.stderr)
+            return 2
+        try:   # one FMU folder (it has a slave.py), or every FMU folder under it
+            if (src / "slave.py").is_file():
+                paths = [out / f"{src.resolve().name}.fmu"]
+                if args.force or is_stale(src, paths[0]):
+                    build_fmu(src, out)
+            else:
+                paths = build_all(out, src, force=args.force)
+        except BuildError as exc:
+            print(f"auv-cosim build-fmus: {exc}", file=sys.stderr)
+            return 2
+        if not paths:
+            print(f"auv-cosim build-fmus: no FMU folder (a folder with a slave.py) in {args.source!r}", file=sys.stderr)
+            return 2
+        for path in paths:
+            print(f"{path.stem}: {path}")
+        return 0
     paths = ensure_fmus(out, force=args.force)
     if args.force:   # same content, same cache entry: a damaged extraction must not outlive a rebuild
         removed = extraction.forget(paths.values())
@@ -175,7 +200,8 @@ def _cmd_export(args) -> int:
     sc = _load(args)
     check_target(args.out, "file", option="OUT.ssp")
     fmus = ensure_fmus(args.fmu_dir)
-    system, exp = scenario_system(sc, fmus), scenario_experiment(sc)
+    system = scenario_system(sc, fmus)
+    exp = scenario_experiment(sc, system)
     path = publish_file(args.out, lambda tmp: export_ssp(system, exp, tmp), option="OUT.ssp")
     print(f"wrote {path}")
     return 0
@@ -225,7 +251,6 @@ def _signal_number(name) -> int:
 
 def _cmd_validate(args) -> int:
     import tempfile
-    from pathlib import Path
 
     path = Path(args.path)
     if path.suffix == ".ssp":
@@ -297,7 +322,8 @@ def build_parser() -> argparse.ArgumentParser:
                                    "at 2 Hz, no FMI) for the paper's controller cases and print J_uv, J_r, J_psi, "
                                    "J_tau (800 samples for the default 400 s).")
     m.add_argument("--case", default="all", choices=["all", "asb_adaptive", "asb_perfect", "dcal_adaptive",
-                                                     "dcal_perfect"], help="controller case (default: all four)")
+                                                     "dcal_perfect", "pd"],
+                   help="controller case (default: all: the paper's four and the PD baseline)")
     m.add_argument("--dof", type=int, default=3, choices=[3, 6],
                    help="3: the planar loop (default); 6: the 6-DOF code path -- the diving mission of the 6-DOF "
                         "NPS AUV II, or with a 3-DOF --parameter-set its planar mission")
@@ -322,6 +348,8 @@ def build_parser() -> argparse.ArgumentParser:
                                    "unless --force.")
     b.add_argument("--out", metavar="DIR", help="output folder (default: $AUVCOSIM_FMU_DIR or ~/.cache/auv-cosim/fmus)")
     b.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    b.add_argument("--source", metavar="DIR", help="build the FMU folder DIR (a folder with a slave.py), or every "
+                   "FMU folder under DIR, instead of the project's five (see docs/your-controller.md)")
     b.set_defaults(func=_cmd_build)
 
     for name, func, helptext in (("run", _cmd_run, "co-simulate a scenario through the five FMUs"),
@@ -370,6 +398,15 @@ def build_parser() -> argparse.ArgumentParser:
                                     "cluster with --scheduler; one CSV row per run.")
     add_sweep_arguments(sw)
     sw.set_defaults(func=sweep_command)
+    cp = sub.add_parser("compare", help="run controllers side by side on one scenario through the FMUs",
+                        description="Run one scenario (default: the reproduction's) once per controller -- built-in "
+                                    "cases or your controller FMUs (label=path.fmu) -- through the FMUs, optionally "
+                                    "over noise seeds, and write compare.csv (J_uv, J_r, J_psi, J_tau per "
+                                    "controller), figures and compare.md. A controller FMU that does not fit the "
+                                    "controller interface (docs/controller-interface.md) is refused before "
+                                    "anything runs.")
+    add_compare_arguments(cp)
+    cp.set_defaults(func=compare_command)
 
     c = sub.add_parser("cache", help="check or empty the cache of extracted FMUs",
                        description="The extracted FMUs shared by all runs of this user: 'verify' hashes every file "

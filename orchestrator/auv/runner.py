@@ -12,7 +12,7 @@ from auvcosim.orchestrator.cosim.output import OutputDir
 from auvcosim.orchestrator.cosim.watchdog import run_watched
 
 from .auv_system import SIGNAL_MAP, auv_system, ensure_fmus, signals_and_indices
-from .closed_loop import SIGNALS
+from .closed_loop import INDEX_SIGNALS, SIGNALS
 from .scenario import Scenario
 
 
@@ -23,13 +23,30 @@ class RunOutput:
     files: list
 
 
+def _declared(fmu) -> dict | None:
+    """{name: variable} of an FMU file, or None if it cannot be read (the master reports that)."""
+    try:
+        return read_interface(fmu)[1]
+    except Exception:  # noqa: BLE001 -- a missing or broken FMU is reported by the master's checks
+        return None
+
+
 def scenario_system(sc: Scenario, fmus: dict) -> System:
-    """The AUV system of ``sc`` with its component swaps applied."""
+    """The AUV system of ``sc`` with its component swaps applied.
+
+    A swapped component without ``parameters`` keeps those of the system's parameters that its FMU
+    declares as parameters (a modified copy of a project FMU gets the scenario's values; a foreign
+    FMU, e.g. a controller of your own, runs on its own start values)."""
     system = auv_system(sc.mission, fmus)
     for name, (fmu, params) in sc.components.items():
         if name not in {c.name for c in system.components}:
             raise ConfigurationError(f"[components.{name}]: the AUV system has no component {name!r} "
                                      f"(it has {[c.name for c in system.components]})", "scenario")
+        if params is None:
+            declared = _declared(fmu)
+            if declared is not None:
+                params = {k: v for k, v in system.component(name).parameters.items()
+                          if k in declared and declared[k].causality == "parameter"}
         system = system.replace_component(name, fmu, params)
     _check_waypoint_capacity(sc, system)
     return system
@@ -63,6 +80,19 @@ def scenario_experiment(sc: Scenario, **extra) -> Experiment:
                       record=record, bounds=dict(sc.bounds), logging_on=True, **extra)
 
 
+def scenario_experiment(sc: Scenario, system: System | None = None, **extra) -> Experiment:
+    """The experiment of ``sc``. Without a ``[run] record`` list the mission signals are recorded -- with
+    ``system`` given, those its FMUs declare (a swapped-in controller of your own has no theta_hat)."""
+    record = sc.record
+    if record is None:
+        record = tuple(SIGNAL_MAP[n] for n in SIGNALS[1:])
+        if system is not None:
+            declared = {c.name: _declared(c.fmu) for c in system.components}
+            record = tuple((i, v) for i, v in record if declared.get(i) is None or v in declared[i])
+    return Experiment(stop_time=sc.mission.duration, step_size=sc.mission.step, algorithm=sc.algorithm,
+                      record=record, bounds=dict(sc.bounds), logging_on=True, **extra)
+
+
 def _simulate(system, exp, progress, step_timeout):
     if step_timeout is not None:
         return run_watched(system, exp, step_timeout, progress=progress)
@@ -83,33 +113,31 @@ def run_scenario(sc: Scenario, out_dir=None, fmu_dir=None, progress=None, plots:
     call takes longer (status 'timeout'). Results recorded before a failure are written too; the
     caller inspects ``result.status``.
 
-    ``out_dir`` is checked before anything runs (see :mod:`.output`): a file there, a folder that
-    cannot be created or written, or too little free space for the estimated results is a
+    ``out_dir`` is checked before anything runs (see :mod:`..cosim.output`): a file there, a folder
+    that cannot be created or written, or too little free space for the estimated results is a
     ConfigurationError; another run writing into the same folder is refused (a lock held for the
     whole run). The files are written into a staging folder inside ``out_dir`` and moved into place
     only when all are complete, so a failure while writing (OutputError) leaves the previous results
     as they were.
     """
-    exp = scenario_experiment(sc, **experiment)
     if out_dir is None:
         system = scenario_system(sc, ensure_fmus(fmu_dir))
-        res = _simulate(system, exp, progress, step_timeout)
+        res = _simulate(system, scenario_experiment(sc, system, **experiment), progress, step_timeout)
         return RunOutput(res, signals_and_indices(res)[1], [])
-    with OutputDir(out_dir, need_bytes=csv_bytes_estimate(exp)) as out:
+    with OutputDir(out_dir, need_bytes=csv_bytes_estimate(scenario_experiment(sc, **experiment))) as out:
         system = scenario_system(sc, ensure_fmus(fmu_dir))
+        exp = scenario_experiment(sc, system, **experiment)
         res = _simulate(system, exp, progress, step_timeout)
         sig, indices = signals_and_indices(res)
-        have_all = len(sig) == len(SIGNALS)
         out.write("results.csv", res.write_csv)
         meta = {"scenario": sc.name, "status": res.status, "algorithm": exp.algorithm.value,
                 "parameter_set": sc.mission.parameter_set, "samples": max(len(res.time) - 1, 0),
                 "indices": indices, "wall_time_s": res.wall_time,
                 "error": str(res.error) if res.error else None}
-        stopped_by = getattr(res, "stopped_by", None)
-        if stopped_by:
-            meta["stopped_by"] = stopped_by
+        if res.stopped_by:
+            meta["stopped_by"] = res.stopped_by
         out.write("indices.json", lambda p: p.write_text(json.dumps(meta, indent=2)))
-        if plots and have_all and len(res.time) > 1:
+        if plots and len(res.time) > 1 and all(n in sig for n in INDEX_SIGNALS + ("x", "y")):
             try:
                 plot_mission(sig, sc.mission.waypoints, out.staging_folder(), f"{sc.name} ({exp.algorithm.value})")
             except OSError as exc:

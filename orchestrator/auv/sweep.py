@@ -253,7 +253,7 @@ def run_task(task: _Task) -> dict:
         sc = parse_scenario(task.scenario, Path(task.base_dir) if task.base_dir else None)
         with _RUN_LOCK:
             system = scenario_system(sc, _locate_fmus(task.fmus))
-            res = CoSimulation(system).run(scenario_experiment(sc))
+            res = CoSimulation(system).run(scenario_experiment(sc, system))
         row["status"] = res.status
         row["error"] = "" if res.error is None else _one_line(res.error)
         row.update(signals_and_indices(res)[1])
