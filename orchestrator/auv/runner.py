@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
-from pathlib import Path
 
 from auvcosim.orchestrator.auv.plots import plot_mission
 from auvcosim.orchestrator.cosim.errors import ConfigurationError, OutputError
