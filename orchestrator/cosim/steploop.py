@@ -212,7 +212,8 @@ class StepLoop:
         check_finite, all_real, real_cols = exp.check_finite, self.all_real, self.real_cols
         bounds = self.bounds
         strings = bool(self.string_links or self.string_cols)
-        take, perf = np.take, time.perf_counter
+        perf = time.perf_counter
+        rec_buf, rec_src = rec[0][:2] if rec_direct else (None, None)
         cur, function, mark = None, "", 0
         wall_start = perf()
         self.wall_start = wall_start
@@ -278,7 +279,7 @@ class StepLoop:
                 self.t = t
                 row = values[k + 1]
                 if rec_direct:
-                    take(rec[0][0], rec[0][1], out=row)
+                    rec_buf.take(rec_src, out=row)      # the method: np.take's dispatch costs ~0.7 us
                 else:
                     for buf, src, cols in rec:
                         row[cols] = buf[src]
@@ -361,9 +362,11 @@ class StepLoop:
         fmi_total = 0.0
         for (name, function), (secs, calls) in self.timing.items():
             kind = "doStep" if function == "fmi2DoStep" else ("get" if "Get" in function else "set")
-            d = fmus.setdefault(name, {"doStep": 0.0, "get": 0.0, "set": 0.0, "calls": 0})
+            d = fmus.setdefault(name, {"doStep": 0.0, "get": 0.0, "set": 0.0, "calls": 0,
+                                       "n_doStep": 0, "n_get": 0, "n_set": 0})
             d[kind] += secs / steps
             d["calls"] += calls
+            d["n_" + kind] += calls
             fmi_total += secs
         loop = getattr(self, "loop_time", 0.0)
         return {"steps": self.k_done, "step_s": loop / steps,

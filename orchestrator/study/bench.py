@@ -1,4 +1,4 @@
-"""Performance figures of the co-simulation: ``auv-cosim bench [--json]``.
+"""Performance figures of the co-simulation: ``auv-cosim bench [--json] [--scaling]``.
 
 One call of :func:`run_benchmarks` measures, each figure the median of ``repeats`` repetitions
 (after one warm-up run that is not counted), and returns one JSON-able dict, one key per figure:
@@ -6,20 +6,30 @@ One call of :func:`run_benchmarks` measures, each figure the median of ``repeats
 ``cosim_over_inprocess``   wall time of one mission through the five FMUs (Gauss-Seidel, the whole
                            ``run_cosim`` call) / the same mission in-process (``run_closed_loop``);
                            the two are timed alternately and the median of the per-pair ratios is taken.
-``master_over_libcosim``   our master in Jacobi mode / libcosim, both from the same exported SSP file
-                           to the same recorded variables (load + run, alternately timed).
+``above_floor_per_step_s`` time per step above pythonfmu's dispatch floor, by item
+                           (``above_floor_items_s``): each FMU's wrapper (its doStep less the trivial
+                           doStep and less its model calls, timed inside the FMU: ``model_per_step_s``),
+                           get/set less the trivial calls, the master.
+``setup_per_fmu_s``        load + instantiate + initialise per FMU (``setup``: each phase).
 ``realtime_factor``        simulated seconds per wall second of one mission through the FMUs.
 ``cosim_over_inprocess_6dof``, ``realtime_factor_6dof``   the same two for the 6-DOF diving mission
                            (ASB adaptive, :class:`Mission6Config`) through the five 6-DOF FMUs.
 ``step_breakdown``         one communication step, mean wall time [s]: per FMU in doStep, get and
                            set, and the master's own bookkeeping (``Experiment(profile=True)``).
-``reproduce_seconds``      wall time of the paper reproduction, only if ``auvcosim.orchestrator.study.reproduce``
-                           provides an entry point; otherwise ``None`` and a note says why.
+``reproduce_seconds``      wall time of the paper reproduction (``study.reproduce``).
+``master_over_libcosim``   our master in Jacobi mode / libcosim, both from the same exported SSP file
+                           to the same recorded variables (load + run, alternately timed).
 ``sweep_efficiency``       speed-up of a ``sweep_runs``-run seed sweep from 1 to 2 local workers, / 2.
+``scaling`` (``--scaling``) how cost grows: 400, 4 000 and 40 000 s missions, each in a fresh process
+                           (time per step, peak resident memory against what is recorded), and a
+                           1 000-run sweep on a local Dask cluster of 2 workers (runs/s, efficiency
+                           against 1 worker, peak memory per worker, the fixed start-up apart), with
+                           the estimated cost of a 10 000-run study (:func:`study_cost`).
 
-``targets`` holds the goals (issue 6), ``machine`` the CPU count and versions, ``notes`` anything
-skipped. Each FMU is extracted once per process (the master's default; the sweep's workers do the same),
-which is noted in the output. The figures are wall times on whatever machine runs them: they are not asserted anywhere.
+``targets`` holds the goals (:data:`TARGETS`), ``machine`` the CPU count, versions and load, ``notes``
+anything skipped. Each FMU is extracted once per process (the master's default; the sweep's workers do the
+same), which is noted in the output. The figures are wall times on whatever machine runs them: they are not
+asserted anywhere.
 """
 from __future__ import annotations
 
@@ -44,12 +54,16 @@ from auvcosim.orchestrator.cosim.foreign import run_libcosim
 from auvcosim.orchestrator.cosim.master import Algorithm, CoSimulation, Experiment, reuse_extractions
 from auvcosim.orchestrator.cosim.ssp import export_ssp, load_ssp
 
+# The goals of the current round (issue 17); each is printed beside its figure.
 TARGETS = {
-    "cosim_over_inprocess": ("<=", 1.3),
-    "master_over_libcosim": ("<=", 1.0),
-    "realtime_factor": (">=", 2000.0),
-    "sweep_efficiency": (">=", 0.85),
-    "realtime_factor_6dof": (">=", 1000.0),
+    "cosim_over_inprocess": ("<=", 1.8),
+    "above_floor_per_step_s": ("<=", 30e-6),
+    "setup_per_fmu_s": ("<=", 2e-3),
+    "realtime_factor": (">=", 3500.0),
+    "reproduce_seconds": ("<=", 15.0),
+    "master_over_libcosim": ("<=", 0.3),
+    "sweep_efficiency": (">=", 0.9),
+    "realtime_factor_6dof": (">=", 1000.0),      # issue 12's goal for the 6-DOF mission
 }
 
 
@@ -116,14 +130,139 @@ def bench_cosim6(duration: float, fmus, repeats: int) -> dict:
 
 
 def bench_step_breakdown(cfg, fmus, repeats: int) -> dict:
-    """The profiled run with the median step time: per-FMU doStep/get/set and the master's share."""
+    """The profiled run with the median step time: per-FMU doStep/get/set and the master's share; and
+    ``setup_per_fmu_s``, the median over the profiled runs of load + instantiate + initialise per FMU
+    (with the median of each phase)."""
 
     profiles = []
-    for _ in range(repeats):
+    for _ in range(max(repeats, 3)):
         _, raw = run_cosim(cfg, fmus, profile=True)
         profiles.append(raw.step_profile)
+    phases = {k: _median(p["phases"][k] for p in profiles)
+              for k in ("load_s", "instantiate_s", "initialise_s", "release_s", "setup_per_fmu_s")}
+    phases["n_fmus"] = profiles[0]["phases"]["n_fmus"]
     profiles.sort(key=lambda p: p["step_s"])
-    return profiles[len(profiles) // 2]
+    return {"step_breakdown": profiles[len(profiles) // 2], "setup": phases,
+            "setup_per_fmu_s": phases["setup_per_fmu_s"]}
+
+
+# The model calls each FMU's doStep makes, as attributes reached from the FMU's private slave module
+# (``P.slave``): names it imported, or ``module.function`` of a models module it imported as a module.
+MODEL_CALLS = {
+    "plant": ("integrate_step", "nu_dot"),
+    "sensors": ("sensor_step",),
+    "observer": ("ob.acceleration_correction", "ob.observer_step", "ob.kalman_step", "ob.acc_observer_step"),
+    "guidance": ("gd.guidance_sample", "gd.guidance_propagate"),
+    "controller": ("ctl.controller_step",),
+}
+
+
+def _timer_overhead(timed) -> float:
+    """Cost of one call through ``timed``'s wrapper, beyond the call itself [s] (a function of two
+    arguments that does nothing, 20 000 calls each way)."""
+    def noop(a, b):
+        return None
+
+    acc = [0.0, 0]
+    w = timed(noop, acc)
+    t = time.perf_counter()
+    for _ in range(20000):
+        noop(1, 2)
+    bare = time.perf_counter() - t
+    t = time.perf_counter()
+    for _ in range(20000):
+        w(1, 2)
+    return max((time.perf_counter() - t - bare) / 20000, 0.0)
+
+
+def bench_model_time(cfg, fmus, repeats: int) -> dict:
+    """Inside the FMUs: per FMU and step, the seconds its doStep spends in the model calls
+    (:data:`MODEL_CALLS`, each timed by a wrapper on the FMU's own private copy of the function, the
+    wrapper's cost subtracted) and, in the same profiled runs, its doStep and doStep count. The median
+    over ``repeats`` runs of the mission. The FMUs must have run in this process before (their private
+    modules are found in ``sys.modules`` from the entry module their ``slavemodule.txt`` names)."""
+    from auvcosim.orchestrator.cosim.extraction import EXTRACTED
+
+    pc = time.perf_counter
+
+    def timed(fn, acc):
+        def wrapper(*args, **kwargs):
+            t = pc()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                acc[0] += pc() - t
+                acc[1] += 1
+        return wrapper
+
+    overhead = _timer_overhead(timed)
+    targets = {}
+    for name, paths in MODEL_CALLS.items():
+        entry = (EXTRACTED.folder(fmus[name]) / "resources" / "slavemodule.txt").read_text().split()[0]
+        classes = [v for v in vars(sys.modules.get(entry, sys)).values()
+                   if isinstance(v, type) and hasattr(v, "INTERFACE")]
+        slave_mod = sys.modules.get(classes[0].__module__) if classes else None
+        if slave_mod is None:
+            raise RuntimeError(f"the {name} FMU's slave module is not loaded in this process")
+        for path in paths:
+            *owner, attr = path.split(".")
+            obj = slave_mod
+            for part in owner:
+                obj = getattr(obj, part)
+            targets[(name, path)] = (obj, attr)
+    from dataclasses import replace
+
+    def patched_run(c):
+        accs = {key: [0.0, 0] for key in targets}
+        saved = [(obj, attr, getattr(obj, attr)) for obj, attr in targets.values()]
+        try:
+            for key, (obj, attr) in targets.items():
+                setattr(obj, attr, timed(getattr(obj, attr), accs[key]))
+            _, raw = run_cosim(c, fmus, profile=True)
+        finally:
+            for obj, attr, fn in saved:
+                setattr(obj, attr, fn)
+        return raw.step_profile, {name: (sum(accs[(name, p)][0] for p in paths) - sum(accs[(name, p)][1] for p in paths)
+                                         * overhead, sum(accs[(name, p)][1] for p in paths))
+                                  for name, paths in MODEL_CALLS.items()}
+
+    one = replace(cfg, duration=cfg.step)     # initialisation and one step: what the step loop does not do
+    per_run = []
+    for _ in range(repeats):
+        prof1, model1 = patched_run(one)
+        prof, model = patched_run(cfg)
+        steps = max(prof["steps"], 2)
+        run = {}
+        for name, d in prof["fmus"].items():
+            if name not in model:
+                continue
+            secs = model[name][0] - model1[name][0]               # the model calls of steps 2 .. n
+            calls = model[name][1] - (model1[name][1] if steps > 1 else 0)
+            run[name] = {"model_s": max(secs, 0.0) / (steps - 1),
+                         "doStep_s": d["doStep"] - model[name][1] * overhead / steps,
+                         "n_doStep": d["n_doStep"] / steps, "model_calls": calls / (steps - 1)}
+        per_run.append(run)
+    out = {name: {k: _median(r[name][k] for r in per_run) for k in per_run[0][name]} for name in per_run[0]}
+    out["timer_overhead_s"] = overhead
+    return out
+
+
+def above_floor_figures(breakdown: dict, floor: dict, model: dict) -> dict:
+    """Time per step above pythonfmu's dispatch floor, by item: each FMU's wrapper (its doStep less the
+    trivial doStep and less its model calls, both timed inside the FMU in the same runs: ``model``, from
+    :func:`bench_model_time`), get/set less the trivial calls (``breakdown``, the unpatched profiled run)
+    and the master's own bookkeeping (all of it above the floor). ``above_floor_per_step_s`` is their sum."""
+    items = {}
+    get_set = 0.0
+    steps = max(breakdown["steps"], 1)
+    for name, d in breakdown["fmus"].items():
+        m = model.get(name)
+        if m is not None:
+            items[f"wrapper_{name}"] = m["doStep_s"] - floor["doStep_s"] * m["n_doStep"] - m["model_s"]
+        get_set += d["get"] + d["set"] - (floor["get_s"] * d["n_get"] + floor["set_s"] * d["n_set"]) / steps
+    items["get_set"] = get_set
+    items["master"] = breakdown["master_s"]
+    return {"above_floor_items_s": items, "above_floor_per_step_s": sum(items.values())}
 
 
 _TRIVIAL_SLAVE = '''
@@ -257,6 +396,128 @@ def bench_sweep(fmu_dir, runs: int, duration: float, repeats: int) -> dict:
             "sweep_runs": runs, "sweep_mission_s": duration}
 
 
+# -- how cost grows ------------------------------------------------------------------------------
+
+def mission_cost(duration: float, fmu_dir=None) -> dict:
+    """One ``duration``-second mission through the FMUs in this process, after a one-step warm-up run:
+    wall time, time per step (``loop_per_step_s``: less the one-step run, which is set-up and one step),
+    the run's set-up (the one-step run's wall time), the recorded bytes, and
+    the growth of the peak resident memory (``ru_maxrss``) the mission caused. Meant for a fresh
+    process (:func:`bench_mission_lengths`), where the peak is the mission's own."""
+    import resource
+
+    fmus = ensure_fmus(fmu_dir)
+    short = MissionConfig(duration=0.5)
+    run_cosim(short, fmus)
+    setup_s, _ = _timed(run_cosim, short, fmus)
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    rss_before = _worker_memory()["rss_bytes"]
+    cfg = MissionConfig(duration=duration)
+    wall, (_, raw) = _timed(run_cosim, cfg, fmus)
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    rss_after = _worker_memory()["rss_bytes"]            # the result (what was recorded) still held
+    if raw.status != "ok":
+        raise RuntimeError(f"the {duration:g} s mission failed: {raw.error}")
+    steps = cfg.n_steps
+    return {"duration_s": duration, "steps": steps, "wall_s": wall, "per_step_s": wall / steps,
+            "loop_per_step_s": max(wall - setup_s, 0.0) / max(steps - 1, 1), "setup_s": setup_s,
+            "recorded_bytes": int(raw.values.nbytes + raw.time.nbytes), "peak_rss_before_bytes": before,
+            "peak_rss_bytes": peak, "peak_rss_growth_bytes": peak - before,
+            "rss_growth_bytes": None if rss_before is None else rss_after - rss_before}
+
+
+def bench_mission_lengths(fmu_dir, durations=(400.0, 4000.0, 40000.0)) -> dict:
+    """:func:`mission_cost` of each duration in its own fresh Python process (a clean peak RSS), run
+    one after the other. ``per_step_flatness``: the largest per-step loop time / the smallest."""
+    import subprocess
+
+    out = []
+    for d in durations:
+        code = ("import json, sys; from auvcosim.orchestrator.study.bench import mission_cost; "
+                f"print(json.dumps(mission_cost({float(d)!r}, {str(fmu_dir)!r})))")
+        proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
+        if proc.returncode != 0:
+            raise RuntimeError(f"the {d:g} s mission process failed ({proc.returncode}): {proc.stderr[-2000:]}")
+        out.append(json.loads(proc.stdout.strip().splitlines()[-1]))
+    per_step = [r["loop_per_step_s"] for r in out]
+    flat = max(per_step) / min(per_step) if min(per_step) > 0 else None   # None: missions too short to tell
+    return {"missions": out, "per_step_flatness": flat}
+
+
+def _worker_memory() -> dict:
+    """Peak and current resident memory of this (worker) process [bytes]."""
+    import resource
+
+    current = None
+    try:
+        with open("/proc/self/statm") as fh:
+            current = int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError, IndexError):  # pragma: no cover - not Linux
+        pass
+    return {"peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024, "rss_bytes": current}
+
+
+def _warm_worker(fmus: dict) -> float:
+    """First run in a worker (imports, first FMU loads): a one-step mission; its wall time [s]."""
+    t = time.perf_counter()
+    run_cosim(MissionConfig(duration=0.5), {k: Path(v) for k, v in fmus.items()})
+    return time.perf_counter() - t
+
+
+def _dask_sweep(fmu_dir, runs: int, workers: int, duration: float) -> dict:
+    """A ``runs``-seed sweep on a fresh local Dask cluster of ``workers`` single-threaded worker processes:
+    the cluster's start-up and each worker's first run (the fixed costs) timed apart from the sweep."""
+    from distributed import Client, LocalCluster
+
+    fmus = {k: str(v) for k, v in ensure_fmus(fmu_dir).items()}
+    spec = parse_sweep({"name": "bench-scaling", "n_seeds": runs, "run": {"duration": duration}})
+    t = time.perf_counter()
+    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0") as cluster, \
+            Client(cluster) as client:
+        client.wait_for_workers(workers)
+        start_s = time.perf_counter() - t
+        warm = client.run(_warm_worker, fmus)
+        mem0 = client.run(_worker_memory)
+        res = run_sweep(spec, scheduler=client, fmu_dir=fmu_dir, progress=False)
+        mem1 = client.run(_worker_memory)
+    bad = [r for r in res.rows if r["status"] != "ok"]
+    if bad:
+        raise RuntimeError(f"{len(bad)} of {runs} sweep runs failed, e.g. {bad[0]}")
+    per_worker = [{"peak_rss_bytes": mem1[w]["peak_rss_bytes"], "rss_after_warmup_bytes": mem0[w]["rss_bytes"],
+                   "rss_after_bytes": mem1[w]["rss_bytes"]} for w in sorted(mem1)]
+    return {"runs": runs, "workers": workers, "mission_s": duration, "wall_s": res.wall_time,
+            "runs_per_s": runs / res.wall_time, "cluster_start_s": start_s,
+            "worker_first_run_s": _median(warm.values()), "per_worker": per_worker, "table_csv": res.to_csv()}
+
+
+def bench_runs(fmu_dir, runs: int = 1000, workers: int = 2, duration: float = 400.0,
+               runs_one: int | None = None) -> dict:
+    """Cost against the number of runs: a ``runs``-run Monte Carlo (noise seeds) through ``sweep`` on a local
+    Dask cluster of ``workers`` workers, and ``runs_one`` (default ``runs // 5``) runs on one worker for the
+    efficiency (runs/s with ``workers`` / (``workers`` x runs/s with one)); both clusters' fixed start-up
+    (cluster, then each worker's first run) reported apart. The first ``runs_one`` rows of both tables
+    must be equal (every run is deterministic)."""
+    runs_one = max(1, runs_one or runs // 5)
+    many = _dask_sweep(fmu_dir, runs, workers, duration)
+    one = _dask_sweep(fmu_dir, runs_one, 1, duration)
+    if many.pop("table_csv").splitlines()[:runs_one + 1] != one.pop("table_csv").splitlines():
+        raise RuntimeError("the sweep gave different rows on 1 and on several Dask workers")
+    per_run = 1.0 / one["runs_per_s"]
+    return {"dask": many, "dask_one_worker": one, "per_run_s_one_worker": per_run,
+            "dask_efficiency": many["runs_per_s"] / (workers * one["runs_per_s"]),
+            "peak_rss_per_worker_bytes": max(w["peak_rss_bytes"] for w in many["per_worker"])}
+
+
+def study_cost(n_runs: int, workers: int, scaling: dict) -> float:
+    """Wall time [s] a ``n_runs``-run study would take on ``workers`` workers, from the measured figures:
+    cluster start-up + one worker's first run + n_runs x the per-run cost on one worker / (workers x the
+    measured efficiency). Valid while each worker has a core of its own (the measured efficiency is that
+    of the measured worker count)."""
+    d = scaling["runs"]
+    fixed = d["dask"]["cluster_start_s"] + d["dask"]["worker_first_run_s"]
+    return fixed + n_runs * d["per_run_s_one_worker"] / (workers * d["dask_efficiency"])
+
+
 def bench_reproduce(fmu_dir) -> tuple[float | None, str | None]:
     """Wall time of the reproduction's entry point, if the module and a known entry point exist."""
     name = "auvcosim.orchestrator.study.reproduce"
@@ -287,8 +548,11 @@ def bench_reproduce(fmu_dir) -> tuple[float | None, str | None]:
 
 def run_benchmarks(repeats: int = 5, duration: float = 400.0, sweep_runs: int = 40,
                    sweep_duration: float = 400.0, sweep_repeats: int | None = None, fmu_dir=None,
-                   libcosim: bool = True, sweep: bool = True, reproduce: bool = True) -> dict:
-    """Measure every figure (see the module docstring); returns a JSON-able dict."""
+                   libcosim: bool = True, sweep: bool = True, reproduce: bool = True, scaling: bool = False,
+                   scaling_durations=(400.0, 4000.0, 40000.0), scaling_runs: int = 1000,
+                   scaling_workers: int = 2, scaling_runs_one: int | None = None) -> dict:
+    """Measure every figure (see the module docstring); returns a JSON-able dict. ``scaling`` adds
+    ``scaling`` (how cost grows: :func:`bench_mission_lengths`, :func:`bench_runs`, minutes long)."""
 
     if repeats < 1:
         raise ValueError(f"repeats = {repeats!r} must be >= 1")
@@ -298,6 +562,12 @@ def run_benchmarks(repeats: int = 5, duration: float = 400.0, sweep_runs: int = 
     with reuse_extractions():   # the default, stated: the figures are for FMUs extracted once per process
         out = _run_benchmarks(fmus, fmu_dir, MissionConfig(duration=duration), repeats, sweep_runs, sweep_duration,
                               sweep_repeats, libcosim, sweep)
+    if scaling:
+        out["scaling"] = {"mission_lengths": bench_mission_lengths(fmu_dir, scaling_durations),
+                          "runs": bench_runs(fmu_dir, scaling_runs, scaling_workers, sweep_duration, scaling_runs_one)}
+        out["scaling"]["study_10000_runs_s"] = {str(w): study_cost(10000, w, out["scaling"]) for w in (1, 2, 8, 32)}
+    else:
+        out["notes"].append("scaling skipped: pass --scaling (minutes)")
     out["reproduce_seconds"] = None
     if reproduce:
         seconds, note = bench_reproduce(fmu_dir)
@@ -315,10 +585,13 @@ def _run_benchmarks(fmus, fmu_dir, cfg, repeats, sweep_runs, sweep_duration, swe
            "machine": machine(), "notes": ["each FMU extracted once per content, shared by all processes (the master's default)"]}
     out.update(bench_cosim(cfg, fmus, repeats))
     out.update(bench_cosim6(duration, fmus, repeats))
-    out["step_breakdown"] = bench_step_breakdown(cfg, fmus, repeats)
+    out.update(bench_step_breakdown(cfg, fmus, repeats))
+    out["model_per_step_s"] = bench_model_time(cfg, fmus, repeats)
+    out["above_floor_per_step_s"] = None
     try:
         out["fmi_floor"] = bench_fmi_floor()
         out.update(fmi_floor_figures(out["fmi_floor"], out["step_breakdown"], out["inprocess_s"], cfg.n_steps))
+        out.update(above_floor_figures(out["step_breakdown"], out["fmi_floor"], out["model_per_step_s"]))
     except Exception as exc:  # noqa: BLE001 -- reported, the other figures stand
         out["notes"].append(f"fmi floor skipped: {type(exc).__name__}: {exc}")
     out["master_over_libcosim"] = None
@@ -337,21 +610,39 @@ def _run_benchmarks(fmus, fmu_dir, cfg, repeats, sweep_runs, sweep_duration, swe
     return out
 
 
+def _verdict(key: str, val) -> tuple[str, str]:
+    target = TARGETS.get(key)
+    if target is None:
+        return "", ""
+    op, goal = target
+    tgt = f"{op} {goal * 1e6:g} us" if key.endswith("_per_step_s") else (
+        f"{op} {goal * 1e3:g} ms" if key.endswith("_per_fmu_s") else f"{op} {goal:g}")
+    if val is None:
+        return tgt, ""
+    return tgt, "yes" if (val <= goal if op == "<=" else val >= goal) else "NO"
+
+
+def _shown(key: str, val) -> str:
+    if key.endswith("_per_step_s"):
+        return f"{val * 1e6:.1f} us"
+    if key.endswith("_per_fmu_s"):
+        return f"{val * 1e3:.2f} ms"
+    return f"{val:.4g}"
+
+
+def _mb(n) -> str:
+    return "?" if n is None else f"{n / 2**20:.1f} MB"
+
+
 def format_table(res: dict) -> str:
-    """The figures with their targets, the step breakdown and the machine, as text."""
-    lines = [f"{'figure':<24} {'value':>12} {'target':>10}  ok", "-" * 54]
-    for key in ("cosim_over_inprocess", "master_over_libcosim", "realtime_factor", "sweep_efficiency",
-                "reproduce_seconds", "cosim_over_inprocess_6dof", "realtime_factor_6dof"):
+    """The figures with their targets, the step breakdown, the scaling and the machine, as text."""
+    lines = [f"{'figure':<24} {'value':>12} {'target':>12}  ok", "-" * 56]
+    keys = [k for k in TARGETS if k != "realtime_factor_6dof"] + ["cosim_over_inprocess_6dof", "realtime_factor_6dof"]
+    for key in keys:
         val = res.get(key)
-        target = TARGETS.get(key)
-        tgt = f"{target[0]} {target[1]:g}" if target else ""
-        if val is None:
-            lines.append(f"{key:<24} {'skipped':>12} {tgt:>10}")
-            continue
-        ok = ""
-        if target:
-            ok = "yes" if (val <= target[1] if target[0] == "<=" else val >= target[1]) else "NO"
-        lines.append(f"{key:<24} {val:>12.4g} {tgt:>10}  {ok}")
+        tgt, ok = _verdict(key, val)
+        shown = "skipped" if val is None else _shown(key, val)
+        lines.append(f"{key:<24} {shown:>12} {tgt:>12}  {ok}")
     lines.append("")
     lines.append(f"one mission ({res['mission_s']:g} s): through the FMUs {res['cosim_s']:.3f} s, "
                  f"in-process {res['inprocess_s']:.3f} s (medians of {res['repeats']})")
@@ -363,6 +654,12 @@ def format_table(res: dict) -> str:
     if res.get("sweep_1_worker_s") is not None:
         lines.append(f"sweep of {res['sweep_runs']} x {res['sweep_mission_s']:g} s: 1 worker "
                      f"{res['sweep_1_worker_s']:.2f} s, 2 workers {res['sweep_2_workers_s']:.2f} s")
+    su = res.get("setup")
+    if su:
+        n = su["n_fmus"]
+        lines.append(f"set-up per FMU {su['setup_per_fmu_s'] * 1e3:.2f} ms = load {su['load_s'] / n * 1e3:.2f} + "
+                     f"instantiate {su['instantiate_s'] / n * 1e3:.2f} + initialise {su['initialise_s'] / n * 1e3:.2f} "
+                     f"ms (release {su['release_s'] / n * 1e3:.2f} ms, not counted)")
     fl = res.get("fmi_floor")
     if fl:
         lines.append(f"pythonfmu dispatch floor (an FMU that does nothing, raw calls): set {fl['set_s'] * 1e6:.2f}, "
@@ -371,6 +668,16 @@ def format_table(res: dict) -> str:
                      f"per step and one instance per FMU = {res['fmi_dispatch_per_mission_s']:.3f} s per mission "
                      f"-> cosim_over_inprocess cannot go below {res['cosim_over_inprocess_floor']:.2f} "
                      f"with pythonfmu 0.7.0 FMUs")
+    items = res.get("above_floor_items_s")
+    if items:
+        target = TARGETS["above_floor_per_step_s"][1]
+        lines.append(f"above the floor per step: {res['above_floor_per_step_s'] * 1e6:.1f} us "
+                     f"(target <= {target * 1e6:g} us in all) = "
+                     + ", ".join(f"{k} {v * 1e6:.1f}" for k, v in items.items()) + " us")
+    mt = res.get("model_per_step_s")
+    if mt:
+        lines.append("inside the FMUs per step, doStep / its model calls: " + ", ".join(
+            f"{k} {mt[k]['doStep_s'] * 1e6:.1f} / {mt[k]['model_s'] * 1e6:.1f}" for k in MODEL_CALLS if k in mt) + " us")
     sb = res.get("step_breakdown")
     if sb:
         lines.append("")
@@ -379,6 +686,23 @@ def format_table(res: dict) -> str:
         lines.append(f"  {'FMU':<12} {'doStep us':>10} {'get us':>8} {'set us':>8}")
         for name, d in sb["fmus"].items():
             lines.append(f"  {name:<12} {d['doStep'] * 1e6:>10.1f} {d['get'] * 1e6:>8.1f} {d['set'] * 1e6:>8.1f}")
+    sc = res.get("scaling")
+    if sc:
+        lines.append("")
+        lines.append("how cost grows -- mission length (each in a fresh process):")
+        for r in sc["mission_lengths"]["missions"]:
+            lines.append(f"  {r['duration_s']:>8g} s: {r['steps']:>6} steps, {r['loop_per_step_s'] * 1e6:6.1f} us per step, "
+                         f"peak RSS {_mb(r['peak_rss_bytes'])}; resident memory +{_mb(r['rss_growth_bytes'])} "
+                         f"holding the {_mb(r['recorded_bytes'])} recorded")
+        ru = sc["runs"]
+        d, one = ru["dask"], ru["dask_one_worker"]
+        lines.append(f"how cost grows -- number of runs (Dask, {d['mission_s']:g} s missions): {d['runs']} runs on "
+                     f"{d['workers']} workers {d['wall_s']:.1f} s = {d['runs_per_s']:.2f} runs/s; {one['runs']} on 1 worker "
+                     f"{one['runs_per_s']:.2f} runs/s ({ru['per_run_s_one_worker']:.3f} s per run); efficiency "
+                     f"{ru['dask_efficiency']:.2f}; fixed: cluster start {d['cluster_start_s']:.2f} s, first run per "
+                     f"worker {d['worker_first_run_s']:.2f} s; peak RSS per worker {_mb(ru['peak_rss_per_worker_bytes'])}")
+        lines.append("  a 10 000-run study, estimated: " + ", ".join(
+            f"{w} worker{'s' if w != '1' else ''} {t / 60:.1f} min" for w, t in sc["study_10000_runs_s"].items()))
     m = res["machine"]
     lines.append("")
     lines.append(f"machine: {m['cpu_count']} CPUs, Python {m['python']}, numpy {m['numpy']}, {m['platform']}"
@@ -399,13 +723,19 @@ def add_bench_arguments(parser) -> None:
     parser.add_argument("--no-sweep", action="store_true", help="skip sweep_efficiency")
     parser.add_argument("--no-reproduce", action="store_true", help="skip reproduce_seconds")
     parser.add_argument("--fmu-dir", default=None, help="where the FMUs are built (default: the cache)")
+    parser.add_argument("--scaling", action="store_true",
+                        help="also measure how cost grows: missions of 400/4000/40000 s in fresh processes, and "
+                             "a 1000-run sweep on a local Dask cluster of 2 workers (minutes)")
+    parser.add_argument("--scaling-runs", type=int, default=1000, help="runs of the scaling sweep, default 1000")
+    parser.add_argument("--scaling-workers", type=int, default=2, help="Dask workers of the scaling sweep, default 2")
 
 
 def bench_command(args) -> int:
     """Run the benchmarks for parsed ``args`` (see :func:`add_bench_arguments`) and print them."""
     res = run_benchmarks(repeats=args.repeats, duration=args.duration, sweep_runs=args.sweep_runs,
                          sweep_duration=args.sweep_duration, fmu_dir=args.fmu_dir, libcosim=not args.no_libcosim,
-                         sweep=not args.no_sweep, reproduce=not args.no_reproduce)
+                         sweep=not args.no_sweep, reproduce=not args.no_reproduce, scaling=args.scaling,
+                         scaling_runs=args.scaling_runs, scaling_workers=args.scaling_workers)
     if args.json:
         print(json.dumps(res, indent=2, default=float))
     else:
