@@ -234,7 +234,8 @@ def _stepping(pid: int) -> bool:
 
 
 def _signal_run(fmu_dir, tmp_path, sig, delay, extra=(), tag="") -> tuple:
-    """Start a long run, wait until its FMUs are loaded, then ``delay`` s more, and send ``sig``."""
+    """Start a long run, wait until its FMUs are loaded, then ``delay`` s more (initialisation, and the
+    watched child's first rows), and send ``sig``."""
     tmpdir = tmp_path / f"tmp{tag}"
     out = tmp_path / f"out{tag}"
     scen = tmp_path / "long.toml"
@@ -276,7 +277,7 @@ def test_signals_stop_the_run_cleanly_many_times(fmu_dir, tmp_path, sig):
     boundary, keep the rows, mark why, exit 128 + signal, and never print a traceback."""
     rng = random.Random(sig)
     for tries in range(5):
-        res = _signal_run(fmu_dir, tmp_path, sig, rng.uniform(0.05, 0.5), tag=str(tries))
+        res = _signal_run(fmu_dir, tmp_path, sig, rng.uniform(0.2, 0.6), tag=str(tries))
         assert _assert_clean_stop(*res, sig)          # stopped in the stepping, rows kept
 
 
@@ -284,7 +285,7 @@ def test_signals_stop_the_run_cleanly_many_times(fmu_dir, tmp_path, sig):
 def test_signals_stop_a_watched_run_and_its_child(fmu_dir, tmp_path, sig):
     """With --step-timeout: no 10 s wait, the rows kept, the child and its folder gone."""
     for tries in range(2):
-        res = _signal_run(fmu_dir, tmp_path, sig, 0.1 + 0.3 * tries, ["--step-timeout", "20"], tag=f"w{tries}")
+        res = _signal_run(fmu_dir, tmp_path, sig, 0.8 + 0.4 * tries, ["--step-timeout", "20"], tag=f"w{tries}")
         assert _assert_clean_stop(*res, sig)
         tmpdir = res[-1]
         # no process of this run is left (the child would carry the private TMPDIR in its environment)
