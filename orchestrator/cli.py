@@ -20,7 +20,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import signal
 import sys
+import tempfile
+import threading
 from pathlib import Path
 
 from auvcosim.fmus.build import BuildError, build_all, build_fmu, is_stale
@@ -34,15 +38,21 @@ from auvcosim.orchestrator.auv.interop import build_scenario_fmus, export_fmu, f
 from auvcosim.orchestrator.auv.runner import run_scenario, scenario_experiment, scenario_system
 from auvcosim.orchestrator.auv.scenario import Scenario, load_scenario
 from auvcosim.orchestrator.auv.sweep import add_sweep_arguments, sweep_command
+from auvcosim.orchestrator.cosim import extraction
 from auvcosim.orchestrator.cosim.archive import check_archive
-from auvcosim.orchestrator.cosim.errors import CosimError
+from auvcosim.orchestrator.cosim.errors import ArchiveError, ConfigurationError, CosimError
 from auvcosim.orchestrator.cosim.integrity import check_fmu_integrity
+from auvcosim.orchestrator.cosim.interrupt import stop_on_signals
 from auvcosim.orchestrator.cosim.master import Algorithm
+from auvcosim.orchestrator.cosim.output import OutputDir, check_target, publish_file
 from auvcosim.orchestrator.cosim.ssp import export_ssp, load_ssp
 from auvcosim.orchestrator.study.bench import add_bench_arguments, bench_command
 from auvcosim.orchestrator.study.compare import add_compare_arguments, compare_command
 from auvcosim.orchestrator.study.reproduce import ReproduceConfig, reproduce
 from auvcosim.orchestrator.study.reproduce6 import Reproduce6Config, reproduce6
+
+#: exit statuses: bad input (nothing ran) and a failed run; an interrupted run exits 128 + the signal
+EXIT_BAD_INPUT, EXIT_FAILED = 2, 1
 
 
 def _cmd_mission(args) -> int:
@@ -176,16 +186,40 @@ def _cmd_build(args) -> int:
             print(f"{path.stem}: {path}")
         return 0
     paths = ensure_fmus(out, force=args.force)
+    if args.force:   # same content, same cache entry: a damaged extraction must not outlive a rebuild
+        removed = extraction.forget(paths.values())
+        if removed:
+            print(f"removed {len(removed)} cached extraction(s) of these FMUs")
     for name, path in paths.items():
         print(f"{name}: {path}")
     return 0
 
 
+def _cmd_cache(args) -> int:
+    root = extraction.EXTRACTED.root()
+    if args.action == "path":
+        print(root)
+        return 0
+    if args.action == "clean":
+        count, size = extraction.clean_cache(root)
+        print(f"removed {count} cached extraction(s), {size / 1e6:.1f} MB, from {root}")
+        return 0
+    entries = extraction.cache_entries(root)
+    bad = extraction.verify_cache(root)
+    for folder, files in bad.items():
+        print(f"damaged: {folder.name}: {', '.join(files[:5])}{' ...' if len(files) > 5 else ''}")
+    print(f"{len(entries)} cached extraction(s) in {root}, {len(bad)} damaged"
+          + (" (run 'auv-cosim cache clean', or just run: damaged entries are extracted again)" if bad else ""))
+    return 1 if bad else 0
+
+
 def _cmd_export(args) -> int:
     sc = _load(args)
+    check_target(args.out, "file", option="OUT.ssp")
     fmus = ensure_fmus(args.fmu_dir)
     system = scenario_system(sc, fmus)
-    path = export_ssp(system, scenario_experiment(sc, system), args.out, name=sc.name)
+    exp = scenario_experiment(sc, system)
+    path = publish_file(args.out, lambda tmp: export_ssp(system, exp, tmp, name=sc.name), option="OUT.ssp")
     print(f"wrote {path} (parameter set {sc.name!r} on every component)")
     return 0
 
@@ -226,11 +260,14 @@ def _cmd_run(args) -> int:
     progress, close = _progress(f"{sc.name} ({sc.algorithm.value})")
     extra = {"realtime_factor": args.realtime} if args.realtime else {}
     try:
-        out = run_scenario(sc, args.out, args.fmu_dir, progress=progress, step_timeout=args.step_timeout, **extra)
+        with stop_on_signals():   # SIGINT / SIGTERM: the run stops at its next step and keeps its rows
+            out = run_scenario(sc, args.out, args.fmu_dir, progress=progress, step_timeout=args.step_timeout,
+                               **extra)
     finally:
         close()
     res = out.result
-    print(f"scenario {sc.name!r}: {res.status}, {len(res.time) - 1} steps of {sc.mission.step:g} s "
+    steps = f"{len(res.time) - 1} steps" if len(res.time) else "no step"
+    print(f"scenario {sc.name!r}: {res.status}, {steps} of {sc.mission.step:g} s "
           f"({sc.algorithm.value}) in {res.wall_time:.2f} s wall")
     if res.realtime is not None:
         rt = res.realtime
@@ -239,11 +276,21 @@ def _cmd_run(args) -> int:
     for k, v in out.indices.items():
         print(f"  {k} = {v:.6g}")
     if args.out:
-        print(f"results in {args.out}/ (results.csv, indices.json, plots)")
+        print(f"results in {args.out}/ ({', '.join(p.name for p in out.files)})")
+    if res.status == "interrupted":
+        print(f"auv-cosim: {res.error}", file=sys.stderr)
+        return 128 + _signal_number(getattr(res, "stopped_by", None))
     if res.status != "ok":
         print(f"auv-cosim: run stopped: {res.error}", file=sys.stderr)
         return 1
     return 0
+
+
+def _signal_number(name) -> int:
+    try:
+        return int(signal.Signals[name]) if name else int(signal.SIGINT)
+    except KeyError:
+        return int(signal.SIGINT)
 
 
 def _cmd_validate(args) -> int:
@@ -273,11 +320,12 @@ def _cmd_reproduce(args) -> int:
     if args.dof == 6:
         return _cmd_reproduce6(args)
     cfg = ReproduceConfig(seeds=args.seeds, workers=args.workers)
-    progress, close = _progress("reproduce")
-    try:
-        summary = reproduce(args.out, cfg, args.fmu_dir, progress=progress)
-    finally:
-        close()
+    with OutputDir(args.out):      # checked and locked before anything runs
+        progress, close = _progress("reproduce")
+        try:
+            summary = reproduce(args.out, cfg, args.fmu_dir, progress=progress)
+        finally:
+            close()
     t1, t2 = summary["tables"]["paper/t1"], summary["tables"]["paper/t2deg"]
     print(f"reproduction written to {args.out}/ in {summary['wall_time_s']:.1f} s ({summary['jobs']} co-simulations)")
     print(f"{'':8}{'ASB adapt.':>12}{'ASB perf.':>12}{'DCAL adapt.':>12}{'DCAL perf.':>12}")
@@ -437,6 +485,14 @@ def build_parser() -> argparse.ArgumentParser:
     add_compare_arguments(cp)
     cp.set_defaults(func=compare_command)
 
+    c = sub.add_parser("cache", help="check or empty the cache of extracted FMUs",
+                       description="The extracted FMUs shared by all runs of this user: 'verify' hashes every file "
+                                   "of every entry against the record made at extraction (exit 1 if one differs), "
+                                   "'clean' removes them all (they are extracted again when needed), 'path' prints "
+                                   "the cache folder.")
+    c.add_argument("action", choices=["verify", "clean", "path"])
+    c.set_defaults(func=_cmd_cache)
+
     v = sub.add_parser("validate", help="check an FMU (.fmu) or an SSP archive (.ssp)",
                        description="Validate an FMU with fmpy's checks, or an SSP archive against the SSP schema and "
                                    "its components' interfaces. Exit status 0 when valid.")
@@ -445,17 +501,60 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _Terminated(BaseException):
+    """SIGTERM outside a run (within one, the run stops by itself and reports it)."""
+
+
+def _terminated(signum, frame):
+    raise _Terminated()
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    previous = None
+    if threading.current_thread() is threading.main_thread() and signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
+        previous = signal.signal(signal.SIGTERM, _terminated)
+    try:
+        return _dispatch(args)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _dispatch(args) -> int:
     try:
         return args.func(args)
-    except (ModelError, CosimError) as exc:
+    except (ConfigurationError, ArchiveError, ModelError) as exc:     # bad input: nothing ran
         print(f"auv-cosim: error: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_BAD_INPUT
+    except CosimError as exc:                            # a run or its output failed
+        print(f"auv-cosim: error: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    except KeyboardInterrupt:                            # outside a run (a run stops by itself)
+        print("auv-cosim: interrupted (SIGINT)", file=sys.stderr)
+        return 128 + signal.SIGINT
+    except _Terminated:
+        print("auv-cosim: interrupted (SIGTERM)", file=sys.stderr)
+        return 128 + signal.SIGTERM
+    except OSError as exc:
+        where = f" {exc.filename!r}" if exc.filename else ""
+        print(f"auv-cosim: error:{where} {exc.strerror or exc}", file=sys.stderr)
+        return EXIT_FAILED
+    except Exception as exc:  # noqa: BLE001 -- the contract is one message, never a traceback
+        import traceback
+
+        log = Path(tempfile.gettempdir()) / f"auv-cosim-error-{os.getpid()}.txt"
+        try:
+            log.write_text(traceback.format_exc())
+            where = f" (traceback in {log})"
+        except OSError:
+            where = ""
+        print(f"auv-cosim: internal error: {type(exc).__name__}: {exc}{where}", file=sys.stderr)
+        return EXIT_FAILED
 
 
 if __name__ == "__main__":

@@ -31,6 +31,10 @@ class ArchiveError(CosimError, ValueError):
     """An FMU or SSP archive is unsafe or malformed (path traversal, links, zip bomb, missing file)."""
 
 
+class OutputError(CosimError):
+    """Results could not be written (a full disk, an I/O error); the previous results are unchanged."""
+
+
 class SimulationError(CosimError):
     """A run stopped before its stop time. ``time`` is the simulation time of the failure and
     ``instance`` the FMU instance responsible (None if the master itself failed)."""
@@ -75,3 +79,13 @@ class DivergenceError(SimulationError):
 
 class StepTimeoutError(SimulationError):
     """An FMU call did not return within the configured step timeout."""
+
+
+class Interrupted(SimulationError):
+    """The run was asked to stop (SIGINT, SIGTERM) and stopped at a step boundary; ``signal`` names it."""
+
+    def __init__(self, signal_name: str, time: float, steps: int):
+        self.signal = signal_name
+        self.steps = steps
+        super().__init__(f"interrupted by {signal_name} at t = {time:g} s after {steps} steps; the rows recorded "
+                         "so far are kept", time=time)
