@@ -1,4 +1,5 @@
-"""Build FMU folders into normalised, reproducible FMI 2.0 co-simulation .fmu files (pythonfmu 0.7.0).
+"""Build FMU folders into normalised, reproducible co-simulation .fmu files: FMI 2.0 (pythonfmu 0.7.0, the
+default) or FMI 3.0 (pythonfmu3), from the same folder.
 
 An FMU folder (``fmus/<name>/``; discovered by :func:`discover`) holds
 
@@ -16,8 +17,10 @@ An FMU folder (``fmus/<name>/``; discovered by :func:`discover`) holds
 
 The FMU is written to ``<out_dir>/<name>.fmu``. How the code is embedded (see fmus/README.md):
 every module the FMU executes, except the standard library and numpy/scipy from the host's environment,
-lives under one private package ``P = fmu_<name>_<hash12>_lib`` in ``resources/``: ``P.interface``,
-``P.pythonfmu`` (the runtime part of pythonfmu 0.7.0) and ``P.<last name component>`` for each embed.
+lives under one private package ``P = fmu_<name>_<hash12>_lib`` in ``resources/``: ``P.core`` (core.py),
+``P.interface`` (the adapter of the standard built: fmi2.py or fmi3.py -- the one module that differs),
+``P.pythonfmu`` or ``P.pythonfmu3`` (the runtime part of the package) and ``P.<last name component>`` for
+each embed.
 The slave itself is the top-level module ``fmu_<name>_<hash12>`` (the name pythonfmu's loader imports).
 Absolute imports of embedded names are rewritten to the private names in every embedded file (``import
 a.b`` without ``as`` must be written ``from a import b`` or ``import a.b as b``); an import of any other
@@ -48,25 +51,59 @@ except ModuleNotFoundError:  # Python 3.10
     import tomli as tomllib
 
 import pythonfmu
+import pythonfmu3
 from pythonfmu.builder import FmuBuilder
+from pythonfmu3.builder import FmuBuilder as Fmu3Builder
 
-from . import interface as host_interface
-from .interface import Var
-from .normalize import Experiment, normalize_fmu
+from . import core as host_core
+from .core import Var
+from .normalize import Experiment, normalize_fmu, normalize_fmu3
 
-__all__ = ["BuildError", "FmuConfig", "BUILD_RECORD", "FMUS_ROOT", "discover", "read_config", "source_hash",
-           "build_fmu", "read_build_record", "is_stale", "build_all", "rewrite_imports"]
+__all__ = ["BuildError", "FmuConfig", "Standard", "STANDARDS", "BUILD_RECORD", "FMUS_ROOT", "discover",
+           "read_config", "source_hash", "build_fmu", "read_build_record", "is_stale", "build_all",
+           "rewrite_imports"]
 
 FORMAT_VERSION = 1                    # bump when the layout of a built FMU changes
 BUILD_RECORD = "resources/auvcosim_build.json"
 FMUS_ROOT = Path(__file__).resolve().parent
 _GUID_NAMESPACE = uuid.UUID("6f1c2a52-7b0e-5d3c-9a41-2d5e8c7b9f10")
 _HERE = Path(__file__).resolve().parent
-_PYTHONFMU_DIR = Path(pythonfmu.__file__).resolve().parent
-# pythonfmu's runtime modules (csvbuilder/deploy/__main__ are tools that import 'pythonfmu' absolutely).
-_PYTHONFMU_RUNTIME = ("__init__.py", "_version.py", "builder.py", "default_experiment.py", "enums.py",
-                      "fmi2slave.py", "logmsg.py", "osutil.py", "variables.py")
-_RESERVED = {"interface", "pythonfmu"}
+_RESERVED = {"interface", "core", "pythonfmu", "pythonfmu3"}
+
+
+@dataclass(frozen=True)
+class Standard:
+    """What differs between an FMI 2.0 and an FMI 3.0 build: the pythonfmu package, its runtime modules
+    embedded under the FMU's private package, and the adapter staged as the FMU's ``interface`` module."""
+
+    fmi: int                     # 2 or 3
+    package: str                 # import name of the pythonfmu package
+    runtime: tuple[str, ...]     # its runtime modules (its command-line tools import it absolutely)
+    adapter: str                 # file in fmus/ staged as P/interface.py
+
+    @property
+    def module(self):
+        return pythonfmu if self.fmi == 2 else pythonfmu3
+
+    @property
+    def directory(self) -> Path:
+        return Path(self.module.__file__).resolve().parent
+
+
+STANDARDS = {
+    2: Standard(2, "pythonfmu", ("__init__.py", "_version.py", "builder.py", "default_experiment.py", "enums.py",
+                                 "fmi2slave.py", "logmsg.py", "osutil.py", "variables.py"), "fmi2.py"),
+    3: Standard(3, "pythonfmu3", ("__init__.py", "_version.py", "builder.py", "cosimulation.py",
+                                  "default_experiment.py", "enums.py", "fmi3slave.py", "logmsg.py",
+                                  "modelexchange.py", "osutil.py", "unit.py", "variable_types.py",
+                                  "variables.py"), "fmi3.py"),
+}
+
+
+def _standard(fmi: int) -> Standard:
+    if isinstance(fmi, bool) or fmi not in STANDARDS:
+        raise BuildError(f"fmi = {fmi!r} is not a supported FMI version (allowed: 2, 3)")
+    return STANDARDS[fmi]
 
 
 class BuildError(Exception):
@@ -196,8 +233,9 @@ def _sources(cfg: FmuConfig) -> _Sources:
     return _Sources(cfg.folder / "slave.py", docs, tuple(embeds), is_package)
 
 
-def _hash_items(cfg: FmuConfig, src: _Sources) -> Iterator[tuple[str, bytes]]:
+def _hash_items(cfg: FmuConfig, src: _Sources, std: Standard) -> Iterator[tuple[str, bytes]]:
     yield "format", str(FORMAT_VERSION).encode()
+    yield "fmi", str(std.fmi).encode()
     yield "slave.py", src.slave.read_bytes()
     if (cfg.folder / "fmu.toml").is_file():
         yield "fmu.toml", (cfg.folder / "fmu.toml").read_bytes()
@@ -206,37 +244,39 @@ def _hash_items(cfg: FmuConfig, src: _Sources) -> Iterator[tuple[str, bytes]]:
     for name, short, files in src.embeds:
         for rel, p in files:
             yield f"embed/{name}/{rel}", p.read_bytes()
-    for infra in ("interface.py", "normalize.py", "build.py"):
+    for infra in ("core.py", std.adapter, "interface.py", "normalize.py", "build.py"):
         yield f"infra/{infra}", (_HERE / infra).read_bytes()
-    for rel in _PYTHONFMU_RUNTIME:
-        yield f"pythonfmu/{rel}", (_PYTHONFMU_DIR / rel).read_bytes()
-    for lib in sorted((_PYTHONFMU_DIR / "resources" / "binaries").rglob("*")):
+    for rel in std.runtime:
+        yield f"{std.package}/{rel}", (std.directory / rel).read_bytes()
+    for lib in sorted((std.directory / "resources" / "binaries").rglob("*")):
         if lib.is_file():
-            yield f"binaries/{lib.relative_to(_PYTHONFMU_DIR).as_posix()}", lib.read_bytes()
+            yield f"binaries/{lib.relative_to(std.directory).as_posix()}", lib.read_bytes()
 
 
-def _check_pythonfmu() -> None:
-    """Refuse to hash or build with a pythonfmu that is not an installed one.
+def _check_pythonfmu(std: Standard) -> None:
+    """Refuse to hash or build with a pythonfmu (or pythonfmu3) that is not an installed one.
 
     Every plain pythonfmu FMU ships a copy of the ``pythonfmu`` package in its ``resources`` folder,
     and pythonfmu puts that folder at the front of sys.path when the FMU is instantiated; a process
     that imports pythonfmu afterwards (or a child that inherits that sys.path) can get the copy,
     which has no builder binaries. Hashing it would call every FMU stale and rebuild it wrongly."""
-    libs = list((_PYTHONFMU_DIR / "resources" / "binaries").rglob("*"))
-    if not libs or not (_PYTHONFMU_DIR / "builder.py").is_file():
-        raise BuildError(f"pythonfmu was imported from {_PYTHONFMU_DIR}, which has no builder binaries: "
+    libs = list((std.directory / "resources" / "binaries").rglob("*"))
+    if not libs or not (std.directory / "builder.py").is_file():
+        raise BuildError(f"{std.package} was imported from {std.directory}, which has no builder binaries: "
                          "probably an FMU's embedded copy found first on sys.path (pythonfmu puts "
                          "an instantiated FMU's resources folder at its front). Import pythonfmu "
                          "before loading FMUs, or remove that folder from sys.path.")
 
 
-def source_hash(folder: Path, embed: Sequence[str] | None = None) -> str:
-    """sha256 (hex) of everything that goes into the FMU: its folder's sources, the embedded packages, this
-    build machinery and pythonfmu's runtime and binaries. Equal hashes give byte-identical FMUs."""
-    _check_pythonfmu()
+def source_hash(folder: Path, embed: Sequence[str] | None = None, fmi: int = 2) -> str:
+    """sha256 (hex) of everything that goes into the FMI ``fmi`` FMU: its folder's sources, the embedded
+    packages, this build machinery (core, the adapter) and the pythonfmu package's runtime and binaries.
+    Equal hashes give byte-identical FMUs."""
+    std = _standard(fmi)
+    _check_pythonfmu(std)
     cfg = read_config(folder, embed)
     h = hashlib.sha256()
-    for name, data in _hash_items(cfg, _sources(cfg)):
+    for name, data in _hash_items(cfg, _sources(cfg), std):
         h.update(len(name).to_bytes(8, "little") + name.encode() + len(data).to_bytes(8, "little") + data)
     return h.hexdigest()
 
@@ -317,17 +357,23 @@ def _module_names(cfg: FmuConfig, digest: str) -> tuple[str, str]:
     return slave_module, slave_module + "_lib"
 
 
-def _stage(cfg: FmuConfig, src: _Sources, stage: Path, slave_module: str, package: str) -> None:
-    mapping = {"pythonfmu": f"{package}.pythonfmu", "auvcosim.fmus.interface": f"{package}.interface"}
+def _stage(cfg: FmuConfig, src: _Sources, stage: Path, slave_module: str, package: str, std: Standard,
+           class_name: str | None = None) -> None:
+    """Write the FMU's Python code into ``stage``. ``class_name`` (FMI 3): the slave class, for the line
+    pythonfmu3 needs to find it (see :func:`_fmi3_entry_line`)."""
+    mapping = {std.package: f"{package}.{std.package}", "auvcosim.fmus.interface": f"{package}.interface",
+               f"auvcosim.fmus.{std.adapter[:-3]}": f"{package}.interface",
+               "auvcosim.fmus.core": f"{package}.core"}
     for name, short, _ in src.embeds:
         mapping[name] = f"{package}.{short}"
     pkg = stage / package
     files: dict[Path, tuple[str, str]] = {}  # destination -> (source text, label)
     files[pkg / "__init__.py"] = (f'"""Private code of FMU {cfg.name!r}: see auvcosim fmus/README.md."""\n',
                                   "__init__.py")
-    files[pkg / "interface.py"] = ((_HERE / "interface.py").read_text("utf-8"), "interface.py")
-    for rel in _PYTHONFMU_RUNTIME:
-        files[pkg / "pythonfmu" / rel] = ((_PYTHONFMU_DIR / rel).read_text("utf-8"), f"pythonfmu/{rel}")
+    files[pkg / "core.py"] = ((_HERE / "core.py").read_text("utf-8"), "core.py")
+    files[pkg / "interface.py"] = ((_HERE / std.adapter).read_text("utf-8"), std.adapter)
+    for rel in std.runtime:
+        files[pkg / std.package / rel] = ((std.directory / rel).read_text("utf-8"), f"{std.package}/{rel}")
     for name, short, entries in src.embeds:
         for rel, p in entries:
             dest = pkg / short / rel if src.is_package[name] else pkg / f"{short}.py"
@@ -341,24 +387,39 @@ def _stage(cfg: FmuConfig, src: _Sources, stage: Path, slave_module: str, packag
         dest.parent.mkdir(parents=True, exist_ok=True)
         dest.write_text(text, "utf-8")
     try:
-        (stage / f"{slave_module}.py").write_text(
-            rewrite_imports(src.slave.read_text("utf-8"), mapping, "slave.py"), "utf-8")
+        text = rewrite_imports(src.slave.read_text("utf-8"), mapping, "slave.py")
+        if class_name is not None:
+            text += _fmi3_entry_line(class_name, package)
+        (stage / f"{slave_module}.py").write_text(text, "utf-8")
     except BuildError as exc:
         problems.extend(exc.problems)
     if problems:
         raise BuildError(problems, cfg.folder)
 
 
+def _fmi3_entry_line(class_name: str, package: str) -> str:
+    """Source appended to an FMI 3 slave module. pythonfmu3 finds the slave class -- in its builder and
+    again in the FMU's C wrapper at every instantiation -- by the first line matching
+    ``class X(... Fmi3Slave ...):`` in the module file; a slave deriving from ``InterfaceSlave`` has no
+    such line. This one names the same class again (a subclass adding nothing), so the slave's own
+    source stays as written, line numbers included."""
+    return (f"\n\n# pythonfmu3 finds the slave class by the first class statement naming Fmi3Slave as a base "
+            f"(added by auvcosim.fmus.build)\n"
+            f"from {package}.pythonfmu3 import Fmi3Slave  # noqa: E402\n\n\n"
+            f"class {class_name}({class_name}, Fmi3Slave):  # noqa: F811\n"
+            f"    __doc__ = {class_name}.__doc__\n")
+
+
 @contextlib.contextmanager
-def _staged_import(stage: Path, slave_module: str, package: str):
-    """Make the staged code importable in this process, with ``P.pythonfmu`` aliased to the host's
-    pythonfmu (pythonfmu's builder checks ``issubclass(..., pythonfmu.Fmi2Slave)`` with its own class);
+def _staged_import(stage: Path, slave_module: str, package: str, std: Standard):
+    """Make the staged code importable in this process, with ``P.pythonfmu`` (``P.pythonfmu3``) aliased to
+    the host's package (its builder checks ``issubclass(..., Fmi2Slave)`` with its own class);
     on exit remove every trace from sys.modules and sys.path."""
-    aliases = {f"{package}.pythonfmu": pythonfmu}
-    for rel in _PYTHONFMU_RUNTIME:
+    aliases = {f"{package}.{std.package}": std.module}
+    for rel in std.runtime:
         if rel != "__init__.py":
-            mod = importlib.import_module(f"pythonfmu.{rel[:-3]}")
-            aliases[f"{package}.pythonfmu.{rel[:-3]}"] = mod
+            mod = importlib.import_module(f"{std.package}.{rel[:-3]}")
+            aliases[f"{package}.{std.package}.{rel[:-3]}"] = mod
     def ours(name: str) -> bool:
         return name == slave_module or name == package or name.startswith(package + ".")
 
@@ -388,19 +449,20 @@ def _staged_import(stage: Path, slave_module: str, package: str):
 def _host_var(v) -> Var:
     """The host-side Var equal to a Var of the staged (private) interface module."""
     values = {f.name: getattr(v, f.name) for f in fields(Var)}
-    values["causality"] = host_interface.Causality[v.causality.name]
-    values["variability"] = host_interface.Variability[v.variability.name]
-    values["type"] = host_interface.VarType(v.type.value)
-    values["initial"] = None if v.initial is None else host_interface.Initial[v.initial.name]
+    values["causality"] = host_core.Causality[v.causality.name]
+    values["variability"] = host_core.Variability[v.variability.name]
+    values["type"] = host_core.VarType(v.type.value)
+    values["initial"] = None if v.initial is None else host_core.Initial[v.initial.name]
     return Var(**values)
 
 
-def _slave_class(module, folder: Path):
+def _slave_class(module, folder: Path, std: Standard = STANDARDS[2]):
+    base = pythonfmu.Fmi2Slave if std.fmi == 2 else pythonfmu3.Fmi3SlaveBase
     candidates = [obj for _, obj in inspect.getmembers(module, inspect.isclass)
-                  if obj.__module__ == module.__name__ and issubclass(obj, pythonfmu.Fmi2Slave)
+                  if obj.__module__ == module.__name__ and issubclass(obj, base)
                   and not inspect.isabstract(obj)]
     if len(candidates) != 1:
-        raise BuildError(f"slave.py must define exactly one Fmi2Slave subclass, found "
+        raise BuildError(f"slave.py must define exactly one {base.__name__} subclass, found "
                          f"{[c.__name__ for c in candidates]}", folder)
     cls = candidates[0]
     if not isinstance(getattr(cls, "INTERFACE", None), tuple) or not cls.INTERFACE:
@@ -408,15 +470,16 @@ def _slave_class(module, folder: Path):
     return cls
 
 
-def build_fmu(folder: Path, out_dir: Path, embed: Sequence[str] | None = None) -> Path:
-    """Build the FMU folder into ``<out_dir>/<folder name>.fmu`` and return that path.
+def build_fmu(folder: Path, out_dir: Path, embed: Sequence[str] | None = None, fmi: int = 2) -> Path:
+    """Build the FMU folder into ``<out_dir>/<folder name>.fmu`` for FMI ``fmi`` (2 or 3); return that path.
 
     ``embed`` adds import names to those listed in ``fmu.toml``. The result validates with
     ``fmpy.validation.validate_fmu`` and is byte-identical for identical sources (see :func:`source_hash`).
     """
+    std = _standard(fmi)
     cfg = read_config(folder, embed)
     src = _sources(cfg)
-    digest = source_hash(cfg.folder, embed)
+    digest = source_hash(cfg.folder, embed, fmi)
     slave_module, package = _module_names(cfg, digest)
     guid = str(uuid.uuid5(_GUID_NAMESPACE, f"{cfg.name}:{digest}"))
     out_dir = Path(out_dir)
@@ -424,32 +487,42 @@ def build_fmu(folder: Path, out_dir: Path, embed: Sequence[str] | None = None) -
     with tempfile.TemporaryDirectory(prefix="auvcosim_fmu_") as tmp:
         stage, raw_dir, doc_dir = Path(tmp) / "stage", Path(tmp) / "raw", Path(tmp) / "doc"
         stage.mkdir()
-        _stage(cfg, src, stage, slave_module, package)
+        _stage(cfg, src, stage, slave_module, package, std)
         for rel, p in src.docs:
             doc_dir.mkdir(exist_ok=True)
             (doc_dir / rel).write_bytes(p.read_bytes())
-        with _staged_import(stage, slave_module, package):
+        with _staged_import(stage, slave_module, package, std):
             try:
                 module = importlib.import_module(slave_module)
             except Exception as exc:
                 raise BuildError(f"importing slave.py failed: {type(exc).__name__}: {exc}", cfg.folder) from exc
-            cls = _slave_class(module, cfg.folder)
+            cls = _slave_class(module, cfg.folder, std)
             variables = tuple(_host_var(v) for v in cls.INTERFACE)
-            raw = FmuBuilder.build_FMU(stage / f"{slave_module}.py", dest=raw_dir,
-                                       project_files=[stage / package],
-                                       documentation_folder=doc_dir if src.docs else None)
             model_identifier = getattr(cls, "MODEL_NAME", cls.__name__)
+            if std.fmi == 2:
+                raw = FmuBuilder.build_FMU(stage / f"{slave_module}.py", dest=raw_dir,
+                                           project_files=[stage / package],
+                                           documentation_folder=doc_dir if src.docs else None)
+            else:
+                _stage(cfg, src, stage, slave_module, package, std, class_name=cls.__name__)
+                raw = Fmu3Builder.build_FMU(stage / f"{slave_module}.py", dest=raw_dir,
+                                            project_files=[stage / package],
+                                            documentation_folder=doc_dir if src.docs else None)
         record = {
             "format": FORMAT_VERSION, "fmu": cfg.name, "model_identifier": model_identifier,
             "guid": guid, "source_hash": digest, "slave_module": slave_module, "package": package,
-            "embed": list(cfg.embed), "pythonfmu": pythonfmu.__version__,
+            "embed": list(cfg.embed), std.package: std.module.__version__,
         }
-        out = normalize_fmu(
+        if std.fmi != 2:
+            record["fmi"] = std.fmi
+        normalize = normalize_fmu if std.fmi == 2 else normalize_fmu3
+        tool = "PythonFMU" if std.fmi == 2 else "PythonFMU3"
+        out = normalize(
             raw, out_dir / f"{cfg.name}.fmu", variables, guid=guid,
-            generation_tool=f"PythonFMU {pythonfmu.__version__} + auvcosim.fmus.build {FORMAT_VERSION}",
+            generation_tool=f"{tool} {std.module.__version__} + auvcosim.fmus.build {FORMAT_VERSION}",
             experiment=cfg.experiment,
             extra_entries={BUILD_RECORD: (json.dumps(record, indent=1, sort_keys=True) + "\n").encode()},
-            drop_prefixes=("resources/pythonfmu/",))  # pythonfmu's shared copy; ours is private
+            drop_prefixes=(f"resources/{std.package}/",))  # the package's shared copy; ours is private
     return out
 
 
@@ -464,14 +537,16 @@ def read_build_record(fmu: Path) -> dict | None:
         return None
 
 
-def is_stale(folder: Path, fmu: Path, embed: Sequence[str] | None = None) -> bool:
-    """True if ``fmu`` is missing, unreadable, or was built from other sources than ``folder`` now has."""
+def is_stale(folder: Path, fmu: Path, embed: Sequence[str] | None = None, fmi: int = 2) -> bool:
+    """True if ``fmu`` is missing, unreadable, or was built from other sources than ``folder`` now has
+    for FMI ``fmi`` (an FMU of the other standard is stale too: its hash differs)."""
     record = read_build_record(Path(fmu))
-    return record is None or record.get("source_hash") != source_hash(folder, embed)
+    return record is None or record.get("source_hash") != source_hash(folder, embed, fmi)
 
 
-def build_all(out_dir: Path, root: Path | None = None, force: bool = False) -> list[Path]:
-    """Build every FMU folder under ``root`` (default fmus/) that is missing or stale in ``out_dir``.
+def build_all(out_dir: Path, root: Path | None = None, force: bool = False, fmi: int = 2) -> list[Path]:
+    """Build every FMU folder under ``root`` (default fmus/) that is missing or stale in ``out_dir``,
+    for FMI ``fmi`` (2 or 3).
 
     Returns the paths of all FMUs (built or already current), in :func:`discover` order.
     """
@@ -479,7 +554,7 @@ def build_all(out_dir: Path, root: Path | None = None, force: bool = False) -> l
     paths = []
     for folder in discover(root):
         target = out_dir / f"{folder.name}.fmu"
-        if force or is_stale(folder, target):
-            build_fmu(folder, out_dir)
+        if force or is_stale(folder, target, fmi=fmi):
+            build_fmu(folder, out_dir, fmi=fmi)
         paths.append(target)
     return paths

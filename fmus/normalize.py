@@ -1,4 +1,4 @@
-"""Turn the .fmu that pythonfmu 0.7.0 writes into a valid, reproducible FMI 2.0 co-simulation FMU.
+"""Turn the .fmu that pythonfmu 0.7.0 (pythonfmu3) writes into a valid, reproducible FMI 2.0 (3.0) co-simulation FMU.
 
 What pythonfmu 0.7.0 gets wrong, and what this module writes instead (from the :class:`Var` declarations):
 
@@ -20,6 +20,16 @@ What pythonfmu 0.7.0 gets wrong, and what this module writes instead (from the :
   state is declared. ``needsExecutionTool`` stays true: the FMU needs a Python with numpy.
 * The zip: entries sorted, fixed timestamps (1980-01-01), fixed permissions, one compression level, so
   two builds of the same sources are byte-identical files.
+
+FMI 3.0 (:func:`normalize_fmu3`): pythonfmu3 0.3.4 gets the same things wrong or leaves them out -- no
+independent variable (fmpy then rejects the model description: "Exactly one independent variable must
+be defined"), ``<Output>``/``<InitialUnknown>`` without ``dependencies``, ``instantiationToken`` from
+uuid1 and ``generationDateAndTime`` = now, ``canGetAndSetFMUState``/``canSerializeFMUState`` false,
+``canHandleVariableCommunicationStepSize`` copied from the last common option -- and the model description
+is written here from the declarations and the FMI 3 layout of the adapter (``fmi3.fmi3_layout``): the
+independent ``time`` at value reference 0, Float64/Int32/Boolean with units, ranges and start values,
+uniform local vectors as array variables with ``<Dimension>``, ModelStructure with dependencies by
+value reference (the same rules as above), the zip as above.
 """
 from __future__ import annotations
 
@@ -31,11 +41,12 @@ from pathlib import Path
 from typing import Mapping, Sequence
 from xml.etree import ElementTree as ET
 
-from .interface import (Causality, Initial, Var, VarType, check_interface, default_initial, has_start,
-                        output_dependencies)
+from .core import (Causality, Initial, Var, VarType, check_interface, default_initial, has_start,
+                   output_dependencies)
+from .fmi3 import TIME, TIME_VR, TYPE_NAMES, fmi3_layout
 
 __all__ = ["Experiment", "NormalizeError", "GENERATION_DATE", "ZIP_DATE", "normalize_model_description",
-           "write_reproducible_zip", "normalize_fmu"]
+           "normalize_model_description_fmi3", "write_reproducible_zip", "normalize_fmu", "normalize_fmu3"]
 
 GENERATION_DATE = "1980-01-01T00:00:00Z"
 ZIP_DATE = (1980, 1, 1, 0, 0, 0)
@@ -218,6 +229,133 @@ def normalize_model_description(raw_xml: bytes, variables: tuple[Var, ...], *, g
                                                                      xml_declaration=False) + b"\n"
 
 
+def _check_raw_fmi3(raw: ET.Element, expected: Sequence[tuple[str, str, str]]) -> list[str]:
+    problems = []
+    got = [(e.tag, e.get("name"), e.get("valueReference")) for e in raw.find("ModelVariables") or ()]
+    if got != list(expected):
+        problems.append(f"pythonfmu3 registered (type, name, valueReference) {got}, the FMI 3 layout of the "
+                        f"declaration is {list(expected)}: register exactly the layout, in order")
+    if raw.find("CoSimulation") is None:
+        problems.append("no <CoSimulation> element in pythonfmu3's modelDescription.xml")
+    return problems
+
+
+def _starts(var: Var, values) -> str:
+    return " ".join(_value(var, v) for v in values)
+
+
+def normalize_model_description_fmi3(raw_xml: bytes, variables: tuple[Var, ...], *, guid: str,
+                                     experiment: Experiment = Experiment(), generation_tool: str,
+                                     can_handle_state: bool = True) -> bytes:
+    """Return the FMI 3.0 modelDescription.xml for pythonfmu3's ``raw_xml`` and the declarations."""
+    check_interface(variables)
+    layout = fmi3_layout(variables)
+    raw = ET.fromstring(raw_xml)
+    expected = [("Float64", TIME, str(TIME_VR))] + [(TYPE_NAMES[fv.type], fv.name, str(fv.vr)) for fv in layout]
+    problems = _check_raw_fmi3(raw, expected)
+    if problems:
+        raise NormalizeError(problems)
+    cs_raw = raw.find("CoSimulation")
+
+    attrib = {"fmiVersion": "3.0", "modelName": raw.get("modelName"), "instantiationToken": guid}
+    for key in ("description", "author", "version", "copyright", "license"):
+        if raw.get(key):
+            attrib[key] = raw.get(key)
+    attrib.update(generationTool=generation_tool, generationDateAndTime=GENERATION_DATE,
+                  variableNamingConvention="structured")
+    root = ET.Element("fmiModelDescription", attrib)
+
+    flag = "true" if can_handle_state else "false"
+    ET.SubElement(root, "CoSimulation", {
+        "modelIdentifier": cs_raw.get("modelIdentifier"),
+        "needsExecutionTool": "true",
+        "canBeInstantiatedOnlyOncePerProcess": "false",
+        "canGetAndSetFMUState": flag,
+        "canSerializeFMUState": flag,
+        "providesDirectionalDerivative": "false",
+        "providesAdjointDerivatives": "false",
+        "providesPerElementDependencies": "false",
+        "canHandleVariableCommunicationStepSize": "true",
+        "maxOutputDerivativeOrder": "0",
+        "providesIntermediateUpdate": "false",
+        "mightReturnEarlyFromDoStep": "false",
+        "canReturnEarlyAfterIntermediateUpdate": "false",
+        "hasEventMode": "false",
+        "providesEvaluateDiscreteStates": "false",
+    })
+
+    units = sorted({v.unit for v in variables if v.unit} | {"s"})    # "s": the unit of time
+    unit_defs = ET.SubElement(root, "UnitDefinitions")
+    for u in units:
+        unit = ET.SubElement(unit_defs, "Unit", {"name": u})
+        if u in _BASE_UNITS:
+            ET.SubElement(unit, "BaseUnit", _BASE_UNITS[u])
+
+    categories = raw.find("LogCategories")
+    if categories is not None and len(categories):
+        cats = ET.SubElement(root, "LogCategories")
+        for c in categories:
+            ET.SubElement(cats, "Category", {k: c.get(k) for k in ("name", "description") if c.get(k)})
+
+    exp = {"startTime": repr(float(experiment.start_time))}
+    if experiment.stop_time is not None:
+        exp["stopTime"] = repr(float(experiment.stop_time))
+    exp["stepSize"] = repr(float(experiment.step_size))
+    ET.SubElement(root, "DefaultExperiment", exp)
+
+    model_vars = ET.SubElement(root, "ModelVariables")
+    ET.SubElement(model_vars, "Float64", {"name": TIME, "valueReference": str(TIME_VR),
+                                           "description": "simulation time", "causality": "independent",
+                                           "variability": "continuous", "unit": "s"})
+    for fv in layout:
+        v = fv.members[0]
+        attrs = {"name": fv.name, "valueReference": str(fv.vr)}
+        description = raw.find(f"ModelVariables/*[@valueReference='{fv.vr}']").get("description")
+        if description:
+            attrs["description"] = description
+        attrs.update(causality=v.causality.name, variability=v.variability.name)
+        if v.initial is not None:
+            attrs["initial"] = v.initial.name
+        if v.type == VarType.Real and v.unit:
+            attrs["unit"] = v.unit
+        if v.min is not None:
+            attrs["min"] = _num(v, v.min)
+        if v.max is not None:
+            attrs["max"] = _num(v, v.max)
+        if has_start(v) and v.type != VarType.String:
+            attrs["start"] = _starts(v, [m.start for m in fv.members])
+        node = ET.SubElement(model_vars, TYPE_NAMES[v.type], attrs)
+        if has_start(v) and v.type == VarType.String:
+            ET.SubElement(node, "Start", {"value": str(v.start)})
+        if fv.is_array:
+            ET.SubElement(node, "Dimension", {"start": str(fv.size)})
+
+    vr_of = {m.name: fv.vr for fv in layout for m in fv.members}
+    deps = output_dependencies(variables)
+    init_knowns = sorted({vr_of[v.name] for v in variables
+                          if v.causality == Causality.parameter
+                          or (v.causality == Causality.local
+                              and (v.initial or default_initial(v.causality, v.variability)) in (Initial.exact,
+                                                                                                  Initial.approx))})
+    structure = ET.SubElement(root, "ModelStructure")
+    for v in variables:
+        if v.causality == Causality.output:
+            ET.SubElement(structure, "Output", {"valueReference": str(vr_of[v.name]),
+                                                "dependencies": " ".join(str(vr_of[d]) for d in deps[v.name])})
+    for v in variables:
+        if (v.causality == Causality.calculatedParameter
+                or (v.causality == Causality.output
+                    and (v.initial or default_initial(v.causality, v.variability)) in (Initial.approx,
+                                                                                       Initial.calculated))):
+            known = sorted(set(init_knowns) | {vr_of[d] for d in deps.get(v.name, ())})
+            ET.SubElement(structure, "InitialUnknown", {"valueReference": str(vr_of[v.name]),
+                                                        "dependencies": " ".join(map(str, known))})
+
+    ET.indent(root, space="  ")
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8",
+                                                                     xml_declaration=False) + b"\n"
+
+
 def write_reproducible_zip(entries: Mapping[str, bytes], out_path: Path) -> Path:
     """Write ``entries`` (arcname -> bytes) sorted, with fixed dates/permissions/compression, atomically."""
     out_path = Path(out_path)
@@ -235,12 +373,7 @@ def write_reproducible_zip(entries: Mapping[str, bytes], out_path: Path) -> Path
     return out_path
 
 
-def normalize_fmu(raw_fmu: Path, out_fmu: Path, variables: tuple[Var, ...], *, guid: str,
-                  generation_tool: str, experiment: Experiment = Experiment(),
-                  extra_entries: Mapping[str, bytes] | None = None,
-                  drop_prefixes: Sequence[str] = (), can_handle_state: bool = True) -> Path:
-    """Rewrite pythonfmu's ``raw_fmu`` into ``out_fmu``: normalised XML, ``extra_entries`` added, entries
-    under ``drop_prefixes`` and byte-code caches removed, reproducible zip."""
+def _read_raw(raw_fmu: Path, drop_prefixes: Sequence[str]) -> dict[str, bytes]:
     entries: dict[str, bytes] = {}
     with zipfile.ZipFile(raw_fmu) as zf:
         for info in zf.infolist():
@@ -252,7 +385,31 @@ def normalize_fmu(raw_fmu: Path, out_fmu: Path, variables: tuple[Var, ...], *, g
             entries[name] = zf.read(name)
     if "modelDescription.xml" not in entries:
         raise NormalizeError([f"{raw_fmu} has no modelDescription.xml"])
+    return entries
+
+
+def normalize_fmu(raw_fmu: Path, out_fmu: Path, variables: tuple[Var, ...], *, guid: str,
+                  generation_tool: str, experiment: Experiment = Experiment(),
+                  extra_entries: Mapping[str, bytes] | None = None,
+                  drop_prefixes: Sequence[str] = (), can_handle_state: bool = True) -> Path:
+    """Rewrite pythonfmu's ``raw_fmu`` into ``out_fmu``: normalised XML, ``extra_entries`` added, entries
+    under ``drop_prefixes`` and byte-code caches removed, reproducible zip."""
+    entries = _read_raw(raw_fmu, drop_prefixes)
     entries["modelDescription.xml"] = normalize_model_description(
+        entries["modelDescription.xml"], variables, guid=guid, experiment=experiment,
+        generation_tool=generation_tool, can_handle_state=can_handle_state)
+    for name, data in (extra_entries or {}).items():
+        entries[name] = data
+    return write_reproducible_zip(entries, out_fmu)
+
+
+def normalize_fmu3(raw_fmu: Path, out_fmu: Path, variables: tuple[Var, ...], *, guid: str,
+                   generation_tool: str, experiment: Experiment = Experiment(),
+                   extra_entries: Mapping[str, bytes] | None = None,
+                   drop_prefixes: Sequence[str] = (), can_handle_state: bool = True) -> Path:
+    """:func:`normalize_fmu` for pythonfmu3's FMI 3.0 output."""
+    entries = _read_raw(raw_fmu, drop_prefixes)
+    entries["modelDescription.xml"] = normalize_model_description_fmi3(
         entries["modelDescription.xml"], variables, guid=guid, experiment=experiment,
         generation_tool=generation_tool, can_handle_state=can_handle_state)
     for name, data in (extra_entries or {}).items():

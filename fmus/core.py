@@ -1,0 +1,792 @@
+"""The version-neutral core of every FMU interface: declare each variable once; bind, check, document it.
+
+An FMU folder's ``slave.py`` lists its interface as a tuple of :class:`Var` and subclasses
+``InterfaceSlave`` (imported from ``auvcosim.fmus.interface``)::
+
+    INTERFACE = (
+        Var("T", Causality.parameter, Variability.fixed, VarType.Real, 2.0, unit="s", min=0.1, max=100.0),
+        Var("u", Causality.input, Variability.continuous, VarType.Real, 0.0, unit="m"),
+        Var("y", Causality.output, Variability.continuous, VarType.Real, 0.0, unit="m", depends_on=()),
+    )
+
+    class Lag(InterfaceSlave):
+        INTERFACE = INTERFACE
+        def step(self, t, h): ...
+
+This module knows no FMI version and imports no pythonfmu. What is specific to one standard lives in
+one adapter per standard: ``fmi2.py`` (FMI 2.0, pythonfmu 0.7.0) and ``fmi3.py`` (FMI 3.0, pythonfmu3).
+Each adapter defines ``InterfaceSlave`` = :class:`SlaveCore` + that package's slave base class, and
+re-exports the names of this module; ``auvcosim.fmus.interface`` is the module slaves import, and the
+build stages the adapter of the standard it builds under that name (so no slave is written twice).
+
+From the tuple come the README table (:func:`interface_table`), the ModelStructure dependencies
+(:func:`output_dependencies`, used by ``normalize.py``), the checks on every value a host sets
+(:func:`check_value`) and, through an adapter, the registration on the pythonfmu slave.
+
+Binding a name to Python state (:func:`binding`):
+  * ``"T"``          -> attribute ``T`` of the slave;
+  * ``"eta.x"``      -> attribute ``eta_x`` (dots become underscores);
+  * ``"x_hat[3]"``   -> element 2 of the 1-D float ndarray attribute ``x_hat``: FMI structured names are
+    1-based, the array is 0-based. All elements ``[1]..[n]`` must be declared. This is how a block's flat
+    state vector (models/ convention) is exposed element by element so that FMU state save/restore sees it.
+    (The FMI 3 adapter may publish such a vector as one FMI 3 array variable ``x_hat``, see fmi3.py.)
+
+Error policy (see fmus/README.md "Errors"): a Python exception escaping a slave method makes the C
+wrapper of either package return Fatal *and* release the Python instance while the host still holds it,
+so :class:`SlaveCore` never lets one escape. A bad value set by the host is rejected (the old value is
+kept), an Error message naming variable, value and range is logged, and the next doStep refuses
+(FMI 2: fmi2Discard, the only non-fatal failure 0.7.0 can return; FMI 3: fmi3Error) until a valid
+value is set. An exception in :meth:`SlaveCore.step` (the step is not applied) and non-finite Real
+outputs after a step (the step was applied) are reported the same way and make every later step refuse.
+
+This module is EMBEDDED into every FMU (under the FMU's private package), so it depends only on the
+standard library and numpy.
+"""
+from __future__ import annotations
+
+import functools
+import math
+import re
+from abc import abstractmethod
+from dataclasses import dataclass
+from enum import Enum
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+
+__all__ = [
+    "Causality", "Variability", "Initial", "VarType", "Var", "InterfaceError",
+    "Binding", "binding", "check_interface", "check_value", "default_initial", "has_start",
+    "output_dependencies", "bind_variables", "interface_table", "FmiVariable", "SlaveCore", "array_vars",
+    "real_params", "make_accessors", "is_computed",
+]
+
+
+class Causality(Enum):
+    """FMI causality (the members FMI 2.0 and FMI 3.0 share; the adapters map them by name)."""
+
+    parameter = 0
+    calculatedParameter = 1
+    input = 2
+    output = 3
+    local = 4
+
+
+class Variability(Enum):
+    """FMI variability (FMI 2.0 and 3.0 alike)."""
+
+    constant = 0
+    fixed = 1
+    tunable = 2
+    discrete = 3
+    continuous = 4
+
+
+class Initial(Enum):
+    """FMI ``initial`` attribute (FMI 2.0 and 3.0 alike)."""
+
+    exact = 0
+    approx = 1
+    calculated = 2
+
+
+class VarType(Enum):
+    """Base type of a variable; the value is the FMI 2.0 XML element name (FMI 3.0: Float64, Int32,
+    Boolean, String, see the FMI 3 adapter)."""
+
+    Real = "Real"
+    Integer = "Integer"
+    Boolean = "Boolean"
+    String = "String"
+
+
+class InterfaceError(ValueError):
+    """An interface declaration is inconsistent; ``problems`` lists every problem found."""
+
+    def __init__(self, problems: Sequence[str] | str, owner: str = ""):
+        self.problems = [problems] if isinstance(problems, str) else list(problems)
+        head = f"invalid interface {owner}: " if owner else "invalid interface: "
+        if len(self.problems) == 1:
+            msg = head + self.problems[0]
+        else:
+            msg = head + f"{len(self.problems)} problems\n" + "\n".join(f"  - {p}" for p in self.problems)
+        super().__init__(msg)
+
+
+# FMI 2.0 section 2.2.7 (FMI 3.0 table 18 agrees for these causalities): allowed causality/variability.
+_ALLOWED_VARIABILITY = {
+    Causality.parameter: {Variability.fixed, Variability.tunable},
+    Causality.calculatedParameter: {Variability.fixed, Variability.tunable},
+    Causality.input: {Variability.discrete, Variability.continuous},
+    Causality.output: {Variability.constant, Variability.discrete, Variability.continuous},
+    Causality.local: set(Variability),
+}
+_NAME_RE = re.compile(r"^[A-Za-z_]\w*(\.[A-Za-z_]\w*)*(\[[1-9]\d*\])?$", re.ASCII)   # FMI 2.0 structured names
+_INDEX_RE = re.compile(r"^(?P<base>.+)\[(?P<index>[1-9]\d*)\]$")
+
+
+def default_initial(causality: Causality, variability: Variability) -> Initial | None:
+    """The ``initial`` FMI 2.0 assumes when none is given (None: the attribute is not allowed)."""
+    if causality == Causality.input:
+        return None
+    if causality == Causality.parameter or variability == Variability.constant:
+        return Initial.exact
+    return Initial.calculated
+
+
+@dataclass(frozen=True)
+class Var:
+    """One FMI variable, declared once.
+
+    name        : FMI name (see module docstring for how it binds to a slave attribute)
+    causality   : parameter / calculatedParameter / input / output / local
+    variability : constant / fixed / tunable / discrete / continuous (Integer/Boolean/String: not continuous)
+    type        : VarType.Real / Integer / Boolean / String
+    start       : value of the attribute when the slave is created; written as the XML ``start`` where
+                  FMI requires or allows it (inputs, parameters, initial exact/approx)
+    unit        : unit of a Real ('' = dimensionless / none); becomes a UnitDefinition
+    min, max    : closed range a host-set value must lie in (Real, Integer); None = unbounded
+    initial     : Initial.exact / approx / calculated; None = the FMI default
+    depends_on  : outputs only -- names of the inputs the output depends on directly (feedthrough) within a
+                  step; () = none (the output only depends on state); None = all inputs (conservative)
+    """
+
+    name: str
+    causality: Causality
+    variability: Variability
+    type: VarType
+    start: Any
+    unit: str = ""
+    description: str = ""
+    min: float | int | None = None
+    max: float | int | None = None
+    initial: Initial | None = None
+    depends_on: tuple[str, ...] | None = None
+
+    def __post_init__(self):
+        problems: list[str] = []
+        n = self.name
+        if not isinstance(n, str) or not _NAME_RE.match(n):
+            problems.append(f"name {n!r} is not a structured FMI name like 'a', 'a.b' or 'a[1]'")
+        if not isinstance(self.causality, Causality):
+            problems.append(f"{n}: causality {self.causality!r} is not a Causality")
+        if not isinstance(self.variability, Variability):
+            problems.append(f"{n}: variability {self.variability!r} is not a Variability")
+        if not isinstance(self.type, VarType):
+            problems.append(f"{n}: type {self.type!r} is not a VarType")
+        if problems:
+            raise InterfaceError(problems, n if isinstance(n, str) else "")
+        allowed = _ALLOWED_VARIABILITY[self.causality]
+        if self.variability not in allowed:
+            problems.append(f"{n}: causality {self.causality.name} does not allow variability "
+                            f"{self.variability.name} (allowed: {', '.join(sorted(v.name for v in allowed))})")
+        if self.type != VarType.Real and self.variability == Variability.continuous:
+            problems.append(f"{n}: a {self.type.value} cannot be continuous (use discrete/fixed/tunable/constant)")
+        if self.unit and self.type != VarType.Real:
+            problems.append(f"{n}: unit {self.unit!r} given for a {self.type.value} (units are for Real)")
+        if (self.min is not None or self.max is not None) and self.type not in (VarType.Real, VarType.Integer):
+            problems.append(f"{n}: min/max given for a {self.type.value}")
+        for label, bound in (("min", self.min), ("max", self.max)):
+            if bound is not None and (isinstance(bound, bool) or not isinstance(bound, (int, float))
+                                      or not math.isfinite(bound)):
+                problems.append(f"{n}: {label} = {bound!r} is not a finite number")
+        if (isinstance(self.min, (int, float)) and isinstance(self.max, (int, float))
+                and self.min > self.max):
+            problems.append(f"{n}: min = {self.min!r} > max = {self.max!r}")
+        if self.initial is not None:
+            if self.causality == Causality.input:
+                problems.append(f"{n}: initial is not allowed for an input")
+            elif not isinstance(self.initial, Initial):
+                problems.append(f"{n}: initial {self.initial!r} is not an Initial")
+            elif self.causality == Causality.parameter and self.initial != Initial.exact:
+                problems.append(f"{n}: a parameter must have initial exact")
+            elif self.variability == Variability.constant and self.initial != Initial.exact:
+                problems.append(f"{n}: a constant must have initial exact")
+        if self.depends_on is not None:
+            if self.causality != Causality.output:
+                problems.append(f"{n}: depends_on is only meaningful for outputs")
+            elif not isinstance(self.depends_on, tuple) or not all(isinstance(d, str) for d in self.depends_on):
+                problems.append(f"{n}: depends_on must be a tuple of input names (or None = all inputs)")
+        if not problems:
+            problem = check_value(self, self.start, what="start")
+            if problem:
+                problems.append(problem)
+        if problems:
+            raise InterfaceError(problems, n)
+
+
+def array_vars(name: str, starts: Sequence[Any], causality: Causality, variability: Variability,
+               type: VarType = VarType.Real, *, units: Sequence[str] | str = "",
+               labels: Sequence[str] | None = None, description: str = "", **kwargs) -> tuple[Var, ...]:
+    """``name[1] .. name[n]`` declarations for a vector with start values ``starts``.
+
+    ``units`` is one unit for all or one per element; ``labels`` (one per element) are appended to the
+    description so the README table says what each element is. Other keyword arguments go to :class:`Var`.
+    """
+    n = len(starts)
+    unit_list = [units] * n if isinstance(units, str) else list(units)
+    out = []
+    for i, start in enumerate(starts):
+        desc = description
+        if labels is not None:
+            desc = f"{description}: {labels[i]}" if description else labels[i]
+        out.append(Var(f"{name}[{i + 1}]", causality, variability, type, start,
+                       unit=unit_list[i] if type == VarType.Real else "", description=desc, **kwargs))
+    return tuple(out)
+
+
+def real_params(specs: Sequence[tuple], variability: Variability = Variability.fixed) -> tuple[Var, ...]:
+    """Real parameters from ``(name, start, unit, description, min, max)`` rows (min/max may be None)."""
+    return tuple(Var(name, Causality.parameter, variability, VarType.Real, start, unit=unit,
+                     description=desc, min=lo, max=hi) for name, start, unit, desc, lo, hi in specs)
+
+
+def has_start(var: Var) -> bool:
+    """True if FMI 2.0 requires a ``start`` attribute in the XML for ``var``."""
+    initial = var.initial or default_initial(var.causality, var.variability)
+    return var.causality in (Causality.input, Causality.parameter) or initial in (Initial.exact, Initial.approx)
+
+
+def _fmt_range(var: Var) -> str:
+    lo = "-inf" if var.min is None else repr(var.min)
+    hi = "inf" if var.max is None else repr(var.max)
+    return f"[{lo}, {hi}]" + (f" {var.unit}" if var.unit else "")
+
+
+def check_value(var: Var, value: Any, what: str = "value") -> str | None:
+    """Return a message naming variable, value and allowed range if ``value`` is not valid for ``var``.
+
+    Real: a real number, finite, inside [min, max]. Integer: an int (bool excluded) inside [min, max].
+    Boolean: a bool or 0/1. String: a str. Returns None when the value is valid.
+    """
+    u = f" {var.unit}" if var.unit else ""
+    if var.type == VarType.Real:
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+            return f"{var.name}: {what} {value!r} is not a real number"
+        v = float(value)
+        if not math.isfinite(v):
+            return f"{var.name} = {v!r} is not finite (allowed range {_fmt_range(var)})"
+    elif var.type == VarType.Integer:
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+            return f"{var.name}: {what} {value!r} is not an integer"
+        v = int(value)
+    elif var.type == VarType.Boolean:
+        if not isinstance(value, (bool, np.bool_)) and value not in (0, 1):
+            return f"{var.name}: {what} {value!r} is not a Boolean"
+        return None
+    else:
+        return None if isinstance(value, str) else f"{var.name}: {what} {value!r} is not a string"
+    if (var.min is not None and v < var.min) or (var.max is not None and v > var.max):
+        return f"{var.name} = {v!r}{u} is outside the allowed range {_fmt_range(var)}"
+    return None
+
+
+def _coerce(var: Var, value: Any) -> Any:
+    """The plain Python value stored for ``var`` (float / int / bool / str), JSON-serialisable."""
+    if var.type == VarType.Real:
+        return float(value)
+    if var.type == VarType.Integer:
+        return int(value)
+    if var.type == VarType.Boolean:
+        return bool(value)
+    return str(value)
+
+
+@dataclass(frozen=True)
+class Binding:
+    """Where a variable lives on the slave: ``attr`` and, for ``a[i]`` names, the 0-based ``index``."""
+
+    attr: str
+    index: int | None = None
+
+
+@functools.lru_cache(maxsize=4096)
+def binding(name: str) -> Binding:
+    """Attribute (and array index) a variable name binds to, see module docstring (memoised: pure)."""
+    m = _INDEX_RE.match(name)
+    if m:
+        return Binding(m.group("base").replace(".", "_"), int(m.group("index")) - 1)
+    return Binding(name.replace(".", "_"))
+
+
+def check_interface(variables: Sequence[Var], owner: str = "") -> None:
+    """Check a whole declaration: unique names and attributes, complete arrays, valid ``depends_on``.
+
+    Raises :class:`InterfaceError` listing every problem.
+    """
+    problems: list[str] = []
+    if not isinstance(variables, tuple) or not all(isinstance(v, Var) for v in variables):
+        raise InterfaceError("the interface must be a tuple of Var", owner)
+    names = [v.name for v in variables]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        problems.append(f"duplicate names: {', '.join(dup)}")
+    scalars: dict[str, str] = {}
+    arrays: dict[str, list[int]] = {}
+    for v in variables:
+        b = binding(v.name)
+        if b.index is None:
+            if b.attr in scalars and scalars[b.attr] != v.name:
+                problems.append(f"{v.name} and {scalars[b.attr]} bind to the same attribute {b.attr!r}")
+            scalars[b.attr] = v.name
+        else:
+            if v.type != VarType.Real:
+                problems.append(f"{v.name}: array elements must be Real (they bind to a float ndarray)")
+            arrays.setdefault(b.attr, []).append(b.index)
+    for attr, idx in arrays.items():
+        if attr in scalars:
+            problems.append(f"attribute {attr!r} is used both as a scalar and as an array")
+        if sorted(idx) != list(range(len(idx))):
+            problems.append(f"array {attr!r} must declare elements [1]..[{len(idx)}] exactly once each")
+    inputs = {v.name for v in variables if v.causality == Causality.input}
+    for v in variables:
+        for d in v.depends_on or ():
+            if d not in inputs:
+                problems.append(f"{v.name}: depends_on names {d!r}, which is not an input")
+    if problems:
+        raise InterfaceError(problems, owner)
+
+
+def output_dependencies(variables: Sequence[Var]) -> dict[str, tuple[str, ...]]:
+    """For each output: the inputs it depends on within a step, in declaration order (None -> all inputs)."""
+    inputs = tuple(v.name for v in variables if v.causality == Causality.input)
+    deps = {}
+    for v in variables:
+        if v.causality == Causality.output:
+            wanted = inputs if v.depends_on is None else set(v.depends_on)
+            deps[v.name] = tuple(i for i in inputs if i in wanted)
+    return deps
+
+
+
+
+def make_accessors(slave: Any, var: Var) -> tuple[Callable[[], Any], Callable[[Any], None]]:
+    """``(get, put)`` of ``var`` on ``slave``: get returns a plain float / int / bool / str; put stores
+    (an array element by replacing the array with a modified copy, so arrays handed out stay untouched)."""
+    b = binding(var.name)
+    if b.index is None:
+        def get():
+            return _coerce(var, getattr(slave, b.attr))
+
+        def put(value):
+            setattr(slave, b.attr, _coerce(var, value))
+    else:
+        def get():
+            return float(getattr(slave, b.attr)[b.index])
+
+        def put(value):
+            arr = np.array(getattr(slave, b.attr), dtype=float)  # copy: arrays handed out stay untouched
+            arr[b.index] = float(value)
+            setattr(slave, b.attr, arr)
+    return get, put
+
+
+def is_computed(slave: Any, attr: str) -> bool:
+    """True if ``attr`` is a read-only property of the slave's class (a computed output)."""
+    prop = getattr(type(slave), attr, None)
+    return isinstance(prop, property) and prop.fset is None
+
+
+
+
+def bind_variables(slave: Any, variables: tuple[Var, ...]) -> dict[str, tuple[Callable[[], Any], Callable[[Any], None]]]:
+    """Set every bound attribute to its declared start; return ``{name: (get, put)}`` (:func:`make_accessors`).
+
+    Scalars become plain attributes; ``a[i]`` elements are gathered into one float ndarray ``a``;
+    a read-only property (a computed output) is left alone.
+    """
+    check_interface(variables, type(slave).__name__)
+    arrays: dict[str, list[float]] = {}
+    for v in variables:
+        b = binding(v.name)
+        if b.index is None:
+            if is_computed(slave, b.attr):
+                continue  # a read-only property computes it (e.g. a direct-feedthrough output)
+            setattr(slave, b.attr, _coerce(v, v.start))
+        else:
+            arr = arrays.setdefault(b.attr, [])
+            arr.extend([0.0] * (b.index + 1 - len(arr)))
+            arr[b.index] = float(v.start)
+    for attr, values in arrays.items():
+        setattr(slave, attr, np.array(values, dtype=float))
+    return {v.name: make_accessors(slave, v) for v in variables}
+
+
+def _fmt_cell(value: Any) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, float):
+        return repr(value)
+    return str(value).replace("|", "\\|")
+
+
+def interface_table(variables: Sequence[Var]) -> str:
+    """Markdown table of the interface (for the FMU's README), one row per variable, in vr order."""
+    header = ("| vr | name | causality | variability | type | start | unit | range | depends on | description |\n"
+              "|---:|---|---|---|---|---|---|---|---|---|\n")
+    deps = output_dependencies(variables)
+    rows = []
+    for vr, v in enumerate(variables):
+        rng = "" if v.min is None and v.max is None else \
+            f"[{'-inf' if v.min is None else _fmt_cell(v.min)}, {'inf' if v.max is None else _fmt_cell(v.max)}]"
+        dep = ", ".join(deps[v.name]) if v.name in deps else ""
+        if v.name in deps and not deps[v.name]:
+            dep = "(none)"
+        start = _fmt_cell(v.start) if has_start(v) else ""
+        rows.append(f"| {vr} | `{v.name}` | {v.causality.name} | {v.variability.name} | {v.type.value} | "
+                    f"{start} | {_fmt_cell(v.unit)} | {rng} | {dep} | {_fmt_cell(v.description)} |")
+    return header + "\n".join(rows) + "\n"
+
+
+def _exact_float(x) -> bool:
+    try:
+        return x is None or float(x) == x
+    except (OverflowError, TypeError, ValueError):
+        return False
+
+
+def _finite_output(get: Callable[[], Any]) -> bool:
+    """True if the output's getter returns a finite real number; anything else (an exception, None,
+    a string, an array, an int too large for a float) counts as not finite -- never raises."""
+    try:
+        return math.isfinite(get())
+    except Exception:  # noqa: BLE001 -- reported by the caller as a non-finite output
+        return False
+
+
+_CONVERT = {VarType.Real: "float", VarType.Integer: "int", VarType.Boolean: "bool"}
+_MAX_ACCESSORS = 64   # generated accessors kept per instance (a host uses a handful of value-reference lists)
+
+
+def _float_literal(x: float) -> str:
+    """Python source of a float bound: repr is exact; +-inf become +-max float, so inf fails the test."""
+    if math.isinf(x):
+        return repr(math.copysign(np.finfo(float).max, x))
+    return repr(float(x))
+
+
+@functools.lru_cache(maxsize=1024)
+def _generated(name: str, args: str, body: str) -> Callable | None:
+    """A function compiled from generated source: attribute names come from validated FMI names
+    (:func:`binding`), indices and bounds are numbers, so the source holds nothing else. Kept per
+    source text: the function holds no state, instances of the same FMU share it."""
+    namespace: dict = {}
+    try:
+        exec(compile(f"def {name}({args}):\n    {body}\n", f"<InterfaceSlave {name}>", "exec"), namespace)  # noqa: S102
+    except (SyntaxError, RecursionError, MemoryError, ValueError):
+        return None   # e.g. an attribute named like a keyword ('lambda'): keep the checked path
+    return namespace[name]
+
+
+
+
+@dataclass(frozen=True)
+class FmiVariable:
+    """One variable as a standard publishes it: a declared scalar (``members`` = that one Var), or an
+    FMI 3 array variable ``name`` whose elements are the declared ``members`` (``is_array``)."""
+
+    vr: int
+    name: str
+    type: VarType
+    members: tuple[Var, ...]
+    is_array: bool = False
+
+    @property
+    def size(self) -> int:
+        return len(self.members)
+
+
+class SlaveCore:
+    """What every project FMU does whatever its standard: registration data, value checks, error policy,
+    fast accessors and FMU state, from ``INTERFACE``.
+
+    Not used directly: an adapter (fmi2.py, fmi3.py) defines ``InterfaceSlave(SlaveCore, <pythonfmu base>)``
+    and supplies the hooks below (``FMI``, ``TYPE_NAMES``, :meth:`_fmi_layout`, :meth:`_register_fmi`,
+    :meth:`_base_get`, :meth:`_refused`, :meth:`report_error`) plus the FMI callbacks of its package,
+    which call :meth:`_fast_get`, :meth:`_set_real_values`, :meth:`_set_values` and :meth:`_do_step`.
+
+    Subclasses set ``INTERFACE`` (a tuple of :class:`Var`) and implement :meth:`step`; they may override
+    :meth:`initialize` (called in exit_initialization_mode, after the host set start values).
+    ALL state that must survive Get/SetFMUState has to be a declared variable (typically ``local``
+    ``a[i]`` elements of the block's flat state vector): the FMU state is every declared variable.
+    :meth:`step` should compute first and assign at the end, so a failing step leaves the previous values
+    in place. No mutable module- or class-level state: all instances of an FMU in a process share one module.
+    """
+
+    INTERFACE: tuple[Var, ...] = ()
+    FMI = ""                                   # "fmi2" / "fmi3": prefix of the function names in messages
+    TYPE_NAMES: Mapping[VarType, str] = {}     # the standard's name of each VarType (Real / Float64 ...)
+
+    def _init_interface(self) -> None:
+        """Called by the adapter's ``__init__`` after the pythonfmu base class is initialised."""
+        # pythonfmu(3) inserts the resources folder into sys.path at every instantiation: drop the
+        # repeats (first occurrence kept, order unchanged) so a long-lived host's sys.path stays bounded
+        import sys
+
+        seen: set = set()
+        sys.path[:] = [p for p in sys.path if not (p in seen or seen.add(p))]
+        self.modelName = getattr(type(self), "MODEL_NAME", type(self).__name__)
+        self._problems: dict[str, str] = {}  # variable name -> message, while a rejected value is pending
+        self._init_mode = False
+        self._init_dirty = False
+        self._accessors = bind_variables(self, self.INTERFACE)
+        layout = self._fmi_layout()
+        self._fmi_vars = {fv.vr: fv for fv in layout}
+        self._register_fmi(layout)
+        self._real_outputs = [(v.name, self._accessors[v.name][0]) for v in self.INTERFACE
+                              if v.type == VarType.Real and v.causality == Causality.output]
+        # The same check, cheap: one generated expression adds every Real output (each output array
+        # once), see _outputs_finite. On a failure the full per-variable scan names the culprits.
+        arrays, terms = set(), []
+        for (name, _) in self._real_outputs:
+            b = binding(name)
+            if b.index is None:
+                terms.append(f"s.{b.attr}")
+            elif b.attr not in arrays:
+                arrays.add(b.attr)
+                terms.append(f"sum(s.{b.attr}.tolist())")
+        self._screen = _generated("screen", "s", "return sum((0.0, " + ", ".join(terms) + "))")
+        # Fast paths (the hot loop of a co-simulation): a host asks for the same value references at every
+        # step, so for each list of value references seen, one accessor is generated (see _compile_getter,
+        # _compile_setter) and kept. It does what the checked path does for values that pass its checks
+        # (finite, in range, plain float); anything else -- and every call while a problem is pending --
+        # goes through the checked path, so messages and statuses are unchanged.
+        self._get_expr, self._set_target = {}, {}
+        for fv in layout:
+            if fv.type == VarType.String:
+                continue
+            b = binding(fv.members[0].name)
+            if fv.is_array:       # an FMI 3 array variable: all its elements, in order
+                self._get_expr[fv.vr] = (fv.type, f"*s.{b.attr}.tolist()")
+                continue
+            v = fv.members[0]
+            expr = f"s.{b.attr}" if b.index is None else f"s.{b.attr}[{b.index}]"
+            self._get_expr[fv.vr] = (v.type, f"{_CONVERT[v.type]}({expr})")
+            exact = all(_exact_float(x) for x in (v.min, v.max))   # e.g. int bounds beyond 2**53: checked path
+            if v.type == VarType.Real and v.causality == Causality.input and b.index is None and exact:
+                self._set_target[fv.vr] = (b.attr, _float_literal(-math.inf if v.min is None else float(v.min)),
+                                           _float_literal(math.inf if v.max is None else float(v.max)))
+        self._getters: dict[tuple, Callable | None] = {}
+        self._setters: dict[tuple, Callable | None] = {}
+
+    # -- adapter hooks ----------------------------------------------------------------------------------
+    def _fmi_layout(self) -> tuple[FmiVariable, ...]:
+        """How the standard publishes ``INTERFACE``: value references, names, arrays."""
+        raise NotImplementedError
+
+    def _register_fmi(self, layout: tuple[FmiVariable, ...]) -> None:
+        """Register ``layout`` on the pythonfmu slave; every host-set element must go through :meth:`_on_set`."""
+        raise NotImplementedError
+
+    def _base_get(self, kind: VarType, vrs) -> list:
+        """The package's own (checked, slow) getter of type ``kind``; may raise for a bad reference."""
+        raise NotImplementedError
+
+    def _refused(self) -> Any:
+        """What do_step returns when it refuses or fails (a pending problem, an exception, a divergence)."""
+        raise NotImplementedError
+
+    def report_error(self, msg: str) -> None:
+        """Log ``msg`` with the standard's Error status."""
+        raise NotImplementedError
+
+    # -- fast accessors ---------------------------------------------------------------------------------
+    def _compile_getter(self, kind: VarType, vrs: tuple) -> Callable | None:
+        """``f(slave) -> [value, ...]`` (plain float / int / bool) for these value references of type
+        ``kind``, or None (a reference that is not a variable of that type)."""
+        if len(self._getters) >= _MAX_ACCESSORS:
+            return None
+        found = [self._get_expr.get(vr) for vr in vrs]
+        f = None
+        if found and all(x is not None and x[0] == kind for x in found):
+            f = _generated("g", "s", "return [" + ", ".join(e for _, e in found) + "]")
+        self._getters[(kind, vrs)] = f
+        return f
+
+    def _fast_get(self, kind: VarType, vrs, blank):
+        if not (self._init_dirty and self._init_mode):
+            key = (kind, tuple(vrs))
+            f = self._getters.get(key, False)
+            if f is False:
+                f = self._compile_getter(kind, key[1])
+            if f is not None:
+                try:
+                    return f(self)
+                except Exception:  # noqa: BLE001 -- the checked path below reports it
+                    pass
+        return self._get_values(kind, vrs, blank)
+
+    def _compile_setter(self, vrs: tuple) -> Callable | None:
+        """``f(slave, values) -> bool`` storing the values if every one is a float in its range (NaN and
+        +-inf never are), else False without storing anything; None if not all are scalar Real inputs."""
+        if len(self._setters) >= _MAX_ACCESSORS:
+            return None
+        targets = [self._set_target.get(vr) for vr in vrs]
+        f = None
+        if targets and None not in targets:
+            names = [f"v{i}" for i in range(len(targets))]
+            test = " and ".join(f"type({n}) is float and {lo} <= {n} <= {hi}"
+                                for n, (_, lo, hi) in zip(names, targets))
+            body = (f"{', '.join(names)}, = values\n    if not ({test}):\n        return False\n    "
+                    + "\n    ".join(f"s.{attr} = {n}" for n, (attr, _, _) in zip(names, targets))
+                    + "\n    return True")
+            f = _generated("p", "s, values", body)
+        self._setters[vrs] = f
+        return f
+
+    # -- hooks for subclasses -------------------------------------------------------------------------
+    def initialize(self) -> None:
+        """Compute initial outputs/state from parameters and inputs (exit_initialization_mode)."""
+
+    @abstractmethod
+    def step(self, current_time: float, step_size: float) -> bool | None:
+        """Advance from ``current_time`` by ``step_size``; return False to reject the step (Discard)."""
+        raise NotImplementedError
+
+    # -- error reporting --------------------------------------------------------------------------------
+    def _on_set(self, var: Var, value: Any, store: Callable[[Any], None]) -> None:
+        settable = var.causality in (Causality.input, Causality.parameter) or (
+            var.causality != Causality.calculatedParameter and var.variability != Variability.constant
+            and (var.initial or default_initial(var.causality, var.variability)) in (Initial.exact, Initial.approx))
+        problem = None if settable else f"{var.name} ({var.causality.name}) cannot be set by the host"
+        problem = problem or check_value(var, value)
+        if problem:
+            old = getattr(self, binding(var.name).attr, None)
+            kept = f"; value rejected, keeping {old!r}" if binding(var.name).index is None else "; value rejected"
+            self._problems[var.name] = problem
+            self.report_error(f"{self.FMI}Set{self.TYPE_NAMES[var.type]}: {problem}{kept}")
+            return
+        self._problems.pop(var.name, None)
+        store(value)
+        self._init_dirty = True
+
+    def _guarded(self, what: str, f: Callable[[], Any]) -> bool:
+        try:
+            f()
+            return True
+        except Exception as exc:  # noqa: BLE001 -- converted into an FMI error report, by design
+            self._failed(what, exc)
+            return False
+
+    def _failed(self, what: str, exc: Exception) -> None:
+        """Record ``what`` as a pending problem (the next doStep refuses) and log it as Error."""
+        self._problems[f"<{what}>"] = f"{what} failed: {type(exc).__name__}: {exc}"
+        self.report_error(self._problems[f"<{what}>"])
+
+    def _set_values(self, kind: VarType, vrs, values) -> None:
+        """The checked setter: every element through :meth:`_on_set`; a wrong reference is reported."""
+        call = f"{self.FMI}Set{self.TYPE_NAMES[kind]}"
+        values = list(values)
+        offset = 0
+        for vr in vrs:
+            fv = self._fmi_vars.get(vr)
+            if fv is None or fv.type != kind:
+                self.report_error(f"{call}: valueReference {vr} is not a {self.TYPE_NAMES[kind]} variable")
+                self._problems[f"<vr {vr}>"] = f"{call} on valueReference {vr}, not a {self.TYPE_NAMES[kind]} variable"
+                offset += 1
+                continue
+            for v, value in zip(fv.members, values[offset:offset + fv.size]):
+                put = self._accessors[v.name][1]
+                self._guarded(f"{call}({v.name})", lambda: self._on_set(v, value, put))  # noqa: B023
+            offset += fv.size
+
+    def _set_real_values(self, vrs, values) -> None:
+        if not self._problems:
+            key = tuple(vrs)
+            f = self._setters.get(key, False)
+            if f is False:
+                f = self._compile_setter(key)
+            if f is not None:
+                try:
+                    stored = f(self, values)
+                except Exception:  # noqa: BLE001 -- e.g. fewer values than references: the checked path
+                    stored = False    # stores the valid pairs and reports the bad ones
+                if stored:
+                    self._init_dirty = True
+                    return
+        self._set_values(VarType.Real, vrs, values)
+
+    # -- initialisation mode: outputs follow inputs on demand ------------------------------------------
+    # Hosts that propagate values while every FMU is still in initialisation mode (libcosim, OMSimulator,
+    # ecos) read outputs before ExitInitializationMode. So in initialisation mode every get first re-runs
+    # initialize() if a value was set since the last run; initialize() must therefore be idempotent
+    # (compute from parameters and inputs only). exit_initialization_mode runs it a final time.
+    def enter_initialization_mode(self):
+        self._init_mode = True
+        self._init_dirty = True
+
+    def _initialize_now(self):
+        self._init_dirty = False
+        self._problems.pop("<initialize>", None)
+        self._guarded("initialize", self.initialize)
+
+    def _refresh_if_initializing(self):
+        if self._init_dirty and getattr(self, "_init_mode", False):
+            self._initialize_now()
+
+    def exit_initialization_mode(self):
+        self._init_mode = False
+        self._initialize_now()
+
+    def _get_values(self, kind: VarType, vrs, blank):
+        """A getter that never raises: a wrong or unknown value reference is reported (Error in the log,
+        the next doStep refuses) and answered with ``blank`` values instead of killing the host."""
+        self._refresh_if_initializing()
+        try:
+            return self._base_get(kind, vrs)
+        except Exception as exc:  # noqa: BLE001 -- see the error policy in the module docstring
+            msg = f"{self.FMI}Get{self.TYPE_NAMES[kind]}({list(vrs)}) failed: {type(exc).__name__}: {exc}"
+            self._problems[f"<get {kind.value}>"] = msg
+            self.report_error(msg)
+            sizes = [self._fmi_vars[vr].size if vr in self._fmi_vars else 1 for vr in vrs]
+            return [blank] * sum(sizes)
+
+    def _do_step(self, current_time: float, step_size: float) -> Any:
+        """True (step done), False (the slave rejected it: Discard) or :meth:`_refused`."""
+        if self._problems:
+            for msg in self._problems.values():
+                self.report_error(f"{self.FMI}DoStep(t={current_time!r}) refused: {msg}")
+            return self._refused()
+        try:   # (not _guarded: no closure per step)
+            ok = self.step(current_time, step_size)
+        except Exception as exc:  # noqa: BLE001 -- converted into an FMI error report, by design
+            self._failed(f"{self.FMI}DoStep(t={current_time!r}, h={step_size!r})", exc)
+            return self._refused()
+        if ok is False:
+            return False
+        if self._outputs_finite():
+            return True
+        bad = [name for name, get in self._real_outputs if not _finite_output(get)]
+        if not bad:
+            return True
+        msg = (f"{self.FMI}DoStep(t={current_time!r}, h={step_size!r}) produced non-finite "
+               f"{', '.join(bad)}")
+        self._problems["<diverged>"] = msg
+        self.report_error(msg)
+        return self._refused()
+
+    def _outputs_finite(self) -> bool:
+        """Cheap screen: True if every Real output is certainly finite. The sum of all values is NaN or
+        infinite if one of them is; a finite overflow of the sum (values near 1e308) only sends the
+        caller to the exact per-variable scan."""
+        screen = self._screen
+        if screen is None:   # not generated
+            return all(_finite_output(get) for _, get in self._real_outputs)
+        try:
+            return math.isfinite(screen(self))
+        except Exception:  # noqa: BLE001 -- e.g. a missing attribute: the exact scan reports it
+            return False
+
+    # -- FMU state: every declared variable, plus the pending problems --------------------------------
+    def _get_fmu_state(self) -> dict[str, Any]:
+        state = {v.name: self._accessors[v.name][0]() for v in self.INTERFACE}
+        state["<problems>"] = dict(self._problems)
+        return state
+
+    def _set_fmu_state(self, state: Mapping[str, Any]) -> None:
+        for v in self.INTERFACE:
+            if not is_computed(self, binding(v.name).attr):  # computed ones follow from the others
+                self._accessors[v.name][1](state[v.name])
+        self._problems = dict(state.get("<problems>", {}))
