@@ -6,7 +6,8 @@
 * ``fmi_instance`` (function): a factory of :class:`Instance` -- an fmpy ``FMU2Slave`` instantiated with
   ``loggingOn`` and a logger that records every message -- freeing what the test left open;
 * ``c_host`` (session): the plain C host tests/fmus/chost/fmi2_host.c compiled once, with the
-  environment an embedded pythonfmu interpreter needs (skips without gcc or a shared libpython).
+  environment an embedded pythonfmu interpreter needs (skips without gcc or a shared libpython);
+  ``c_host3`` (session): its FMI 3.0 twin tests/fmus/chost/fmi3_host.c.
 """
 from __future__ import annotations
 
@@ -24,6 +25,7 @@ from fmpy.fmi2 import FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2Ca
 
 
 CHOST = Path(__file__).parent / "chost" / "fmi2_host.c"
+CHOST3 = Path(__file__).parent / "chost" / "fmi3_host.c"
 
 
 @functools.lru_cache(maxsize=None)
@@ -155,14 +157,24 @@ class CHost:
         return [float(line.split()[2]) for line in lines]  # printed with %.17g: round-trips exactly
 
 
-@pytest.fixture(scope="session")
-def c_host(tmp_path_factory) -> CHost:
+def _compiled_host(source: Path, tmp_path_factory) -> CHost:
     if shutil.which("gcc") is None:
         pytest.skip("gcc not available")
     if libpython() is None:
         pytest.skip("this Python has no shared libpython to preload")
-    exe = tmp_path_factory.mktemp("chost") / "fmi2_host"
+    exe = tmp_path_factory.mktemp("chost") / source.stem
     headers = Path(fmpy.__file__).parent / "c-code"
-    subprocess.run(["gcc", "-O1", "-Wall", "-Werror", f"-I{headers}", str(CHOST), "-o", str(exe), "-ldl"],
+    subprocess.run(["gcc", "-O1", "-Wall", "-Werror", f"-I{headers}", str(source), "-o", str(exe), "-ldl"],
                    check=True, capture_output=True, timeout=60)
     return CHost(exe)
+
+
+@pytest.fixture(scope="session")
+def c_host(tmp_path_factory) -> CHost:
+    return _compiled_host(CHOST, tmp_path_factory)
+
+
+@pytest.fixture(scope="session")
+def c_host3(tmp_path_factory) -> CHost:
+    """The FMI 3.0 host (``run`` is FMI 2 specific: start it with its own arguments, see test_fmi3.py)."""
+    return _compiled_host(CHOST3, tmp_path_factory)

@@ -1,0 +1,297 @@
+"""The FMI 3.0 builds of the FMUs (pythonfmu3; fmus/fmi3.py, normalize.normalize_fmu3).
+
+Built once per session from the same folders as the FMI 2.0 FMUs (``built_fmus3``, tests/conftest.py).
+What is checked: fmpy's validation finds nothing; a rebuild in another process is byte-identical; the
+model description is FMI 3.0 as declared (independent ``time``, types, units, arrays, ModelStructure);
+``fmpy.simulate_fmu`` reproduces every committed cross-check reference bit for bit; FMU state
+save/restore and serialisation continue bit for bit (the sensors' noise generator included); bad
+values, unknown references and a wrong start time give fmi3Error with a message and the instance stays
+usable; a plain C host instantiates, steps and frees each FMU twice and exits 0.
+"""
+from __future__ import annotations
+
+import functools
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import fmpy
+import numpy as np
+import pytest
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi3 import FMU3Slave, fmi3Error, fmi3LogMessageCallback
+from fmpy.util import read_csv, read_ref_opt_file
+from fmpy.validation import validate_fmu
+
+from auvcosim.fmus import references as refs
+from auvcosim.fmus.build import discover, is_stale, read_build_record
+from auvcosim.fmus.core import Causality, VarType
+from auvcosim.fmus.fmi3 import TIME, TIME_VR, fmi3_layout
+
+FOLDERS = refs.FMU_FOLDERS
+SETS = refs.REFERENCE_SETS
+
+
+@pytest.fixture(scope="session")
+def fmu3_dirs(built_fmus3, tmp_path_factory) -> dict[str, Path]:
+    root = tmp_path_factory.mktemp("fmus3_extracted")
+    return {name: Path(fmpy.extract(str(path), unzipdir=str(root / name))) for name, path in built_fmus3.items()}
+
+
+@functools.lru_cache(maxsize=None)
+def md(path: str):
+    return fmpy.read_model_description(path)
+
+
+class Instance3:
+    """An fmpy FMU3Slave with a logger that records (status, message); ``initialize`` as in fmpy."""
+
+    def __init__(self, unzip_dir: Path, name: str = "inst", *, initialize: bool = True, **start):
+        d = md(str(unzip_dir))
+        self.variables = {v.name: v for v in d.modelVariables}
+        self.messages: list[tuple[int, str]] = []
+        self._cb = fmi3LogMessageCallback(self._log)
+        self.fmu = FMU3Slave(guid=d.guid, unzipDirectory=str(unzip_dir),
+                             modelIdentifier=d.coSimulation.modelIdentifier, instanceName=name)
+        self.fmu.instantiate(loggingOn=True, logMessage=self._log)
+        self.t = 0.0
+        if initialize:
+            self.fmu.enterInitializationMode(startTime=0.0)
+            self.set(**start)
+            self.fmu.exitInitializationMode()
+
+    def _log(self, env, status, category, message):
+        self.messages.append((status, message.decode()))
+
+    def set(self, **values):
+        for name, value in values.items():
+            v = self.variables[name]
+            setter = {"Boolean": self.fmu.setBoolean, "Int32": self.fmu.setInt32}.get(v.type, self.fmu.setFloat64)
+            setter([v.valueReference], [value])
+
+    def get(self, *names) -> list:
+        out = []
+        for name in names:
+            v = self.variables[name]
+            getter = {"Boolean": self.fmu.getBoolean, "Int32": self.fmu.getInt32}.get(v.type, self.fmu.getFloat64)
+            out.extend(getter([v.valueReference]))
+        return out
+
+    def step(self, h: float = 0.5):
+        self.fmu.doStep(currentCommunicationPoint=self.t, communicationStepSize=h)
+        self.t += h
+
+    def errors(self) -> list[str]:
+        return [m for s, m in self.messages if s == fmi3Error]
+
+    def free(self):
+        self.fmu.terminate()
+        self.fmu.freeInstance()
+
+
+def _committed(ref) -> np.ndarray:
+    return refs.Table.from_csv((refs.FMUS_ROOT / ref.folder / ref.ref_file).read_text())
+
+
+# -- the build ----------------------------------------------------------------------------------------------
+
+def test_every_folder_is_built_for_fmi3(built_fmus3):
+    assert sorted(built_fmus3) == sorted(f.name for f in discover())
+
+
+@pytest.mark.parametrize("folder", sorted(f.name for f in discover()))
+def test_validate_fmu_finds_no_problem(built_fmus3, folder):
+    assert validate_fmu(str(built_fmus3[folder])) == []
+
+
+def test_rebuild_in_another_process_is_byte_identical(built_fmus3, tmp_path):
+    code = "import sys; from auvcosim.fmus.build import build_all; build_all(sys.argv[1], force=True, fmi=3)"
+    subprocess.run([sys.executable, "-c", code, str(tmp_path)], check=True, capture_output=True, timeout=300)
+    again = sorted(tmp_path.glob("*.fmu"))
+    assert sorted(p.stem for p in again) == sorted(built_fmus3)
+    for path in again:
+        assert path.read_bytes() == built_fmus3[path.stem].read_bytes(), path.stem
+        assert not is_stale(refs.FMUS_ROOT / path.stem, path, fmi=3)
+        assert is_stale(refs.FMUS_ROOT / path.stem, path, fmi=2)   # the other standard's hash differs
+
+
+def test_one_slave_source_serves_both_standards(built_fmus, built_fmus3):
+    """The FMI 3 slave module is the FMI 2 one (private names aside) plus pythonfmu3's class line;
+    only the staged ``interface`` module differs: fmi2.py vs fmi3.py."""
+    for folder in FOLDERS:
+        r2, r3 = read_build_record(built_fmus[folder]), read_build_record(built_fmus3[folder])
+        assert r3["fmi"] == 3 and "fmi" not in r2 and r2["guid"] != r3["guid"]
+        with zipfile.ZipFile(built_fmus[folder]) as z2, zipfile.ZipFile(built_fmus3[folder]) as z3:
+            s2 = z2.read(f"resources/{r2['slave_module']}.py").decode().replace(r2["package"], "P")
+            s3 = z3.read(f"resources/{r3['slave_module']}.py").decode().replace(r3["package"], "P")
+            assert s3.startswith(s2) and "Fmi3Slave):" in s3[len(s2):]
+            core2 = z2.read(f"resources/{r2['package']}/core.py")
+            assert core2 == z3.read(f"resources/{r3['package']}/core.py")
+            assert z3.read(f"resources/{r3['package']}/interface.py") == \
+                (refs.FMUS_ROOT / "fmi3.py").read_bytes().replace(b"auvcosim.fmus.core", r3["package"].encode()
+                                                                   + b".core").replace(
+                    b"from pythonfmu3", b"from " + r3["package"].encode() + b".pythonfmu3")
+
+
+@pytest.mark.parametrize("folder", FOLDERS)
+def test_model_description_is_fmi3_as_declared(fmu3_dirs, folder):
+    d = md(str(fmu3_dirs[folder]))
+    decl = refs.load_interface(folder)
+    layout = fmi3_layout(decl)
+    assert d.fmiVersion == "3.0"
+    assert d.coSimulation.canGetAndSetFMUstate and d.coSimulation.canSerializeFMUstate   # (fmpy's spelling)
+    time = d.modelVariables[0]
+    assert (time.name, time.valueReference, time.causality, time.unit) == (TIME, TIME_VR, "independent", "s")
+    by_name = {v.name: v for v in d.modelVariables}
+    assert [v.name for v in d.modelVariables[1:]] == [fv.name for fv in layout]
+    fmi_type = {VarType.Real: "Float64", VarType.Integer: "Int32", VarType.Boolean: "Boolean"}
+    for fv in layout:
+        v, var = fv.members[0], by_name[fv.name]
+        assert (var.type, var.causality, var.valueReference) == (fmi_type[v.type], v.causality.name, fv.vr)
+        assert (var.unit or "") == v.unit
+        if fv.is_array:      # a local vector with one unit: one FMI 3 array variable
+            assert [int(dim.start) for dim in var.dimensions] == [fv.size]
+            assert v.causality == Causality.local and len({m.unit for m in fv.members}) == 1
+        else:
+            assert not var.dimensions
+    outputs = [v.name for v in decl if v.causality == Causality.output]
+    assert [u.variable.name for u in d.outputs] == outputs
+    assert {u.variable.name for u in d.initialUnknowns} == set(outputs)
+
+
+def test_vectors_become_arrays_only_with_one_unit(fmu3_dirs):
+    """Where the standard allows it (one unit, range, variability for all elements) a state vector is an
+    FMI 3 array; the plant's state [m, m, rad, m/s, m/s, rad/s] cannot be one and stays six scalars."""
+    arrays = {f: [v.name for v in md(str(fmu3_dirs[f])).modelVariables if v.dimensions] for f in FOLDERS}
+    assert arrays["sensors"] == ["state"] and arrays["plant"] == []
+    names = {v.name for v in md(str(fmu3_dirs["plant"])).modelVariables}
+    assert {f"state[{i}]" for i in range(1, 7)} <= names
+
+
+# -- running: references bit for bit ------------------------------------------------------------------------
+
+@pytest.mark.parametrize("ref", SETS, ids=lambda r: r.name)
+def test_fmpy_simulate_fmu_reproduces_the_committed_reference_bit_for_bit(fmu3_dirs, ref):
+    opts = read_ref_opt_file(str(refs.FMUS_ROOT / ref.folder / ref.opt_file))
+    res = fmpy.simulate_fmu(str(fmu3_dirs[ref.folder]), start_time=opts["StartTime"], stop_time=opts["StopTime"],
+                            output_interval=opts["StepSize"], relative_tolerance=opts["RelTol"],
+                            input=read_csv(str(refs.FMUS_ROOT / ref.folder / ref.in_file)),
+                            start_values=ref.start())
+    want = _committed(ref)
+    got = np.column_stack([np.asarray(res[n], dtype=float) for n in want.names])
+    assert got.shape == want.values.shape
+    assert got.tobytes() == np.asarray(want.values, dtype=float).tobytes(), ref.name
+
+
+# -- FMU state --------------------------------------------------------------------------------------------
+
+def test_fmu_state_and_its_serialisation_continue_bit_for_bit_noise_included(fmu3_dirs):
+    """The noisy sensors (the PCG64 words are part of the state): save after 5 steps, run 5 more, restore,
+    run them again; then serialise, deserialise into a fresh default instance: the same 5 steps."""
+    d = fmu3_dirs["sensors"]
+    a = Instance3(d, "a", seed=7, bound_x=1.0, u=1.0, x=3.0)
+    outs = [n for n in ("x_m", "u_m", "psi_m", "r_m")]
+    for _ in range(5):
+        a.step()
+    state = a.fmu.getFMUState()
+    first = []
+    for _ in range(5):
+        a.set(x=a.t, u=0.1 * a.t)
+        a.step()
+        first.append(a.get(*outs))
+    a.fmu.setFMUState(state)
+    a.t = 2.5
+    again = []
+    for _ in range(5):
+        a.set(x=a.t, u=0.1 * a.t)
+        a.step()
+        again.append(a.get(*outs))
+    assert np.array(again).tobytes() == np.array(first).tobytes()
+    assert len({tuple(r) for r in first}) == 5   # the noise moves
+    blob = a.fmu.serializeFMUState(state)
+    a.fmu.freeFMUState(state)
+    b = Instance3(d, "b")
+    restored = b.fmu.deserializeFMUState(blob)
+    b.fmu.setFMUState(restored)
+    b.fmu.freeFMUState(restored)
+    b.t = 2.5
+    assert b.get(TIME) == [2.5]
+    fresh = []
+    for _ in range(5):
+        b.set(x=b.t, u=0.1 * b.t)
+        b.step()
+        fresh.append(b.get(*outs))
+    assert np.array(fresh).tobytes() == np.array(first).tobytes()
+    a.free()
+    b.free()
+
+
+# -- bad input ---------------------------------------------------------------------------------------------
+
+def test_a_bad_value_is_an_error_status_with_variable_value_and_range(fmu3_dirs):
+    inst = Instance3(fmu3_dirs["plant"])
+    inst.set(max_step=500.0)        # the host's set call cannot fail in pythonfmu3: logged, step refused
+    assert inst.errors() == ["fmi3SetFloat64: max_step = 500.0 s is outside the allowed range [1e-06, 10.0] s; "
+                             "value rejected, keeping 0.05"]
+    with pytest.raises(FMICallException) as exc:
+        inst.step()
+    assert exc.value.status == fmi3Error
+    assert any("fmi3DoStep(t=0.0) refused: max_step = 500.0 s" in m for m in inst.errors())
+    inst.set(tau_X=float("nan"))
+    assert "tau_X = nan is not finite" in inst.errors()[-1]
+    inst.set(max_step=0.05, tau_X=100.0)   # valid values clear the problems
+    inst.step()
+    assert inst.get("u")[0] > 0.0
+    inst.fmu.setInt32([9999], [1])  # an unknown reference: an error, not an exception into the host
+    assert inst.errors()[-1] == "fmi3SetInt32: valueReference 9999 is not a Int32 variable"
+    with pytest.raises(FMICallException):
+        inst.step()
+    inst.free()
+
+
+def test_a_first_step_not_from_the_assumed_start_time_is_refused(fmu3_dirs):
+    """pythonfmu3 0.3.4 drops fmi3EnterInitializationMode's startTime; the FMU says so instead of
+    computing from the wrong start."""
+    inst = Instance3(fmu3_dirs["sensors"])
+    inst.t = 10.0
+    with pytest.raises(FMICallException):
+        inst.step()
+    assert any("the first step must start at t = 0.0" in m for m in inst.errors())
+    inst.free()
+
+
+# -- a plain C host ---------------------------------------------------------------------------------------
+
+_C_HOST_CASES = {  # folder: (input, value, output, steps)
+    "plant": ("tau_X", 400.0, "u", 6),
+    "sensors": ("u", 1.5, "u_m", 6),
+    "observer": ("x_m", 10.0, "x_hat", 6),
+    "guidance": ("y_m", 30.0, "psi_d", 6),
+    "controller": ("u_d", 1.0, "tau_X", 6),
+}
+
+
+@pytest.fixture(scope="module")
+def c_host3_runs(c_host3, fmu3_dirs):
+    """The FMI 3 C host started on all five FMUs at once (each process: instantiate, step, free, twice)."""
+    procs = {}
+    for folder, (inp, value, out, steps) in _C_HOST_CASES.items():
+        d = fmu3_dirs[folder]
+        var = {v.name: v for v in md(str(d)).modelVariables}
+        lib = d / "binaries" / "x86_64-linux" / f"{md(str(d)).coSimulation.modelIdentifier}.so"
+        args = [str(c_host3.exe), str(lib), str(d / "resources") + "/", md(str(d)).guid,
+                str(var[inp].valueReference), repr(value), str(var[out].valueReference), str(steps), "0.5"]
+        procs[folder] = subprocess.Popen(args, env=c_host3.env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                         text=True)
+    return procs
+
+
+@pytest.mark.parametrize("folder", FOLDERS)
+def test_c_host_runs_each_fmu_twice_and_exits_cleanly(c_host3, c_host3_runs, fmu3_dirs, folder):
+    inp, value, out, steps = _C_HOST_CASES[folder]
+    values = c_host3.values(c_host3_runs[folder])
+    ref = fmpy.simulate_fmu(str(fmu3_dirs[folder]), start_values={inp: value}, stop_time=0.5 * steps,
+                            output_interval=0.5)[out][-1]
+    assert ref != 0.0  # the chosen input reaches the output
+    assert values == [ref, ref]
