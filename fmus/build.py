@@ -59,14 +59,14 @@ from . import core as host_core
 from .core import Var
 from .normalize import Experiment, normalize_fmu, normalize_fmu3
 
-__all__ = ["BuildError", "FmuConfig", "Standard", "STANDARDS", "BUILD_RECORD", "FMUS_ROOT", "discover",
-           "read_config", "source_hash", "build_fmu", "read_build_record", "is_stale", "build_all",
+__all__ = ["BuildError", "FmuConfig", "Standard", "STANDARDS", "BUILD_RECORD", "GUID_NAMESPACE", "FMUS_ROOT",
+           "discover", "read_config", "source_hash", "build_fmu", "read_build_record", "is_stale", "build_all",
            "rewrite_imports"]
 
 FORMAT_VERSION = 1                    # bump when the layout of a built FMU changes
 BUILD_RECORD = "resources/auvcosim_build.json"
 FMUS_ROOT = Path(__file__).resolve().parent
-_GUID_NAMESPACE = uuid.UUID("6f1c2a52-7b0e-5d3c-9a41-2d5e8c7b9f10")
+GUID_NAMESPACE = uuid.UUID("6f1c2a52-7b0e-5d3c-9a41-2d5e8c7b9f10")
 _HERE = Path(__file__).resolve().parent
 _RESERVED = {"interface", "core", "pythonfmu", "pythonfmu3"}
 
@@ -481,7 +481,7 @@ def build_fmu(folder: Path, out_dir: Path, embed: Sequence[str] | None = None, f
     src = _sources(cfg)
     digest = source_hash(cfg.folder, embed, fmi)
     slave_module, package = _module_names(cfg, digest)
-    guid = str(uuid.uuid5(_GUID_NAMESPACE, f"{cfg.name}:{digest}"))
+    guid = str(uuid.uuid5(GUID_NAMESPACE, f"{cfg.name}:{digest}"))
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="auvcosim_fmu_") as tmp:
