@@ -1,7 +1,7 @@
 """Command line entry point ``auv-cosim`` (a stable contract: other tools call it).
 
-- ``auv-cosim build-fmus [--out DIR] [--force]`` -- build the five FMUs into DIR (missing/stale only)
-- ``auv-cosim export-ssp [SCENARIO] OUT.ssp`` -- the AUV system as an SSP 1.0 archive
+- ``auv-cosim build-fmus [--fmi 2|3] [--out DIR] [--force]`` -- build the five FMUs into DIR (missing/stale only)
+- ``auv-cosim export-ssp [SCENARIO] OUT.ssp [--fmi 2|3]`` -- the AUV system as an SSP 1.0 archive
 - ``auv-cosim run [SCENARIO] [--algorithm gauss-seidel|jacobi] [--out DIR]`` -- co-simulate through
   the FMUs; writes DIR/results.csv, DIR/indices.json and plots
 - ``auv-cosim validate PATH`` -- check an FMU or an SSP archive
@@ -80,8 +80,12 @@ def _load(args):
 
 
 def _cmd_build(args) -> int:
-    out = args.out or default_fmu_dir()
-    paths = ensure_fmus(out, force=args.force)
+    if args.out and args.fmi == 3:   # an explicit folder holds exactly what was asked for
+        from auvcosim.fmus.build import build_all
+
+        paths = {p.stem: p for p in build_all(args.out, force=args.force, fmi=3)}
+    else:
+        paths = ensure_fmus(args.out or default_fmu_dir(), force=args.force, fmi=args.fmi)
     for name, path in paths.items():
         print(f"{name}: {path}")
     return 0
@@ -89,7 +93,7 @@ def _cmd_build(args) -> int:
 
 def _cmd_export(args) -> int:
     sc = _load(args)
-    fmus = ensure_fmus(args.fmu_dir)
+    fmus = ensure_fmus(args.fmu_dir, fmi=args.fmi)
     path = export_ssp(scenario_system(sc, fmus), scenario_experiment(sc), args.out)
     print(f"wrote {path}")
     return 0
@@ -104,7 +108,8 @@ def _cmd_run(args) -> int:
     progress, close = _progress(f"{sc.name} ({sc.algorithm.value})")
     extra = {"realtime_factor": args.realtime} if args.realtime else {}
     try:
-        out = run_scenario(sc, args.out, args.fmu_dir, progress=progress, step_timeout=args.step_timeout, **extra)
+        out = run_scenario(sc, args.out, args.fmu_dir, progress=progress, step_timeout=args.step_timeout,
+                           fmi=args.fmi, **extra)
     finally:
         close()
     res = out.result
@@ -193,12 +198,15 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--json", metavar="FILE", help="also write the indices to FILE as JSON")
     m.set_defaults(func=_cmd_mission)
 
-    b = sub.add_parser("build-fmus", help="build the five FMUs (only missing or stale ones)",
-                       description="Build plant, sensors, observer, guidance and controller FMUs with pythonfmu "
+    b = sub.add_parser("build-fmus", help="build the FMUs, FMI 2.0 or 3.0 (only missing or stale ones)",
+                       description="Build plant, sensors, observer, guidance and controller FMUs with pythonfmu (FMI 2.0) or pythonfmu3 (FMI 3.0) "
                                    "and normalise them (validated, reproducible). Missing or stale FMUs only, "
                                    "unless --force.")
     b.add_argument("--out", metavar="DIR", help="output folder (default: $AUVCOSIM_FMU_DIR or ~/.cache/auv-cosim/fmus)")
     b.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    b.add_argument("--fmi", type=int, choices=(2, 3), default=2,
+                   help="FMI version: 2 (pythonfmu, the default) or 3 (pythonfmu3; default folder: the fmi3/ "
+                        "sub-folder of the FMU folder)")
     b.set_defaults(func=_cmd_build)
 
     for name, func, helptext in (("run", _cmd_run, "co-simulate a scenario through the five FMUs"),
@@ -219,6 +227,8 @@ def build_parser() -> argparse.ArgumentParser:
                            help="pace steps to the wall clock (FACTOR x real time, default 1) and report deadline "
                                 "misses and step-time jitter")
         s.add_argument("--fmu-dir", metavar="DIR", help="where the FMUs are built (default as for build-fmus)")
+        s.add_argument("--fmi", type=int, choices=(2, 3), default=2,
+                       help="run the FMI 2.0 (default) or the FMI 3.0 builds of the FMUs")
         s.set_defaults(func=func)
 
     r = sub.add_parser("reproduce", help="reproduce the paper's Tables 1-2 and figures through the FMUs",

@@ -40,11 +40,13 @@ def default_fmu_dir() -> Path:
     return Path(base) / "auv-cosim" / "fmus"
 
 
-def ensure_fmus(fmu_dir=None, force: bool = False) -> dict:
-    """Build the five FMUs into ``fmu_dir`` if missing or stale; return {name: path}."""
+def ensure_fmus(fmu_dir=None, force: bool = False, fmi: int = 2) -> dict:
+    """Build the FMUs for FMI ``fmi`` (2 or 3) if missing or stale; return {name: path}.
 
+    FMI 2.0 builds go into ``fmu_dir`` (default :func:`default_fmu_dir`), FMI 3.0 builds into its
+    sub-folder ``fmi3/`` (same file names), so one FMU folder caches both standards."""
     fmu_dir = Path(fmu_dir) if fmu_dir is not None else default_fmu_dir()
-    paths = build_all(fmu_dir, force=force)
+    paths = build_all(fmu_dir if fmi == 2 else fmu_dir / "fmi3", force=force, fmi=fmi)
     return {p.stem: p for p in paths}
 
 

@@ -40,14 +40,14 @@ def scenario_experiment(sc: Scenario, **extra) -> Experiment:
 
 
 def run_scenario(sc: Scenario, out_dir=None, fmu_dir=None, progress=None, plots: bool = True,
-                 step_timeout: float | None = None, **experiment) -> RunOutput:
+                 step_timeout: float | None = None, fmi: int = 2, **experiment) -> RunOutput:
     """Run ``sc``; when ``out_dir`` is given write results.csv, indices.json and the plots there.
 
     With ``step_timeout`` (s) the FMUs run in a watched child process that is killed when one FMI
     call takes longer (status 'timeout'). Results recorded before a failure are written too; the
     caller inspects ``result.status``.
     """
-    fmus = ensure_fmus(fmu_dir)
+    fmus = ensure_fmus(fmu_dir, fmi=fmi)
     system = scenario_system(sc, fmus)
     exp = scenario_experiment(sc, **experiment)
     if step_timeout is not None:
