@@ -1,4 +1,4 @@
-"""A generic FMI 2.0 co-simulation master on fmpy's ``FMU2Slave``.
+"""A generic FMI 2.0 / FMI 3.0 co-simulation master on fmpy's ``FMU2Slave`` and ``FMU3Slave``.
 
 It knows nothing about AUVs: it loads any co-simulation FMUs, connects outputs to inputs, and
 steps them at a fixed communication step h with an integer step counter (t_k = t0 + k h).
@@ -19,6 +19,10 @@ Algorithms
 Initialisation: all instances enter initialisation mode; then, in causal order, each gets its
 connected inputs from upstream outputs and exits initialisation mode, so its outputs at t0 are
 valid for the next one. A final propagation sets every input before the first step.
+
+FMI 2.0 and FMI 3.0 FMUs are stepped alike, in one system if need be (what differs is in
+:mod:`standards`: function names, raw calls, instantiation); results are the same bits when the FMUs
+run the same code.
 
 Statuses: warning -> logged; discard -> the run stops cleanly (``status = 'discarded'``); error or
 fatal, or an exception -> the run stops and :class:`FMUCallError` names the FMU, time, call and the
@@ -48,6 +52,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from . import standards
 from .archive import safe_extract
 from .errors import ConfigurationError, DivergenceError, FMUCallError, SimulationError
 
@@ -219,6 +224,7 @@ class _Instance:
     instantiated: bool = False
     failed: bool = False
     fatal: bool = False
+    fmi: int = 2                 # major FMI version (standards.fmi_version)
 
 
 _INTERFACES: dict = {}   # (path, size, mtime, inode, ctime) of the file read -> (model description, variables)
@@ -230,7 +236,8 @@ def read_interface(fmu_path, unzip_dir=None):
 
     Parsed once per process and file version: the result is kept under the path, size and
     modification time of the file read (``modelDescription.xml`` of a folder, or the archive), so a
-    rebuilt FMU is read again. Callers must treat both as read-only (the master does)."""
+    rebuilt FMU is read again. Callers must treat both as read-only (the master does). The variables
+    of an FMI 3.0 FMU carry the FMI 2.0 type names (``standards.read_types_as_fmi2``)."""
     from fmpy import read_model_description
 
     src = Path(unzip_dir or fmu_path)
@@ -244,6 +251,8 @@ def read_interface(fmu_path, unzip_dir=None):
     if hit is not None:
         return hit
     md = read_model_description(str(src), validate=False)
+    if standards.fmi_version(md) == 3:
+        standards.read_types_as_fmi2(md)
     out = (md, {v.name: v for v in md.modelVariables})
     if key is not None:
         with _INTERFACES_LOCK:
@@ -704,7 +713,7 @@ class CoSimulation:
             if md.coSimulation is None:
                 problems.append(f"component {c.name!r}: {c.fmu!r} does not support co-simulation")
                 continue
-            insts[c.name] = _Instance(c, md, str(unzip), variables)
+            insts[c.name] = _Instance(c, md, str(unzip), variables, fmi=standards.fmi_version(md))
             interfaces[c.name] = variables
         problems += check_system(self.system, interfaces)
         if problems:
@@ -729,7 +738,7 @@ class CoSimulation:
                 shutil.rmtree(tmp, ignore_errors=True)
 
     def _run(self, insts: dict, exp: Experiment, progress) -> CosimResult:
-        FMU2Slave = _fmu2_slave_class()
+        slave_classes = {2: _fmu2_slave_class(), 3: standards.slave_class()}
         wall0 = time.perf_counter()
         h, t0, n = float(exp.step_size), float(exp.start_time), exp.n_steps
         feed = {name: _has_feedthrough(i.md) for name, i in insts.items()}
@@ -791,14 +800,14 @@ class CoSimulation:
         k_done = -1
 
         def get(name, typ, vrs, t):
-            s = insts[name].slave
-            fn = {REAL: s.getReal, INTEGER: s.getInteger, BOOLEAN: s.getBoolean, STRING: s.getString}[typ]
-            return callers[name](f"fmi2Get{typ}", t, fn, vrs)
+            inst = insts[name]
+            fn = getattr(inst.slave, standards.method_name(inst.fmi, "Get", typ))
+            return callers[name](standards.function_name(inst.fmi, "Get", typ), t, fn, vrs)
 
         def set_(name, typ, vrs, vals, t):
-            s = insts[name].slave
-            fn = {REAL: s.setReal, INTEGER: s.setInteger, BOOLEAN: s.setBoolean, STRING: s.setString}[typ]
-            callers[name](f"fmi2Set{typ}", t, fn, vrs, vals)
+            inst = insts[name]
+            fn = getattr(inst.slave, standards.method_name(inst.fmi, "Set", typ))
+            callers[name](standards.function_name(inst.fmi, "Set", typ), t, fn, vrs, vals)
 
         vr_names = {name: {(v.type, v.valueReference): v.name for v in i.md.modelVariables}
                     for name, i in insts.items()}
@@ -834,20 +843,27 @@ class CoSimulation:
             for name in order:
                 inst = insts[name]
                 md = inst.md
-                inst.slave = FMU2Slave(guid=md.guid, unzipDirectory=inst.unzip_dir,
-                                       modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
-                inst.callbacks = _make_callbacks(inst, router)
+                inst.slave = slave_classes[inst.fmi](guid=md.guid, unzipDirectory=inst.unzip_dir,
+                                                     modelIdentifier=md.coSimulation.modelIdentifier,
+                                                     instanceName=name)
                 path_before = set(sys.path)
                 try:
-                    callers[name]("fmi2Instantiate", t, inst.slave.instantiate, False, inst.callbacks,
-                                  exp.logging_on)
+                    if inst.fmi == 2:
+                        inst.callbacks = _make_callbacks(inst, router)
+                        callers[name]("fmi2Instantiate", t, inst.slave.instantiate, False, inst.callbacks,
+                                      exp.logging_on)
+                    else:
+                        inst.callbacks = standards.make_fmi3_logger(inst.log, name, router["*"])
+                        callers[name]("fmi3InstantiateCoSimulation", t, standards.instantiate, inst.slave,
+                                      inst.callbacks, exp.logging_on)
                 finally:
                     fmu_paths_last([p for p in sys.path if p not in path_before])
                 inst.instantiated = True
             phase = "initialise"
             for name in order:
                 inst = insts[name]
-                callers[name]("fmi2SetupExperiment", t, inst.slave.setupExperiment, None, t0, exp.stop_time)
+                if inst.fmi == 2:
+                    callers[name]("fmi2SetupExperiment", t, inst.slave.setupExperiment, None, t0, exp.stop_time)
                 by_type = defaultdict(lambda: ([], []))
                 for pname, pval in inst.component.parameters.items():
                     v = inst.variables[pname]
@@ -856,10 +872,15 @@ class CoSimulation:
                     vals.append(_coerce(pval, v.type))
                 for typ, (vrs, vals) in by_type.items():
                     set_(name, typ, vrs, vals, t)
-                callers[name]("fmi2EnterInitializationMode", t, inst.slave.enterInitializationMode)
+                if inst.fmi == 2:
+                    callers[name]("fmi2EnterInitializationMode", t, inst.slave.enterInitializationMode)
+                else:
+                    callers[name]("fmi3EnterInitializationMode", t, standards.enter_initialization_mode,
+                                  inst.slave, t0, exp.stop_time)
             for name in order:
                 apply_inputs(name, t)
-                callers[name]("fmi2ExitInitializationMode", t, insts[name].slave.exitInitializationMode)
+                callers[name](f"fmi{insts[name].fmi}ExitInitializationMode", t,
+                              insts[name].slave.exitInitializationMode)
                 refresh_outputs(name, t)
             for name in order:   # final propagation: inputs from FMUs later in the order
                 apply_inputs(name, t)
@@ -999,8 +1020,10 @@ class _StepLoop:
                 off = slot[(name, typ, vrs[0])]
                 ptr = (self._CTYPE[typ] * len(vrs)).from_address(self.buf[typ].ctypes.data
                                                                  + off * self.buf[typ].itemsize)
-                label = f"fmi2Get{typ}"
-                gets.append((self._fn(slave, label, name), (ctypes.c_uint * len(vrs))(*vrs), len(vrs), ptr,
+                fmi = insts[name].fmi
+                label = standards.function_name(fmi, "Get", typ)
+                fn = standards.raw_call(fmi, "Get", typ, self._fn(slave, label, name), len(vrs))
+                gets.append((fn, (ctypes.c_uint * len(vrs))(*vrs), len(vrs), ptr,
                              label, typ, off, needed[name][typ]))
             self.gets[name] = gets
             self.finite[name] = [(self.buf[REAL][off:off + nn], off, off + nn) for fn, _, _, _, _, typ, off, nn
@@ -1020,8 +1043,10 @@ class _StepLoop:
                     continue
                 stage = np.zeros(len(dst_vrs), dtype=self._DTYPE[typ])
                 ptr = (self._CTYPE[typ] * len(dst_vrs)).from_address(stage.ctypes.data)
-                label = f"fmi2Set{typ}"
-                sets.append((self._fn(slave, label, name), (ctypes.c_uint * len(dst_vrs))(*dst_vrs), len(dst_vrs),
+                fmi = insts[name].fmi
+                label = standards.function_name(fmi, "Set", typ)
+                fn = standards.raw_call(fmi, "Set", typ, self._fn(slave, label, name), len(dst_vrs))
+                sets.append((fn, (ctypes.c_uint * len(dst_vrs))(*dst_vrs), len(dst_vrs),
                              ptr, stage, np.array(src_slots, dtype=np.intp), self.buf[typ], label))
             self.sets[name] = sets
         # recording: per type, buffer slots -> columns
@@ -1039,7 +1064,9 @@ class _StepLoop:
                                   dtype=np.intp)
         self.all_real = len(self.real_cols) == len(record)
         self.bounds = [(c, float(exp.bounds[rv])) for c, rv in enumerate(record) if rv in exp.bounds]  # few: Python
-        self.do_steps = {name: self._fn(insts[name].slave, "fmi2DoStep", name) for name in order}
+        self.do_steps = {name: standards.raw_do_step(insts[name].fmi, self._fn(insts[name].slave,
+                                                                                 f"fmi{insts[name].fmi}DoStep", name))
+                         for name in order}
 
     def _fn(self, slave, function, name):
         fn = slave._functions[function]
@@ -1086,7 +1113,7 @@ class _StepLoop:
 
         def advance(name, comp, step, t):
             nonlocal function
-            function = "fmi2DoStep"
+            function = "fmi2DoStep"       # (the FMI 3.0 name is put in by _error / _step_label)
             status = step(comp, t, h, 1)
             if status:
                 if status > 1:
@@ -1167,13 +1194,17 @@ class _StepLoop:
                 raise
             inst = insts[cur]
             inst.failed = True   # ctypes errors and the like, as _Caller reports them
-            raise FMUCallError(cur, function, 3, self.t, callers[cur]._lines(mark),
+            raise FMUCallError(cur, self._step_label(cur, function), 3, self.t, callers[cur]._lines(mark),
                                detail=f"{type(exc).__name__}: {exc}") from None
         finally:
             self.loop_time = perf() - wall_start
         return self.k_done
 
+    def _step_label(self, name, function):
+        return f"fmi{self.insts[name].fmi}DoStep" if function == "fmi2DoStep" else function
+
     def _error(self, name, function, status, t, callers, mark):
+        function = self._step_label(name, function)
         inst = self.insts[name]
         inst.failed = status >= 3
         inst.fatal = status >= 4
@@ -1196,14 +1227,16 @@ class _StepLoop:
             return
         vals = [self.string_latest[c.start] for c in conns]
         vrs = [self.insts[name].variables[c.end[1]].valueReference for c in conns]
-        callers[name]("fmi2SetString", t, self.insts[name].slave.setString, vrs, vals)
+        callers[name](standards.function_name(self.insts[name].fmi, "Set", STRING), t,
+                      self.insts[name].slave.setString, vrs, vals)
 
     def _strings_out(self, name, t, callers):
         conns = [c for c in self.string_links if c.start[0] == name]
         if not conns:
             return
         vrs = [self.insts[name].variables[c.start[1]].valueReference for c in conns]
-        vals = callers[name]("fmi2GetString", t, self.insts[name].slave.getString, vrs)
+        vals = callers[name](standards.function_name(self.insts[name].fmi, "Get", STRING), t,
+                             self.insts[name].slave.getString, vrs)
         for c, v in zip(conns, vals):
             self.string_latest[c.start] = v
 
@@ -1214,7 +1247,7 @@ class _StepLoop:
         fmus = {}
         fmi_total = 0.0
         for (name, function), (secs, calls) in self.timing.items():
-            kind = "doStep" if function == "fmi2DoStep" else ("get" if "Get" in function else "set")
+            kind = "doStep" if function.endswith("DoStep") else ("get" if "Get" in function else "set")
             d = fmus.setdefault(name, {"doStep": 0.0, "get": 0.0, "set": 0.0, "calls": 0})
             d[kind] += secs / steps
             d["calls"] += calls
