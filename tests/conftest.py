@@ -12,7 +12,8 @@ def built_fmus(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def built_fmus3(tmp_path_factory):
-    """{name: path} of the FMI 3.0 builds of every FMU folder, freshly built for this session."""
+    """{name: path} of the FMI 3.0 builds of every FMU folder, freshly built for this session, in the
+    ``fmi3/`` sub-folder of an FMU folder (``run_scenario(..., fmu_dir=path.parent.parent, fmi=3)``)."""
     from auvcosim.fmus.build import build_all
 
-    return {p.stem: p for p in build_all(tmp_path_factory.mktemp("fmus3"), fmi=3)}
+    return {p.stem: p for p in build_all(tmp_path_factory.mktemp("fmus3") / "fmi3", fmi=3)}

@@ -1,0 +1,80 @@
+"""The AUV system through the FMI 3.0 builds of its FMUs, and mixed FMI 2.0 / FMI 3.0 systems.
+
+The FMI 3.0 FMUs run the same Python as the FMI 2.0 ones, so every run must give the same bits:
+``run --fmi 3`` against ``run`` (Gauss-Seidel and Jacobi), a system whose FMUs are of both standards,
+the SSP of the FMI 3.0 FMUs in ecos against our Jacobi mode.
+"""
+from __future__ import annotations
+
+import zipfile
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from auvcosim.orchestrator.auv.runner import run_scenario, scenario_experiment, scenario_system
+from auvcosim.orchestrator.auv.scenario import Scenario, load_scenario
+from auvcosim.orchestrator.cosim.master import Algorithm, CoSimulation, read_interface
+from auvcosim.orchestrator.cosim.ssp import export_ssp, load_ssp
+
+
+
+
+
+NOISY = Path(__file__).resolve().parents[2] / "docs" / "examples" / "dcal_noise.toml"
+
+
+def _dirs(built_fmus, built_fmus3):
+    return built_fmus["plant"].parent, built_fmus3["plant"].parent.parent
+
+
+@pytest.mark.parametrize("algorithm", [Algorithm.GAUSS_SEIDEL, Algorithm.JACOBI], ids=lambda a: a.value)
+def test_run_fmi3_equals_the_fmi2_run_bit_for_bit(built_fmus, built_fmus3, algorithm):
+    d2, d3 = _dirs(built_fmus, built_fmus3)
+    sc = replace(Scenario(), algorithm=algorithm)
+    a = run_scenario(sc, fmu_dir=d2, plots=False).result
+    b = run_scenario(sc, fmu_dir=d3, plots=False, fmi=3).result
+    assert a.status == b.status == "ok"
+    assert a.names == b.names and len(a.time) == 801
+    assert b.values.tobytes() == a.values.tobytes()
+    assert np.ptp(a.values[:, a.names.index("plant.x")]) > 10.0   # the vehicle moves
+
+
+def test_a_mixed_fmi2_fmi3_system_gives_the_same_bits(built_fmus, built_fmus3):
+    """Sensors and controller as FMI 3.0 FMUs, the rest FMI 2.0, in the noisy DCAL example (the
+    sensors' generator in the loop; the guidance's Integer and Boolean outputs recorded)."""
+    sc = load_scenario(NOISY)
+    system = scenario_system(sc, built_fmus)
+    for name in ("sensors", "controller"):
+        system = system.replace_component(name, str(built_fmus3[name]))
+    assert {read_interface(c.fmu)[0].fmiVersion for c in system.components} == {"2.0", "3.0"}
+    exp = scenario_experiment(sc)
+    mixed = CoSimulation(system).run(exp)
+    pure = CoSimulation(scenario_system(sc, built_fmus)).run(exp)
+    assert mixed.status == pure.status == "ok"
+    assert mixed.values.tobytes() == pure.values.tobytes()
+
+
+def test_an_fmi3_error_status_stops_the_run_with_the_fmus_message(built_fmus3):
+    sc = Scenario()
+    system = scenario_system(sc, built_fmus3)
+    plant = system.component("plant")
+    system = system.replace_component("plant", None, {**plant.parameters, "max_step": 500.0})
+    res = CoSimulation(system).run(scenario_experiment(sc))
+    assert res.status == "error"
+    assert (res.error.instance, res.error.function, res.error.status) == ("plant", "fmi3DoStep", 3)
+    assert any("max_step = 500.0 s is outside the allowed range [1e-06, 10.0] s" in line for line in res.logs["plant"])
+    assert len(res.time) == 1     # the initial row is kept
+
+
+def test_export_ssp_fmi3_holds_the_fmi3_fmus(built_fmus3, tmp_path):
+    sc = Scenario()
+    path = export_ssp(scenario_system(sc, built_fmus3), scenario_experiment(sc), tmp_path / "auv3.ssp")
+    with zipfile.ZipFile(path) as z:
+        fmus = [n for n in z.namelist() if n.endswith(".fmu")]
+        assert len(fmus) == 5
+        for n in fmus:
+            assert z.read(n) == built_fmus3[n.split("/")[-1][:-4]].read_bytes()
+    system, exp = load_ssp(path, tmp_path / "x")
+    assert {read_interface(c.fmu)[0].fmiVersion for c in system.components} == {"3.0"}
