@@ -194,7 +194,7 @@ class InterfaceSlave(SlaveCore, Fmi3Slave):
         return _BASE_GETTERS[kind](self, vrs)
 
     def _refused(self) -> Fmi3StepResult:
-        return Fmi3StepResult(status=Status.error)
+        return _ERROR
 
     def report_error(self, msg: str) -> None:
         """Log ``msg`` with status fmi3Error (pythonfmu3 delivers it whatever loggingOn says)."""
@@ -216,7 +216,8 @@ class InterfaceSlave(SlaveCore, Fmi3Slave):
         result = self._do_step(current_time, step_size)
         if result is True:
             self.time = current_time + step_size
-        return result
+            return _OK
+        return _DISCARD if result is False else result
 
     set_float64 = SlaveCore._set_real_values
 
@@ -272,6 +273,12 @@ class InterfaceSlave(SlaveCore, Fmi3Slave):
         self.time = float(state.get("<time>", self.time))
         self._started = bool(state.get("<started>", True))
 
+
+# What do_step returns: a result object, not a bool -- the wrapper looks for the attributes ``status``
+# and ``terminateSimulation`` on it, and a failing attribute look-up on True costs an exception each step.
+_OK = Fmi3StepResult(status=Status.ok)
+_DISCARD = Fmi3StepResult(status=Status.discard)
+_ERROR = Fmi3StepResult(status=Status.error)
 
 _BASE_GETTERS = {VarType.Real: Fmi3Slave.get_float64, VarType.Integer: Fmi3Slave.get_int32,
                  VarType.Boolean: Fmi3Slave.get_boolean, VarType.String: Fmi3Slave.get_string}
