@@ -80,23 +80,21 @@ class Standard:
     package: str                 # import name of the pythonfmu package
     runtime: tuple[str, ...]     # its runtime modules (its command-line tools import it absolutely)
     adapter: str                 # file in fmus/ staged as P/interface.py
+    directory: Path              # where the package was imported from (its runtime files and binaries)
 
     @property
     def module(self):
         return pythonfmu if self.fmi == 2 else pythonfmu3
 
-    @property
-    def directory(self) -> Path:
-        return Path(self.module.__file__).resolve().parent
-
 
 STANDARDS = {
     2: Standard(2, "pythonfmu", ("__init__.py", "_version.py", "builder.py", "default_experiment.py", "enums.py",
-                                 "fmi2slave.py", "logmsg.py", "osutil.py", "variables.py"), "fmi2.py"),
+                                 "fmi2slave.py", "logmsg.py", "osutil.py", "variables.py"), "fmi2.py",
+                 Path(pythonfmu.__file__).resolve().parent),
     3: Standard(3, "pythonfmu3", ("__init__.py", "_version.py", "builder.py", "cosimulation.py",
                                   "default_experiment.py", "enums.py", "fmi3slave.py", "logmsg.py",
                                   "modelexchange.py", "osutil.py", "unit.py", "variable_types.py",
-                                  "variables.py"), "fmi3.py"),
+                                  "variables.py"), "fmi3.py", Path(pythonfmu3.__file__).resolve().parent),
 }
 
 

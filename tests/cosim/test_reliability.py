@@ -542,12 +542,15 @@ def test_an_fmus_resources_folder_shadows_nothing_here_or_in_spawned_children(bu
     child.join(30)
 
 
-def test_building_with_an_fmus_pythonfmu_copy_is_refused(tmp_path, monkeypatch):
+@pytest.mark.parametrize("fmi", [2, 3])
+def test_building_with_an_fmus_pythonfmu_copy_is_refused(tmp_path, monkeypatch, fmi):
+    from dataclasses import replace
+
     from auvcosim.fmus import build
 
-    copy = tmp_path / "pythonfmu"
+    copy = tmp_path / build.STANDARDS[fmi].package
     copy.mkdir()
     (copy / "__init__.py").write_text("")
-    monkeypatch.setattr(build, "_PYTHONFMU_DIR", copy)
+    monkeypatch.setitem(build.STANDARDS, fmi, replace(build.STANDARDS[fmi], directory=copy))
     with pytest.raises(build.BuildError, match="has no builder binaries"):
-        build.source_hash(build.FMUS_ROOT / "plant")
+        build.source_hash(build.FMUS_ROOT / "plant", fmi=fmi)
