@@ -295,3 +295,35 @@ def test_c_host_runs_each_fmu_twice_and_exits_cleanly(c_host3, c_host3_runs, fmu
                             output_interval=0.5)[out][-1]
     assert ref != 0.0  # the chosen input reaches the output
     assert values == [ref, ref]
+
+
+def test_an_exception_in_step_is_an_error_status_not_an_exception():
+    """In-process, no build: the FMI 3 adapter turns an exception of the model into fmi3Error (sticky),
+    a step the slave rejects into fmi3Discard, and a good step into fmi3OK with time advanced."""
+    from auvcosim.fmus import fmi3
+    from auvcosim.fmus.core import Var, Variability
+
+    class Boom(fmi3.InterfaceSlave):
+        INTERFACE = (Var("y", Causality.output, Variability.discrete, VarType.Real, 0.0, depends_on=()),
+                     Var("mode", Causality.parameter, Variability.fixed, VarType.Integer, 0, min=0, max=2))
+
+        def step(self, current_time, step_size):
+            if self.mode == 1:
+                return False
+            if self.mode == 2:
+                raise ZeroDivisionError("boom")
+            self.y = current_time + step_size
+            return True
+
+    slave = Boom(instance_name="boom")
+    assert slave.do_step(0.0, 0.5).status == fmi3.Status.ok and slave.time == 0.5 and slave.get_float64([1]) == [0.5]
+    slave.mode = 1
+    assert slave.do_step(0.5, 0.5).status == fmi3.Status.discard and slave.time == 0.5
+    slave.mode = 2
+    assert slave.do_step(0.5, 0.5).status == fmi3.Status.error
+    assert [(m.status, m.msg) for m in slave.log_queue] == [
+        (fmi3.Status.error, "fmi3DoStep(t=0.5, h=0.5) failed: ZeroDivisionError: boom")]
+    slave.mode = 0
+    assert slave.do_step(0.5, 0.5).status == fmi3.Status.error   # sticky
+    assert slave.get_int64([1]) == [0] and "fmi3GetInt64([1]): this FMU has no variables of that type" in \
+        slave.log_queue[-1].msg
