@@ -715,15 +715,7 @@ class CoSimulation:
                 continue
             insts[c.name] = _Instance(c, md, str(unzip), variables, fmi=standards.fmi_version(md))
             interfaces[c.name] = variables
-        supported = (REAL, INTEGER, BOOLEAN, STRING)
-        used = [(conn.start[0], conn.start[1]) for conn in self.system.connections] + \
-               [(conn.end[0], conn.end[1]) for conn in self.system.connections] + \
-               [(c.name, p) for c in self.system.components for p in c.parameters]
-        for a, b in dict.fromkeys(used):
-            v = interfaces.get(a, {}).get(b)
-            if v is not None and v.type not in supported:
-                problems.append(f"{a}.{b}: FMI type {v.type} is not supported (Real/Float64, Integer/Int32, "
-                                "Boolean, String)")
+        problems += standards.unsupported_types(self.system, interfaces)
         problems += check_system(self.system, interfaces)
         if problems:
             raise ConfigurationError(problems, "system")

@@ -22,8 +22,8 @@ import ctypes
 import functools
 from typing import Callable
 
-__all__ = ["FMI3_TYPES", "fmi_version", "read_types_as_fmi2", "function_name", "method_name", "slave_class",
-           "make_fmi3_logger", "instantiate", "enter_initialization_mode", "raw_call", "raw_do_step"]
+__all__ = ["FMI3_TYPES", "fmi_version", "read_types_as_fmi2", "unsupported_types", "function_name", "method_name",
+           "slave_class", "make_fmi3_logger", "instantiate", "enter_initialization_mode", "raw_call", "raw_do_step"]
 
 FMI3_TYPES = {"Float64": "Real", "Int32": "Integer", "Boolean": "Boolean", "String": "String"}
 _FMI3_NAMES = {v: k for k, v in FMI3_TYPES.items()}
@@ -45,6 +45,20 @@ def read_types_as_fmi2(md) -> list[str]:
         elif v.causality != "independent":
             unsupported.append(f"{v.name} ({v.type})")
     return unsupported
+
+
+def unsupported_types(system, interfaces) -> list[str]:
+    """A problem for every connected or set variable whose type the master does not handle (an FMI 3.0
+    type other than Float64, Int32, Boolean, String); ``interfaces``: {component: {name: variable}}."""
+    used = [conn.start for conn in system.connections] + [conn.end for conn in system.connections]
+    used += [(c.name, p) for c in system.components for p in c.parameters]
+    problems = []
+    for a, b in dict.fromkeys(used):
+        v = interfaces.get(a, {}).get(b)
+        if v is not None and v.type not in _FMI3_NAMES:
+            problems.append(f"{a}.{b}: FMI type {v.type} is not supported (Float64/Real, Int32/Integer, "
+                            "Boolean, String)")
+    return problems
 
 
 def function_name(fmi: int, action: str, typ: str) -> str:
