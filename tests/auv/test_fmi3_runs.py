@@ -83,8 +83,11 @@ def test_export_ssp_fmi3_holds_the_fmi3_fmus(built_fmus3, tmp_path):
 def _ecos_rows(ssp, record, types, n_steps: int, h: float) -> np.ndarray:
     """Run an SSP in ecos (an independent C++ Jacobi master) and read ``record`` after 0 .. n steps.
     ecos's step_until(t) stops one step short of t: it is stepped a counted number of times."""
-    ecospy = pytest.importorskip("ecospy", reason="ecos: pip install ecospy (needs Debian libtbb12)")
-    from ecospy.lib import EcosLib
+    try:
+        import ecospy
+        from ecospy.lib import EcosLib
+    except (ImportError, OSError) as exc:   # OSError: its library without Debian's libtbb12
+        pytest.skip(f"ecos: pip install ecospy (needs Debian libtbb12): {exc}")
 
     EcosLib.set_log_level("err")
     sim = ecospy.EcosSimulation(ssp_path=str(ssp), step_size=h)
