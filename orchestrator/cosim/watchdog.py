@@ -41,7 +41,7 @@ from typing import Callable
 import numpy as np
 
 from . import errors as _errors
-from . import master
+from . import master, standards
 from .errors import ConfigurationError, CosimError, SimulationError, StepTimeoutError
 from .master import CosimResult, CoSimulation, Experiment, System, check_system, fmu_paths_last, read_interface
 
@@ -51,13 +51,17 @@ _PHASE_LOADING, _PHASE_STEPPING = 0.0, 1.0
 
 
 def _fmi_names() -> tuple:
-    """The fmi2 functions of fmpy's FMU2Slave, in a fixed order (the code written to the shared array)."""
+    """The fmi2/fmi3 functions of fmpy's FMU2Slave/FMU3Slave, in a fixed order (the code written to the
+    shared array)."""
     from fmpy.fmi2 import FMU2Slave
+    from fmpy.fmi3 import FMU3Slave
 
-    return tuple(sorted(n for n in dir(FMU2Slave) if n.startswith("fmi2")))
+    return tuple(sorted({n for cls, prefix in ((FMU2Slave, "fmi2"), (FMU3Slave, "fmi3"))
+                         for n in dir(cls) if n.startswith(prefix)}))
 
 
 _FMI_NAMES = _fmi_names()
+_DO_STEPS = ("fmi2DoStep", "fmi3DoStep")
 
 
 @dataclass(frozen=True)
@@ -142,11 +146,11 @@ def _child_main(conn, shared, system: System, exp: Experiment, workdir: str) -> 
     """Entry point of the child process (module level: ``spawn`` imports it)."""
     fmu_paths_last()
     import fmpy.fmi2 as fmi2
+    import fmpy.fmi3 as fmi3
 
     index = {c.name: float(i) for i, c in enumerate(system.components)}
     slaves: dict = {}
     first_step = [True]
-    base = fmi2.FMU2Slave
     codes = {name: float(i) for i, name in enumerate(_FMI_NAMES)}
 
     class Reported:
@@ -158,8 +162,8 @@ def _child_main(conn, shared, system: System, exp: Experiment, workdir: str) -> 
             self.argnames = getattr(fn, "argnames", None)
 
         def __call__(self, *args):
-            if self.name == "fmi2DoStep":
-                shared[_TIME] = float(args[1])       # (component, currentCommunicationPoint, h, noSetPrior)
+            if self.name in _DO_STEPS:
+                shared[_TIME] = float(args[1])       # (component, currentCommunicationPoint, h, ...)
                 if first_step[0]:
                     first_step[0] = False
                     send_row(0)                      # the master recorded row 0 just before the first doStep
@@ -172,25 +176,26 @@ def _child_main(conn, shared, system: System, exp: Experiment, workdir: str) -> 
             finally:
                 shared[_START] = 0.0
 
-    init = base.__init__
-
-    def __init__(self, *args, **kwargs):
-        init(self, *args, **kwargs)
-        slaves[self.instanceName] = self
-        inst = index.get(self.instanceName, -1.0)
-        for name, fn in list(self._functions.items()):
-            self._functions[name] = Reported(fn, name, inst)
+    def reporting(init):
+        def __init__(self, *args, **kwargs):
+            init(self, *args, **kwargs)
+            slaves[self.instanceName] = self
+            inst = index.get(self.instanceName, -1.0)
+            for name, fn in list(self._functions.items()):
+                self._functions[name] = Reported(fn, name, inst)
+        return __init__
 
     # Every FMI call of fmpy goes through the instance's function table ``_functions`` (fmpy's own
     # methods and a master calling the raw functions alike), so wrapping its entries sees them all.
-    # The class is patched, not subclassed: fmpy's constructors call super(FMU2Slave, self). This
+    # The classes are patched, not subclassed: fmpy's constructors call super(FMU2Slave, self). This
     # child exists for this one run only.
-    base.__init__ = __init__
+    for base in (fmi2.FMU2Slave, fmi3.FMU3Slave):
+        base.__init__ = reporting(base.__init__)
 
     try:
         names, plan = _record_plan(system, exp)
         conn.send(("names", names))
-        getters = {"Real": "getReal", "Integer": "getInteger", "Boolean": "getBoolean"}
+        getters = ("Real", "Integer", "Boolean")
 
         def send_row(k: int) -> None:
             if plan is None:
@@ -198,7 +203,9 @@ def _child_main(conn, shared, system: System, exp: Experiment, workdir: str) -> 
             row = [math.nan] * len(names)
             for inst, typ, vrs, cols in plan:
                 if typ in getters:
-                    for col, val in zip(cols, getattr(slaves[inst], getters[typ])(vrs)):
+                    slave = slaves[inst]
+                    getter = standards.method_name(3 if isinstance(slave, fmi3.FMU3Slave) else 2, "Get", typ)
+                    for col, val in zip(cols, getattr(slave, getter)(vrs)):
                         row[col] = float(val)
             conn.send(("row", k, row))
 

@@ -123,3 +123,14 @@ def test_ecos_runs_the_fmi3_ssp_like_our_jacobi_mode(built_fmus3, tmp_path):
     # the noise is on: in Jacobi mode the sensors sample the plant's heading of the previous point
     noise = ours["sensors.psi_m"][1:] - ours["plant.psi"][:-1]
     assert np.all(np.abs(noise) <= np.deg2rad(1.0)) and np.count_nonzero(noise) > 150
+
+
+def test_a_watched_fmi3_run_gives_the_same_bits(built_fmus3):
+    """run --fmi 3 --step-timeout: the FMI 3.0 FMUs in the watched child process (every fmi3 call
+    reported to the watchdog), the rows as without it."""
+    d3 = built_fmus3["plant"].parent.parent
+    sc = replace(Scenario(), mission=replace(Scenario().mission, duration=30.0))
+    a = run_scenario(sc, fmu_dir=d3, plots=False, fmi=3).result
+    b = run_scenario(sc, fmu_dir=d3, plots=False, fmi=3, step_timeout=30.0).result
+    assert a.status == b.status == "ok" and len(b.time) == 61
+    assert b.values.tobytes() == a.values.tobytes()
