@@ -6,6 +6,7 @@ the SSP of the FMI 3.0 FMUs in ecos against our Jacobi mode.
 """
 from __future__ import annotations
 
+import sys
 import zipfile
 from dataclasses import replace
 from pathlib import Path
@@ -39,6 +40,9 @@ def test_run_fmi3_equals_the_fmi2_run_bit_for_bit(built_fmus, built_fmus3, algor
     assert a.names == b.names and len(a.time) == 801
     assert b.values.tobytes() == a.values.tobytes()
     assert np.ptp(a.values[:, a.names.index("plant.x")]) > 10.0   # the vehicle moves
+    # pythonfmu3 put each FMU's resources folder first on sys.path; the master moved them behind the rest
+    is_fmu = [Path(p, "slavemodule.txt").is_file() for p in sys.path]
+    assert any(is_fmu) and is_fmu == sorted(is_fmu)
 
 
 def test_a_mixed_fmi2_fmi3_system_gives_the_same_bits(built_fmus, built_fmus3):

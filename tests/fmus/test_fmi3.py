@@ -327,3 +327,14 @@ def test_an_exception_in_step_is_an_error_status_not_an_exception():
     assert slave.do_step(0.5, 0.5).status == fmi3.Status.error   # sticky
     assert slave.get_int64([1]) == [0] and "fmi3GetInt64([1]): this FMU has no variables of that type" in \
         slave.log_queue[-1].msg
+
+
+def test_the_exit_fix_is_registered_for_the_library_of_each_instantiated_fmu(built_fmus3, fmu3_dirs):
+    """(valgrind on the C host without it: invalid reads in finalizePythonInterpreter at exit.) The fix
+    finds the library by its path, not by the soname every pythonfmu(3) library shares."""
+    record = read_build_record(built_fmus3["guidance"])
+    inst = Instance3(fmu3_dirs["guidance"])
+    private = sys.modules[record["package"] + ".interface"]
+    lib = fmu3_dirs["guidance"] / "binaries" / "x86_64-linux" / "AuvGuidance.so"
+    assert str(lib.resolve()) in private._FIXED_LIBRARIES
+    inst.free()
