@@ -66,8 +66,8 @@ def _array_key(v: Var) -> tuple:
 
 def _array_description(members: Sequence[Var]) -> str:
     """``"<shared description> [label 1, label 2, ...]"`` from array_vars' ``"<description>: <label>"``."""
-    heads = {m.description.split(": ", 1)[0] for m in members}
-    labels = [m.description.split(": ", 1)[1] if ": " in m.description else "" for m in members]
+    heads = {m.description.rsplit(": ", 1)[0] for m in members}
+    labels = [m.description.rsplit(": ", 1)[1] if ": " in m.description else "" for m in members]
     if len(heads) == 1 and all(labels):
         return f"{heads.pop()} [{', '.join(labels)}]"
     return members[0].description

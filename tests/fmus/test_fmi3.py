@@ -164,7 +164,7 @@ def test_vectors_become_arrays_only_with_one_unit(fmu3_dirs):
     """Where the standard allows it (one unit, range, variability for all elements) a state vector is an
     FMI 3 array; the plant's state [m, m, rad, m/s, m/s, rad/s] cannot be one and stays six scalars."""
     arrays = {f: [v.name for v in md(str(fmu3_dirs[f])).modelVariables if v.dimensions] for f in FOLDERS}
-    assert arrays["sensors"] == ["state"] and arrays["plant"] == []
+    assert arrays["sensors"] == ["state"] and arrays["observer"] == ["xi"] and arrays["plant"] == []
     names = {v.name for v in md(str(fmu3_dirs["plant"])).modelVariables}
     assert {f"state[{i}]" for i in range(1, 7)} <= names
 
