@@ -58,15 +58,14 @@ from pythonfmu3.builder import FmuBuilder as Fmu3Builder
 from . import core as host_core
 from .core import Var
 from .normalize import Experiment, normalize_fmu, normalize_fmu3
+from .record import BUILD_RECORD, GUID_NAMESPACE
 
 __all__ = ["BuildError", "FmuConfig", "Standard", "STANDARDS", "BUILD_RECORD", "GUID_NAMESPACE", "FMUS_ROOT",
            "discover", "read_config", "source_hash", "build_fmu", "read_build_record", "is_stale", "build_all",
            "rewrite_imports"]
 
 FORMAT_VERSION = 1                    # bump when the layout of a built FMU changes
-BUILD_RECORD = "resources/auvcosim_build.json"
 FMUS_ROOT = Path(__file__).resolve().parent
-GUID_NAMESPACE = uuid.UUID("6f1c2a52-7b0e-5d3c-9a41-2d5e8c7b9f10")
 _HERE = Path(__file__).resolve().parent
 _RESERVED = {"interface", "core", "pythonfmu", "pythonfmu3"}
 
