@@ -338,3 +338,40 @@ def test_the_exit_fix_is_registered_for_the_library_of_each_instantiated_fmu(bui
     lib = fmu3_dirs["guidance"] / "binaries" / "x86_64-linux" / "AuvGuidance.so"
     assert str(lib.resolve()) in private._FIXED_LIBRARIES
     inst.free()
+
+
+_CYCLES = '''
+import sys, fmpy
+from fmpy.fmi3 import FMU3Slave
+
+def rss_kb():
+    with open("/proc/self/status") as fh:
+        return next(int(line.split()[1]) for line in fh if line.startswith("VmRSS:"))
+
+d = sys.argv[1]
+md = fmpy.read_model_description(d)
+marks = {}
+for k in range(1, 401):
+    f = FMU3Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
+                  instanceName="i%d" % k)
+    f.instantiate(); f.enterInitializationMode(); f.exitInitializationMode()
+    f.doStep(0.0, 0.5); f.doStep(0.5, 0.5)
+    s = f.getFMUState(); f.setFMUState(s); f.freeFMUState(s)
+    f.terminate(); f.freeInstance()
+    if k in (100, 400):
+        marks[k] = rss_kb()
+print(marks[100], marks[400], sum(p.rstrip("/").endswith("resources") for p in sys.path))
+'''
+
+
+def test_many_instantiations_in_one_process_keep_the_memory_flat_and_exit_cleanly(fmu3_dirs):
+    """400 instantiate/step/state/free cycles of the plant in a fresh process. Unlike pythonfmu 0.7.0
+    (which re-executes the slave module at every instantiation: ~89 KB more per cycle, see
+    tests/auv/test_endurance.py), pythonfmu3 imports it once and the core drops the repeated sys.path
+    entries: the memory stays flat, sys.path bounded, and the process exits 0 (the exit fix)."""
+    out = subprocess.run([sys.executable, "-c", _CYCLES, str(fmu3_dirs["plant"])], capture_output=True,
+                         text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    at100, at400, fmu_folders = map(int, out.stdout.split())
+    assert (at400 - at100) / 300 < 10.0, (at100, at400)      # KB per cycle
+    assert fmu_folders == 1                                   # one entry, not one per instantiation
