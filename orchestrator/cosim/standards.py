@@ -77,7 +77,7 @@ def slave_class():
     class of the master: fmpy derives every ctypes signature with ``inspect.signature`` per load)."""
     from fmpy.fmi3 import FMU3Slave
 
-    class FMU3SlaveFast(FMU3Slave):   # the name must start with "FMU3"... fmpy picks fmi3 by elimination
+    class FMU3SlaveFast(FMU3Slave):   # fmpy takes the "fmi3" prefix for a class name not starting FMU1/FMU2
         _table = None
 
         def _loadFunctions(self):
