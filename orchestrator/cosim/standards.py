@@ -10,7 +10,9 @@ differs in a few places only, all collected here so the FMI 2.0 path stays as it
 * function names (``fmi3GetFloat64`` for ``fmi2GetReal`` ...) and fmpy's method names;
 * the raw calls of the step loop (:func:`raw_call`, :func:`raw_do_step`): get/set take the number of
   values as an extra argument, Booleans are one byte (``fmi3Boolean`` = C ``bool``; the master's buffers
-  hold them as int32), doStep has four more (output) arguments;
+  hold them as int32), doStep has four more (output) arguments -- not read: no early return is
+  allowed at instantiation, and a ``terminateSimulation`` request is not acted on (an FMU that must
+  stop returns an error or discard status, which the master does act on);
 * instantiation (:func:`instantiate`): no callback struct, a log callback per instance; no
   setupExperiment -- the start and stop time go to ``fmi3EnterInitializationMode``
   (:func:`enter_initialization_mode`);
