@@ -84,9 +84,10 @@ def test_export_ssp_fmi3_holds_the_fmi3_fmus(built_fmus3, tmp_path):
     assert {read_interface(c.fmu)[0].fmiVersion for c in system.components} == {"3.0"}
 
 
-def _ecos_rows(ssp, record, types, n_steps: int, h: float) -> np.ndarray:
+def _ecos_rows(ssp, record, types, n_steps: int, h: float, parameter_set: str | None = None) -> np.ndarray:
     """Run an SSP in ecos (an independent C++ Jacobi master) and read ``record`` after 0 .. n steps.
-    ecos's step_until(t) stops one step short of t: it is stepped a counted number of times."""
+    ecos applies exactly one parameter set, the one named (none without a name); its step_until(t)
+    stops one step short of t: it is stepped a counted number of times."""
     try:
         import ecospy
         from ecospy.lib import EcosLib
@@ -96,7 +97,8 @@ def _ecos_rows(ssp, record, types, n_steps: int, h: float) -> np.ndarray:
     EcosLib.set_log_level("err")
     sim = ecospy.EcosSimulation(ssp_path=str(ssp), step_size=h)
     try:
-        assert sim.init(), EcosLib.get_last_error()
+        ok = sim.init(parameter_set=parameter_set) if parameter_set else sim.init()
+        assert ok, EcosLib.get_last_error()
         getters = {"Real": sim.get_real, "Integer": sim.get_integer, "Boolean": sim.get_bool}
         rows = []
         for k in range(n_steps + 1):
@@ -109,24 +111,31 @@ def _ecos_rows(ssp, record, types, n_steps: int, h: float) -> np.ndarray:
     return np.array(rows)
 
 
-def test_ecos_runs_the_fmi3_ssp_like_our_jacobi_mode(built_fmus3, tmp_path):
-    """The FMI 3.0 FMUs with their declared defaults (noise on: the sensors' generator in the loop), no
-    parameter sets: ecos and our Jacobi master give the same bits over 100 s."""
+@pytest.mark.parametrize("parameters", ["none", "controller"])
+def test_ecos_runs_the_fmi3_ssp_like_our_jacobi_mode(built_fmus3, tmp_path, parameters):
+    """The FMI 3.0 FMUs with their declared defaults (noise on: the sensors' generator in the loop), and
+    once more with the scenario's controller parameters as the SSP's one parameter set (ecos applies
+    one named set; our SSP names each component's set after the component): ecos and our Jacobi
+    master give the same bits over 100 s."""
     sc = replace(Scenario(), algorithm=Algorithm.JACOBI, mission=replace(Scenario().mission, duration=100.0))
     system = scenario_system(sc, built_fmus3)
-    system = replace(system, components=tuple(replace(c, parameters={}) for c in system.components))
+    system = replace(system, components=tuple(c if c.name == parameters else replace(c, parameters={})
+                                              for c in system.components))
     exp = scenario_experiment(sc)
-    ssp = export_ssp(system, exp, tmp_path / "defaults3.ssp")
+    ssp = export_ssp(system, exp, tmp_path / "fmi3.ssp")
     ours = CoSimulation(system).run(exp)
     assert ours.status == "ok" and len(ours.time) == 201
     record = [tuple(n.split(".", 1)) for n in ours.names]
     types = {(a, b): read_interface(system.component(a).fmu)[1][b].type for a, b in record}
-    theirs = _ecos_rows(ssp, record, types, 200, 0.5)
+    theirs = _ecos_rows(ssp, record, types, 200, 0.5, parameter_set=None if parameters == "none" else parameters)
     assert theirs.shape == ours.values.shape
     assert theirs.tobytes() == ours.values.tobytes()
     # the noise is on: in Jacobi mode the sensors sample the plant's heading of the previous point
     noise = ours["sensors.psi_m"][1:] - ours["plant.psi"][:-1]
     assert np.all(np.abs(noise) <= np.deg2rad(1.0)) and np.count_nonzero(noise) > 150
+    if parameters == "controller":   # the set reached the FMU: theta_hat(0) is the scenario's, not the default
+        theta0 = system.component("controller").parameters["theta0[1]"]
+        assert ours["controller.theta_hat[1]"][0] == theirs[0, ours.names.index("controller.theta_hat[1]")] == theta0
 
 
 def test_a_watched_fmi3_run_gives_the_same_bits(built_fmus3):
