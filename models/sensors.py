@@ -363,12 +363,17 @@ def accelerometer(nu1, omega, nu1_dot, omega_dot, q, r_a, g: float) -> np.ndarra
     q : shape (3,) -- [phi, theta, psi] (rad);  r_a : shape (3,) -- sensor location (m), eq. (4)
     returns : ndarray shape (3,) (m/s^2, body axes)
     """
-    nu1 = np.asarray(nu1, dtype=float)
-    w = np.asarray(omega, dtype=float)
-    ra = np.asarray(r_a, dtype=float)
-    return (np.asarray(nu1_dot, dtype=float) + np.cross(w, nu1)
-            + np.cross(np.asarray(omega_dot, dtype=float), ra)
-            + np.cross(w, np.cross(w, ra)) + gravity_g1(q, g))
+    # on Python floats, the cross products written out as np.cross computes them (a1 b2 - a2 b1, ...)
+    u, v, w_ = (float(c) for c in nu1)
+    p, q_, r = (float(c) for c in omega)
+    ud, vd, wd = (float(c) for c in nu1_dot)
+    pd, qd, rd = (float(c) for c in omega_dot)
+    xa, ya, za = (float(c) for c in r_a)
+    c0, c1, c2 = q_ * za - r * ya, r * xa - p * za, p * ya - q_ * xa             # omega x r_a
+    g0, g1, g2 = gravity_g1(q, g).tolist()
+    return np.array([ud + (q_ * w_ - r * v) + (qd * za - rd * ya) + (q_ * c2 - r * c1) + g0,
+                     vd + (r * u - p * w_) + (rd * xa - pd * za) + (r * c0 - p * c2) + g1,
+                     wd + (p * v - q_ * u) + (pd * ya - qd * xa) + (p * c1 - q_ * c0) + g2])
 
 
 def accelerometer_3dof(nu, nu_dot, r_a, g: float) -> np.ndarray:
@@ -438,24 +443,39 @@ def next_sample_index(state) -> int:
 # whose state equals the stored words (exclusive use, so nobody else can advance it) and, after
 # drawing, parks it under the new words. A hit and a miss (a rebuild with rng_from_words) give the
 # same generator state, so results never depend on it; it only saves the rebuild (~45 us -> ~1 us).
-# Bounded; the oldest entries go first. Not shared beyond this module.
+# Bounded; the oldest entries go first. Shared with the 6-DOF sensor block (sensors6), whose second
+# generator is parked here too (words of different generators never coincide in practice; a
+# coincidence would only hand back a generator in exactly the requested state).
 _PARKED: dict = {}
 _PARKED_MAX = 256
 
 
-def _take_generator(words) -> np.random.Generator:
-    """A Generator(PCG64) in exactly the state of ``words`` (a float ndarray of 10 words)."""
+def take_generator(words) -> np.random.Generator:
+    """A Generator(PCG64) in exactly the state of ``words`` (a float ndarray of 10 words), for exclusive
+    use by the caller until it hands it back with :func:`park_generator` under its new words."""
     gen = _PARKED.pop(tuple(words.tolist()), None)
     return rng_from_words(words) if gen is None else gen
 
 
-def _park_generator(gen: np.random.Generator, words: tuple) -> None:
+def park_generator(gen: np.random.Generator, words: tuple) -> None:
+    """Keep ``gen`` (whose state is ``words``, a tuple of 10 ints) for the next :func:`take_generator`."""
     while len(_PARKED) >= _PARKED_MAX:
         try:
             _PARKED.pop(next(iter(_PARKED)))
         except (KeyError, RuntimeError, StopIteration):  # another thread changed it meanwhile
             break
     _PARKED[words] = gen
+
+
+def skip_variates(rng: np.random.Generator, n: int) -> None:
+    """Advance ``rng`` exactly as drawing ``n`` doubles would (n >= 0), without drawing them."""
+    if n > 0:
+        bg = rng.bit_generator
+        saved = bg.state
+        bg.advance(n)  # one PCG64 step per double; advance() clears the buffer...
+        advanced = bg.state
+        advanced["has_uint32"], advanced["uinteger"] = saved["has_uint32"], saved["uinteger"]
+        bg.state = advanced  # ...which drawing doubles would have kept, so restore it
 
 
 def sensor_step(state, truth, t: float, cfg: SensorConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -483,15 +503,8 @@ def sensor_step(state, truth, t: float, cfg: SensorConfig) -> tuple[np.ndarray, 
         return new_state, new_state[_I_HELD].copy()
     if k_last + 1 >= _MAX_INDEX:
         raise ValueError(f"sensor_step: t = {t!r} s gives sample index {k_last} beyond 2**53")
-    rng = _take_generator(st[_I_WORDS])
-    skipped = k_last - k_next  # instants passed between two communication points
-    if skipped > 0:
-        bg = rng.bit_generator
-        saved = bg.state
-        bg.advance(skipped * N_CHANNELS)  # one PCG64 step per double; advance() clears the buffer...
-        advanced = bg.state
-        advanced["has_uint32"], advanced["uinteger"] = saved["has_uint32"], saved["uinteger"]
-        bg.state = advanced  # ...which drawing doubles would have kept, so restore it
+    rng = take_generator(st[_I_WORDS])
+    skip_variates(rng, (k_last - k_next) * N_CHANNELS)  # instants passed between two communication points
     # = true_output(truth, cfg) + draw_noise(rng, cfg, 1)[0], the same operations elementwise
     new_state = np.empty(STATE_SIZE)
     tr = np.asarray(truth, dtype=float)
@@ -504,5 +517,5 @@ def sensor_step(state, truth, t: float, cfg: SensorConfig) -> tuple[np.ndarray, 
     new_state[_I_NEXT] = float(k_last + 1)
     words = rng_state_to_words(rng)
     new_state[_I_WORDS] = words
-    _park_generator(rng, words)
+    park_generator(rng, words)
     return new_state, meas.copy()

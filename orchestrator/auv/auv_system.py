@@ -49,7 +49,8 @@ def default_fmu_dir() -> Path:
 
 
 def ensure_fmus(fmu_dir=None, force: bool = False, fmi: int = 2) -> dict:
-    """Build the FMUs for FMI ``fmi`` (2 or 3) if missing or stale; return {name: path}.
+    """Build every FMU folder of fmus/ (the five 3-DOF blocks, the reference FMU, the five 6-DOF blocks)
+    for FMI ``fmi`` (2 or 3) if missing or stale; return {name: path}.
 
     FMI 2.0 builds go into ``fmu_dir`` (default :func:`default_fmu_dir`), FMI 3.0 builds into its
     sub-folder ``fmi3/`` (same file names), so one FMU folder caches both standards."""

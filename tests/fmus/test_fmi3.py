@@ -25,12 +25,14 @@ from fmpy.util import read_csv, read_ref_opt_file
 from fmpy.validation import validate_fmu
 
 from auvcosim.fmus import references as refs
+from auvcosim.fmus import references6 as refs6
 from auvcosim.fmus.build import discover, is_stale, read_build_record
 from auvcosim.fmus.core import Causality, VarType
 from auvcosim.fmus.fmi3 import TIME, TIME_VR, fmi3_layout
 
 FOLDERS = refs.FMU_FOLDERS
-SETS = refs.REFERENCE_SETS
+ALL_FOLDERS = tuple(sorted(f.name for f in discover()))        # 3-DOF, 6-DOF and the reference FMU
+SETS = refs.REFERENCE_SETS + refs6.REFERENCE_SETS6
 
 
 @pytest.fixture(scope="session")
@@ -100,7 +102,7 @@ def test_every_folder_is_built_for_fmi3(built_fmus3):
     assert sorted(built_fmus3) == sorted(f.name for f in discover())
 
 
-@pytest.mark.parametrize("folder", sorted(f.name for f in discover()))
+@pytest.mark.parametrize("folder", ALL_FOLDERS)
 def test_validate_fmu_finds_no_problem(built_fmus3, folder):
     assert validate_fmu(str(built_fmus3[folder])) == []
 
@@ -134,7 +136,7 @@ def test_one_slave_source_serves_both_standards(built_fmus, built_fmus3):
                     b"from pythonfmu3", b"from " + r3["package"].encode() + b".pythonfmu3")
 
 
-@pytest.mark.parametrize("folder", FOLDERS)
+@pytest.mark.parametrize("folder", ALL_FOLDERS)
 def test_model_description_is_fmi3_as_declared(fmu3_dirs, folder):
     d = md(str(fmu3_dirs[folder]))
     decl = refs.load_interface(folder)
