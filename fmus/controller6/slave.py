@@ -1,4 +1,5 @@
-"""6-DOF controller FMU: ASB (28)-(31) and DCAL (32)-(35) through T(eta), adaptive or fixed-parameter.
+"""6-DOF controller FMU: ASB (28)-(31) and DCAL (32)-(35) through T(eta), adaptive or fixed-parameter, and
+the PD baseline tau = g(eta) - T(eta)^T K_D s.
 
 Wraps ``auvcosim.models.control6``. ``position[k]`` selects, per DOF, a position-controlled coordinate
 (row k of J(eta)) or a velocity-controlled one (default: u, v velocity; z, phi, theta, psi position).
@@ -41,7 +42,8 @@ _THETA_LABELS = tuple(f"{n} of the npsauv_6dof set" for n in _STRUCTURE0.names)
 _GAIN_UNITS = ("N.s/m", "N.s/m", "N.s/m", "N.m.s", "N.m.s", "N.m.s")
 
 INTERFACE = (
-    Var("law", _P, _FIXED, VarType.Integer, 0, min=0, max=1, description="0 = ASB (30)-(31), 1 = DCAL (32)-(35)"),
+    Var("law", _P, _FIXED, VarType.Integer, 0, min=0, max=2,
+        description="0 = ASB (30)-(31), 1 = DCAL (32)-(35), 2 = PD baseline tau = g(eta) - T^T K_D s (theta^ unused)"),
     Var("adaptive", _P, _FIXED, VarType.Boolean, True,
         description="true: update theta^ by (31)/(35); false: fixed theta^ = theta0"),
     Var("parameter_set", _P, _FIXED, VarType.Integer, 0, min=0, max=len(SIXDOF_PARAMETER_SETS) - 1,
