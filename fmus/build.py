@@ -20,8 +20,8 @@ every module the FMU executes, except the standard library and numpy/scipy from 
 lives under one private package ``P = fmu_<name>_<hash12>_lib`` in ``resources/``: ``P.core`` (core.py),
 ``P.interface`` (the adapter of the standard built: fmi2.py or fmi3.py -- the one module that differs),
 ``P.pythonfmu`` or ``P.pythonfmu3`` (the runtime part of the package) and ``P.<last name component>`` for
-each embed.
-The slave itself is the top-level module ``fmu_<name>_<hash12>`` (the name pythonfmu's loader imports).
+each embed. The slave is ``P.slave``; the top-level module ``fmu_<name>_<hash12>`` (the name the package's
+loader imports) only imports its class (see :func:`_entry_module`, :func:`_entry_module3`).
 Absolute imports of embedded names are rewritten to the private names in every embedded file (``import
 a.b`` without ``as`` must be written ``from a import b`` or ``import a.b as b``); an import of any other
 ``auvcosim`` module is a :class:`BuildError` (it would silently come from the host). ``<hash12>`` is the
@@ -64,7 +64,7 @@ __all__ = ["BuildError", "FmuConfig", "Standard", "STANDARDS", "BUILD_RECORD", "
            "discover", "read_config", "source_hash", "build_fmu", "read_build_record", "is_stale", "build_all",
            "rewrite_imports"]
 
-FORMAT_VERSION = 1                    # bump when the layout of a built FMU changes
+FORMAT_VERSION = 2                    # bump when the layout of a built FMU changes
 FMUS_ROOT = Path(__file__).resolve().parent
 _HERE = Path(__file__).resolve().parent
 _RESERVED = {"interface", "core", "pythonfmu", "pythonfmu3"}
@@ -354,10 +354,8 @@ def _module_names(cfg: FmuConfig, digest: str) -> tuple[str, str]:
     return slave_module, slave_module + "_lib"
 
 
-def _stage(cfg: FmuConfig, src: _Sources, stage: Path, slave_module: str, package: str, std: Standard,
-           class_name: str | None = None) -> None:
-    """Write the FMU's Python code into ``stage``. ``class_name`` (FMI 3): the slave class, for the line
-    pythonfmu3 needs to find it (see :func:`_fmi3_entry_line`)."""
+def _stage(cfg: FmuConfig, src: _Sources, stage: Path, slave_module: str, package: str, std: Standard) -> None:
+    """Write the FMU's private package into ``stage`` (the entry module is written by :func:`build_fmu`)."""
     mapping = {std.package: f"{package}.{std.package}", "auvcosim.fmus.interface": f"{package}.interface",
                f"auvcosim.fmus.{std.adapter[:-3]}": f"{package}.interface",
                "auvcosim.fmus.core": f"{package}.core"}
@@ -384,27 +382,47 @@ def _stage(cfg: FmuConfig, src: _Sources, stage: Path, slave_module: str, packag
         dest.parent.mkdir(parents=True, exist_ok=True)
         dest.write_text(text, "utf-8")
     try:
-        text = rewrite_imports(src.slave.read_text("utf-8"), mapping, "slave.py")
-        if class_name is not None:
-            text += _fmi3_entry_line(class_name, package)
-        (stage / f"{slave_module}.py").write_text(text, "utf-8")
+        (pkg / "slave.py").write_text(rewrite_imports(src.slave.read_text("utf-8"), mapping, "slave.py"), "utf-8")
     except BuildError as exc:
         problems.extend(exc.problems)
     if problems:
         raise BuildError(problems, cfg.folder)
 
 
-def _fmi3_entry_line(class_name: str, package: str) -> str:
-    """Source appended to an FMI 3 slave module. pythonfmu3 finds the slave class -- in its builder and
-    again in the FMU's C wrapper at every instantiation -- by the first line matching
-    ``class X(... Fmi3Slave ...):`` in the module file; a slave deriving from ``InterfaceSlave`` has no
-    such line. This one names the same class again (a subclass adding nothing), so the slave's own
-    source stays as written, line numbers included."""
-    return (f"\n\n# pythonfmu3 finds the slave class by the first class statement naming Fmi3Slave as a base "
-            f"(added by auvcosim.fmus.build)\n"
-            f"from {package}.pythonfmu3 import Fmi3Slave  # noqa: E402\n\n\n"
-            f"class {class_name}({class_name}, Fmi3Slave):  # noqa: F811\n"
-            f"    __doc__ = {class_name}.__doc__\n")
+def _entry_module(name: str, package: str, class_name: str) -> str:
+    """Source of the FMU's top-level module, the one pythonfmu 0.7.0 loads: an import of the slave class.
+
+    pythonfmu's wrapper, at every fmi2Instantiate, imports this module, then compiles its file from source
+    (not from the bytecode cache) and runs it once more, in the module's namespace with fresh locals, to
+    find the class; it keeps the class of that run alive for good (a list of the class's MRO is never
+    released) and releases one reference to the module's namespace that it never took. With the slave's
+    own source here each instantiation compiled it again (0.7-1.1 ms), rebuilt its interface table and
+    leaked that class with its table; with this module (the slave lives in ``P.slave``, imported once per
+    process) it finds the same class every time, and the last line holds one more reference to the
+    namespace per run, so the released ones never free it."""
+    return (f'"""Entry module of FMU {name!r}: the slave class lives in {package}.slave.\n\n'
+            f"pythonfmu runs this file again at every instantiation (see auvcosim.fmus.build._entry_module).\n"
+            f'"""\n'
+            f"from {package}.slave import {class_name}  # noqa: F401\n\n"
+            f"# each run holds one reference to this namespace: pythonfmu 0.7.0 releases one it never took\n"
+            f'globals().setdefault("_held_by_runs", []).append(globals())\n')
+
+
+def _entry_module3(name: str, package: str, class_name: str) -> str:
+    """Source of an FMI 3.0 FMU's top-level module, the one pythonfmu3 loads.
+
+    pythonfmu3 imports it once per process (cached), and finds the slave class -- in its builder and again
+    in the FMU's C wrapper at every instantiation -- by the first line of this file matching
+    ``class X(... Fmi3Slave ...):``; a slave deriving from ``InterfaceSlave`` has no such line. So the
+    class is named here once more, a subclass adding nothing, and ``slave.py`` stays as written."""
+    return (f'"""Entry module of FMU {name!r} (FMI 3.0): the slave class lives in {package}.slave.\n\n'
+            f"pythonfmu3 finds the class by a class statement naming Fmi3Slave (see "
+            f"auvcosim.fmus.build._entry_module3).\n"
+            f'"""\n'
+            f"from {package}.pythonfmu3 import Fmi3Slave\n"
+            f"from {package}.slave import {class_name} as _Slave\n\n\n"
+            f"class {class_name}(_Slave, Fmi3Slave):\n"
+            f"    __doc__ = _Slave.__doc__\n")
 
 
 @contextlib.contextmanager
@@ -490,10 +508,12 @@ def build_fmu(folder: Path, out_dir: Path, embed: Sequence[str] | None = None, f
             (doc_dir / rel).write_bytes(p.read_bytes())
         with _staged_import(stage, slave_module, package, std):
             try:
-                module = importlib.import_module(slave_module)
+                module = importlib.import_module(f"{package}.slave")
             except Exception as exc:
                 raise BuildError(f"importing slave.py failed: {type(exc).__name__}: {exc}", cfg.folder) from exc
             cls = _slave_class(module, cfg.folder, std)
+            entry = _entry_module if std.fmi == 2 else _entry_module3
+            (stage / f"{slave_module}.py").write_text(entry(cfg.name, package, cls.__name__), "utf-8")
             variables = tuple(_host_var(v) for v in cls.INTERFACE)
             model_identifier = getattr(cls, "MODEL_NAME", cls.__name__)
             if std.fmi == 2:
@@ -501,7 +521,6 @@ def build_fmu(folder: Path, out_dir: Path, embed: Sequence[str] | None = None, f
                                            project_files=[stage / package],
                                            documentation_folder=doc_dir if src.docs else None)
             else:
-                _stage(cfg, src, stage, slave_module, package, std, class_name=cls.__name__)
                 raw = Fmu3Builder.build_FMU(stage / f"{slave_module}.py", dest=raw_dir,
                                             project_files=[stage / package],
                                             documentation_folder=doc_dir if src.docs else None)

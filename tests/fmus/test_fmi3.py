@@ -119,15 +119,17 @@ def test_rebuild_in_another_process_is_byte_identical(built_fmus3, tmp_path):
 
 
 def test_one_slave_source_serves_both_standards(built_fmus, built_fmus3):
-    """The FMI 3 slave module is the FMI 2 one (private names aside) plus pythonfmu3's class line;
-    only the staged ``interface`` module differs: fmi2.py vs fmi3.py."""
+    """The FMI 3 FMU's slave module is the FMI 2 one (private names aside); only the staged ``interface``
+    module (fmi2.py vs fmi3.py) and the entry module (pythonfmu3's class statement) differ."""
     for folder in FOLDERS:
         r2, r3 = read_build_record(built_fmus[folder]), read_build_record(built_fmus3[folder])
         assert r3["fmi"] == 3 and "fmi" not in r2 and r2["guid"] != r3["guid"]
         with zipfile.ZipFile(built_fmus[folder]) as z2, zipfile.ZipFile(built_fmus3[folder]) as z3:
-            s2 = z2.read(f"resources/{r2['slave_module']}.py").decode().replace(r2["package"], "P")
-            s3 = z3.read(f"resources/{r3['slave_module']}.py").decode().replace(r3["package"], "P")
-            assert s3.startswith(s2) and "Fmi3Slave):" in s3[len(s2):]
+            s2 = z2.read(f"resources/{r2['package']}/slave.py").decode().replace(r2["package"], "P")
+            s3 = z3.read(f"resources/{r3['package']}/slave.py").decode().replace(r3["package"], "P")
+            assert s3 == s2
+            entry = z3.read(f"resources/{r3['slave_module']}.py").decode()
+            assert f"class {r3['model_identifier']}(_Slave, Fmi3Slave):" in entry or "(_Slave, Fmi3Slave):" in entry
             core2 = z2.read(f"resources/{r2['package']}/core.py")
             assert core2 == z3.read(f"resources/{r3['package']}/core.py")
             assert z3.read(f"resources/{r3['package']}/interface.py") == \
