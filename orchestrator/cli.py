@@ -1,9 +1,9 @@
 """Command line entry point ``auv-cosim`` (a stable contract: other tools call it).
 
-- ``auv-cosim build-fmus [--out DIR] [--force] [--source DIR] [--scenario FILE]`` -- build every FMU of
-  fmus/ (or your FMU folder) into DIR (missing/stale only); with a scenario, the five 3-DOF FMUs with
-  its parameters as their start values
-- ``auv-cosim export-ssp [SCENARIO] OUT.ssp`` -- the AUV system as an SSP 1.0 archive
+- ``auv-cosim build-fmus [--fmi 2|3] [--out DIR] [--force] [--source DIR] [--scenario FILE]`` -- build every
+  FMU of fmus/ (or your FMU folder) into DIR (missing/stale only), FMI 2.0 (default) or 3.0; with a scenario,
+  the five 3-DOF FMUs with its parameters as their start values
+- ``auv-cosim export-ssp [SCENARIO] OUT.ssp [--fmi 2|3]`` -- the AUV system as an SSP 1.0 archive
 - ``auv-cosim export-fmu [SCENARIO] OUT.fmu [--fmi 2|3] [--algorithm ...]`` -- the closed loop as one FMU
 - ``auv-cosim interop [SCENARIO] [--out DIR] [--duration S]`` -- the scenario in every importer installed
 - ``auv-cosim run [SCENARIO] [--algorithm gauss-seidel|jacobi] [--out DIR]`` -- co-simulate through
@@ -172,10 +172,10 @@ def _cmd_build(args) -> int:
         try:   # one FMU folder (it has a slave.py), or every FMU folder under it
             if (src / "slave.py").is_file():
                 paths = [out / f"{src.resolve().name}.fmu"]
-                if args.force or is_stale(src, paths[0]):
-                    build_fmu(src, out)
+                if args.force or is_stale(src, paths[0], fmi=args.fmi):
+                    build_fmu(src, out, fmi=args.fmi)
             else:
-                paths = build_all(out, src, force=args.force)
+                paths = build_all(out, src, force=args.force, fmi=args.fmi)
         except BuildError as exc:
             print(f"auv-cosim build-fmus: {exc}", file=sys.stderr)
             return 2
@@ -185,7 +185,10 @@ def _cmd_build(args) -> int:
         for path in paths:
             print(f"{path.stem}: {path}")
         return 0
-    paths = ensure_fmus(out, force=args.force)
+    if args.out and args.fmi == 3:   # an explicit folder holds exactly what was asked for
+        paths = {p.stem: p for p in build_all(args.out, force=args.force, fmi=3)}
+    else:
+        paths = ensure_fmus(out, force=args.force, fmi=args.fmi)
     if args.force:   # same content, same cache entry: a damaged extraction must not outlive a rebuild
         removed = extraction.forget(paths.values())
         if removed:
@@ -216,7 +219,7 @@ def _cmd_cache(args) -> int:
 def _cmd_export(args) -> int:
     sc = _load(args)
     check_target(args.out, "file", option="OUT.ssp")
-    fmus = ensure_fmus(args.fmu_dir)
+    fmus = ensure_fmus(args.fmu_dir, fmi=args.fmi)
     system = scenario_system(sc, fmus)
     exp = scenario_experiment(sc, system)
     path = publish_file(args.out, lambda tmp: export_ssp(system, exp, tmp, name=sc.name), option="OUT.ssp")
@@ -262,7 +265,7 @@ def _cmd_run(args) -> int:
     try:
         with stop_on_signals():   # SIGINT / SIGTERM: the run stops at its next step and keeps its rows
             out = run_scenario(sc, args.out, args.fmu_dir, progress=progress, step_timeout=args.step_timeout,
-                               **extra)
+                               fmi=args.fmi, **extra)
     finally:
         close()
     res = out.result
@@ -386,12 +389,15 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--json", metavar="FILE", help="also write the indices to FILE as JSON")
     m.set_defaults(func=_cmd_mission)
 
-    b = sub.add_parser("build-fmus", help="build every FMU of fmus/ (only missing or stale ones)",
-                       description="Build plant, sensors, observer, guidance and controller FMUs with pythonfmu "
+    b = sub.add_parser("build-fmus", help="build every FMU of fmus/, FMI 2.0 or 3.0 (only missing or stale ones)",
+                       description="Build plant, sensors, observer, guidance and controller FMUs with pythonfmu (FMI 2.0) or pythonfmu3 (FMI 3.0) "
                                    "and normalise them (validated, reproducible). Missing or stale FMUs only, "
                                    "unless --force.")
     b.add_argument("--out", metavar="DIR", help="output folder (default: $AUVCOSIM_FMU_DIR or ~/.cache/auv-cosim/fmus)")
     b.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    b.add_argument("--fmi", type=int, choices=(2, 3), default=2,
+                   help="FMI version: 2 (pythonfmu, the default) or 3 (pythonfmu3; default folder: the fmi3/ "
+                        "sub-folder of the FMU folder)")
     b.add_argument("--source", metavar="DIR", help="build the FMU folder DIR (a folder with a slave.py), or every "
                    "FMU folder under DIR, instead of the project's five (see docs/your-controller.md)")
     b.add_argument("--scenario", metavar="FILE", help="build the FMUs with this scenario's parameters as their start "
@@ -447,6 +453,8 @@ def build_parser() -> argparse.ArgumentParser:
                            help="pace steps to the wall clock (FACTOR x real time, default 1) and report deadline "
                                 "misses and step-time jitter")
         s.add_argument("--fmu-dir", metavar="DIR", help="where the FMUs are built (default as for build-fmus)")
+        s.add_argument("--fmi", type=int, choices=(2, 3), default=2,
+                       help="run the FMI 2.0 (default) or the FMI 3.0 builds of the FMUs")
         s.set_defaults(func=func)
 
     r = sub.add_parser("reproduce", help="reproduce the paper's Tables 1-2 and figures through the FMUs",

@@ -8,3 +8,12 @@ def built_fmus(tmp_path_factory):
     from auvcosim.orchestrator.auv.auv_system import ensure_fmus
 
     return ensure_fmus(tmp_path_factory.mktemp("fmus"))
+
+
+@pytest.fixture(scope="session")
+def built_fmus3(tmp_path_factory):
+    """{name: path} of the FMI 3.0 builds of every FMU folder, freshly built for this session, in the
+    ``fmi3/`` sub-folder of an FMU folder (``run_scenario(..., fmu_dir=path.parent.parent, fmi=3)``)."""
+    from auvcosim.fmus.build import build_all
+
+    return {p.stem: p for p in build_all(tmp_path_factory.mktemp("fmus3") / "fmi3", fmi=3)}

@@ -52,9 +52,12 @@ def default_fmu_dir() -> Path:
     return Path(base) / "auv-cosim" / "fmus"
 
 
-def ensure_fmus(fmu_dir=None, force: bool = False) -> dict:
+def ensure_fmus(fmu_dir=None, force: bool = False, fmi: int = 2) -> dict:
     """Build every FMU folder of fmus/ (the five 3-DOF blocks, the reference FMU, the five 6-DOF blocks)
-    into ``fmu_dir`` if missing or stale; return {name: path}."""
+    for FMI ``fmi`` (2 or 3) if missing or stale; return {name: path}.
+
+    FMI 2.0 builds go into ``fmu_dir`` (default :func:`default_fmu_dir`), FMI 3.0 builds into its
+    sub-folder ``fmi3/`` (same file names), so one FMU folder caches both standards."""
     # Deliberately lazy: pythonfmu's builder stays out of processes that only run FMUs (pool workers,
     # watchdog and endurance children): with it loaded, the endurance test's child aborted at exit (glibc:
     # "corrupted double-linked list") after 1000 instantiate/free cycles.
@@ -67,7 +70,7 @@ def ensure_fmus(fmu_dir=None, force: bool = False) -> dict:
             [f"{fmu_dir / name}.fmu was built for scenario {sc!r} (build-fmus --scenario); the default FMUs "
              "would replace it: use another folder (--fmu-dir), or build-fmus --force to replace it"
              for name, sc in sorted(scenario_built.items())], "FMU folder")
-    paths = build_all(fmu_dir, force=force)
+    paths = build_all(fmu_dir if fmi == 2 else fmu_dir / "fmi3", force=force, fmi=fmi)
     return {p.stem: p for p in paths}
 
 

@@ -105,7 +105,7 @@ def csv_bytes_estimate(exp: Experiment) -> int:
 
 
 def run_scenario(sc: Scenario, out_dir=None, fmu_dir=None, progress=None, plots: bool = True,
-                 step_timeout: float | None = None, **experiment) -> RunOutput:
+                 step_timeout: float | None = None, fmi: int = 2, **experiment) -> RunOutput:
     """Run ``sc``; when ``out_dir`` is given write results.csv, indices.json and the plots there.
 
     With ``step_timeout`` (s) the FMUs run in a watched child process that is killed when one FMI
@@ -120,11 +120,11 @@ def run_scenario(sc: Scenario, out_dir=None, fmu_dir=None, progress=None, plots:
     as they were.
     """
     if out_dir is None:
-        system = scenario_system(sc, ensure_fmus(fmu_dir))
+        system = scenario_system(sc, ensure_fmus(fmu_dir, fmi=fmi))
         res = _simulate(system, scenario_experiment(sc, system, **experiment), progress, step_timeout)
         return RunOutput(res, signals_and_indices(res)[1], [])
     with OutputDir(out_dir, need_bytes=csv_bytes_estimate(scenario_experiment(sc, **experiment))) as out:
-        system = scenario_system(sc, ensure_fmus(fmu_dir))
+        system = scenario_system(sc, ensure_fmus(fmu_dir, fmi=fmi))
         exp = scenario_experiment(sc, system, **experiment)
         res = _simulate(system, exp, progress, step_timeout)
         sig, indices = signals_and_indices(res)

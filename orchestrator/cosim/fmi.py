@@ -37,6 +37,7 @@ class Instance:
     instantiated: bool = False
     failed: bool = False
     fatal: bool = False
+    fmi: int = 2                 # major FMI version (standards.fmi_version)
 
 
 @functools.lru_cache(maxsize=None)

@@ -12,7 +12,7 @@ import importlib.util
 import zipfile
 from pathlib import Path
 
-from fmpy import platform, sharedLibraryExtension
+from fmpy import platform, platform_tuple, sharedLibraryExtension
 from lxml import etree
 
 from .errors import ConfigurationError
@@ -20,12 +20,13 @@ from .interface import read_interface
 from .system import coerce_value
 
 #: FMI versions the master steps
-SUPPORTED_FMI_VERSIONS = ("2.0",)
+SUPPORTED_FMI_VERSIONS = ("2.0", "3.0")
 
 
-def binary_path(unzip_dir, model_identifier: str) -> Path:
-    """Where fmpy looks for the FMU's shared library on this platform."""
-    return Path(unzip_dir, "binaries", platform, model_identifier + sharedLibraryExtension)
+def binary_path(unzip_dir, model_identifier: str, fmi_version: str = "2.0") -> Path:
+    """Where fmpy looks for the FMU's shared library on this platform (FMI 3.0: the platform tuple)."""
+    folder = platform_tuple if str(fmi_version).startswith("3") else platform
+    return Path(unzip_dir, "binaries", folder, model_identifier + sharedLibraryExtension)
 
 
 def _fmi_version(fmu, unzip_dir) -> str | None:
@@ -69,11 +70,11 @@ def read_checked_interface(name: str, fmu, unzip_dir=None):
     if md.coSimulation is None:
         return None, [f"{where} does not support co-simulation"]
     if unzip_dir is not None:
-        lib = binary_path(unzip_dir, md.coSimulation.modelIdentifier)
+        lib = binary_path(unzip_dir, md.coSimulation.modelIdentifier, version)
         if not lib.is_file():
             folder = Path(unzip_dir, "binaries")
             have = sorted(p.name for p in folder.iterdir()) if folder.is_dir() else []
-            return None, [f"{where} has no binary for this platform ({platform}: binaries/{platform}/{lib.name}); "
+            return None, [f"{where} has no binary for this platform ({lib.parent.name}: binaries/{lib.parent.name}/{lib.name}); "
                           f"it has {', '.join(have) if have else 'no binaries'}"]
     if unzip_dir is not None:
         problem = _python_problem(unzip_dir)

@@ -8,6 +8,7 @@ from typing import Mapping
 
 from fmpy import read_model_description
 
+from . import standards
 from .errors import ConfigurationError
 from .system import System
 
@@ -20,7 +21,8 @@ def read_interface(fmu_path, unzip_dir=None):
 
     Parsed once per process and file version: the result is kept under the path, size and
     modification time of the file read (``modelDescription.xml`` of a folder, or the archive), so a
-    rebuilt FMU is read again. Callers must treat both as read-only (the master does)."""
+    rebuilt FMU is read again. Callers must treat both as read-only (the master does). The variables
+    of an FMI 3.0 FMU carry the FMI 2.0 type names (``standards.read_types_as_fmi2``)."""
     src = Path(unzip_dir or fmu_path)
     probe = src / "modelDescription.xml" if src.is_dir() else src
     try:
@@ -32,6 +34,8 @@ def read_interface(fmu_path, unzip_dir=None):
     if hit is not None:
         return hit
     md = read_model_description(str(src), validate=False)
+    if standards.fmi_version(md) == 3:
+        standards.read_types_as_fmi2(md)
     out = (md, {v.name: v for v in md.modelVariables})
     if key is not None:
         with _INTERFACES_LOCK:

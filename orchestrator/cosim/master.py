@@ -1,4 +1,4 @@
-"""A generic FMI 2.0 co-simulation master on fmpy's ``FMU2Slave``.
+"""A generic FMI 2.0 / FMI 3.0 co-simulation master on fmpy's ``FMU2Slave`` and ``FMU3Slave``.
 
 It knows nothing about AUVs: it loads any co-simulation FMUs, connects outputs to inputs, and
 steps them at a fixed communication step h with an integer step counter (t_k = t0 + k h).
@@ -47,6 +47,7 @@ from typing import Callable
 
 import numpy as np
 
+from . import standards
 from .archive import safe_extract
 from .errors import ConfigurationError, DivergenceError, FMUCallError, Interrupted, SimulationError
 from .extraction import CACHE_MAX_AGE_S, EXTRACTED, reuse_extractions, reusing_extractions
@@ -118,8 +119,9 @@ class CoSimulation:
             except ConfigurationError as exc:
                 problems += [f"component {c.name!r}: {p}" for p in exc.problems]
                 continue
-            insts[c.name] = Instance(c, md, str(unzip), variables, kept=root is None)
+            insts[c.name] = Instance(c, md, str(unzip), variables, kept=root is None, fmi=standards.fmi_version(md))
             interfaces[c.name] = variables
+        problems += standards.unsupported_types(self.system, interfaces)
         problems += check_system(self.system, interfaces)
         if problems:
             raise ConfigurationError(problems, "system")
@@ -310,32 +312,37 @@ class _Run:
                          for name, i in insts.items()}
 
     def get(self, name, typ, vrs, t):
-        s = self.insts[name].slave
-        fn = {REAL: s.getReal, INTEGER: s.getInteger, BOOLEAN: s.getBoolean, STRING: s.getString}[typ]
-        return self.callers[name](f"fmi2Get{typ}", t, fn, vrs)
+        inst = self.insts[name]
+        fn = getattr(inst.slave, standards.method_name(inst.fmi, "Get", typ))
+        return self.callers[name](standards.function_name(inst.fmi, "Get", typ), t, fn, vrs)
 
     def set(self, name, typ, vrs, vals, t):
-        s = self.insts[name].slave
-        fn = {REAL: s.setReal, INTEGER: s.setInteger, BOOLEAN: s.setBoolean, STRING: s.setString}[typ]
-        self.callers[name](f"fmi2Set{typ}", t, fn, vrs, vals)
+        inst = self.insts[name]
+        fn = getattr(inst.slave, standards.method_name(inst.fmi, "Set", typ))
+        self.callers[name](standards.function_name(inst.fmi, "Set", typ), t, fn, vrs, vals)
 
     def instantiate(self, order, on_slave) -> None:
-        FMU2Slave = slave_class()
+        classes = {2: slave_class(), 3: standards.slave_class()}
         t = float(self.exp.start_time)
         for name in order:
             inst = self.insts[name]
             md = inst.md
-            inst.slave = FMU2Slave(guid=md.guid, unzipDirectory=inst.unzip_dir,
-                                   modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+            inst.slave = classes[inst.fmi](guid=md.guid, unzipDirectory=inst.unzip_dir,
+                                           modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
             if inst.kept:
                 keep_loaded(inst.slave)
             if on_slave is not None:
                 on_slave(inst.slave)
-            inst.callbacks = make_callbacks(inst, self.router)
             path_before = set(sys.path)
             try:
-                self.callers[name]("fmi2Instantiate", t, inst.slave.instantiate, False, inst.callbacks,
-                                   self.exp.logging_on)
+                if inst.fmi == 2:
+                    inst.callbacks = make_callbacks(inst, self.router)
+                    self.callers[name]("fmi2Instantiate", t, inst.slave.instantiate, False, inst.callbacks,
+                                       self.exp.logging_on)
+                else:
+                    inst.callbacks = standards.make_fmi3_logger(inst.log, name, self.router["*"])
+                    self.callers[name]("fmi3InstantiateCoSimulation", t, standards.instantiate, inst.slave,
+                                       inst.callbacks, self.exp.logging_on)
             finally:
                 fmu_paths_last([p for p in sys.path if p not in path_before])
             inst.instantiated = True
@@ -346,7 +353,8 @@ class _Run:
         exp, t = self.exp, float(self.exp.start_time)
         for name in order:
             inst = self.insts[name]
-            self.callers[name]("fmi2SetupExperiment", t, inst.slave.setupExperiment, None, t, exp.stop_time)
+            if inst.fmi == 2:   # (FMI 3.0: the start and stop time go to fmi3EnterInitializationMode)
+                self.callers[name]("fmi2SetupExperiment", t, inst.slave.setupExperiment, None, t, exp.stop_time)
             by_type = defaultdict(lambda: ([], []))
             for pname, pval in inst.component.parameters.items():
                 v = inst.variables[pname]
@@ -355,12 +363,17 @@ class _Run:
                 vals.append(checked_value(name, v, pval))
             for typ, (vrs, vals) in by_type.items():
                 self.set(name, typ, vrs, vals, t)
-            self.callers[name]("fmi2EnterInitializationMode", t, inst.slave.enterInitializationMode)
+            if inst.fmi == 2:
+                self.callers[name]("fmi2EnterInitializationMode", t, inst.slave.enterInitializationMode)
+            else:
+                self.callers[name]("fmi3EnterInitializationMode", t, standards.enter_initialization_mode,
+                                   inst.slave, t, exp.stop_time)
         zero = exp.initial_inputs is InitialInputs.ZERO
         for name in order:
             if not zero:
                 self.apply_inputs(name, t)
-            self.callers[name]("fmi2ExitInitializationMode", t, self.insts[name].slave.exitInitializationMode)
+            self.callers[name](f"fmi{self.insts[name].fmi}ExitInitializationMode", t,
+                               self.insts[name].slave.exitInitializationMode)
             self.refresh_outputs(name, t)
         if zero:   # the first step sees 0 on every connected input (the outputs read stay recorded)
             for key in self.latest:

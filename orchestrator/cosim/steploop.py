@@ -15,6 +15,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from . import standards
 from .errors import DivergenceError, FMUCallError, Interrupted, SimulationError
 from .interrupt import STOP
 from .system import BOOLEAN, INTEGER, REAL, STRING, Experiment
@@ -142,8 +143,10 @@ class StepLoop:
                 off = slot[(name, typ, vrs[0])]
                 ptr = (self._CTYPE[typ] * len(vrs)).from_address(self.buf[typ].ctypes.data
                                                                  + off * self.buf[typ].itemsize)
-                label = f"fmi2Get{typ}"
-                gets.append(GetCall(fn=self._fn(slave, label, name), vrs=(ctypes.c_uint * len(vrs))(*vrs),
+                fmi = insts[name].fmi
+                label = standards.function_name(fmi, "Get", typ)
+                fn = standards.raw_call(fmi, "Get", typ, self._fn(slave, label, name), len(vrs))
+                gets.append(GetCall(fn=fn, vrs=(ctypes.c_uint * len(vrs))(*vrs),
                                     n=len(vrs), ptr=ptr, function=label, typ=typ, first=off,
                                     needed=needed[name][typ]))
             self.gets[name] = gets
@@ -164,8 +167,10 @@ class StepLoop:
                     continue
                 stage = np.zeros(len(dst_vrs), dtype=self._DTYPE[typ])
                 ptr = (self._CTYPE[typ] * len(dst_vrs)).from_address(stage.ctypes.data)
-                label = f"fmi2Set{typ}"
-                sets.append(SetCall(fn=self._fn(slave, label, name), vrs=(ctypes.c_uint * len(dst_vrs))(*dst_vrs),
+                fmi = insts[name].fmi
+                label = standards.function_name(fmi, "Set", typ)
+                fn = standards.raw_call(fmi, "Set", typ, self._fn(slave, label, name), len(dst_vrs))
+                sets.append(SetCall(fn=fn, vrs=(ctypes.c_uint * len(dst_vrs))(*dst_vrs),
                                     n=len(dst_vrs), ptr=ptr, stage=stage, sources=np.array(src_slots, dtype=np.intp),
                                     buffer=self.buf[typ], function=label))
             self.sets[name] = sets
@@ -184,7 +189,9 @@ class StepLoop:
                                   dtype=np.intp)
         self.all_real = len(self.real_cols) == len(record)
         self.bounds = [(c, float(exp.bounds[rv])) for c, rv in enumerate(record) if rv in exp.bounds]  # few: Python
-        self.do_steps = {name: self._fn(insts[name].slave, "fmi2DoStep", name) for name in order}
+        self.do_steps = {name: standards.raw_do_step(insts[name].fmi, self._fn(insts[name].slave,
+                                                                                 f"fmi{insts[name].fmi}DoStep", name))
+                         for name in order}
 
     def _fn(self, slave, function, name):
         fn = slave._functions[function]
@@ -232,7 +239,7 @@ class StepLoop:
 
         def advance(name, comp, step, t):
             nonlocal function
-            function = "fmi2DoStep"
+            function = "fmi2DoStep"       # (an FMI 3.0 FMU's name is put in by _error / _step_label)
             status = step(comp, t, h, 1)
             if status:
                 if status > 1:
@@ -314,13 +321,17 @@ class StepLoop:
                 raise
             inst = insts[cur]
             inst.failed = True   # ctypes errors and the like, as _Caller reports them
-            raise FMUCallError(cur, function, 3, self.t, callers[cur]._lines(mark),
+            raise FMUCallError(cur, self._step_label(cur, function), 3, self.t, callers[cur]._lines(mark),
                                detail=f"{type(exc).__name__}: {exc}") from None
         finally:
             self.loop_time = perf() - wall_start
         return self.k_done
 
+    def _step_label(self, name, function):
+        return f"fmi{self.insts[name].fmi}DoStep" if function == "fmi2DoStep" else function
+
     def _error(self, name, function, status, t, callers, mark):
+        function = self._step_label(name, function)
         inst = self.insts[name]
         inst.failed = status >= 3
         inst.fatal = status >= 4
@@ -343,14 +354,16 @@ class StepLoop:
             return
         vals = [self.string_latest[c.start] for c in conns]
         vrs = [self.insts[name].variables[c.end[1]].valueReference for c in conns]
-        callers[name]("fmi2SetString", t, self.insts[name].slave.setString, vrs, vals)
+        callers[name](standards.function_name(self.insts[name].fmi, "Set", STRING), t,
+                      self.insts[name].slave.setString, vrs, vals)
 
     def _strings_out(self, name, t, callers):
         conns = [c for c in self.string_links if c.start[0] == name]
         if not conns:
             return
         vrs = [self.insts[name].variables[c.start[1]].valueReference for c in conns]
-        vals = callers[name]("fmi2GetString", t, self.insts[name].slave.getString, vrs)
+        vals = callers[name](standards.function_name(self.insts[name].fmi, "Get", STRING), t,
+                             self.insts[name].slave.getString, vrs)
         for c, v in zip(conns, vals):
             self.string_latest[c.start] = v
 
@@ -361,7 +374,7 @@ class StepLoop:
         fmus = {}
         fmi_total = 0.0
         for (name, function), (secs, calls) in self.timing.items():
-            kind = "doStep" if function == "fmi2DoStep" else ("get" if "Get" in function else "set")
+            kind = "doStep" if function.endswith("DoStep") else ("get" if "Get" in function else "set")
             d = fmus.setdefault(name, {"doStep": 0.0, "get": 0.0, "set": 0.0, "calls": 0,
                                        "n_doStep": 0, "n_get": 0, "n_set": 0})
             d[kind] += secs / steps

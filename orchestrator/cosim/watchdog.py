@@ -44,8 +44,10 @@ from typing import Callable
 
 import numpy as np
 from fmpy.fmi2 import FMU2Slave
+from fmpy.fmi3 import FMU3Slave
 
 from . import errors as _errors
+from . import standards
 from .errors import ConfigurationError, CosimError, Interrupted, SimulationError, StepTimeoutError
 from .fmi import wrap_functions
 from .fmu_paths import safe_temp_root
@@ -61,11 +63,14 @@ _PHASE_LOADING, _PHASE_STEPPING = 0.0, 1.0
 
 
 def _fmi_names() -> tuple:
-    """The fmi2 functions of fmpy's FMU2Slave, in a fixed order (the code written to the shared array)."""
-    return tuple(sorted(n for n in dir(FMU2Slave) if n.startswith("fmi2")))
+    """The fmi2/fmi3 functions of fmpy's FMU2Slave/FMU3Slave, in a fixed order (the code written to the
+    shared array)."""
+    return tuple(sorted({n for cls, prefix in ((FMU2Slave, "fmi2"), (FMU3Slave, "fmi3"))
+                         for n in dir(cls) if n.startswith(prefix)}))
 
 
 _FMI_NAMES = _fmi_names()
+_DO_STEPS = ("fmi2DoStep", "fmi3DoStep")
 
 
 @dataclass(frozen=True)
@@ -161,8 +166,8 @@ def _child_main(conn, shared, system: System, exp: Experiment, workdir: str) -> 
             self.argnames = getattr(fn, "argnames", None)
 
         def __call__(self, *args):
-            if self.name == "fmi2DoStep":
-                shared[_TIME] = float(args[1])       # (component, currentCommunicationPoint, h, noSetPrior)
+            if self.name in _DO_STEPS:
+                shared[_TIME] = float(args[1])       # (component, currentCommunicationPoint, h, ...)
                 if first_step[0]:
                     first_step[0] = False
                     send_row(0)                      # the master recorded row 0 just before the first doStep
@@ -184,7 +189,7 @@ def _child_main(conn, shared, system: System, exp: Experiment, workdir: str) -> 
     try:
         names, plan = _record_plan(system, exp)
         conn.send(("names", names))
-        getters = {"Real": "getReal", "Integer": "getInteger", "Boolean": "getBoolean"}
+        getters = ("Real", "Integer", "Boolean")
 
         def send_row(k: int) -> None:
             if plan is None:
@@ -192,7 +197,9 @@ def _child_main(conn, shared, system: System, exp: Experiment, workdir: str) -> 
             row = [math.nan] * len(names)
             for inst, typ, vrs, cols in plan:
                 if typ in getters:
-                    for col, val in zip(cols, getattr(slaves[inst], getters[typ])(vrs)):
+                    slave = slaves[inst]
+                    getter = standards.method_name(3 if isinstance(slave, FMU3Slave) else 2, "Get", typ)
+                    for col, val in zip(cols, getattr(slave, getter)(vrs)):
                         row[col] = float(val)
             conn.send(("row", k, row))
 
