@@ -32,7 +32,7 @@ from auvcosim.models.regressor6 import RegressorStructure
 from auvcosim.models.sixdof import sixdof_nu_dot, sixdof_rhs
 
 from .interface import Causality, VarType
-from .references import FMUS_ROOT, ReferenceExperiment, Table, load_interface, opt_text, waypoint_track
+from .references import FMUS_ROOT, ReferenceExperiment, ReferenceSet, Table, load_interface, opt_text, waypoint_track
 
 FMU6_FOLDERS = ("plant6", "sensors6", "observer6", "guidance6", "controller6")
 MODEL_IDENTIFIERS6 = {"plant6": "AuvPlant6", "sensors6": "AuvSensors6", "observer6": "AuvObserver6",
@@ -48,40 +48,17 @@ _DESIRED = tuple(f"{v}_{k}" for v in ("pos_d", "rate_d", "acc_d") for k in _DOF)
 
 
 @dataclass(frozen=True)
-class ReferenceSet6:
-    """One reference result of a 6-DOF FMU (as :class:`.references.ReferenceSet`)."""
-
-    folder: str
-    variant: str = ""
-    start_values: tuple = ()
-    description: str = "default parameters"
+class ReferenceSet6(ReferenceSet):
+    """One reference result of a 6-DOF FMU: :class:`.references.ReferenceSet` with the 6-DOF FMUs'
+    model identifiers and experiments."""
 
     @property
     def model(self) -> str:
         return MODEL_IDENTIFIERS6[self.folder]
 
     @property
-    def name(self) -> str:
-        return self.model + (f"_{self.variant}" if self.variant else "")
-
-    @property
-    def in_file(self) -> str:
-        return f"{self.model}_in.csv"
-
-    @property
-    def ref_file(self) -> str:
-        return f"{self.name}_ref.csv"
-
-    @property
-    def opt_file(self) -> str:
-        return f"{self.model}_ref.opt"
-
-    @property
     def experiment(self) -> ReferenceExperiment:
         return EXPERIMENTS6[self.folder]
-
-    def start(self) -> dict:
-        return dict(self.start_values)
 
 
 REFERENCE_SETS6 = (
