@@ -1,10 +1,10 @@
 """The communication-step loop: every FMI call of a step planned once, then made on raw buffers.
 
 The plan of an instance is a list of :class:`GetCall` (read outputs into the shared buffer) and of
-:class:`SetCall` (gather inputs from it and set them); :class:`Block` bundles one instance's plan
-for the loop. The hot loop unpacks these records in their field order (a tuple unpack is the fastest
-way to read them in CPython). Non-finite values are screened by :func:`all_finite` (one sum per
-buffer or row) and pinned down exactly by :func:`check_row` / :meth:`StepLoop._blame`.
+:class:`SetCall` (gather inputs from it and set them). The loop itself is generated from these
+records as straight-line code (:meth:`StepLoop.compile_loop`). Non-finite values are screened by
+:func:`all_finite` (one sum per buffer or row) and pinned down exactly by :func:`check_row` /
+:meth:`StepLoop._blame`.
 """
 from __future__ import annotations
 
@@ -40,22 +40,11 @@ class SetCall(NamedTuple):
     fn: object
     vrs: object
     n: int
-    ptr: object           # ctypes array over `stage`
-    stage: np.ndarray     # the values to set, gathered by buffer.take(sources, out=stage)
-    sources: np.ndarray   # buffer slots of the connected outputs
+    ptr: object           # ctypes array over `stage`, or over the buffer's slots when they are consecutive
+    stage: np.ndarray | None    # the values to set, gathered by buffer.take(sources, out=stage)
+    sources: np.ndarray | None  # buffer slots of the connected outputs (None: read in place through ptr)
     buffer: np.ndarray
     function: str
-
-
-class Block(NamedTuple):
-    """One instance's part of a communication step."""
-
-    name: str
-    component: object     # the fmi2Component handle
-    sets: list            # [SetCall]
-    do_step: object       # the raw fmi2DoStep
-    gets: list            # [GetCall]
-    finite: list          # [(buffer view of the needed Reals, first slot, end slot)]
 
 
 def all_finite(values) -> bool:
@@ -64,6 +53,11 @@ def all_finite(values) -> bool:
     exact checks decide then). The one screen of the step loop."""
     total = sum(values.tolist())
     return total - total == 0.0
+
+
+def _contiguous(idx) -> bool:
+    """True if the integer array ``idx`` is a, a+1, ..., b (non-empty)."""
+    return len(idx) > 0 and bool(np.array_equal(idx, np.arange(idx[0], idx[0] + len(idx))))
 
 
 def check_row(insts: dict, record: list, exp: Experiment, row, t: float) -> None:
@@ -165,14 +159,22 @@ class StepLoop:
             for typ, (src_slots, dst_vrs) in grouped.items():
                 if not dst_vrs:
                     continue
-                stage = np.zeros(len(dst_vrs), dtype=self._DTYPE[typ])
-                ptr = (self._CTYPE[typ] * len(dst_vrs)).from_address(stage.ctypes.data)
+                # in the order of the buffer slots (the order of one set call does not matter to the FMU):
+                # inputs fed by consecutive slots are set straight from the buffer, with nothing gathered
+                pairs = sorted(zip(src_slots, dst_vrs))
+                src_slots, dst_vrs = [a for a, _ in pairs], [b for _, b in pairs]
+                buf, ctype = self.buf[typ], self._CTYPE[typ]
+                if src_slots == list(range(src_slots[0], src_slots[0] + len(src_slots))):
+                    stage, sources = None, None
+                    ptr = (ctype * len(dst_vrs)).from_address(buf.ctypes.data + src_slots[0] * buf.itemsize)
+                else:
+                    stage, sources = np.zeros(len(dst_vrs), dtype=self._DTYPE[typ]), np.array(src_slots, dtype=np.intp)
+                    ptr = (ctype * len(dst_vrs)).from_address(stage.ctypes.data)
                 fmi = insts[name].fmi
                 label = standards.function_name(fmi, "Set", typ)
                 fn = standards.raw_call(fmi, "Set", typ, self._fn(slave, label, name), len(dst_vrs))
-                sets.append(SetCall(fn=fn, vrs=(ctypes.c_uint * len(dst_vrs))(*dst_vrs),
-                                    n=len(dst_vrs), ptr=ptr, stage=stage, sources=np.array(src_slots, dtype=np.intp),
-                                    buffer=self.buf[typ], function=label))
+                sets.append(SetCall(fn=fn, vrs=(ctypes.c_uint * len(dst_vrs))(*dst_vrs), n=len(dst_vrs), ptr=ptr,
+                                    stage=stage, sources=sources, buffer=buf, function=label))
             self.sets[name] = sets
         # recording: per type, buffer slots -> columns
         self.rec = []
@@ -210,122 +212,149 @@ class StepLoop:
         return timed
 
     def run(self, n, t0, h, gs, rt, step_times, progress, callers, run_log) -> int:
-        insts, order, values, exp = self.insts, self.order, self.values, self.exp
-        gets, sets, finite, do_steps = self.gets, self.sets, self.finite, self.do_steps
-        comps = {name: insts[name].slave.component for name in order}
-        blocks = [Block(name, comps[name], sets[name], do_steps[name], gets[name], finite[name]) for name in order]
-        rec, rec_direct = self.rec, self.rec_direct
-        check_rows = exp.check_finite or bool(exp.bounds)
-        check_finite, all_real, real_cols = exp.check_finite, self.all_real, self.real_cols
-        bounds = self.bounds
-        strings = bool(self.string_links or self.string_cols)
-        perf = time.perf_counter
-        rec_buf, rec_src = rec[0][:2] if rec_direct else (None, None)
-        cur, function, mark = None, "", 0
-        wall_start = perf()
-        self.wall_start = wall_start
-
-        # The three parts of one FMU's communication step; Gauss-Seidel runs them FMU by FMU, Jacobi
-        # each part for all FMUs. ``function`` names the call under way for the error handler below.
-        def push(name, comp, sts, t):
-            nonlocal function
-            if strings:
-                self._strings_in(name, t, callers)
-            for fn, vrs, nv, ptr, stage, src, buf, function in sts:      # SetCall fields
-                buf.take(src, out=stage)
-                status = fn(comp, vrs, nv, ptr)
-                if status > 1:
-                    raise self._error(name, function, status, t, callers, mark)
-
-        def advance(name, comp, step, t):
-            nonlocal function
-            function = "fmi2DoStep"       # (an FMI 3.0 FMU's name is put in by _error / _step_label)
-            status = step(comp, t, h, 1)
-            if status:
-                if status > 1:
-                    raise self._error(name, function, status, t, callers, mark)
-                insts[name].log.append(f"[master] doStep returned warning at t = {t:g} s")
-
-        def pull(name, comp, gts, fin, t):
-            nonlocal function
-            for fn, vrs, nv, ptr, function, typ, a, nn in gts:           # GetCall fields
-                status = fn(comp, vrs, nv, ptr)
-                if status > 1:
-                    raise self._error(name, function, status, t, callers, mark)
-            for view, a, b in fin:
-                if not all_finite(view):   # a NaN or inf (or a finite overflow: _blame decides)
-                    self._blame(name, a, b, t)
-            if strings:
-                self._strings_out(name, t, callers)
-
-        stop = STOP
+        """Steps 0 .. n-1 (Gauss-Seidel if ``gs``, else Jacobi); returns the steps done. The loop is
+        :meth:`compile_loop`'s straight-line code for this plan."""
+        loop, names = self.compile_loop(gs, rt is not None, progress is not None)
+        self.wall_start = time.perf_counter()
         try:
-            for k in range(n):
-                t = t0 + k * h
-                self.t = t
-                if stop.signal is not None:    # a signal asked to stop: here, between two steps
-                    raise Interrupted(stop.signal, t, k)
-                if gs:
-                    for name, comp, sts, step, gts, fin in blocks:       # Block fields
-                        cur, mark = name, len(run_log)
-                        push(name, comp, sts, t)
-                        advance(name, comp, step, t)
-                        pull(name, comp, gts, fin, t + h)
-                else:
-                    for name, comp, sts, step, gts, fin in blocks:       # Block fields
-                        cur, mark = name, len(run_log)
-                        push(name, comp, sts, t)
-                    for name, comp, sts, step, gts, fin in blocks:       # Block fields
-                        cur, mark = name, len(run_log)
-                        advance(name, comp, step, t)
-                    for name, comp, sts, step, gts, fin in blocks:       # Block fields
-                        cur, mark = name, len(run_log)
-                        pull(name, comp, gts, fin, t + h)
-                cur = None
-                t = t0 + (k + 1) * h
-                self.t = t
-                row = values[k + 1]
-                if rec_direct:
-                    rec_buf.take(rec_src, out=row)      # the method: np.take's dispatch costs ~0.7 us
-                else:
-                    for buf, src, cols in rec:
-                        row[cols] = buf[src]
-                if check_rows:
-                    bad = False
-                    if check_finite:   # the screen; check_row does the exact per-value check
-                        bad = not all_finite(row if all_real else row[real_cols])
-                    if not bad and bounds:
-                        for c, bound in bounds:
-                            if not abs(row[c]) <= bound:      # NaN too, when check_finite is off
-                                bad = True
-                                break
-                    if bad:
-                        self.k_done = k + 1   # the row is complete: keep the values that broke the bound
-                        check_row(insts, self.record, exp, row, t)
-                self.k_done = k + 1
-                if rt is not None:
-                    target = wall_start + (k + 1) * h / rt.factor
-                    now = perf()
-                    step_times.append(now)
-                    if now > target:
-                        rt.deadline_misses += 1
-                        rt.max_lateness = max(rt.max_lateness, now - target)
-                    else:
-                        time.sleep(target - now)
-                if progress is not None:
-                    progress(k + 1, n)
-        except SimulationError:
-            raise
-        except Exception as exc:
-            if cur is None:
-                raise
-            inst = insts[cur]
-            inst.failed = True   # ctypes errors and the like, as _Caller reports them
-            raise FMUCallError(cur, self._step_label(cur, function), 3, self.t, callers[cur]._lines(mark),
-                               detail=f"{type(exc).__name__}: {exc}") from None
+            return loop(self, n, t0, h, rt, step_times, progress, callers, run_log)
         finally:
-            self.loop_time = perf() - wall_start
-        return self.k_done
+            self.loop_time = time.perf_counter() - self.wall_start
+
+    # The loop is generated once per plan as straight-line Python: every FMI call of a communication
+    # step written out with its buffers, functions and labels bound as names of the generated
+    # function's namespace, instead of loops over the plan records and calls of helper functions per
+    # FMU (~0.5 us each in CPython). The source is only names and numbers from the plan, so it holds
+    # nothing a user wrote. ``b`` (the FMU under way, -1 between FMUs), ``p`` (its call), ``m`` (the
+    # run log's length when that FMU began) are kept for the error handler at the end.
+    def compile_loop(self, gs: bool, realtime: bool, progress: bool):
+        """(loop function, FMU names by block index) for this plan; see the comment above."""
+        ns: dict = {"STOP": STOP, "Interrupted": Interrupted, "SimulationError": SimulationError,
+                    "all_finite": all_finite, "check_row": check_row, "len": len, "abs": abs,
+                    "perf": time.perf_counter, "sleep": time.sleep, "max": max}
+        names = list(self.order)
+        labels = []                    # p -> (block index, function name)
+        parts = {i: {"push": [], "advance": [], "pull": []} for i in range(len(names))}
+        strings = bool(self.string_links or self.string_cols)
+
+        def call(i, label, line_fn):
+            labels.append((i, label))
+            return f"p = {len(labels) - 1}; " + line_fn
+
+        for i, name in enumerate(names):
+            ns[f"c{i}"] = self.insts[name].slave.component
+            push, advance, pull = parts[i]["push"], parts[i]["advance"], parts[i]["pull"]
+            if strings:
+                push.append(f"S._strings_in({name!r}, t, callers)")
+            for j, sc in enumerate(self.sets[name]):
+                key = f"{i}_{j}"
+                ns.update({f"st{key}": sc.buffer.take, f"ss{key}": sc.sources, f"sg{key}": sc.stage,
+                           f"sf{key}": sc.fn, f"sv{key}": sc.vrs, f"sp{key}": sc.ptr})
+                if sc.sources is not None:
+                    push.append(f"st{key}(ss{key}, out=sg{key})")
+                push.append(call(i, sc.function, f"s = sf{key}(c{i}, sv{key}, {sc.n}, sp{key})"))
+                push.append(f"if s > 1: raise S._error({name!r}, {sc.function!r}, s, t, callers, m)")
+            ns[f"d{i}"] = self.do_steps[name]
+            advance.append(call(i, "fmi2DoStep", f"s = d{i}(c{i}, t, h, 1)"))
+            advance.append("if s:")
+            advance.append(f"    if s > 1: raise S._error({name!r}, 'fmi2DoStep', s, t, callers, m)")
+            advance.append(f"    S.insts[{name!r}].log.append(f'[master] doStep returned warning at t = {{t:g}} s')")
+            for j, g in enumerate(self.gets[name]):
+                key = f"{i}_{j}"
+                ns.update({f"gf{key}": g.fn, f"gv{key}": g.vrs, f"gp{key}": g.ptr})
+                pull.append(call(i, g.function, f"s = gf{key}(c{i}, gv{key}, {g.n}, gp{key})"))
+                pull.append(f"if s > 1: raise S._error({name!r}, {g.function!r}, s, t + h, callers, m)")
+            for j, (view, a, b) in enumerate(self.finite[name]):
+                ns[f"fv{i}_{j}"] = view
+                pull.append(f"if not all_finite(fv{i}_{j}): S._blame({name!r}, {a}, {b}, t + h)")
+            if strings:
+                pull.append(f"S._strings_out({name!r}, t, callers)")
+
+        def block(i, kinds):
+            lines = [f"b = {i}; m = len(run_log)"]
+            for kind in kinds:
+                lines += parts[i][kind]
+            return lines
+
+        body = []
+        if gs:
+            for i in range(len(names)):
+                body += block(i, ("push", "advance", "pull"))
+        else:
+            for kind in ("push", "advance", "pull"):
+                for i in range(len(names)):
+                    body += block(i, (kind,))
+        exp = self.exp
+        tail = ["b = -1", "t = t0 + (k + 1) * h", "S.t = t", "row = values[k + 1]"]
+        if self.rec_direct:
+            ns["rtake"], ns["rsrc"] = self.rec[0][0].take, self.rec[0][1]
+            tail.append("rtake(rsrc, out=row)")        # the method: np.take's dispatch costs ~0.7 us
+        else:
+            for j, (buf, src, cols) in enumerate(self.rec):
+                ns[f"rb{j}"], ns[f"rs{j}"], ns[f"rc{j}"] = buf, src, cols
+                if len(cols) == 1:
+                    tail.append(f"row[{int(cols[0])}] = rb{j}[{int(src[0])}]")
+                elif _contiguous(cols):
+                    tail.append(f"rb{j}.take(rs{j}, out=row[{int(cols[0])}:{int(cols[-1]) + 1}])")
+                else:
+                    tail.append(f"row[rc{j}] = rb{j}[rs{j}]")
+        checks = []
+        if exp.check_finite:         # the screen; check_row does the exact per-value check
+            ns["real_cols"] = self.real_cols
+            if self.all_real:
+                checks.append("bad = not all_finite(row)")
+            elif _contiguous(self.real_cols):
+                checks.append(f"bad = not all_finite(row[{int(self.real_cols[0])}:{int(self.real_cols[-1]) + 1}])")
+            else:
+                checks.append("bad = not all_finite(row[real_cols])")
+        else:
+            checks.append("bad = False")
+        for j, (c, bound) in enumerate(self.bounds):
+            ns[f"bd{j}"] = bound
+            checks.append(f"if not bad and not abs(row[{c}]) <= bd{j}: bad = True")   # NaN too
+        if exp.check_finite or self.bounds:
+            tail += checks
+            tail += ["if bad:",
+                     "    S.k_done = k + 1   # the row is complete: keep the values that broke the bound",
+                     "    check_row(S.insts, S.record, S.exp, row, t)"]
+        tail.append("S.k_done = k + 1")
+        if realtime:
+            tail += ["target = wall_start + (k + 1) * h / rt.factor",
+                     "now = perf()",
+                     "step_times.append(now)",
+                     "if now > target:",
+                     "    rt.deadline_misses += 1",
+                     "    rt.max_lateness = max(rt.max_lateness, now - target)",
+                     "else:",
+                     "    sleep(target - now)"]
+        if progress:
+            tail.append("progress(k + 1, n)")
+        step = ["t = t0 + k * h", "S.t = t",
+                "if stop.signal is not None:   # a signal asked to stop: here, between two steps",
+                "    raise Interrupted(stop.signal, t, k)"] + body + tail
+        src = ("def loop(S, n, t0, h, rt, step_times, progress, callers, run_log):\n"
+               "    values, stop, wall_start = S.values, STOP, S.wall_start\n"
+               "    b, p, m = -1, 0, 0\n"
+               "    try:\n"
+               "        for k in range(n):\n"
+               + "".join(f"            {line}\n" for line in step)
+               + "    except SimulationError:\n"
+               "        raise\n"
+               "    except Exception as exc:\n"
+               "        if b < 0:\n"
+               "            raise\n"
+               "        raise S._crash(NAMES[b], LABELS[p][1], exc, callers, m) from None\n"
+               "    return S.k_done\n")
+        ns["NAMES"], ns["LABELS"] = names, labels
+        exec(compile(src, f"<step loop {'GS' if gs else 'Jacobi'}>", "exec"), ns)  # noqa: S102 -- see above
+        self.loop_source = src
+        return ns["loop"], names
+
+    def _crash(self, name, function, exc, callers, mark):
+        """FMUCallError for an exception (ctypes errors and the like) during ``function`` of ``name``."""
+        self.insts[name].failed = True
+        return FMUCallError(name, self._step_label(name, function), 3, self.t, callers[name]._lines(mark),
+                            detail=f"{type(exc).__name__}: {exc}")
 
     def _step_label(self, name, function):
         return f"fmi{self.insts[name].fmi}DoStep" if function == "fmi2DoStep" else function
