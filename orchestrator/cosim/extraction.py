@@ -284,6 +284,12 @@ def _sweep_cache(parent: Path) -> None:
 
 
 EXTRACTED = _ExtractedFMUs()   # the process's view of the shared cache
+
+
+def archive_digest(fmu_path) -> str:
+    """SHA-256 of an FMU archive, computed once per process and file version (the digest the cache
+    files it under): a key for whatever depends only on the archive's bytes."""
+    return EXTRACTED._digest(Path(fmu_path))
 _REUSE = [True]
 
 

@@ -35,6 +35,7 @@ from pathlib import Path
 from typing import Iterable, Mapping
 
 from .errors import ConfigurationError
+from .extraction import archive_digest
 
 BUILD_RECORD = "resources/auvcosim_build.json"
 SLAVE_MODULE_FILE = "resources/slavemodule.txt"
@@ -89,15 +90,36 @@ def _guid_namespace():
 def check_fmu_integrity(path) -> list[str]:
     """Every inconsistency of the FMU at ``path`` (a ``.fmu`` file or an extracted folder), as strings.
 
-    An empty list means consistent. The checks are described in the module docstring.
+    An empty list means consistent. The checks are described in the module docstring. An archive's
+    answer is kept per process under its content (SHA-256), its file name and the registered GUID
+    rule: the same bytes are not checked twice (each extraction of an SSP copies its FMUs anew).
     """
+    path = Path(path)
+    if not path.exists():
+        return [f"{path.name}: FMU {str(path)!r} does not exist"]
+    if not path.is_file():
+        return _check_fmu_integrity(path)
+    try:
+        key = (archive_digest(path), path.name, _guid_namespace())
+    except OSError as exc:
+        return [f"{path.name}: cannot open the FMU: {exc}"]
+    hit = _CHECKED.get(key)
+    if hit is None:
+        hit = tuple(_check_fmu_integrity(path))
+        if len(_CHECKED) > 256:
+            _CHECKED.clear()
+        _CHECKED[key] = hit
+    return list(hit)
+
+
+_CHECKED: dict = {}   # (archive digest, file name, GUID rule) -> the problems found
+
+
+def _check_fmu_integrity(path: Path) -> list[str]:
     from fmpy import platform, platform_tuple, sharedLibraryExtension
     from fmpy.model_description import read_model_description
 
-    path = Path(path)
     label = path.name
-    if not path.exists():
-        return [f"{label}: FMU {str(path)!r} does not exist"]
     try:
         tree = _Tree(path)
     except (OSError, zipfile.BadZipFile) as exc:

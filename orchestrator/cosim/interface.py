@@ -10,24 +10,30 @@ from fmpy import read_model_description
 
 from . import standards
 from .errors import ConfigurationError
+from .extraction import archive_digest
 from .system import System
 
-_INTERFACES: dict = {}   # (path, size, mtime, inode, ctime) of the file read -> (model description, variables)
+_INTERFACES: dict = {}   # archive digest, or (path, size, mtime, inode, ctime) of a folder's file -> (md, variables)
 _INTERFACES_LOCK = threading.Lock()
 
 
 def read_interface(fmu_path, unzip_dir=None):
     """(model description, {name: ScalarVariable}) of an FMU file or extracted folder.
 
-    Parsed once per process and file version: the result is kept under the path, size and
-    modification time of the file read (``modelDescription.xml`` of a folder, or the archive), so a
-    rebuilt FMU is read again. Callers must treat both as read-only (the master does). The variables
-    of an FMI 3.0 FMU carry the FMI 2.0 type names (``standards.read_types_as_fmi2``)."""
+    Parsed once per process and content: an archive's result is kept under its SHA-256
+    (:func:`.extraction.archive_digest`, itself computed once per file version), so the same FMU
+    copied elsewhere -- e.g. each extraction of an SSP -- is not parsed again and a rebuilt one is; a
+    folder's under the path, size and times of its ``modelDescription.xml``. Callers must treat both
+    as read-only (the master does). The variables of an FMI 3.0 FMU carry the FMI 2.0 type names
+    (``standards.read_types_as_fmi2``)."""
     src = Path(unzip_dir or fmu_path)
-    probe = src / "modelDescription.xml" if src.is_dir() else src
     try:
-        st = probe.stat()
-        key = (str(probe.resolve()), st.st_size, st.st_mtime_ns, st.st_ino, st.st_ctime_ns)
+        if src.is_dir():
+            probe = src / "modelDescription.xml"
+            st = probe.stat()
+            key = (str(probe.resolve()), st.st_size, st.st_mtime_ns, st.st_ino, st.st_ctime_ns)
+        else:
+            key = ("archive", archive_digest(src))
     except OSError:
         key = None   # let fmpy report the missing file
     hit = _INTERFACES.get(key) if key is not None else None
