@@ -9,6 +9,7 @@ records as straight-line code (:meth:`StepLoop.compile_loop`). Non-finite values
 from __future__ import annotations
 
 import ctypes
+import functools
 import math
 import time
 from typing import NamedTuple
@@ -53,6 +54,47 @@ def all_finite(values) -> bool:
     exact checks decide then). The one screen of the step loop."""
     total = sum(values.tolist())
     return total - total == 0.0
+
+
+def timed(fn, acc: list):
+    """``fn`` wrapped to add its wall time to ``acc[0]`` and count its calls in ``acc[1]`` (the profile)."""
+    pc = time.perf_counter
+
+    def call(*args):
+        t = pc()
+        try:
+            return fn(*args)
+        finally:
+            acc[0] += pc() - t
+            acc[1] += 1
+    return call
+
+
+@functools.lru_cache(maxsize=None)
+def timer_cost(calls: int = 50000) -> tuple[float, float]:
+    """(inside, outside) [s]: what one call through :func:`timed` adds to the time it records, and to
+    the time around it (the caller's share), measured once per process on a function of four
+    arguments that does nothing; the profile takes both off what it reports."""
+    def noop(a, b, c, d):
+        return 0
+
+    pc = time.perf_counter
+    rng = range(calls)
+    t = pc()
+    for _ in rng:
+        pass
+    empty = pc() - t
+    t = pc()
+    for _ in rng:
+        noop(1, 2, 3, 4)
+    bare = pc() - t - empty
+    acc = [0.0, 0]
+    w = timed(noop, acc)
+    t = pc()
+    for _ in rng:
+        w(1, 2, 3, 4)
+    total = pc() - t - empty
+    return max(acc[0] - bare, 0.0) / calls, max(total - acc[0], 0.0) / calls
 
 
 def _contiguous(idx) -> bool:
@@ -199,17 +241,7 @@ class StepLoop:
         fn = slave._functions[function]
         if self.timing is None:
             return fn
-        acc = self.timing.setdefault((name, function), [0.0, 0])
-        pc = time.perf_counter
-
-        def timed(*args):
-            t = pc()
-            try:
-                return fn(*args)
-            finally:
-                acc[0] += pc() - t
-                acc[1] += 1
-        return timed
+        return timed(fn, self.timing.setdefault((name, function), [0.0, 0]))
 
     def run(self, n, t0, h, gs, rt, step_times, progress, callers, run_log) -> int:
         """Steps 0 .. n-1 (Gauss-Seidel if ``gs``, else Jacobi); returns the steps done. The loop is
@@ -398,20 +430,25 @@ class StepLoop:
 
     def profile_report(self) -> dict:
         """Mean wall time per communication step [s]: per FMU in doStep / get / set, and the master's
-        own share (the loop's time minus every FMI call; it includes the timers' own overhead)."""
+        own share (the loop's time minus every FMI call). The timers' own cost (:func:`timer_cost`)
+        is taken off both: each call's recorded time less the part inside its window, the master's
+        less the part around it; ``timer_s`` says how much per step in all."""
         steps = max(self.k_done, 1)
+        inside, outside = timer_cost()
         fmus = {}
-        fmi_total = 0.0
+        fmi_total, n_calls = 0.0, 0
         for (name, function), (secs, calls) in self.timing.items():
             kind = "doStep" if function.endswith("DoStep") else ("get" if "Get" in function else "set")
             d = fmus.setdefault(name, {"doStep": 0.0, "get": 0.0, "set": 0.0, "calls": 0,
                                        "n_doStep": 0, "n_get": 0, "n_set": 0})
-            d[kind] += secs / steps
+            d[kind] += max(secs - calls * inside, 0.0) / steps
             d["calls"] += calls
             d["n_" + kind] += calls
             fmi_total += secs
+            n_calls += calls
         loop = getattr(self, "loop_time", 0.0)
         return {"steps": self.k_done, "step_s": loop / steps,
                 "doStep_s": sum(d["doStep"] for d in fmus.values()),
                 "get_set_s": sum(d["get"] + d["set"] for d in fmus.values()),
-                "master_s": max(loop - fmi_total, 0.0) / steps, "fmus": fmus}
+                "master_s": max(loop - fmi_total - n_calls * outside, 0.0) / steps,
+                "timer_s": n_calls * (inside + outside) / steps, "fmus": fmus}

@@ -321,13 +321,18 @@ def bench_fmi_floor(calls: int = 20000) -> dict:
             fns = slave._functions
             do_step, get, put = fns["fmi2DoStep"], fns["fmi2GetReal"], fns["fmi2SetReal"]
             res = {}
+            nothing = lambda k: None  # noqa: E731 -- the harness alone: a loop calling a lambda
+            t = time.perf_counter()
+            for k in range(calls):
+                nothing(k)
+            harness = (time.perf_counter() - t) / calls
             for key, call in (("set_s", lambda k: put(c, vin, 3, vals)),
                               ("doStep_s", lambda k: do_step(c, k * 0.5, 0.5, 1)),
                               ("get_s", lambda k: get(c, vout, 3, out))):
                 t = time.perf_counter()
                 for k in range(calls):
                     call(k)
-                res[key] = (time.perf_counter() - t) / calls
+                res[key] = max((time.perf_counter() - t) / calls - harness, 0.0)
             slave.terminate()
         finally:
             slave.freeInstance()

@@ -99,8 +99,9 @@ def test_step_profile_is_off_by_default_and_changes_no_result(built_fmus):
     for name, d in p["fmus"].items():
         assert d["doStep"] > 0 and d["get"] > 0 and d["set"] > 0, name
         assert d["calls"] >= 3 * 20           # one set, one doStep, at least one get per step
-    parts = p["doStep_s"] + p["get_set_s"] + p["master_s"]
+    parts = p["doStep_s"] + p["get_set_s"] + p["master_s"] + p["timer_s"]   # the timers' own cost apart
     assert parts == pytest.approx(p["step_s"], rel=1e-6)
+    assert 0 < p["timer_s"] < 0.2 * p["step_s"]
     assert 0 < p["master_s"] < p["step_s"]
 
 
