@@ -97,6 +97,13 @@ def timer_cost(calls: int = 50000) -> tuple[float, float]:
     return max(acc[0] - bare, 0.0) / calls, max(total - acc[0], 0.0) / calls
 
 
+@functools.lru_cache(maxsize=64)
+def _compiled(src: str, label: str):
+    """The code object of a generated loop's source (compiling it costs ~1 ms; runs of one system
+    generate the same source, which depends only on the plan's names and sizes)."""
+    return compile(src, label, "exec")
+
+
 def _contiguous(idx) -> bool:
     """True if the integer array ``idx`` is a, a+1, ..., b (non-empty)."""
     return len(idx) > 0 and bool(np.array_equal(idx, np.arange(idx[0], idx[0] + len(idx))))
@@ -166,8 +173,6 @@ class StepLoop:
         for key, i in slot.items():   # the outputs read during initialisation
             if key in latest:
                 self.buf[key[1]][i] = latest[key]
-        self.vr_names = {name: {(v.type, v.valueReference): v.name for v in insts[name].md.modelVariables}
-                         for name in order}
         # per instance: its GetCall and SetCall records
         self.gets, self.sets, self.finite = {}, {}, {}
         for name in order:
@@ -378,7 +383,7 @@ class StepLoop:
                "        raise S._crash(NAMES[b], LABELS[p][1], exc, callers, m) from None\n"
                "    return S.k_done\n")
         ns["NAMES"], ns["LABELS"] = names, labels
-        exec(compile(src, f"<step loop {'GS' if gs else 'Jacobi'}>", "exec"), ns)  # noqa: S102 -- see above
+        exec(_compiled(src, f"<step loop {'GS' if gs else 'Jacobi'}>"), ns)  # noqa: S102 -- see above
         self.loop_source = src
         return ns["loop"], names
 
@@ -405,7 +410,8 @@ class StepLoop:
                 for j in range(b - a):
                     val = float(self.buf[REAL][a + j])
                     if not math.isfinite(val):
-                        raise DivergenceError(name, self.vr_names[name][(REAL, g.vrs[j])], val, t,
+                        names = {(v.type, v.valueReference): v.name for v in self.insts[name].md.modelVariables}
+                        raise DivergenceError(name, names[(REAL, g.vrs[j])], val, t,
                                               log=self.insts[name].log)
 
     # -- strings: fmpy's wrappers (seldom connected; recorded as NaN) -------------------------------
