@@ -6,15 +6,23 @@ import os
 import sys
 
 
+_BLAS: list = []   # [(len(sys.modules) when scanned, threadpoolctl.ThreadpoolController)]
+
+
 def single_threaded_blas():
     """Limit BLAS thread pools to one thread for the run: FMU matrices are tiny, and OpenBLAS worker
     threads contending with the embedded interpreter made scipy's expm 50x slower (measured:
-    a 400 s mission 5.9 s wall with the default pool, 2.1 s with one thread, logging on)."""
+    a 400 s mission 5.9 s wall with the default pool, 2.1 s with one thread, logging on).
+
+    The scan of the process's loaded libraries (~0.9 ms) is kept and made again only when modules
+    were imported since (a new BLAS library comes with an import: numpy, scipy, an FMU's own)."""
     try:
-        from threadpoolctl import threadpool_limits
+        from threadpoolctl import ThreadpoolController
     except ImportError:  # pragma: no cover - threadpoolctl is a dependency
         return contextlib.nullcontext()
-    return threadpool_limits(limits=1, user_api="blas")
+    if not _BLAS or _BLAS[0][0] != len(sys.modules):
+        _BLAS[:] = [(len(sys.modules), ThreadpoolController())]
+    return _BLAS[0][1].limit(limits=1, user_api="blas")
 
 
 def fmu_paths_last(added=()) -> None:
