@@ -341,14 +341,17 @@ def bench_fmi_floor(calls: int = 20000) -> dict:
     return res
 
 
-def fmi_floor_figures(floor: dict, breakdown: dict, inprocess_s: float, n_steps: int) -> dict:
+def fmi_floor_figures(floor: dict, breakdown: dict, inprocess_s: float, n_steps: int, duration: float) -> dict:
     """What the dispatch floor implies for the mission: FMI calls per step (from the profiled run) times
     the mean trivial call, plus one trivial instantiation per FMU, and the cosim_over_inprocess no master
-    could beat with pythonfmu FMUs (in-process time + that alone: no master, no FMU-side code)."""
+    could beat with pythonfmu FMUs (in-process time + that alone: no master, no FMU-side code), and
+    the realtime_factor that follows from the same sum (``realtime_factor_floor``: the most any master
+    could reach with these models and pythonfmu)."""
     calls_per_step = sum(d["calls"] for d in breakdown["fmus"].values()) / max(breakdown["steps"], 1)
     dispatch_s = calls_per_step * floor["call_s"] * n_steps + len(breakdown["fmus"]) * floor["instantiate_s"]
     return {"fmi_calls_per_step": calls_per_step, "fmi_dispatch_per_mission_s": dispatch_s,
-            "cosim_over_inprocess_floor": (inprocess_s + dispatch_s) / inprocess_s}
+            "cosim_over_inprocess_floor": (inprocess_s + dispatch_s) / inprocess_s,
+            "realtime_factor_floor": duration / (inprocess_s + dispatch_s)}
 
 
 def bench_libcosim(cfg, fmus, repeats: int) -> dict:
@@ -595,7 +598,8 @@ def _run_benchmarks(fmus, fmu_dir, cfg, repeats, sweep_runs, sweep_duration, swe
     out["above_floor_per_step_s"] = None
     try:
         out["fmi_floor"] = bench_fmi_floor()
-        out.update(fmi_floor_figures(out["fmi_floor"], out["step_breakdown"], out["inprocess_s"], cfg.n_steps))
+        out.update(fmi_floor_figures(out["fmi_floor"], out["step_breakdown"], out["inprocess_s"], cfg.n_steps,
+                                       cfg.duration))
         out.update(above_floor_figures(out["step_breakdown"], out["fmi_floor"], out["model_per_step_s"]))
     except Exception as exc:  # noqa: BLE001 -- reported, the other figures stand
         out["notes"].append(f"fmi floor skipped: {type(exc).__name__}: {exc}")
@@ -672,7 +676,7 @@ def format_table(res: dict) -> str:
                      f"instantiate+free {fl['instantiate_s'] * 1e3:.2f} ms; {res['fmi_calls_per_step']:.0f} calls "
                      f"per step and one instance per FMU = {res['fmi_dispatch_per_mission_s']:.3f} s per mission "
                      f"-> cosim_over_inprocess cannot go below {res['cosim_over_inprocess_floor']:.2f} "
-                     f"with pythonfmu 0.7.0 FMUs")
+                     f"nor realtime_factor above {res['realtime_factor_floor']:.0f} with pythonfmu 0.7.0 FMUs")
     items = res.get("above_floor_items_s")
     if items:
         target = TARGETS["above_floor_per_step_s"][1]
