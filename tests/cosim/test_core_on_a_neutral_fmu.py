@@ -103,6 +103,47 @@ def test_on_slave_sees_every_call_and_wrapping_changes_no_value(lag):
     assert calls[("a", "fmi2Instantiate")] == calls[("b", "fmi2Instantiate")] == 1
 
 
+@pytest.mark.parametrize("algorithm", [Algorithm.GAUSS_SEIDEL, Algorithm.JACOBI])
+def test_the_generated_step_loop_takes_any_instance_name_and_gives_the_same_bits(lag, algorithm):
+    # the loop is generated as source per plan: names are data in it, never code
+    odd = ("a'\"{t}\\", "b) ; raise SystemExit #  ß")
+    plain = CoSimulation(chain(lag)).run(Experiment(stop_time=5.0, step_size=H, algorithm=algorithm))
+    system = System((Component(odd[0], lag, {"T": T, "u": 1.0}), Component(odd[1], lag, {"T": T})),
+                    (Connection((odd[0], "y"), (odd[1], "u")),))
+    res = CoSimulation(system).run(Experiment(stop_time=5.0, step_size=H, algorithm=algorithm))
+    assert res.status is RunStatus.OK
+    assert res.names == [n.replace("a.", odd[0] + ".", 1) if n.startswith("a.") else odd[1] + n[1:]
+                         for n in plain.names]
+    assert np.array_equal(plain.values.view(np.uint64), res.values.view(np.uint64))
+
+
+def test_an_exception_inside_a_call_names_the_fmu_the_call_and_the_time_and_keeps_the_rows(lag):
+    def on_slave(slave):
+        if slave.instanceName != "b":
+            return
+        count = [0]
+
+        def wrap(function, fn):
+            if function != "fmi2DoStep":
+                return fn
+
+            def failing(*args):
+                count[0] += 1
+                if count[0] == 4:
+                    raise OSError("the library went away")
+                return fn(*args)
+            return failing
+        wrap_functions(slave, wrap)
+
+    exp = Experiment(stop_time=5.0, step_size=H)
+    res = CoSimulation(chain(lag), on_slave=on_slave).run(exp)
+    assert res.status is RunStatus.ERROR
+    err = res.error
+    assert (err.instance, err.function, err.status, err.time) == ("b", "fmi2DoStep", 3, 1.5)
+    assert "OSError: the library went away" in str(err)
+    assert len(res.time) == 4 and np.all(np.isfinite(res.values))   # t = 0 .. 1.5 kept
+
+
 def test_causal_order_breaks_a_loop_only_at_an_fmu_without_feedthrough(lag):
     loop = System((Component("a", lag), Component("b", lag)),
                   (Connection(("a", "y"), ("b", "u")), Connection(("b", "e"), ("a", "u"))))
