@@ -183,6 +183,7 @@ class SensorConfig:
     g: float = 9.81                          # acceleration of gravity [m/s^2], eq. (6)
     bounds: np.ndarray = field(init=False, repr=False, compare=False)
     noise_gain: np.ndarray = field(init=False, repr=False, compare=False)
+    _gains: tuple = field(init=False, repr=False, compare=False)   # noise_gain as Python floats
 
     def __post_init__(self):
         problems: list[str] = []
@@ -217,6 +218,7 @@ class SensorConfig:
         gain.setflags(write=False)
         object.__setattr__(self, "bounds", bounds)
         object.__setattr__(self, "noise_gain", gain)
+        object.__setattr__(self, "_gains", tuple(gain.tolist()))
 
     @classmethod
     def from_degrees(cls, bound_psi_deg: float = 1.0, bound_r_deg_s: float = 0.1, **others) -> "SensorConfig":
@@ -386,12 +388,16 @@ def accelerometer_3dof(nu, nu_dot, r_a, g: float) -> np.ndarray:
         a_y = v' + r u + r' x_a - r^2 y_a
         a_z = -g
     """
-    u, v, r = float(nu[0]), float(nu[1]), float(nu[2])
-    ud, vd, rd = float(nu_dot[0]), float(nu_dot[1]), float(nu_dot[2])
+    return np.array(_accelerometer_3dof(float(nu[0]), float(nu[1]), float(nu[2]),
+                                        float(nu_dot[0]), float(nu_dot[1]), float(nu_dot[2]), r_a, g))
+
+
+def _accelerometer_3dof(u: float, v: float, r: float, ud: float, vd: float, rd: float, r_a, g: float) -> list:
+    """:func:`accelerometer_3dof` on Python floats, as a list [a_x, a_y, a_z]."""
     xa, ya = float(r_a[0]), float(r_a[1])
-    return np.array([ud - r * v - rd * ya - r * r * xa,   # surge + Coriolis + tangential + centripetal
-                     vd + r * u + rd * xa - r * r * ya,   # sway + Coriolis + tangential + centripetal
-                     -g])                                  # g1 level, eq. (6)
+    return [ud - r * v - rd * ya - r * r * xa,   # surge + Coriolis + tangential + centripetal
+            vd + r * u + rd * xa - r * r * ya,   # sway + Coriolis + tangential + centripetal
+            -g]                                  # g1 level, eq. (6)
 
 
 def true_output(truth, cfg: SensorConfig) -> np.ndarray:
@@ -478,6 +484,39 @@ def skip_variates(rng: np.random.Generator, n: int) -> None:
         bg.state = advanced  # ...which drawing doubles would have kept, so restore it
 
 
+def _due(state, t: float, cfg: SensorConfig) -> tuple[np.ndarray, int, int]:
+    """The checked state, the stored next index k and the latest instant k_last reached by t."""
+    st = np.asarray(state, dtype=float)
+    if st.shape != (STATE_SIZE,):
+        raise ValueError(f"sensor state has shape {st.shape}, expected ({STATE_SIZE},) = STATE_NAMES")
+    t = float(t)
+    if not math.isfinite(t):
+        raise ValueError(f"sensor_step: t = {t!r} is not finite")
+    ts = cfg.sample_period
+    k_next = int(st[_I_NEXT])
+    k_last = math.floor((t + SAMPLE_TIME_TOL * ts) / ts)  # latest sample instant reached by t
+    if k_last >= k_next and k_last + 1 >= _MAX_INDEX:
+        raise ValueError(f"sensor_step: t = {t!r} s gives sample index {k_last} beyond 2**53")
+    return st, k_next, k_last
+
+
+def _measure(truth, k_next: int, k_last: int, cfg: SensorConfig, rng: np.random.Generator) -> list:
+    """The held measurement followed by the next index (10 floats) for a sample due at k_last; advances
+    ``rng`` by the skipped instants and the sample's own 9 variates.
+
+    ``true_output(truth, cfg) + draw_noise(rng, cfg, 1)[0]``, the same operations elementwise on Python
+    floats (numpy's elementwise +, -, * are the IEEE operations of Python floats)."""
+    tr = np.asarray(truth, dtype=float)
+    if tr.shape != (len(TRUTH_NAMES),):   # (checked before rng moves: nothing below raises)
+        raise ValueError(f"truth has shape {tr.shape}, expected ({len(TRUTH_NAMES)},) = {TRUTH_NAMES}")
+    skip_variates(rng, (k_last - k_next) * N_CHANNELS)  # instants passed between two communication points
+    x = tr.tolist()
+    clean = x[:6] + _accelerometer_3dof(x[3], x[4], x[5], x[6], x[7], x[8], cfg.r_a, cfg.g)
+    out = [c + (2.0 * z - 1.0) * b for c, z, b in zip(clean, rng.random(N_CHANNELS).tolist(), cfg._gains)]
+    out.append(float(k_last + 1))
+    return out
+
+
 def sensor_step(state, truth, t: float, cfg: SensorConfig) -> tuple[np.ndarray, np.ndarray]:
     """One call of the sample-and-hold sensor at communication point t.
 
@@ -489,33 +528,31 @@ def sensor_step(state, truth, t: float, cfg: SensorConfig) -> tuple[np.ndarray, 
     (module docstring); then ``measurement = true_output(truth) + eta_{k_last}``, else the held
     measurement is returned unchanged. Deterministic in (state, truth, t, cfg).
     """
-    st = np.asarray(state, dtype=float)
-    if st.shape != (STATE_SIZE,):
-        raise ValueError(f"sensor state has shape {st.shape}, expected ({STATE_SIZE},) = STATE_NAMES")
-    t = float(t)
-    if not math.isfinite(t):
-        raise ValueError(f"sensor_step: t = {t!r} is not finite")
-    ts = cfg.sample_period
-    k_next = int(st[_I_NEXT])
-    k_last = math.floor((t + SAMPLE_TIME_TOL * ts) / ts)  # latest sample instant reached by t
+    st, k_next, k_last = _due(state, t, cfg)
     if k_last < k_next:  # between samples: hold
         new_state = st.copy()
         return new_state, new_state[_I_HELD].copy()
-    if k_last + 1 >= _MAX_INDEX:
-        raise ValueError(f"sensor_step: t = {t!r} s gives sample index {k_last} beyond 2**53")
     rng = take_generator(st[_I_WORDS])
-    skip_variates(rng, (k_last - k_next) * N_CHANNELS)  # instants passed between two communication points
-    # = true_output(truth, cfg) + draw_noise(rng, cfg, 1)[0], the same operations elementwise
-    new_state = np.empty(STATE_SIZE)
-    tr = np.asarray(truth, dtype=float)
-    if tr.shape != (len(TRUTH_NAMES),):
-        raise ValueError(f"truth has shape {tr.shape}, expected ({len(TRUTH_NAMES)},) = {TRUTH_NAMES}")
-    meas = new_state[_I_HELD]
-    meas[:6] = tr[:6]
-    meas[6:] = accelerometer_3dof(tr[3:6], tr[6:9], cfg.r_a, cfg.g)
-    meas += (2.0 * rng.random(N_CHANNELS) - 1.0) * cfg.noise_gain
-    new_state[_I_NEXT] = float(k_last + 1)
+    head = _measure(truth, k_next, k_last, cfg, rng)
     words = rng_state_to_words(rng)
-    new_state[_I_WORDS] = words
     park_generator(rng, words)
-    return new_state, meas.copy()
+    new_state = np.array(head + list(words), dtype=float)
+    return new_state, new_state[_I_HELD].copy()
+
+
+def sensor_step_with(state, truth, t: float, cfg: SensorConfig,
+                     rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`sensor_step` for a caller that keeps the generator itself: bit for bit the same
+    measurement and state, except that the generator words of the new state are those of ``state``.
+
+    rng : the Generator(PCG64) in the state that the words of an up-to-date ``state`` would hold (for
+    the first call: ``rng_from_words`` of its words); advanced in place when a sample is taken. The
+    words then lag behind ``rng``: ``rng_state_to_words(rng)`` gives them when they are needed (an FMU
+    when its state is read), instead of at every sample.
+    """
+    st, k_next, k_last = _due(state, t, cfg)
+    if k_last < k_next:  # between samples: hold
+        new_state = st.copy()
+        return new_state, new_state[_I_HELD].copy()
+    new_state = np.array(_measure(truth, k_next, k_last, cfg, rng) + st[_I_WORDS].tolist(), dtype=float)
+    return new_state, new_state[_I_HELD].copy()

@@ -8,7 +8,9 @@ Outputs at t + h therefore depend directly on the inputs set before doStep (dire
 Noise: independent uniform draws on [-b, b] per channel (variance b^2/3), always nine draws per
 sample in a fixed channel order, so switching a channel off never changes another channel's noise.
 The PCG64 generator state is part of the declared state (``state[11..20]``), so FMU state
-save/restore continues the noise sequence bit for bit.
+save/restore continues the noise sequence bit for bit. Between two reads of the state the block keeps
+the generator itself and writes its words into ``state`` only when ``state`` is read (a get of
+``state[i]``, getFMUstate), not at every sample.
 """
 import math
 from operator import attrgetter
@@ -16,8 +18,9 @@ from operator import attrgetter
 import numpy as np
 
 from auvcosim.fmus.interface import Causality, InterfaceSlave, Var, Variability, VarType, array_vars, real_params
-from auvcosim.models.sensors import (MEASUREMENT_NAMES, MEASUREMENT_UNITS, STATE_NAMES, STATE_SIZE, TRUTH_NAMES,
-                                     TRUTH_UNITS, SensorConfig, sensor_initial_state, sensor_step)
+from auvcosim.models.sensors import (MEASUREMENT_NAMES, MEASUREMENT_UNITS, RNG_WORD_NAMES, STATE_NAMES, STATE_SIZE,
+                                     TRUTH_NAMES, TRUTH_UNITS, SensorConfig, rng_from_words, rng_state_to_words,
+                                     sensor_initial_state, sensor_step_with)
 
 _P, _I, _O = Causality.parameter, Causality.input, Causality.output
 _FIXED, _CONT = Variability.fixed, Variability.continuous
@@ -25,6 +28,7 @@ _CHANNELS = ("x", "y", "psi", "u", "v", "r", "ax", "ay", "az")
 _DEFAULT = SensorConfig()
 
 _GET_TRUTH = attrgetter(*TRUTH_NAMES)
+_WORDS = slice(STATE_SIZE - len(RNG_WORD_NAMES), STATE_SIZE)   # the generator words in the state vector
 
 INTERFACE = (
     *real_params([
@@ -77,13 +81,28 @@ class AuvSensors(InterfaceSlave):
             self._cfg = cfg
         return cfg
 
-    def _truth(self) -> np.ndarray:
-        return np.array(_GET_TRUTH(self))
+    # The declared ``state`` is a property: its words are brought up to date from the generator the
+    # block keeps (``_rng``) when it is read; whatever is assigned to it is the whole truth again (the
+    # generator is rebuilt from its words at the next sample). Invariant: while ``_rng`` is kept, it
+    # is in the state the words of an up-to-date ``state`` hold.
+    @property
+    def state(self) -> np.ndarray:
+        if self._stale:
+            self._state[_WORDS] = rng_state_to_words(self._rng)   # an array of this block's own making
+            self._stale = False
+        return self._state
+
+    @state.setter
+    def state(self, value) -> None:
+        self._state, self._rng, self._stale = value, None, False
 
     def _sample(self, t):
-        state, meas = sensor_step(self.state, self._truth(), t, self._config())
+        rng = self._rng
+        if rng is None:
+            rng = self._rng = rng_from_words(self._state[_WORDS])
+        state, meas = sensor_step_with(self._state, _GET_TRUTH(self), t, self._config(), rng)
         vars(self).update(zip(MEASUREMENT_NAMES, meas.tolist()))   # plain float attributes
-        self.state = state
+        self._state, self._stale = state, True
 
     def initialize(self):
         self._cfg = None
