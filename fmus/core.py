@@ -59,6 +59,7 @@ __all__ = [
     "Binding", "binding", "check_interface", "check_value", "default_initial", "has_start",
     "output_dependencies", "bind_variables", "interface_table", "FmiVariable", "SlaveCore", "array_vars",
     "real_params", "make_accessors", "is_computed", "START_OVERRIDES", "with_starts", "read_start_overrides",
+    "fast_getter",
 ]
 
 
@@ -98,6 +99,10 @@ class VarType(Enum):
     Integer = "Integer"
     Boolean = "Boolean"
     String = "String"
+
+    # members are singletons: hash them by identity, in C (Enum's own __hash__ is a Python function,
+    # called on every dict look-up keyed by a VarType -- one per fmi2Get* call)
+    __hash__ = object.__hash__
 
 
 class InterfaceError(ValueError):
@@ -509,12 +514,17 @@ def _float_literal(x: float) -> str:
     return repr(float(x))
 
 
+_MAX_CHAIN = 200      # a screen of more terms sums a tuple (a long chain of + nests too deep to compile)
+_F8 = np.dtype(float)  # the dtype of a float ndarray (a singleton): arrays of another dtype take the checked path
+
+
 @functools.lru_cache(maxsize=1024)
 def _generated(name: str, args: str, body: str) -> Callable | None:
     """A function compiled from generated source: attribute names come from validated FMI names
     (:func:`binding`), indices and bounds are numbers, so the source holds nothing else. Kept per
-    source text: the function holds no state, instances of the same FMU share it."""
-    namespace: dict = {}
+    source text: the function holds no state, instances of the same FMU share it. Its globals are
+    ``isfinite`` (math.isfinite) and ``F8`` (the float64 dtype) besides the builtins."""
+    namespace: dict = {"isfinite": math.isfinite, "F8": _F8}
     try:
         exec(compile(f"def {name}({args}):\n    {body}\n", f"<InterfaceSlave {name}>", "exec"), namespace)  # noqa: S102
     except (SyntaxError, RecursionError, MemoryError, ValueError):
@@ -522,6 +532,21 @@ def _generated(name: str, args: str, body: str) -> Callable | None:
     return namespace[name]
 
 
+
+
+def fast_getter(kind: VarType, blank: Any) -> Callable:
+    """An adapter's get callback of ``kind`` (a host calls it for every ``fmi2GetReal`` ...):
+    :meth:`SlaveCore._fast_get` with the look-up of the generated getter inlined, ``blank`` the
+    value of a variable the checked path cannot read."""
+    def get(self, vrs):
+        f = self._getters[kind].get(tuple(vrs))
+        if f is not None and not (self._init_mode and self._init_dirty):
+            try:
+                return f(self)
+            except Exception:  # noqa: BLE001 -- the checked path reports it
+                return self._get_values(kind, vrs, blank)
+        return self._fast_get(kind, vrs, blank)   # first use of this list, or the checked path
+    return get
 
 
 @dataclass(frozen=True)
@@ -583,8 +608,9 @@ class SlaveCore:
         self._real_outputs = [(v.name, self._accessors[v.name][0]) for v in self.INTERFACE
                               if v.type == VarType.Real and v.causality == Causality.output]
         # The same check, cheap: one generated expression adds every Real output (each output array
-        # once), see _outputs_finite. On a failure the full per-variable scan names the culprits.
-        arrays, terms = set(), []
+        # once) and tells whether the sum is finite, see _outputs_finite. On a failure the full
+        # per-variable scan names the culprits.
+        arrays, terms = set(), ["0.0"]
         for (name, _) in self._real_outputs:
             b = binding(name)
             if b.index is None:
@@ -592,28 +618,33 @@ class SlaveCore:
             elif b.attr not in arrays:
                 arrays.add(b.attr)
                 terms.append(f"sum(s.{b.attr}.tolist())")
-        self._screen = _generated("screen", "s", "return sum((0.0, " + ", ".join(terms) + "))")
+        total = " + ".join(terms) if len(terms) <= _MAX_CHAIN else "sum((" + ", ".join(terms) + "))"
+        self._screen = _generated("screen", "s", f"return isfinite({total})")
         # Fast paths (the hot loop of a co-simulation): a host asks for the same value references at every
         # step, so for each list of value references seen, one accessor is generated (see _compile_getter,
         # _compile_setter) and kept. It does what the checked path does for values that pass its checks
         # (finite, in range, plain float); anything else -- and every call while a problem is pending --
         # goes through the checked path, so messages and statuses are unchanged.
+        # _get_expr: vr -> (type, expression, array attribute or None); an expression of an array
+        # element or array uses the array as a list, "{a}" (read once per call, see _compile_getter).
         self._get_expr, self._set_target = {}, {}
         for fv in layout:
             if fv.type == VarType.String:
                 continue
             b = binding(fv.members[0].name)
             if fv.is_array:       # an FMI 3 array variable: all its elements, in order
-                self._get_expr[fv.vr] = (fv.type, f"*s.{b.attr}.tolist()")
+                self._get_expr[fv.vr] = (fv.type, "*{a}", b.attr)
                 continue
             v = fv.members[0]
-            expr = f"s.{b.attr}" if b.index is None else f"s.{b.attr}[{b.index}]"
-            self._get_expr[fv.vr] = (v.type, f"{_CONVERT[v.type]}({expr})")
+            if b.index is None:
+                self._get_expr[fv.vr] = (v.type, f"{_CONVERT[v.type]}(s.{b.attr})", None)
+            else:                 # (array elements are Real: the list of a float ndarray holds floats)
+                self._get_expr[fv.vr] = (v.type, f"{{a}}[{b.index}]", b.attr)
             exact = all(_exact_float(x) for x in (v.min, v.max))   # e.g. int bounds beyond 2**53: checked path
             if v.type == VarType.Real and v.causality == Causality.input and b.index is None and exact:
                 self._set_target[fv.vr] = (b.attr, _float_literal(-math.inf if v.min is None else float(v.min)),
                                            _float_literal(math.inf if v.max is None else float(v.max)))
-        self._getters: dict[tuple, Callable | None] = {}
+        self._getters: dict[VarType, dict[tuple, Callable | None]] = {k: {} for k in VarType}
         self._setters: dict[tuple, Callable | None] = {}
 
     # -- adapter hooks ----------------------------------------------------------------------------------
@@ -640,27 +671,39 @@ class SlaveCore:
     # -- fast accessors ---------------------------------------------------------------------------------
     def _compile_getter(self, kind: VarType, vrs: tuple) -> Callable | None:
         """``f(slave) -> [value, ...]`` (plain float / int / bool) for these value references of type
-        ``kind``, or None (a reference that is not a variable of that type)."""
-        if len(self._getters) >= _MAX_ACCESSORS:
+        ``kind``, or None (a reference that is not a variable of that type). Each array it reads is
+        read once, as a list, if it is a float ndarray (else f raises and the caller takes the checked
+        path)."""
+        cache = self._getters[kind]
+        if len(cache) >= _MAX_ACCESSORS:
             return None
         found = [self._get_expr.get(vr) for vr in vrs]
         f = None
         if found and all(x is not None and x[0] == kind for x in found):
-            f = _generated("g", "s", "return [" + ", ".join(e for _, e in found) + "]")
-        self._getters[(kind, vrs)] = f
+            arrays: dict[str, str] = {}
+            for _, _, attr in found:
+                if attr is not None and attr not in arrays:
+                    arrays[attr] = f"a{len(arrays)}"
+            reads = "".join(f"{a} = s.{attr}\n    if {a}.dtype is not F8:\n        raise TypeError\n    "
+                            f"{a} = {a}.tolist()\n    " for attr, a in arrays.items())
+            items = [e if attr is None else e.format(a=arrays[attr]) for _, e, attr in found]
+            f = _generated("g", "s", reads + "return [" + ", ".join(items) + "]")
+        cache[vrs] = f
         return f
 
     def _fast_get(self, kind: VarType, vrs, blank):
-        if not (self._init_dirty and self._init_mode):
-            key = (kind, tuple(vrs))
-            f = self._getters.get(key, False)
-            if f is False:
-                f = self._compile_getter(kind, key[1])
-            if f is not None:
-                try:
-                    return f(self)
-                except Exception:  # noqa: BLE001 -- the checked path below reports it
-                    pass
+        """Values of ``vrs`` by the generated getter of that list (made at its first use), else (a
+        rejected value re-initialising, a getter that raises or cannot be made) the checked path.
+        The adapters' get callbacks (:func:`fast_getter`) do the same with the look-up inlined."""
+        key = tuple(vrs)
+        f = self._getters[kind].get(key, False)
+        if f is False:
+            f = self._compile_getter(kind, key)
+        if f is not None and not (self._init_mode and self._init_dirty):
+            try:
+                return f(self)
+            except Exception:  # noqa: BLE001 -- the checked path below reports it
+                pass
         return self._get_values(kind, vrs, blank)
 
     def _compile_setter(self, vrs: tuple) -> Callable | None:
@@ -676,7 +719,7 @@ class SlaveCore:
                                 for n, (_, lo, hi) in zip(names, targets))
             body = (f"{', '.join(names)}, = values\n    if not ({test}):\n        return False\n    "
                     + "\n    ".join(f"s.{attr} = {n}" for n, (attr, _, _) in zip(names, targets))
-                    + "\n    return True")
+                    + "\n    s._init_dirty = True\n    return True")
             f = _generated("p", "s, values", body)
         self._setters[vrs] = f
         return f
@@ -745,12 +788,10 @@ class SlaveCore:
                 f = self._compile_setter(key)
             if f is not None:
                 try:
-                    stored = f(self, values)
+                    if f(self, values):   # stored (and _init_dirty set)
+                        return
                 except Exception:  # noqa: BLE001 -- e.g. fewer values than references: the checked path
-                    stored = False    # stores the valid pairs and reports the bad ones
-                if stored:
-                    self._init_dirty = True
-                    return
+                    pass              # stores the valid pairs and reports the bad ones
         self._set_values(VarType.Real, vrs, values)
 
     # -- initialisation mode: outputs follow inputs on demand ------------------------------------------
@@ -801,8 +842,13 @@ class SlaveCore:
             return self._refused()
         if ok is False:
             return False
-        if self._outputs_finite():
-            return True
+        screen = self._screen   # (_outputs_finite inlined: one call less per step)
+        if screen is not None:
+            try:
+                if screen(self):
+                    return True
+            except Exception:  # noqa: BLE001 -- e.g. a missing attribute: the exact scan reports it
+                pass
         bad = [name for name, get in self._real_outputs if not _finite_output(get)]
         if not bad:
             return True
@@ -820,7 +866,7 @@ class SlaveCore:
         if screen is None:   # not generated
             return all(_finite_output(get) for _, get in self._real_outputs)
         try:
-            return math.isfinite(screen(self))
+            return screen(self)
         except Exception:  # noqa: BLE001 -- e.g. a missing attribute: the exact scan reports it
             return False
 

@@ -26,7 +26,7 @@ from pythonfmu.fmi2slave import Fmi2Slave
 
 from auvcosim.fmus.core import (Binding, Causality, FmiVariable, Initial, InterfaceError, SlaveCore, Var,
                                 Variability, VarType, array_vars, binding, check_interface, check_value,
-                                default_initial, has_start, interface_table, output_dependencies,
+                                default_initial, fast_getter, has_start, interface_table, output_dependencies,
                                 real_params)
 
 __all__ = [
@@ -131,14 +131,9 @@ class InterfaceSlave(SlaveCore, Fmi2Slave):
     def set_string(self, vrs, values):
         self._set_values(VarType.String, vrs, values)
 
-    def get_real(self, vrs):
-        return self._fast_get(VarType.Real, vrs, math.nan)
-
-    def get_integer(self, vrs):
-        return self._fast_get(VarType.Integer, vrs, 0)
-
-    def get_boolean(self, vrs):
-        return self._fast_get(VarType.Boolean, vrs, False)
+    get_real = fast_getter(VarType.Real, math.nan)
+    get_integer = fast_getter(VarType.Integer, 0)
+    get_boolean = fast_getter(VarType.Boolean, False)
 
     def get_string(self, vrs):
         return self._get_values(VarType.String, vrs, "")

@@ -42,7 +42,7 @@ from pythonfmu3.fmi3slave import Fmi3Slave, Fmi3StepResult
 
 from auvcosim.fmus.core import (Binding, Causality, FmiVariable, Initial, InterfaceError, SlaveCore, Var,
                                 Variability, VarType, array_vars, binding, check_interface, check_value,
-                                default_initial, has_start, interface_table, output_dependencies,
+                                default_initial, fast_getter, has_start, interface_table, output_dependencies,
                                 real_params)
 
 __all__ = [
@@ -163,7 +163,7 @@ class InterfaceSlave(SlaveCore, Fmi3Slave):
         self._started = False
         self.exit_fix = fix_exit_of(self.resources)
         self._init_interface()
-        self._get_expr[TIME_VR] = (VarType.Real, "float(s.time)")
+        self._get_expr[TIME_VR] = (VarType.Real, "float(s.time)", None)
 
     def _fmi_layout(self) -> tuple[FmiVariable, ...]:
         return fmi3_layout(self.INTERFACE)
@@ -230,14 +230,9 @@ class InterfaceSlave(SlaveCore, Fmi3Slave):
     def set_string(self, vrs, values):
         self._set_values(VarType.String, vrs, values)
 
-    def get_float64(self, vrs):
-        return self._fast_get(VarType.Real, vrs, math.nan)
-
-    def get_int32(self, vrs):
-        return self._fast_get(VarType.Integer, vrs, 0)
-
-    def get_boolean(self, vrs):
-        return self._fast_get(VarType.Boolean, vrs, False)
+    get_float64 = fast_getter(VarType.Real, math.nan)
+    get_int32 = fast_getter(VarType.Integer, 0)
+    get_boolean = fast_getter(VarType.Boolean, False)
 
     def get_string(self, vrs):
         return self._get_values(VarType.String, vrs, "")
