@@ -89,33 +89,38 @@ class AuvController(InterfaceSlave):
                                          K_D=tuple(self.K_D), K_f=tuple(self.K_f), Gamma=tuple(self.Gamma),
                                          modification=mod, mod_gain=self.mod_gain, theta_bar=tbar, **kw)
 
+    _cfg = None      # the law's configuration (_setup), None until set up
+    _next = None     # (h, theta_hat, held, theta^ at the next point) of the last _sample, see there
+    _h_last = 0.5    # the size of the last doStep (a guess before the first)
+
     def _sample(self, theta):
-        """Sample the inputs and output tau and s computed with the estimate ``theta``.
+        """Sample the inputs and output tau and s computed with the estimate ``theta`` (an array of
+        this block's own: it becomes ``theta_hat``).
 
         The same call, with the step size of the previous doStep, also yields the estimate for the next
-        point; it is kept (not FMU state: a plain cache checked against its arguments) so that step()
-        does not repeat the call when the next step has the same size -- the result is the same call's.
+        point; it is kept (not FMU state: a plain cache, valid while ``theta_hat`` and ``held`` are the
+        very arrays it was computed from -- both read-only, so a change means a new array) so that
+        step() does not repeat the call when the next step has the same size -- the result is the
+        same call's.
         """
-        held = np.array(_GET_INPUTS(self), dtype=float)
-        h = getattr(self, "_h_last", 0.5)
-        theta = np.array(theta, dtype=float)
-        theta_next, tau, s = ctl.controller_step(theta, held[:7], held[7:], h, self._cfg)
-        self.tau_X, self.tau_Y, self.tau_N = (float(v) for v in tau)
-        self.s = np.array(s, dtype=float)
-        self.theta_hat = theta
-        self.held = held
-        self._next = (h, theta.tobytes(), held.tobytes(), theta_next)
+        inputs = _GET_INPUTS(self)    # plain floats: the checks of the set path made them so
+        h = self._h_last
+        theta_next, tau, s = ctl.controller_step(theta, inputs[:7], inputs[7:], h, self._cfg)
+        self.tau_X, self.tau_Y, self.tau_N = tau.tolist()
+        held = np.array(inputs)
+        theta.flags.writeable = held.flags.writeable = False
+        self.s, self.theta_hat, self.held = s, theta, held
+        self._next = (h, theta, held, theta_next)
 
     def initialize(self):
         self._setup()
         self._sample(ctl.initial_state(tuple(self.theta0)))
 
     def step(self, current_time, step_size):
-        if not hasattr(self, "_cfg"):   # restored from an FMU state into a fresh instance
+        if self._cfg is None:   # restored from an FMU state into a fresh instance
             self._setup()
-        cached = getattr(self, "_next", None)
-        if (cached is not None and cached[0] == step_size and cached[1] == self.theta_hat.tobytes()
-                and cached[2] == self.held.tobytes()):
+        cached = self._next
+        if cached is not None and cached[0] == step_size and cached[1] is self.theta_hat and cached[2] is self.held:
             theta = cached[3]
         else:
             theta, _, _ = ctl.controller_step(self.theta_hat, self.held[:7], self.held[7:], step_size, self._cfg)

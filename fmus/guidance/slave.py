@@ -72,23 +72,25 @@ class AuvGuidance(InterfaceSlave):
         self._params = gd.GuidanceParameters(waypoints=wps, u_c=self.u_c, v_c=self.v_c, rho0=self.rho0,
                                              zeta=self.zeta, w_n=self.w_n, T=self.T, T_f=self.T_f)
 
-    def _sample(self):
-        z, out = gd.guidance_sample(self.z, self.x_m, self.y_m, self._params)
-        self.out = np.array(out[:7], dtype=float)
-        vars(self).update(zip(_REFERENCE, self.out.tolist()))   # the outputs psi_d .. vdot_d, plain floats
+    _params = None   # the way-points and filter constants (_setup), None until set up
+
+    def _sample(self, z):
+        """Sample the measured position with the filter state ``z`` (at this point) and output."""
+        z, out = gd.guidance_sample(z, self.x_m, self.y_m, self._params)
+        ref = out[:7]   # psi_d .. vdot_d, Python floats
+        self.out = np.array(ref)
+        vars(self).update(zip(_REFERENCE, ref))   # the outputs psi_d .. vdot_d, plain floats
         self.wp_index, self.finished, self.psi_c = int(out.wp_index), bool(out.finished), float(out.psi_c)
         self.z = z
 
     def initialize(self):
         self._setup()
-        self.z = gd.initial_guidance_state(self._params, self.psi0, self.u0, self.v0, self.x_m, self.y_m)
-        self._sample()
+        self._sample(gd.initial_guidance_state(self._params, self.psi0, self.u0, self.v0, self.x_m, self.y_m))
 
     def step(self, current_time, step_size):
-        if not hasattr(self, "_params"):   # restored from an FMU state into a fresh instance
+        if self._params is None:   # restored from an FMU state into a fresh instance
             self._setup()
-        self.z = gd.guidance_propagate(self.z, step_size, self._params)
-        self._sample()
+        self._sample(gd.guidance_propagate(self.z, step_size, self._params))
         return True
 
     def _set_fmu_state(self, state):

@@ -25,6 +25,8 @@ _GET_INPUTS = attrgetter(*INPUT_NAMES)
 INPUT_UNITS = ("m", "m", "rad", "rad/s", "m/s2", "m/s2", "m/s2")
 N_STATE = len(ob.KALMAN_STATE_NAMES)   # the largest of the three layouts
 _K = ob.KalmanConfig()
+_N_USED = (len(ob.OBSERVER_STATE_NAMES), N_STATE, len(ob.ACC_OBSERVER_STATE_NAMES))   # state elements used, by method
+_ZERO3 = (0.0, 0.0, 0.0)
 
 INTERFACE = (
     Var("method", _P, _FIXED, VarType.Integer, 0, min=0, max=2,
@@ -83,7 +85,7 @@ class AuvObserver(InterfaceSlave):
         self._kalman = ob.KalmanConfig(Q=tuple(self.Q), R=tuple(self.R), P0=tuple(self.P0))
 
     def _n_state(self) -> int:
-        return (len(ob.OBSERVER_STATE_NAMES), N_STATE, len(ob.ACC_OBSERVER_STATE_NAMES))[self.method]
+        return _N_USED[self.method]
 
     def _sample_inputs(self):
         self.y_held = np.array(_GET_INPUTS(self))
@@ -102,23 +104,27 @@ class AuvObserver(InterfaceSlave):
         self._publish(xi)
         self._sample_inputs()
 
+    _gains = None   # the gains (_setup), None until set up
+
     def step(self, current_time, step_size):
-        if not hasattr(self, "_gains"):   # restored from an FMU state into a fresh instance
+        if self._gains is None:   # restored from an FMU state into a fresh instance
             self._setup()
         x_m, y_m, psi, r, ax, ay, az = self.y_held.tolist()
-        n = self._n_state()
+        method = self.method
+        n = _N_USED[method]
         st = self.xi[:n]
         q, omega, pos = (0.0, 0.0, psi), (0.0, 0.0, r), (x_m, y_m, 0.0)
-        if self.method == 2:
+        if method == 2:
             new = ob.acc_observer_step(st, pos, q, omega, step_size, self._gains)
         else:
-            a_c = ob.acceleration_correction(q, omega, (0.0, 0.0, 0.0), (self.r_a_x, self.r_a_y, self.r_a_z), self.g)
+            a_c = ob.acceleration_correction(q, omega, _ZERO3, (self.r_a_x, self.r_a_y, self.r_a_z), self.g)
             args = (st, pos, q, omega, (ax, ay, az), a_c, step_size)
-            new = ob.kalman_step(*args, self._kalman) if self.method == 1 else ob.observer_step(*args, self._gains)
+            new = ob.kalman_step(*args, self._kalman) if method == 1 else ob.observer_step(*args, self._gains)
         xi = np.zeros(N_STATE)
         xi[:n] = new
-        self._publish(xi)
-        self._sample_inputs()
+        self.xi = xi      # (_publish and _sample_inputs inlined)
+        self.u_hat, self.v_hat, _, self.x_hat, self.y_hat = new[:5].tolist()
+        self.y_held = np.array(_GET_INPUTS(self))
         return True
 
     def _set_fmu_state(self, state):

@@ -64,11 +64,14 @@ class AuvPlant(InterfaceSlave):
     INTERFACE = INTERFACE
     MODEL_NAME = "AuvPlant"
 
-    def _publish(self, state, acc):
-        """Store the state and acceleration, and the outputs x .. r_dot as plain floats copied from them
-        (every fmi2GetReal and the finiteness screen read them: 8 us per step as properties, ~1 us so)."""
+    _p = None   # the parameter set and integrator configuration (_setup), None until set up
+
+    def _publish(self, state, acc, values):
+        """Store the state and acceleration, and the outputs x .. r_dot as plain floats (``values``:
+        the state's then the acceleration's elements), which every fmi2GetReal and the finiteness
+        screen read (8 us per step as properties, ~1 us so)."""
         self.state, self.acc = state, acc
-        vars(self).update(zip(_OUTPUTS, state.tolist() + acc.tolist()))
+        vars(self).update(zip(_OUTPUTS, values))
 
     def _setup(self):
         self._p = parameter_set(PARAMETER_SET_NAMES[self.parameter_set])
@@ -78,18 +81,23 @@ class AuvPlant(InterfaceSlave):
     def initialize(self):
         self._setup()
         state = np.array([self.x0, self.y0, self.psi0, self.u0, self.v0, self.r0])
-        self._publish(state, nu_dot(state[3:], np.zeros(3), self._p))
+        acc = nu_dot(state[3:], np.zeros(3), self._p)
+        self._publish(state, acc, state.tolist() + acc.tolist())
 
     def step(self, current_time, step_size):
-        if not hasattr(self, "_p"):   # restored from an FMU state into a fresh instance
+        p = self._p
+        if p is None:   # restored from an FMU state into a fresh instance
             self._setup()
-        tau = np.array([self.tau_X, self.tau_Y, self.tau_N])
-        state = integrate_step(vehicle_rhs, current_time, self.state, step_size, tau, self._p, self._cfg)
-        self._publish(state, nu_dot(state[3:], tau, self._p))
+            p = self._p
+        tau = (self.tau_X, self.tau_Y, self.tau_N)   # the models read tau element by element, as floats
+        state = integrate_step(vehicle_rhs, current_time, self.state, step_size, tau, p, self._cfg)
+        x = state.tolist()
+        acc = nu_dot(x[3:], tau, p)
+        self._publish(state, acc, x + acc.tolist())
         return True
 
     def _set_fmu_state(self, state):
         super()._set_fmu_state(state)
         # The parameters come back with the state and may differ from those this instance was initialised
         # with: drop the configuration derived from them, step() rebuilds it.
-        vars(self).pop("_p", None)
+        vars(self).pop("_p", None)   # (the class's None: step() sets up again)
