@@ -59,7 +59,7 @@ __all__ = [
     "Binding", "binding", "check_interface", "check_value", "default_initial", "has_start",
     "output_dependencies", "bind_variables", "interface_table", "FmiVariable", "SlaveCore", "array_vars",
     "real_params", "make_accessors", "is_computed", "START_OVERRIDES", "with_starts", "read_start_overrides",
-    "fast_getter",
+    "fast_getter", "LazyArray",
 ]
 
 
@@ -384,6 +384,42 @@ def make_accessors(slave: Any, var: Var) -> tuple[Callable[[], Any], Callable[[A
             arr[b.index] = float(value)
             setattr(slave, b.attr, arr)
     return get, put
+
+
+class LazyArray:
+    """Descriptor of a declared array attribute (``a[1]`` .. ``a[n]``, see :func:`binding`) that the slave
+    holds between two reads in the form its step works with, not as the float ndarray the interface reads.
+
+    The slave keeps its form in ``_<a>_src`` and clears ``_<a>_arr`` (two plain assignments,
+    ``self._a_src, self._a_arr = form, None``); the first read of ``a`` after that makes the ndarray with
+    ``build(form)`` and keeps it until the next change. Assigning ``a`` (the start values, an FMU state
+    restore, an element set through the interface) stores the ndarray itself and sets ``_<a>_src`` to
+    None: the slave then derives its form from ``a``. For state that the host reads only to save the FMU
+    state, this saves making an array at every step. ``build`` must return a new float ndarray or one
+    that nothing else holds, and never raise for a form the slave keeps.
+    """
+
+    def __init__(self, build: Callable[[Any], np.ndarray]):
+        self.build = build
+
+    def __set_name__(self, owner, name):
+        self.name, self.src, self.arr = name, f"_{name}_src", f"_{name}_arr"
+
+    def __get__(self, obj, owner=None):
+        if obj is None:
+            return self
+        d = obj.__dict__
+        try:
+            a = d[self.arr]
+        except KeyError:
+            raise AttributeError(self.name) from None
+        if a is None:
+            a = d[self.arr] = self.build(d[self.src])
+        return a
+
+    def __set__(self, obj, value):
+        d = obj.__dict__
+        d[self.arr], d[self.src] = value, None
 
 
 def is_computed(slave: Any, attr: str) -> bool:

@@ -40,16 +40,16 @@ from pythonfmu3.enums import Fmi3Causality, Fmi3Initial, Fmi3Variability
 from pythonfmu3.enums import Fmi3Status as Status
 from pythonfmu3.fmi3slave import Fmi3Slave, Fmi3StepResult
 
-from auvcosim.fmus.core import (Binding, Causality, FmiVariable, Initial, InterfaceError, SlaveCore, Var,
-                                Variability, VarType, array_vars, binding, check_interface, check_value,
-                                default_initial, fast_getter, has_start, interface_table, output_dependencies,
-                                real_params)
+from auvcosim.fmus.core import (Binding, Causality, FmiVariable, Initial, InterfaceError, LazyArray,
+                                SlaveCore, Var, VarType, Variability, array_vars, binding, check_interface,
+                                check_value, default_initial, fast_getter, has_start, interface_table,
+                                output_dependencies, real_params)
 
 __all__ = [
     "STANDARD", "TIME", "TIME_VR", "TYPE_NAMES", "Causality", "Variability", "Initial", "Status", "VarType",
     "Var", "InterfaceError", "Binding", "binding", "check_interface", "check_value", "default_initial",
     "has_start", "output_dependencies", "interface_table", "InterfaceSlave", "array_vars", "real_params",
-    "fmi3_layout", "fix_exit_of",
+    "fmi3_layout", "fix_exit_of", "LazyArray",
 ]
 
 STANDARD = 3

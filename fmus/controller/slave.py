@@ -14,7 +14,8 @@ from operator import attrgetter
 
 import numpy as np
 
-from auvcosim.fmus.interface import Causality, InterfaceSlave, Var, Variability, VarType, array_vars, real_params
+from auvcosim.fmus.interface import (Causality, InterfaceSlave, LazyArray, Var, Variability, VarType, array_vars,
+                                     real_params)
 from auvcosim.models import controllers as ctl
 from auvcosim.models.params import PAPER, THETA_NAMES, THETA_UNITS
 
@@ -89,8 +90,9 @@ class AuvController(InterfaceSlave):
                                          K_D=tuple(self.K_D), K_f=tuple(self.K_f), Gamma=tuple(self.Gamma),
                                          modification=mod, mod_gain=self.mod_gain, theta_bar=tbar, **kw)
 
+    held = LazyArray(lambda inputs: np.array(inputs, dtype=float))   # kept as the tuple read, between reads
     _cfg = None      # the law's configuration (_setup), None until set up
-    _next = None     # (h, theta_hat, held, theta^ at the next point) of the last _sample, see there
+    _next = None     # (h, theta_hat, held's tuple, theta^ at the next point) of the last _sample, see there
     _h_last = 0.5    # the size of the last doStep (a guess before the first)
 
     def _sample(self, theta):
@@ -98,19 +100,19 @@ class AuvController(InterfaceSlave):
         this block's own: it becomes ``theta_hat``).
 
         The same call, with the step size of the previous doStep, also yields the estimate for the next
-        point; it is kept (not FMU state: a plain cache, valid while ``theta_hat`` and ``held`` are the
-        very arrays it was computed from -- both read-only, so a change means a new array) so that
-        step() does not repeat the call when the next step has the same size -- the result is the
-        same call's.
+        point; it is kept (not FMU state: a plain cache, valid while ``theta_hat`` is the very array --
+        read-only, so a change means a new array -- and ``held`` the very tuple it was computed from)
+        so that step() does not repeat the call when the next step has the same size -- the result is
+        the same call's.
         """
         inputs = _GET_INPUTS(self)    # plain floats: the checks of the set path made them so
         h = self._h_last
         theta_next, tau, s = ctl.controller_step(theta, inputs[:7], inputs[7:], h, self._cfg)
         self.tau_X, self.tau_Y, self.tau_N = tau.tolist()
-        held = np.array(inputs)
-        theta.flags.writeable = held.flags.writeable = False
-        self.s, self.theta_hat, self.held = s, theta, held
-        self._next = (h, theta, held, theta_next)
+        theta.flags.writeable = False
+        self.s, self.theta_hat = s, theta
+        self._held_src, self._held_arr = inputs, None
+        self._next = (h, theta, inputs, theta_next)
 
     def initialize(self):
         self._setup()
@@ -120,10 +122,12 @@ class AuvController(InterfaceSlave):
         if self._cfg is None:   # restored from an FMU state into a fresh instance
             self._setup()
         cached = self._next
-        if cached is not None and cached[0] == step_size and cached[1] is self.theta_hat and cached[2] is self.held:
+        if (cached is not None and cached[0] == step_size and cached[1] is self.theta_hat
+                and cached[2] is self._held_src):
             theta = cached[3]
         else:
-            theta, _, _ = ctl.controller_step(self.theta_hat, self.held[:7], self.held[7:], step_size, self._cfg)
+            held = self.held
+            theta, _, _ = ctl.controller_step(self.theta_hat, held[:7], held[7:], step_size, self._cfg)
         self._h_last = step_size
         self._sample(theta)
         return True

@@ -14,7 +14,8 @@ wp_index, finished and psi_c depend on the position sampled at that point. psi_d
 """
 import numpy as np
 
-from auvcosim.fmus.interface import Causality, InterfaceSlave, Var, Variability, VarType, array_vars, real_params
+from auvcosim.fmus.interface import (Causality, InterfaceSlave, LazyArray, Var, Variability, VarType, array_vars,
+                                     real_params)
 from auvcosim.models import guidance as gd
 
 MAX_WAYPOINTS = 32
@@ -72,13 +73,14 @@ class AuvGuidance(InterfaceSlave):
         self._params = gd.GuidanceParameters(waypoints=wps, u_c=self.u_c, v_c=self.v_c, rho0=self.rho0,
                                              zeta=self.zeta, w_n=self.w_n, T=self.T, T_f=self.T_f)
 
+    out = LazyArray(lambda ref: np.array(ref, dtype=float))   # kept as the tuple of outputs, between reads
     _params = None   # the way-points and filter constants (_setup), None until set up
 
     def _sample(self, z):
         """Sample the measured position with the filter state ``z`` (at this point) and output."""
         z, out = gd.guidance_sample(z, self.x_m, self.y_m, self._params)
         ref = out[:7]   # psi_d .. vdot_d, Python floats
-        self.out = np.array(ref)
+        self._out_src, self._out_arr = ref, None
         vars(self).update(zip(_REFERENCE, ref))   # the outputs psi_d .. vdot_d, plain floats
         self.wp_index, self.finished, self.psi_c = int(out.wp_index), bool(out.finished), float(out.psi_c)
         self.z = z

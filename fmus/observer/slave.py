@@ -15,7 +15,8 @@ from operator import attrgetter
 
 import numpy as np
 
-from auvcosim.fmus.interface import Causality, InterfaceSlave, Var, Variability, VarType, array_vars, real_params
+from auvcosim.fmus.interface import (Causality, InterfaceSlave, LazyArray, Var, Variability, VarType, array_vars,
+                                     real_params)
 from auvcosim.models import observers as ob
 
 _P, _I, _O = Causality.parameter, Causality.input, Causality.output
@@ -69,26 +70,36 @@ INTERFACE = (
 )
 
 
+def _padded(used) -> np.ndarray:
+    """The state vector ``xi`` from the elements the method uses (the rest are zero)."""
+    xi = np.zeros(N_STATE)
+    xi[:len(used)] = used
+    return xi
+
+
 class AuvObserver(InterfaceSlave):
     """Velocity observer (see module docstring)."""
 
     INTERFACE = INTERFACE
     MODEL_NAME = "AuvObserver"
+    # Between reads the block keeps the state as the elements its method uses and the sampled inputs as
+    # the tuple read; the declared arrays are made from them when read (the FMU state, a get of xi[i])
+    xi = LazyArray(_padded)
+    y_held = LazyArray(lambda inputs: np.array(inputs, dtype=float))
+    _gains = None   # the gains (_setup), None until set up
 
-    def _publish(self, xi):
-        """Store the state and the outputs u_hat, v_hat, x_hat, y_hat (xi[0, 1, 3, 4]) as plain floats."""
-        self.xi = xi
-        self.u_hat, self.v_hat, _, self.x_hat, self.y_hat = xi[:5].tolist()
+    def _publish(self, used):
+        """Keep the state (its first ``len(used)`` elements) and set the outputs u_hat, v_hat, x_hat, y_hat
+        (xi[0, 1, 3, 4]) as plain floats."""
+        self._xi_src, self._xi_arr = used, None
+        self.u_hat, self.v_hat, _, self.x_hat, self.y_hat = used[:5].tolist()
 
     def _setup(self):
         self._gains = ob.ObserverGains(K10=tuple(self.K10), K20=tuple(self.K20), T=self.T, K00=tuple(self.K00))
         self._kalman = ob.KalmanConfig(Q=tuple(self.Q), R=tuple(self.R), P0=tuple(self.P0))
 
-    def _n_state(self) -> int:
-        return _N_USED[self.method]
-
     def _sample_inputs(self):
-        self.y_held = np.array(_GET_INPUTS(self))
+        self._y_held_src, self._y_held_arr = _GET_INPUTS(self), None
 
     def initialize(self):
         self._setup()
@@ -99,20 +110,21 @@ class AuvObserver(InterfaceSlave):
             st = ob.acc_observer_initial_state(v0, x0)
         else:
             st = ob.observer_initial_state(v0, x0)
-        xi = np.zeros(N_STATE)
-        xi[:st.size] = st
-        self._publish(xi)
+        self._publish(st)
         self._sample_inputs()
-
-    _gains = None   # the gains (_setup), None until set up
 
     def step(self, current_time, step_size):
         if self._gains is None:   # restored from an FMU state into a fresh instance
             self._setup()
-        x_m, y_m, psi, r, ax, ay, az = self.y_held.tolist()
+        held = self._y_held_src
+        if held is None:          # (restored: from the declared array)
+            held = self.y_held.tolist()
+        x_m, y_m, psi, r, ax, ay, az = held
         method = self.method
         n = _N_USED[method]
-        st = self.xi[:n]
+        st = self._xi_src
+        if st is None or len(st) != n:
+            st = self.xi[:n]
         q, omega, pos = (0.0, 0.0, psi), (0.0, 0.0, r), (x_m, y_m, 0.0)
         if method == 2:
             new = ob.acc_observer_step(st, pos, q, omega, step_size, self._gains)
@@ -120,11 +132,8 @@ class AuvObserver(InterfaceSlave):
             a_c = ob.acceleration_correction(q, omega, _ZERO3, (self.r_a_x, self.r_a_y, self.r_a_z), self.g)
             args = (st, pos, q, omega, (ax, ay, az), a_c, step_size)
             new = ob.kalman_step(*args, self._kalman) if method == 1 else ob.observer_step(*args, self._gains)
-        xi = np.zeros(N_STATE)
-        xi[:n] = new
-        self.xi = xi      # (_publish and _sample_inputs inlined)
-        self.u_hat, self.v_hat, _, self.x_hat, self.y_hat = new[:5].tolist()
-        self.y_held = np.array(_GET_INPUTS(self))
+        self._publish(new)
+        self._sample_inputs()
         return True
 
     def _set_fmu_state(self, state):

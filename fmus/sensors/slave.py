@@ -17,7 +17,8 @@ from operator import attrgetter
 
 import numpy as np
 
-from auvcosim.fmus.interface import Causality, InterfaceSlave, Var, Variability, VarType, array_vars, real_params
+from auvcosim.fmus.interface import (Causality, InterfaceSlave, LazyArray, Var, Variability, VarType, array_vars,
+                                     real_params)
 from auvcosim.models.sensors import (MEASUREMENT_NAMES, MEASUREMENT_UNITS, RNG_WORD_NAMES, STATE_NAMES, STATE_SIZE,
                                      TRUTH_NAMES, TRUTH_UNITS, SensorConfig, rng_from_words, rng_state_to_words,
                                      sensor_initial_state, sensor_step_with)
@@ -62,11 +63,23 @@ INTERFACE = (
 )
 
 
+def _with_words(kept) -> np.ndarray:
+    """The state vector of a kept (state, generator): the generator's words written into the state (an
+    array of the block's own making, which sensor_step_with left with the words of the last restore)."""
+    state, rng = kept
+    state[_WORDS] = rng_state_to_words(rng)
+    return state
+
+
 class AuvSensors(InterfaceSlave):
     """Noise + sample-and-hold sensor block (see module docstring)."""
 
     INTERFACE = INTERFACE
     MODEL_NAME = "AuvSensors"
+    # Between reads the block keeps (state, generator): the generator's state is written into the
+    # state's words when ``state`` is read (a get of state[i], the FMU state), not at every sample.
+    # Invariant: the kept generator is in the state the words of an up-to-date state hold.
+    state = LazyArray(_with_words)
 
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         self._t0 = float(start_time)
@@ -81,28 +94,16 @@ class AuvSensors(InterfaceSlave):
             self._cfg = cfg
         return cfg
 
-    # The declared ``state`` is a property: its words are brought up to date from the generator the
-    # block keeps (``_rng``) when it is read; whatever is assigned to it is the whole truth again (the
-    # generator is rebuilt from its words at the next sample). Invariant: while ``_rng`` is kept, it
-    # is in the state the words of an up-to-date ``state`` hold.
-    @property
-    def state(self) -> np.ndarray:
-        if self._stale:
-            self._state[_WORDS] = rng_state_to_words(self._rng)   # an array of this block's own making
-            self._stale = False
-        return self._state
-
-    @state.setter
-    def state(self, value) -> None:
-        self._state, self._rng, self._stale = value, None, False
-
     def _sample(self, t):
-        rng = self._rng
-        if rng is None:
-            rng = self._rng = rng_from_words(self._state[_WORDS])
-        state, meas = sensor_step_with(self._state, _GET_TRUTH(self), t, self._config(), rng)
+        kept = self._state_src
+        if kept is None:          # the state was assigned (initialisation, a restore): its words are the truth
+            st = self.state
+            rng = rng_from_words(st[_WORDS])
+        else:
+            st, rng = kept
+        state, meas = sensor_step_with(st, _GET_TRUTH(self), t, self._config(), rng)
         vars(self).update(zip(MEASUREMENT_NAMES, meas.tolist()))   # plain float attributes
-        self._state, self._stale = state, True
+        self._state_src, self._state_arr = (state, rng), None
 
     def initialize(self):
         self._cfg = None
