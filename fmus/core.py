@@ -45,6 +45,7 @@ standard library and numpy.
 from __future__ import annotations
 
 import functools
+import keyword
 import math
 import re
 from abc import abstractmethod
@@ -59,7 +60,7 @@ __all__ = [
     "Binding", "binding", "check_interface", "check_value", "default_initial", "has_start",
     "output_dependencies", "bind_variables", "interface_table", "FmiVariable", "SlaveCore", "array_vars",
     "real_params", "make_accessors", "is_computed", "START_OVERRIDES", "with_starts", "read_start_overrides",
-    "fast_getter", "LazyArray",
+    "fast_getter", "LazyArray", "attrsetter",
 ]
 
 
@@ -568,6 +569,19 @@ def _generated(name: str, args: str, body: str) -> Callable | None:
     return namespace[name]
 
 
+
+
+def attrsetter(*names: str) -> Callable[[Any, Sequence[Any]], None]:
+    """``f(obj, values)`` assigning ``values`` to the attributes ``names`` in order (the counterpart of
+    ``operator.attrgetter``): one generated unpacking assignment, ~5 times faster than
+    ``vars(obj).update(zip(names, values))``. ``names`` must be identifiers (e.g. declared output names)."""
+    bad = [n for n in names if not (isinstance(n, str) and n.isidentifier()) or keyword.iskeyword(n)]
+    if bad or not names:
+        raise ValueError(f"attrsetter: not attribute names: {bad or names!r}")
+    f = _generated("put", "s, values", ", ".join(f"s.{n}" for n in names) + ", = values")
+    if f is None:
+        raise ValueError(f"attrsetter: cannot generate an assignment to {names!r}")
+    return f
 
 
 def fast_getter(kind: VarType, blank: Any) -> Callable:

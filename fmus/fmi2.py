@@ -25,7 +25,7 @@ from pythonfmu.enums import Fmi2Status as Status
 from pythonfmu.fmi2slave import Fmi2Slave
 
 from auvcosim.fmus.core import (Binding, Causality, FmiVariable, Initial, InterfaceError, LazyArray,
-                                SlaveCore, Var, VarType, Variability, array_vars, binding, check_interface,
+                                SlaveCore, Var, VarType, Variability, array_vars, attrsetter, binding, check_interface,
                                 check_value, default_initial, fast_getter, has_start, interface_table,
                                 output_dependencies, real_params)
 
@@ -33,7 +33,7 @@ __all__ = [
     "STANDARD", "Causality", "Variability", "Initial", "Status", "VarType", "Var", "InterfaceError",
     "Binding", "binding", "check_interface", "check_value", "default_initial", "has_start",
     "output_dependencies", "interface_table", "InterfaceSlave", "array_vars", "real_params",
-    "PYTHONFMU_EXIT_FIX", "LazyArray",
+    "PYTHONFMU_EXIT_FIX", "LazyArray", "attrsetter",
 ]
 
 STANDARD = 2

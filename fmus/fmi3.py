@@ -41,7 +41,7 @@ from pythonfmu3.enums import Fmi3Status as Status
 from pythonfmu3.fmi3slave import Fmi3Slave, Fmi3StepResult
 
 from auvcosim.fmus.core import (Binding, Causality, FmiVariable, Initial, InterfaceError, LazyArray,
-                                SlaveCore, Var, VarType, Variability, array_vars, binding, check_interface,
+                                SlaveCore, Var, VarType, Variability, array_vars, attrsetter, binding, check_interface,
                                 check_value, default_initial, fast_getter, has_start, interface_table,
                                 output_dependencies, real_params)
 
@@ -49,7 +49,7 @@ __all__ = [
     "STANDARD", "TIME", "TIME_VR", "TYPE_NAMES", "Causality", "Variability", "Initial", "Status", "VarType",
     "Var", "InterfaceError", "Binding", "binding", "check_interface", "check_value", "default_initial",
     "has_start", "output_dependencies", "interface_table", "InterfaceSlave", "array_vars", "real_params",
-    "fmi3_layout", "fix_exit_of", "LazyArray",
+    "fmi3_layout", "fix_exit_of", "LazyArray", "attrsetter",
 ]
 
 STANDARD = 3

@@ -6,7 +6,7 @@ standard: the build stages ``fmi2.py`` or ``fmi3.py`` as the FMU's private ``int
 version-neutral ``core.py`` (see fmus/README.md). A slave is therefore written once for both standards.
 """
 from auvcosim.fmus.fmi2 import (PYTHONFMU_EXIT_FIX, STANDARD, Binding, Causality, Initial, InterfaceError,
-                                InterfaceSlave, LazyArray, Status, Var, Variability, VarType, array_vars, binding,
+                                InterfaceSlave, LazyArray, Status, Var, Variability, VarType, array_vars, attrsetter, binding,
                                 check_interface, check_value, default_initial, has_start, interface_table,
                                 output_dependencies, real_params)
 from auvcosim.fmus.core import START_OVERRIDES, read_start_overrides, with_starts
@@ -16,4 +16,5 @@ __all__ = [
     "Binding", "binding", "check_interface", "check_value", "default_initial", "has_start",
     "output_dependencies", "interface_table", "InterfaceSlave", "array_vars", "real_params",
     "PYTHONFMU_EXIT_FIX", "START_OVERRIDES", "with_starts", "read_start_overrides", "LazyArray",
+    "attrsetter",
 ]

@@ -15,7 +15,7 @@ wp_index, finished and psi_c depend on the position sampled at that point. psi_d
 import numpy as np
 
 from auvcosim.fmus.interface import (Causality, InterfaceSlave, LazyArray, Var, Variability, VarType, array_vars,
-                                     real_params)
+                                     attrsetter, real_params)
 from auvcosim.models import guidance as gd
 
 MAX_WAYPOINTS = 32
@@ -23,6 +23,7 @@ _P, _I, _O = Causality.parameter, Causality.input, Causality.output
 _FIXED, _CONT = Variability.fixed, Variability.continuous
 _REFERENCE = ("psi_d", "r_d", "rdot_d", "u_d", "udot_d", "v_d", "vdot_d")
 _REF_UNITS = ("rad", "rad/s", "rad/s2", "m/s", "m/s2", "m/s", "m/s2")
+_SET_REFERENCE = attrsetter(*_REFERENCE)
 _DEFAULT_WP = ((0.0, 0.0), (100.0, 0.0), (150.0, 100.0), (50.0, 150.0), (-50.0, 50.0), (0.0, 0.0))
 
 INTERFACE = (
@@ -81,7 +82,7 @@ class AuvGuidance(InterfaceSlave):
         z, out = gd.guidance_sample(z, self.x_m, self.y_m, self._params)
         ref = out[:7]   # psi_d .. vdot_d, Python floats
         self._out_src, self._out_arr = ref, None
-        vars(self).update(zip(_REFERENCE, ref))   # the outputs psi_d .. vdot_d, plain floats
+        _SET_REFERENCE(self, ref)   # the outputs psi_d .. vdot_d, plain floats
         self.wp_index, self.finished, self.psi_c = int(out.wp_index), bool(out.finished), float(out.psi_c)
         self.z = z
 

@@ -18,7 +18,7 @@ from operator import attrgetter
 import numpy as np
 
 from auvcosim.fmus.interface import (Causality, InterfaceSlave, LazyArray, Var, Variability, VarType, array_vars,
-                                     real_params)
+                                     attrsetter, real_params)
 from auvcosim.models.sensors import (MEASUREMENT_NAMES, MEASUREMENT_UNITS, RNG_WORD_NAMES, STATE_NAMES, STATE_SIZE,
                                      TRUTH_NAMES, TRUTH_UNITS, SensorConfig, rng_from_words, rng_state_to_words,
                                      sensor_initial_state, sensor_step_with)
@@ -29,6 +29,7 @@ _CHANNELS = ("x", "y", "psi", "u", "v", "r", "ax", "ay", "az")
 _DEFAULT = SensorConfig()
 
 _GET_TRUTH = attrgetter(*TRUTH_NAMES)
+_SET_MEASUREMENTS = attrsetter(*MEASUREMENT_NAMES)
 _WORDS = slice(STATE_SIZE - len(RNG_WORD_NAMES), STATE_SIZE)   # the generator words in the state vector
 
 INTERFACE = (
@@ -102,7 +103,7 @@ class AuvSensors(InterfaceSlave):
         else:
             st, rng = kept
         state, meas = sensor_step_with(st, _GET_TRUTH(self), t, self._config(), rng)
-        vars(self).update(zip(MEASUREMENT_NAMES, meas.tolist()))   # plain float attributes
+        _SET_MEASUREMENTS(self, meas.tolist())   # plain float attributes
         self._state_src, self._state_arr = (state, rng), None
 
     def initialize(self):

@@ -15,7 +15,8 @@ from operator import attrgetter
 
 import numpy as np
 
-from auvcosim.fmus.interface import Causality, InterfaceSlave, Var, Variability, VarType, array_vars, real_params
+from auvcosim.fmus.interface import (Causality, InterfaceSlave, Var, Variability, VarType, array_vars, attrsetter,
+                                     real_params)
 from auvcosim.models import sensors as sn
 from auvcosim.models import sensors6 as s6
 
@@ -26,6 +27,7 @@ _ADDED = ("z", "phi", "theta", "w", "p", "q")
 _DEFAULT = sn.SensorConfig()
 _DEFAULT6 = s6.Sensor6Config()
 _GET_TRUTH = attrgetter(*s6.TRUTH6_NAMES)
+_SET_MEASUREMENTS = attrsetter(*s6.MEASUREMENT6_NAMES)
 
 INTERFACE = (
     *real_params([
@@ -90,7 +92,7 @@ class AuvSensors6(InterfaceSlave):
 
     def _sample(self, t):
         state, meas = s6.sensor6_step(self.state, np.array(_GET_TRUTH(self)), t, self._config())
-        vars(self).update(zip(s6.MEASUREMENT6_NAMES, meas.tolist()))   # plain float attributes
+        _SET_MEASUREMENTS(self, meas.tolist())   # plain float attributes
         self.state = state
 
     def initialize(self):
