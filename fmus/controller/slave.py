@@ -109,7 +109,7 @@ class AuvController(InterfaceSlave):
         h = self._h_last
         theta_next, tau, s = ctl.controller_step(theta, inputs[:7], inputs[7:], h, self._cfg)
         self.tau_X, self.tau_Y, self.tau_N = tau.tolist()
-        theta.flags.writeable = False
+        theta.setflags(write=False)
         self.s, self.theta_hat = s, theta
         self._held_src, self._held_arr = inputs, None
         self._next = (h, theta, inputs, theta_next)

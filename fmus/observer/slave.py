@@ -92,7 +92,7 @@ class AuvObserver(InterfaceSlave):
         """Keep the state (its first ``len(used)`` elements) and set the outputs u_hat, v_hat, x_hat, y_hat
         (xi[0, 1, 3, 4]) as plain floats."""
         self._xi_src, self._xi_arr = used, None
-        self.u_hat, self.v_hat, _, self.x_hat, self.y_hat = used[:5].tolist()
+        self.u_hat, self.v_hat, _, self.x_hat, self.y_hat = used.tolist()[:5]
 
     def _setup(self):
         self._gains = ob.ObserverGains(K10=tuple(self.K10), K20=tuple(self.K20), T=self.T, K00=tuple(self.K00))
@@ -132,8 +132,9 @@ class AuvObserver(InterfaceSlave):
             a_c = ob.acceleration_correction(q, omega, _ZERO3, (self.r_a_x, self.r_a_y, self.r_a_z), self.g)
             args = (st, pos, q, omega, (ax, ay, az), a_c, step_size)
             new = ob.kalman_step(*args, self._kalman) if method == 1 else ob.observer_step(*args, self._gains)
-        self._publish(new)
-        self._sample_inputs()
+        self._xi_src, self._xi_arr = new, None                    # (_publish, _sample_inputs inlined)
+        self.u_hat, self.v_hat, _, self.x_hat, self.y_hat = new.tolist()[:5]
+        self._y_held_src, self._y_held_arr = _GET_INPUTS(self), None
         return True
 
     def _set_fmu_state(self, state):
