@@ -127,11 +127,8 @@ def true_output6(truth, cfg: Sensor6Config) -> np.ndarray:
     return np.array((t[0], t[1], t[5], t[6], t[7], t[11], a0, a1, a2, t[2], t[3], t[4], t[8], t[9], t[10]))
 
 
-def sensor6_step(state, truth, t: float, cfg: Sensor6Config) -> tuple[np.ndarray, np.ndarray]:
-    """One call at communication point t (sample-and-hold as :func:`.sensors.sensor_step`).
-
-    state (36,), truth (18,) -- not mutated; returns (new_state, measurement (15,)).
-    """
+def _due6(state, t: float, cfg: Sensor6Config) -> tuple[np.ndarray, int, int]:
+    """The checked state, the stored next index k and the latest instant k_last reached by t."""
     st = np.asarray(state, dtype=float)
     if st.shape != (STATE6_SIZE,):
         raise ValueError(f"6-DOF sensor state has shape {st.shape}, expected ({STATE6_SIZE},) = STATE6_NAMES")
@@ -141,19 +138,31 @@ def sensor6_step(state, truth, t: float, cfg: Sensor6Config) -> tuple[np.ndarray
     ts = cfg.planar.sample_period
     k_next = int(st[_I_NEXT])
     k_last = math.floor((t + sn.SAMPLE_TIME_TOL * ts) / ts)
+    if k_last >= k_next and k_last + 1 >= 2 ** 53:
+        raise ValueError(f"sensor6_step: t = {t!r} s gives sample index {k_last} beyond 2**53")
+    return st, k_next, k_last
+
+
+def _add_noise6(meas: np.ndarray, skipped: int, cfg: Sensor6Config, rng_a, rng_b) -> None:
+    """Add the noise of a sample, ``skipped`` instants after the last one, to ``meas`` (in place)."""
+    sn.skip_variates(rng_a, skipped * sn.N_CHANNELS)
+    meas[:sn.N_CHANNELS] += (2.0 * rng_a.random(sn.N_CHANNELS) - 1.0) * cfg.planar.noise_gain
+    sn.skip_variates(rng_b, skipped * N_ADDED)
+    meas[sn.N_CHANNELS:] += (2.0 * rng_b.random(N_ADDED) - 1.0) * cfg.added_gain
+
+
+def sensor6_step(state, truth, t: float, cfg: Sensor6Config) -> tuple[np.ndarray, np.ndarray]:
+    """One call at communication point t (sample-and-hold as :func:`.sensors.sensor_step`).
+
+    state (36,), truth (18,) -- not mutated; returns (new_state, measurement (15,)).
+    """
+    st, k_next, k_last = _due6(state, t, cfg)
     if k_last < k_next:
         new_state = st.copy()
         return new_state, new_state[_I_HELD].copy()
-    if k_last + 1 >= 2 ** 53:
-        raise ValueError(f"sensor6_step: t = {t!r} s gives sample index {k_last} beyond 2**53")
     meas = true_output6(truth, cfg)
-    skipped = k_last - k_next
-    rng_a = sn.take_generator(st[_I_WA])
-    sn.skip_variates(rng_a, skipped * sn.N_CHANNELS)
-    meas[:sn.N_CHANNELS] += (2.0 * rng_a.random(sn.N_CHANNELS) - 1.0) * cfg.planar.noise_gain
-    rng_b = sn.take_generator(st[_I_WB])
-    sn.skip_variates(rng_b, skipped * N_ADDED)
-    meas[sn.N_CHANNELS:] += (2.0 * rng_b.random(N_ADDED) - 1.0) * cfg.added_gain
+    rng_a, rng_b = sn.take_generator(st[_I_WA]), sn.take_generator(st[_I_WB])
+    _add_noise6(meas, k_last - k_next, cfg, rng_a, rng_b)
     new_state = np.empty(STATE6_SIZE)
     new_state[_I_HELD] = meas
     new_state[_I_NEXT] = float(k_last + 1)
@@ -162,6 +171,23 @@ def sensor6_step(state, truth, t: float, cfg: Sensor6Config) -> tuple[np.ndarray
     new_state[_I_WB] = wb
     sn.park_generator(rng_a, wa)
     sn.park_generator(rng_b, wb)
+    return new_state, meas.copy()
+
+
+def sensor6_step_with(state, truth, t: float, cfg: Sensor6Config, rng_a, rng_b) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`sensor6_step` for a caller that keeps the two generators itself (as
+    :func:`.sensors.sensor_step_with`): the same measurement and state bit for bit, except that the
+    words of the new state are those of ``state``; ``rng_a``, ``rng_b`` (in the states the words of an
+    up-to-date ``state`` would hold) are advanced in place when a sample is taken."""
+    st, k_next, k_last = _due6(state, t, cfg)
+    if k_last < k_next:
+        new_state = st.copy()
+        return new_state, new_state[_I_HELD].copy()
+    meas = true_output6(truth, cfg)
+    _add_noise6(meas, k_last - k_next, cfg, rng_a, rng_b)
+    new_state = st.copy()
+    new_state[_I_HELD] = meas
+    new_state[_I_NEXT] = float(k_last + 1)
     return new_state, meas.copy()
 
 

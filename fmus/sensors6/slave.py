@@ -8,15 +8,16 @@ sample instant k T_s (integer counter), else holds the last one (direct feedthro
 nine channels of the 3-DOF block draw from PCG64(seed) exactly as that block does; the six added
 channels (z, phi, theta, w, p, q) draw from a second, independent stream (PCG64(seed) jumped), so
 they never change the planar channels' draws. Both generators' states are declared state
-(``state[17..36]``): FMU state save/restore continues the noise bit for bit.
+(``state[17..36]``): FMU state save/restore continues the noise bit for bit. Between two reads of the
+state the block keeps the generators themselves and writes their words into ``state`` only when it is read.
 """
 import math
 from operator import attrgetter
 
 import numpy as np
 
-from auvcosim.fmus.interface import (Causality, InterfaceSlave, Var, Variability, VarType, array_vars, attrsetter,
-                                     real_params)
+from auvcosim.fmus.interface import (Causality, InterfaceSlave, LazyArray, Var, Variability, VarType, array_vars,
+                                     attrsetter, real_params)
 from auvcosim.models import sensors as sn
 from auvcosim.models import sensors6 as s6
 
@@ -28,6 +29,9 @@ _DEFAULT = sn.SensorConfig()
 _DEFAULT6 = s6.Sensor6Config()
 _GET_TRUTH = attrgetter(*s6.TRUTH6_NAMES)
 _SET_MEASUREMENTS = attrsetter(*s6.MEASUREMENT6_NAMES)
+_N_WORDS = sn.N_RNG_WORDS
+_WORDS_A = slice(s6.STATE6_SIZE - 2 * _N_WORDS, s6.STATE6_SIZE - _N_WORDS)   # the generators' words in the state
+_WORDS_B = slice(s6.STATE6_SIZE - _N_WORDS, s6.STATE6_SIZE)
 
 INTERFACE = (
     *real_params([
@@ -69,11 +73,23 @@ INTERFACE = (
 )
 
 
+def _with_words(kept) -> np.ndarray:
+    """The state vector of a kept (state, generator a, generator b): the generators' words written into
+    the state (an array of the block's own making)."""
+    state, rng_a, rng_b = kept
+    state[_WORDS_A] = sn.rng_state_to_words(rng_a)
+    state[_WORDS_B] = sn.rng_state_to_words(rng_b)
+    return state
+
+
 class AuvSensors6(InterfaceSlave):
     """6-DOF noise + sample-and-hold sensor block (see module docstring)."""
 
     INTERFACE = INTERFACE
     MODEL_NAME = "AuvSensors6"
+    # Between reads the block keeps (state, generator a, generator b); invariant: the kept generators
+    # are in the states the words of an up-to-date state hold (see the 3-DOF sensor FMU).
+    state = LazyArray(_with_words)
 
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         self._t0 = float(start_time)
@@ -91,9 +107,13 @@ class AuvSensors6(InterfaceSlave):
         return cfg
 
     def _sample(self, t):
-        state, meas = s6.sensor6_step(self.state, np.array(_GET_TRUTH(self)), t, self._config())
+        kept = self._state_src
+        if kept is None:          # the state was assigned (initialisation, a restore): its words are the truth
+            st = self.state
+            kept = (st, sn.rng_from_words(st[_WORDS_A]), sn.rng_from_words(st[_WORDS_B]))
+        state, meas = s6.sensor6_step_with(kept[0], _GET_TRUTH(self), t, self._config(), kept[1], kept[2])
         _SET_MEASUREMENTS(self, meas.tolist())   # plain float attributes
-        self.state = state
+        self._state_src, self._state_arr = (state, kept[1], kept[2]), None
 
     def initialize(self):
         self._cfg = None
