@@ -14,7 +14,8 @@ import math
 
 import numpy as np
 
-from auvcosim.fmus.interface import Causality, InterfaceSlave, Var, Variability, VarType, array_vars, real_params
+from auvcosim.fmus.interface import (Causality, InterfaceSlave, Var, Variability, VarType, array_vars, attrsetter,
+                                     real_params)
 from auvcosim.models import guidance as gd
 from auvcosim.models import guidance6 as g6
 
@@ -28,6 +29,7 @@ _RATE_UNITS = ("m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s")
 _ACC_UNITS = ("m/s2", "m/s2", "m/s2", "rad/s2", "rad/s2", "rad/s2")
 #: The 18 desired values, scalar outputs in the order of ``models.control6.DESIRED6_NAMES``.
 DESIRED_OUTPUTS = tuple(f"{v}_{k}" for v in ("pos_d", "rate_d", "acc_d") for k in _DOF)
+_SET_DESIRED = attrsetter(*DESIRED_OUTPUTS)
 
 
 def _pad(values):
@@ -92,7 +94,8 @@ class AuvGuidance6(InterfaceSlave):
 
     def _sample(self):
         z, hout, des = g6.guidance6_sample(self.z, self.x_m, self.y_m, self._params)
-        self.out = np.array(des, dtype=float)
+        self.out = out = np.array(des, dtype=float)
+        _SET_DESIRED(self, out.tolist())   # the outputs, plain floats
         self.wp_index, self.finished, self.psi_c = int(hout.wp_index), bool(hout.finished), float(hout.psi_c)
         self.z = z
 
@@ -114,9 +117,3 @@ class AuvGuidance6(InterfaceSlave):
         vars(self).pop("_params", None)   # parameters come back with the state: step() rebuilds them
 
 
-def _desired_output(i):
-    return property(lambda self: float(self.out[i]))
-
-
-for _i, _n in enumerate(DESIRED_OUTPUTS):   # outputs: views of the desired values
-    setattr(AuvGuidance6, _n, _desired_output(_i))

@@ -11,7 +11,8 @@ from operator import attrgetter
 
 import numpy as np
 
-from auvcosim.fmus.interface import Causality, InterfaceSlave, Var, Variability, VarType, array_vars, real_params
+from auvcosim.fmus.interface import (Causality, InterfaceSlave, Var, Variability, VarType, array_vars, attrsetter,
+                                     real_params)
 from auvcosim.models import observers as ob
 
 _P, _I, _O = Causality.parameter, Causality.input, Causality.output
@@ -62,8 +63,7 @@ INTERFACE = (
 )
 
 
-def _estimate(i):
-    return property(lambda self: float(self.xi[i]))
+_SET_ESTIMATE = attrsetter(*ob.OBSERVER_STATE_NAMES)   # the outputs: xi[0:6] as plain floats
 
 
 class AuvObserver6(InterfaceSlave):
@@ -71,6 +71,8 @@ class AuvObserver6(InterfaceSlave):
 
     INTERFACE = INTERFACE
     MODEL_NAME = "AuvObserver6"
+
+    _gains = None   # the gains (_setup), None until set up
 
     def _setup(self):
         self._gains = ob.ObserverGains(K10=tuple(self.K10), K20=tuple(self.K20), T=self.T, K00=tuple(self.K00))
@@ -94,10 +96,11 @@ class AuvObserver6(InterfaceSlave):
         xi = np.zeros(N_STATE)
         xi[:st.size] = st
         self.xi = xi
+        _SET_ESTIMATE(self, xi[:6].tolist())
         self._sample_inputs()
 
     def step(self, current_time, step_size):
-        if not hasattr(self, "_gains"):   # restored from an FMU state into a fresh instance
+        if self._gains is None:   # restored from an FMU state into a fresh instance
             self._setup()
         x, y, z, phi, theta, psi, p, q, r, ax, ay, az = self.y_held.tolist()
         n = self._n_state()
@@ -112,6 +115,7 @@ class AuvObserver6(InterfaceSlave):
         xi = np.zeros(N_STATE)
         xi[:n] = new
         self.xi = xi
+        _SET_ESTIMATE(self, xi[:6].tolist())
         self._sample_inputs()
         return True
 
@@ -120,5 +124,3 @@ class AuvObserver6(InterfaceSlave):
         vars(self).pop("_gains", None)   # parameters come back with the state: step() rebuilds the configuration
 
 
-for _i, _n in enumerate(ob.OBSERVER_STATE_NAMES):   # outputs: views of the estimate
-    setattr(AuvObserver6, _n, _estimate(_i))

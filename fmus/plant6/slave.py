@@ -10,7 +10,7 @@ evaluated with the same tau. No direct feedthrough; at initialisation nu' is eva
 """
 import numpy as np
 
-from auvcosim.fmus.interface import (Causality, InterfaceSlave, Var, Variability, VarType, array_vars,
+from auvcosim.fmus.interface import (Causality, InterfaceSlave, Var, Variability, VarType, array_vars, attrsetter,
                                      real_params)
 from auvcosim.models.integration import METHOD_CODES, IntegratorConfig, integrate_step
 from auvcosim.models.npsauv6 import SIXDOF_PARAMETER_SETS, Plant6, plant6_functions
@@ -52,12 +52,7 @@ INTERFACE = (
 )
 
 
-def _state_output(i):
-    return property(lambda self: float(self.state[i]))
-
-
-def _acc_output(i):
-    return property(lambda self: float(self.acc[i]))
+_SET_OUTPUTS = attrsetter(*TRUTH6_NAMES)   # the outputs: the state's then nu''s elements, plain floats
 
 
 class AuvPlant6(InterfaceSlave):
@@ -74,16 +69,22 @@ class AuvPlant6(InterfaceSlave):
     def initialize(self):
         self._setup()
         state = np.array([getattr(self, f"{n}0") for n in STATE_NAMES])
-        self.acc = self._nu_dot(state[:6], state[6:], np.zeros(6), self._p)
-        self.state = state
+        self._publish(state, self._nu_dot(state[:6], state[6:], np.zeros(6), self._p))
+
+    def _publish(self, state, acc):
+        """Store the state and nu', and the outputs (plain floats copied from them: every get and the
+        finiteness screen read them, as properties they cost ~0.2 us each)."""
+        self.state, self.acc = state, acc
+        _SET_OUTPUTS(self, state.tolist() + acc.tolist())
+
+    _p = None   # the plant functions and parameters (_setup), None until set up
 
     def step(self, current_time, step_size):
-        if not hasattr(self, "_p"):   # restored from an FMU state into a fresh instance
+        if self._p is None:   # restored from an FMU state into a fresh instance
             self._setup()
         tau = np.array([self.tau_X, self.tau_Y, self.tau_Z, self.tau_K, self.tau_M, self.tau_N])
         state = integrate_step(self._rhs, current_time, self.state, step_size, tau, self._p, self._cfg)
-        self.acc = self._nu_dot(state[:6], state[6:], tau, self._p)
-        self.state = state
+        self._publish(state, self._nu_dot(state[:6], state[6:], tau, self._p))
         return True
 
     def _set_fmu_state(self, state):
@@ -91,7 +92,3 @@ class AuvPlant6(InterfaceSlave):
         vars(self).pop("_p", None)   # parameters come back with the state: step() rebuilds the configuration
 
 
-for _i, _n in enumerate(TRUTH6_NAMES[:12]):      # outputs: read-only views of the state and nu'
-    setattr(AuvPlant6, _n, _state_output(_i))
-for _i, _n in enumerate(TRUTH6_NAMES[12:]):
-    setattr(AuvPlant6, _n, _acc_output(_i))
