@@ -15,7 +15,8 @@ from operator import attrgetter
 
 import numpy as np
 
-from auvcosim.fmus.interface import Causality, InterfaceSlave, Var, Variability, VarType, array_vars, real_params
+from auvcosim.fmus.interface import (Causality, InterfaceSlave, LazyArray, Var, Variability, VarType, array_vars,
+                                     real_params)
 from auvcosim.models import control6 as c6
 from auvcosim.models import controllers as ctl
 from auvcosim.models.npsauv6 import NPSAUV_6DOF, SIXDOF_PARAMETER_SETS, sixdof_parameter_set
@@ -113,37 +114,43 @@ class AuvController6(InterfaceSlave):
                                          K_D=tuple(self.K_D), K_f=tuple(self.K_f), Gamma=np.array(self.Gamma[:n]),
                                          modification=mod, mod_gain=self.mod_gain, theta_bar=tbar, **kw)
 
+    held = LazyArray(lambda inputs: np.array(inputs, dtype=float))   # kept as the tuple read, between reads
+    _cfg = None      # the law's configuration (_setup), None until set up
+    _next = None     # (h, theta_hat, held's tuple, theta^ at the next point) of the last _sample
+    _h_last = 0.5    # the size of the last doStep (a guess before the first)
+
     def _call(self, theta, held, h):
         return c6.controller6_step(theta, held[:18], held[18:24], held[24:30], h, self._cfg, self._p, self._S)
 
     def _sample(self, theta):
-        held = np.array(_GET_INPUTS(self), dtype=float)
-        h = getattr(self, "_h_last", 0.5)
-        theta = np.array(theta, dtype=float)
-        theta_next, tau, s = self._call(theta, held, h)
-        self.tau_X, self.tau_Y, self.tau_Z, self.tau_K, self.tau_M, self.tau_N = (float(v) for v in tau)
-        self.s = np.array(s, dtype=float)
+        """Sample the inputs, output tau and s computed with the estimate ``theta`` and keep the estimate
+        for the next point (a cache valid while ``theta_hat`` -- read-only -- and ``held`` are the very
+        objects it was computed from, as in the 3-DOF controller)."""
+        inputs = _GET_INPUTS(self)    # plain floats: the checks of the set path made them so
+        h = self._h_last
+        theta_next, tau, s = self._call(theta, inputs, h)
+        self.tau_X, self.tau_Y, self.tau_Z, self.tau_K, self.tau_M, self.tau_N = tau.tolist()
+        self.s = s
         out = np.zeros(MAX_THETA)
         out[:theta.size] = theta
+        out.setflags(write=False)
         self.theta_hat = out
-        self.held = held
-        self._next = (h, theta.tobytes(), held.tobytes(), theta_next)
+        self._held_src, self._held_arr = inputs, None
+        self._next = (h, out, inputs, theta_next)
 
     def initialize(self):
         self._setup()
         self._sample(np.array(self.theta0[:self._S.size], dtype=float))
 
     def step(self, current_time, step_size):
-        if not hasattr(self, "_cfg"):   # restored from an FMU state into a fresh instance
+        if self._cfg is None:   # restored from an FMU state into a fresh instance
             self._setup()
-        n = self._S.size
-        theta = np.array(self.theta_hat[:n])
-        cached = getattr(self, "_next", None)
-        if (cached is not None and cached[0] == step_size and cached[1] == theta.tobytes()
-                and cached[2] == self.held.tobytes()):
+        cached = self._next
+        if (cached is not None and cached[0] == step_size and cached[1] is self.theta_hat
+                and cached[2] is self._held_src):
             theta_next = cached[3]
         else:
-            theta_next, _, _ = self._call(theta, self.held, step_size)
+            theta_next, _, _ = self._call(np.array(self.theta_hat[:self._S.size]), self.held, step_size)
         self._h_last = step_size
         self._sample(theta_next)
         return True
