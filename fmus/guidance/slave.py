@@ -14,7 +14,8 @@ wp_index, finished and psi_c depend on the position sampled at that point. psi_d
 """
 import numpy as np
 
-from auvcosim.fmus.interface import Causality, InterfaceSlave, Var, Variability, VarType, array_vars, real_params
+from auvcosim.fmus.interface import (Causality, InterfaceSlave, LazyArray, Var, Variability, VarType, array_vars,
+                                     attrsetter, real_params)
 from auvcosim.models import guidance as gd
 
 MAX_WAYPOINTS = 32
@@ -22,6 +23,7 @@ _P, _I, _O = Causality.parameter, Causality.input, Causality.output
 _FIXED, _CONT = Variability.fixed, Variability.continuous
 _REFERENCE = ("psi_d", "r_d", "rdot_d", "u_d", "udot_d", "v_d", "vdot_d")
 _REF_UNITS = ("rad", "rad/s", "rad/s2", "m/s", "m/s2", "m/s", "m/s2")
+_SET_REFERENCE = attrsetter(*_REFERENCE)
 _DEFAULT_WP = ((0.0, 0.0), (100.0, 0.0), (150.0, 100.0), (50.0, 150.0), (-50.0, 50.0), (0.0, 0.0))
 
 INTERFACE = (
@@ -72,23 +74,26 @@ class AuvGuidance(InterfaceSlave):
         self._params = gd.GuidanceParameters(waypoints=wps, u_c=self.u_c, v_c=self.v_c, rho0=self.rho0,
                                              zeta=self.zeta, w_n=self.w_n, T=self.T, T_f=self.T_f)
 
-    def _sample(self):
-        z, out = gd.guidance_sample(self.z, self.x_m, self.y_m, self._params)
-        self.out = np.array(out[:7], dtype=float)
-        vars(self).update(zip(_REFERENCE, self.out.tolist()))   # the outputs psi_d .. vdot_d, plain floats
+    out = LazyArray(lambda ref: np.array(ref, dtype=float))   # kept as the tuple of outputs, between reads
+    _params = None   # the way-points and filter constants (_setup), None until set up
+
+    def _sample(self, z):
+        """Sample the measured position with the filter state ``z`` (at this point) and output."""
+        z, out = gd.guidance_sample(z, self.x_m, self.y_m, self._params)
+        ref = out[:7]   # psi_d .. vdot_d, Python floats
+        self._out_src, self._out_arr = ref, None
+        _SET_REFERENCE(self, ref)   # the outputs psi_d .. vdot_d, plain floats
         self.wp_index, self.finished, self.psi_c = int(out.wp_index), bool(out.finished), float(out.psi_c)
         self.z = z
 
     def initialize(self):
         self._setup()
-        self.z = gd.initial_guidance_state(self._params, self.psi0, self.u0, self.v0, self.x_m, self.y_m)
-        self._sample()
+        self._sample(gd.initial_guidance_state(self._params, self.psi0, self.u0, self.v0, self.x_m, self.y_m))
 
     def step(self, current_time, step_size):
-        if not hasattr(self, "_params"):   # restored from an FMU state into a fresh instance
+        if self._params is None:   # restored from an FMU state into a fresh instance
             self._setup()
-        self.z = gd.guidance_propagate(self.z, step_size, self._params)
-        self._sample()
+        self._sample(gd.guidance_propagate(self.z, step_size, self._params))
         return True
 
     def _set_fmu_state(self, state):

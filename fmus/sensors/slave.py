@@ -8,16 +8,20 @@ Outputs at t + h therefore depend directly on the inputs set before doStep (dire
 Noise: independent uniform draws on [-b, b] per channel (variance b^2/3), always nine draws per
 sample in a fixed channel order, so switching a channel off never changes another channel's noise.
 The PCG64 generator state is part of the declared state (``state[11..20]``), so FMU state
-save/restore continues the noise sequence bit for bit.
+save/restore continues the noise sequence bit for bit. Between two reads of the state the block keeps
+the generator itself and writes its words into ``state`` only when ``state`` is read (a get of
+``state[i]``, getFMUstate), not at every sample.
 """
 import math
 from operator import attrgetter
 
 import numpy as np
 
-from auvcosim.fmus.interface import Causality, InterfaceSlave, Var, Variability, VarType, array_vars, real_params
-from auvcosim.models.sensors import (MEASUREMENT_NAMES, MEASUREMENT_UNITS, STATE_NAMES, STATE_SIZE, TRUTH_NAMES,
-                                     TRUTH_UNITS, SensorConfig, sensor_initial_state, sensor_step)
+from auvcosim.fmus.interface import (Causality, InterfaceSlave, LazyArray, Var, Variability, VarType, array_vars,
+                                     attrsetter, real_params)
+from auvcosim.models.sensors import (MEASUREMENT_NAMES, MEASUREMENT_UNITS, RNG_WORD_NAMES, STATE_NAMES, STATE_SIZE,
+                                     TRUTH_NAMES, TRUTH_UNITS, SensorConfig, rng_from_words, rng_state_to_words,
+                                     sensor_initial_state, sensor_step_with)
 
 _P, _I, _O = Causality.parameter, Causality.input, Causality.output
 _FIXED, _CONT = Variability.fixed, Variability.continuous
@@ -25,6 +29,8 @@ _CHANNELS = ("x", "y", "psi", "u", "v", "r", "ax", "ay", "az")
 _DEFAULT = SensorConfig()
 
 _GET_TRUTH = attrgetter(*TRUTH_NAMES)
+_SET_MEASUREMENTS = attrsetter(*MEASUREMENT_NAMES)
+_WORDS = slice(STATE_SIZE - len(RNG_WORD_NAMES), STATE_SIZE)   # the generator words in the state vector
 
 INTERFACE = (
     *real_params([
@@ -58,11 +64,23 @@ INTERFACE = (
 )
 
 
+def _with_words(kept) -> np.ndarray:
+    """The state vector of a kept (state, generator): the generator's words written into the state (an
+    array of the block's own making, which sensor_step_with left with the words of the last restore)."""
+    state, rng = kept
+    state[_WORDS] = rng_state_to_words(rng)
+    return state
+
+
 class AuvSensors(InterfaceSlave):
     """Noise + sample-and-hold sensor block (see module docstring)."""
 
     INTERFACE = INTERFACE
     MODEL_NAME = "AuvSensors"
+    # Between reads the block keeps (state, generator): the generator's state is written into the
+    # state's words when ``state`` is read (a get of state[i], the FMU state), not at every sample.
+    # Invariant: the kept generator is in the state the words of an up-to-date state hold.
+    state = LazyArray(_with_words)
 
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         self._t0 = float(start_time)
@@ -77,13 +95,16 @@ class AuvSensors(InterfaceSlave):
             self._cfg = cfg
         return cfg
 
-    def _truth(self) -> np.ndarray:
-        return np.array(_GET_TRUTH(self))
-
     def _sample(self, t):
-        state, meas = sensor_step(self.state, self._truth(), t, self._config())
-        vars(self).update(zip(MEASUREMENT_NAMES, meas.tolist()))   # plain float attributes
-        self.state = state
+        kept = self._state_src
+        if kept is None:          # the state was assigned (initialisation, a restore): its words are the truth
+            st = self.state
+            rng = rng_from_words(st[_WORDS])
+        else:
+            st, rng = kept
+        state, meas = sensor_step_with(st, _GET_TRUTH(self), t, self._config(), rng)
+        _SET_MEASUREMENTS(self, meas.tolist())   # plain float attributes
+        self._state_src, self._state_arr = (state, rng), None
 
     def initialize(self):
         self._cfg = None
