@@ -201,6 +201,7 @@ def run_closed_loop(cfg: MissionConfig = MissionConfig()) -> MissionResult:
     x = np.array(cfg.initial_state, dtype=float)
     acc = nu_dot(x[3:], np.zeros(3), p)
     sens = sn.sensor_initial_state(cfg.sensors)
+    rng = sn.rng_from_words(sn.state_rng_words(sens))   # the sensors' generator, kept (its words are not needed)
     guid = None  # initialised from the first measured position (the guidance only sees measurements)
     theta = cfg.initial_theta()
     ctrl = cfg.controller
@@ -223,7 +224,7 @@ def run_closed_loop(cfg: MissionConfig = MissionConfig()) -> MissionResult:
     rec = np.empty((n + 1, len(SIGNALS)))
     for k in range(n + 1):
         t = k * h
-        sens, meas = sn.sensor_step(sens, sn.truth_vector(x, acc), t, cfg.sensors)
+        sens, meas = sn.sensor_step_with(sens, sn.truth_vector(x, acc), t, cfg.sensors, rng)
         # observer: the estimate at t_k (from samples up to t_k-1), then the step with the sample at t_k
         u_c, v_c = (obs[0], obs[1]) if cfg.use_observer else (meas[3], meas[4])
         q, omega, pos = (0.0, 0.0, meas[2]), (0.0, 0.0, meas[5]), (meas[0], meas[1], 0.0)
