@@ -47,9 +47,11 @@ from __future__ import annotations
 import functools
 import math
 import re
+import weakref
 from abc import abstractmethod
 from dataclasses import dataclass, replace
 from enum import Enum
+from types import MappingProxyType
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
@@ -57,8 +59,9 @@ import numpy as np
 __all__ = [
     "Causality", "Variability", "Initial", "VarType", "Var", "InterfaceError",
     "Binding", "binding", "check_interface", "check_value", "default_initial", "has_start",
-    "output_dependencies", "bind_variables", "interface_table", "FmiVariable", "SlaveCore", "array_vars",
+    "output_dependencies", "start_values", "StartValues", "interface_table", "FmiVariable", "SlaveCore", "array_vars",
     "real_params", "make_accessors", "is_computed", "START_OVERRIDES", "with_starts", "read_start_overrides",
+    "InterfacePlan", "make_plan", "interface_plan", "DeferredRegistry",
 ]
 
 
@@ -281,15 +284,12 @@ def check_value(var: Var, value: Any, what: str = "value") -> str | None:
     return None
 
 
+_COERCE = {VarType.Real: float, VarType.Integer: int, VarType.Boolean: bool, VarType.String: str}
+
+
 def _coerce(var: Var, value: Any) -> Any:
     """The plain Python value stored for ``var`` (float / int / bool / str), JSON-serialisable."""
-    if var.type == VarType.Real:
-        return float(value)
-    if var.type == VarType.Integer:
-        return int(value)
-    if var.type == VarType.Boolean:
-        return bool(value)
-    return str(value)
+    return _COERCE[var.type](value)
 
 
 @dataclass(frozen=True)
@@ -360,56 +360,95 @@ def output_dependencies(variables: Sequence[Var]) -> dict[str, tuple[str, ...]]:
 
 
 
-def make_accessors(slave: Any, var: Var) -> tuple[Callable[[], Any], Callable[[Any], None]]:
-    """``(get, put)`` of ``var`` on ``slave``: get returns a plain float / int / bool / str; put stores
-    (an array element by replacing the array with a modified copy, so arrays handed out stay untouched)."""
+def make_accessors(var: Var) -> tuple[Callable[[Any], Any], Callable[[Any, Any], None]]:
+    """``(get, put)`` of ``var``: ``get(slave)`` returns a plain float / int / bool / str; ``put(slave, value)``
+    stores (an array element by replacing the array with a modified copy, so arrays handed out stay
+    untouched). Functions of the slave, not closures over one: every instance of a class shares them."""
     b = binding(var.name)
-    if b.index is None:
-        def get():
-            return _coerce(var, getattr(slave, b.attr))
+    attr, index = b.attr, b.index
+    if index is None:
+        coerce = _COERCE[var.type]
 
-        def put(value):
-            setattr(slave, b.attr, _coerce(var, value))
+        def get(slave):
+            return coerce(getattr(slave, attr))
+
+        def put(slave, value):
+            setattr(slave, attr, coerce(value))
     else:
-        def get():
-            return float(getattr(slave, b.attr)[b.index])
+        def get(slave):
+            return float(getattr(slave, attr)[index])
 
-        def put(value):
-            arr = np.array(getattr(slave, b.attr), dtype=float)  # copy: arrays handed out stay untouched
-            arr[b.index] = float(value)
-            setattr(slave, b.attr, arr)
+        def put(slave, value):
+            arr = np.array(getattr(slave, attr), dtype=float)  # copy: arrays handed out stay untouched
+            arr[index] = float(value)
+            setattr(slave, attr, arr)
     return get, put
 
 
 def is_computed(slave: Any, attr: str) -> bool:
     """True if ``attr`` is a read-only property of the slave's class (a computed output)."""
-    prop = getattr(type(slave), attr, None)
+    prop = getattr(slave if isinstance(slave, type) else type(slave), attr, None)
     return isinstance(prop, property) and prop.fset is None
 
 
+def _has_data_descriptor(cls: type, attr: str) -> bool:
+    """True if setting ``attr`` on an instance of ``cls`` goes through the class (a property, a slot ...)."""
+    for klass in cls.__mro__:
+        if attr in klass.__dict__:
+            return hasattr(type(klass.__dict__[attr]), "__set__")
+    return False
 
 
-def bind_variables(slave: Any, variables: tuple[Var, ...]) -> dict[str, tuple[Callable[[], Any], Callable[[Any], None]]]:
-    """Set every bound attribute to its declared start; return ``{name: (get, put)}`` (:func:`make_accessors`).
+@dataclass(frozen=True)
+class StartValues:
+    """The declared start values of a slave class, ready to bind (:func:`start_values`).
+
+    plain  : {attribute: start} of the scalars stored in the instance's ``__dict__`` directly
+    set    : (attribute, start) of the scalars whose class attribute intercepts the assignment (a
+             property with a setter, a slot ...), assigned with ``setattr`` in declaration order
+    arrays : (attribute, starts) of the ``a[i]`` vectors, each bound to a new float ndarray
+    """
+
+    plain: Mapping[str, Any]
+    set: tuple[tuple[str, Any], ...]
+    arrays: tuple[tuple[str, tuple[float, ...]], ...]
+
+    def bind(self, slave: Any) -> None:
+        """Set every bound attribute of ``slave`` to its declared start."""
+        slave.__dict__.update(self.plain)
+        for attr, value in self.set:
+            setattr(slave, attr, value)
+        for attr, values in self.arrays:
+            setattr(slave, attr, np.array(values, dtype=float))
+
+
+def start_values(cls: type, variables: tuple[Var, ...]) -> StartValues:
+    """Check ``variables`` and gather their start values for instances of ``cls``.
 
     Scalars become plain attributes; ``a[i]`` elements are gathered into one float ndarray ``a``;
-    a read-only property (a computed output) is left alone.
+    a read-only property (a computed output) is left alone. Values are immutable (float / int / bool /
+    str, tuples for arrays), so one :class:`StartValues` serves every instance of the class.
     """
-    check_interface(variables, type(slave).__name__)
+    check_interface(variables, cls.__name__)
+    direct = cls.__setattr__ is object.__setattr__
+    plain: dict[str, Any] = {}
+    via_setattr: list[tuple[str, Any]] = []
     arrays: dict[str, list[float]] = {}
     for v in variables:
         b = binding(v.name)
         if b.index is None:
-            if is_computed(slave, b.attr):
+            if is_computed(cls, b.attr):
                 continue  # a read-only property computes it (e.g. a direct-feedthrough output)
-            setattr(slave, b.attr, _coerce(v, v.start))
+            if direct and not _has_data_descriptor(cls, b.attr):
+                plain[b.attr] = _coerce(v, v.start)
+            else:
+                via_setattr.append((b.attr, _coerce(v, v.start)))
         else:
             arr = arrays.setdefault(b.attr, [])
             arr.extend([0.0] * (b.index + 1 - len(arr)))
             arr[b.index] = float(v.start)
-    for attr, values in arrays.items():
-        setattr(slave, attr, np.array(values, dtype=float))
-    return {v.name: make_accessors(slave, v) for v in variables}
+    return StartValues(MappingProxyType(plain), tuple(via_setattr),
+                       tuple((attr, tuple(values)) for attr, values in arrays.items()))
 
 
 #: file in an FMU's resources folder: {parameter name: start value} replacing declared starts
@@ -440,18 +479,25 @@ def with_starts(variables: tuple[Var, ...], starts: Mapping[str, Any], owner: st
     return tuple(replace(v, start=_coerce(v, starts[v.name])) if v.name in starts else v for v in variables)
 
 
-def read_start_overrides(resources: str | None) -> dict[str, Any]:
-    """The start overrides shipped in the FMU's ``resources`` folder ({} when there are none)."""
-    import json
+def _start_overrides_text(resources: str | None) -> str | None:
+    """The text of the start overrides file in the FMU's ``resources`` folder (None when there is none)."""
     import os
 
     if not resources:
-        return {}
+        return None
     path = os.path.join(resources, START_OVERRIDES)
     if not os.path.isfile(path):
-        return {}
+        return None
     with open(path, encoding="utf-8") as fh:
-        return json.load(fh)
+        return fh.read()
+
+
+def read_start_overrides(resources: str | None) -> dict[str, Any]:
+    """The start overrides shipped in the FMU's ``resources`` folder ({} when there are none)."""
+    import json
+
+    text = _start_overrides_text(resources)
+    return {} if text is None else json.loads(text)
 
 
 def _fmt_cell(value: Any) -> str:
@@ -540,6 +586,139 @@ class FmiVariable:
         return len(self.members)
 
 
+@dataclass(frozen=True)
+class InterfacePlan:
+    """Everything a slave derives from its class and declaration, computed once and shared (read-only) by
+    all its instances (:func:`interface_plan`). Per instance remain only the values and what a host does.
+
+    source       : the class's ``INTERFACE`` the plan was made from
+    interface    : the declaration in force (``source`` with the FMU's start overrides applied)
+    starts       : the start values to bind (:class:`StartValues`)
+    accessors    : {name: (get(slave), put(slave, value))} (:func:`make_accessors`)
+    state_gets   : (name, get) of every declared variable: the FMU state
+    state_puts   : (name, put) of those restored from an FMU state (computed outputs are not)
+    layout       : how the standard publishes the declaration (the adapter's ``_fmi_layout``)
+    fmi_vars     : {value reference: FmiVariable} of the layout
+    real_outputs : (name, get) of every Real output
+    screen       : the generated finiteness screen of the Real outputs (see ``_outputs_finite``), or None
+    get_expr     : {value reference: (type, expression)} for the generated getters
+    set_target   : {value reference: (attribute, min literal, max literal)} for the generated setters
+    """
+
+    source: tuple[Var, ...]
+    interface: tuple[Var, ...]
+    starts: StartValues
+    accessors: Mapping[str, tuple[Callable[[Any], Any], Callable[[Any, Any], None]]]
+    state_gets: tuple[tuple[str, Callable[[Any], Any]], ...]
+    state_puts: tuple[tuple[str, Callable[[Any, Any], None]], ...]
+    layout: tuple[FmiVariable, ...]
+    fmi_vars: Mapping[int, FmiVariable]
+    real_outputs: tuple[tuple[str, Callable[[Any], Any]], ...]
+    screen: Callable | None
+    get_expr: Mapping[int, tuple[VarType, str]]
+    set_target: Mapping[int, tuple[str, str, str]]
+
+
+def make_plan(cls: type, starts: Mapping[str, Any] | None = None) -> InterfacePlan:
+    """The :class:`InterfacePlan` of slave class ``cls`` with start overrides ``starts``.
+
+    Raises :class:`InterfaceError` for a bad override or declaration (checked in that order)."""
+    source = cls.INTERFACE
+    variables = with_starts(source, starts, cls.__name__) if starts else source
+    start = start_values(cls, variables)          # checks the declaration
+    accessors = {v.name: make_accessors(v) for v in variables}
+    layout = cls._fmi_layout(variables)
+    real_outputs = tuple((v.name, accessors[v.name][0]) for v in variables
+                         if v.type == VarType.Real and v.causality == Causality.output)
+    # The same check, cheap: one generated expression adds every Real output (each output array
+    # once), see _outputs_finite. On a failure the full per-variable scan names the culprits.
+    arrays, terms = set(), []
+    for (name, _) in real_outputs:
+        b = binding(name)
+        if b.index is None:
+            terms.append(f"s.{b.attr}")
+        elif b.attr not in arrays:
+            arrays.add(b.attr)
+            terms.append(f"sum(s.{b.attr}.tolist())")
+    screen = _generated("screen", "s", "return sum((0.0, " + ", ".join(terms) + "))")
+    # Fast paths (the hot loop of a co-simulation): a host asks for the same value references at every
+    # step, so for each list of value references seen, one accessor is generated (see _compile_getter,
+    # _compile_setter) and kept. It does what the checked path does for values that pass its checks
+    # (finite, in range, plain float); anything else -- and every call while a problem is pending --
+    # goes through the checked path, so messages and statuses are unchanged.
+    get_expr, set_target = dict(cls.EXTRA_GET_EXPR), {}
+    for fv in layout:
+        if fv.type == VarType.String:
+            continue
+        b = binding(fv.members[0].name)
+        if fv.is_array:       # an FMI 3 array variable: all its elements, in order
+            get_expr[fv.vr] = (fv.type, f"*s.{b.attr}.tolist()")
+            continue
+        v = fv.members[0]
+        expr = f"s.{b.attr}" if b.index is None else f"s.{b.attr}[{b.index}]"
+        get_expr[fv.vr] = (v.type, f"{_CONVERT[v.type]}({expr})")
+        exact = all(_exact_float(x) for x in (v.min, v.max))   # e.g. int bounds beyond 2**53: checked path
+        if v.type == VarType.Real and v.causality == Causality.input and b.index is None and exact:
+            set_target[fv.vr] = (b.attr, _float_literal(-math.inf if v.min is None else float(v.min)),
+                                 _float_literal(math.inf if v.max is None else float(v.max)))
+    return InterfacePlan(
+        source=source, interface=variables, starts=start, accessors=MappingProxyType(accessors),
+        state_gets=tuple((v.name, accessors[v.name][0]) for v in variables),
+        state_puts=tuple((v.name, accessors[v.name][1]) for v in variables
+                         if not is_computed(cls, binding(v.name).attr)),
+        layout=layout, fmi_vars=MappingProxyType({fv.vr: fv for fv in layout}), real_outputs=real_outputs,
+        screen=screen, get_expr=MappingProxyType(get_expr), set_target=MappingProxyType(set_target))
+
+
+#: class -> {(id of its INTERFACE, text of the start overrides file): plan}. A cache of read-only plans
+#: (a class's instances may come from several FMU files: a default and a scenario build of one source);
+#: weak, so a class that is dropped takes its plans with it.
+_PLANS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def interface_plan(cls: type, resources: str | None) -> InterfacePlan:
+    """The plan of ``cls`` for an FMU whose resources folder is ``resources`` (its start overrides file
+    read at every call; the plan made once per class, declaration and overrides)."""
+    import json
+
+    text = _start_overrides_text(resources)
+    plans = _PLANS.get(cls)
+    if plans is None:
+        plans = _PLANS[cls] = {}
+    key = (id(cls.INTERFACE), text)
+    plan = plans.get(key)
+    if plan is None or plan.source is not cls.INTERFACE:
+        plan = plans[key] = make_plan(cls, None if text is None else json.loads(text))
+    return plan
+
+
+class DeferredRegistry:
+    """The attribute of an adapter's slave that holds the pythonfmu package's registry of variables
+    (``vars``), registered (:meth:`SlaveCore._register_fmi`) on first use instead of at instantiation.
+
+    At run time the packages read the registry only in the checked getters (a wrong value reference,
+    a get in initialisation mode after a set, Strings); their own setters and FMU-state functions are
+    replaced by the core's. The build reads it for the model description. So a run that never needs
+    it does not build a package variable and two closures per declared variable at every
+    instantiation, and the model description is the same (same registration, same order).
+    """
+
+    def __set_name__(self, owner, name):
+        self.key = f"_registry_{name}"
+
+    def __get__(self, slave, owner=None):
+        if slave is None:
+            return self
+        d = slave.__dict__
+        registry = d[self.key]
+        if d.pop("_registration_pending", False):   # (before registering: registering reads it too)
+            slave._register_fmi(slave._plan.layout)
+        return registry
+
+    def __set__(self, slave, registry):
+        slave.__dict__[self.key] = registry
+
+
 class SlaveCore:
     """What every project FMU does whatever its standard: registration data, value checks, error policy,
     fast accessors and FMU state, from ``INTERFACE``.
@@ -569,60 +748,43 @@ class SlaveCore:
 
         seen: set = set()
         sys.path[:] = [p for p in sys.path if not (p in seen or seen.add(p))]
-        self.modelName = getattr(type(self), "MODEL_NAME", type(self).__name__)
-        starts = read_start_overrides(self.resources)   # a scenario build: its start values are the defaults
-        if starts:
-            self.INTERFACE = with_starts(type(self).INTERFACE, starts, type(self).__name__)
+        cls = type(self)
+        self.modelName = getattr(cls, "MODEL_NAME", cls.__name__)
+        plan = interface_plan(cls, self.resources)   # a scenario build: its start values are the defaults
+        if plan.interface is not cls.INTERFACE:
+            self.INTERFACE = plan.interface
+        plan.starts.bind(self)
+        self._plan = plan
         self._problems: dict[str, str] = {}  # variable name -> message, while a rejected value is pending
         self._init_mode = False
         self._init_dirty = False
-        self._accessors = bind_variables(self, self.INTERFACE)
-        layout = self._fmi_layout()
-        self._fmi_vars = {fv.vr: fv for fv in layout}
-        self._register_fmi(layout)
-        self._real_outputs = [(v.name, self._accessors[v.name][0]) for v in self.INTERFACE
-                              if v.type == VarType.Real and v.causality == Causality.output]
-        # The same check, cheap: one generated expression adds every Real output (each output array
-        # once), see _outputs_finite. On a failure the full per-variable scan names the culprits.
-        arrays, terms = set(), []
-        for (name, _) in self._real_outputs:
-            b = binding(name)
-            if b.index is None:
-                terms.append(f"s.{b.attr}")
-            elif b.attr not in arrays:
-                arrays.add(b.attr)
-                terms.append(f"sum(s.{b.attr}.tolist())")
-        self._screen = _generated("screen", "s", "return sum((0.0, " + ", ".join(terms) + "))")
-        # Fast paths (the hot loop of a co-simulation): a host asks for the same value references at every
-        # step, so for each list of value references seen, one accessor is generated (see _compile_getter,
-        # _compile_setter) and kept. It does what the checked path does for values that pass its checks
-        # (finite, in range, plain float); anything else -- and every call while a problem is pending --
-        # goes through the checked path, so messages and statuses are unchanged.
-        self._get_expr, self._set_target = {}, {}
-        for fv in layout:
-            if fv.type == VarType.String:
-                continue
-            b = binding(fv.members[0].name)
-            if fv.is_array:       # an FMI 3 array variable: all its elements, in order
-                self._get_expr[fv.vr] = (fv.type, f"*s.{b.attr}.tolist()")
-                continue
-            v = fv.members[0]
-            expr = f"s.{b.attr}" if b.index is None else f"s.{b.attr}[{b.index}]"
-            self._get_expr[fv.vr] = (v.type, f"{_CONVERT[v.type]}({expr})")
-            exact = all(_exact_float(x) for x in (v.min, v.max))   # e.g. int bounds beyond 2**53: checked path
-            if v.type == VarType.Real and v.causality == Causality.input and b.index is None and exact:
-                self._set_target[fv.vr] = (b.attr, _float_literal(-math.inf if v.min is None else float(v.min)),
-                                           _float_literal(math.inf if v.max is None else float(v.max)))
+        self._accessors = plan.accessors
+        self._fmi_vars = plan.fmi_vars
+        self._screen = plan.screen
+        self._get_expr, self._set_target = plan.get_expr, plan.set_target
         self._getters: dict[tuple, Callable | None] = {}
         self._setters: dict[tuple, Callable | None] = {}
+        self._registration_pending = True    # see DeferredRegistry
+
+    @property
+    def _real_outputs(self) -> list[tuple[str, Callable[[], Any]]]:
+        """``(name, get)`` of every Real output (for the exact finiteness scan; made when it is needed)."""
+        return [(name, functools.partial(get, self)) for name, get in self._plan.real_outputs]
 
     # -- adapter hooks ----------------------------------------------------------------------------------
-    def _fmi_layout(self) -> tuple[FmiVariable, ...]:
-        """How the standard publishes ``INTERFACE``: value references, names, arrays."""
+    #: value reference -> (type, Python expression of ``s``) of the values the standard adds to the
+    #: declared ones (FMI 3: ``time``), for the generated getters
+    EXTRA_GET_EXPR: Mapping[int, tuple[VarType, str]] = MappingProxyType({})
+
+    @classmethod
+    def _fmi_layout(cls, variables: tuple[Var, ...]) -> tuple[FmiVariable, ...]:
+        """How the standard publishes ``variables``: value references, names, arrays (a pure function of
+        the declaration: computed once per class and declaration, see :func:`interface_plan`)."""
         raise NotImplementedError
 
     def _register_fmi(self, layout: tuple[FmiVariable, ...]) -> None:
-        """Register ``layout`` on the pythonfmu slave; every host-set element must go through :meth:`_on_set`."""
+        """Register ``layout`` on the pythonfmu slave; every host-set element must go through :meth:`_on_set`.
+        Called on the first use of the package's registry (:class:`DeferredRegistry`), not at instantiation."""
         raise NotImplementedError
 
     def _base_get(self, kind: VarType, vrs) -> list:
@@ -691,7 +853,7 @@ class SlaveCore:
         raise NotImplementedError
 
     # -- error reporting --------------------------------------------------------------------------------
-    def _on_set(self, var: Var, value: Any, store: Callable[[Any], None]) -> None:
+    def _on_set(self, var: Var, value: Any, put: Callable[[Any, Any], None]) -> None:
         settable = var.causality in (Causality.input, Causality.parameter) or (
             var.causality != Causality.calculatedParameter and var.variability != Variability.constant
             and (var.initial or default_initial(var.causality, var.variability)) in (Initial.exact, Initial.approx))
@@ -704,7 +866,7 @@ class SlaveCore:
             self.report_error(f"{self.FMI}Set{self.TYPE_NAMES[var.type]}: {problem}{kept}")
             return
         self._problems.pop(var.name, None)
-        store(value)
+        put(self, value)
         self._init_dirty = True
 
     def _guarded(self, what: str, f: Callable[[], Any]) -> bool:
@@ -826,12 +988,11 @@ class SlaveCore:
 
     # -- FMU state: every declared variable, plus the pending problems --------------------------------
     def _get_fmu_state(self) -> dict[str, Any]:
-        state = {v.name: self._accessors[v.name][0]() for v in self.INTERFACE}
+        state = {name: get(self) for name, get in self._plan.state_gets}
         state["<problems>"] = dict(self._problems)
         return state
 
     def _set_fmu_state(self, state: Mapping[str, Any]) -> None:
-        for v in self.INTERFACE:
-            if not is_computed(self, binding(v.name).attr):  # computed ones follow from the others
-                self._accessors[v.name][1](state[v.name])
+        for name, put in self._plan.state_puts:   # (computed outputs follow from the others)
+            put(self, state[name])
         self._problems = dict(state.get("<problems>", {}))

@@ -17,6 +17,7 @@ pythonfmu and core.py.
 """
 from __future__ import annotations
 
+import functools
 import math
 
 from pythonfmu import Boolean, Integer, Real, String
@@ -24,10 +25,10 @@ from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Variability
 from pythonfmu.enums import Fmi2Status as Status
 from pythonfmu.fmi2slave import Fmi2Slave
 
-from auvcosim.fmus.core import (Binding, Causality, FmiVariable, Initial, InterfaceError, SlaveCore, Var,
-                                Variability, VarType, array_vars, binding, check_interface, check_value,
-                                default_initial, has_start, interface_table, output_dependencies,
-                                real_params)
+from auvcosim.fmus.core import (Binding, Causality, DeferredRegistry, FmiVariable, Initial, InterfaceError,
+                                SlaveCore, Var, Variability, VarType, array_vars, binding, check_interface,
+                                check_value, default_initial, has_start, interface_table,
+                                output_dependencies, real_params)
 
 __all__ = [
     "STANDARD", "Causality", "Variability", "Initial", "Status", "VarType", "Var", "InterfaceError",
@@ -84,13 +85,17 @@ class InterfaceSlave(SlaveCore, Fmi2Slave):
     TYPE_NAMES = {VarType.Real: "Real", VarType.Integer: "Integer", VarType.Boolean: "Boolean",
                   VarType.String: "String"}
 
+    vars = DeferredRegistry()   # pythonfmu's registry, filled on first use
+
     def __init__(self, **kwargs):
         Fmi2Slave.__init__(self, **kwargs)
         self._init_interface()
 
-    def _fmi_layout(self) -> tuple[FmiVariable, ...]:
-        first = len(self.vars)  # pythonfmu numbers in registration order
-        return tuple(FmiVariable(first + i, v.name, v.type, (v,)) for i, v in enumerate(self.INTERFACE))
+    @classmethod
+    def _fmi_layout(cls, variables) -> tuple[FmiVariable, ...]:
+        # value reference = position in the declaration: pythonfmu numbers in registration order, and
+        # the declared variables are the first registered (into the registry its __init__ made empty)
+        return tuple(FmiVariable(i, v.name, v.type, (v,)) for i, v in enumerate(variables))
 
     def _register_fmi(self, layout) -> None:
         for fv in layout:
@@ -101,7 +106,8 @@ class InterfaceSlave(SlaveCore, Fmi2Slave):
                 self._on_set(_v, value, _put)
 
             kwargs = dict(causality=Fmi2Causality[v.causality.name],
-                          variability=Fmi2Variability[v.variability.name], getter=get, setter=setter)
+                          variability=Fmi2Variability[v.variability.name], getter=functools.partial(get, self),
+                          setter=setter)
             if v.description:
                 kwargs["description"] = v.description
             if v.initial is not None:

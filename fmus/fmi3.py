@@ -31,8 +31,10 @@ pythonfmu3 and core.py.
 """
 from __future__ import annotations
 
+import functools
 import math
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any, Mapping, Sequence
 
 from pythonfmu3 import Boolean, Dimension, Float64, Int32, String
@@ -40,10 +42,10 @@ from pythonfmu3.enums import Fmi3Causality, Fmi3Initial, Fmi3Variability
 from pythonfmu3.enums import Fmi3Status as Status
 from pythonfmu3.fmi3slave import Fmi3Slave, Fmi3StepResult
 
-from auvcosim.fmus.core import (Binding, Causality, FmiVariable, Initial, InterfaceError, SlaveCore, Var,
-                                Variability, VarType, array_vars, binding, check_interface, check_value,
-                                default_initial, has_start, interface_table, output_dependencies,
-                                real_params)
+from auvcosim.fmus.core import (Binding, Causality, DeferredRegistry, FmiVariable, Initial, InterfaceError,
+                                SlaveCore, Var, Variability, VarType, array_vars, binding, check_interface,
+                                check_value, default_initial, has_start, interface_table,
+                                output_dependencies, real_params)
 
 __all__ = [
     "STANDARD", "TIME", "TIME_VR", "TYPE_NAMES", "Causality", "Variability", "Initial", "Status", "VarType",
@@ -156,6 +158,8 @@ class InterfaceSlave(SlaveCore, Fmi3Slave):
 
     FMI = "fmi3"
     TYPE_NAMES = TYPE_NAMES
+    EXTRA_GET_EXPR = MappingProxyType({TIME_VR: (VarType.Real, "float(s.time)")})
+    vars = DeferredRegistry()   # pythonfmu3's registry, filled on first use
 
     def __init__(self, **kwargs):
         Fmi3Slave.__init__(self, **kwargs)
@@ -163,10 +167,10 @@ class InterfaceSlave(SlaveCore, Fmi3Slave):
         self._started = False
         self.exit_fix = fix_exit_of(self.resources)
         self._init_interface()
-        self._get_expr[TIME_VR] = (VarType.Real, "float(s.time)")
 
-    def _fmi_layout(self) -> tuple[FmiVariable, ...]:
-        return fmi3_layout(self.INTERFACE)
+    @classmethod
+    def _fmi_layout(cls, variables) -> tuple[FmiVariable, ...]:
+        return fmi3_layout(variables)
 
     def _register_fmi(self, layout) -> None:
         self.register_variable(Float64(TIME, causality=Fmi3Causality.independent,
@@ -184,7 +188,8 @@ class InterfaceSlave(SlaveCore, Fmi3Slave):
                               getter=lambda _a=attr: getattr(self, _a).tolist(),
                               description=_array_description(fv.members))
             else:
-                kwargs.update(getter=self._accessors[v.name][0], description=v.description or None)
+                kwargs.update(getter=functools.partial(self._accessors[v.name][0], self),
+                              description=v.description or None)
             if v.type == VarType.Real and v.unit:
                 kwargs["unit"] = v.unit
             # setters: the host's values never reach pythonfmu3's own setters (set_* below go to the core)

@@ -451,6 +451,19 @@ def test_generated_getters_match_the_declared_bindings_and_wrong_references_are_
     assert s.get_integer([y]) == [0]                 # a Real asked for as Integer: reported, blank
 
 
+def test_instances_share_their_class_plan_but_no_values_and_register_pythonfmu_variables_on_first_use():
+    a, b = _Block(instance_name="a"), _Block(instance_name="b")
+    assert a._plan is b._plan and a.x is not b.x
+    a.set_real([0], [0.5])
+    a.x[0] = 3.0                                       # in place: b's array is its own
+    assert (b.u, float(b.x[0])) == (0.0, 0.0)
+    # the package's registry, filled on first use: the layout's references and names, bound per instance
+    assert [(vr, v.name) for vr, v in a.vars.items()] == [(fv.vr, fv.name) for fv in a._plan.layout]
+    assert a.vars[0].getter() == 0.5 and b.vars[0].getter() == 0.0 and a.vars[5].getter() == 0.0
+    a.vars[0].setter(2.0)                              # a package-level set is still checked
+    assert a.u == 0.5 and "u" in a._problems and not b._problems
+
+
 def test_finiteness_screen_does_not_discard_huge_finite_outputs_and_catches_non_finite():
     s = _Block(instance_name="b")
     s.set_real([_vr(s, "w")], [1.7e308])
