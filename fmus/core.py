@@ -658,7 +658,9 @@ def make_plan(cls: type, starts: Mapping[str, Any] | None = None) -> InterfacePl
         expr = f"s.{b.attr}" if b.index is None else f"s.{b.attr}[{b.index}]"
         get_expr[fv.vr] = (v.type, f"{_CONVERT[v.type]}({expr})")
         exact = all(_exact_float(x) for x in (v.min, v.max))   # e.g. int bounds beyond 2**53: checked path
-        if v.type == VarType.Real and v.causality == Causality.input and b.index is None and exact:
+        # (a parameter's checked set is the same as an input's: a float in range is stored, nothing else)
+        if (v.type == VarType.Real and v.causality in (Causality.input, Causality.parameter) and b.index is None
+                and exact):
             set_target[fv.vr] = (b.attr, _float_literal(-math.inf if v.min is None else float(v.min)),
                                  _float_literal(math.inf if v.max is None else float(v.max)))
     return InterfacePlan(
@@ -827,7 +829,7 @@ class SlaveCore:
 
     def _compile_setter(self, vrs: tuple) -> Callable | None:
         """``f(slave, values) -> bool`` storing the values if every one is a float in its range (NaN and
-        +-inf never are), else False without storing anything; None if not all are scalar Real inputs."""
+        +-inf never are), else False without storing anything; None if not all are scalar Real inputs or parameters."""
         if len(self._setters) >= _MAX_ACCESSORS:
             return None
         targets = [self._set_target.get(vr) for vr in vrs]
