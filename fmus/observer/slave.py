@@ -11,6 +11,7 @@ first advances the estimate over [t, t + h] with the samples stored at t held (e
 solution, see ``models.observers``), so the output at t_k uses the samples up to t_{k-1}.
 The stored samples are declared state (``y_held[1..7]``) and survive FMU state save/restore.
 """
+import functools
 from operator import attrgetter
 
 import numpy as np
@@ -79,8 +80,8 @@ class AuvObserver(InterfaceSlave):
         self.u_hat, self.v_hat, _, self.x_hat, self.y_hat = xi[:5].tolist()
 
     def _setup(self):
-        self._gains = ob.ObserverGains(K10=tuple(self.K10), K20=tuple(self.K20), T=self.T, K00=tuple(self.K00))
-        self._kalman = ob.KalmanConfig(Q=tuple(self.Q), R=tuple(self.R), P0=tuple(self.P0))
+        self._gains, self._kalman = _configs(self.T, *(np.asarray(getattr(self, n), dtype=float).tobytes()
+                                                      for n in ("K10", "K20", "K00", "Q", "R", "P0")))
 
     def _n_state(self) -> int:
         return (len(ob.OBSERVER_STATE_NAMES), N_STATE, len(ob.ACC_OBSERVER_STATE_NAMES))[self.method]
@@ -126,3 +127,14 @@ class AuvObserver(InterfaceSlave):
         # The parameters come back with the state and may differ from those this instance was initialised
         # with: drop the configuration derived from them, step() rebuilds it.
         vars(self).pop("_gains", None)
+
+
+@functools.lru_cache(maxsize=16)
+def _configs(T, K10, K20, K00, Q, R, P0) -> tuple[ob.ObserverGains, ob.KalmanConfig]:
+    """The validated gains and Kalman configuration of these parameters (the vectors as float64 bytes, so
+    values that compare equal but differ, like -0.0 and 0.0, stay apart). Made once per set of values in
+    a process: both are frozen with read-only arrays, so instances may share them; a set that fails
+    validation raises every time (exceptions are not cached)."""
+    vec = [tuple(np.frombuffer(b)) for b in (K10, K20, K00, Q, R, P0)]
+    return (ob.ObserverGains(K10=vec[0], K20=vec[1], T=T, K00=vec[2]),
+            ob.KalmanConfig(Q=vec[3], R=vec[4], P0=vec[5]))
