@@ -9,15 +9,21 @@ import sys
 def single_threaded_blas():
     """Limit BLAS thread pools to one thread for the run: FMU matrices are tiny, and OpenBLAS worker
     threads contending with the embedded interpreter made scipy's expm 50x slower (measured:
-    a 400 s mission 5.9 s wall with the default pool, 2.1 s with one thread, logging on)."""
+    a 400 s mission 5.9 s wall with the default pool, 2.1 s with one thread, logging on).
+
+    threadpoolctl's cached controller (threadpoolctl 3.8 has it; it is made again when a module was
+    imported since) saves the search of the loaded libraries at every run (~0.5 ms a run)."""
     try:
-        from threadpoolctl import threadpool_limits
+        import threadpoolctl
     except ImportError:  # pragma: no cover - threadpoolctl is a dependency
         return contextlib.nullcontext()
-    return threadpool_limits(limits=1, user_api="blas")
+    cached = getattr(threadpoolctl, "get_cached_controller", None)
+    if cached is None:   # threadpoolctl < 3.8
+        return threadpoolctl.threadpool_limits(limits=1, user_api="blas")
+    return cached().limit(limits=1, user_api="blas")
 
 
-def fmu_paths_last(added=()) -> None:
+def fmu_paths_last(added=(), scan: bool = True) -> None:
     """Move FMU ``resources`` folders on sys.path (and the entries in ``added``) to its end, order
     kept, no duplicates.
 
@@ -28,9 +34,11 @@ def fmu_paths_last(added=()) -> None:
     it spawns, which inherits sys.path -- could load the FMU's copy instead of the installed package.
     At the end the entries still serve the FMU's own late imports of names nothing else provides,
     and shadow nothing. The master calls it after every fmi2Instantiate (``added``: what the call put
-    on sys.path); the process pool and the watchdog before starting a child and in the child."""
+    on sys.path; ``scan=False`` after the first of a run: that one's scan has put every other FMU folder
+    last); the process pool and the watchdog before starting a child and in the child."""
     extra = set(added)
-    moved = [p for p in sys.path if p in extra or (p and os.path.isfile(os.path.join(p, "slavemodule.txt")))]
+    moved = [p for p in sys.path
+             if p in extra or (scan and p and os.path.isfile(os.path.join(p, "slavemodule.txt")))]
     if not moved:
         return
     seen: set = set()

@@ -324,7 +324,7 @@ class _Run:
     def instantiate(self, order, on_slave) -> None:
         classes = {2: slave_class(), 3: standards.slave_class()}
         t = float(self.exp.start_time)
-        for name in order:
+        for i, name in enumerate(order):
             inst = self.insts[name]
             md = inst.md
             inst.slave = classes[inst.fmi](guid=md.guid, unzipDirectory=inst.unzip_dir,
@@ -333,7 +333,7 @@ class _Run:
                 keep_loaded(inst.slave)
             if on_slave is not None:
                 on_slave(inst.slave)
-            path_before = set(sys.path)
+            path_before = list(sys.path)
             try:
                 if inst.fmi == 2:
                     inst.callbacks = make_callbacks(inst, self.router)
@@ -344,7 +344,7 @@ class _Run:
                     self.callers[name]("fmi3InstantiateCoSimulation", t, standards.instantiate, inst.slave,
                                        inst.callbacks, self.exp.logging_on)
             finally:
-                fmu_paths_last([p for p in sys.path if p not in path_before])
+                fmu_paths_last(_put_first(path_before, sys.path), scan=i == 0)
             inst.instantiated = True
 
     def initialise(self, order) -> None:
@@ -407,6 +407,16 @@ class _Run:
                 self.values[k, cols] = vals
         if self.exp.check_finite or self.exp.bounds:
             check_row(self.insts, self.record, self.exp, self.values[k], t)
+
+
+def _put_first(before: list, after: list) -> list:
+    """The entries of sys.path ``after`` a call that the call added, or moved to the front (pythonfmu
+    inserts the FMU's resources folder at position 0, again if it is there already)."""
+    present = set(after)
+    anchor = next((p for p in before if p in present), None)   # the first entry that was there before
+    front = after[:after.index(anchor)] if anchor is not None else list(after)
+    known = set(before)
+    return front + [p for p in after if p not in known and p not in front]
 
 
 def _release(insts: dict, order, terminate: bool) -> list:
