@@ -87,14 +87,14 @@ class _ExtractedFMUs:
         return self._private[1]
 
     def folder(self, fmu_path) -> Path:
-        src = Path(fmu_path).resolve()
-        digest = self._digest(src)
+        digest = self._digest(fmu_path)
         with self._lock:
             if self._pid != os.getpid():   # a forked child re-checks what it inherited
                 self._pid, self._dirs, self._swept = os.getpid(), {}, False
             folder = self._dirs.get(digest)
             if folder is not None and _touch(folder / _COMPLETE):
                 return folder                    # (the touch records the use for the sweep)
+            src = Path(fmu_path).resolve()
             parent = self.root()
             if not self._swept:
                 self._swept = True
@@ -107,15 +107,16 @@ class _ExtractedFMUs:
             self._dirs[digest] = folder
             return folder
 
-    def _digest(self, src: Path) -> str:
+    def _digest(self, fmu_path) -> str:
         """SHA-256 of the archive, computed once per process and file version (hashing the five FMUs cost
-        ~0.5 ms each per run): kept under the path, size, modification and change times and inode of the
-        file, so a rebuilt or replaced FMU is hashed again."""
-        st = src.stat()
-        key = (str(src), st.st_size, st.st_mtime_ns, st.st_ctime_ns, st.st_ino)
+        ~0.5 ms each per run): kept under the path as given and the device, inode, size, modification
+        and change times of the file it names, so a rebuilt or replaced FMU is hashed again. (Device
+        and inode name the file: the path is not resolved, which cost ~30 us per FMU and run.)"""
+        st = os.stat(fmu_path)
+        key = (os.fspath(fmu_path), st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
         digest = self._digests.get(key)
         if digest is None:
-            digest = hashlib.sha256(src.read_bytes()).hexdigest()
+            digest = hashlib.sha256(Path(fmu_path).read_bytes()).hexdigest()
             with self._lock:
                 if len(self._digests) > 256:
                     self._digests.clear()

@@ -12,22 +12,23 @@ from . import standards
 from .errors import ConfigurationError
 from .system import System
 
-_INTERFACES: dict = {}   # (path, size, mtime, inode, ctime) of the file read -> (model description, variables)
+_INTERFACES: dict = {}   # (path, device, inode, size, mtime, ctime) of the file read -> (model description, variables)
 _INTERFACES_LOCK = threading.Lock()
 
 
 def read_interface(fmu_path, unzip_dir=None):
     """(model description, {name: ScalarVariable}) of an FMU file or extracted folder.
 
-    Parsed once per process and file version: the result is kept under the path, size and
-    modification time of the file read (``modelDescription.xml`` of a folder, or the archive), so a
-    rebuilt FMU is read again. Callers must treat both as read-only (the master does). The variables
-    of an FMI 3.0 FMU carry the FMI 2.0 type names (``standards.read_types_as_fmi2``)."""
+    Parsed once per process and file version: the result is kept under the path, device, inode,
+    size, modification and change times of the file read (``modelDescription.xml`` of a folder, or
+    the archive), so a rebuilt FMU is read again. Callers must treat both as read-only (the master
+    does). The variables of an FMI 3.0 FMU carry the FMI 2.0 type names (``standards.read_types_as_fmi2``)."""
     src = Path(unzip_dir or fmu_path)
     probe = src / "modelDescription.xml" if src.is_dir() else src
     try:
         st = probe.stat()
-        key = (str(probe.resolve()), st.st_size, st.st_mtime_ns, st.st_ino, st.st_ctime_ns)
+        # (not resolved, which cost ~30 us: device and inode name the file)
+        key = (str(probe), st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
     except OSError:
         key = None   # let fmpy report the missing file
     hit = _INTERFACES.get(key) if key is not None else None

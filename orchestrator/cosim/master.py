@@ -104,10 +104,10 @@ class CoSimulation:
         insts, interfaces = {}, {}
         cache = {}
         for c in self.system.components:
-            src = str(Path(c.fmu).resolve())
+            src = _file_identity(c.fmu)
             if src not in cache:
-                cache[src] = (EXTRACTED.folder(src) if root is None
-                              else safe_extract(src, root / f"{len(cache):02d}_{safe_name(Path(src).stem)}"))
+                cache[src] = (EXTRACTED.folder(c.fmu) if root is None
+                              else safe_extract(c.fmu, root / f"{len(cache):02d}_{safe_name(Path(c.fmu).resolve().stem)}"))
             unzip = cache[src]
             interface, found = read_checked_interface(c.name, c.fmu, unzip)
             if interface is None:
@@ -211,6 +211,17 @@ class CoSimulation:
         result.realtime = rt
         result.order = order
         return result
+
+
+def _file_identity(path) -> tuple:
+    """What names the file at ``path`` (components with the same identity share one extraction): its
+    device and inode (one stat; resolving the path cost ~30 us), or the resolved path if it cannot be
+    read (the extraction then reports it)."""
+    try:
+        st = os.stat(path)
+        return (st.st_dev, st.st_ino)
+    except OSError:
+        return (os.path.realpath(path),)
 
 
 #: at most this share of the memory available may hold a run's recorded rows (they exist twice at
