@@ -426,15 +426,16 @@ def _entry_module3(name: str, package: str, class_name: str) -> str:
     pythonfmu3 imports it once per process (cached), and finds the slave class -- in its builder and again
     in the FMU's C wrapper at every instantiation -- by the first line of this file matching
     ``class X(... Fmi3Slave ...):``; a slave deriving from ``InterfaceSlave`` has no such line. So the
-    class is named here once more, a subclass adding nothing, and ``slave.py`` stays as written."""
-    return (f'"""Entry module of FMU {name!r} (FMI 3.0): the slave class lives in {package}.slave.\n\n'
-            f"pythonfmu3 finds the class by a class statement naming Fmi3Slave (see "
-            f"auvcosim.fmus.build._entry_module3).\n"
-            f'"""\n'
-            f"from {package}.pythonfmu3 import Fmi3Slave\n"
-            f"from {package}.slave import {class_name} as _Slave\n\n\n"
+    class is named here once more, a subclass adding nothing, and ``slave.py`` stays as written. The
+    class statement is the second line: the wrapper builds its regular expression anew for every line
+    it reads (~55 us a line, measured: 9 lines before it cost ~0.4 ms per instantiation), so the two
+    imports share the first line and the explanation comes after the class."""
+    return (f"from {package}.pythonfmu3 import Fmi3Slave; from {package}.slave import {class_name} as _Slave\n"
             f"class {class_name}(_Slave, Fmi3Slave):\n"
-            f"    __doc__ = _Slave.__doc__\n")
+            f"    __doc__ = _Slave.__doc__\n\n\n"
+            f"# Entry module of FMU {name!r} (FMI 3.0): the slave class lives in {package}.slave. pythonfmu3\n"
+            f"# finds the class by the first class statement naming Fmi3Slave; it reads this file line by line\n"
+            f"# at every instantiation, hence the two lines above (see auvcosim.fmus.build._entry_module3).\n")
 
 
 @contextlib.contextmanager

@@ -110,6 +110,7 @@ def fmi3_layout(variables: Sequence[Var]) -> tuple[FmiVariable, ...]:
 
 
 _FIXED_LIBRARIES: set = set()   # wrapper libraries whose exit fix is registered (a cache, no result state)
+_FIXED_RESOURCES: set = set()   # resources folders whose library is among them (no search at every instantiation)
 
 
 def fix_exit_of(resources: str | None) -> bool:
@@ -121,7 +122,8 @@ def fix_exit_of(resources: str | None) -> bool:
     (every FMU's copy has the same soname ``libpythonfmu-export.so`` -- as pythonfmu 0.7.0's does, so
     looking it up by soname could find the other package's library in a mixed process) and its own
     ``finalizePythonInterpreter`` is registered with ``__cxa_atexit``: it runs before the library's
-    statics, and both later releases find an empty pointer. Once per library file; Linux only.
+    statics, and both later releases find an empty pointer. Once per library file (and one look-up per
+    resources folder: an instantiation from a folder already fixed searches nothing); Linux only.
     Returns True if the fix is (now or already) registered for that library.
     """
     import ctypes
@@ -130,11 +132,14 @@ def fix_exit_of(resources: str | None) -> bool:
 
     if not resources or not sys.platform.startswith("linux"):
         return False
+    if resources in _FIXED_RESOURCES:
+        return True
     libs = sorted((Path(resources).parent / "binaries" / "x86_64-linux").glob("*.so"))
     if len(libs) != 1:
         return False     # e.g. the build's dummy instance (no binaries folder)
     key = str(libs[0].resolve())
     if key in _FIXED_LIBRARIES:
+        _FIXED_RESOURCES.add(resources)
         return True
     try:
         lib = ctypes.CDLL(key, mode=os.RTLD_NOLOAD | os.RTLD_LAZY)
@@ -147,6 +152,7 @@ def fix_exit_of(resources: str | None) -> bool:
     if cxa_atexit(finalize, None, None) != 0:
         return False
     _FIXED_LIBRARIES.add(key)
+    _FIXED_RESOURCES.add(resources)
     return True
 
 

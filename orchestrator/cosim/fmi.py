@@ -57,9 +57,9 @@ def slave_class():
                 super()._loadFunctions()
                 cls._table = tuple((name, f.argnames, f.argtypes, f.restype) for name, f in self._functions.items())
                 return
-            kept = _KEPT.get(self.dll._name)
+            kept = kept_functions(self.dll._name)
             if kept is not None:         # a library kept loaded: its bound functions stay valid
-                self._functions.update(kept[1])
+                self._functions.update(kept)
                 return
             for name, argnames, argtypes, restype in cls._table:
                 c_fun = getattr(self.dll, name)
@@ -83,6 +83,14 @@ def slave_class():
 
 
 _KEPT: dict = {}   # library path -> (ctypes.CDLL, its bound FMI functions): the libraries kept loaded
+
+
+def kept_functions(path: str) -> dict | None:
+    """The bound FMI functions of the library ``path`` if it is kept loaded (:func:`keep_loaded`), else None.
+    A slave class's ``_loadFunctions`` takes them instead of binding every function again (FMI 3.0:
+    ~0.9 ms per instance for its ~90 functions)."""
+    kept = _KEPT.get(path)
+    return None if kept is None else kept[1]
 
 
 def keep_loaded(slave) -> None:

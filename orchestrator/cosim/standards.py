@@ -24,6 +24,8 @@ import ctypes
 import functools
 from typing import Callable
 
+from .fmi import kept_functions
+
 __all__ = ["FMI3_TYPES", "fmi_version", "read_types_as_fmi2", "unsupported_types", "function_name", "method_name",
            "slave_class", "make_fmi3_logger", "instantiate", "enter_initialization_mode", "raw_call", "raw_do_step"]
 
@@ -76,7 +78,8 @@ def method_name(fmi: int, action: str, typ: str) -> str:
 @functools.lru_cache(maxsize=None)
 def slave_class():
     """fmpy's ``FMU3Slave`` with its table of FMI functions derived once per process (as the FMI 2.0
-    class of the master: fmpy derives every ctypes signature with ``inspect.signature`` per load)."""
+    class of the master: fmpy derives every ctypes signature with ``inspect.signature`` per load), and
+    the bound functions of a library kept loaded taken as they are (:func:`.fmi.kept_functions`)."""
     from fmpy.fmi3 import FMU3Slave
 
     class FMU3SlaveFast(FMU3Slave):   # fmpy takes the "fmi3" prefix for a class name not starting FMU1/FMU2
@@ -87,6 +90,10 @@ def slave_class():
             if cls._table is None:
                 super()._loadFunctions()
                 cls._table = tuple((name, f.argnames, f.argtypes, f.restype) for name, f in self._functions.items())
+                return
+            kept = kept_functions(self.dll._name)
+            if kept is not None:         # a library kept loaded: its bound functions stay valid
+                self._functions.update(kept)
                 return
             for name, argnames, argtypes, restype in cls._table:
                 c_fun = getattr(self.dll, name)
