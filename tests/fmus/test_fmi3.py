@@ -11,6 +11,7 @@ usable; a plain C host instantiates, steps and frees each FMU twice and exits 0.
 from __future__ import annotations
 
 import functools
+import re
 import subprocess
 import sys
 import zipfile
@@ -342,6 +343,17 @@ def test_the_exit_fix_is_registered_for_the_library_of_each_instantiated_fmu(bui
     lib = fmu3_dirs["guidance"] / "binaries" / "x86_64-linux" / "AuvGuidance.so"
     assert str(lib.resolve()) in private._FIXED_LIBRARIES
     inst.free()
+
+
+def test_the_entry_module_names_the_slave_class_on_its_second_line(built_fmus3, fmu3_dirs):
+    """pythonfmu3's wrapper reads the entry module line by line at every instantiation, building its
+    regular expression anew for each line, until a class statement naming Fmi3Slave: it is line 2."""
+    wrapper = re.compile(r"^class (\w+)\(([^)]*\bFmi3Slave(?:Base)?\b[^)]*)\)\s*:")   # pythonfmu3 0.3.4's
+    for name, folder in fmu3_dirs.items():
+        module = (folder / "resources" / "slavemodule.txt").read_text().strip()
+        lines = (folder / "resources" / f"{module}.py").read_text().splitlines()
+        assert [bool(wrapper.search(line)) for line in lines[:2]] == [False, True], (name, lines[:3])
+        assert wrapper.search(lines[1]).group(1) == read_build_record(built_fmus3[name])["model_identifier"]
 
 
 _CYCLES = '''
