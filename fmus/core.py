@@ -856,6 +856,14 @@ class SlaveCore:
 
     # -- error reporting --------------------------------------------------------------------------------
     def _on_set(self, var: Var, value: Any, put: Callable[[Any, Any], None]) -> None:
+        """Store ``value`` for ``var`` with ``put(slave, value)`` if :meth:`_accept` accepts it."""
+        if self._accept(var, value):
+            put(self, value)
+            self._init_dirty = True
+
+    def _accept(self, var: Var, value: Any) -> bool:
+        """True if the host may set ``var`` to ``value`` (its pending problem is cleared); else the problem
+        is reported and kept pending (the next doStep refuses) and the caller keeps the old value."""
         settable = var.causality in (Causality.input, Causality.parameter) or (
             var.causality != Causality.calculatedParameter and var.variability != Variability.constant
             and (var.initial or default_initial(var.causality, var.variability)) in (Initial.exact, Initial.approx))
@@ -866,10 +874,9 @@ class SlaveCore:
             kept = f"; value rejected, keeping {old!r}" if binding(var.name).index is None else "; value rejected"
             self._problems[var.name] = problem
             self.report_error(f"{self.FMI}Set{self.TYPE_NAMES[var.type]}: {problem}{kept}")
-            return
+            return False
         self._problems.pop(var.name, None)
-        put(self, value)
-        self._init_dirty = True
+        return True
 
     def _guarded(self, what: str, f: Callable[[], Any]) -> bool:
         try:
@@ -885,10 +892,16 @@ class SlaveCore:
         self.report_error(self._problems[f"<{what}>"])
 
     def _set_values(self, kind: VarType, vrs, values) -> None:
-        """The checked setter: every element through :meth:`_on_set`; a wrong reference is reported."""
+        """The checked setter: every element through :meth:`_accept`; a wrong reference is reported.
+
+        Array elements are stored as their accessors store them (a modified copy of the array replaces
+        it, see :func:`make_accessors`), with one copy per array and call: the elements a call sets go
+        into the same copy, assigned once at the end -- the result of storing them one by one, without
+        a copy of the array per element (a host sets a block's vector parameters in one call)."""
         call = f"{self.FMI}Set{self.TYPE_NAMES[kind]}"
         values = list(values)
         offset = 0
+        staged: dict[str, np.ndarray] = {}   # array attribute -> its copy with this call's elements
         for vr in vrs:
             fv = self._fmi_vars.get(vr)
             if fv is None or fv.type != kind:
@@ -897,9 +910,26 @@ class SlaveCore:
                 offset += 1
                 continue
             for v, value in zip(fv.members, values[offset:offset + fv.size]):
-                put = self._accessors[v.name][1]
-                self._guarded(f"{call}({v.name})", lambda: self._on_set(v, value, put))  # noqa: B023
+                try:
+                    if not self._accept(v, value):
+                        continue
+                    b = binding(v.name)
+                    if b.index is None:
+                        self._accessors[v.name][1](self, value)
+                    else:
+                        arr = staged.get(b.attr)
+                        if arr is None:
+                            arr = staged[b.attr] = np.array(getattr(self, b.attr), dtype=float)
+                        arr[b.index] = float(value)
+                    self._init_dirty = True
+                except Exception as exc:  # noqa: BLE001 -- converted into an FMI error report, by design
+                    self._failed(f"{call}({v.name})", exc)
             offset += fv.size
+        for attr, arr in staged.items():
+            try:
+                setattr(self, attr, arr)
+            except Exception as exc:  # noqa: BLE001 -- converted into an FMI error report, by design
+                self._failed(f"{call}({attr})", exc)
 
     def _set_real_values(self, vrs, values) -> None:
         if not self._problems:

@@ -464,6 +464,17 @@ def test_instances_share_their_class_plan_but_no_values_and_register_pythonfmu_v
     assert a.u == 0.5 and "u" in a._problems and not b._problems
 
 
+def test_array_elements_set_in_one_call_replace_the_array_once_and_keep_each_bad_one_out():
+    s = _Block(instance_name="b")
+    x1, x2 = _vr(s, "x[1]"), _vr(s, "x[2]")
+    handed_out = s.x
+    s.set_real([x2, x1, x2], [2.0, 1.0, math.nan])     # the last x[2] is bad: the earlier 2.0 stands
+    assert s.x.tolist() == [1.0, 2.0] and handed_out.tolist() == [0.0, 0.0] and s.x is not handed_out
+    assert "x[2]" in s._problems and "not finite" in s._problems["x[2]"]
+    s.set_real([x2], [3.0])
+    assert s.x.tolist() == [1.0, 3.0] and not s._problems
+
+
 def test_finiteness_screen_does_not_discard_huge_finite_outputs_and_catches_non_finite():
     s = _Block(instance_name="b")
     s.set_real([_vr(s, "w")], [1.7e308])
