@@ -25,7 +25,7 @@ def single_threaded_blas():
     return _BLAS[0][1].limit(limits=1, user_api="blas")
 
 
-def fmu_paths_last(added=()) -> None:
+def fmu_paths_last(added=(), scan: bool = True) -> None:
     """Move FMU ``resources`` folders on sys.path (and the entries in ``added``) to its end, order
     kept, no duplicates.
 
@@ -36,9 +36,11 @@ def fmu_paths_last(added=()) -> None:
     it spawns, which inherits sys.path -- could load the FMU's copy instead of the installed package.
     At the end the entries still serve the FMU's own late imports of names nothing else provides,
     and shadow nothing. The master calls it after every fmi2Instantiate (``added``: what the call put
-    on sys.path); the process pool and the watchdog before starting a child and in the child."""
+    on sys.path; ``scan=False`` after the first of a run: that one's scan has put every other FMU folder
+    last); the process pool and the watchdog before starting a child and in the child."""
     extra = set(added)
-    moved = [p for p in sys.path if p in extra or (p and os.path.isfile(os.path.join(p, "slavemodule.txt")))]
+    moved = [p for p in sys.path
+             if p in extra or (scan and p and os.path.isfile(os.path.join(p, "slavemodule.txt")))]
     if not moved:
         return
     seen: set = set()

@@ -13,7 +13,7 @@ from .errors import ConfigurationError
 from .extraction import archive_digest
 from .system import System
 
-_INTERFACES: dict = {}   # archive digest, or (path, size, mtime, inode, ctime) of a folder's file -> (md, variables)
+_INTERFACES: dict = {}   # archive digest, or (path, device, inode, size, mtime, ctime) of a folder's file -> (md, variables)
 _INTERFACES_LOCK = threading.Lock()
 
 
@@ -23,7 +23,8 @@ def read_interface(fmu_path, unzip_dir=None):
     Parsed once per process and content: an archive's result is kept under its SHA-256
     (:func:`.extraction.archive_digest`, itself computed once per file version), so the same FMU
     copied elsewhere -- e.g. each extraction of an SSP -- is not parsed again and a rebuilt one is; a
-    folder's under the path, size and times of its ``modelDescription.xml``. Callers must treat both
+    folder's under the path, device, inode, size and times of its ``modelDescription.xml`` (the path
+    not resolved, which cost ~30 us: device and inode name the file). Callers must treat both
     as read-only (the master does). The variables of an FMI 3.0 FMU carry the FMI 2.0 type names
     (``standards.read_types_as_fmi2``)."""
     src = Path(unzip_dir or fmu_path)
@@ -31,7 +32,7 @@ def read_interface(fmu_path, unzip_dir=None):
         if src.is_dir():
             probe = src / "modelDescription.xml"
             st = probe.stat()
-            key = (str(probe.resolve()), st.st_size, st.st_mtime_ns, st.st_ino, st.st_ctime_ns)
+            key = (str(probe), st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
         else:
             key = ("archive", archive_digest(src))
     except OSError:
