@@ -31,8 +31,10 @@ pythonfmu3 and core.py.
 """
 from __future__ import annotations
 
+import functools
 import math
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any, Mapping, Sequence
 
 from pythonfmu3 import Boolean, Dimension, Float64, Int32, String
@@ -40,9 +42,9 @@ from pythonfmu3.enums import Fmi3Causality, Fmi3Initial, Fmi3Variability
 from pythonfmu3.enums import Fmi3Status as Status
 from pythonfmu3.fmi3slave import Fmi3Slave, Fmi3StepResult
 
-from auvcosim.fmus.core import (Binding, Causality, FmiVariable, Initial, InterfaceError, LazyArray,
-                                SlaveCore, Var, VarType, Variability, array_vars, attrsetter, binding, check_interface,
-                                check_value, default_initial, fast_getter, has_start, interface_table,
+from auvcosim.fmus.core import (Binding, Causality, DeferredRegistry, FmiVariable, Initial, InterfaceError,
+                                LazyArray, SlaveCore, Var, Variability, VarType, array_vars, attrsetter, binding,
+                                check_interface, check_value, default_initial, fast_getter, has_start, interface_table,
                                 output_dependencies, real_params)
 
 __all__ = [
@@ -108,6 +110,7 @@ def fmi3_layout(variables: Sequence[Var]) -> tuple[FmiVariable, ...]:
 
 
 _FIXED_LIBRARIES: set = set()   # wrapper libraries whose exit fix is registered (a cache, no result state)
+_FIXED_RESOURCES: set = set()   # resources folders whose library is among them (no search at every instantiation)
 
 
 def fix_exit_of(resources: str | None) -> bool:
@@ -119,7 +122,8 @@ def fix_exit_of(resources: str | None) -> bool:
     (every FMU's copy has the same soname ``libpythonfmu-export.so`` -- as pythonfmu 0.7.0's does, so
     looking it up by soname could find the other package's library in a mixed process) and its own
     ``finalizePythonInterpreter`` is registered with ``__cxa_atexit``: it runs before the library's
-    statics, and both later releases find an empty pointer. Once per library file; Linux only.
+    statics, and both later releases find an empty pointer. Once per library file (and one look-up per
+    resources folder: an instantiation from a folder already fixed searches nothing); Linux only.
     Returns True if the fix is (now or already) registered for that library.
     """
     import ctypes
@@ -128,11 +132,14 @@ def fix_exit_of(resources: str | None) -> bool:
 
     if not resources or not sys.platform.startswith("linux"):
         return False
+    if resources in _FIXED_RESOURCES:
+        return True
     libs = sorted((Path(resources).parent / "binaries" / "x86_64-linux").glob("*.so"))
     if len(libs) != 1:
         return False     # e.g. the build's dummy instance (no binaries folder)
     key = str(libs[0].resolve())
     if key in _FIXED_LIBRARIES:
+        _FIXED_RESOURCES.add(resources)
         return True
     try:
         lib = ctypes.CDLL(key, mode=os.RTLD_NOLOAD | os.RTLD_LAZY)
@@ -145,6 +152,7 @@ def fix_exit_of(resources: str | None) -> bool:
     if cxa_atexit(finalize, None, None) != 0:
         return False
     _FIXED_LIBRARIES.add(key)
+    _FIXED_RESOURCES.add(resources)
     return True
 
 
@@ -156,6 +164,8 @@ class InterfaceSlave(SlaveCore, Fmi3Slave):
 
     FMI = "fmi3"
     TYPE_NAMES = TYPE_NAMES
+    EXTRA_GET_EXPR = MappingProxyType({TIME_VR: (VarType.Real, "float(s.time)", None)})
+    vars = DeferredRegistry()   # pythonfmu3's registry, filled on first use
 
     def __init__(self, **kwargs):
         Fmi3Slave.__init__(self, **kwargs)
@@ -163,10 +173,10 @@ class InterfaceSlave(SlaveCore, Fmi3Slave):
         self._started = False
         self.exit_fix = fix_exit_of(self.resources)
         self._init_interface()
-        self._get_expr[TIME_VR] = (VarType.Real, "float(s.time)", None)
 
-    def _fmi_layout(self) -> tuple[FmiVariable, ...]:
-        return fmi3_layout(self.INTERFACE)
+    @classmethod
+    def _fmi_layout(cls, variables) -> tuple[FmiVariable, ...]:
+        return fmi3_layout(variables)
 
     def _register_fmi(self, layout) -> None:
         self.register_variable(Float64(TIME, causality=Fmi3Causality.independent,
@@ -184,7 +194,8 @@ class InterfaceSlave(SlaveCore, Fmi3Slave):
                               getter=lambda _a=attr: getattr(self, _a).tolist(),
                               description=_array_description(fv.members))
             else:
-                kwargs.update(getter=self._accessors[v.name][0], description=v.description or None)
+                kwargs.update(getter=functools.partial(self._accessors[v.name][0], self),
+                              description=v.description or None)
             if v.type == VarType.Real and v.unit:
                 kwargs["unit"] = v.unit
             # setters: the host's values never reach pythonfmu3's own setters (set_* below go to the core)
