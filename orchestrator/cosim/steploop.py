@@ -60,10 +60,10 @@ def timed(fn, acc: list):
     """``fn`` wrapped to add its wall time to ``acc[0]`` and count its calls in ``acc[1]`` (the profile)."""
     pc = time.perf_counter
 
-    def call(*args):
+    def call(*args, **kwargs):
         t = pc()
         try:
-            return fn(*args)
+            return fn(*args, **kwargs)
         finally:
             acc[0] += pc() - t
             acc[1] += 1

@@ -157,24 +157,6 @@ MODEL_CALLS = {
 }
 
 
-def _timer_overhead(timed) -> float:
-    """Cost of one call through ``timed``'s wrapper, beyond the call itself [s] (a function of two
-    arguments that does nothing, 20 000 calls each way)."""
-    def noop(a, b):
-        return None
-
-    acc = [0.0, 0]
-    w = timed(noop, acc)
-    t = time.perf_counter()
-    for _ in range(20000):
-        noop(1, 2)
-    bare = time.perf_counter() - t
-    t = time.perf_counter()
-    for _ in range(20000):
-        w(1, 2)
-    return max((time.perf_counter() - t - bare) / 20000, 0.0)
-
-
 def bench_model_time(cfg, fmus, repeats: int) -> dict:
     """Inside the FMUs: per FMU and step, the seconds its doStep spends in the model calls
     (:data:`MODEL_CALLS`, each timed by a wrapper on the FMU's own private copy of the function, the
@@ -182,20 +164,9 @@ def bench_model_time(cfg, fmus, repeats: int) -> dict:
     over ``repeats`` runs of the mission. The FMUs must have run in this process before (their private
     modules are found in ``sys.modules`` from the entry module their ``slavemodule.txt`` names)."""
     from auvcosim.orchestrator.cosim.extraction import EXTRACTED
+    from auvcosim.orchestrator.cosim.steploop import timed, timer_cost
 
-    pc = time.perf_counter
-
-    def timed(fn, acc):
-        def wrapper(*args, **kwargs):
-            t = pc()
-            try:
-                return fn(*args, **kwargs)
-            finally:
-                acc[0] += pc() - t
-                acc[1] += 1
-        return wrapper
-
-    overhead = _timer_overhead(timed)
+    inside, outside = timer_cost()   # the timer's share inside what it records, and around it (in doStep)
     targets = {}
     for name, paths in MODEL_CALLS.items():
         entry = (EXTRACTED.folder(fmus[name]) / "resources" / "slavemodule.txt").read_text().split()[0]
@@ -223,7 +194,7 @@ def bench_model_time(cfg, fmus, repeats: int) -> dict:
             for obj, attr, fn in saved:
                 setattr(obj, attr, fn)
         return raw.step_profile, {name: (sum(accs[(name, p)][0] for p in paths) - sum(accs[(name, p)][1] for p in paths)
-                                         * overhead, sum(accs[(name, p)][1] for p in paths))
+                                         * inside, sum(accs[(name, p)][1] for p in paths))
                                   for name, paths in MODEL_CALLS.items()}
 
     one = replace(cfg, duration=cfg.step)     # initialisation and one step: what the step loop does not do
@@ -239,11 +210,11 @@ def bench_model_time(cfg, fmus, repeats: int) -> dict:
             secs = model[name][0] - model1[name][0]               # the model calls of steps 2 .. n
             calls = model[name][1] - (model1[name][1] if steps > 1 else 0)
             run[name] = {"model_s": max(secs, 0.0) / (steps - 1),
-                         "doStep_s": d["doStep"] - model[name][1] * overhead / steps,
+                         "doStep_s": d["doStep"] - model[name][1] * (inside + outside) / steps,
                          "n_doStep": d["n_doStep"] / steps, "model_calls": calls / (steps - 1)}
         per_run.append(run)
     out = {name: {k: _median(r[name][k] for r in per_run) for k in per_run[0][name]} for name in per_run[0]}
-    out["timer_overhead_s"] = overhead
+    out["timer_overhead_s"] = inside + outside
     return out
 
 
