@@ -1,7 +1,13 @@
 """A process pool for co-simulation tasks that survives a worker dying (a crash in native FMU code)."""
 from __future__ import annotations
 
+import atexit
+import contextlib
 import multiprocessing
+import os
+import sys
+import threading
+import types
 from multiprocessing.connection import wait
 from typing import Callable
 
@@ -17,8 +23,47 @@ def _worker_main(conn, run) -> None:
         while True:
             task = conn.recv()
             if task is None:
-                return
+                break
             conn.send(run(task))
+    # Done: leave without the interpreter's teardown (unloading numpy, scipy, fmpy and the FMUs'
+    # modules took ~0.1 s of CPU per worker, paid at the end of every pool). The exit functions
+    # registered in this process (e.g. removing a private extraction folder) still run; the worker
+    # started no processes of its own.
+    conn.close()
+    run_exit_functions = getattr(atexit, "_run_exitfuncs", None)
+    if run_exit_functions is not None:
+        run_exit_functions()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (AttributeError, OSError, ValueError):
+            pass
+    os._exit(0)
+
+
+_START_LOCK = threading.Lock()
+
+
+@contextlib.contextmanager
+def _without_main_script(run: Callable, start_method: str):
+    """While a worker starts: a ``spawn`` (or ``forkserver``) child does not re-run this process's main
+    script. multiprocessing re-imports the parent's ``__main__`` in every such child so that functions
+    defined there can be unpickled; ``run`` lives in a module, so the child needs nothing from the
+    script -- and the ``auv-cosim`` console script imports the whole command line (every study, the
+    FMU builder, scipy.stats): 0.6 s of CPU per worker, the largest part of its start-up. The main
+    module is hidden from multiprocessing only while ``Process.start`` writes the child's preparation
+    data (a few ms, under a lock); a ``run`` defined in ``__main__`` keeps the usual behaviour."""
+    main = sys.modules.get("__main__")
+    if (start_method == "fork" or getattr(run, "__module__", "__main__") == "__main__" or main is None
+            or getattr(main, "__file__", None) is None):
+        yield
+        return
+    with _START_LOCK:
+        sys.modules["__main__"] = types.ModuleType("__main__")
+        try:
+            yield
+        finally:
+            sys.modules["__main__"] = main
 
 
 def run_pool(tasks, on_row: Callable, workers: int, run: Callable, died: Callable,
@@ -37,7 +82,8 @@ def run_pool(tasks, on_row: Callable, workers: int, run: Callable, died: Callabl
         fmu_paths_last()          # the child starts with this process's sys.path: FMU folders last
         parent, child = ctx.Pipe()
         proc = ctx.Process(target=_worker_main, args=(child, run), daemon=True)
-        proc.start()
+        with _without_main_script(run, start_method):
+            proc.start()
         child.close()
         return parent, proc
 
