@@ -11,6 +11,7 @@ import concurrent.futures as cf
 import json
 import math
 import os
+import threading
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -108,29 +109,48 @@ def _job_died(task, proc) -> JobResult:
                      parameter_set=task[0].parameter_set)
 
 
-def run_jobs(jobs, fmu_dir, workers: int | None = None, progress=None) -> dict:
-    """Run ``jobs`` through the FMUs; returns {label: JobResult} (order-independent and identical to a
-    serial run: every job is deterministic given its mission). With more than one worker they run on
-    the core's process pool (``cosim.pool.run_pool``: each worker extracts the FMUs once, a worker that dies
-    is replaced and only the job it was running is reported, as ``worker-died``)."""
+def schedule(jobs) -> list[list[Job]]:
+    """The runs that ``jobs`` need, in the order the pool takes them: one group per distinct run (jobs
+    with an equal mission and bounds -- e.g. Table 2's runs and the Monte Carlo's seed 0 -- are one
+    run), longest mission first so no long run starts at the end while the other worker idles; among
+    equal lengths, ``jobs``' order."""
+    groups: dict = {}
+    for job in jobs:
+        groups.setdefault((job.mission, job.bounds), []).append(job)
+    return sorted(groups.values(), key=lambda g: -g[0].mission.duration)
 
-    workers = workers or min(len(jobs), os.cpu_count() or 1)
+
+def run_jobs(jobs, fmu_dir, workers: int | None = None, progress=None, on_result=None) -> dict:
+    """Run ``jobs`` through the FMUs; returns {label: JobResult} in ``jobs``' order (identical to a
+    serial run: every job is deterministic given its mission, so jobs with an equal mission and bounds
+    share one run, see :func:`schedule`). With more than one worker they run on the core's process pool
+    (``cosim.pool.run_pool``: each worker extracts the FMUs once, a worker that dies is replaced and only
+    the job it was running is reported, as ``worker-died``). ``on_result(JobResult)`` is called for each
+    job as its run completes (from the thread that called run_jobs)."""
+
+    runs = schedule(jobs)
+    workers = workers or min(len(runs), os.cpu_count() or 1)
     # built (if needed) here, once: workers only load them -- a worker must never rebuild FMUs that
     # other processes are running
     fmus = {name: str(path) for name, path in ensure_fmus(fmu_dir).items()}
     out = {}
+    group_of = {g[0].label: g for g in runs}
 
-    def on_result(res: JobResult) -> None:
-        out[res.label] = res
+    def on_run(res: JobResult) -> None:
+        for job in group_of[res.label]:
+            one = res if job.label == res.label else replace(res, label=job.label)
+            out[job.label] = one
+            if on_result:
+                on_result(one)
         if progress:
             progress(len(out), len(jobs))
 
     if workers <= 1:
-        for job in jobs:
-            on_result(_run_job_task((job, fmus)))
-        return out
-    run_pool([(job, fmus) for job in jobs], on_result, workers, run=_run_job_task, died=_job_died)
-    return out
+        for group in runs:
+            on_run(_run_job_task((group[0], fmus)))
+    else:
+        run_pool([(group[0], fmus) for group in runs], on_run, workers, run=_run_job_task, died=_job_died)
+    return {job.label: out[job.label] for job in jobs}
 
 
 # --------------------------------------------------------------------------------------------
@@ -596,12 +616,34 @@ def reproduce(out_dir, cfg: ReproduceConfig = ReproduceConfig(), fmu_dir=None, p
     fmus = ensure_fmus(fmu_dir)
     fmu_dir = fmus["plant"].parent
     jobs = build_jobs(cfg)
+    results: dict = {}
+    arrived = threading.Condition()
+
+    def collect(res: JobResult) -> None:
+        with arrived:
+            results[res.label] = res
+            arrived.notify_all()
+
     with cf.ThreadPoolExecutor(max_workers=1) as side:
-        # the pool of worker processes runs the co-simulations; meanwhile this process runs the
-        # observer study (through the FMUs) and the in-process drift analysis
-        pending = side.submit(run_jobs, jobs, fmu_dir, cfg.workers, progress)
+        # The two cores are shared: the pool's worker processes run the co-simulations (longest first),
+        # and meanwhile this process runs the observer study (through the FMUs), the in-process drift
+        # analysis and draws each figure as soon as the runs it shows are in -- nothing of it is left
+        # for after the pool, when one core would idle.
+        pending = side.submit(run_jobs, jobs, fmu_dir, cfg.workers, progress, collect)
+
+        def ready(labels) -> dict:
+            with arrived:
+                arrived.wait_for(lambda: pending.done() or all(k in results for k in labels))
+                return dict(results)
+
+        def when_done(_) -> None:
+            with arrived:
+                arrived.notify_all()
+
+        pending.add_done_callback(when_done)
         obs = observer_study(fmus, duration=cfg.duration or 400.0)
         drift_rows = drift_analysis(cfg.drift_seeds, cfg.duration)
+        _figures(results, obs, out, ready)
         results = pending.result()
     summary = {"wall_time_s": None, "jobs": len(jobs), "tables": {}, "observer": {}, "drift": drift_rows,
                "long_horizon": cfg.long_horizon if cfg.duration is None else min(cfg.long_horizon, cfg.duration)}
@@ -628,34 +670,42 @@ def reproduce(out_dir, cfg: ReproduceConfig = ReproduceConfig(), fmu_dir=None, p
                                                    "theta6_final": float(r.signals["theta_hat6"][-1]) if r.signals else None}
     failed = {k: r.error for k, r in results.items() if r.status not in ("ok", "diverged")}
     summary["failed_jobs"] = failed
-    _figures(results, obs, out)
     summary["wall_time_s"] = time.perf_counter() - t0
     (out / "results.json").write_text(json.dumps(summary, indent=2, default=float))
     (out / "report.md").write_text(render_report(summary, cfg, {j.label: j for j in jobs}))
     return summary
 
 
-def _figures(results: dict, obs: dict, out: Path) -> None:
-    """All figures; one that needs a failed run is skipped (the failure is in the report)."""
-    def safe(fn, *args):
+def _figures(results: dict, obs: dict, out: Path, ready=None) -> None:
+    """All figures; one that needs a failed run is skipped (the failure is in the report).
+    ``ready(labels)``, if given, is called before each figure and returns a copy of the results once
+    the runs that figure shows are in (or will not come): the figures are drawn while the pool is still
+    running the others."""
+    t1, t1deg, t2, t2deg = "paper/t1/", "paper/t1deg/", "paper/t2/", "paper/t2deg/"
+    long = tuple(f"paper/long/{law}/{mod}" for mod in ("none", "sigma", "e1") for law in ("asb", "dcal"))
+    plan = (
+        ((), lambda r: fig2(obs, out / "fig2_observer.png")),
+        ((f"{t1}asb_adaptive", f"{t1}dcal_adaptive"), lambda r: fig_theta(
+            r, {"ASB adaptive": f"{t1}asb_adaptive", "DCAL adaptive": f"{t1}dcal_adaptive"},
+            out / "fig5_parameters_no_noise.png", "Fig. 5: parameter estimates, no noise (Gamma = 100 I, SI)")),
+        ((f"{t1}asb_adaptive", f"{t1deg}asb_adaptive", f"{t1deg}dcal_adaptive"), lambda r: fig_theta(
+            r, {"ASB, Gamma SI": f"{t1}asb_adaptive", "ASB, yaw Gamma in deg": f"{t1deg}asb_adaptive",
+                "DCAL, yaw Gamma in deg": f"{t1deg}dcal_adaptive"},
+            out / "fig5_parameters_no_noise_yaw_deg.png", "Fig. 5 (yaw gains in degree units): no noise")),
+        ((f"{t1}asb_adaptive", f"{t1}dcal_adaptive"), lambda r: fig6(r, out / "fig6_tracking.png")),
+        ((f"{t2deg}asb_adaptive", f"{t2deg}dcal_adaptive"), lambda r: fig_theta(
+            r, {"ASB adaptive": f"{t2deg}asb_adaptive", "DCAL adaptive": f"{t2deg}dcal_adaptive"},
+            out / "fig7_parameters_noise.png",
+            "Fig. 7: parameter estimates with noise (51)-(54), yaw gains in degree units; theta3, theta6 in red")),
+        ((f"{t2}dcal_adaptive",), lambda r: fig8(r, out / "fig8_dcal_noise.png")),
+        ((f"{t1}asb_adaptive", f"{t1}dcal_perfect", f"{t2}dcal_adaptive"), lambda r: fig_path(r, out / "path.png")),
+        (long, lambda r: fig_modifications(r, out / "drift_modifications.png")),
+    )
+    for labels, draw in plan:
         try:
-            fn(*args)
+            draw(results if ready is None else ready(labels))
         except KeyError:
             pass
-
-    safe(fig2, obs, out / "fig2_observer.png")
-    safe(fig_theta, results, {"ASB adaptive": "paper/t1/asb_adaptive", "DCAL adaptive": "paper/t1/dcal_adaptive"},
-         out / "fig5_parameters_no_noise.png", "Fig. 5: parameter estimates, no noise (Gamma = 100 I, SI)")
-    safe(fig_theta, results, {"ASB, Gamma SI": "paper/t1/asb_adaptive", "ASB, yaw Gamma in deg": "paper/t1deg/asb_adaptive",
-                        "DCAL, yaw Gamma in deg": "paper/t1deg/dcal_adaptive"},
-         out / "fig5_parameters_no_noise_yaw_deg.png", "Fig. 5 (yaw gains in degree units): no noise")
-    safe(fig6, results, out / "fig6_tracking.png")
-    safe(fig_theta, results, {"ASB adaptive": "paper/t2deg/asb_adaptive", "DCAL adaptive": "paper/t2deg/dcal_adaptive"},
-         out / "fig7_parameters_noise.png",
-         "Fig. 7: parameter estimates with noise (51)-(54), yaw gains in degree units; theta3, theta6 in red")
-    safe(fig8, results, out / "fig8_dcal_noise.png")
-    safe(fig_path, results, out / "path.png")
-    safe(fig_modifications, results, out / "drift_modifications.png")
 
 
 def _agreement(s: dict, cfg: ReproduceConfig) -> list[str]:
@@ -761,8 +811,9 @@ def render_report(s: dict, cfg: ReproduceConfig, jobs: dict) -> str:
     base = paper_scenario()
     L = ["# Reproduction of Fossen & Fjellstad, *Robust adaptive control of underwater vehicles*",
          "",
-         f"Produced by `auv-cosim reproduce` in {s['wall_time_s']:.1f} s ({s['jobs']} co-simulation runs of the five "
-         "FMUs, Gauss-Seidel master at 2 Hz, on a process pool; the drift-rate analysis in-process). Every number "
+         f"Produced by `auv-cosim reproduce` in {s['wall_time_s']:.1f} s ({s['jobs']} co-simulation jobs of the five "
+         f"FMUs, {len(schedule(jobs.values()))} distinct runs, Gauss-Seidel master at 2 Hz, on a process pool; "
+         "the drift-rate analysis in-process). Every number "
          "below is computed by that command; the paper's values are transcribed in docs/paper-notes.md (\"Tables 1 and 2\").",
          "",
          "## Scenario (the paper does not state these)",

@@ -10,7 +10,7 @@ from auvcosim.models import sensors as sn
 from auvcosim.models.params import PAPER
 from auvcosim.orchestrator.auv.auv_system import run_cosim
 from auvcosim.orchestrator.auv.closed_loop import ControllerCase, run_closed_loop
-from auvcosim.orchestrator.study.reproduce import (DRIFT_FACTOR, GAMMA_DEG, ReproduceConfig, observer_study,
+from auvcosim.orchestrator.study.reproduce import (CASES, DRIFT_FACTOR, GAMMA_DEG, ReproduceConfig, observer_study,
                                              paper_scenario, reproduce)
 
 BASE = paper_scenario()
@@ -111,12 +111,15 @@ def test_run_jobs_on_the_pool_matches_serial_and_reports_a_failing_job_without_l
     short = replace(BASE, duration=10.0)
     jobs = [Job("a", short.with_case(ControllerCase.ASB_ADAPTIVE)),
             Job("bad", short, bounds=(("controller", "no_such_variable", 1.0),)),
-            Job("b", short.with_case(ControllerCase.DCAL_PERFECT))]
+            Job("b", short.with_case(ControllerCase.DCAL_PERFECT)),
+            Job("a again", short.with_case(ControllerCase.ASB_ADAPTIVE))]     # the same run as "a"
     fmu_dir = built_fmus["plant"].parent
-    seen = []
-    pooled = run_jobs(jobs, fmu_dir, workers=2, progress=lambda k, n: seen.append((k, n)))
+    seen, streamed = [], []
+    pooled = run_jobs(jobs, fmu_dir, workers=2, progress=lambda k, n: seen.append((k, n)), on_result=streamed.append)
     serial = run_jobs(jobs, fmu_dir, workers=1)
-    assert sorted(pooled) == ["a", "b", "bad"] and seen[-1] == (3, 3)
+    assert list(pooled) == list(serial) == ["a", "bad", "b", "a again"] and seen[-1] == (4, 4)
+    assert sorted(r.label for r in streamed) == sorted(pooled) and all(pooled[r.label] is r for r in streamed)
+    assert pooled["a again"].label == "a again" and pooled["a again"].indices == pooled["a"].indices
     assert pooled["bad"].status == "error" and "no_such_variable" in pooled["bad"].error
     assert serial["bad"].status == "error"
     for label in ("a", "b"):
@@ -124,3 +127,19 @@ def test_run_jobs_on_the_pool_matches_serial_and_reports_a_failing_job_without_l
         assert pooled[label].indices == serial[label].indices
         for name, values in serial[label].signals.items():
             assert np.array_equal(pooled[label].signals[name], values), (label, name)
+
+
+def test_schedule_runs_each_distinct_mission_once_longest_first():
+    from auvcosim.orchestrator.study.reproduce import build_jobs, schedule
+
+    jobs = build_jobs(ReproduceConfig())
+    groups = schedule(jobs)
+    assert sorted(j.label for g in groups for j in g) == sorted(j.label for j in jobs)
+    for g in groups:
+        assert all(j.mission == g[0].mission and j.bounds == g[0].bounds for j in g)
+    firsts = [(g[0].mission, g[0].bounds) for g in groups]
+    assert len(set(firsts)) == len(firsts)                      # no run twice
+    shared = sorted(tuple(sorted(j.label for j in g)) for g in groups if len(g) > 1)
+    assert shared == sorted((f"paper/mc/{c.name.lower()}/0", f"paper/t2/{c.name.lower()}") for c in CASES)
+    durations = [g[0].mission.duration for g in groups]
+    assert durations == sorted(durations, reverse=True) and durations[0] > durations[-1]
