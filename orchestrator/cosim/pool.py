@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import atexit
+import collections
 import contextlib
 import multiprocessing
 import os
@@ -68,15 +69,20 @@ def _without_main_script(run: Callable, start_method: str):
 
 def run_pool(tasks, on_row: Callable, workers: int, run: Callable, died: Callable,
              start_method: str = "spawn") -> None:
-    """A small process pool that survives its workers: one task per worker at a time, so a worker
+    """A small process pool that survives its workers: each worker runs one task at a time, so a worker
     that dies is charged exactly with the task it was doing, and a fresh worker takes its place.
+
+    While more tasks wait than there are workers, each worker also holds the next task in its pipe, so
+    it starts it the moment it sends a result instead of waiting for this process (which may be busy
+    with work of its own: the reproduction draws figures meanwhile); a worker that dies gives that
+    task back to the queue. The last tasks are handed out one at a time, to whichever worker is free.
 
     ``run(task)`` (a module-level function: ``spawn`` imports it) must not raise; ``died(task, process)``
     makes the result reported for a task whose worker died. Both results go to ``on_row`` as they
     arrive. The sweep (``auv/sweep.py``) and the reproduction (``study/reproduce.py``) use it."""
     ctx = multiprocessing.get_context(start_method)
-    queue = list(reversed(tasks))
-    busy = {}  # conn -> (process, task)
+    queue = collections.deque(tasks)
+    live = {}  # conn -> (process, deque of the tasks sent to it, the one it is running first)
 
     def start():
         fmu_paths_last()          # the child starts with this process's sys.path: FMU folders last
@@ -85,61 +91,76 @@ def run_pool(tasks, on_row: Callable, workers: int, run: Callable, died: Callabl
         with _without_main_script(run, start_method):
             proc.start()
         child.close()
-        return parent, proc
+        live[parent] = (proc, collections.deque())
+        return parent
 
-    idle = [start() for _ in range(min(workers, len(tasks)))]
+    def feed(conn) -> None:
+        proc, sent = live[conn]
+        while queue and (not sent or (len(sent) < 2 and len(queue) > len(live))):
+            task = queue.popleft()
+            try:
+                conn.send(task)
+            except (BrokenPipeError, OSError):
+                if sent:                  # it died: charged with sent[0] when its end is seen
+                    queue.appendleft(task)
+                    return
+                lost(conn, task)
+                return
+            sent.append(task)
+
+    def lost(conn, task) -> None:
+        """``conn``'s worker died running ``task``: report it, requeue what was waiting, replace it."""
+        proc, sent = live.pop(conn)
+        proc.join(timeout=5)
+        conn.close()
+        queue.extendleft(reversed([t for t in sent if t is not task]))
+        if queue:
+            feed(start())
+        on_row(died(task, proc))
+
+    for _ in range(min(workers, len(queue))):
+        start()
     try:
-        while queue or busy:
-            while queue and idle:
-                conn, proc = idle.pop()
-                task = queue.pop()
+        for conn in list(live):
+            if conn in live:
+                feed(conn)
+        while any(sent for _, sent in live.values()):
+            ready = wait(list(live) + [p.sentinel for p, _ in live.values()])
+            for conn in list(live):
+                if conn not in live:
+                    continue
+                proc, sent = live[conn]
+                ended = proc.sentinel in ready
+                if conn not in ready and not ended:
+                    continue
+                rows = []
+                readable = conn in ready
                 try:
-                    conn.send(task)
-                except (BrokenPipeError, OSError):
-                    on_row(died(task, proc))
-                    idle.append(start())
-                    continue
-                busy[conn] = (proc, task)
-            if not busy:
-                continue
-            ready = wait(list(busy) + [p.sentinel for p, _ in busy.values()])
-            for conn in list(busy):
-                proc, task = busy[conn]
-                if conn in ready:
-                    try:
-                        row = conn.recv()
-                    except (EOFError, OSError):
-                        pass
-                    else:                 # on_row's own errors are not a worker's death
-                        del busy[conn]
-                        idle.append((conn, proc))
-                        on_row(row)
-                        continue
-                elif proc.sentinel not in ready:
-                    continue
-                if conn.poll():   # the result arrived before the process ended
-                    try:
-                        row = conn.recv()
-                    except (EOFError, OSError):
-                        pass
-                    else:
-                        del busy[conn]
-                        idle.append(start())
-                        on_row(row)
-                        continue
-                proc.join(timeout=5)
-                on_row(died(task, proc))
-                del busy[conn]
-                conn.close()
-                if queue:
-                    idle.append(start())
+                    while sent and (readable or conn.poll()):
+                        readable = False          # then only what is already in the pipe
+                        rows.append(conn.recv())
+                        sent.popleft()
+                except (EOFError, OSError):
+                    ended = True
+                if ended and sent:
+                    lost(conn, sent[0])
+                elif ended:               # it ended after its last result: replace it if needed
+                    live.pop(conn)
+                    conn.close()
+                    proc.join(timeout=5)
+                    if queue:
+                        feed(start())
+                else:
+                    feed(conn)
+                for row in rows:          # on_row's own errors are not a worker's death
+                    on_row(row)
     finally:
-        for conn, proc in idle + [(c, p) for c, (p, _) in busy.items()]:
+        for conn, (proc, _) in live.items():
             try:
                 conn.send(None)
             except (BrokenPipeError, OSError):
                 pass
-        for conn, proc in idle + [(c, p) for c, (p, _) in busy.items()]:
+        for conn, (proc, _) in live.items():
             proc.join(timeout=10)
             if proc.is_alive():
                 proc.terminate()

@@ -17,6 +17,12 @@ def write_at_exit(task):
     atexit.register(open(task, "w").close)   # a worker's exit functions still run
     return (task, True)
 
+def die_on_first(task):
+    import os
+    if task == 1:
+        os._exit(3)
+    return (task, os.getpid())
+
 def died(task, proc):
     return (task, "died", proc.exitcode)
 '''
@@ -61,3 +67,11 @@ def test_a_worker_runs_its_exit_functions(tmp_path):
     marks = [str(tmp_path / f"mark{i}") for i in range(3)]
     _run_script(tmp_path, "probe.write_at_exit", marks)
     assert all((tmp_path / f"mark{i}").exists() for i in range(3))
+
+
+def test_a_dying_worker_is_charged_its_task_and_the_one_waiting_in_its_pipe_runs_elsewhere(tmp_path):
+    # 6 tasks, 2 workers: task 2 waits in the pipe of the worker that dies running task 1
+    out = eval(_run_script(tmp_path, "probe.die_on_first", (1, 2, 3, 4, 5, 6)))
+    assert [r[0] for r in out] == [1, 2, 3, 4, 5, 6]            # each task reported once
+    assert out[0][1:] == ("died", 3)
+    assert all(isinstance(r[1], int) for r in out[1:])
