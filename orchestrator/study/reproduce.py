@@ -59,7 +59,9 @@ class Job:
 
     ``parameter_set``, ``kind`` (``t1``, ``t2``, ``t1deg``, ``t2deg``, ``mc``, ``long``, ``t1mod``,
     ``t2mod``, ``obsloop``) and ``variant`` say what the job is; the label is made from them
-    (:meth:`of`) and is only the job's key in the results."""
+    (:meth:`of`) and is only the job's key in the results. ``keep_signals``: whether its result carries
+    the recorded signals (a figure or a table on measured states needs them) or only status and indices
+    (the signals of a 400 s run are ~0.2 MB for the worker to send and this process to read)."""
 
     label: str
     mission: MissionConfig
@@ -67,6 +69,7 @@ class Job:
     parameter_set: str = "paper"
     kind: str = ""
     variant: tuple = ()
+    keep_signals: bool = True
 
     @classmethod
     def of(cls, parameter_set: str, kind: str, variant: tuple, mission: MissionConfig, bounds: tuple = ()) -> "Job":
@@ -90,8 +93,8 @@ def _run_job(job: Job, fmus: dict) -> JobResult:
     res, raw = run_cosim(job.mission, fmus, bounds={(i, v): b for i, v, b in job.bounds})
     err = raw.error
     stop = (err.instance, err.variable, err.bound) if isinstance(err, DivergenceError) else ()
-    return JobResult(job.label, raw.status, res.indices, res.signals, str(err or ""), raw.wall_time, stop,
-                     job.parameter_set)
+    return JobResult(job.label, raw.status, res.indices, res.signals if job.keep_signals else {}, str(err or ""),
+                     raw.wall_time, stop, job.parameter_set)
 
 
 def _run_job_task(task) -> JobResult:
@@ -145,11 +148,12 @@ def run_jobs(jobs, fmu_dir, workers: int | None = None, progress=None, on_result
         if progress:
             progress(len(out), len(jobs))
 
+    tasks = [(replace(g[0], keep_signals=any(j.keep_signals for j in g)), fmus) for g in runs]
     if workers <= 1:
-        for group in runs:
-            on_run(_run_job_task((group[0], fmus)))
+        for task in tasks:
+            on_run(_run_job_task(task))
     else:
-        run_pool([(group[0], fmus) for group in runs], on_run, workers, run=_run_job_task, died=_job_died)
+        run_pool(tasks, on_run, workers, run=_run_job_task, died=_job_died)
     return {job.label: out[job.label] for job in jobs}
 
 
@@ -262,7 +266,9 @@ def build_jobs(cfg: ReproduceConfig) -> list[Job]:
                                _case(replace(base, sensors=pos_noise), case)))
     if cfg.duration is not None:
         jobs = [replace(j, mission=replace(j.mission, duration=min(j.mission.duration, cfg.duration))) for j in jobs]
-    return jobs
+    # the signals are read by the figures, the measured-state Table 2 and the final theta^ of the extra runs
+    return [replace(j, keep_signals=j.label in FIGURE_RUNS
+                    or (j.parameter_set == "paper" and j.kind in ("t2", "long", "obsloop"))) for j in jobs]
 
 
 # --------------------------------------------------------------------------------------------
@@ -674,6 +680,13 @@ def reproduce(out_dir, cfg: ReproduceConfig = ReproduceConfig(), fmu_dir=None, p
     (out / "results.json").write_text(json.dumps(summary, indent=2, default=float))
     (out / "report.md").write_text(render_report(summary, cfg, {j.label: j for j in jobs}))
     return summary
+
+
+#: the runs the figures draw (their jobs keep their signals)
+FIGURE_RUNS = frozenset({"paper/t1/asb_adaptive", "paper/t1/dcal_adaptive", "paper/t1/dcal_perfect",
+                         "paper/t1deg/asb_adaptive", "paper/t1deg/dcal_adaptive", "paper/t2deg/asb_adaptive",
+                         "paper/t2deg/dcal_adaptive", "paper/t2/dcal_adaptive"}
+                        | {f"paper/long/{law}/{mod}" for mod in ("none", "sigma", "e1") for law in ("asb", "dcal")})
 
 
 def _figures(results: dict, obs: dict, out: Path, ready=None) -> None:

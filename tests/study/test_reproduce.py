@@ -143,3 +143,19 @@ def test_schedule_runs_each_distinct_mission_once_longest_first():
     assert shared == sorted((f"paper/mc/{c.name.lower()}/0", f"paper/t2/{c.name.lower()}") for c in CASES)
     durations = [g[0].mission.duration for g in groups]
     assert durations == sorted(durations, reverse=True) and durations[0] > durations[-1]
+
+
+def test_the_figures_draw_only_runs_whose_jobs_keep_their_signals(tmp_path):
+    from auvcosim.orchestrator.study.reproduce import FIGURE_RUNS, _figures, build_jobs
+
+    asked = []
+
+    def ready(labels):
+        asked.extend(labels)
+        return {}                        # nothing arrived: every figure is skipped, none is drawn
+
+    _figures({}, {}, tmp_path, ready)
+    assert asked and set(asked) == FIGURE_RUNS and not list(tmp_path.iterdir())
+    keep = {j.label for j in build_jobs(ReproduceConfig()) if j.keep_signals}
+    assert FIGURE_RUNS <= keep and {f"paper/t2/{c.name.lower()}" for c in CASES} <= keep
+    assert not any(label.startswith(("paper/mc/", "healey_lienard/")) for label in keep)
