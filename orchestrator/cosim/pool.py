@@ -47,15 +47,14 @@ _START_LOCK = threading.Lock()
 
 @contextlib.contextmanager
 def _without_main_script(run: Callable, start_method: str):
-    """While a worker starts: a ``spawn`` (or ``forkserver``) child does not re-run this process's main
-    script. multiprocessing re-imports the parent's ``__main__`` in every such child so that functions
-    defined there can be unpickled; ``run`` lives in a module, so the child needs nothing from the
-    script -- and the ``auv-cosim`` console script imports the whole command line (every study, the
+    """While a worker starts: a ``spawn`` child does not re-run this process's main script.
+    multiprocessing re-imports the parent's ``__main__`` in every such child so that functions defined
+    there can be unpickled; ``run`` lives in a module, so the child needs nothing from the script -- and the ``auv-cosim`` console script imports the whole command line (every study, the
     FMU builder, scipy.stats): 0.6 s of CPU per worker, the largest part of its start-up. The main
     module is hidden from multiprocessing only while ``Process.start`` writes the child's preparation
     data (a few ms, under a lock); a ``run`` defined in ``__main__`` keeps the usual behaviour."""
     main = sys.modules.get("__main__")
-    if (start_method == "fork" or getattr(run, "__module__", "__main__") == "__main__" or main is None
+    if (start_method != "spawn" or getattr(run, "__module__", "__main__") == "__main__" or main is None
             or getattr(main, "__file__", None) is None):
         yield
         return
