@@ -60,8 +60,9 @@ class Job:
     ``parameter_set``, ``kind`` (``t1``, ``t2``, ``t1deg``, ``t2deg``, ``mc``, ``long``, ``t1mod``,
     ``t2mod``, ``obsloop``) and ``variant`` say what the job is; the label is made from them
     (:meth:`of`) and is only the job's key in the results. ``keep_signals``: whether its result carries
-    the recorded signals (a figure or a table on measured states needs them) or only status and indices
-    (the signals of a 400 s run are ~0.2 MB for the worker to send and this process to read)."""
+    the recorded signals (True: all; a tuple: those named) or only status and indices (False). The
+    signals of a 400 s run are ~0.2 MB, of a 2000 s run ~1.3 MB, for the worker to send and this process
+    to read while it draws figures -- a worker waited up to 0.3-1.5 s in sending one."""
 
     label: str
     mission: MissionConfig
@@ -69,7 +70,7 @@ class Job:
     parameter_set: str = "paper"
     kind: str = ""
     variant: tuple = ()
-    keep_signals: bool = True
+    keep_signals: bool | tuple = True
 
     @classmethod
     def of(cls, parameter_set: str, kind: str, variant: tuple, mission: MissionConfig, bounds: tuple = ()) -> "Job":
@@ -93,8 +94,18 @@ def _run_job(job: Job, fmus: dict) -> JobResult:
     res, raw = run_cosim(job.mission, fmus, bounds={(i, v): b for i, v, b in job.bounds})
     err = raw.error
     stop = (err.instance, err.variable, err.bound) if isinstance(err, DivergenceError) else ()
-    return JobResult(job.label, raw.status, res.indices, res.signals if job.keep_signals else {}, str(err or ""),
-                     raw.wall_time, stop, job.parameter_set)
+    keep = job.keep_signals
+    signals = res.signals if keep is True else {k: v for k, v in res.signals.items() if keep and k in keep}
+    return JobResult(job.label, raw.status, res.indices, signals, str(err or ""), raw.wall_time, stop,
+                     job.parameter_set)
+
+
+def _kept(values) -> bool | tuple:
+    """The signals a run shared by jobs keeps: everything any of them keeps."""
+    if any(v is True for v in values):
+        return True
+    names = sorted({k for v in values if v for k in v})
+    return tuple(names) if names else False
 
 
 def _run_job_task(task) -> JobResult:
@@ -148,7 +159,7 @@ def run_jobs(jobs, fmu_dir, workers: int | None = None, progress=None, on_result
         if progress:
             progress(len(out), len(jobs))
 
-    tasks = [(replace(g[0], keep_signals=any(j.keep_signals for j in g)), fmus) for g in runs]
+    tasks = [(replace(g[0], keep_signals=_kept([j.keep_signals for j in g])), fmus) for g in runs]
     if workers <= 1:
         for task in tasks:
             on_run(_run_job_task(task))
@@ -267,8 +278,14 @@ def build_jobs(cfg: ReproduceConfig) -> list[Job]:
     if cfg.duration is not None:
         jobs = [replace(j, mission=replace(j.mission, duration=min(j.mission.duration, cfg.duration))) for j in jobs]
     # the signals are read by the figures, the measured-state Table 2 and the final theta^ of the extra runs
-    return [replace(j, keep_signals=j.label in FIGURE_RUNS
-                    or (j.parameter_set == "paper" and j.kind in ("t2", "long", "obsloop"))) for j in jobs]
+    # (of the long runs only t, theta^3 and theta^6: fig_modifications and the final values)
+    return [replace(j, keep_signals=LONG_SIGNALS if j.kind == "long" else
+                    (j.label in FIGURE_RUNS or (j.parameter_set == "paper" and j.kind in ("t2", "obsloop"))))
+            for j in jobs]
+
+
+#: the signals of the long runs that are read
+LONG_SIGNALS = ("t", "theta_hat3", "theta_hat6")
 
 
 # --------------------------------------------------------------------------------------------
