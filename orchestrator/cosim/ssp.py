@@ -161,7 +161,9 @@ def export_ssp(system: System, exp: Experiment, path, name: str = "auv-cosim") -
         for arcname in sorted(entries):
             info = zipfile.ZipInfo(arcname, date_time=_ZIP_DATE)
             info.external_attr = 0o644 << 16
-            info.compress_type = zipfile.ZIP_DEFLATED
+            # an FMU is a zip of compressed members already: deflating it again saved 1.6 % of its size
+            # and cost every reader (this master, libcosim, ecos) ~2 ms per FMU to inflate
+            info.compress_type = zipfile.ZIP_STORED if arcname.endswith(".fmu") else zipfile.ZIP_DEFLATED
             zf.writestr(info, entries[arcname])
     return path
 
