@@ -378,16 +378,18 @@ def bench_sweep(fmu_dir, runs: int, duration: float, repeats: int) -> dict:
 # -- how cost grows ------------------------------------------------------------------------------
 
 def mission_cost(duration: float, fmu_dir=None) -> dict:
-    """One ``duration``-second mission through the FMUs in this process, after a one-step warm-up run:
-    wall time, time per step (``loop_per_step_s``: less the one-step run, which is set-up and one step),
-    the run's set-up (the one-step run's wall time), the recorded bytes, and
-    the growth of the peak resident memory (``ru_maxrss``) the mission caused. Meant for a fresh
-    process (:func:`bench_mission_lengths`), where the peak is the mission's own."""
+    """One ``duration``-second mission through the FMUs in this process, after a warm-up of one 400 s
+    mission (so every length is measured with the same warm caches: the first 400 s of a fresh process
+    also fill the models' caches of matrix exponentials, ~80 us a step more, which is not a cost of the
+    length): wall time, time per step (``loop_per_step_s``: less a one-step run, which is set-up and one
+    step), the run's set-up (that one-step run's wall time), the recorded bytes, and the growth of the
+    peak resident memory (``ru_maxrss``) the mission caused. Meant for a fresh process
+    (:func:`bench_mission_lengths`), where the peak is the mission's own."""
     import resource
 
     fmus = ensure_fmus(fmu_dir)
     short = MissionConfig(duration=0.5)
-    run_cosim(short, fmus)
+    run_cosim(MissionConfig(duration=400.0), fmus)
     setup_s, _ = _timed(run_cosim, short, fmus)
     before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     rss_before = _worker_memory()["rss_bytes"]
