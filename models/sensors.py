@@ -484,20 +484,26 @@ def skip_variates(rng: np.random.Generator, n: int) -> None:
         bg.state = advanced  # ...which drawing doubles would have kept, so restore it
 
 
-def _due(state, t: float, cfg: SensorConfig) -> tuple[np.ndarray, int, int]:
-    """The checked state, the stored next index k and the latest instant k_last reached by t."""
+def due_samples(state, t: float, size: int, sample_period: float, i_next: int, what: str,
+                step: str) -> tuple[np.ndarray, int, int]:
+    """The checked state (shape ``(size,)``), the stored next sample index k (``state[i_next]``) and
+    the latest sample instant k_last reached by t; the 3- and 6-DOF sensors' shared check (``what``
+    names the state's layout, ``step`` the function, in the messages)."""
     st = np.asarray(state, dtype=float)
-    if st.shape != (STATE_SIZE,):
-        raise ValueError(f"sensor state has shape {st.shape}, expected ({STATE_SIZE},) = STATE_NAMES")
+    if st.shape != (size,):
+        raise ValueError(f"{what} has shape {st.shape}, expected ({size},)")
     t = float(t)
     if not math.isfinite(t):
-        raise ValueError(f"sensor_step: t = {t!r} is not finite")
-    ts = cfg.sample_period
-    k_next = int(st[_I_NEXT])
-    k_last = math.floor((t + SAMPLE_TIME_TOL * ts) / ts)  # latest sample instant reached by t
+        raise ValueError(f"{step}: t = {t!r} is not finite")
+    k_next = int(st[i_next])
+    k_last = math.floor((t + SAMPLE_TIME_TOL * sample_period) / sample_period)  # latest sample instant reached by t
     if k_last >= k_next and k_last + 1 >= _MAX_INDEX:
-        raise ValueError(f"sensor_step: t = {t!r} s gives sample index {k_last} beyond 2**53")
+        raise ValueError(f"{step}: t = {t!r} s gives sample index {k_last} beyond 2**53")
     return st, k_next, k_last
+
+
+def _due(state, t: float, cfg: SensorConfig) -> tuple[np.ndarray, int, int]:
+    return due_samples(state, t, STATE_SIZE, cfg.sample_period, _I_NEXT, "sensor state (STATE_NAMES)", "sensor_step")
 
 
 def _measure(truth, k_next: int, k_last: int, cfg: SensorConfig, rng: np.random.Generator) -> list:

@@ -128,19 +128,8 @@ def true_output6(truth, cfg: Sensor6Config) -> np.ndarray:
 
 
 def _due6(state, t: float, cfg: Sensor6Config) -> tuple[np.ndarray, int, int]:
-    """The checked state, the stored next index k and the latest instant k_last reached by t."""
-    st = np.asarray(state, dtype=float)
-    if st.shape != (STATE6_SIZE,):
-        raise ValueError(f"6-DOF sensor state has shape {st.shape}, expected ({STATE6_SIZE},) = STATE6_NAMES")
-    t = float(t)
-    if not math.isfinite(t):
-        raise ValueError(f"sensor6_step: t = {t!r} is not finite")
-    ts = cfg.planar.sample_period
-    k_next = int(st[_I_NEXT])
-    k_last = math.floor((t + sn.SAMPLE_TIME_TOL * ts) / ts)
-    if k_last >= k_next and k_last + 1 >= 2 ** 53:
-        raise ValueError(f"sensor6_step: t = {t!r} s gives sample index {k_last} beyond 2**53")
-    return st, k_next, k_last
+    return sn.due_samples(state, t, STATE6_SIZE, cfg.planar.sample_period, _I_NEXT,
+                          "6-DOF sensor state (STATE6_NAMES)", "sensor6_step")
 
 
 def _add_noise6(meas: np.ndarray, skipped: int, cfg: Sensor6Config, rng_a, rng_b) -> None:
