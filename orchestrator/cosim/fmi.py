@@ -40,32 +40,39 @@ class Instance:
     fmi: int = 2                 # major FMI version (standards.fmi_version)
 
 
+class FunctionTableOnce:
+    """Mixin before fmpy's ``FMU2Slave`` / ``FMU3Slave``: the table of FMI functions derived once per class.
+
+    fmpy derives the ctypes signature of every FMI function from its Python wrappers with
+    ``inspect.signature`` at every load. The derived (argnames, argtypes, restype) are the same for every
+    library: the first load computes them with fmpy's own code and keeps them on the concrete class
+    (``_table``); later loads only bind them to the library, or take a kept library's bound functions as
+    they are (:func:`kept_functions`)."""
+
+    _table = None                 # ((name, argnames, argtypes, restype), ...), set on the concrete class
+
+    def _loadFunctions(self):
+        cls = type(self)
+        if cls._table is None:
+            super()._loadFunctions()
+            cls._table = tuple((name, f.argnames, f.argtypes, f.restype) for name, f in self._functions.items())
+            return
+        kept = kept_functions(self.dll._name)
+        if kept is not None:         # a library kept loaded: its bound functions stay valid
+            self._functions.update(kept)
+            return
+        for name, argnames, argtypes, restype in cls._table:
+            c_fun = getattr(self.dll, name)
+            c_fun.argnames, c_fun.argtypes, c_fun.restype = argnames, argtypes, restype
+            self._functions[name] = c_fun
+
+
 @functools.lru_cache(maxsize=None)
 def slave_class():
-    """fmpy's ``FMU2Slave`` with its table of FMI functions derived once per process.
-
-    fmpy derives the ctypes signature of every fmi2 function from its Python wrappers with
-    ``inspect.signature`` at every load (~2 ms per instance, 40 % of loading five FMUs). The derived
-    (argnames, argtypes, restype) are the same for every library; this subclass computes them with
-    fmpy's own code the first time and only binds them to the library afterwards."""
-    class FMU2SlaveFast(FMU2Slave):   # the name must start with "FMU2": fmpy picks the prefix by it
-        _table = None                 # ((name, argnames, argtypes, restype), ...)
-
-        def _loadFunctions(self):
-            cls = type(self)
-            if cls._table is None:
-                super()._loadFunctions()
-                cls._table = tuple((name, f.argnames, f.argtypes, f.restype) for name, f in self._functions.items())
-                return
-            kept = kept_functions(self.dll._name)
-            if kept is not None:         # a library kept loaded: its bound functions stay valid
-                self._functions.update(kept)
-                return
-            for name, argnames, argtypes, restype in cls._table:
-                c_fun = getattr(self.dll, name)
-                c_fun.argnames, c_fun.argtypes, c_fun.restype = argnames, argtypes, restype
-                self._functions[name] = c_fun
-
+    """fmpy's ``FMU2Slave`` with its table of FMI functions derived once per process
+    (:class:`FunctionTableOnce`: fmpy's derivation cost ~2 ms per instance, 40 % of loading five FMUs)
+    and the resource URI of :func:`.fmu_paths.resource_uri`."""
+    class FMU2SlaveFast(FunctionTableOnce, FMU2Slave):   # the name must start with "FMU2": fmpy picks the prefix by it
         def instantiate(self, visible=False, callbacks=None, loggingOn=False):
             """fmpy's ``instantiate`` with the resource URI of :func:`.fmu_paths.resource_uri`: the
             standard one, except for a pythonfmu FMU in a folder whose escaped URI pythonfmu 0.7.0

@@ -24,7 +24,7 @@ import ctypes
 import functools
 from typing import Callable
 
-from .fmi import kept_functions
+from .fmi import FunctionTableOnce
 
 __all__ = ["FMI3_TYPES", "fmi_version", "read_types_as_fmi2", "unsupported_types", "function_name", "method_name",
            "slave_class", "make_fmi3_logger", "instantiate", "enter_initialization_mode", "raw_call", "raw_do_step"]
@@ -78,27 +78,12 @@ def method_name(fmi: int, action: str, typ: str) -> str:
 @functools.lru_cache(maxsize=None)
 def slave_class():
     """fmpy's ``FMU3Slave`` with its table of FMI functions derived once per process (as the FMI 2.0
-    class of the master: fmpy derives every ctypes signature with ``inspect.signature`` per load), and
-    the bound functions of a library kept loaded taken as they are (:func:`.fmi.kept_functions`)."""
+    class of the master, :class:`.fmi.FunctionTableOnce`), and the bound functions of a library kept
+    loaded taken as they are."""
     from fmpy.fmi3 import FMU3Slave
 
-    class FMU3SlaveFast(FMU3Slave):   # fmpy takes the "fmi3" prefix for a class name not starting FMU1/FMU2
-        _table = None
-
-        def _loadFunctions(self):
-            cls = type(self)
-            if cls._table is None:
-                super()._loadFunctions()
-                cls._table = tuple((name, f.argnames, f.argtypes, f.restype) for name, f in self._functions.items())
-                return
-            kept = kept_functions(self.dll._name)
-            if kept is not None:         # a library kept loaded: its bound functions stay valid
-                self._functions.update(kept)
-                return
-            for name, argnames, argtypes, restype in cls._table:
-                c_fun = getattr(self.dll, name)
-                c_fun.argnames, c_fun.argtypes, c_fun.restype = argnames, argtypes, restype
-                self._functions[name] = c_fun
+    class FMU3SlaveFast(FunctionTableOnce, FMU3Slave):   # fmpy takes the "fmi3" prefix for a name not FMU1/FMU2
+        pass
 
     return FMU3SlaveFast
 
