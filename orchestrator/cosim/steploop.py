@@ -105,7 +105,7 @@ def _compiled(src: str, label: str):
 
 
 def _contiguous(idx) -> bool:
-    """True if the integer array ``idx`` is a, a+1, ..., b (non-empty)."""
+    """True if the integers ``idx`` (a sequence or array) are a, a+1, ..., b (non-empty)."""
     return len(idx) > 0 and bool(np.array_equal(idx, np.arange(idx[0], idx[0] + len(idx))))
 
 
@@ -211,7 +211,7 @@ class StepLoop:
                 pairs = sorted(zip(src_slots, dst_vrs))
                 src_slots, dst_vrs = [a for a, _ in pairs], [b for _, b in pairs]
                 buf, ctype = self.buf[typ], self._CTYPE[typ]
-                if src_slots == list(range(src_slots[0], src_slots[0] + len(src_slots))):
+                if _contiguous(src_slots):
                     stage, sources = None, None
                     ptr = (ctype * len(dst_vrs)).from_address(buf.ctypes.data + src_slots[0] * buf.itemsize)
                 else:
@@ -251,7 +251,7 @@ class StepLoop:
     def run(self, n, t0, h, gs, rt, step_times, progress, callers, run_log) -> int:
         """Steps 0 .. n-1 (Gauss-Seidel if ``gs``, else Jacobi); returns the steps done. The loop is
         :meth:`compile_loop`'s straight-line code for this plan."""
-        loop, names = self.compile_loop(gs, rt is not None, progress is not None)
+        loop = self.compile_loop(gs, rt is not None, progress is not None)
         self.wall_start = time.perf_counter()
         try:
             return loop(self, n, t0, h, rt, step_times, progress, callers, run_log)
@@ -265,17 +265,17 @@ class StepLoop:
     # nothing a user wrote. ``b`` (the FMU under way, -1 between FMUs), ``p`` (its call), ``m`` (the
     # run log's length when that FMU began) are kept for the error handler at the end.
     def compile_loop(self, gs: bool, realtime: bool, progress: bool):
-        """(loop function, FMU names by block index) for this plan; see the comment above."""
+        """The loop function of this plan; see the comment above."""
         ns: dict = {"STOP": STOP, "Interrupted": Interrupted, "SimulationError": SimulationError,
                     "all_finite": all_finite, "check_row": check_row, "len": len, "abs": abs,
                     "perf": time.perf_counter, "sleep": time.sleep, "max": max}
         names = list(self.order)
-        labels = []                    # p -> (block index, function name)
+        labels = []                    # p -> the function name of that call
         parts = {i: {"push": [], "advance": [], "pull": []} for i in range(len(names))}
         strings = bool(self.string_links or self.string_cols)
 
-        def call(i, label, line_fn):
-            labels.append((i, label))
+        def call(label, line_fn):
+            labels.append(label)
             return f"p = {len(labels) - 1}; " + line_fn
 
         for i, name in enumerate(names):
@@ -289,17 +289,17 @@ class StepLoop:
                            f"sf{key}": sc.fn, f"sv{key}": sc.vrs, f"sp{key}": sc.ptr})
                 if sc.sources is not None:
                     push.append(f"st{key}(ss{key}, out=sg{key})")
-                push.append(call(i, sc.function, f"s = sf{key}(c{i}, sv{key}, {sc.n}, sp{key})"))
+                push.append(call(sc.function, f"s = sf{key}(c{i}, sv{key}, {sc.n}, sp{key})"))
                 push.append(f"if s > 1: raise S._error({name!r}, {sc.function!r}, s, t, callers, m)")
             ns[f"d{i}"] = self.do_steps[name]
-            advance.append(call(i, "fmi2DoStep", f"s = d{i}(c{i}, t, h, 1)"))
+            advance.append(call("fmi2DoStep", f"s = d{i}(c{i}, t, h, 1)"))
             advance.append("if s:")
             advance.append(f"    if s > 1: raise S._error({name!r}, 'fmi2DoStep', s, t, callers, m)")
             advance.append(f"    S.insts[{name!r}].log.append(f'[master] doStep returned warning at t = {{t:g}} s')")
             for j, g in enumerate(self.gets[name]):
                 key = f"{i}_{j}"
                 ns.update({f"gf{key}": g.fn, f"gv{key}": g.vrs, f"gp{key}": g.ptr})
-                pull.append(call(i, g.function, f"s = gf{key}(c{i}, gv{key}, {g.n}, gp{key})"))
+                pull.append(call(g.function, f"s = gf{key}(c{i}, gv{key}, {g.n}, gp{key})"))
                 pull.append(f"if s > 1: raise S._error({name!r}, {g.function!r}, s, t + h, callers, m)")
             for j, (view, a, b) in enumerate(self.finite[name]):
                 ns[f"fv{i}_{j}"] = view
@@ -380,12 +380,12 @@ class StepLoop:
                "    except Exception as exc:\n"
                "        if b < 0:\n"
                "            raise\n"
-               "        raise S._crash(NAMES[b], LABELS[p][1], exc, callers, m) from None\n"
+               "        raise S._crash(NAMES[b], LABELS[p], exc, callers, m) from None\n"
                "    return S.k_done\n")
         ns["NAMES"], ns["LABELS"] = names, labels
         exec(_compiled(src, f"<step loop {'GS' if gs else 'Jacobi'}>"), ns)  # noqa: S102 -- see above
         self.loop_source = src
-        return ns["loop"], names
+        return ns["loop"]
 
     def _crash(self, name, function, exc, callers, mark):
         """FMUCallError for an exception (ctypes errors and the like) during ``function`` of ``name``."""
