@@ -361,8 +361,8 @@ def _cmd_reproduce6(args) -> int:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="auv-cosim",
-        description="FMI 2.0 co-simulation testbed reproducing Fossen & Fjellstad's comparison of the ASB and "
-                    "DCAL adaptive controllers on the NPS AUV II.")
+        description="FMI 2.0 / 3.0 co-simulation testbed reproducing Fossen & Fjellstad's comparison of the ASB "
+                    "and DCAL adaptive controllers on the NPS AUV II (3 and 6 DOF).")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     m = sub.add_parser("mission", help="run the default way-point mission in-process (no FMI) and print the J indices",
                        description="Run the default way-point mission in-process (guidance -> controller -> plant "
@@ -390,7 +390,7 @@ def build_parser() -> argparse.ArgumentParser:
     m.set_defaults(func=_cmd_mission)
 
     b = sub.add_parser("build-fmus", help="build every FMU of fmus/, FMI 2.0 or 3.0 (only missing or stale ones)",
-                       description="Build plant, sensors, observer, guidance and controller FMUs with pythonfmu (FMI 2.0) or pythonfmu3 (FMI 3.0) "
+                       description="Build the FMUs of fmus/ (3-DOF and 6-DOF) with pythonfmu (FMI 2.0) or pythonfmu3 (FMI 3.0) "
                                    "and normalise them (validated, reproducible). Missing or stale FMUs only, "
                                    "unless --force.")
     b.add_argument("--out", metavar="DIR", help="output folder (default: $AUVCOSIM_FMU_DIR or ~/.cache/auv-cosim/fmus)")
@@ -399,7 +399,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="FMI version: 2 (pythonfmu, the default) or 3 (pythonfmu3; default folder: the fmi3/ "
                         "sub-folder of the FMU folder)")
     b.add_argument("--source", metavar="DIR", help="build the FMU folder DIR (a folder with a slave.py), or every "
-                   "FMU folder under DIR, instead of the project's five (see docs/your-controller.md)")
+                   "FMU folder under DIR, instead of the project's (see docs/your-controller.md)")
     b.add_argument("--scenario", metavar="FILE", help="build the FMUs with this scenario's parameters as their start "
                    "values (in modelDescription.xml and in the FMUs' own defaults), so a host that sets no "
                    "parameters runs the scenario; needs --out")
@@ -438,7 +438,7 @@ def build_parser() -> argparse.ArgumentParser:
     for name, func, helptext in (("run", _cmd_run, "co-simulate a scenario through the five FMUs"),
                                  ("export-ssp", _cmd_export, "write the AUV system of a scenario as an SSP 1.0 archive")):
         s = sub.add_parser(name, help=helptext, description=helptext + ". Without SCENARIO the documented default "
-                           "mission runs (see README).")
+                           "mission runs (docs/cosimulation.md).")
         s.add_argument("scenario", nargs="?", metavar="SCENARIO", help="scenario TOML file (default: the default mission)")
         if name == "export-ssp":
             s.add_argument("out", metavar="OUT.ssp", help="archive to write")

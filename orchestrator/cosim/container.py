@@ -15,7 +15,7 @@ drives its Python API from a :class:`System` (for instance one read back from an
   ``System.order``; ``Algorithm.JACOBI`` its default *parallel* mode (every FMU on the values of the
   previous communication point).
 
-Semantics (read in the toolbox's builder and measured, see README "Using the FMUs in another tool"):
+Semantics (read in the toolbox's builder and measured, see docs/interop.md, "Using the FMUs in another tool"):
 the container initialises the embedded FMUs in the topological order of the links, cutting a loop
 before its first FMU in the configuration, which is initialised "without the values its inputs get
 from the loop" (the toolbox warns). That is what our master does too (causal order, then one final

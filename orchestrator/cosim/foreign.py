@@ -3,7 +3,7 @@
 * :func:`run_libcosim` -- OSP's libcosim through ``libcosimpy`` (a C++ Jacobi master with fixed step).
 * :func:`run_fmpy_ssp` -- fmpy's experimental ``simulate_ssp``.
 
-Semantics compared with ours (see README, "Co-simulation": the SSP export runs in other hosts):
+Semantics compared with ours (see docs/interop.md: the SSP export runs in other hosts):
 libcosim initialises by propagating values while every FMU is in initialisation mode, then steps
 all FMUs on the outputs of the previous communication point -- our Jacobi mode; the results agree
 to the last bit. fmpy's simulate_ssp (fmpy 0.3.x, read in its source and measured): it sets no
