@@ -100,11 +100,19 @@ from dataclasses import dataclass, field
 from operator import mul as _mul
 
 import numpy as np
-from scipy.linalg import expm
 
 from .errors import ParameterError
 from .kinematics import J1, skew
 from .sensors import gravity_g1
+
+
+def expm(a: np.ndarray) -> np.ndarray:
+    """:func:`scipy.linalg.expm`, imported at the first call: importing scipy.linalg takes ~0.2 s, which a
+    process that never discretises an observer (a command line, a run without the observer's exact
+    ZOH) should not pay."""
+    from scipy.linalg import expm as scipy_expm
+
+    return scipy_expm(a)
 
 # --------------------------------------------------------------------------------------------
 # Layouts

@@ -15,10 +15,15 @@
 - ``auv-cosim bench [--json]`` -- performance figures measured in one run (ratios, medians)
 - ``auv-cosim sweep SPEC [--scheduler tcp://...]`` -- Monte Carlo / grid studies on a pool or a Dask cluster
 - ``auv-cosim compare --controller NAME[=FMU] ...`` -- controllers side by side on one scenario (docs/your-controller.md)
+
+Each command imports what it runs when it runs (the modules below are numpy at most): ``auv-cosim --help``,
+``--version`` and a command refused for bad input import none of scipy, matplotlib, fmpy or dask
+(tests/test_cli_imports.py). Import a heavy module inside the command's function, after its input is checked.
 """
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import os
 import signal
@@ -27,35 +32,20 @@ import tempfile
 import threading
 from pathlib import Path
 
-from auvcosim.fmus.build import BuildError, build_all, build_fmu, is_stale
-from auvcosim.models import sensors as sn
 from auvcosim.models.errors import ModelError, ParameterError
+from auvcosim.models.npsauv6 import SIXDOF_SET, Plant6
 from auvcosim.models.params import PARAMETER_SET_NAMES
-from auvcosim.orchestrator.auv.auv_system import default_fmu_dir, ensure_fmus
-from auvcosim.orchestrator.auv.closed_loop import ControllerCase, MissionConfig, run_closed_loop
-from auvcosim.orchestrator.auv.closed_loop6 import SIXDOF_SET, Mission6Config, Plant6, run_closed_loop6
-from auvcosim.orchestrator.auv.interop import build_scenario_fmus, export_fmu, format_rows, interop
-from auvcosim.orchestrator.auv.runner import run_scenario, scenario_experiment, scenario_system
-from auvcosim.orchestrator.auv.scenario import Scenario, load_scenario
-from auvcosim.orchestrator.auv.sweep import add_sweep_arguments, sweep_command
-from auvcosim.orchestrator.cosim import extraction
-from auvcosim.orchestrator.cosim.archive import check_archive
 from auvcosim.orchestrator.cosim.errors import ArchiveError, ConfigurationError, CosimError
-from auvcosim.orchestrator.cosim.integrity import check_fmu_integrity
 from auvcosim.orchestrator.cosim.interrupt import stop_on_signals
-from auvcosim.orchestrator.cosim.master import Algorithm
 from auvcosim.orchestrator.cosim.output import OutputDir, check_target, publish_file
-from auvcosim.orchestrator.cosim.ssp import export_ssp, load_ssp
-from auvcosim.orchestrator.study.bench import add_bench_arguments, bench_command
-from auvcosim.orchestrator.study.compare import add_compare_arguments, compare_command
-from auvcosim.orchestrator.study.reproduce import ReproduceConfig, reproduce
-from auvcosim.orchestrator.study.reproduce6 import Reproduce6Config, reproduce6
 
 #: exit statuses: bad input (nothing ran) and a failed run; an interrupted run exits 128 + the signal
 EXIT_BAD_INPUT, EXIT_FAILED = 2, 1
 
 
 def _cmd_mission(args) -> int:
+    from auvcosim.orchestrator.auv.closed_loop import run_closed_loop
+
     if args.dof == 6:
         return _cmd_mission6(args)
     if args.parameter_set == SIXDOF_SET or args.plant is not None:
@@ -79,10 +69,15 @@ def _cmd_mission(args) -> int:
 
 
 def _cases(args) -> list:
+    from auvcosim.orchestrator.auv.closed_loop import ControllerCase
+
     return list(ControllerCase) if args.case == "all" else [ControllerCase[args.case.upper()]]
 
 
-def _mission3_config(args, parameter_set: str) -> MissionConfig:
+def _mission3_config(args, parameter_set: str):
+    from auvcosim.models import sensors as sn
+    from auvcosim.orchestrator.auv.closed_loop import MissionConfig
+
     noise = sn.SensorConfig(seed=args.seed) if args.noise else sn.NO_NOISE
     if args.position_noise and args.noise:
         noise = noise.with_values(bound_x=args.position_noise, bound_y=args.position_noise)
@@ -94,6 +89,8 @@ def _mission3_config(args, parameter_set: str) -> MissionConfig:
 def _cmd_mission6(args) -> int:
     """``mission --dof 6``: the 6-DOF mission of the item-1 set, or a 3-DOF set's planar mission through
     the 6-DOF code path (the same indices as ``--dof 3`` to rounding)."""
+    from auvcosim.orchestrator.auv.closed_loop6 import Mission6Config, run_closed_loop6
+
     name = args.parameter_set or SIXDOF_SET
     plant = Plant6.parse(args.plant or "appendix_a")
     if name == SIXDOF_SET:
@@ -146,16 +143,23 @@ def _progress(total_label: str):
 
 
 def _load(args):
+    from auvcosim.orchestrator.auv.scenario import Scenario, load_scenario
+
     return load_scenario(args.scenario) if args.scenario else Scenario()
 
 
 def _cmd_build(args) -> int:
+    from auvcosim.fmus.build import BuildError, build_all, build_fmu, is_stale
+    from auvcosim.orchestrator.auv.auv_system import default_fmu_dir, ensure_fmus
+    from auvcosim.orchestrator.auv.interop import build_scenario_fmus
+    from auvcosim.orchestrator.cosim import extraction
+
     if args.scenario:
         if not args.out:
             print("auv-cosim: error: build-fmus --scenario needs --out DIR (the default folder holds the default "
                   "build)", file=sys.stderr)
             return 2
-        sc = load_scenario(args.scenario)
+        sc = _load(args)
         paths = build_scenario_fmus(sc, args.out, force=args.force)
         skipped = sorted(sc.components)
         print(f"scenario {sc.name!r}: its parameters are the start values of these FMUs"
@@ -199,6 +203,8 @@ def _cmd_build(args) -> int:
 
 
 def _cmd_cache(args) -> int:
+    from auvcosim.orchestrator.cosim import extraction
+
     root = extraction.EXTRACTED.root()
     if args.action == "path":
         print(root)
@@ -219,6 +225,10 @@ def _cmd_cache(args) -> int:
 def _cmd_export(args) -> int:
     sc = _load(args)
     check_target(args.out, "file", option="OUT.ssp")
+    from auvcosim.orchestrator.auv.auv_system import ensure_fmus
+    from auvcosim.orchestrator.auv.runner import scenario_experiment, scenario_system
+    from auvcosim.orchestrator.cosim.ssp import export_ssp
+
     fmus = ensure_fmus(args.fmu_dir, fmi=args.fmi)
     system = scenario_system(sc, fmus)
     exp = scenario_experiment(sc, system)
@@ -229,7 +239,11 @@ def _cmd_export(args) -> int:
 
 def _cmd_export_fmu(args) -> int:
     sc = _load(args)
+    from auvcosim.orchestrator.auv.interop import export_fmu
+    from auvcosim.orchestrator.cosim.system import Algorithm
+
     alg = Algorithm.parse(args.algorithm) if args.algorithm else None
+
     build = export_fmu(sc, args.out, fmi_version=args.fmi, algorithm=alg, fmu_dir=args.fmu_dir)
     print(f"wrote {build.path}: scenario {sc.name!r}, FMI {args.fmi}, {(alg or sc.algorithm).value} "
           f"(fmu-manipulation-toolbox {build.toolbox_version})")
@@ -241,6 +255,8 @@ def _cmd_export_fmu(args) -> int:
 def _cmd_interop(args) -> int:
     sc = _load(args)
     out = args.out or "interop"
+    from auvcosim.orchestrator.auv.interop import format_rows, interop
+
     print(f"scenario {sc.name!r} in every importer installed ({args.duration or sc.mission.duration:g} s):")
     rows = interop(sc, out, duration=args.duration, fmu_dir=args.fmu_dir)
     print(format_rows(rows))
@@ -257,9 +273,13 @@ def _cmd_interop(args) -> int:
 def _cmd_run(args) -> int:
     from dataclasses import replace
 
+    from auvcosim.orchestrator.cosim.system import Algorithm
+
     sc = _load(args)
     if args.algorithm:
         sc = replace(sc, algorithm=Algorithm.parse(args.algorithm))
+    from auvcosim.orchestrator.auv.runner import run_scenario
+
     progress, close = _progress(f"{sc.name} ({sc.algorithm.value})")
     extra = {"realtime_factor": args.realtime} if args.realtime else {}
     try:
@@ -299,6 +319,10 @@ def _signal_number(name) -> int:
 def _cmd_validate(args) -> int:
     import tempfile
 
+    from auvcosim.orchestrator.cosim.archive import check_archive
+    from auvcosim.orchestrator.cosim.integrity import check_fmu_integrity
+    from auvcosim.orchestrator.cosim.ssp import load_ssp
+
     path = Path(args.path)
     if path.suffix == ".ssp":
         with tempfile.TemporaryDirectory() as tmp:
@@ -322,6 +346,8 @@ def _cmd_validate(args) -> int:
 def _cmd_reproduce(args) -> int:
     if args.dof == 6:
         return _cmd_reproduce6(args)
+    from auvcosim.orchestrator.study.reproduce import ReproduceConfig, reproduce
+
     cfg = ReproduceConfig(seeds=args.seeds, workers=args.workers)
     with OutputDir(args.out):      # checked and locked before anything runs
         progress, close = _progress("reproduce")
@@ -344,7 +370,9 @@ def _cmd_reproduce(args) -> int:
 
 
 def _cmd_reproduce6(args) -> int:
-    summary = reproduce6(args.out, Reproduce6Config(), args.fmu_dir)
+    from auvcosim.orchestrator.study import reproduce6 as r6
+
+    summary = r6.reproduce6(args.out, r6.Reproduce6Config(), args.fmu_dir)
     print(f"6-DOF study written to {args.out}/ in {summary['wall_time_s']:.1f} s ({summary['cosimulations']} co-simulations)")
     for title, key in (("Table 1 (no noise)", "table1"), ("Table 2 (noise)", "table2")):
         print(title)
@@ -358,11 +386,62 @@ def _cmd_reproduce6(args) -> int:
     return 0
 
 
+def _lazy(module: str, name: str):
+    """``module.name`` as a function that imports ``module`` when it is first called."""
+    def call(*args, **kwargs):
+        return getattr(importlib.import_module(module), name)(*args, **kwargs)
+
+    call.__name__ = call.__qualname__ = name
+    return call
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose arguments may be declared by another module, added when the parser is
+    first used (``deferred(parser)``): the top-level help and the other commands never import it."""
+
+    deferred = None
+
+    def _declare(self) -> None:
+        if self.deferred is not None:
+            declare, self.deferred = self.deferred, None
+            declare(self)
+
+    def parse_known_args(self, args=None, namespace=None):
+        self._declare()
+        return super().parse_known_args(args, namespace)
+
+    def format_help(self):
+        self._declare()
+        return super().format_help()
+
+    def format_usage(self):
+        self._declare()
+        return super().format_usage()
+
+
+class _Version(argparse.Action):
+    """``--version``: the installed distribution's version, looked up only when asked for."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS, help=None):
+        super().__init__(option_strings, dest=dest, default=default, nargs=0, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            text = version("auv-cosim")
+        except PackageNotFoundError:  # pragma: no cover -- a source tree without an install
+            text = "unknown (not installed)"
+        print(f"auv-cosim {text}")
+        parser.exit()
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="auv-cosim",
         description="FMI 2.0 / 3.0 co-simulation testbed reproducing Fossen & Fjellstad's comparison of the ASB "
                     "and DCAL adaptive controllers on the NPS AUV II (3 and 6 DOF).")
+    parser.add_argument("--version", action=_Version, help="print the version and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     m = sub.add_parser("mission", help="run the default way-point mission in-process (no FMI) and print the J indices",
                        description="Run the default way-point mission in-process (guidance -> controller -> plant "
@@ -475,14 +554,14 @@ def build_parser() -> argparse.ArgumentParser:
                         description="Measure cosim_over_inprocess, master_over_libcosim, realtime_factor, the "
                                     "per-step breakdown, reproduce_seconds and sweep_efficiency on this machine, "
                                     "each the median of several repetitions, and print them beside their targets.")
-    add_bench_arguments(bn)
-    bn.set_defaults(func=bench_command)
+    bn.deferred = _lazy("auvcosim.orchestrator.study.bench", "add_bench_arguments")
+    bn.set_defaults(func=_lazy("auvcosim.orchestrator.study.bench", "bench_command"))
     sw = sub.add_parser("sweep", help="run a Monte Carlo over seeds and/or a parameter grid",
                         description="Run a sweep spec (TOML: a base scenario plus seeds and/or a [grid] of dotted "
                                     "keys) through the FMUs on a local process pool, or on a Dask distributed "
                                     "cluster with --scheduler; one CSV row per run.")
-    add_sweep_arguments(sw)
-    sw.set_defaults(func=sweep_command)
+    sw.deferred = _lazy("auvcosim.orchestrator.auv.sweep", "add_sweep_arguments")
+    sw.set_defaults(func=_lazy("auvcosim.orchestrator.auv.sweep", "sweep_command"))
     cp = sub.add_parser("compare", help="run controllers side by side on one scenario through the FMUs",
                         description="Run one scenario (default: the reproduction's) once per controller -- built-in "
                                     "cases or your controller FMUs (label=path.fmu) -- through the FMUs, optionally "
@@ -490,8 +569,8 @@ def build_parser() -> argparse.ArgumentParser:
                                     "controller), figures and compare.md. A controller FMU that does not fit the "
                                     "controller interface (docs/controller-interface.md) is refused before "
                                     "anything runs.")
-    add_compare_arguments(cp)
-    cp.set_defaults(func=compare_command)
+    cp.deferred = _lazy("auvcosim.orchestrator.study.compare", "add_compare_arguments")
+    cp.set_defaults(func=_lazy("auvcosim.orchestrator.study.compare", "compare_command"))
 
     c = sub.add_parser("cache", help="check or empty the cache of extracted FMUs",
                        description="The extracted FMUs shared by all runs of this user: 'verify' hashes every file "

@@ -57,7 +57,7 @@ from auvcosim.models import sensors as sn
 from auvcosim.models.errors import ParameterError
 from auvcosim.models.params import PARAMETER_SET_NAMES
 from auvcosim.orchestrator.cosim.errors import ConfigurationError
-from auvcosim.orchestrator.cosim.master import Algorithm
+from auvcosim.orchestrator.cosim.system import Algorithm
 
 from .closed_loop import MissionConfig
 

@@ -50,11 +50,10 @@ def test_dcal_has_no_noise_driven_drift(drift_runs):
 
 
 def test_reproduce_dof6_writes_the_study(tmp_path, capsys, monkeypatch):
-    from auvcosim.orchestrator import cli
     from auvcosim.orchestrator.study import reproduce6 as r6
 
     short = r6.Reproduce6Config(duration=10.0, drift_seeds=2, drift_duration=10.0, drift_settle=20.0)
-    monkeypatch.setattr(cli, "Reproduce6Config", lambda: short)
+    monkeypatch.setattr(r6, "Reproduce6Config", lambda: short)
     assert main(["reproduce", "--dof", "6", "--out", str(tmp_path)]) == 0
     for f in ("table1.csv", "table2.csv", "robustness_table1.csv", "robustness_table2.csv", "drift_variants.csv",
               "drift_rates.csv", "report.md", "results.json", "path3d.png", "depth.png", "attitude.png", "errors.png",

@@ -1,0 +1,72 @@
+"""The command line imports what a command runs, when it runs: the help, the version and a command refused for
+bad input import none of scipy, matplotlib, fmpy or dask (checked in a fresh interpreter's sys.modules, not by
+timing; the bench reports the time as cli_startup_s)."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+HEAVY = ("scipy", "matplotlib", "fmpy", "dask", "distributed", "pythonfmu", "pythonfmu3", "lxml")
+# runs main(argv) the way the console script does and reports the exit status and the heavy modules loaded
+DRIVER = """
+import json, sys
+from auvcosim.orchestrator.cli import main
+try:
+    rc = main(sys.argv[1:])
+except SystemExit as exc:
+    rc = exc.code
+heavy = sorted({m.split('.')[0] for m in sys.modules} & set(%r))
+print(json.dumps({"rc": rc, "heavy": heavy}), file=sys.__stderr__)
+""" % (HEAVY,)
+
+
+def _run(*argv, cwd=None):
+    proc = subprocess.run([sys.executable, "-c", DRIVER, *map(str, argv)], capture_output=True, text=True,
+                          timeout=120, cwd=cwd)
+    return json.loads(proc.stderr.strip().splitlines()[-1]), proc
+
+
+@pytest.mark.parametrize("argv,rc", [
+    (("--help",), 0),
+    (("--version",), 0),
+    (("run", "--help"), 0),
+    (("mission", "--case", "nonsense"), 2),
+    (("run", "no-such-scenario.toml"), 2),
+    (("export-ssp", "no-such-scenario.toml", "out.ssp"), 2),
+])
+def test_no_heavy_import(argv, rc, tmp_path):
+    report, proc = _run(*argv, cwd=tmp_path)
+    assert report["rc"] == rc, proc.stderr
+    assert report["heavy"] == [], f"auv-cosim {' '.join(argv)} imported {report['heavy']}"
+
+
+def test_a_scenario_with_faults_is_refused_without_heavy_imports(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[controller]\nlaw = "lqr"\nK_D = -1\n[guidance]\nrho0 = 0\n[colour]\nx = 1\n')
+    report, proc = _run("run", bad, "--out", tmp_path / "out")
+    assert report["rc"] == 2 and report["heavy"] == [], (report, proc.stderr)
+    for fault in ("lqr", "K_D", "rho0", "colour"):
+        assert fault in proc.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_version_is_the_installed_distributions():
+    from importlib.metadata import version
+
+    _, proc = _run("--version")
+    assert proc.stdout.strip() == f"auv-cosim {version('auv-cosim')}"
+
+
+def test_deferred_arguments_are_declared_for_their_command_and_its_help(capsys):
+    """bench, sweep and compare declare their options in their own modules; the parser adds them when used."""
+    from auvcosim.orchestrator.cli import build_parser
+
+    args = build_parser().parse_args(["compare", "--controller", "pd", "--seeds", "3"])
+    assert args.controller == ["pd"] and args.seeds == 3
+    assert build_parser().parse_args(["bench", "--no-sweep"]).no_sweep
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["sweep", "--help"])
+    assert "--workers" in capsys.readouterr().out
