@@ -37,6 +37,11 @@ Command line (rewrites the files beside this module, i.e. in the source tree of 
     python -m auvcosim.fmus.references            # write all reference files and README tables
     python -m auvcosim.fmus.references --readme   # only rewrite the README interface/reference blocks
     python -m auvcosim.fmus.references --check    # list stale files, exit status 1 if any
+
+``--check`` compares the committed tables with a fresh generation within :data:`.tolerance.REFERENCE_RTOL`
+of each column's largest magnitude (the files may come from a CPU that rounds a last bit differently),
+the ``.opt`` files and README blocks byte for byte, and prints how many files were bit-identical and
+the worst deviation it saw.
 """
 from __future__ import annotations
 
@@ -61,10 +66,12 @@ from auvcosim.models.params import PARAMETER_SET_NAMES, parameter_set
 from auvcosim.models.plant import nu_dot, vehicle_rhs
 
 from .interface import Causality, Var, VarType, interface_table
+from .tolerance import REFERENCE_RTOL, Deviation, deviation
 
 __all__ = ["FMUS_ROOT", "FMU_FOLDERS", "MODEL_IDENTIFIERS", "ReferenceExperiment", "EXPERIMENTS",
            "ReferenceSet", "REFERENCE_SETS", "Table", "load_interface", "parameter_defaults",
            "reference_inputs", "reference_outputs", "opt_text", "write_references", "check_references",
+           "FileCheck", "compare_file", "compare_files", "check_summary",
            "readme_text", "update_readmes", "readme_problems", "main"]
 
 FMUS_ROOT = Path(__file__).resolve().parent
@@ -253,7 +260,13 @@ def _smooth_tau(t: float) -> np.ndarray:
 
 def smooth_truth(times: np.ndarray) -> np.ndarray:
     """Truth [x, y, psi, u, v, r, u', v', r'] (TRUTH_NAMES) at ``times``: the paper's plant (App. B) from rest
-    under :func:`_smooth_tau`, integrated by RK4 with 0.01 s steps and the force varying inside the steps."""
+    under :func:`_smooth_tau`, integrated by RK4 with 0.01 s steps and the force varying inside the steps.
+    (Computed once per grid.)"""
+    return _smooth_truth(tuple(float(t) for t in times)).copy()
+
+
+@functools.lru_cache(maxsize=4)
+def _smooth_truth(times: tuple) -> np.ndarray:
     p = parameter_set("paper")
     cfg = IntegratorConfig(max_step=0.01)
 
@@ -533,7 +546,7 @@ def opt_text(experiment: ReferenceExperiment) -> str:
             f"StepSize, {experiment.step_size!r}\nRelTol, {experiment.rel_tol!r}\n")
 
 
-def _expected_files(root: Path | None = None, folders: Sequence[str] = FMU_FOLDERS) -> dict[Path, str]:
+def expected_files(root: Path | None = None, folders: Sequence[str] = FMU_FOLDERS) -> dict[Path, str]:
     root = FMUS_ROOT if root is None else Path(root)
     files: dict[Path, str] = {}
     inputs = {}
@@ -550,23 +563,74 @@ def _expected_files(root: Path | None = None, folders: Sequence[str] = FMU_FOLDE
 def write_references(root: Path | None = None) -> list[Path]:
     """(Re)write every ``_in.csv``, ``_ref.csv`` and ``_ref.opt``; return the files whose content changed."""
     changed = []
-    for path, text in _expected_files(root).items():
+    for path, text in expected_files(root).items():
         if not path.is_file() or path.read_text(encoding="utf-8") != text:
             path.write_text(text, encoding="utf-8")
             changed.append(path)
     return changed
 
 
+@dataclass(frozen=True)
+class FileCheck:
+    """One reference file against a fresh generation: ``problem`` ('' if current) and, for a CSV that
+    could be compared number by number, its :class:`.tolerance.Deviation`."""
+
+    path: Path
+    problem: str = ""
+    deviation: Deviation | None = None
+
+    @property
+    def bit_identical(self) -> bool:
+        return not self.problem and (self.deviation is None or self.deviation.bit_identical)
+
+
+def compare_file(path: Path, fresh: str, rtol: float = REFERENCE_RTOL) -> FileCheck:
+    """A committed file against its fresh text: a CSV table within ``rtol`` of each column's scale
+    (same column names, same number of rows), any other file byte for byte."""
+    if not path.is_file():
+        return FileCheck(path, "missing")
+    text = path.read_text(encoding="utf-8")
+    if text == fresh:
+        return FileCheck(path, "", Deviation(0.0, bit_identical=True) if path.suffix == ".csv" else None)
+    if path.suffix != ".csv":
+        return FileCheck(path, "differs from a fresh generation")
+    try:
+        old, new = Table.from_csv(text), Table.from_csv(fresh)
+    except ValueError as exc:
+        return FileCheck(path, f"not a table ({exc})")
+    if old.names != new.names:
+        return FileCheck(path, f"columns {old.names} differ from a fresh generation's {new.names}")
+    dev = deviation(new.values, old.values)
+    if dev.shape_mismatch:
+        return FileCheck(path, f"{old.values.shape[0]} rows, a fresh generation has {new.values.shape[0]}", dev)
+    if not dev.within(rtol):
+        return FileCheck(path, f"deviation {dev.describe(old.names, old.values[:, 0])} > {rtol:g}", dev)
+    return FileCheck(path, "", dev)
+
+
+def compare_files(files: Mapping[Path, str], rtol: float = REFERENCE_RTOL) -> list[FileCheck]:
+    return [compare_file(path, text, rtol) for path, text in files.items()]
+
+
 def check_references(root: Path | None = None, folders: Sequence[str] = FMU_FOLDERS) -> list[str]:
-    """Problems (missing or stale reference files of ``folders``), byte for byte against a fresh
-    generation; [] if current."""
-    problems = []
-    for path, text in _expected_files(root, folders).items():
-        if not path.is_file():
-            problems.append(f"{path}: missing")
-        elif path.read_text(encoding="utf-8") != text:
-            problems.append(f"{path}: differs from a fresh generation (run python -m auvcosim.fmus.references)")
-    return problems
+    """Problems (missing or stale reference files of ``folders``) against a fresh generation, the CSV
+    tables within :data:`.tolerance.REFERENCE_RTOL` of each column's scale; [] if current."""
+    return [f"{c.path}: {c.problem} (run python -m auvcosim.fmus.references)"
+            for c in compare_files(expected_files(root, folders)) if c.problem]
+
+
+def check_summary(checks: Sequence[FileCheck], rtol: float = REFERENCE_RTOL) -> str:
+    """One line: how many files are bit-identical, how many within ``rtol``, and the worst deviation."""
+    compared = [c for c in checks if c.deviation is not None and not c.deviation.shape_mismatch]
+    same = sum(c.bit_identical for c in checks)
+    line = f"{len(checks)} files: {same} bit-identical, {len(checks) - same - sum(bool(c.problem) for c in checks)} " \
+           f"within {rtol:g} of the column scale, {sum(bool(c.problem) for c in checks)} stale"
+    if compared:
+        worst = max(compared, key=lambda c: c.deviation.worst)
+        if worst.deviation.worst > 0.0:
+            table = Table.from_csv(worst.path.read_text(encoding="utf-8"))
+            line += f"; worst deviation {worst.deviation.describe(table.names, table.values[:, 0])} in {worst.path.name}"
+    return line
 
 
 # -- README blocks ----------------------------------------------------------------------------------------
@@ -642,9 +706,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     group.add_argument("--check", action="store_true", help="report stale files; exit status 1 if any")
     args = parser.parse_args(argv)
     if args.check:
-        problems = check_references() + readme_problems()
+        checks = compare_files(expected_files())
+        problems = [f"{c.path}: {c.problem}" for c in checks if c.problem] + readme_problems()
         for problem in problems:
             print(problem)
+        print(check_summary(checks))
         return 1 if problems else 0
     changed = update_readmes()
     if not args.readme:

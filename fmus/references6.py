@@ -12,6 +12,7 @@ Files per folder (``<Model>`` = AuvPlant6, ...): ``<Model>_in.csv``, ``<Model>_r
 from __future__ import annotations
 
 import argparse
+import functools
 import math
 import sys
 from dataclasses import dataclass
@@ -32,7 +33,8 @@ from auvcosim.models.regressor6 import RegressorStructure
 from auvcosim.models.sixdof import sixdof_nu_dot, sixdof_rhs
 
 from .interface import Causality, VarType
-from .references import FMUS_ROOT, ReferenceExperiment, ReferenceSet, Table, load_interface, opt_text, waypoint_track
+from .references import (FMUS_ROOT, ReferenceExperiment, ReferenceSet, Table, check_summary, compare_files, load_interface,
+                         opt_text, waypoint_track)
 
 FMU6_FOLDERS = ("plant6", "sensors6", "observer6", "guidance6", "controller6")
 MODEL_IDENTIFIERS6 = {"plant6": "AuvPlant6", "sensors6": "AuvSensors6", "observer6": "AuvObserver6",
@@ -105,7 +107,13 @@ def _smooth_tau6(t: float) -> np.ndarray:
 
 def smooth_truth6(times: np.ndarray) -> np.ndarray:
     """Truth [eta, nu, nu'] (:data:`.sensors6.TRUTH6_NAMES`) at ``times``: the 6-DOF NPS AUV II from 1 m/s at
-    5 m depth under :func:`_smooth_tau6`, RK4 with 0.01 s steps and the force varying inside the steps."""
+    5 m depth under :func:`_smooth_tau6`, RK4 with 0.01 s steps and the force varying inside the steps.
+    (Computed once per grid: three FMUs' inputs are made from it.)"""
+    return _smooth_truth6(tuple(float(t) for t in times)).copy()
+
+
+@functools.lru_cache(maxsize=4)
+def _smooth_truth6(times: tuple) -> np.ndarray:
     p = NPSAUV_6DOF
     cfg = IntegratorConfig(max_step=0.01)
 
@@ -341,7 +349,7 @@ def reference_outputs6(ref: ReferenceSet6, inputs: Table | None = None) -> Table
     return Table(("time",) + tuple(v.name for v in outputs), values, integer)
 
 
-def _expected_files(root: Path | None = None) -> dict:
+def expected_files(root: Path | None = None) -> dict:
     root = FMUS_ROOT if root is None else Path(root)
     files, inputs = {}, {}
     for ref in REFERENCE_SETS6:
@@ -356,7 +364,7 @@ def _expected_files(root: Path | None = None) -> dict:
 
 def write_references6(root: Path | None = None) -> list:
     changed = []
-    for path, text in _expected_files(root).items():
+    for path, text in expected_files(root).items():
         if not path.is_file() or path.read_text(encoding="utf-8") != text:
             path.write_text(text, encoding="utf-8")
             changed.append(path)
@@ -364,13 +372,10 @@ def write_references6(root: Path | None = None) -> list:
 
 
 def check_references6(root: Path | None = None) -> list:
-    problems = []
-    for path, text in _expected_files(root).items():
-        if not path.is_file():
-            problems.append(f"{path}: missing")
-        elif path.read_text(encoding="utf-8") != text:
-            problems.append(f"{path}: differs from a fresh generation (run python -m auvcosim.fmus.references6)")
-    return problems
+    """Problems (missing or stale 6-DOF reference files), the tables within the tolerance of
+    :func:`.references.compare_file`; [] if current."""
+    return [f"{c.path}: {c.problem} (run python -m auvcosim.fmus.references6)"
+            for c in compare_files(expected_files(root)) if c.problem]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -378,9 +383,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--check", action="store_true", help="report stale files; exit status 1 if any")
     args = parser.parse_args(argv)
     if args.check:
-        problems = check_references6()
+        checks = compare_files(expected_files())
+        problems = [f"{c.path}: {c.problem}" for c in checks if c.problem]
         for problem in problems:
             print(problem)
+        print(check_summary(checks))
         return 1 if problems else 0
     for path in write_references6():
         print(f"wrote {path}")

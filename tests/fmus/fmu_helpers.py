@@ -12,10 +12,11 @@ fmpy.simulate_fmu drives a co-simulation FMU. Two kinds of comparison:
 * an FMU against the reference computed *now* from the committed inputs: bit for bit. The FMU runs
   the same models code with the same numpy in the same process, so anything else is a bug (timing,
   a parameter not passed on, state lost in a save/restore ...);
-* the FMU and a fresh generation against the committed ``_ref.csv``: within ``RTOL`` = 1e-12 of each
-  column's largest magnitude. This is what keeps the committed files from going stale; another
-  platform's libm or BLAS may move last bits, hence a tolerance and not equality (on the machine that
-  wrote them ``python -m auvcosim.fmus.references --check`` finds them byte-identical).
+* the FMU and a fresh generation against the committed ``_ref.csv``: within ``RTOL``
+  (:data:`auvcosim.fmus.tolerance.REFERENCE_RTOL`, 1e-12) of each column's largest magnitude, the rule
+  of ``python -m auvcosim.fmus.references --check``. This is what keeps the committed files from going
+  stale; another CPU's BLAS kernel or SIMD loops move last bits (tests/fmus/test_cross_kernel.py),
+  hence a tolerance and not equality.
 """
 from __future__ import annotations
 
@@ -25,11 +26,12 @@ import numpy as np
 import pytest
 
 from auvcosim.fmus import references as refs
+from auvcosim.fmus.tolerance import REFERENCE_RTOL, deviation
 
 FOLDERS = refs.FMU_FOLDERS
 SETS = refs.REFERENCE_SETS
 DEFAULT = {s.folder: s for s in SETS if not s.variant}
-RTOL = 1e-12
+RTOL = REFERENCE_RTOL
 
 
 def set_id(ref):
@@ -84,13 +86,10 @@ def assert_bits_equal(actual, wanted, what: str):
 
 def assert_close_to_scale(actual, wanted, what: str, rtol: float = RTOL):
     """|actual - wanted| <= rtol * max|wanted| per column (so near-zero entries of a column are judged
-    against the column's scale, not against themselves)."""
-    actual, wanted = np.asarray(actual, dtype=float), np.asarray(wanted, dtype=float)
-    assert actual.shape == wanted.shape, what
-    scale = np.max(np.abs(wanted), axis=0)
-    scale[scale == 0.0] = 1.0
-    worst = float(np.max(np.abs(actual - wanted) / scale))
-    assert worst <= rtol, f"{what}: max deviation {worst!r} of the column scale > {rtol!r}"
+    against the column's scale, not against themselves): :func:`auvcosim.fmus.tolerance.deviation`."""
+    dev = deviation(actual, wanted)
+    assert not dev.shape_mismatch, f"{what}: shapes {np.shape(actual)} != {np.shape(wanted)}"
+    assert dev.within(rtol), f"{what}: max deviation {dev.worst!r} of the column scale > {rtol!r}"
 
 
 # -- driving an instance the way fmpy.simulate_fmu does ------------------------------------------------------

@@ -3,7 +3,8 @@
 Built once per session from the same folders as the FMI 2.0 FMUs (``built_fmus3``, tests/conftest.py).
 What is checked: fmpy's validation finds nothing; a rebuild in another process is byte-identical; the
 model description is FMI 3.0 as declared (independent ``time``, types, units, arrays, ModelStructure);
-``fmpy.simulate_fmu`` reproduces every committed cross-check reference bit for bit; FMU state
+``fmpy.simulate_fmu`` reproduces every cross-check reference bit for bit (computed now from the models;
+the committed file, written on another machine, within the ``--check`` tolerance); FMU state
 save/restore and serialisation continue bit for bit (the sensors' noise generator included); bad
 values, unknown references and a wrong start time give fmi3Error with a message and the instance stays
 usable; a plain C host instantiates, steps and frees each FMU twice and exits 0.
@@ -30,6 +31,7 @@ from auvcosim.fmus import references6 as refs6
 from auvcosim.fmus.build import discover, is_stale, read_build_record
 from auvcosim.fmus.core import Causality, VarType
 from auvcosim.fmus.fmi3 import TIME, TIME_VR, fmi3_layout
+from auvcosim.fmus.tolerance import REFERENCE_RTOL, deviation
 
 FOLDERS = refs.FMU_FOLDERS
 ALL_FOLDERS = tuple(sorted(f.name for f in discover()))        # 3-DOF, 6-DOF and the reference FMU
@@ -176,17 +178,29 @@ def test_vectors_become_arrays_only_with_one_unit(fmu3_dirs):
 
 # -- running: references bit for bit ------------------------------------------------------------------------
 
+@functools.lru_cache(maxsize=None)
+def _expected(ref) -> "refs.Table":
+    """The reference computed now from the models (this machine), with the committed inputs."""
+    inputs = refs.Table.from_csv((refs.FMUS_ROOT / ref.folder / ref.in_file).read_text())
+    return refs6.reference_outputs6(ref, inputs) if isinstance(ref, refs6.ReferenceSet6) else refs.reference_outputs(ref, inputs)
+
+
 @pytest.mark.parametrize("ref", SETS, ids=lambda r: r.name)
-def test_fmpy_simulate_fmu_reproduces_the_committed_reference_bit_for_bit(fmu3_dirs, ref):
+def test_fmpy_simulate_fmu_reproduces_the_reference_bit_for_bit(fmu3_dirs, ref):
+    """Bit for bit the models' outputs computed now (same machine); within the --check tolerance of the
+    committed file (written on another machine)."""
     opts = read_ref_opt_file(str(refs.FMUS_ROOT / ref.folder / ref.opt_file))
     res = fmpy.simulate_fmu(str(fmu3_dirs[ref.folder]), start_time=opts["StartTime"], stop_time=opts["StopTime"],
                             output_interval=opts["StepSize"], relative_tolerance=opts["RelTol"],
                             input=read_csv(str(refs.FMUS_ROOT / ref.folder / ref.in_file)),
                             start_values=ref.start())
-    want = _committed(ref)
+    want, committed = _expected(ref), _committed(ref)
+    assert want.names == committed.names
     got = np.column_stack([np.asarray(res[n], dtype=float) for n in want.names])
     assert got.shape == want.values.shape
     assert got.tobytes() == np.asarray(want.values, dtype=float).tobytes(), ref.name
+    dev = deviation(got, committed.values)
+    assert dev.within(REFERENCE_RTOL), f"{ref.name} vs committed: {dev.describe(want.names)}"
 
 
 # -- FMU state --------------------------------------------------------------------------------------------
