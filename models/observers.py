@@ -94,6 +94,7 @@ their arguments.
 """
 from __future__ import annotations
 
+import enum
 import functools
 import math
 from dataclasses import dataclass, field
@@ -765,3 +766,121 @@ def kalman_step(state, x_m, q, omega, a, a_c, h: float, cfg: KalmanConfig = Kalm
     """
     post = kalman_update(state, x_m, cfg)
     return kalman_predict(post, q, omega, _vec3("a", a) - _vec3("a_c", a_c), h, cfg)
+
+
+# --------------------------------------------------------------------------------------------
+# The observer block: one method chosen by its code, the same call in every loop and FMU
+# --------------------------------------------------------------------------------------------
+
+
+class ObserverMethod(enum.IntEnum):
+    """The observer block's method; the value is the observer FMUs' integer ``method`` parameter and
+    the label the name a configuration file uses."""
+
+    NONLINEAR = 0    # (10)-(11) with gains (20), from positions and accelerations
+    KALMAN = 1       # Kalman-filter observer (12)-(17)
+    ACC_FILTER = 2   # (10)-(11) with the acceleration filter (25), no accelerometer
+
+    @property
+    def label(self) -> str:
+        return _METHOD_LABELS[self]
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        """The layout of this method's state vector."""
+        return _METHOD_STATES[self]
+
+    @classmethod
+    def parse(cls, value) -> "ObserverMethod":
+        """The method of an integer code (0, 1, 2), a label ("nonlinear", "kalman", "acc-filter") or a member;
+        :class:`ParameterError` naming the value and the allowed ones otherwise (a bool is no code)."""
+        if isinstance(value, cls):
+            return value
+        if isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_)):
+            if int(value) in cls._value2member_map_:
+                return cls(int(value))
+        elif isinstance(value, str):
+            for member, label in _METHOD_LABELS.items():
+                if value.lower() == label:
+                    return member
+        allowed = [f"{m.value} ({m.label})" for m in cls]
+        raise ParameterError(f"observer method = {value!r} is not one of {allowed}", "observer")
+
+
+_METHOD_LABELS = {ObserverMethod.NONLINEAR: "nonlinear", ObserverMethod.KALMAN: "kalman",
+                  ObserverMethod.ACC_FILTER: "acc-filter"}
+_METHOD_STATES = {ObserverMethod.NONLINEAR: OBSERVER_STATE_NAMES, ObserverMethod.KALMAN: KALMAN_STATE_NAMES,
+                  ObserverMethod.ACC_FILTER: ACC_OBSERVER_STATE_NAMES}
+_ZERO3 = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class ObserverSetup:
+    """One observer block: the method with everything its step needs -- the gains (20)/(25), the Kalman
+    noise model, the accelerometer lever arm r_a [m, body] and gravity g [m/s^2] of a_c (9). Frozen and
+    validated; both in-process loops and both observer FMUs step through :meth:`initial_state` and
+    :meth:`step`, so adding a method touches this class only.
+
+    The planar (3-DOF) block is the 3-D one with ``w = z = phi = theta = p = q = 0``: its caller passes
+    ``q = (0, 0, psi)``, ``omega = (0, 0, r)``, ``x_m = (x, y, 0)``.
+    """
+
+    method: ObserverMethod = ObserverMethod.NONLINEAR
+    gains: ObserverGains = PAPER_GAINS
+    kalman: KalmanConfig = field(default_factory=KalmanConfig)
+    r_a: tuple = _ZERO3
+    g: float = G_DEFAULT
+
+    def __post_init__(self):
+        problems: list[str] = []
+        try:
+            object.__setattr__(self, "method", ObserverMethod.parse(self.method))
+        except ParameterError as exc:
+            problems.extend(exc.problems)
+        if not isinstance(self.gains, ObserverGains):
+            problems.append(f"gains = {self.gains!r} is not an ObserverGains")
+        if not isinstance(self.kalman, KalmanConfig):
+            problems.append(f"kalman = {self.kalman!r} is not a KalmanConfig")
+        try:
+            object.__setattr__(self, "r_a", _floats3("r_a", self.r_a))
+        except ValueError as exc:
+            problems.append(str(exc))
+        if problems:
+            raise ParameterError(problems, "observer")
+
+    @property
+    def n_state(self) -> int:
+        """The length of this method's state vector (6, 27 or 9)."""
+        return len(self.method.state_names)
+
+    def initial_state(self, v_hat0=_ZERO3, x_hat0=_ZERO3) -> np.ndarray:
+        """The state at t = 0 from v_hat0 (body, m/s) and x_hat0 (earth, m), shape (n_state,)."""
+        if self.method is ObserverMethod.KALMAN:
+            return kalman_initial_state(v_hat0, x_hat0, self.kalman)
+        if self.method is ObserverMethod.ACC_FILTER:
+            return acc_observer_initial_state(v_hat0, x_hat0)
+        return observer_initial_state(v_hat0, x_hat0)
+
+    def step(self, state, x_m, q, omega, a, h: float) -> np.ndarray:
+        """The state at t_k + h from the state at t_k and the samples at t_k held over [t_k, t_k + h]:
+        x_m (earth, m), q (Euler angles, rad), omega (body rates, rad/s), a (accelerometer, m/s^2; not used
+        by the filter (25)). a_c (9) is formed from the measured rates with omega' = 0."""
+        if self.method is ObserverMethod.ACC_FILTER:
+            return acc_observer_step(state, x_m, q, omega, h, self.gains)
+        a_c = acceleration_correction(q, omega, _ZERO3, self.r_a, self.g)
+        if self.method is ObserverMethod.KALMAN:
+            return kalman_step(state, x_m, q, omega, a, a_c, h, self.kalman)
+        return observer_step(state, x_m, q, omega, a, a_c, h, self.gains)
+
+
+@functools.lru_cache(maxsize=16)
+def cached_setup(method: int, T: float, K10: bytes, K20: bytes, K00: bytes, Q: bytes, R: bytes, P0: bytes,
+                 r_a: bytes, g: bytes) -> ObserverSetup:
+    """The validated :class:`ObserverSetup` of an observer FMU's parameters (its diagonals, the lever arm and g
+    as float64 bytes, so values that compare equal but differ, like -0.0 and 0.0, stay apart). Made once per set of values in
+    a process: the setup is frozen with read-only arrays, so FMU instances may share it; a set that fails
+    validation raises every time (exceptions are not cached)."""
+    vec = [tuple(np.frombuffer(b)) for b in (K10, K20, K00, Q, R, P0)]
+    return ObserverSetup(method, ObserverGains(K10=vec[0], K20=vec[1], T=T, K00=vec[2]),
+                         KalmanConfig(Q=vec[3], R=vec[4], P0=vec[5]), tuple(np.frombuffer(r_a).tolist()),
+                         float(np.frombuffer(g)[0]))

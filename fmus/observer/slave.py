@@ -11,13 +11,13 @@ first advances the estimate over [t, t + h] with the samples stored at t held (e
 solution, see ``models.observers``), so the output at t_k uses the samples up to t_{k-1}.
 The stored samples are declared state (``y_held[1..7]``) and survive FMU state save/restore.
 """
-import functools
 from operator import attrgetter
 
 import numpy as np
 
 from auvcosim.fmus.interface import (Causality, InterfaceSlave, LazyArray, Var, Variability, VarType, array_vars,
                                      real_params)
+import auvcosim.fmus.blocks as blocks
 from auvcosim.models import observers as ob
 
 _P, _I, _O = Causality.parameter, Causality.input, Causality.output
@@ -27,8 +27,6 @@ _GET_INPUTS = attrgetter(*INPUT_NAMES)
 INPUT_UNITS = ("m", "m", "rad", "rad/s", "m/s2", "m/s2", "m/s2")
 N_STATE = len(ob.KALMAN_STATE_NAMES)   # the largest of the three layouts
 _K = ob.KalmanConfig()
-_N_USED = (len(ob.OBSERVER_STATE_NAMES), N_STATE, len(ob.ACC_OBSERVER_STATE_NAMES))   # state elements used, by method
-_ZERO3 = (0.0, 0.0, 0.0)
 
 INTERFACE = (
     Var("method", _P, _FIXED, VarType.Integer, 0, min=0, max=2,
@@ -87,7 +85,7 @@ class AuvObserver(InterfaceSlave):
     # the tuple read; the declared arrays are made from them when read (the FMU state, a get of xi[i])
     xi = LazyArray(_padded)
     y_held = LazyArray(lambda inputs: np.array(inputs, dtype=float))
-    _gains = None   # the gains (_setup), None until set up
+    _setup_ = None   # the observer's ob.ObserverSetup (_setup), None until set up
 
     def _publish(self, used):
         """Keep the state (its first ``len(used)`` elements) and set the outputs u_hat, v_hat, x_hat, y_hat
@@ -96,43 +94,30 @@ class AuvObserver(InterfaceSlave):
         self.u_hat, self.v_hat, _, self.x_hat, self.y_hat = used.tolist()[:5]
 
     def _setup(self):
-        self._gains, self._kalman = _configs(self.T, *(np.asarray(getattr(self, n), dtype=float).tobytes()
-                                                      for n in ("K10", "K20", "K00", "Q", "R", "P0")))
+        self._setup_ = blocks.observer_setup(self)
 
     def _sample_inputs(self):
         self._y_held_src, self._y_held_arr = _GET_INPUTS(self), None
 
     def initialize(self):
         self._setup()
-        v0, x0 = (self.u_hat0, self.v_hat0, 0.0), (self.x_hat0, self.y_hat0, 0.0)
-        if self.method == 1:
-            st = ob.kalman_initial_state(v0, x0, self._kalman)
-        elif self.method == 2:
-            st = ob.acc_observer_initial_state(v0, x0)
-        else:
-            st = ob.observer_initial_state(v0, x0)
-        self._publish(st)
+        self._publish(self._setup_.initial_state((self.u_hat0, self.v_hat0, 0.0), (self.x_hat0, self.y_hat0, 0.0)))
         self._sample_inputs()
 
     def step(self, current_time, step_size):
-        if self._gains is None:   # restored from an FMU state into a fresh instance
+        setup = self._setup_
+        if setup is None:         # restored from an FMU state into a fresh instance
             self._setup()
+            setup = self._setup_
         held = self._y_held_src
         if held is None:          # (restored: from the declared array)
             held = self.y_held.tolist()
         x_m, y_m, psi, r, ax, ay, az = held
-        method = self.method
-        n = _N_USED[method]
+        n = setup.n_state
         st = self._xi_src
         if st is None or len(st) != n:
             st = self.xi[:n]
-        q, omega, pos = (0.0, 0.0, psi), (0.0, 0.0, r), (x_m, y_m, 0.0)
-        if method == 2:
-            new = ob.acc_observer_step(st, pos, q, omega, step_size, self._gains)
-        else:
-            a_c = ob.acceleration_correction(q, omega, _ZERO3, (self.r_a_x, self.r_a_y, self.r_a_z), self.g)
-            args = (st, pos, q, omega, (ax, ay, az), a_c, step_size)
-            new = ob.kalman_step(*args, self._kalman) if method == 1 else ob.observer_step(*args, self._gains)
+        new = setup.step(st, (x_m, y_m, 0.0), (0.0, 0.0, psi), (0.0, 0.0, r), (ax, ay, az), step_size)
         self._xi_src, self._xi_arr = new, None                    # (_publish, _sample_inputs inlined)
         self.u_hat, self.v_hat, _, self.x_hat, self.y_hat = new.tolist()[:5]
         self._y_held_src, self._y_held_arr = _GET_INPUTS(self), None
@@ -142,15 +127,5 @@ class AuvObserver(InterfaceSlave):
         super()._set_fmu_state(state)
         # The parameters come back with the state and may differ from those this instance was initialised
         # with: drop the configuration derived from them, step() rebuilds it.
-        vars(self).pop("_gains", None)
+        vars(self).pop("_setup_", None)
 
-
-@functools.lru_cache(maxsize=16)
-def _configs(T, K10, K20, K00, Q, R, P0) -> tuple[ob.ObserverGains, ob.KalmanConfig]:
-    """The validated gains and Kalman configuration of these parameters (the vectors as float64 bytes, so
-    values that compare equal but differ, like -0.0 and 0.0, stay apart). Made once per set of values in
-    a process: both are frozen with read-only arrays, so instances may share them; a set that fails
-    validation raises every time (exceptions are not cached)."""
-    vec = [tuple(np.frombuffer(b)) for b in (K10, K20, K00, Q, R, P0)]
-    return (ob.ObserverGains(K10=vec[0], K20=vec[1], T=T, K00=vec[2]),
-            ob.KalmanConfig(Q=vec[3], R=vec[4], P0=vec[5]))

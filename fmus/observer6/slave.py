@@ -13,6 +13,7 @@ import numpy as np
 
 from auvcosim.fmus.interface import (Causality, InterfaceSlave, Var, Variability, VarType, array_vars, attrsetter,
                                      real_params)
+import auvcosim.fmus.blocks as blocks
 from auvcosim.models import observers as ob
 
 _P, _I, _O = Causality.parameter, Causality.input, Causality.output
@@ -72,55 +73,38 @@ class AuvObserver6(InterfaceSlave):
     INTERFACE = INTERFACE
     MODEL_NAME = "AuvObserver6"
 
-    _gains = None   # the gains (_setup), None until set up
+    _setup_ = None   # the observer's ob.ObserverSetup (_setup), None until set up
 
     def _setup(self):
-        self._gains = ob.ObserverGains(K10=tuple(self.K10), K20=tuple(self.K20), T=self.T, K00=tuple(self.K00))
-        self._kalman = ob.KalmanConfig(Q=tuple(self.Q), R=tuple(self.R), P0=tuple(self.P0))
-
-    def _n_state(self) -> int:
-        return (len(ob.OBSERVER_STATE_NAMES), N_STATE, len(ob.ACC_OBSERVER_STATE_NAMES))[self.method]
+        self._setup_ = blocks.observer_setup(self)
 
     def _sample_inputs(self):
         self.y_held = np.array(_GET_INPUTS(self))
 
-    def initialize(self):
-        self._setup()
-        v0, x0 = (self.u_hat0, self.v_hat0, self.w_hat0), (self.x_hat0, self.y_hat0, self.z_hat0)
-        if self.method == 1:
-            st = ob.kalman_initial_state(v0, x0, self._kalman)
-        elif self.method == 2:
-            st = ob.acc_observer_initial_state(v0, x0)
-        else:
-            st = ob.observer_initial_state(v0, x0)
+    def _publish(self, st):
         xi = np.zeros(N_STATE)
         xi[:st.size] = st
         self.xi = xi
         _SET_ESTIMATE(self, xi[:6].tolist())
+
+    def initialize(self):
+        self._setup()
+        v0, x0 = (self.u_hat0, self.v_hat0, self.w_hat0), (self.x_hat0, self.y_hat0, self.z_hat0)
+        self._publish(self._setup_.initial_state(v0, x0))
         self._sample_inputs()
 
     def step(self, current_time, step_size):
-        if self._gains is None:   # restored from an FMU state into a fresh instance
+        if self._setup_ is None:   # restored from an FMU state into a fresh instance
             self._setup()
+        setup = self._setup_
         x, y, z, phi, theta, psi, p, q, r, ax, ay, az = self.y_held.tolist()
-        n = self._n_state()
-        st = self.xi[:n]
-        att, omega, pos = (phi, theta, psi), (p, q, r), (x, y, z)
-        if self.method == 2:
-            new = ob.acc_observer_step(st, pos, att, omega, step_size, self._gains)
-        else:
-            a_c = ob.acceleration_correction(att, omega, (0.0, 0.0, 0.0), (self.r_a_x, self.r_a_y, self.r_a_z), self.g)
-            args = (st, pos, att, omega, (ax, ay, az), a_c, step_size)
-            new = ob.kalman_step(*args, self._kalman) if self.method == 1 else ob.observer_step(*args, self._gains)
-        xi = np.zeros(N_STATE)
-        xi[:n] = new
-        self.xi = xi
-        _SET_ESTIMATE(self, xi[:6].tolist())
+        self._publish(setup.step(self.xi[:setup.n_state], (x, y, z), (phi, theta, psi), (p, q, r), (ax, ay, az),
+                                 step_size))
         self._sample_inputs()
         return True
 
     def _set_fmu_state(self, state):
         super()._set_fmu_state(state)
-        vars(self).pop("_gains", None)   # parameters come back with the state: step() rebuilds the configuration
+        vars(self).pop("_setup_", None)   # parameters come back with the state: step() rebuilds the configuration
 
 

@@ -210,31 +210,17 @@ def run_closed_loop(cfg: MissionConfig = MissionConfig()) -> MissionResult:
         from dataclasses import replace as _replace
 
         ctrl = _replace(ctrl, theta_bar=tuple(theta))
-    obs_kind = cfg.observer
+    observer = ob.ObserverSetup(cfg.observer.method, cfg.observer_gains, cfg.kalman, cfg.sensors.r_a, cfg.sensors.g)
     # The observer starts at the true initial velocity and position: with K10 = 0.001 I an initial
     # velocity error decays with a 1000 s time constant (poles -0.001, -0.999 1/s).
-    v_hat0, x_hat0 = (x[3], x[4], 0.0), (x[0], x[1], 0.0)
-    if obs_kind is ObserverKind.KALMAN:
-        obs = ob.kalman_initial_state(v_hat0, x_hat0, cfg.kalman)
-    elif obs_kind is ObserverKind.ACC_FILTER:
-        obs = ob.acc_observer_initial_state(v_hat0, x_hat0)
-    else:
-        obs = ob.observer_initial_state(v_hat0, x_hat0)
-    r_a, g = cfg.sensors.r_a, cfg.sensors.g
+    obs = observer.initial_state((x[3], x[4], 0.0), (x[0], x[1], 0.0))
     rec = np.empty((n + 1, len(SIGNALS)))
     for k in range(n + 1):
         t = k * h
         sens, meas = sn.sensor_step_with(sens, sn.truth_vector(x, acc), t, cfg.sensors, rng)
         # observer: the estimate at t_k (from samples up to t_k-1), then the step with the sample at t_k
         u_c, v_c = (obs[0], obs[1]) if cfg.use_observer else (meas[3], meas[4])
-        q, omega, pos = (0.0, 0.0, meas[2]), (0.0, 0.0, meas[5]), (meas[0], meas[1], 0.0)
-        if obs_kind is ObserverKind.ACC_FILTER:
-            obs_next = ob.acc_observer_step(obs, pos, q, omega, h, cfg.observer_gains)
-        else:
-            a_c = ob.acceleration_correction(q, omega, (0.0, 0.0, 0.0), r_a, g)
-            args = (obs, pos, q, omega, meas[6:9], a_c, h)
-            obs_next = (ob.kalman_step(*args, cfg.kalman) if obs_kind is ObserverKind.KALMAN
-                        else ob.observer_step(*args, cfg.observer_gains))
+        obs_next = observer.step(obs, (meas[0], meas[1], 0.0), (0.0, 0.0, meas[2]), (0.0, 0.0, meas[5]), meas[6:9], h)
         if guid is None:
             guid = gd.initial_guidance_state(gp, x[2], x[3], x[4], meas[0], meas[1])
         guid, des = gd.guidance_step(guid, meas[0], meas[1], h, gp)

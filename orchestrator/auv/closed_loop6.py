@@ -205,15 +205,9 @@ def run_closed_loop6(cfg: Mission6Config = Mission6Config()) -> Mission6Result:
     ctrl = cfg.controller
     if ctrl.modification is not ctl.Modification.NONE and ctrl.array("theta_bar") is None:
         ctrl = replace(ctrl, theta_bar=tuple(theta))
-    kind = cfg.observer
-    v_hat0, x_hat0 = (x[6], x[7], x[8]), (x[0], x[1], x[2])
-    if kind is ObserverKind.KALMAN:
-        obs = ob.kalman_initial_state(v_hat0, x_hat0, cfg.kalman)
-    elif kind is ObserverKind.ACC_FILTER:
-        obs = ob.acc_observer_initial_state(v_hat0, x_hat0)
-    else:
-        obs = ob.observer_initial_state(v_hat0, x_hat0)
-    r_a, g = cfg.sensors.planar.r_a, cfg.sensors.planar.g
+    sp = cfg.sensors.planar
+    observer = ob.ObserverSetup(cfg.observer.method, cfg.observer_gains, cfg.kalman, sp.r_a, sp.g)
+    obs = observer.initial_state((x[6], x[7], x[8]), (x[0], x[1], x[2]))
     names = signal_names(S)
     rec = np.empty((n + 1, len(names)))
     nt = len(s6.TRUTH6_NAMES)
@@ -231,14 +225,7 @@ def run_closed_loop6(cfg: Mission6Config = Mission6Config()) -> Mission6Result:
             vel = (obs[0], obs[1], obs[2])
         else:
             vel = (m[3], m[4], m[12])
-        q, omega, pos = (m[10], m[11], m[2]), (m[13], m[14], m[5]), (m[0], m[1], m[9])
-        if kind is ObserverKind.ACC_FILTER:
-            obs_next = ob.acc_observer_step(obs, pos, q, omega, h, cfg.observer_gains)
-        else:
-            a_c = ob.acceleration_correction(q, omega, (0.0, 0.0, 0.0), r_a, g)
-            args = (obs, pos, q, omega, m[6:9], a_c, h)
-            obs_next = (ob.kalman_step(*args, cfg.kalman) if kind is ObserverKind.KALMAN
-                        else ob.observer_step(*args, cfg.observer_gains))
+        obs_next = observer.step(obs, (m[0], m[1], m[9]), (m[10], m[11], m[2]), (m[13], m[14], m[5]), m[6:9], h)
         if guid is None:
             guid = g6.initial_guidance6_state(gp, x[5], x[6], x[7], m[0], m[1], x[2], x[4])
         guid, hout, des = g6.guidance6_step(guid, m[0], m[1], h, gp)

@@ -547,3 +547,45 @@ def test_closed_form_declines_nearly_equal_eigenvalues_at_large_gains():
     """K20^2 ~ 4 K10 with a large K20 h: k2^2 - 4 k1 cancels (found by review: 4.6e-10 off)."""
     gains = ob.ObserverGains(K10=79126562.91732201, K20=17790.622576775604, K00=1e-3)
     assert ob._planar_forcing_closed(gains, 0.5113394891265689, -0.035058025433329) is None
+
+
+# -- the observer block: one dispatch on the method code -------------------------------------------------
+
+@pytest.mark.parametrize("bad", [3, -1, True, 1.0, "lms", None])
+def test_observer_method_refuses_an_unknown_code_naming_the_allowed_ones(bad):
+    with pytest.raises(ParameterError, match=r"observer method = .* is not one of \['0 \(nonlinear\)'"):
+        ob.ObserverMethod.parse(bad)
+    with pytest.raises(ParameterError):
+        ob.ObserverSetup(method=bad)
+
+
+@pytest.mark.parametrize("code", [0, 1, 2])
+def test_observer_method_parses_its_code_and_label(code):
+    m = ob.ObserverMethod.parse(code)
+    assert ob.ObserverMethod.parse(m.label) is m and int(m) == code
+    assert ob.ObserverSetup(method=code).n_state == len(m.state_names) == (6, 27, 9)[code]
+
+
+@pytest.mark.parametrize("code", [0, 1, 2])
+def test_observer_setup_step_is_the_methods_own_step_bit_for_bit(code):
+    gains, kalman, r_a, g = ob.ObserverGains(K10=0.01, K20=0.8), ob.KalmanConfig(R=0.5), (0.3, -0.1, 0.2), 9.8
+    setup = ob.ObserverSetup(code, gains, kalman, r_a, g)
+    v0, x0 = (1.0, 0.1, -0.05), (2.0, -1.0, 3.0)
+    st = setup.initial_state(v0, x0)
+    x_m, q, omega, a, h = (2.4, -0.8, 3.1), (0.05, -0.02, 0.7), (0.01, 0.02, -0.1), (0.2, -0.1, -9.7), 0.5
+    new = setup.step(st, x_m, q, omega, a, h)
+    a_c = ob.acceleration_correction(q, omega, (0.0, 0.0, 0.0), r_a, g)
+    want = (ob.observer_step(ob.observer_initial_state(v0, x0), x_m, q, omega, a, a_c, h, gains),
+            ob.kalman_step(ob.kalman_initial_state(v0, x0, kalman), x_m, q, omega, a, a_c, h, kalman),
+            ob.acc_observer_step(ob.acc_observer_initial_state(v0, x0), x_m, q, omega, h, gains))[code]
+    assert new.tobytes() == want.tobytes()
+
+
+def test_cached_setup_is_shared_and_keeps_signed_zeros_apart():
+    d3, d6 = np.ones(3).tobytes(), np.ones(6).tobytes()
+    g = np.array(9.81).tobytes()
+    args = (0, 10.0, d3, d3, d3, d6, d3, d6, np.zeros(3).tobytes(), g)
+    assert ob.cached_setup(*args) is ob.cached_setup(*args)
+    assert ob.cached_setup(*args).r_a == (0.0, 0.0, 0.0) and ob.cached_setup(*args).g == 9.81
+    neg = (0, 10.0, d3, d3, d3, d6, d3, d6, np.array([-0.0, 0.0, 0.0]).tobytes(), g)
+    assert ob.cached_setup(*neg) is not ob.cached_setup(*args)
