@@ -20,6 +20,13 @@ One call of :func:`run_benchmarks` measures, each figure the median of ``repeats
 ``master_over_libcosim``   our master in Jacobi mode / libcosim, both from the same exported SSP file
                            to the same recorded variables (load + run, alternately timed).
 ``sweep_efficiency``       speed-up of a ``sweep_runs``-run seed sweep from 1 to 2 local workers, / 2.
+``cli_startup_s``          wall time of ``auv-cosim --help`` in a fresh interpreter (what every command pays
+                           before it does anything).
+``worker_startup_s``       wall time of a fresh interpreter importing what a pool or Dask worker imports
+                           before its first run (the sweep's task module); ``worker_first_run_s`` the first
+                           run in such a process less a later one (loading the FMUs' code, the observer's
+                           first exact discretisation). Both start-ups are what keeps ``sweep_efficiency``
+                           below 1.
 ``scaling`` (``--scaling``) how cost grows: 400, 4 000 and 40 000 s missions, each in a fresh process
                            (time per step, peak resident memory against what is recorded), and a
                            1 000-run sweep on a local Dask cluster of 2 workers (runs/s, efficiency
@@ -63,6 +70,7 @@ TARGETS = {
     "reproduce_seconds": ("<=", 15.0),
     "master_over_libcosim": ("<=", 0.3),
     "sweep_efficiency": (">=", 0.9),
+    "cli_startup_s": ("<=", 0.3),
     "realtime_factor_6dof": (">=", 1000.0),      # issue 12's goal for the 6-DOF mission
 }
 
@@ -375,6 +383,50 @@ def bench_sweep(fmu_dir, runs: int, duration: float, repeats: int) -> dict:
             "sweep_runs": runs, "sweep_mission_s": duration}
 
 
+#: what a pool or Dask worker imports before its first task: the module of the sweep's task function
+WORKER_TASK_MODULE = "auvcosim.orchestrator.auv.sweep"
+_FIRST_RUN = """
+import sys, time
+from auvcosim.orchestrator.auv.auv_system import run_cosim
+from auvcosim.orchestrator.auv.closed_loop import MissionConfig
+from auvcosim.orchestrator.cosim.master import reuse_extractions
+fmus = {k: v for k, v in (a.split("=", 1) for a in sys.argv[1:])}
+times = []
+with reuse_extractions():
+    for _ in range(2):
+        t = time.perf_counter()
+        run_cosim(MissionConfig(duration=%r), fmus)
+        times.append(time.perf_counter() - t)
+print(times[0] - times[1])
+"""
+
+
+def _fresh(argv) -> float:
+    """Wall time of ``python argv`` in a fresh interpreter (the process start included)."""
+    import subprocess
+
+    t = time.perf_counter()
+    proc = subprocess.run([sys.executable, *argv], capture_output=True, text=True, check=False)
+    wall = time.perf_counter() - t
+    if proc.returncode != 0:
+        raise RuntimeError(f"python {' '.join(argv)} failed: {proc.stderr.strip()[-500:]}")
+    return wall
+
+
+def bench_startup(fmus, repeats: int, duration: float = 20.0) -> dict:
+    """cli_startup_s, worker_startup_s, worker_first_run_s: medians over ``repeats`` fresh processes."""
+    import subprocess
+
+    cli = [_fresh(["-m", "auvcosim.orchestrator.cli", "--help"]) for _ in range(repeats)]
+    worker = [_fresh(["-c", f"import {WORKER_TASK_MODULE}"]) for _ in range(repeats)]
+    first = []
+    for _ in range(repeats):
+        proc = subprocess.run([sys.executable, "-c", _FIRST_RUN % duration, *(f"{k}={v}" for k, v in fmus.items())],
+                              capture_output=True, text=True, check=True)
+        first.append(float(proc.stdout.split()[-1]))
+    return {"cli_startup_s": _median(cli), "worker_startup_s": _median(worker), "worker_first_run_s": _median(first)}
+
+
 # -- how cost grows ------------------------------------------------------------------------------
 
 def mission_cost(duration: float, fmu_dir=None) -> dict:
@@ -564,6 +616,7 @@ def _run_benchmarks(fmus, fmu_dir, cfg, repeats, sweep_runs, sweep_duration, swe
     duration = cfg.duration
     out = {"repeats": repeats, "mission_s": duration, "targets": {k: list(v) for k, v in TARGETS.items()},
            "machine": machine(), "notes": ["each FMU extracted once per content, shared by all processes (the master's default)"]}
+    out.update(bench_startup(fmus, repeats))
     out.update(bench_cosim(cfg, fmus, repeats))
     out.update(bench_cosim6(duration, fmus, repeats))
     out.update(bench_step_breakdown(cfg, fmus, repeats))
@@ -633,6 +686,9 @@ def format_table(res: dict) -> str:
                      f"in-process {res['inprocess_6dof_s']:.3f} s")
     if res.get("master_jacobi_s") is not None:
         lines.append(f"SSP, Jacobi: our master {res['master_jacobi_s']:.3f} s, libcosim {res['libcosim_s']:.3f} s")
+    if res.get("worker_startup_s") is not None:
+        lines.append(f"a fresh sweep worker: imports {res['worker_startup_s']:.3f} s, its first run "
+                     f"+{res['worker_first_run_s']:.3f} s over a later one")
     if res.get("sweep_1_worker_s") is not None:
         lines.append(f"sweep of {res['sweep_runs']} x {res['sweep_mission_s']:g} s: 1 worker "
                      f"{res['sweep_1_worker_s']:.2f} s, 2 workers {res['sweep_2_workers_s']:.2f} s")

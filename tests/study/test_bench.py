@@ -116,6 +116,9 @@ def test_benchmarks_smoke(built_fmus):
         assert key in TARGETS
         assert isinstance(res[key], float) and math.isfinite(res[key]) and res[key] > 0, key
     assert res["cosim_over_inprocess_6dof"] > 0 and math.isfinite(res["cosim_over_inprocess_6dof"])
+    # the start-ups a command and a sweep worker pay (fresh interpreters); the first run loads the FMUs' code
+    assert "cli_startup_s" in TARGETS
+    assert all(0 < res[k] < 60 for k in ("cli_startup_s", "worker_startup_s", "worker_first_run_s"))
     # the items above the floor add up to the figure that has the target, one wrapper per FMU
     items = res["above_floor_items_s"]
     assert set(items) == {f"wrapper_{n}" for n in res["step_breakdown"]["fmus"]} | {"get_set", "master"}
@@ -136,7 +139,7 @@ def test_benchmarks_smoke(built_fmus):
     assert res["cosim_over_inprocess_floor"] > 1.0
     text = format_table(res)
     for word in ("cosim_over_inprocess", "realtime_factor", "master", "plant", "CPUs", "wrapper_guidance",
-                 "setup_per_fmu_s", "--scaling"):
+                 "setup_per_fmu_s", "--scaling", "cli_startup_s", "a fresh sweep worker"):
         assert word in text
     import json
 
