@@ -260,18 +260,20 @@ def _cmd_run(args) -> int:
     sc = _load(args)
     if args.algorithm:
         sc = replace(sc, algorithm=Algorithm.parse(args.algorithm))
+    sc, placement = _engine(args, sc)
     progress, close = _progress(f"{sc.name} ({sc.algorithm.value})")
     extra = {"realtime_factor": args.realtime} if args.realtime else {}
     try:
         with stop_on_signals():   # SIGINT / SIGTERM: the run stops at its next step and keeps its rows
             out = run_scenario(sc, args.out, args.fmu_dir, progress=progress, step_timeout=args.step_timeout,
-                               fmi=args.fmi, **extra)
+                               fmi=args.fmi, ecos=placement, **extra)
     finally:
         close()
     res = out.result
     steps = f"{len(res.time) - 1} steps" if len(res.time) else "no step"
+    engine = "" if placement is None else ", ecos: " + ", ".join(f"{b} {w}" for b, w in res.placement.items())
     print(f"scenario {sc.name!r}: {res.status}, {steps} of {sc.mission.step:g} s "
-          f"({sc.algorithm.value}) in {res.wall_time:.2f} s wall")
+          f"({sc.algorithm.value}{engine}) in {res.wall_time:.2f} s wall")
     if res.realtime is not None:
         rt = res.realtime
         print(f"real time x{rt.factor:g}: {rt.deadline_misses} deadline misses (max lateness {rt.max_lateness * 1e3:.2f} ms), "
@@ -286,6 +288,70 @@ def _cmd_run(args) -> int:
     if res.status != "ok":
         print(f"auv-cosim: run stopped: {res.error}", file=sys.stderr)
         return 1
+    return 0
+
+
+def _engine(args, sc):
+    """``--engine ecos`` (Jacobi only), ``--isolate``, ``--remote``: the scenario and the Placement (None:
+    our master)."""
+    from dataclasses import replace
+
+    from auvcosim.orchestrator.cosim.proxyfmu import Placement
+
+    if args.engine != "ecos":
+        if args.isolate or args.remote:
+            raise ConfigurationError("--isolate and --remote need --engine ecos", "run options")
+        return sc, None
+    if args.algorithm == "gauss-seidel":
+        raise ConfigurationError("--engine ecos runs Jacobi only (every block steps on the previous step's "
+                                 "outputs); drop --algorithm gauss-seidel", "run options")
+    if args.fmi != 2:
+        raise ConfigurationError("--engine ecos runs the FMI 2.0 builds (proxyfmu has no FMI 3.0)", "run options")
+    return replace(sc, algorithm=Algorithm.JACOBI), Placement.parse(args.isolate, args.remote)
+
+
+def _cmd_serve(args) -> int:
+    """``serve``: proxyfmu's booter on this machine, for ``run --engine ecos --remote BLOCK=HOST:PORT``."""
+    import shutil
+    import time
+
+    from auvcosim.orchestrator.cosim.interrupt import STOP
+    from auvcosim.orchestrator.cosim.proxyfmu import Booter, exposure
+
+    print(f"auv-cosim serve: {exposure(args.port)}", file=sys.stderr)
+    if not args.allow_remote:
+        print("auv-cosim serve: refusing to start without --allow-remote (limit the port to the simulator's "
+              "address with a firewall rule first: docs/hil.md)", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    out = OutputDir(args.out) if args.out else None     # checked and locked before the booter starts
+    with tempfile.TemporaryDirectory(prefix="auvcosim-serve-") as work, stop_on_signals():
+        if out is not None:
+            out.__enter__()
+        try:
+            booter = Booter(args.port, work).start()
+            print(f"serving proxyfmu's booter on 0.0.0.0:{args.port} (pid {booter.proc.pid}); blocks get ports "
+                  f"in 7000-9999; stop with Ctrl-C" + (f" (or after {args.duration:g} s)" if args.duration else ""),
+                  flush=True)
+            end = time.monotonic() + args.duration if args.duration else None
+            try:
+                while booter.alive() and STOP.signal is None and (end is None or time.monotonic() < end):
+                    time.sleep(0.1)
+            finally:
+                died, stopped_by = booter.proc.poll(), STOP.signal
+                booter.stop()
+            if out is not None:
+                staging = out.staging_folder()
+                for f in Path(work).rglob("*.txt"):
+                    shutil.copy2(f, staging / f.name)
+                shutil.copy2(Path(work) / "booter.log", staging / "booter.log")
+                out.commit()
+        finally:
+            if out is not None:
+                out.__exit__(None, None, None)
+    if died is not None:
+        print(f"auv-cosim serve: the booter exited by itself with status {died}", file=sys.stderr)
+        return EXIT_FAILED
+    print(f"stopped{' (' + stopped_by + ')' if stopped_by else ''}; no proxyfmu process left")
     return 0
 
 
@@ -451,11 +517,31 @@ def build_parser() -> argparse.ArgumentParser:
                                 "longer than S seconds (a hung FMU); partial results are kept")
             s.add_argument("--realtime", nargs="?", type=float, const=1.0, metavar="FACTOR",
                            help="pace steps to the wall clock (FACTOR x real time, default 1) and report deadline "
-                                "misses and step-time jitter")
+                                "misses and step-time jitter (also in indices.json)")
+            s.add_argument("--engine", choices=["auv-cosim", "ecos"], default="auv-cosim",
+                           help="auv-cosim: our master (default); ecos: the scenario's SSP in ecos (Jacobi), "
+                                "results equal to --algorithm jacobi (docs/hil.md)")
+            s.add_argument("--isolate", action="store_true",
+                           help="with --engine ecos: every block in its own proxyfmu process")
+            s.add_argument("--remote", action="append", default=[], metavar="BLOCK=HOST:PORT",
+                           help="with --engine ecos: run BLOCK on the booter at HOST:PORT (auv-cosim serve there); "
+                                "repeatable")
         s.add_argument("--fmu-dir", metavar="DIR", help="where the FMUs are built (default as for build-fmus)")
         s.add_argument("--fmi", type=int, choices=(2, 3), default=2,
                        help="run the FMI 2.0 (default) or the FMI 3.0 builds of the FMUs")
         s.set_defaults(func=func)
+
+    sv = sub.add_parser("serve", help="run proxyfmu's booter here, for run --engine ecos --remote on another machine",
+                        description="Start proxyfmu's booter (proxyfmu boot --port PORT) with the environment "
+                                    "pythonfmu FMUs need. It listens on every interface with no authentication: "
+                                    "anyone who reaches the port can run code on this machine; it refuses to start "
+                                    "without --allow-remote. Limit the port with a firewall rule (docs/hil.md).")
+    sv.add_argument("--port", type=int, required=True, help="the booter's TCP port (1..32767)")
+    sv.add_argument("--allow-remote", action="store_true",
+                    help="start although the port is open to anyone who can reach it (see the firewall rule)")
+    sv.add_argument("--duration", type=float, metavar="S", help="stop by itself after S seconds")
+    sv.add_argument("--out", metavar="DIR", help="keep the booter's and its blocks' logs in DIR at exit")
+    sv.set_defaults(func=_cmd_serve)
 
     r = sub.add_parser("reproduce", help="reproduce the paper's Tables 1-2 and figures through the FMUs",
                        description="Run the paper's four controller cases with and without noise for both parameter "

@@ -8,6 +8,7 @@ from auvcosim.orchestrator.auv.plots import plot_mission
 from auvcosim.orchestrator.cosim.errors import ConfigurationError, OutputError
 from auvcosim.orchestrator.cosim.master import CosimResult, CoSimulation, Experiment, System, read_interface
 from auvcosim.orchestrator.cosim.output import OutputDir
+from auvcosim.orchestrator.cosim.proxyfmu import Placement, run_ecos
 from auvcosim.orchestrator.cosim.watchdog import run_watched
 
 from .auv_system import SIGNAL_MAP, auv_system, ensure_fmus, signals_and_indices
@@ -92,10 +93,19 @@ def scenario_experiment(sc: Scenario, system: System | None = None, **extra) -> 
                       record=record, bounds=dict(sc.bounds), logging_on=True, **extra)
 
 
-def _simulate(system, exp, progress, step_timeout):
+def _simulate(system, exp, progress, step_timeout, ecos: Placement | None = None, name: str = "run"):
+    if ecos is not None:
+        return run_ecos(system, exp, ecos, parameter_set=name, step_timeout=step_timeout, progress=progress)
     if step_timeout is not None:
         return run_watched(system, exp, step_timeout, progress=progress)
     return CoSimulation(system).run(exp, progress=progress)
+
+
+def realtime_record(rt) -> dict:
+    """The real-time figures of a paced run as indices.json holds them (seconds, counts)."""
+    return {"factor": rt.factor, "deadline_misses": rt.deadline_misses, "max_lateness_s": rt.max_lateness,
+            "step_time_mean_s": rt.step_time_mean, "step_time_std_s": rt.step_time_std,
+            "step_time_max_s": rt.step_time_max}
 
 
 def csv_bytes_estimate(exp: Experiment) -> int:
@@ -105,12 +115,15 @@ def csv_bytes_estimate(exp: Experiment) -> int:
 
 
 def run_scenario(sc: Scenario, out_dir=None, fmu_dir=None, progress=None, plots: bool = True,
-                 step_timeout: float | None = None, fmi: int = 2, **experiment) -> RunOutput:
+                 step_timeout: float | None = None, fmi: int = 2, ecos: Placement | None = None,
+                 **experiment) -> RunOutput:
     """Run ``sc``; when ``out_dir`` is given write results.csv, indices.json and the plots there.
 
     With ``step_timeout`` (s) the FMUs run in a watched child process that is killed when one FMI
     call takes longer (status 'timeout'). Results recorded before a failure are written too; the
-    caller inspects ``result.status``.
+    caller inspects ``result.status``. With ``ecos`` (a :class:`Placement`) the scenario's SSP runs in
+    ecos, each block in-process, in its own process or on a booter (:mod:`..cosim.proxyfmu`); the step
+    timeout then bounds one communication step.
 
     ``out_dir`` is checked before anything runs (see :mod:`..cosim.output`): a file there, a folder
     that cannot be created or written, or too little free space for the estimated results is a
@@ -121,12 +134,12 @@ def run_scenario(sc: Scenario, out_dir=None, fmu_dir=None, progress=None, plots:
     """
     if out_dir is None:
         system = scenario_system(sc, ensure_fmus(fmu_dir, fmi=fmi))
-        res = _simulate(system, scenario_experiment(sc, system, **experiment), progress, step_timeout)
+        res = _simulate(system, scenario_experiment(sc, system, **experiment), progress, step_timeout, ecos, sc.name)
         return RunOutput(res, signals_and_indices(res)[1], [])
     with OutputDir(out_dir, need_bytes=csv_bytes_estimate(scenario_experiment(sc, **experiment))) as out:
         system = scenario_system(sc, ensure_fmus(fmu_dir, fmi=fmi))
         exp = scenario_experiment(sc, system, **experiment)
-        res = _simulate(system, exp, progress, step_timeout)
+        res = _simulate(system, exp, progress, step_timeout, ecos, sc.name)
         sig, indices = signals_and_indices(res)
         out.write("results.csv", res.write_csv)
         meta = {"scenario": sc.name, "status": res.status, "algorithm": exp.algorithm.value,
@@ -135,6 +148,10 @@ def run_scenario(sc: Scenario, out_dir=None, fmu_dir=None, progress=None, plots:
                 "error": str(res.error) if res.error else None}
         if res.stopped_by:
             meta["stopped_by"] = res.stopped_by
+        if ecos is not None:
+            meta["engine"], meta["placement"] = "ecos", getattr(res, "placement", {})
+        if res.realtime is not None:
+            meta["realtime"] = realtime_record(res.realtime)
         out.write("indices.json", lambda p: p.write_text(json.dumps(meta, indent=2)))
         if plots and len(res.time) > 1 and all(n in sig for n in INDEX_SIGNALS + ("x", "y")):
             try:

@@ -1,0 +1,696 @@
+"""Blocks in their own processes or on other machines: an SSP run in ecos through its ``proxyfmu``.
+
+ecos (``ecospy``) runs an SSP archive as an independent Jacobi master; a component whose ``source`` is
+``proxyfmu://localhost?file=PATH`` runs in its own ``proxyfmu`` process on this machine (a Unix socket),
+one whose source is ``proxyfmu://HOST:PORT?file=PATH`` is sent over TCP to the booter at HOST:PORT
+(``proxyfmu boot --port PORT``), which starts a ``proxyfmu`` process for it there and hands back that
+process's own port (the booter picks a free one in :data:`INSTANCE_PORTS`).
+
+* :class:`Placement` -- where each block runs (in-process, isolated, remote), parsed from the command
+  line's ``--isolate`` and ``--remote BLOCK=HOST:PORT``.
+* :func:`proxyfmu_program` -- the ``proxyfmu`` binary of the ecospy wheel has no execute bit: it is
+  copied once into a per-user cache with the bit set (named by its content's SHA-256).
+* :func:`proxy_environment` -- the environment a ``proxyfmu`` process needs for pythonfmu FMUs (a C++
+  host: libpython preloaded, this Python's home and site-packages, see :func:`.hosts.c_host_env`) and
+  the cached program first on PATH, where ecos looks for it.
+* :func:`run_ecos` -- the run: the system exported as an SSP (:func:`.ssp.export_ssp`, one parameter
+  set named ``parameter_set``), its component sources pointed at their placement, run in ecos in a
+  child process (its own process group, so every ``proxyfmu`` process it starts goes with it) that
+  streams each recorded row to this process. Lockstep, ecos steps one communication step at a time;
+  with ``exp.realtime_factor`` through ecos's ``EcosSimulationRunner.set_real_time_factor``.
+* :class:`Booter` -- the booter as a child process of ours (``auv-cosim serve``), stopped with its group.
+
+What ecos does not check, this module does. ecos ignores every FMI status and every failed transfer
+of a proxied block (it logs "Failed to read data from client" and goes on with stale values), so after
+every step the child polls the socket of each proxied block: a peer that closed (its process died,
+was killed, or its machine's booter was stopped) ends the run with :class:`BlockLost` naming the block,
+where it ran and the simulation time; the rows before that step are kept. A step that does not come
+back within ``step_timeout`` (a hung FMU, a stopped process, a lost network) is a
+:class:`BlockTimeout`: the child is killed with its group; the block is the one whose socket the
+stepping thread waits on (read from ``/proc``). ecos's own FMI status checks are absent: a discard or
+an error from an FMU is not seen by ecos (our master stops on it); non-finite recorded values are.
+"""
+from __future__ import annotations
+
+import hashlib
+import math
+import multiprocessing as mp
+import os
+import re
+import select
+import shutil
+import signal
+import socket
+import subprocess
+import tempfile
+import time
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Mapping
+
+import numpy as np
+
+from .errors import ConfigurationError, CosimError, Interrupted, SimulationError
+from .fmu_paths import safe_temp_root
+from .hosts import HostMissing, c_host_env, require
+from .interface import read_interface
+from .interrupt import STOP, stop_on_signals
+from .ssp import export_ssp
+from .system import CosimResult, Experiment, RealtimeStats, RunStatus, System, recorded_variables
+
+#: the ports a booter gives its proxyfmu processes (proxyfmu's tool/proxyfmu.cpp: 7000-9999)
+INSTANCE_PORTS = (7000, 9999)
+#: how long starting and initialising every block may take (a proxied pythonfmu FMU: 2-3 s each)
+START_TIMEOUT = 120.0
+#: the step timeout of a run with proxied blocks when none is given (s wall, at least 10 steps' time)
+DEFAULT_STEP_TIMEOUT = 30.0
+_LOST_EVENTS = select.POLLHUP | select.POLLERR | select.POLLNVAL | getattr(select, "POLLRDHUP", 0x2000)
+_RECV_SYSCALLS = {0, 45, 47}        # x86_64 read, recvfrom, recvmsg: a thread waiting for a block's answer
+
+
+class BlockLost(SimulationError):
+    """A proxied block's process ended during the run (``instance``: the block, ``host``: where)."""
+
+    def __init__(self, message: str, *, instance: str | None, time: float, host: str):
+        self.host = host
+        super().__init__(message, instance=instance, time=time)
+
+
+class BlockTimeout(SimulationError):
+    """A step did not come back within the step timeout; ``instance`` is the block waited on (if known)."""
+
+    def __init__(self, message: str, *, instance: str | None, time: float, host: str, timeout: float):
+        self.host, self.timeout = host, timeout
+        super().__init__(message, instance=instance, time=time)
+
+
+# -- where blocks run ----------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Remote:
+    """A booter's address."""
+
+    host: str
+    port: int
+
+    @classmethod
+    def parse(cls, text: str, what: str = "--remote") -> "Remote":
+        host, sep, port = text.rpartition(":")
+        if not sep or not host or not port.isdigit() or not 0 < int(port) < 32768:
+            raise ConfigurationError(f"{what} {text!r}: expected HOST:PORT with a port 1..32767 (proxyfmu "
+                                     "stores ports as 16-bit signed integers)", "placement")
+        return cls(host, int(port))
+
+    def __str__(self) -> str:
+        return f"{self.host}:{self.port}"
+
+
+@dataclass(frozen=True)
+class Placement:
+    """Where each block runs: ``remote`` maps block -> booter; the others run in their own proxyfmu
+    process on this machine with ``isolate``, else inside ecos's process."""
+
+    isolate: bool = False
+    remote: Mapping[str, Remote] = field(default_factory=dict)
+
+    @classmethod
+    def parse(cls, isolate: bool, remote_args=()) -> "Placement":
+        """From ``--isolate`` and the ``--remote BLOCK=HOST:PORT`` arguments (every problem at once)."""
+        remote, problems = {}, []
+        for arg in remote_args or ():
+            block, sep, addr = arg.partition("=")
+            if not sep or not block:
+                problems.append(f"--remote {arg!r}: expected BLOCK=HOST:PORT")
+                continue
+            if block in remote:
+                problems.append(f"--remote names block {block!r} twice")
+            try:
+                remote[block] = Remote.parse(addr, f"--remote {block}=")
+            except ConfigurationError as exc:
+                problems += exc.problems
+        if problems:
+            raise ConfigurationError(problems, "placement")
+        return cls(bool(isolate), remote)
+
+    def check(self, system: System) -> None:
+        names = [c.name for c in system.components]
+        unknown = [b for b in self.remote if b not in names]
+        if unknown:
+            raise ConfigurationError([f"--remote {b}=...: the system has no block {b!r} (it has {names})"
+                                      for b in unknown], "placement")
+
+    def where(self, block: str) -> str:
+        """'in-process', 'isolated' or 'HOST:PORT'."""
+        if block in self.remote:
+            return str(self.remote[block])
+        return "isolated" if self.isolate else "in-process"
+
+    def describe(self, block: str) -> str:
+        w = self.where(block)
+        return {"in-process": "in ecos's process", "isolated": "in its own process on this machine"}.get(
+            w, f"on the booter at {w}")
+
+    def source(self, block: str, path: str) -> str:
+        w = self.where(block)
+        if w == "in-process":
+            return path
+        return f"proxyfmu://{'localhost' if w == 'isolated' else w}?file={path}"
+
+    @property
+    def proxied(self) -> bool:
+        return self.isolate or bool(self.remote)
+
+
+# -- the program and its environment ---------------------------------------------------------------------
+
+def _cache_root() -> Path:
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "auv-cosim" / "proxyfmu"
+
+
+def proxyfmu_program() -> Path:
+    """The ecospy wheel's ``proxyfmu``, copied (once per content) into a cache with the execute bit."""
+    require("ecospy")
+    import ecospy
+
+    src = Path(ecospy.__file__).resolve().parent / "binaries" / "proxyfmu"
+    if not src.is_file():
+        raise HostMissing("proxyfmu", "pip install ecospy", f"{src} is missing")
+    data = src.read_bytes()
+    folder = _cache_root() / hashlib.sha256(data).hexdigest()[:16]
+    exe = folder / "proxyfmu"
+    if exe.is_file() and os.access(exe, os.X_OK):
+        return exe
+    folder.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".proxyfmu.")
+    with os.fdopen(fd, "wb") as fh:
+        fh.write(data)
+    os.chmod(tmp, 0o755)
+    os.replace(tmp, exe)          # atomic: a copy being run by another process is never rewritten in place
+    return exe
+
+
+def proxy_environment() -> dict:
+    """The environment of a proxyfmu process (or a booter) running pythonfmu FMUs: see the docstring."""
+    env = c_host_env()
+    if not env.get("LD_PRELOAD") or env["LD_PRELOAD"] == "None":
+        raise HostMissing("a shared libpython", "a Python built with --enable-shared",
+                          "proxyfmu (C++) must preload it for pythonfmu FMUs")
+    env["PATH"] = os.pathsep.join([str(proxyfmu_program().parent), env.get("PATH", "")])
+    return env
+
+
+def proxied_ssp(ssp, out, placement: Placement) -> Path:
+    """A copy of the SSP archive ``ssp`` at ``out`` whose component sources follow ``placement``."""
+    out = Path(out)
+    with zipfile.ZipFile(ssp) as zin, zipfile.ZipFile(out, "w", zipfile.ZIP_STORED) as zout:
+        for info in zin.infolist():
+            data = zin.read(info)
+            if info.filename == "SystemStructure.ssd":
+                text = data.decode("utf-8")
+
+                def point(m):
+                    tag = m.group(0)
+                    name = re.search(r'\bname="([^"]*)"', tag).group(1)
+                    return re.sub(r'\bsource="([^"]*)"', lambda s: f'source="{placement.source(name, s.group(1))}"',
+                                  tag, count=1)
+
+                data = re.sub(r"<ssd:Component\b[^>]*>", point, text).encode("utf-8")
+            zout.writestr(info, data)
+    return out
+
+
+# -- the child process ----------------------------------------------------------------------------------
+
+_START, _TIME, _PHASE = range(3)
+
+
+def _socket_inodes() -> dict:
+    """{fd: socket inode} of this process."""
+    out = {}
+    for name in os.listdir("/proc/self/fd"):
+        try:
+            link = os.readlink(f"/proc/self/fd/{name}")
+        except OSError:
+            continue
+        if link.startswith("socket:["):
+            out[int(name)] = int(link[8:-1])
+    return out
+
+
+def _child(conn, shared, ssp: str, workdir: str, env: dict, ids: list, types: list, n: int, h: float,
+           t0: float, parameter_set, proxied: list, realtime) -> None:
+    """The ecos run (module level: ``spawn`` imports it). Messages: ('names'...), ('row', k, values),
+    ('blocks', {fd: block}), ('lost', block, t), ('failed', phase, text), ('done', stats)."""
+    try:
+        os.setpgid(0, 0)                 # our proxyfmu processes join this group; the parent kills it
+    except OSError:
+        pass
+    signal.signal(signal.SIGINT, signal.SIG_IGN)     # the parent handles signals and kills this group
+    try:
+        import ctypes
+
+        ctypes.CDLL(None).prctl(1, int(signal.SIGKILL))   # PR_SET_PDEATHSIG: die with the parent
+    except (OSError, AttributeError):
+        pass
+    log = os.open(os.path.join(workdir, "ecos.log"), os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
+    os.dup2(log, 1)                  # ecos and `proxyfmu -v` print on stdout
+    os.dup2(log, 2)
+    os.chdir(workdir)                # proxyfmu writes logs/<instance>.txt into its working folder
+    os.environ.update(env)           # inherited by the proxyfmu processes ecos starts
+    import ecospy
+    from ecospy.lib import EcosLib
+
+    EcosLib.set_log_level("warn")
+    before = set(_socket_inodes().values())
+    try:
+        sim = ecospy.EcosSimulation(ssp_path=ssp, step_size=h)
+    except Exception as exc:  # noqa: BLE001 -- ecospy raises a plain Exception with ecos's last error
+        conn.send(("failed", "load", str(exc)))
+        return
+    if not sim.init(parameter_set=parameter_set):
+        conn.send(("failed", "init", EcosLib.get_last_error()))
+        return
+    new = sorted((ino, fd) for fd, ino in _socket_inodes().items() if ino not in before)
+    blocks = {fd: b for (_, fd), b in zip(new, proxied)} if len(new) == len(proxied) else {}
+    conn.send(("blocks", blocks))
+    poller = select.poll()
+    for fd in blocks:
+        poller.register(fd, _LOST_EVENTS)
+    getters = {"Real": sim.get_real, "Integer": sim.get_integer, "Boolean": sim.get_bool}
+    plan = [(getters[t], i) for i, t in zip(ids, types)]
+
+    def lost():
+        return [blocks[fd] for fd, ev in poller.poll(0) if ev & _LOST_EVENTS] if blocks else []
+
+    def row(k) -> bool:
+        values = [float(get(i)) for get, i in plan]
+        gone = lost()
+        if gone:
+            conn.send(("lost", gone, t0 + (k - 1) * h))
+            return False
+        conn.send(("row", k, values))
+        return True
+
+    row(0)
+    shared[_PHASE] = 1.0
+    stats = None
+    if realtime is None:
+        for k in range(1, n + 1):
+            shared[_TIME] = t0 + (k - 1) * h
+            shared[_START] = time.monotonic()
+            sim.step()
+            shared[_START] = 0.0
+            gone = lost()
+            if gone:
+                conn.send(("lost", gone, t0 + (k - 1) * h))
+                os._exit(0)          # ecos's terminate would talk to the lost block
+            if not row(k):
+                os._exit(0)
+    else:
+        stats = _run_paced(sim, row, shared, n, h, t0, float(realtime))
+        if stats is None:
+            os._exit(0)
+    sim.terminate()
+    sim.free()
+    conn.send(("done", stats))
+
+
+def _run_paced(sim, row, shared, n: int, h: float, t0: float, factor: float):
+    """Steps through ecos's runner at ``factor`` x real time; the rows are taken in its post-step
+    callback. Returns (deadline_misses, max_lateness, step times) or None when a block was lost."""
+    import threading
+
+    from ecospy.EcosSimulationRunner import EcosSimulationRunner
+    from ecospy.EcosSimulation import SimulationListener
+
+    done = threading.Event()
+    state = {"k": 0, "ok": True, "ends": [], "misses": 0, "late": 0.0}
+    wall0 = [0.0]
+
+    class Listener(SimulationListener):
+        def pre(self, info):
+            shared[_START] = time.monotonic()
+            shared[_TIME] = t0 + state["k"] * h
+
+        def post(self, info):
+            shared[_START] = 0.0
+            if done.is_set():
+                return
+            state["k"] += 1
+            k = state["k"]
+            now = time.perf_counter()
+            state["ends"].append(now)
+            late = now - (wall0[0] + k * h / factor)
+            if late > 0:
+                state["misses"] += 1
+                state["late"] = max(state["late"], late)
+            if not row(k):
+                state["ok"] = False
+                done.set()
+            elif k >= n:
+                done.set()
+
+    listener = Listener()
+    sim.add_listener("auv-cosim", listener)
+    runner = EcosSimulationRunner(sim)
+    runner.set_real_time_factor(factor)
+    wall0[0] = time.perf_counter()
+    runner.start()
+    done.wait()
+    runner.stop()
+    runner.free()
+    if not state["ok"]:
+        return None
+    return state["misses"], state["late"], [wall0[0]] + state["ends"][:n]
+
+
+# -- the parent -----------------------------------------------------------------------------------------
+
+def _blocked_block(pid: int, blocks: dict) -> str | None:
+    """The proxied block a thread of process ``pid`` is waiting on (a read on its socket), if any."""
+    try:
+        tasks = os.listdir(f"/proc/{pid}/task")
+    except OSError:
+        return None
+    for tid in tasks:
+        try:
+            fields = Path(f"/proc/{pid}/task/{tid}/syscall").read_text().split()
+        except OSError:
+            continue
+        if len(fields) > 1 and fields[0].isdigit() and int(fields[0]) in _RECV_SYSCALLS:
+            fd = int(fields[1], 16)
+            if fd in blocks:
+                return blocks[fd]
+    return None
+
+
+def _kill_group(proc) -> None:
+    for target in (lambda: os.killpg(proc.pid, signal.SIGKILL), lambda: os.kill(proc.pid, signal.SIGKILL)):
+        try:
+            target()
+        except (ProcessLookupError, PermissionError, OSError):
+            pass
+    proc.join(10)
+
+
+def _reap_group(pgid: int, wait: float = 5.0) -> None:
+    """Kill what is left of process group ``pgid`` (proxyfmu processes outlive a killed parent)."""
+    try:
+        os.killpg(pgid, signal.SIGKILL)
+    except (ProcessLookupError, PermissionError):
+        return
+    end = time.monotonic() + wait
+    while time.monotonic() < end:
+        try:
+            os.killpg(pgid, 0)
+        except ProcessLookupError:
+            return
+        time.sleep(0.02)
+
+
+def _recorded(system: System, exp: Experiment):
+    variables = {c.name: read_interface(c.fmu) for c in system.components}
+    record = recorded_variables({name: md.modelVariables for name, (md, _) in variables.items()}, exp)
+    types = []
+    for a, b in record:
+        v = variables.get(a, (None, {}))[1].get(b)
+        if v is None:
+            raise ConfigurationError(f"record: {a}.{b} is not a variable of the system", "experiment")
+        types.append(v.type)
+    return record, types
+
+
+def run_ecos(system: System, exp: Experiment, placement: Placement | None = None, *, parameter_set: str = "run",
+             step_timeout: float | None = None, start_timeout: float = START_TIMEOUT,
+             progress: Callable[[int, int], None] | None = None) -> CosimResult:
+    """Run ``exp`` on ``system`` in ecos with the blocks placed by ``placement``; see the module docstring.
+
+    The result's rows are the values after 0 .. k steps (as our master's); with a lost block, a hang or a
+    signal, the rows before the failing step, ``status`` 'error', 'timeout' or 'interrupted' and the
+    error naming block, host and time. ``result.placement`` maps each block to where it ran."""
+    placement = placement or Placement()
+    placement.check(system)
+    require("ecospy")
+    if step_timeout is None and placement.proxied:
+        step_timeout = max(DEFAULT_STEP_TIMEOUT, 10 * exp.step_size / (exp.realtime_factor or math.inf))
+    record, types = _recorded(system, exp)
+    names = [f"{a}.{b}" for a, b in record]
+    n, h, t0 = exp.n_steps, float(exp.step_size), float(exp.start_time)
+    env = proxy_environment() if placement.proxied else {}
+    workdir = tempfile.mkdtemp(prefix="auvcosim-ecos-", dir=safe_temp_root())
+    rows: dict = {}
+    final = None
+    error: SimulationError | None = None
+    blocks: dict = {}
+    wall = time.perf_counter()
+    ctx = mp.get_context("spawn")
+    shared = ctx.Array("d", 3, lock=False)
+    recv, send = ctx.Pipe(duplex=False)
+    proc = None
+    try:
+        ssp = export_ssp(system, exp, Path(workdir) / "system.ssp", name=parameter_set)
+        if placement.proxied:
+            ssp = proxied_ssp(ssp, Path(workdir) / "proxied.ssp", placement)
+        proxied = [c.name for c in system.components if placement.where(c.name) != "in-process"]
+        proc = ctx.Process(target=_child, name="auv-cosim ecos run", daemon=True,
+                           args=(send, shared, str(ssp), workdir, env, [f"{a}::{b}" for a, b in record], types,
+                                 n, h, t0, parameter_set, proxied, exp.realtime_factor))
+        t_start = time.monotonic()
+        with stop_on_signals():
+            proc.start()
+            send.close()
+            while final is None:
+                try:
+                    if recv.poll(0.02):
+                        msg = recv.recv()
+                        if msg[0] == "row":
+                            rows[msg[1]] = msg[2]
+                            if progress is not None and msg[1] > 0:
+                                progress(msg[1], n)
+                        elif msg[0] == "blocks":
+                            blocks = msg[1]
+                        else:
+                            final = msg
+                        continue
+                except (EOFError, OSError):
+                    break
+                if not proc.is_alive() and not recv.poll(0):
+                    break
+                now = time.monotonic()
+                if STOP.signal is not None:
+                    k = len(_contiguous(rows)) - 1
+                    error = Interrupted(STOP.signal, t0 + h * max(k, 0), max(k, 0))
+                    break
+                started = shared[_START]
+                if shared[_PHASE] == 1.0 and started > 0 and step_timeout and now - started > step_timeout:
+                    error = _timeout(system, placement, blocks, proc.pid, shared[_TIME], step_timeout,
+                                     _rows_kept(len(_contiguous(rows)), t0, h))
+                    break
+                if shared[_PHASE] == 0.0 and now - t_start > start_timeout:
+                    error = BlockTimeout(f"starting the blocks did not finish within {start_timeout:g} s "
+                                         f"({_placements(system, placement)}); the ecos process was killed",
+                                         instance=None, time=t0, host="", timeout=start_timeout)
+                    break
+            stopped_by = STOP.signal
+    finally:
+        if proc is not None and proc.pid is not None:
+            if final is None or final[0] != "done":
+                _kill_group(proc)
+            else:
+                proc.join(10)
+                if proc.is_alive():
+                    _kill_group(proc)
+            _reap_group(proc.pid)
+        recv.close()
+        if not os.environ.get("AUVCOSIM_KEEP_ECOS_DIR"):
+            shutil.rmtree(workdir, ignore_errors=True)
+    kept = _contiguous(rows)
+    res = CosimResult(names, t0 + h * np.arange(len(kept)), np.array(kept, dtype=float).reshape(len(kept), len(names)))
+    res.placement = {c.name: placement.where(c.name) for c in system.components}
+    res.wall_time = time.perf_counter() - wall
+    if final is not None and final[0] == "failed":
+        raise _start_error(final[1], final[2], system, placement)
+    if final is not None and final[0] == "lost":
+        error = _lost(final[1], final[2], placement, _rows_kept(len(kept), t0, h))
+    if error is None and (final is None or final[0] != "done"):
+        k = len(kept)
+        error = SimulationError(f"the ecos process died (exit code {proc.exitcode}) at t = {t0 + h * k:g} s "
+                                f"({_placements(system, placement)}); {_rows_kept(k, t0, h)}",
+                                instance=None, time=t0 + h * k)
+    if error is not None:
+        res.error = error
+        res.status = (RunStatus.INTERRUPTED if isinstance(error, Interrupted)
+                      else "timeout" if isinstance(error, BlockTimeout) else RunStatus.ERROR)
+        if isinstance(error, Interrupted):
+            res.stopped_by = stopped_by
+    elif final[1] is not None:
+        misses, late, ends = final[1]
+        rt = RealtimeStats(float(exp.realtime_factor), misses, late)
+        if len(ends) > 1:
+            dts = np.diff(ends)
+            rt.step_time_mean, rt.step_time_std, rt.step_time_max = float(dts.mean()), float(dts.std()), float(dts.max())
+        res.realtime = rt
+    if res.status == RunStatus.OK:
+        _check_finite(res, types)
+    return res
+
+
+def _contiguous(rows: dict) -> list:
+    out = []
+    while len(out) in rows:
+        out.append(rows[len(out)])
+    return out
+
+
+def _rows_kept(k: int, t0: float, h: float) -> str:
+    return f"{k} rows kept (t = {t0:g} .. {t0 + h * (k - 1):g} s)" if k else "no row recorded"
+
+
+def _placements(system: System, placement: Placement) -> str:
+    return ", ".join(f"{c.name}: {placement.where(c.name)}" for c in system.components)
+
+
+def _lost(gone: list, t: float, placement: Placement, kept: str) -> BlockLost:
+    block = gone[0]
+    where = placement.where(block)
+    host = "localhost" if where == "isolated" else where
+    what = ("its own proxyfmu process on this machine ended" if where == "isolated"
+            else f"the proxyfmu process on {where} ended or the booter there was stopped")
+    also = f" (also lost: {', '.join(gone[1:])})" if len(gone) > 1 else ""
+    return BlockLost(f"block {block!r} on {host}: {what} during the step at t = {t:g} s (its connection "
+                     f"closed){also}; {kept}",
+                     instance=block, time=t, host=host)
+
+
+def _timeout(system, placement, blocks, pid, t, limit, kept: str) -> BlockTimeout:
+    block = _blocked_block(pid, blocks)
+    if block is not None:
+        where = placement.where(block)
+        host = "localhost" if where == "isolated" else where
+        msg = (f"block {block!r} on {host}: no answer to the step at t = {t:g} s within the step timeout of "
+               f"{limit:g} s (hung FMU, stopped process or lost link); the run was stopped; {kept}")
+    else:
+        host = ""
+        inproc = [c.name for c in system.components if placement.where(c.name) == "in-process"]
+        msg = (f"the step at t = {t:g} s did not come back within the step timeout of {limit:g} s "
+               f"(in ecos's process: {', '.join(inproc) or 'no block'}); the run was stopped; {kept}")
+    return BlockTimeout(msg, instance=block, time=t, host=host, timeout=limit)
+
+
+def _start_error(phase: str, text: str, system: System, placement: Placement) -> CosimError:
+    """ecos could not load or initialise: name the remote blocks whose booter address it names."""
+    named = [b for b, r in placement.remote.items() if str(r) in (text or "")]
+    if named:
+        r = placement.remote[named[0]]
+        return SimulationError(f"block {named[0]!r} on {r}: the booter there is not reachable (start, t = 0 s): "
+                               f"{text.strip()}; is `auv-cosim serve --port {r.port} --allow-remote` running on "
+                               f"{r.host}, and does the firewall let this machine in?", instance=named[0], time=0.0)
+    return SimulationError(f"ecos could not {'load' if phase == 'load' else 'initialise'} the system "
+                           f"({_placements(system, placement)}): {(text or '').strip()}", instance=None, time=0.0)
+
+
+def _check_finite(res: CosimResult, types: list) -> None:
+    from .errors import DivergenceError
+
+    real = [j for j, t in enumerate(types) if t == "Real"]
+    if not real or res.values.size == 0:
+        return
+    bad = ~np.isfinite(res.values[:, real])
+    if bad.any():
+        k, j = np.argwhere(bad)[0]
+        inst, var = res.names[real[j]].split(".", 1)
+        res.error = DivergenceError(inst, var, float(res.values[k, real[j]]), float(res.time[k]))
+        res.status = RunStatus.DIVERGED
+        res.time, res.values = res.time[:k + 1].copy(), res.values[:k + 1].copy()
+
+
+# -- the booter ---------------------------------------------------------------------------------------
+
+EXPOSURE = ("proxyfmu's booter listens on every network interface (0.0.0.0:{port}) with no authentication "
+            "and no encryption: anyone who can reach port {port} -- and the ports {lo}-{hi} it hands out -- "
+            "can send it an FMU, that is a program, and run it on this machine as {user}.")
+
+
+def exposure(port: int) -> str:
+    import getpass
+
+    return EXPOSURE.format(port=port, lo=INSTANCE_PORTS[0], hi=INSTANCE_PORTS[1], user=getpass.getuser())
+
+
+def port_in_use(port: int) -> bool:
+    """Whether a TCP port of this machine is taken (tried by binding it, as the booter will)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        try:
+            s.bind(("0.0.0.0", port))
+        except OSError:
+            return True
+    return False
+
+
+class Booter:
+    """``proxyfmu boot --port PORT`` as a child of this process (its own session: every proxyfmu
+    process it starts is stopped with it). ``with Booter(port, workdir) as b: ...``; ``b.wait()``."""
+
+    def __init__(self, port: int, workdir=None, log=None):
+        if not 0 < int(port) < 32768:
+            raise ConfigurationError(f"--port {port}: must be 1..32767 (proxyfmu keeps ports as 16-bit signed)",
+                                     "serve")
+        self.port = int(port)
+        self.workdir = Path(workdir) if workdir else Path(tempfile.mkdtemp(prefix="auvcosim-serve-",
+                                                                            dir=safe_temp_root()))
+        self.log = log
+        self.proc: subprocess.Popen | None = None
+
+    def start(self) -> "Booter":
+        if port_in_use(self.port):
+            raise ConfigurationError(f"--port {self.port}: the port is in use on this machine (another booter or "
+                                     "program listens there); choose another port or stop that program", "serve")
+        self.workdir.mkdir(parents=True, exist_ok=True)
+        out = self.log if self.log is not None else open(self.workdir / "booter.log", "ab")
+        self.proc = subprocess.Popen([str(proxyfmu_program()), "boot", "--port", str(self.port)],
+                                     stdin=subprocess.PIPE, stdout=out, stderr=subprocess.STDOUT,
+                                     env=proxy_environment(), cwd=self.workdir, start_new_session=True)
+        # the booter waits for a line on stdin to quit: the pipe stays open until stop()
+        deadline = time.monotonic() + 10.0
+        while time.monotonic() < deadline:
+            if self.proc.poll() is not None:
+                raise CosimError(f"the booter exited at start with status {self.proc.returncode} (port {self.port}); "
+                                 f"see {self.workdir / 'booter.log'}")
+            if port_in_use(self.port):
+                return self
+            time.sleep(0.05)
+        self.stop()
+        raise CosimError(f"the booter did not listen on port {self.port} within 10 s")
+
+    def alive(self) -> bool:
+        return self.proc is not None and self.proc.poll() is None
+
+    def wait(self, timeout: float | None = None) -> int | None:
+        try:
+            return self.proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            return None
+
+    def stop(self) -> None:
+        """Stop the booter and every proxyfmu process it started (its process group)."""
+        if self.proc is None:
+            return
+        _reap_group(self.proc.pid)
+        try:
+            self.proc.wait(5)
+        except subprocess.TimeoutExpired:
+            pass
+        if self.proc.stdin:
+            try:
+                self.proc.stdin.close()
+            except OSError:
+                pass
+
+    def __enter__(self) -> "Booter":
+        return self.start()
+
+    def __exit__(self, *exc) -> bool:
+        self.stop()
+        return False
