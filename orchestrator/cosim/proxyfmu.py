@@ -95,10 +95,10 @@ class Remote:
     port: int
 
     @classmethod
-    def parse(cls, text: str, what: str = "--remote") -> "Remote":
+    def parse(cls, text: str, what: str = "") -> "Remote":
         host, sep, port = text.rpartition(":")
         if not sep or not host or not port.isdigit() or not 0 < int(port) < 32768:
-            raise ConfigurationError(f"{what} {text!r}: expected HOST:PORT with a port 1..32767 (proxyfmu "
+            raise ConfigurationError(f"{what}{text}: expected HOST:PORT with a port 1..32767 (proxyfmu "
                                      "stores ports as 16-bit signed integers)", "placement")
         return cls(host, int(port))
 
@@ -117,14 +117,15 @@ class Placement:
     @classmethod
     def parse(cls, isolate: bool, remote_args=()) -> "Placement":
         """From ``--isolate`` and the ``--remote BLOCK=HOST:PORT`` arguments (every problem at once)."""
-        remote, problems = {}, []
+        remote, problems, seen = {}, [], set()
         for arg in remote_args or ():
             block, sep, addr = arg.partition("=")
             if not sep or not block:
-                problems.append(f"--remote {arg!r}: expected BLOCK=HOST:PORT")
+                problems.append(f"--remote {arg}: expected BLOCK=HOST:PORT")
                 continue
-            if block in remote:
+            if block in seen:
                 problems.append(f"--remote names block {block!r} twice")
+            seen.add(block)
             try:
                 remote[block] = Remote.parse(addr, f"--remote {block}=")
             except ConfigurationError as exc:
@@ -239,10 +240,75 @@ def _socket_inodes() -> dict:
     return out
 
 
+def _tcp_peers() -> dict:
+    """{socket inode: (remote IPv4 as /proc/net/tcp writes it, remote port)} of this network namespace."""
+    out = {}
+    for name in ("/proc/net/tcp", "/proc/net/tcp6"):
+        try:
+            lines = Path(name).read_text().splitlines()[1:]
+        except OSError:
+            continue
+        for line in lines:
+            f = line.split()
+            ip, port = f[2].split(":")
+            out[int(f[9])] = (ip[-8:], int(port, 16))     # an IPv4-mapped IPv6 address ends in the IPv4
+    return out
+
+
+def _ipv4_hex(host: str) -> str | None:
+    try:
+        return socket.inet_aton(socket.gethostbyname(host))[::-1].hex().upper()
+    except OSError:
+        return None
+
+
+def _remote_sockets(new: dict, remote: list) -> dict:
+    """{fd: block} of the remote blocks' connections: matched by the booter host's address; several
+    blocks on one booter in the order of their ports (the booter gives ascending free ports in turn)."""
+    peers = _tcp_peers()
+    out: dict = {}
+    hosts: dict = {}
+    for block, host, _ in remote:
+        hosts.setdefault(_ipv4_hex(host), []).append(block)
+    for ip, blocks in hosts.items():
+        fds = sorted((peers[ino][1], fd) for fd, ino in new.items() if ino in peers and peers[ino][0] == ip)
+        if len(fds) == len(blocks):
+            out.update({fd: b for (_, fd), b in zip(fds, blocks)})
+        else:
+            out.update({fd: " or ".join(blocks) for _, fd in fds})
+    return out
+
+
+def _isolated_pids(isolated: list) -> dict:
+    """{block: pid} of the proxyfmu processes this process started (their ``--instanceName``)."""
+    me, out = os.getpid(), {}
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            if int(Path(f"/proc/{d}/stat").read_text().rsplit(")", 1)[1].split()[1]) != me:
+                continue
+            args = Path(f"/proc/{d}/cmdline").read_bytes().split(b"\0")
+        except (OSError, IndexError, ValueError):
+            continue
+        if b"--instanceName" in args[:-1]:
+            name = args[args.index(b"--instanceName") + 1].decode()
+            if name in isolated:
+                out[name] = int(d)
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except (OSError, IndexError):
+        return False
+
+
 def _child(conn, shared, ssp: str, workdir: str, env: dict, ids: list, types: list, n: int, h: float,
-           t0: float, parameter_set, proxied: list, realtime) -> None:
-    """The ecos run (module level: ``spawn`` imports it). Messages: ('names'...), ('row', k, values),
-    ('blocks', {fd: block}), ('lost', block, t), ('failed', phase, text), ('done', stats)."""
+           t0: float, parameter_set, isolated: list, remote: list, realtime) -> None:
+    """The ecos run (module level: ``spawn`` imports it). Messages: ('row', k, values), ('blocks',
+    sockets, pids), ('lost', blocks, t), ('failed', phase, text), ('done', stats)."""
     try:
         os.setpgid(0, 0)                 # our proxyfmu processes join this group; the parent kills it
     except OSError:
@@ -272,17 +338,16 @@ def _child(conn, shared, ssp: str, workdir: str, env: dict, ids: list, types: li
     if not sim.init(parameter_set=parameter_set):
         conn.send(("failed", "init", EcosLib.get_last_error()))
         return
-    new = sorted((ino, fd) for fd, ino in _socket_inodes().items() if ino not in before)
-    blocks = {fd: b for (_, fd), b in zip(new, proxied)} if len(new) == len(proxied) else {}
-    conn.send(("blocks", blocks))
+    sockets = _remote_sockets({fd: ino for fd, ino in _socket_inodes().items() if ino not in before}, remote)
+    pids = _isolated_pids(isolated)
+    conn.send(("blocks", sockets, pids))
     poller = select.poll()
-    for fd in blocks:
+    for fd in sockets:
         poller.register(fd, _LOST_EVENTS)
-    getters = {"Real": sim.get_real, "Integer": sim.get_integer, "Boolean": sim.get_bool}
-    plan = [(getters[t], i) for i, t in zip(ids, types)]
 
     def lost():
-        return [blocks[fd] for fd, ev in poller.poll(0) if ev & _LOST_EVENTS] if blocks else []
+        gone = [sockets[fd] for fd, ev in poller.poll(0) if ev & _LOST_EVENTS] if sockets else []
+        return gone + [b for b, pid in pids.items() if not _alive(pid)]
 
     def row(k) -> bool:
         values = [float(get(i)) for get, i in plan]
@@ -293,6 +358,8 @@ def _child(conn, shared, ssp: str, workdir: str, env: dict, ids: list, types: li
         conn.send(("row", k, values))
         return True
 
+    getters = {"Real": sim.get_real, "Integer": sim.get_integer, "Boolean": sim.get_bool}
+    plan = [(getters[t], i) for i, t in zip(ids, types)]
     row(0)
     shared[_PHASE] = 1.0
     stats = None
@@ -368,22 +435,32 @@ def _run_paced(sim, row, shared, n: int, h: float, t0: float, factor: float):
 
 # -- the parent -----------------------------------------------------------------------------------------
 
-def _blocked_block(pid: int, blocks: dict) -> str | None:
-    """The proxied block a thread of process ``pid`` is waiting on (a read on its socket), if any."""
+def _syscall(path: str):
+    """(number, first argument) of the system call a thread is in (/proc/.../syscall), or None."""
+    try:
+        fields = Path(path).read_text().split()
+    except OSError:
+        return None
+    return (int(fields[0]), int(fields[1], 16)) if len(fields) > 1 and fields[0].isdigit() else None
+
+
+def _waited_on(pid: int, sockets: dict, pids: dict) -> str | None:
+    """The block a stuck step waits for: the remote block whose socket a thread of ``pid`` reads, else
+    the one isolated block whose process is not waiting for its next request."""
     try:
         tasks = os.listdir(f"/proc/{pid}/task")
     except OSError:
-        return None
+        tasks = []
     for tid in tasks:
-        try:
-            fields = Path(f"/proc/{pid}/task/{tid}/syscall").read_text().split()
-        except OSError:
-            continue
-        if len(fields) > 1 and fields[0].isdigit() and int(fields[0]) in _RECV_SYSCALLS:
-            fd = int(fields[1], 16)
-            if fd in blocks:
-                return blocks[fd]
-    return None
+        call = _syscall(f"/proc/{pid}/task/{tid}/syscall")
+        if call and call[0] in _RECV_SYSCALLS and call[1] in sockets:
+            return sockets[call[1]]
+    busy = []
+    for block, child in pids.items():
+        call = _syscall(f"/proc/{child}/syscall")
+        if call is None or call[0] not in _RECV_SYSCALLS:
+            busy.append(block)
+    return busy[0] if len(busy) == 1 else None
 
 
 def _kill_group(proc) -> None:
@@ -443,7 +520,8 @@ def run_ecos(system: System, exp: Experiment, placement: Placement | None = None
     rows: dict = {}
     final = None
     error: SimulationError | None = None
-    blocks: dict = {}
+    sockets: dict = {}
+    pids: dict = {}
     wall = time.perf_counter()
     ctx = mp.get_context("spawn")
     shared = ctx.Array("d", 3, lock=False)
@@ -453,10 +531,12 @@ def run_ecos(system: System, exp: Experiment, placement: Placement | None = None
         ssp = export_ssp(system, exp, Path(workdir) / "system.ssp", name=parameter_set)
         if placement.proxied:
             ssp = proxied_ssp(ssp, Path(workdir) / "proxied.ssp", placement)
-        proxied = [c.name for c in system.components if placement.where(c.name) != "in-process"]
+        isolated = [c.name for c in system.components if placement.where(c.name) == "isolated"]
+        remote = [(c.name, placement.remote[c.name].host, placement.remote[c.name].port)
+                  for c in system.components if c.name in placement.remote]
         proc = ctx.Process(target=_child, name="auv-cosim ecos run", daemon=True,
                            args=(send, shared, str(ssp), workdir, env, [f"{a}::{b}" for a, b in record], types,
-                                 n, h, t0, parameter_set, proxied, exp.realtime_factor))
+                                 n, h, t0, parameter_set, isolated, remote, exp.realtime_factor))
         t_start = time.monotonic()
         with stop_on_signals():
             proc.start()
@@ -470,7 +550,7 @@ def run_ecos(system: System, exp: Experiment, placement: Placement | None = None
                             if progress is not None and msg[1] > 0:
                                 progress(msg[1], n)
                         elif msg[0] == "blocks":
-                            blocks = msg[1]
+                            sockets, pids = msg[1], msg[2]
                         else:
                             final = msg
                         continue
@@ -485,7 +565,7 @@ def run_ecos(system: System, exp: Experiment, placement: Placement | None = None
                     break
                 started = shared[_START]
                 if shared[_PHASE] == 1.0 and started > 0 and step_timeout and now - started > step_timeout:
-                    error = _timeout(system, placement, blocks, proc.pid, shared[_TIME], step_timeout,
+                    error = _timeout(system, placement, _waited_on(proc.pid, sockets, pids), shared[_TIME], step_timeout,
                                      _rows_kept(len(_contiguous(rows)), t0, h))
                     break
                 if shared[_PHASE] == 0.0 and now - t_start > start_timeout:
@@ -504,6 +584,7 @@ def run_ecos(system: System, exp: Experiment, placement: Placement | None = None
                     _kill_group(proc)
             _reap_group(proc.pid)
         recv.close()
+        ended = _ended_processes(Path(workdir) / "ecos.log")
         if not os.environ.get("AUVCOSIM_KEEP_ECOS_DIR"):
             shutil.rmtree(workdir, ignore_errors=True)
     kept = _contiguous(rows)
@@ -515,10 +596,15 @@ def run_ecos(system: System, exp: Experiment, placement: Placement | None = None
     if final is not None and final[0] == "lost":
         error = _lost(final[1], final[2], placement, _rows_kept(len(kept), t0, h))
     if error is None and (final is None or final[0] != "done"):
-        k = len(kept)
-        error = SimulationError(f"the ecos process died (exit code {proc.exitcode}) at t = {t0 + h * k:g} s "
-                                f"({_placements(system, placement)}); {_rows_kept(k, t0, h)}",
-                                instance=None, time=t0 + h * k)
+        t = float(shared[_TIME])
+        failed = [(b, status) for b, status in ended if status != 0 and placement.where(b) == "isolated"]
+        if failed:      # a block's process ended and took ecos's process down with it
+            error = _lost([failed[0][0]], t, placement, _rows_kept(len(kept), t0, h),
+                          f"(exit status {failed[0][1]}; ecos's process failed with it, exit code {proc.exitcode})")
+        else:
+            error = SimulationError(f"the ecos process died (exit code {proc.exitcode}) during the step at t = {t:g} s "
+                                    f"({_placements(system, placement)}); {_rows_kept(len(kept), t0, h)}",
+                                    instance=None, time=t)
     if error is not None:
         res.error = error
         res.status = (RunStatus.INTERRUPTED if isinstance(error, Interrupted)
@@ -552,20 +638,32 @@ def _placements(system: System, placement: Placement) -> str:
     return ", ".join(f"{c.name}: {placement.where(c.name)}" for c in system.components)
 
 
-def _lost(gone: list, t: float, placement: Placement, kept: str) -> BlockLost:
+def _ended_processes(log: Path) -> list:
+    """[(block, exit status)] of the proxyfmu processes ecos saw end, from ecos's log: the one record of
+    a block's process that died while ecos's own process went down with it."""
+    try:
+        text = log.read_text(errors="replace")
+    except OSError:
+        return []
+    return [(m.group(1), int(m.group(2))) for m in _ENDED.finditer(text)]
+
+
+#: ecos's log line when a proxyfmu process it started ends (src/proxyfmu/process_helper.hpp)
+_ENDED = re.compile(r"External process for instance '([^']+)' returned with status (-?\d+)")
+
+
+def _lost(gone: list, t: float, placement: Placement, kept: str, why: str = "(its connection closed)") -> BlockLost:
     block = gone[0]
     where = placement.where(block)
     host = "localhost" if where == "isolated" else where
     what = ("its own proxyfmu process on this machine ended" if where == "isolated"
             else f"the proxyfmu process on {where} ended or the booter there was stopped")
     also = f" (also lost: {', '.join(gone[1:])})" if len(gone) > 1 else ""
-    return BlockLost(f"block {block!r} on {host}: {what} during the step at t = {t:g} s (its connection "
-                     f"closed){also}; {kept}",
+    return BlockLost(f"block {block!r} on {host}: {what} during the step at t = {t:g} s {why}{also}; {kept}",
                      instance=block, time=t, host=host)
 
 
-def _timeout(system, placement, blocks, pid, t, limit, kept: str) -> BlockTimeout:
-    block = _blocked_block(pid, blocks)
+def _timeout(system, placement, block, t, limit, kept: str) -> BlockTimeout:
     if block is not None:
         where = placement.where(block)
         host = "localhost" if where == "isolated" else where

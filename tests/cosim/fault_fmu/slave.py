@@ -1,11 +1,13 @@
 """Fault-injection FMU for the master's tests: a 3-channel relay out[i] = in[i] that fails on purpose.
 
 fault: 0 none; 1 doStep returns discard; 2 an exception escapes doStep (pythonfmu turns it into
-fmi2Fatal); 3 the outputs become NaN; 4 doStep sleeps ``hang_seconds`` (a hang).
+fmi2Fatal); 3 the outputs become NaN; 4 doStep sleeps ``hang_seconds`` (a hang); 5 the process that
+runs the FMU aborts (a crash in native code: SIGABRT).
 The fault starts at the first doStep whose end time reaches ``fault_time``. It subclasses pythonfmu's
 Fmi2Slave directly (not InterfaceSlave) so that faults 2 and 3 are not intercepted.
 """
 import math
+import os
 import time
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
@@ -47,6 +49,8 @@ class FaultRelay(Fmi2Slave):
                 raise RuntimeError(f"fault injected: exception at t = {end}")
             if self.fault == 4:
                 time.sleep(self.hang_seconds)
+            if self.fault == 5:
+                os.abort()
         for i in (1, 2, 3):
             setattr(self, f"out{i}", math.nan if (self.fault == 3 and self.injected) else getattr(self, f"in{i}"))
         return True
