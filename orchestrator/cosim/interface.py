@@ -11,7 +11,7 @@ from fmpy import read_model_description
 from . import standards
 from .errors import ConfigurationError
 from .extraction import archive_digest
-from .system import System
+from .system import STRING, System
 
 _INTERFACES: dict = {}   # archive digest, or (path, device, inode, size, mtime, ctime) of a folder's file -> (md, variables)
 _INTERFACES_LOCK = threading.Lock()
@@ -86,6 +86,9 @@ def check_system(system: System, interfaces: Mapping[str, dict] | None = None) -
                             f"{dst.causality!r}, expected 'input'")
         if src is not None and dst is not None and src.type != dst.type:
             problems.append(f"connection {conn}: type {src.type} does not match {dst.type}")
+        if src is not None and src.type == STRING and conn.has_link_effect:
+            problems.append(f"connection {conn}: a link effect on a String connection is not supported "
+                            "(only Real, Integer and Boolean samples are delayed or dropped)")
     if interfaces is not None:
         for c in system.components:
             iface = interfaces.get(c.name)

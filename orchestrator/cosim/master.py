@@ -69,6 +69,7 @@ from .system import (
     CosimResult,
     Experiment,
     InitialInputs,
+    LinkEffect,
     RealtimeStats,
     RunStatus,
     System,
@@ -78,7 +79,7 @@ from .system import (
 # The core's public API in one import (each name lives in the module named above).
 __all__ = ["Algorithm", "Component", "Connection", "CoSimulation", "CosimResult", "Experiment", "RealtimeStats",
            "RunStatus", "System", "CACHE_MAX_AGE_S", "causal_order", "check_system", "fmu_paths_last",
-           "read_interface", "reuse_extractions", "InitialInputs"]
+           "read_interface", "reuse_extractions", "InitialInputs", "LinkEffect"]
 
 
 class CoSimulation:
@@ -177,6 +178,7 @@ class CoSimulation:
                                   run.callers, run.router["*"])
             finally:
                 k_done = max(k_done, loop.k_done)
+                result.links = loop.link_report()
                 if exp.profile:
                     result.step_profile = loop.profile_report()
             result.status = RunStatus.OK

@@ -118,13 +118,15 @@ def _validate_xml(data: bytes, schema: str, what: str) -> None:
 
 def export_ssp(system: System, exp: Experiment, path, name: str = "auv-cosim") -> Path:
     """Write ``system`` + ``exp`` as an SSP archive at ``path`` (reproducible: sorted, fixed dates).
+    A connection with a link effect is refused (SSP cannot carry it; other importers would drop it).
 
     ``name`` names the system and every component's parameter set (``.ssv``): one name for the whole
     parameterisation, so a host that applies one named set (ecos: ``init(parameter_set=name)``) applies
     all of it, and libcosim and fmpy, which apply every bound set, are not affected."""
     interfaces = {}
     types = {}
-    problems = []
+    problems = [f"connection {c}: SSP 1.0 has no link effects (delay, jitter, drops); only this project's "
+                "master runs them" for c in system.connections if c.has_link_effect]
     for comp in system.components:
         if not Path(comp.fmu).is_file():
             continue                      # check_system reports it

@@ -19,6 +19,7 @@ import numpy as np
 from . import standards
 from .errors import DivergenceError, FMUCallError, Interrupted, SimulationError
 from .interrupt import STOP
+from .links import LinkChannel
 from .system import BOOLEAN, INTEGER, REAL, STRING, Experiment
 
 
@@ -109,6 +110,22 @@ def _contiguous(idx) -> bool:
     return len(idx) > 0 and bool(np.array_equal(idx, np.arange(idx[0], idx[0] + len(idx))))
 
 
+def _channels(conns: list, initial: np.ndarray, n: int) -> list:
+    """The link channels of one set call: its connections (in stage order) with an effect, grouped by
+    (source instance, effect) -- one packet each."""
+    groups: dict = {}
+    for pos, conn in enumerate(conns):
+        if conn.has_link_effect:
+            groups.setdefault((conn.start[0], conn.link), []).append((pos, conn))
+    out = []
+    for (src, effect), members in groups.items():
+        pos = [p for p, _ in members]
+        label = f"{src} -> {members[0][1].end[0]}"
+        variables = [f"{c.start[0]}.{c.start[1]} -> {c.end[0]}.{c.end[1]}" for _, c in members]
+        out.append(LinkChannel(label, variables, effect, pos, initial[pos], n))
+    return out
+
+
 def check_row(insts: dict, record: list, exp: Experiment, row, t: float) -> None:
     """Raise DivergenceError for the first column of a recorded row that is not finite (Real
     variables, with ``exp.check_finite``) or outside its bound in ``exp.bounds`` (NaN included)."""
@@ -173,8 +190,9 @@ class StepLoop:
         for key, i in slot.items():   # the outputs read during initialisation
             if key in latest:
                 self.buf[key[1]][i] = latest[key]
-        # per instance: its GetCall and SetCall records
+        # per instance: its GetCall and SetCall records; per (instance, set call) with link effects: its channels
         self.gets, self.sets, self.finite = {}, {}, {}
+        self.links: dict = {}
         for name in order:
             slave = insts[name].slave
             gets = []
@@ -193,25 +211,29 @@ class StepLoop:
             self.gets[name] = gets
             self.finite[name] = [(self.buf[REAL][g.first:g.first + g.needed], g.first, g.first + g.needed)
                                  for g in gets if g.typ == REAL and g.needed and exp.check_finite]
-            grouped = {typ: ([], []) for typ in self._CTYPE}
+            grouped = {typ: ([], [], []) for typ in self._CTYPE}
             for conn in connections:
                 if conn.end[0] != name or conn in self.string_links:
                     continue
                 sv = insts[conn.start[0]].variables[conn.start[1]]
                 dv = insts[name].variables[conn.end[1]]
-                src_slots, dst_vrs = grouped[sv.type]
+                src_slots, dst_vrs, conns = grouped[sv.type]
                 src_slots.append(slot[(conn.start[0], sv.type, sv.valueReference)])
                 dst_vrs.append(dv.valueReference)
+                conns.append(conn)
             sets = []
-            for typ, (src_slots, dst_vrs) in grouped.items():
+            for typ, (src_slots, dst_vrs, conns) in grouped.items():
                 if not dst_vrs:
                     continue
                 # in the order of the buffer slots (the order of one set call does not matter to the FMU):
                 # inputs fed by consecutive slots are set straight from the buffer, with nothing gathered
-                pairs = sorted(zip(src_slots, dst_vrs))
-                src_slots, dst_vrs = [a for a, _ in pairs], [b for _, b in pairs]
+                # (unless a link effect changes some of them: those are set from the stage)
+                pairs = sorted(zip(src_slots, dst_vrs, range(len(conns))))
+                src_slots, dst_vrs = [a for a, _, _ in pairs], [b for _, b, _ in pairs]
+                conns = [conns[i] for _, _, i in pairs]
+                linked = any(c.has_link_effect for c in conns)
                 buf, ctype = self.buf[typ], self._CTYPE[typ]
-                if _contiguous(src_slots):
+                if _contiguous(src_slots) and not linked:
                     stage, sources = None, None
                     ptr = (ctype * len(dst_vrs)).from_address(buf.ctypes.data + src_slots[0] * buf.itemsize)
                 else:
@@ -222,6 +244,8 @@ class StepLoop:
                 fn = standards.raw_call(fmi, "Set", typ, self._fn(slave, label, name), len(dst_vrs))
                 sets.append(SetCall(fn=fn, vrs=(ctypes.c_uint * len(dst_vrs))(*dst_vrs), n=len(dst_vrs), ptr=ptr,
                                     stage=stage, sources=sources, buffer=buf, function=label))
+                if linked:
+                    self.links[(name, len(sets) - 1)] = _channels(conns, buf.take(sources), exp.n_steps)
             self.sets[name] = sets
         # recording: per type, buffer slots -> columns
         self.rec = []
@@ -289,6 +313,9 @@ class StepLoop:
                            f"sf{key}": sc.fn, f"sv{key}": sc.vrs, f"sp{key}": sc.ptr})
                 if sc.sources is not None:
                     push.append(f"st{key}(ss{key}, out=sg{key})")
+                for c, channel in enumerate(self.links.get((name, j), ())):   # link effects (none: no line)
+                    ns[f"lk{key}_{c}"] = channel.apply
+                    push.append(f"lk{key}_{c}(k, sg{key})")
                 push.append(call(sc.function, f"s = sf{key}(c{i}, sv{key}, {sc.n}, sp{key})"))
                 push.append(f"if s > 1: raise S._error({name!r}, {sc.function!r}, s, t, callers, m)")
             ns[f"d{i}"] = self.do_steps[name]
@@ -386,6 +413,10 @@ class StepLoop:
         exec(_compiled(src, f"<step loop {'GS' if gs else 'Jacobi'}>"), ns)  # noqa: S102 -- see above
         self.loop_source = src
         return ns["loop"]
+
+    def link_report(self) -> list:
+        """What every link with an effect did over the steps made (:meth:`.links.LinkChannel.report`)."""
+        return [ch.report(self.k_done) for chans in self.links.values() for ch in chans]
 
     def _crash(self, name, function, exc, callers, mark):
         """FMUCallError for an exception (ctypes errors and the like) during ``function`` of ``name``."""

@@ -66,12 +66,69 @@ class Component:
     parameters: Mapping[str, object] = field(default_factory=dict)
 
 
+#: the largest transport delay or jitter of a link [communication steps] (each step of it is a row of
+#: the link's ring of samples in flight)
+MAX_LINK_STEPS = 10_000
+
+
+@dataclass(frozen=True)
+class LinkEffect:
+    """What a network link does to the samples of a connection, in communication steps; seeded, so a
+    run is repeatable. A sample is what the link's input holds when its consumer is about to step.
+
+    ``delay_steps``: every sample arrives that many steps late (transport delay). ``jitter_probability``:
+    the chance that a sample arrives a further 1..``jitter_max_steps`` steps late (uniform). ``drop_rate``:
+    the chance that a sample is lost. The consumer holds the newest sample that has arrived (a sample
+    overtaken by a newer one is never used; before the first arrival, the value set at initialisation).
+    ``seed``: the link's random stream (equal seeds draw equal schedules). All zero: no effect, the plain
+    connection (the master then generates exactly the loop it generates without links). See
+    :mod:`.links`."""
+
+    delay_steps: int = 0
+    jitter_probability: float = 0.0
+    jitter_max_steps: int = 0
+    drop_rate: float = 0.0
+    seed: int = 0
+
+    def __post_init__(self):
+        problems = []
+        isint = lambda v: isinstance(v, int) and not isinstance(v, bool)  # noqa: E731
+        isnum = lambda v: isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)  # noqa: E731
+        for name in ("delay_steps", "jitter_max_steps"):
+            v = getattr(self, name)
+            if not isint(v) or not 0 <= v <= MAX_LINK_STEPS:
+                problems.append(f"{name} = {v!r} must be an integer in [0, {MAX_LINK_STEPS}] (communication steps)")
+        if not isnum(self.jitter_probability) or not 0 <= self.jitter_probability <= 1:
+            problems.append(f"jitter_probability = {self.jitter_probability!r} must be a number in [0, 1]")
+        elif self.jitter_probability > 0 and isint(self.jitter_max_steps) and self.jitter_max_steps < 1:
+            problems.append(f"jitter_probability = {self.jitter_probability!r} needs jitter_max_steps >= 1 "
+                            "(how many steps late a jittered sample may arrive)")
+        if not isnum(self.drop_rate) or not 0 <= self.drop_rate < 1:
+            problems.append(f"drop_rate = {self.drop_rate!r} must be a number in [0, 1)")
+        if not isint(self.seed) or self.seed < 0:
+            problems.append(f"seed = {self.seed!r} must be an integer >= 0")
+        if problems:
+            raise ConfigurationError(problems, "link")
+
+    @property
+    def is_null(self) -> bool:
+        """True when the link changes nothing (every effect zero)."""
+        return self.delay_steps == 0 and self.drop_rate == 0 and (self.jitter_probability == 0
+                                                                 or self.jitter_max_steps == 0)
+
+
 @dataclass(frozen=True)
 class Connection:
-    """``start`` output (instance, variable) -> ``end`` input (instance, variable)."""
+    """``start`` output (instance, variable) -> ``end`` input (instance, variable); ``link``: what the
+    network between them does to its samples (None: a perfect link)."""
 
     start: tuple[str, str]
     end: tuple[str, str]
+    link: LinkEffect | None = None
+
+    @property
+    def has_link_effect(self) -> bool:
+        return self.link is not None and not self.link.is_null
 
     def __str__(self) -> str:
         return f"{self.start[0]}.{self.start[1]} -> {self.end[0]}.{self.end[1]}"
@@ -101,6 +158,29 @@ class System:
         if name not in {c.name for c in comps}:
             raise ConfigurationError(f"no component named {name!r} (have {[c.name for c in comps]})")
         return System(tuple(comps), self.connections, self.order)
+
+    def with_link(self, start: tuple, end: tuple, effect: LinkEffect | None) -> "System":
+        """The same system with ``effect`` on every connection from ``start`` to ``end``: each an
+        ``(instance,)`` (all its outputs / inputs) or an ``(instance, variable)``. No connection between
+        them is a ConfigurationError naming both."""
+        def matches(pair, pattern):
+            return pair[0] == pattern[0] and (len(pattern) < 2 or pattern[1] is None or pair[1] == pattern[1])
+
+        conns, hit = [], 0
+        for c in self.connections:
+            if matches(c.start, start) and matches(c.end, end):
+                c = Connection(c.start, c.end, effect)
+                hit += 1
+            conns.append(c)
+        if not hit:
+            raise ConfigurationError(f"no connection from {'.'.join(x for x in start if x)} to "
+                                     f"{'.'.join(x for x in end if x)} to put a link effect on", "link")
+        return System(self.components, tuple(conns), self.order)
+
+    @property
+    def has_link_effects(self) -> bool:
+        """True when a connection carries a link effect (an importer that cannot model one must refuse)."""
+        return any(c.has_link_effect for c in self.connections)
 
 
 @dataclass(frozen=True)
@@ -175,6 +255,7 @@ class CosimResult:
     step_profile: dict | None = None
     abandoned: list = field(default_factory=list)  # instances not freed because their FMU returned fatal
     stopped_by: str | None = None  # with status 'interrupted': the signal's name ('SIGINT', 'SIGTERM')
+    links: list = field(default_factory=list)  # per link with an effect: what it did (links.LinkChannel.report)
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.values[:, self.names.index(name)]
