@@ -278,6 +278,9 @@ def _cmd_run(args) -> int:
               f"step time {rt.step_time_mean * 1e3:.2f} +- {rt.step_time_std * 1e3:.3f} ms (max {rt.step_time_max * 1e3:.2f} ms)")
     for k, v in out.indices.items():
         print(f"  {k} = {v:.6g}")
+    for link in res.links:
+        print(f"  link {link['link']}: {link['samples']} samples, {link['delayed']} delayed, {link['late']} late "
+              f"(jitter), {link['dropped']} dropped, {link['overtaken']} overtaken")
     if args.out:
         print(f"results in {args.out}/ ({', '.join(p.name for p in out.files)})")
     if res.status == "interrupted":

@@ -12,7 +12,7 @@ from auvcosim.orchestrator.cosim.watchdog import run_watched
 
 from .auv_system import SIGNAL_MAP, auv_system, ensure_fmus, signals_and_indices
 from .closed_loop import INDEX_SIGNALS, SIGNALS
-from .scenario import Scenario
+from .scenario import Scenario, apply_links
 
 
 @dataclass
@@ -48,7 +48,7 @@ def scenario_system(sc: Scenario, fmus: dict) -> System:
                           if k in declared and declared[k].causality == "parameter"}
         system = system.replace_component(name, fmu, params)
     _check_waypoint_capacity(sc, system)
-    return system
+    return apply_links(system, sc.links)
 
 
 def _check_waypoint_capacity(sc: Scenario, system: System) -> None:
@@ -135,6 +135,8 @@ def run_scenario(sc: Scenario, out_dir=None, fmu_dir=None, progress=None, plots:
                 "error": str(res.error) if res.error else None}
         if res.stopped_by:
             meta["stopped_by"] = res.stopped_by
+        if res.links:
+            meta["links"] = res.links     # what each link with an effect did (cosim/links.py)
         out.write("indices.json", lambda p: p.write_text(json.dumps(meta, indent=2)))
         if plots and len(res.time) > 1 and all(n in sig for n in INDEX_SIGNALS + ("x", "y")):
             try:

@@ -41,6 +41,14 @@ Example (every key optional; the defaults are the documented default mission)::
     [components.controller]            # swap a component for your own FMU (one line)
     fmu = "my_controller.fmu"
     parameters = { law = 1 }           # replaces the default parameters of that component
+    [link.command]                     # a network link between two blocks (any name; see docs/scenarios.md)
+    from = "controller"                # a block, or "block.variable" for one output
+    to = "plant"                       # a block, or "block.variable" for one input
+    delay_steps = 1                    # transport delay [communication steps]
+    jitter_probability = 0.0           # chance of a sample arriving 1..jitter_max_steps further steps late
+    jitter_max_steps = 0
+    drop_rate = 0.0                    # chance of a sample being lost (the input holds its last value)
+    seed = 0                           # the link's random stream
 
 Unknown sections or keys, wrong types and invalid values are all reported at once.
 """
@@ -57,8 +65,9 @@ from auvcosim.models import sensors as sn
 from auvcosim.models.errors import ParameterError
 from auvcosim.models.params import PARAMETER_SET_NAMES
 from auvcosim.orchestrator.cosim.errors import ConfigurationError
-from auvcosim.orchestrator.cosim.master import Algorithm
+from auvcosim.orchestrator.cosim.master import Algorithm, LinkEffect, System
 
+from .auv_system import FMU_NAMES
 from .closed_loop import MissionConfig
 
 if sys.version_info >= (3, 11):
@@ -81,6 +90,9 @@ SCHEMA = {
     "observer": {"method": (str,), "use": (bool,)},
     "run": {"duration": _NUM, "step": _NUM, "algorithm": (str,), "record": "strings", "bounds": "bounds"},
     "components": {},
+    # the keys of every [link.NAME] table (see "Link effects" below)
+    "link": {"from": (str,), "to": (str,), "delay_steps": (int,), "jitter_probability": _NUM,
+             "jitter_max_steps": (int,), "drop_rate": _NUM, "seed": (int,)},
 }
 
 
@@ -95,6 +107,7 @@ class Scenario:
     record: tuple | None = None                       # ((instance, variable), ...) or None = mission signals
     bounds: dict = field(default_factory=dict)        # {(instance, variable): bound}
     components: dict = field(default_factory=dict)    # {instance: (fmu path, parameters or None)}
+    links: tuple = ()                                 # (LinkSpec, ...): the links with an effect
 
 
 def _type_ok(value, spec) -> bool:
@@ -146,7 +159,7 @@ def parse_scenario(data: dict, base_dir: Path | None = None) -> Scenario:
             problems.append(f"[{s}] must be a table")
             sec[s] = {}
             continue
-        if s == "components":
+        if s in ("components", "link"):      # tables of named tables: parsed below
             continue
         for key, value in table.items():
             spec = SCHEMA[s].get(key)
@@ -157,7 +170,7 @@ def parse_scenario(data: dict, base_dir: Path | None = None) -> Scenario:
                 problems.append(f"[{s}] {key} = {value!r} must be {want}")
     # bad types make the rest meaningless for those keys: drop them
     for s, table in sec.items():
-        if s != "components":
+        if s not in ("components", "link"):
             sec[s] = {k: v for k, v in table.items() if k in SCHEMA[s] and _type_ok(v, SCHEMA[s][k])}
 
     kw = {}
@@ -271,10 +284,88 @@ def parse_scenario(data: dict, base_dir: Path | None = None) -> Scenario:
             problems.append(f"[components.{name}] parameters must be a table")
             params = None
         components[name] = (str(path), params)
+    links = parse_links(sec["link"], problems)
     if problems:
         raise ConfigurationError(problems, "scenario")
     return Scenario(mission=mission, name=data.get("name", "scenario"), description=data.get("description", ""),
-                    algorithm=algorithm, record=record, bounds=bounds, components=components)
+                    algorithm=algorithm, record=record, bounds=bounds, components=components, links=links)
+
+
+# --------------------------------------------------------------------------------------------
+# Link effects: [link.NAME] tables (the core's LinkEffect on the connections between two blocks)
+# --------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class LinkSpec:
+    """One ``[link.NAME]`` table: the connections from ``source`` to ``destination`` (each ``(block,)`` or
+    ``(block, variable)``) carry ``effect``."""
+
+    name: str
+    source: tuple
+    destination: tuple
+    effect: LinkEffect
+
+
+def _link_end(text: str, where: str, problems: list) -> tuple | None:
+    block, _, var = text.partition(".")
+    if block not in FMU_NAMES:
+        problems.append(f"{where} = {text!r}: {block!r} is not a block (one of {', '.join(FMU_NAMES)}; "
+                        "or 'block.variable')")
+        return None
+    return (block, var) if var else (block,)
+
+
+def parse_links(tables: dict, problems: list) -> tuple:
+    """The :class:`LinkSpec` of every ``[link.NAME]`` table with an effect (a link whose effects are all
+    zero is the plain connection, so it is left out: the run is today's bit for bit). Problems (unknown
+    keys, wrong types, values out of range, unknown blocks) are appended to ``problems``."""
+    keys = SCHEMA["link"]
+    out = []
+    for name, table in tables.items():
+        where = f"[link.{name}]"
+        if not isinstance(table, dict):
+            problems.append(f"{where} must be a table with from, to and the effects ({', '.join(sorted(keys))})")
+            continue
+        bad = False
+        for key, value in table.items():
+            spec = keys.get(key)
+            if spec is None:
+                problems.append(f"{where} unknown key {key!r} (known: {', '.join(sorted(keys))})")
+                bad = True
+            elif not _type_ok(value, spec):
+                want = " or ".join(t.__name__ for t in spec) if spec != _NUM else "a number"
+                problems.append(f"{where} {key} = {value!r} must be {'an integer' if spec == (int,) else want}")
+                bad = True
+        ends = []
+        for key in ("from", "to"):
+            if key not in table:
+                problems.append(f"{where} needs {key!r} (a block, or 'block.variable')")
+            elif isinstance(table[key], str):
+                ends.append(_link_end(table[key], f"{where} {key}", problems))
+        if bad or len(ends) != 2 or None in ends:
+            continue
+        try:
+            effect = LinkEffect(**{k: table[k] for k in keys if k in table and k not in ("from", "to")})
+        except ConfigurationError as exc:
+            problems.extend(f"{where} {p}" for p in exc.problems)
+            continue
+        if not effect.is_null:
+            out.append(LinkSpec(name, ends[0], ends[1], effect))
+    return tuple(out)
+
+
+def apply_links(system: System, links) -> System:
+    """``system`` with the effect of every link on its connections; a link between blocks that are not
+    connected (in that direction) is a ConfigurationError naming the table."""
+    problems = []
+    for spec in links:
+        try:
+            system = system.with_link(spec.source, spec.destination, spec.effect)
+        except ConfigurationError as exc:
+            problems.extend(f"[link.{spec.name}] {p}" for p in exc.problems)
+    if problems:
+        raise ConfigurationError(problems, "scenario")
+    return system
 
 
 def read_toml(path, what: str) -> dict:

@@ -16,6 +16,10 @@ Algorithms
   libcosim and ecos). Each FMU-to-FMU hop with direct feedthrough then costs one step h: a chain of
   n hops lags n h.
 
+Link effects: a connection may carry a :class:`LinkEffect` (transport delay, jitter, drops, in
+communication steps, seeded): in either algorithm its consumer then gets the samples the link delivers
+(:mod:`.links`); the generated loop gains one line per set call with such a link, and none without.
+
 Initialisation: all instances enter initialisation mode; then, in causal order, each gets its
 connected inputs from upstream outputs and exits initialisation mode, so its outputs at t0 are
 valid for the next one. A final propagation sets every input before the first step.

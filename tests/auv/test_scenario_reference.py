@@ -30,7 +30,7 @@ def _rows() -> dict:
         m = _ROW.match(line)
         if m:
             section = m["section"] or ""
-            section = "components" if section.startswith("components.") else section
+            section = section.split(".")[0] if section.startswith(("components.", "link.")) else section
             cells = [c.strip() for c in line.strip().strip("|").split(" | ")]
             assert len(cells) == 5, f"docs/scenarios.md row {line!r} has {len(cells)} cells, expected 5"
             assert (section, m["key"]) not in rows, f"{section} {m['key']} documented twice"
@@ -63,6 +63,8 @@ def _data(section: str, key: str, value, dummy_fmu: Path) -> dict:
         table = {"fmu": str(dummy_fmu)}
         table[key] = value
         return {"components": {"controller": table}}
+    if section == "link":             # a [link.NAME] table needs its two ends
+        return {"link": {"command": {"from": "controller", "to": "plant", key: value}}}
     if section == "run" and key == "bounds":
         return {"run": {"bounds": value}}
     return {section: {key: value}}
