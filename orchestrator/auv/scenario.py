@@ -65,9 +65,8 @@ from auvcosim.models import sensors as sn
 from auvcosim.models.errors import ParameterError
 from auvcosim.models.params import PARAMETER_SET_NAMES
 from auvcosim.orchestrator.cosim.errors import ConfigurationError
-from auvcosim.orchestrator.cosim.master import Algorithm, LinkEffect, System
+from auvcosim.orchestrator.cosim.system import Algorithm, LinkEffect, System
 
-from .auv_system import FMU_NAMES
 from .closed_loop import MissionConfig
 
 if sys.version_info >= (3, 11):
@@ -307,10 +306,10 @@ class LinkSpec:
 
 
 def _link_end(text: str, where: str, problems: list) -> tuple | None:
-    block, _, var = text.partition(".")
-    if block not in FMU_NAMES:
-        problems.append(f"{where} = {text!r}: {block!r} is not a block (one of {', '.join(FMU_NAMES)}; "
-                        "or 'block.variable')")
+    """``(block,)`` or ``(block, variable)``; the block is checked against the system in :func:`apply_links`."""
+    block, dot, var = text.partition(".")
+    if not block or (dot and not var):
+        problems.append(f"{where} = {text!r} is not a block name nor 'block.variable'")
         return None
     return (block, var) if var else (block,)
 
@@ -318,7 +317,8 @@ def _link_end(text: str, where: str, problems: list) -> tuple | None:
 def parse_links(tables: dict, problems: list) -> tuple:
     """The :class:`LinkSpec` of every ``[link.NAME]`` table with an effect (a link whose effects are all
     zero is the plain connection, so it is left out: the run is today's bit for bit). Problems (unknown
-    keys, wrong types, values out of range, unknown blocks) are appended to ``problems``."""
+    keys, wrong types, values out of range, malformed ends) are appended to ``problems``; whether the
+    blocks exist and are connected is checked on the system (:func:`apply_links`)."""
     keys = SCHEMA["link"]
     out = []
     for name, table in tables.items():
@@ -358,7 +358,13 @@ def apply_links(system: System, links) -> System:
     """``system`` with the effect of every link on its connections; a link between blocks that are not
     connected (in that direction) is a ConfigurationError naming the table."""
     problems = []
+    blocks = [c.name for c in system.components]
     for spec in links:
+        unknown = [end[0] for end in (spec.source, spec.destination) if end[0] not in blocks]
+        if unknown:
+            problems.append(f"[link.{spec.name}] {', '.join(repr(b) for b in unknown)} is not a block of the system "
+                            f"(it has {', '.join(blocks)})")
+            continue
         try:
             system = system.with_link(spec.source, spec.destination, spec.effect)
         except ConfigurationError as exc:

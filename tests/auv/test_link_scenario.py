@@ -32,8 +32,7 @@ def test_every_problem_of_the_link_tables_is_reported_at_once():
     with pytest.raises(ConfigurationError) as info:
         parse_scenario(data)
     text = str(info.value)
-    for part in ("[link.a] unknown key 'colour'", "[link.a] from = 'rudder': 'rudder' is not a block",
-                 "[link.b] needs 'to'", "[link.c] must be a table"):
+    for part in ("[link.a] unknown key 'colour'", "[link.b] needs 'to'", "[link.c] must be a table"):
         assert part in text, text
     with pytest.raises(ConfigurationError) as info:
         parse_scenario({"link": {"b": {"from": "controller", "to": "plant", "drop_rate": 1.0,
@@ -59,6 +58,9 @@ def test_a_link_puts_its_effect_on_exactly_the_connections_between_its_blocks(bu
     unconnected = parse_scenario({"link": {"x": {"from": "plant", "to": "controller", "delay_steps": 1}}})
     with pytest.raises(ConfigurationError, match=r"\[link.x\] no connection from plant to controller"):
         scenario_system(unconnected, built_fmus)
+    unknown = parse_scenario({"link": {"y": {"from": "rudder", "to": "plant", "delay_steps": 1}}})
+    with pytest.raises(ConfigurationError, match=r"\[link.y\] 'rudder' is not a block of the system"):
+        scenario_system(unknown, built_fmus)
 
 
 def test_a_link_with_every_effect_zero_is_no_link():
