@@ -54,9 +54,7 @@ import numpy as np
 from .errors import ConfigurationError, CosimError, Interrupted, SimulationError
 from .fmu_paths import safe_temp_root
 from .hosts import HostMissing, c_host_env, require
-from .interface import read_interface
 from .interrupt import STOP, stop_on_signals
-from .ssp import export_ssp
 from .system import CosimResult, Experiment, RealtimeStats, RunStatus, System, recorded_variables
 
 #: the ports a booter gives its proxyfmu processes (proxyfmu's tool/proxyfmu.cpp: 7000-9999)
@@ -488,6 +486,8 @@ def _reap_group(pgid: int, wait: float = 5.0) -> None:
 
 
 def _recorded(system: System, exp: Experiment):
+    from .interface import read_interface    # fmpy: only when a run starts (serve and refusals stay light)
+
     variables = {c.name: read_interface(c.fmu) for c in system.components}
     record = recorded_variables({name: md.modelVariables for name, (md, _) in variables.items()}, exp)
     types = []
@@ -527,6 +527,8 @@ def run_ecos(system: System, exp: Experiment, placement: Placement | None = None
     shared = ctx.Array("d", 3, lock=False)
     recv, send = ctx.Pipe(duplex=False)
     proc = None
+    from .ssp import export_ssp
+
     try:
         ssp = export_ssp(system, exp, Path(workdir) / "system.ssp", name=parameter_set)
         if placement.proxied:
