@@ -320,6 +320,7 @@ def _engine(args, sc):
     from dataclasses import replace
 
     from auvcosim.orchestrator.cosim.proxyfmu import Placement
+    from auvcosim.orchestrator.cosim.system import Algorithm
 
     if args.engine != "ecos":
         if args.isolate or args.remote:
