@@ -279,6 +279,12 @@ def _cmd_run(args) -> int:
     if args.algorithm:
         sc = replace(sc, algorithm=Algorithm.parse(args.algorithm))
     sc, placement = _engine(args, sc)
+    formats = tuple(dict.fromkeys([f for f in args.format if f != "csv"] + (["html"] if args.html else [])))
+    if args.mcap:                     # checked before anything runs, like --out
+        from auvcosim.orchestrator.cosim.formats import require
+
+        require("mcap_ros2", "--mcap")
+        check_target(args.mcap, "file", option="--mcap")
     from auvcosim.orchestrator.auv.runner import run_scenario
 
     progress, close = _progress(f"{sc.name} ({sc.algorithm.value})")
@@ -286,10 +292,17 @@ def _cmd_run(args) -> int:
     try:
         with stop_on_signals():   # SIGINT / SIGTERM: the run stops at its next step and keeps its rows
             out = run_scenario(sc, args.out, args.fmu_dir, progress=progress, step_timeout=args.step_timeout,
-                               fmi=args.fmi, ecos=placement, **extra)
+                               fmi=args.fmi, ecos=placement, formats=formats, **extra)
     finally:
         close()
     res = out.result
+    if args.mcap and len(res.time):   # what was recorded, also of a run that failed
+        from auvcosim.orchestrator.auv.auv_system import signals_and_indices
+        from auvcosim.orchestrator.auv.exports import write_mcap
+
+        sig = signals_and_indices(res)[0]
+        publish_file(args.mcap, lambda tmp: write_mcap(sig, tmp), option="--mcap")
+        print(f"ROS 2 messages in {args.mcap} (MCAP)")
     steps = f"{len(res.time) - 1} steps" if len(res.time) else "no step"
     engine = "" if placement is None else ", ecos: " + ", ".join(f"{b} {w}" for b, w in res.placement.items())
     print(f"scenario {sc.name!r}: {res.status}, {steps} of {sc.mission.step:g} s "
@@ -595,6 +608,17 @@ def build_parser() -> argparse.ArgumentParser:
             s.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], help="master algorithm (default: the "
                            "scenario's, gauss-seidel)")
             s.add_argument("--out", metavar="DIR", help="write results.csv, indices.json and plots into DIR")
+            s.add_argument("--format", action="append", default=[], choices=["csv", "mat"],
+                           help="also write the results in this format into DIR: mat = results.mat (MATLAB: "
+                                "one variable per signal, time, eta/nu/tau, the indices and the scenario as "
+                                "structs); csv (results.csv) is always written; repeatable")
+            s.add_argument("--html", action="store_true",
+                           help="also write results.html into DIR: every signal, interactive, offline (needs "
+                                "plotly: pip install 'auv-cosim[html]')")
+            s.add_argument("--mcap", metavar="FILE",
+                           help="write the run as ROS 2 messages (nav_msgs/Odometry, geometry_msgs/WrenchStamped, "
+                                "...) in the MCAP file FILE (needs mcap-ros2-support: pip install 'auv-cosim[ros2]'; "
+                                "docs/outputs.md)")
             s.add_argument("--step-timeout", type=float, metavar="S",
                            help="run the FMUs in a watched child process and stop the run when one FMI call takes "
                                 "longer than S seconds (a hung FMU); partial results are kept")

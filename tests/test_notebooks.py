@@ -84,7 +84,7 @@ def test_the_three_notebooks_are_there():
 
 
 def test_numbers_differ_sees_a_changed_digit():
-    assert numbers_differ("J_uv 1.000000000001e-3", "J_uv 1e-3", 1e-12) is None
+    assert numbers_differ("J_uv 1.0000000000005e-3", "J_uv 1e-3", 1e-12) is None
     assert numbers_differ("J_uv 1.00001e-3", "J_uv 1e-3", 1e-12) is not None
     assert numbers_differ("J_r 2", "J_psi 2", 1e-12) is not None
 

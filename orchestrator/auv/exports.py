@@ -179,9 +179,10 @@ def write_mcap(sig: dict, path) -> Path:
         writer = Writer(fh)
         schemas = {}
 
-        def schema(datatype):
+        def schema(datatype):       # registered as ROS 2 names them ('nav_msgs/msg/Odometry'), as rosbag2 does
             if datatype not in schemas:
-                schemas[datatype] = writer.register_msgdef(datatype, msgdef(datatype))
+                package, name = datatype.split("/")
+                schemas[datatype] = writer.register_msgdef(f"{package}/msg/{name}", msgdef(datatype))
             return schemas[datatype]
 
         odometry = {topic: names for topic, names in ODOMETRY_TOPICS.items()

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 from auvcosim.orchestrator.auv.plots import plot_mission
 from auvcosim.orchestrator.cosim.errors import ConfigurationError, OutputError
+from auvcosim.orchestrator.cosim.formats import require, write_html, write_mat
 from auvcosim.orchestrator.cosim.master import CosimResult, CoSimulation, Experiment, System, read_interface
 from auvcosim.orchestrator.cosim.output import OutputDir
 from auvcosim.orchestrator.cosim.proxyfmu import Placement, run_ecos
@@ -13,7 +14,11 @@ from auvcosim.orchestrator.cosim.watchdog import run_watched
 
 from .auv_system import SIGNAL_MAP, auv_system, ensure_fmus, signals_and_indices
 from .closed_loop import INDEX_SIGNALS, SIGNALS
+from .exports import mat_extra
 from .scenario import Scenario, apply_links
+
+#: result formats beside results.csv that ``run_scenario(formats=...)`` writes: format -> file name
+FORMATS = {"mat": "results.mat", "html": "results.html"}
 
 
 @dataclass
@@ -116,8 +121,10 @@ def csv_bytes_estimate(exp: Experiment) -> int:
 
 def run_scenario(sc: Scenario, out_dir=None, fmu_dir=None, progress=None, plots: bool = True,
                  step_timeout: float | None = None, fmi: int = 2, ecos: Placement | None = None,
-                 **experiment) -> RunOutput:
-    """Run ``sc``; when ``out_dir`` is given write results.csv, indices.json and the plots there.
+                 formats: tuple = (), **experiment) -> RunOutput:
+    """Run ``sc``; when ``out_dir`` is given write results.csv, indices.json and the plots there, and for
+    each of ``formats``: ``"mat"`` results.mat (MATLAB), ``"html"`` results.html (interactive, offline; needs
+    plotly) -- see :mod:`..cosim.formats` and :mod:`.exports`.
 
     With ``step_timeout`` (s) the FMUs run in a watched child process that is killed when one FMI
     call takes longer (status 'timeout'). Results recorded before a failure are written too; the
@@ -132,6 +139,13 @@ def run_scenario(sc: Scenario, out_dir=None, fmu_dir=None, progress=None, plots:
     only when all are complete, so a failure while writing (OutputError) leaves the previous results
     as they were.
     """
+    unknown = sorted(set(formats) - set(FORMATS))
+    if unknown:
+        raise ConfigurationError(f"unknown result formats {unknown} (known: {', '.join(FORMATS)})", "output")
+    if formats and out_dir is None:
+        raise ConfigurationError(f"the {', '.join(formats)} results need an output folder (--out DIR)", "output")
+    if "html" in formats:
+        require("plotly", "--html")
     if out_dir is None:
         system = scenario_system(sc, ensure_fmus(fmu_dir, fmi=fmi))
         res = _simulate(system, scenario_experiment(sc, system, **experiment), progress, step_timeout, ecos, sc.name)
@@ -155,6 +169,10 @@ def run_scenario(sc: Scenario, out_dir=None, fmu_dir=None, progress=None, plots:
         if res.links:
             meta["links"] = res.links     # what each link with an effect did (cosim/links.py)
         out.write("indices.json", lambda p: p.write_text(json.dumps(meta, indent=2)))
+        if "mat" in formats:
+            out.write("results.mat", lambda p: write_mat(res, p, mat_extra(sig, indices, sc)))
+        if "html" in formats:
+            out.write("results.html", lambda p: write_html({sc.name: res}, p, f"{sc.name} ({exp.algorithm.value})"))
         if plots and len(res.time) > 1 and all(n in sig for n in INDEX_SIGNALS + ("x", "y")):
             try:
                 plot_mission(sig, sc.mission.waypoints, out.staging_folder(), f"{sc.name} ({exp.algorithm.value})")
