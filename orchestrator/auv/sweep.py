@@ -459,6 +459,9 @@ def add_sweep_arguments(parser) -> None:
     parser.add_argument("--serial", action="store_true", help="run in this process, one run after the other")
     parser.add_argument("--fmu-dir", default=None, help="where the FMUs are built (default: the cache)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--format", action="append", default=[], choices=["csv", "mat"],
+                        help="mat: also write the table beside the CSV as a MATLAB file (--out's name with .mat: "
+                             "one variable per column); csv is always written")
 
 
 def sweep_main(argv=None) -> int:
@@ -476,6 +479,10 @@ def sweep_command(args) -> int:
         spec = load_sweep(args.spec)
         if args.out:
             check_target(args.out, "file")
+        if "mat" in args.format:
+            if not args.out:
+                raise ConfigurationError("--format mat needs --out CSV (the .mat file goes beside it)", "output")
+            check_target(Path(args.out).with_suffix(".mat"), "file", option="--format mat")
         engine = Engine.SERIAL if args.serial else Engine.POOL
         res = run_sweep(spec, engine=engine, workers=args.workers, scheduler=args.scheduler,
                         fmu_dir=args.fmu_dir, progress=False if args.no_progress else None)
@@ -485,6 +492,12 @@ def sweep_command(args) -> int:
     if args.out:
         try:
             res.write_csv(args.out)
+            if "mat" in args.format:
+                from auvcosim.orchestrator.cosim.formats import write_table_mat
+
+                mat = publish_file(Path(args.out).with_suffix(".mat"),
+                                   lambda tmp: write_table_mat(res.columns, res.rows, tmp), option="--format mat")
+                print(f"MATLAB table: {mat}")
         except OutputError as exc:
             sys.stdout.write(res.to_csv())
             print(f"auv-cosim sweep: {exc} (the table is printed above)", file=sys.stderr)

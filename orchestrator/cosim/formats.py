@@ -5,6 +5,7 @@
   :func:`matlab_name` (``plant.x`` -> ``plant_x``, ``controller.theta_hat[3]`` -> ``controller_theta_hat_3``),
   ``signal_names`` (a struct: MATLAB name -> ``instance.variable``) and whatever ``extra`` variables the
   caller adds (structs from dicts and dataclasses, see :func:`matlab_value`).
+* :func:`write_table_mat` -- a table (a sweep's rows) the same way: one n x 1 variable per column.
 * :func:`write_html` -- one plotly figure per file, one subplot per instance, one trace per signal (and per
   run, when several runs are drawn together), written with plotly.js embedded: it opens offline. plotly is
   an optional dependency (``pip install 'auv-cosim[html]'``); :func:`require` says so before a run.
@@ -17,6 +18,7 @@ from __future__ import annotations
 import dataclasses
 import enum
 import importlib.util
+import math
 import re
 from pathlib import Path
 from typing import Mapping
@@ -102,8 +104,41 @@ def write_mat(result, path, extra: Mapping | None = None) -> Path:
     return path
 
 
+def table_variables(columns, rows) -> dict:
+    """One MATLAB variable per table column: n x 1 doubles when every cell is a number or empty (an empty
+    cell, e.g. the index of a failed run, is NaN), else a cell array of strings; and ``column_names`` (a
+    struct: MATLAB name -> column name)."""
+    out, names = {}, {}
+    number = lambda v: isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)  # noqa: E731
+    for c in columns:
+        cells = [r.get(c) for r in rows]
+        name = matlab_name(c)
+        if name in out:
+            raise ValueError(f"columns {names[name]!r} and {c!r} have the same MATLAB name {name!r}")
+        if any(number(v) for v in cells) and all(number(v) or v in (None, "") for v in cells):
+            out[name] = np.array([float(v) if number(v) else math.nan for v in cells]).reshape(-1, 1)
+        else:
+            out[name] = matlab_value(["" if v is None else str(v).lower() if isinstance(v, bool) else str(v)
+                                      for v in cells])
+        names[name] = c
+    out["column_names"] = names
+    return out
+
+
+def write_table_mat(columns, rows, path, extra: Mapping | None = None) -> Path:
+    """Write a table (``rows``: dicts keyed by ``columns``) to the MATLAB file ``path``, one variable per column."""
+    from scipy.io import savemat
+
+    variables = table_variables(columns, rows)
+    variables.update({k: matlab_value(v) for k, v in (extra or {}).items()})
+    path = Path(path)
+    savemat(path, variables, long_field_names=True, do_compression=True, oned_as="column")
+    return path
+
+
 def write_html(runs: Mapping[str, object], path, title: str = "") -> Path:
-    """An offline, interactive HTML page of the signals of ``runs`` ({label: CosimResult}): one subplot per
+    """An offline, interactive HTML page of the signals of ``runs`` ({label: a CosimResult, or anything with
+    its ``names``, ``time`` and ``values`` (n x len(names))}): one subplot per
     instance (shared time axis), one trace per signal and run, named ``label: instance.variable`` (just the
     signal when there is one run). Needs plotly (:func:`require`)."""
     from plotly.subplots import make_subplots

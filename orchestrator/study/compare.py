@@ -30,6 +30,7 @@ import re
 import sys
 import time
 from dataclasses import dataclass, field, replace
+from types import SimpleNamespace
 from pathlib import Path
 
 import numpy as np
@@ -44,6 +45,7 @@ from auvcosim.orchestrator.auv.plots import _plt  # the project's one matplotlib
 from auvcosim.orchestrator.auv.runner import scenario_system
 from auvcosim.orchestrator.auv.scenario import Scenario, load_scenario
 from auvcosim.orchestrator.cosim.errors import ConfigurationError
+from auvcosim.orchestrator.cosim.formats import require, write_html, write_table_mat
 from auvcosim.orchestrator.cosim.master import CoSimulation, Experiment
 from auvcosim.orchestrator.cosim.pool import run_pool
 
@@ -328,8 +330,14 @@ def figures(rows: list, labels: list, out: Path) -> list[Path]:
     return files
 
 
-def compare(cfg: CompareConfig, out_dir=None, fmu_dir=None, progress=None) -> CompareResult:
-    """Run the comparison; with ``out_dir`` write compare.csv, compare.md and the figures there."""
+def compare(cfg: CompareConfig, out_dir=None, fmu_dir=None, progress=None, formats: tuple = ()) -> CompareResult:
+    """Run the comparison; with ``out_dir`` write compare.csv, compare.md and the figures there, and for each
+    of ``formats``: ``"mat"`` compare.mat (MATLAB: the table and each controller's signals of its first
+    seed), ``"html"`` compare.html (those signals, interactive, offline; needs plotly)."""
+    if formats and out_dir is None:
+        raise ConfigurationError(f"the {', '.join(formats)} results need an output folder (--out DIR)", "output")
+    if "html" in formats:
+        require("plotly", "--html")
     t0 = time.perf_counter()
     fmus = {k: str(v) for k, v in ensure_fmus(fmu_dir).items()}   # built here, once: workers only load
     tasks = build_tasks(cfg, fmus)
@@ -357,8 +365,27 @@ def compare(cfg: CompareConfig, out_dir=None, fmu_dir=None, progress=None) -> Co
         sc = cfg.base_scenario()
         (out / "compare.md").write_text(markdown(result, sc.name, _paper_reference(cfg)))
         result.files.append(out / "compare.md")
+        runs = {r["label"]: r["signals"] for r in ordered if "signals" in r}
+        if "mat" in formats:
+            table = {name: {label: cell[0] for label, cell in cells.items()} for name, cells in result.table.items()}
+            half = {name: {label: cell[1] for label, cell in cells.items()} for name, cells in result.table.items()}
+            write_table_mat((), [], out / "compare.mat", {
+                "controllers": labels, "indices": table, "indices_half_width": half, "seeds": cfg.seeds,
+                "signals": runs, "scenario": {"name": sc.name, "mission": sc.mission}})
+            result.files.append(out / "compare.mat")
+        if "html" in formats:
+            write_html({label: _as_result(sig) for label, sig in runs.items()}, out / "compare.html",
+                       f"{sc.name}: {', '.join(labels)}")
+            result.files.append(out / "compare.html")
     result.wall_time = time.perf_counter() - t0
     return result
+
+
+def _as_result(sig: dict) -> SimpleNamespace:
+    """A controller's kept signals (short names, "t" first) in a result's form: names, time, values."""
+    names = [n for n in sig if n != "t"]
+    return SimpleNamespace(names=["{}.{}".format(*SIGNAL_MAP[n]) for n in names], time=sig["t"],
+                           values=np.column_stack([sig[n] for n in names]))
 
 
 def _paper_reference(cfg: CompareConfig) -> dict | None:
@@ -389,6 +416,11 @@ def add_compare_arguments(parser) -> None:
                         help="write compare.csv, compare.md and the figures here (default: ./compare)")
     parser.add_argument("--workers", type=int, default=None, help="worker processes (default: CPU count)")
     parser.add_argument("--fmu-dir", metavar="DIR", help="where the five FMUs are built (default as for build-fmus)")
+    parser.add_argument("--format", action="append", default=[], choices=["csv", "mat"],
+                        help="mat: also write compare.mat (MATLAB: the table, each controller's signals, the "
+                             "scenario); csv is always written")
+    parser.add_argument("--html", action="store_true",
+                        help="also write compare.html: each controller's signals, interactive, offline (plotly)")
 
 
 def compare_command(args) -> int:
@@ -397,7 +429,8 @@ def compare_command(args) -> int:
         scenario = load_scenario(args.scenario) if args.scenario else None
         cfg = CompareConfig(tuple(args.controller), scenario, noise=args.noise, seeds=args.seeds,
                             duration=args.duration, workers=args.workers)
-        res = compare(cfg, args.out, args.fmu_dir)
+        formats = tuple(dict.fromkeys([f for f in args.format if f != "csv"] + (["html"] if args.html else [])))
+        res = compare(cfg, args.out, args.fmu_dir, formats=formats)
     except ConfigurationError as exc:
         print(f"auv-cosim compare: {exc}", file=sys.stderr)
         return 2
