@@ -15,6 +15,8 @@
 - ``auv-cosim bench [--json]`` -- performance figures measured in one run (ratios, medians)
 - ``auv-cosim sweep SPEC [--scheduler tcp://...]`` -- Monte Carlo / grid studies on a pool or a Dask cluster
 - ``auv-cosim compare --controller NAME[=FMU] ...`` -- controllers side by side on one scenario (docs/your-controller.md)
+- ``auv-cosim hil-study [--out DIR] [--full]`` -- the laws against controller -> plant delay, jitter and drops,
+  measured delay margins beside the linearised loop's (docs/hil-study.md)
 
 Each command imports what it runs when it runs (the modules below are numpy at most): ``auv-cosim --help``,
 ``--version`` and a command refused for bad input import none of scipy, matplotlib, fmpy or dask
@@ -574,6 +576,14 @@ def build_parser() -> argparse.ArgumentParser:
                                     "anything runs.")
     cp.deferred = _lazy("auvcosim.orchestrator.study.compare", "add_compare_arguments")
     cp.set_defaults(func=_lazy("auvcosim.orchestrator.study.compare", "compare_command"))
+    hs = sub.add_parser("hil-study", help="what a delayed, jittery, lossy controller -> plant link does to the laws",
+                        description="Run ASB and DCAL (adaptive and perfect) and PD through the FMUs with the "
+                                    "controller -> plant link delayed by 0, 1, 2, ... steps, with jitter and with "
+                                    "drops, without and with noise, on a process pool; set the delay at which each "
+                                    "law loses the mission beside the delay margin of the linearised loop; write "
+                                    "hil.csv, margins.csv, figures and report.md (docs/hil-study.md).")
+    hs.deferred = _lazy("auvcosim.orchestrator.study.hil", "add_hil_arguments")
+    hs.set_defaults(func=_lazy("auvcosim.orchestrator.study.hil", "hil_command"))
 
     c = sub.add_parser("cache", help="check or empty the cache of extracted FMUs",
                        description="The extracted FMUs shared by all runs of this user: 'verify' hashes every file "
