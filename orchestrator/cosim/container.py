@@ -93,7 +93,8 @@ def _start_text(value) -> str | bool:
 
 
 def _check(system: System, spec: ContainerSpec) -> list[str]:
-    problems = []
+    problems = [f"connection {c}: the FMU Container has no link effects (delay, jitter, drops); only this "
+                "project's master runs them" for c in system.connections if c.has_link_effect]
     if spec.fmi_version not in FMI_VERSIONS:
         problems.append(f"fmi_version = {spec.fmi_version!r} is not one of {list(FMI_VERSIONS)}")
     names = {c.name for c in system.components}

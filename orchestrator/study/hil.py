@@ -266,16 +266,17 @@ def figures(res: HilResult, out: Path) -> list[Path]:
             ok = [r for r in mine if r["status"] == "ok"]
             ax.semilogy([r["delay_steps"] for r in ok], [max(r["J_psi"], 1e-6) for r in ok], "o-", ms=4,
                         color=colours[case], label=case.label)
+            top = 1e5 * 1.7 ** list(cfg.cases).index(case)     # diverged: above the plot's data, one row per law
             for r in mine:
                 if r["lost"]:
-                    ax.plot(r["delay_steps"], max(r.get("J_psi", 1e5), 1e-6) if r["status"] == "ok" else 1e5, "x",
+                    ax.plot(r["delay_steps"], max(r.get("J_psi", top), 1e-6) if r["status"] == "ok" else top, "x",
                             ms=9, mew=2, color=colours[case])
             p = res.predicted[case]["all"]
             if p >= 0:
                 ax.axvline(p - 0.04 * list(cfg.cases).index(case), color=colours[case], ls=":", lw=1.2)
         ax.set_title(f"controller -> plant delay, {'noise (51)-(54)' if noise else 'no noise'}")
         ax.set_xlabel("delay [communication steps of 0.5 s]")
-        ax.set_ylabel("J_psi [deg^2]  (x: mission lost, at 1e5 if diverged)")
+        ax.set_ylabel("J_psi [deg^2]  (x: mission lost; >= 1e5: diverged)")
         ax.grid(alpha=0.3, which="both")
     axes[0][0].legend(fontsize="small")
     fig.suptitle("dotted: failing delay predicted by the linearised loop (all channels delayed)", fontsize="small")

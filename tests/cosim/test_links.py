@@ -162,3 +162,12 @@ def test_with_link_refuses_a_pair_with_no_connection(lag):
 def test_an_ssp_export_refuses_a_link_effect_it_cannot_carry(lag, tmp_path):
     with pytest.raises(ConfigurationError, match="SSP 1.0 has no link effects"):
         export_ssp(chain(lag, LinkEffect(delay_steps=1)), Experiment(stop_time=1.0), tmp_path / "x.ssp")
+
+
+def test_the_fmu_container_refuses_a_link_effect_it_cannot_carry(lag, tmp_path):
+    from auvcosim.orchestrator.cosim.container import ContainerSpec, build_container
+
+    with pytest.raises(ConfigurationError, match="the FMU Container has no link effects"):
+        build_container(chain(lag, LinkEffect(drop_rate=0.1)), ContainerSpec(outputs={"y": ("b", "y")}),
+                        tmp_path / "c.fmu")
+    assert not (tmp_path / "c.fmu").exists()
