@@ -297,13 +297,14 @@ def figures(res: HilResult, out: Path) -> list[Path]:
                 mine = zero + sorted((r for r in rows if r["kind"] == kind and r["case"] == case.name.lower()
                                       and r["noise"] == noise), key=lambda r: r[key])
                 xs = [r[key] for r in mine]
-                ys = [max(r["J_psi"], 1e-6) if r["status"] == "ok" else 1e5 for r in mine]
+                top = 1e5 * 1.7 ** list(cfg.cases).index(case)
+                ys = [max(r["J_psi"], 1e-6) if r["status"] == "ok" else top for r in mine]
                 ax.semilogy(xs, ys, "o-", ms=4, color=colours[case], label=case.label)
                 for r, x, y in zip(mine, xs, ys):
                     if r["lost"]:
                         ax.plot(x, y, "x", ms=9, mew=2, color=colours[case])
             ax.set_xlabel(label)
-            ax.set_ylabel("J_psi [deg^2]")
+            ax.set_ylabel("J_psi [deg^2]  (x: mission lost; >= 1e5: diverged)")
             ax.set_title(f"{kind}, {'noise' if noise else 'no noise'}")
             ax.grid(alpha=0.3, which="both")
     axes[0][0].legend(fontsize="small")
