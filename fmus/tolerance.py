@@ -18,17 +18,30 @@ X86_V3 loops, and the files committed from another CPU): the worst deviation of 
 reference file was 8.1e-15 of its column's scale (``AuvController_ref.csv``, ``s[3]``, after 70 s of
 adaptation); 1e-12 leaves a factor ~120 for other CPUs and libraries. Anything beyond it is a change of
 the models, not of the rounding.
+
+:data:`RESULTS_RTOL` is the bound for the reproduction's indices (``docs/reproduction*/results.json`` and
+the tables, printed with six significant digits): a printed cell must be what the fresh value prints
+as, or differ from it by at most ``RESULTS_RTOL`` relative (a value that sits on a rounding boundary of
+the sixth digit). Measured: an initial surge or sway speed moved by one ulp changes the J indices of
+every 400 s mission of Tables 1 and 2 (both parameter sets, Gamma in rad and degree units, with and
+without noise, adaptive and perfect-model) by at most 1.7e-13 relative (the perfect-model cases, whose
+J_r and J_psi are tiny), the adaptive and noisy ones by at most 7e-15, the 2000 s drift and
+modification runs' J and final theta^ by at most 3.2e-15; the drift stop falls on the same step. A
+last-bit difference does not grow: 1e-9 leaves a factor of several thousand.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["REFERENCE_RTOL", "Deviation", "deviation"]
+__all__ = ["REFERENCE_RTOL", "RESULTS_RTOL", "Deviation", "deviation", "printed_within"]
 
 #: Bound of |fresh - committed| / (column scale) for the FMU cross-check references (see above).
 REFERENCE_RTOL = 1e-12
+#: Bound of the relative difference of a reproduction index from its committed printed value (see above).
+RESULTS_RTOL = 1e-9
 
 
 @dataclass(frozen=True)
@@ -81,3 +94,18 @@ def deviation(actual, wanted) -> Deviation:
     rel[np.isnan(rel)] = np.inf
     i, j = np.unravel_index(int(np.argmax(rel)), rel.shape)
     return Deviation(float(rel[i, j]), int(i), int(j))
+
+
+def printed_within(fresh: float, cell: str, rtol: float = RESULTS_RTOL, digits: int = 6) -> bool:
+    """Whether a committed table cell (``f"{value:.{digits}g}"``) holds ``fresh``: it prints the same, or
+    ``fresh`` is within ``rtol`` (relative) of a value that does (the cell sits on a rounding boundary)."""
+    if f"{fresh:.{digits}g}" == cell:
+        return True
+    try:
+        printed = float(cell)
+    except ValueError:
+        return False            # a status ("drift", "diverged") where a number was computed
+    if printed == 0.0 or not (math.isfinite(printed) and math.isfinite(fresh)):
+        return False
+    half_unit = 0.5 * 10.0 ** (math.floor(math.log10(abs(printed))) - digits + 1)
+    return abs(fresh - printed) <= half_unit + rtol * abs(fresh)

@@ -101,6 +101,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from . import floatmath
 from .errors import ParameterError, check_finite, check_range
 from .kinematics import wrap_angle
 
@@ -219,13 +220,11 @@ def continuous_matrices(zeta: float, w_n: float, T: float, T_f: float) -> tuple[
 
 
 def _zoh(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
-    from scipy.linalg import expm
-
     n, m = B.shape
     aug = np.zeros((n + m, n + m))
     aug[:n, :n] = A * h
     aug[:n, n:] = B * h
-    E = expm(aug)
+    E = np.array(floatmath.expm(aug))      # Python floats: the same bits on every CPU (scipy's expm is BLAS)
     return E[:n, :n].copy(), E[:n, n:].copy()
 
 
@@ -251,6 +250,22 @@ def discrete_matrices(h: float, zeta: float, w_n: float, T: float, T_f: float) -
     Phi.setflags(write=False)
     Gam.setflags(write=False)
     return Phi, Gam
+
+
+@functools.lru_cache(maxsize=64)
+def propagation_rows(h: float, zeta: float, w_n: float, T: float, T_f: float) -> tuple:
+    """The non-zero entries of [Phi | Gamma] (:func:`discrete_matrices`) row by row over [z; w]
+    (:func:`.floatmath.sparse_rows`): the propagation on Python floats, the same bits on every CPU."""
+    Phi, Gam = discrete_matrices(h, zeta, w_n, T, T_f)
+    return floatmath.sparse_rows(np.hstack((Phi, Gam)))
+
+
+@functools.lru_cache(maxsize=64)
+def heading_rows(h: float, zeta: float, w_n: float, T: float, T_f: float) -> tuple:
+    """The heading chain's rows of :func:`propagation_rows` alone: [Phi_h | Gamma_h] (3 x 4) over
+    [psi_f, psi_d, r_d, command] (the 3-D guidance runs depth and pitch through the same chain)."""
+    Phi, Gam = discrete_matrices(h, zeta, w_n, T, T_f)
+    return floatmath.sparse_rows(np.hstack((Phi[4:7, 4:7], Gam[4:7, 2:3])))
 
 
 # --------------------------------------------------------------------------------------------
@@ -360,9 +375,10 @@ def guidance_propagate(sampled, h: float, params: GuidanceParameters) -> np.ndar
     [u_c, v_c, psi_c_hold] held (``sampled`` from :func:`guidance_sample`)."""
     if not (h > 0.0 and math.isfinite(h)):
         raise ParameterError(f"step size h = {h!r} s is outside the allowed range (0, inf) s", "guidance step")
-    Phi, Gam = discrete_matrices(float(h), params.zeta, params.w_n, params.T, params.T_f)
+    rows = propagation_rows(float(h), params.zeta, params.w_n, params.T, params.T_f)
     new = np.array(sampled, dtype=float)
-    new[:_N_FILTER] = Phi @ sampled[:_N_FILTER] + Gam @ (params.u_c, params.v_c, float(sampled[9]))
+    z = [float(c) for c in sampled[:_N_FILTER]] + [params.u_c, params.v_c, float(sampled[9])]
+    new[:_N_FILTER] = floatmath.rows_times(rows, z)     # Phi z + Gamma w, the non-zero terms in order
     return new
 
 

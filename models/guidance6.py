@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import guidance as gd
+from . import floatmath
 from .errors import ParameterError, check_finite, check_range
 
 VERTICAL_STATE_NAMES = ("z_f", "z_d", "zdot_d", "theta_f", "theta_d", "thetadot_d")
@@ -155,11 +156,10 @@ def guidance6_propagate(sampled, h: float, params: Guidance6Parameters) -> np.nd
     """Filters from t_k to t_k + h (exact ZOH) with the commands of :func:`vertical_commands` held."""
     new = np.array(sampled, dtype=float)
     new[:_NH] = gd.guidance_propagate(sampled[:_NH], h, params.horizontal)
-    Phi, Gam = gd.discrete_matrices(float(h), params.zeta, params.w_n, params.T, params.T_f)
-    Ph, Gh = Phi[4:7, 4:7], Gam[4:7, 2]          # the heading chain (41)/(36): the same equations
+    rows = gd.heading_rows(float(h), params.zeta, params.w_n, params.T, params.T_f)
     z_c, theta_c = vertical_commands(sampled, params)
-    new[_NH:_NH + 3] = Ph @ sampled[_NH:_NH + 3] + Gh * z_c
-    new[_NH + 3:_NH + 6] = Ph @ sampled[_NH + 3:_NH + 6] + Gh * theta_c
+    for at, cmd in ((_NH, z_c), (_NH + 3, theta_c)):   # the heading chain (41)/(36): the same equations
+        new[at:at + 3] = floatmath.rows_times(rows, [float(c) for c in sampled[at:at + 3]] + [float(cmd)])
     return new
 
 

@@ -53,6 +53,7 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
+from . import floatmath
 from .errors import ParameterError, check_range
 from .params import PARAMETER_SET_NAMES, PARAMETER_SETS
 from .sixdof import (SixDOFParameters, rows_times, added_mass_from_sname, coriolis_force_floats, coriolis_matrix,
@@ -354,7 +355,7 @@ class HealeyLienardPlant:
         rigid = _rigid_body_matrix(c)
         M = np.array(rigid.M_RB + c.added_mass())
         M.setflags(write=False)
-        Mi = np.linalg.inv(M)
+        Mi = np.array(floatmath.inv(M))              # Python floats: the same bits on every CPU (LAPACK's are not)
         Mi.setflags(write=False)
         object.__setattr__(self, "rigid", rigid)
         object.__setattr__(self, "M", M)

@@ -51,6 +51,8 @@ from typing import Mapping
 import numpy as np
 
 from .errors import ParameterError, check_finite, check_range
+from . import floatmath
+from .floatmath import rows_times, sparse_rows
 from .kinematics import J1, skew
 from .params import NPSAUVParameters
 
@@ -230,7 +232,7 @@ class SixDOFParameters:
             object.__setattr__(self, n, _frozen(a))
         object.__setattr__(self, "M_RB", _frozen(MRB))
         object.__setattr__(self, "M", _frozen(M))
-        object.__setattr__(self, "M_inv", _frozen(np.linalg.inv(M)))
+        object.__setattr__(self, "M_inv", _frozen(np.array(floatmath.inv(M))))   # the same bits on every CPU
         W, B = float(self.W), float(self.B)
         (xg, yg, zg), (xb, yb, zb) = arrays["r_G"].tolist(), arrays["r_B"].tolist()
         object.__setattr__(self, "restoring_coefficients",
@@ -317,23 +319,6 @@ def restoring(eta, p: SixDOFParameters) -> np.ndarray:
         cz * sth + cx * cth * cphi,
         -cx * cth * sphi - cy * sth,
     ])
-
-
-def sparse_rows(A) -> tuple:
-    """The non-zero entries of a matrix row by row, ``((j, a_ij), ...)`` per row i, as Python floats."""
-    A = np.asarray(A, dtype=float)
-    return tuple(tuple((j, float(A[i, j])) for j in range(A.shape[1]) if A[i, j] != 0.0) for i in range(A.shape[0]))
-
-
-def rows_times(rows, x) -> list:
-    """sum_j a_ij x_j per row (``rows`` from :func:`sparse_rows`), in ascending j, on Python floats."""
-    out = []
-    for row in rows:
-        acc = 0.0
-        for j, a in row:
-            acc += a * x[j]
-        out.append(acc)
-    return out
 
 
 def coriolis_force_floats(M_rows, nu) -> tuple:

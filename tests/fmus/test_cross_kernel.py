@@ -7,7 +7,12 @@ another kernel (``OPENBLAS_CORETYPE``) or to leave numpy's dispatched loops out
 (``NPY_DISABLE_CPU_FEATURES``). Each setting must find the committed files current within
 :data:`auvcosim.fmus.tolerance.REFERENCE_RTOL` of each column's scale (what ``python -m
 auvcosim.fmus.references --check`` and ``references6 --check`` do), and the settings must agree with
-each other within it; whether they were bit-identical is reported (``-rA`` shows it), not required.
+each other within it; whether they were bit-identical is reported (``-rA`` shows it).
+
+The blocks whose step paths use no BLAS or LAPACK (the plants with RK4, the sensors, the guidance, the
+controllers, the planar nonlinear observer: Python-float arithmetic of models/floatmath.py and
+elementwise numpy) must give the same bytes under every OpenBLAS kernel; :data:`KERNEL_DEPENDENT` lists
+the files that may not, and why.
 """
 from __future__ import annotations
 
@@ -33,6 +38,16 @@ json.dump({"problems": [f"{c.path.name}: {c.problem}" for c in checks if c.probl
            "identical": sum(c.bit_identical for c in checks),
            "files": {p.name: t for p, t in files.items()}}, sys.stdout)
 """
+
+
+#: Files whose computation goes through OpenBLAS/LAPACK: they may differ in the last bits between kernels.
+KERNEL_DEPENDENT = {
+    "AuvPlant_dop853_ref.csv": "scipy's DOP853 (solve_ivp's stages are BLAS products)",
+    "AuvObserver_kalman_ref.csv": "the Kalman filter: expm, solve and 6x6 products every step",
+    "AuvObserver_acc_filter_ref.csv": "observer (25): scipy expm of its 12x12 system, 9x9 products",
+    "AuvObserver6_ref.csv": "the 3-D observer: scipy expm of the 9x9 forcing for each new rate, products",
+    "AuvObserver6_kalman_ref.csv": "the Kalman filter (as above)",
+}
 
 
 def _numpy_dispatch_groups() -> list[str]:
@@ -87,6 +102,9 @@ def test_references_hold_under_other_blas_kernels_and_simd_dispatch(record_prope
             differ.append((dev.worst, file))
             if mine.names != theirs.names or not dev.within(REFERENCE_RTOL):
                 problems.append(f"{name}: {file} vs {first}: {dev.describe(mine.names, mine.values[:, 0])}")
+            if settings[name].keys() == {"OPENBLAS_CORETYPE"} and file not in KERNEL_DEPENDENT:
+                problems.append(f"{name}: {file} is not bit-identical to {first}'s ({dev.describe(mine.names)}), "
+                                "but its block uses no BLAS")
         worst = max(differ, default=(0.0, ""))
         report.append(f"{name} vs {first}: " + ("bit-identical" if not differ else
                       f"{len(differ)} files differ, worst {worst[0]:.3g} of the column scale ({worst[1]})"))

@@ -14,6 +14,7 @@ from auvcosim.models.guidance import (
     GuidanceParameters,
     desired_from_state,
     discrete_matrices,
+    propagation_rows,
     guidance_step,
     initial_guidance_state,
     los_heading,
@@ -477,6 +478,7 @@ def test_identical_inputs_give_bit_identical_outputs():
     p = params(waypoints=((0.0, 0.0), (100.0, 30.0), (-50.0, 120.0)), rho0=8.0)
     s1, o1 = run_mission(p)
     discrete_matrices.cache_clear()
+    propagation_rows.cache_clear()
     s2, o2 = run_mission(params(waypoints=[[0, 0], [100, 30], [-50, 120]], rho0=8.0))
     assert np.array_equal(s1, s2) and np.array_equal(o1, o2)
 

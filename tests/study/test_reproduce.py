@@ -159,3 +159,28 @@ def test_the_figures_draw_only_runs_whose_jobs_keep_their_signals(tmp_path):
     keep = {j.label for j in build_jobs(ReproduceConfig()) if j.keep_signals}
     assert FIGURE_RUNS <= keep and {f"paper/t2/{c.name.lower()}" for c in CASES} <= keep
     assert not any(label.startswith(("paper/mc/", "healey_lienard/")) for label in keep)
+
+
+def test_committed_tables_hold_on_this_machine():
+    """docs/reproduction/results.json was written on another machine: the Table 1 missions and Table 2's
+    adaptive ones, run here (in-process, which the co-simulation equals bit for bit), print the committed
+    cells or are within RESULTS_RTOL of them (fmus/tolerance.py: a one-ulp change of the initial state
+    moves these indices by at most 1.7e-13 relative)."""
+    import json
+    from pathlib import Path
+
+    from auvcosim.fmus.tolerance import RESULTS_RTOL, printed_within
+    from auvcosim.orchestrator.study.reproduce import COLUMNS, ROWS, build_jobs
+
+    committed = json.loads((Path(__file__).resolve().parents[2] / "docs" / "reproduction" / "results.json")
+                           .read_text())["tables"]
+    jobs = {j.label: j for j in build_jobs(ReproduceConfig(parameter_sets=("paper",), seeds=2))}
+    bad = []
+    for kind, cases in (("t1", CASES), ("t2", (ControllerCase.ASB_ADAPTIVE, ControllerCase.DCAL_ADAPTIVE))):
+        for case in cases:
+            J = run_closed_loop(jobs[f"paper/{kind}/{case.name.lower()}"].mission).indices
+            for row in ROWS:
+                cell = committed[f"paper/{kind}"][row][CASES.index(case)]
+                if not printed_within(J[row], cell):
+                    bad.append(f"paper/{kind} {row} {COLUMNS[CASES.index(case)]}: {J[row]!r} vs {cell}")
+    assert bad == [], f"beyond {RESULTS_RTOL}: {bad}"
