@@ -1,8 +1,8 @@
 """The notebooks of docs/notebooks run headless, without an error, and print the numbers committed with them.
 
 Each notebook is executed in a fresh kernel (nbclient); every number in its text outputs must equal the
-committed one within :data:`auvcosim.fmus.tolerance.REFERENCE_RTOL` of its magnitude (the suite's bound for
-results committed from another machine), and the outputs must have the same shape (figures are not compared).
+committed one within :data:`auvcosim.fmus.tolerance.RESULTS_RTOL` of its magnitude (the suite's bound for the
+reproduction's committed indices), and the outputs must have the same shape (figures are not compared).
 Regenerate the committed outputs after a change: ``python tests/test_notebooks.py --write``.
 """
 from __future__ import annotations
@@ -45,8 +45,9 @@ def text_outputs(nb) -> list[tuple[int, str]]:
 
 
 def numbers_differ(fresh: str, committed: str, rtol: float) -> str | None:
-    """None when both texts are the same apart from numbers within ``rtol`` of the committed magnitude."""
-    if _NUMBER.sub("#", fresh) != _NUMBER.sub("#", committed):
+    """None when both texts are the same apart from numbers within ``rtol`` of the committed magnitude (and
+    the blanks that align them)."""
+    if _NUMBER.sub("#", fresh).split() != _NUMBER.sub("#", committed).split():
         return f"text differs:\n{fresh}\n--- committed ---\n{committed}"
     for a, b in zip(_NUMBER.findall(fresh), _NUMBER.findall(committed)):
         x, y = float(a), float(b)
@@ -65,7 +66,7 @@ def fmu_env(built_fmus, monkeypatch):
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
 def test_notebook_runs_and_gives_its_committed_numbers(path, fmu_env):
     import nbformat
-    from auvcosim.fmus.tolerance import REFERENCE_RTOL
+    from auvcosim.fmus.tolerance import RESULTS_RTOL
 
     committed = nbformat.read(path, as_version=4)
     fresh = execute(path)          # raises CellExecutionError on any error in a cell
@@ -75,7 +76,7 @@ def test_notebook_runs_and_gives_its_committed_numbers(path, fmu_env):
     assert [i for i, _ in got] == [i for i, _ in want], "the notebook's text outputs changed shape"
     assert want, "the committed notebook has no outputs (run: python tests/test_notebooks.py --write)"
     for (i, a), (_, b) in zip(got, want):
-        problem = numbers_differ(a, b, REFERENCE_RTOL)
+        problem = numbers_differ(a, b, RESULTS_RTOL)
         assert problem is None, f"{path.name}, cell {i}: {problem}"
 
 
@@ -87,6 +88,7 @@ def test_numbers_differ_sees_a_changed_digit():
     assert numbers_differ("J_uv 1.0000000000005e-3", "J_uv 1e-3", 1e-12) is None
     assert numbers_differ("J_uv 1.00001e-3", "J_uv 1e-3", 1e-12) is not None
     assert numbers_differ("J_r 2", "J_psi 2", 1e-12) is not None
+    assert numbers_differ("J_r   0.25", "J_r 0.25000000000000006", 1e-12) is None      # aligned by blanks
 
 
 if __name__ == "__main__" and "--write" in sys.argv:

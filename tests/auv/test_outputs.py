@@ -206,3 +206,49 @@ def test_formats_need_an_output_folder(tmp_path, capsys):
     scen.write_text(SCENARIO)
     assert main(["run", str(scen), "--format", "mat"]) == 2
     assert "--out" in capsys.readouterr().err
+
+
+def test_sweep_table_as_mat_beside_its_csv(built_fmus, tmp_path):
+    from scipy.io import loadmat
+
+    spec = tmp_path / "seeds.toml"
+    spec.write_text('name = "seeds"\nn_seeds = 2\n[noise]\nenabled = true\n[run]\nduration = 5.0\n')
+    out = tmp_path / "table.csv"
+    fmu_dir = next(iter(built_fmus.values())).parent
+    assert main(["sweep", str(spec), "--out", str(out), "--format", "mat", "--serial", "--no-progress",
+                 "--fmu-dir", str(fmu_dir)]) == 0
+    with open(out, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    mat = loadmat(tmp_path / "table.mat", squeeze_me=True, struct_as_record=False)
+    for column in rows[0]:
+        var = matlab_name(column)
+        assert getattr(mat["column_names"], var) == column
+        cells = [r[column] for r in rows]
+        if column in ("status", "error"):
+            assert ["" if np.size(x) == 0 else str(x) for x in np.atleast_1d(mat[var])] == cells   # '' is 0x0
+        else:
+            assert np.array_equal(np.atleast_1d(mat[var]), [float(c) for c in cells]), column
+
+
+def test_compare_as_mat_and_html(built_fmus, tmp_path):
+    from scipy.io import loadmat
+
+    fmu_dir = next(iter(built_fmus.values())).parent
+    out = tmp_path / "cmp"
+    assert main(["compare", "--controller", "pd", "--controller", "dcal_adaptive", "--duration", "10",
+                 "--workers", "1", "--out", str(out), "--format", "mat", "--html", "--fmu-dir", str(fmu_dir)]) == 0
+    with open(out / "compare.csv", newline="") as fh:
+        table = list(csv.reader(fh))
+    mat = loadmat(out / "compare.mat", squeeze_me=True, struct_as_record=False)
+    header = table[0]
+    for row in table[1:]:
+        index = row[0].split()[0]
+        for label, cell in zip(header[1:], row[1:]):
+            assert float(getattr(getattr(mat["indices"], index), label)) == float(cell), (index, label)
+    assert list(mat["controllers"]) == ["pd", "dcal_adaptive"]
+    pd = mat["signals"].pd
+    assert pd.t.shape == (21,) and pd.x.shape == (21,)
+    traces = _plotly_traces((out / "compare.html").read_text())
+    by_name = {t["name"]: t for t in traces}
+    assert np.array_equal(_array(by_name["pd: plant.x"]["y"]), pd.x)
+    assert np.array_equal(_array(by_name["dcal_adaptive: plant.x"]["x"]), mat["signals"].dcal_adaptive.t)
