@@ -107,9 +107,10 @@ class Remote:
 @dataclass(frozen=True)
 class Placement:
     """Where each block runs: ``remote`` maps block -> booter; the others run in their own proxyfmu
-    process on this machine with ``isolate``, else inside ecos's process."""
+    process on this machine with ``isolate`` (True: every block; a set: those blocks), else inside ecos's
+    process."""
 
-    isolate: bool = False
+    isolate: bool | frozenset = False
     remote: Mapping[str, Remote] = field(default_factory=dict)
 
     @classmethod
@@ -134,7 +135,8 @@ class Placement:
 
     def check(self, system: System) -> None:
         names = [c.name for c in system.components]
-        unknown = [b for b in self.remote if b not in names]
+        unknown = [b for b in [*self.remote, *(() if isinstance(self.isolate, bool) else self.isolate)]
+                   if b not in names]
         if unknown:
             raise ConfigurationError([f"--remote {b}=...: the system has no block {b!r} (it has {names})"
                                       for b in unknown], "placement")
@@ -143,7 +145,8 @@ class Placement:
         """'in-process', 'isolated' or 'HOST:PORT'."""
         if block in self.remote:
             return str(self.remote[block])
-        return "isolated" if self.isolate else "in-process"
+        chosen = self.isolate is True or (not isinstance(self.isolate, bool) and block in self.isolate)
+        return "isolated" if chosen else "in-process"
 
     def describe(self, block: str) -> str:
         w = self.where(block)
@@ -158,7 +161,7 @@ class Placement:
 
     @property
     def proxied(self) -> bool:
-        return self.isolate or bool(self.remote)
+        return bool(self.isolate) or bool(self.remote)
 
 
 # -- the program and its environment ---------------------------------------------------------------------
@@ -277,6 +280,23 @@ def _remote_sockets(new: dict, remote: list) -> dict:
     return out
 
 
+def _isolated_sockets(new: dict, isolated: list) -> dict:
+    """{fd: block} of the isolated blocks' Unix-socket connections. Each proxyfmu process serves its block on
+    /tmp/<block>_<uuid>; the kernel's socket table (``ss -x``, iproute2) names that socket's peer: ours."""
+    try:
+        table = subprocess.run(["ss", "-xn"], capture_output=True, text=True, timeout=10).stdout
+    except (OSError, subprocess.SubprocessError):
+        return {}
+    peers = {}
+    for line in table.splitlines():
+        f = line.split()       # Netid State Recv-Q Send-Q Local-path Local-inode Peer Peer-inode
+        if len(f) >= 8 and f[4].startswith("/tmp/") and f[7].isdigit():
+            name = Path(f[4]).name.rsplit("_", 1)[0]
+            if name in isolated:
+                peers[int(f[7])] = name
+    return {fd: peers[ino] for fd, ino in new.items() if ino in peers}
+
+
 def _isolated_pids(isolated: list) -> dict:
     """{block: pid} of the proxyfmu processes this process started (their ``--instanceName``)."""
     me, out = os.getpid(), {}
@@ -328,6 +348,7 @@ def _child(conn, shared, ssp: str, workdir: str, env: dict, ids: list, types: li
 
     EcosLib.set_log_level("warn")
     before = set(_socket_inodes().values())
+    t_load = time.perf_counter()
     try:
         sim = ecospy.EcosSimulation(ssp_path=ssp, step_size=h)
     except Exception as exc:  # noqa: BLE001 -- ecospy raises a plain Exception with ecos's last error
@@ -336,7 +357,8 @@ def _child(conn, shared, ssp: str, workdir: str, env: dict, ids: list, types: li
     if not sim.init(parameter_set=parameter_set):
         conn.send(("failed", "init", EcosLib.get_last_error()))
         return
-    sockets = _remote_sockets({fd: ino for fd, ino in _socket_inodes().items() if ino not in before}, remote)
+    new = {fd: ino for fd, ino in _socket_inodes().items() if ino not in before}
+    sockets = {**_remote_sockets(new, remote), **_isolated_sockets(new, isolated)}
     pids = _isolated_pids(isolated)
     conn.send(("blocks", sockets, pids))
     poller = select.poll()
@@ -360,6 +382,7 @@ def _child(conn, shared, ssp: str, workdir: str, env: dict, ids: list, types: li
     plan = [(getters[t], i) for i, t in zip(ids, types)]
     row(0)
     shared[_PHASE] = 1.0
+    started = time.perf_counter()
     stats = None
     if realtime is None:
         for k in range(1, n + 1):
@@ -377,9 +400,10 @@ def _child(conn, shared, ssp: str, workdir: str, env: dict, ids: list, types: li
         stats = _run_paced(sim, row, shared, n, h, t0, float(realtime))
         if stats is None:
             os._exit(0)
+    stepped = time.perf_counter() - started
     sim.terminate()
     sim.free()
-    conn.send(("done", stats))
+    conn.send(("done", stats, {"start_s": started - t_load, "step_s": stepped, "steps": n}))
 
 
 def _run_paced(sim, row, shared, n: int, h: float, t0: float, factor: float):
@@ -443,8 +467,8 @@ def _syscall(path: str):
 
 
 def _waited_on(pid: int, sockets: dict, pids: dict) -> str | None:
-    """The block a stuck step waits for: the remote block whose socket a thread of ``pid`` reads, else
-    the one isolated block whose process is not waiting for its next request."""
+    """The block a stuck step waits for: the block whose socket a thread of ``pid`` reads, else the one
+    isolated block whose process is not waiting for its next request."""
     try:
         tasks = os.listdir(f"/proc/{pid}/task")
     except OSError:
@@ -613,7 +637,9 @@ def run_ecos(system: System, exp: Experiment, placement: Placement | None = None
                       else "timeout" if isinstance(error, BlockTimeout) else RunStatus.ERROR)
         if isinstance(error, Interrupted):
             res.stopped_by = stopped_by
-    elif final[1] is not None:
+    else:
+        res.phases = final[2]
+    if error is None and final[1] is not None:
         misses, late, ends = final[1]
         rt = RealtimeStats(float(exp.realtime_factor), misses, late)
         if len(ends) > 1:

@@ -26,6 +26,14 @@ One call of :func:`run_benchmarks` measures, each figure the median of ``repeats
                            against 1 worker, peak memory per worker, the fixed start-up apart), with
                            the estimated cost of a 10 000-run study (:func:`study_cost`).
 
+``hil`` (``--hil``)        the costs of the split (ecos, :mod:`..cosim.proxyfmu`): per step and start-up
+                           of ecos with every block in its process, with the controller isolated in
+                           its own proxyfmu process, and with the controller on a booter over loopback
+                           (127.0.0.1), beside our Jacobi master; each the median of ``repeats``
+                           missions of ``duration``. ``--hil-realtime`` adds one ``duration`` mission
+                           at 1x real time with the controller over loopback and its deadline misses
+                           (it takes ``duration`` seconds of wall clock).
+
 ``targets`` holds the goals (:data:`TARGETS`), ``machine`` the CPU count, versions and load, ``notes``
 anything skipped. Each FMU is extracted once per process (the master's default; the sweep's workers do the
 same), which is noted in the output. The figures are wall times on whatever machine runs them: they are not
@@ -43,6 +51,7 @@ import statistics
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from auvcosim.orchestrator.auv.auv_system import SIGNAL_MAP, auv_system, ensure_fmus, run_cosim
@@ -358,6 +367,50 @@ def bench_libcosim(cfg, fmus, repeats: int) -> dict:
     return {"master_over_libcosim": _median(ratios), "master_jacobi_s": _median(mine), "libcosim_s": _median(lib)}
 
 
+def bench_hil(fmus, duration: float = 400.0, repeats: int = 3, realtime: bool = False) -> dict:
+    """The costs of the split (see the module docstring ``hil``): per-step and start-up wall seconds per
+    placement, the extra per step of an isolated and of a loopback-remote controller over in-process ecos."""
+    from auvcosim.orchestrator.cosim.proxyfmu import Booter, Placement, port_in_use, run_ecos
+
+    cfg = MissionConfig(duration=duration)
+    system = auv_system(cfg, fmus)
+    exp = Experiment(stop_time=duration, step_size=cfg.step, algorithm=Algorithm.JACOBI,
+                     record=tuple(SIGNAL_MAP[n] for n in SIGNALS[1:]))
+    port = next(p for p in range(19400, 19500) if not port_in_use(p))
+    out = {"mission_s": duration, "steps": exp.n_steps, "repeats": repeats, "booter": f"127.0.0.1:{port}"}
+    ours = []
+    for _ in range(repeats + 1):
+        ours.append(_timed(CoSimulation(system).run, exp)[0])
+    out["ours_jacobi_per_step_s"] = _median(ours[1:]) / exp.n_steps
+    with tempfile.TemporaryDirectory(prefix="auvcosim-bench-hil-") as tmp, Booter(port, tmp):
+        places = {"inprocess": Placement(), "isolated": Placement(isolate=frozenset({"controller"})),
+                  "remote": Placement.parse(False, [f"controller=127.0.0.1:{port}"])}
+        for name, placement in places.items():
+            starts, steps = [], []
+            for _ in range(repeats):
+                res = run_ecos(system, exp, placement, parameter_set="bench")
+                if res.status != "ok":
+                    raise RuntimeError(f"hil benchmark ({name}) failed: {res.error}")
+                starts.append(res.phases["start_s"])
+                steps.append(res.phases["step_s"] / exp.n_steps)
+            out[name] = {"start_s": _median(starts), "per_step_s": _median(steps), "per_step_all_s": steps}
+        for name in ("isolated", "remote"):
+            out[f"{name}_extra_per_step_s"] = out[name]["per_step_s"] - out["inprocess"]["per_step_s"]
+            out[f"{name}_extra_start_s"] = out[name]["start_s"] - out["inprocess"]["start_s"]
+        if realtime:
+            t = time.perf_counter()
+            res = run_ecos(system, replace(exp, realtime_factor=1.0), places["remote"], parameter_set="bench")
+            rt = res.realtime
+            out["realtime_remote"] = {"status": str(res.status), "wall_s": time.perf_counter() - t,
+                                      "deadline_misses": rt.deadline_misses if rt else None,
+                                      "max_lateness_s": rt.max_lateness if rt else None,
+                                      "step_time_mean_s": rt.step_time_mean if rt else None,
+                                      "step_time_std_s": rt.step_time_std if rt else None,
+                                      "step_time_max_s": rt.step_time_max if rt else None,
+                                      "load_average_after": list(os.getloadavg())}
+    return out
+
+
 def bench_sweep(fmu_dir, runs: int, duration: float, repeats: int) -> dict:
     """sweep_efficiency: a ``runs``-seed sweep of ``duration``-second noisy missions, 1 and 2 workers."""
 
@@ -531,7 +584,8 @@ def run_benchmarks(repeats: int = 5, duration: float = 400.0, sweep_runs: int = 
                    sweep_duration: float = 400.0, sweep_repeats: int | None = None, fmu_dir=None,
                    libcosim: bool = True, sweep: bool = True, reproduce: bool = True, scaling: bool = False,
                    scaling_durations=(400.0, 4000.0, 40000.0), scaling_runs: int = 1000,
-                   scaling_workers: int = 2, scaling_runs_one: int | None = None) -> dict:
+                   scaling_workers: int = 2, scaling_runs_one: int | None = None, hil: bool = False,
+                   hil_realtime: bool = False) -> dict:
     """Measure every figure (see the module docstring); returns a JSON-able dict. ``scaling`` adds
     ``scaling`` (how cost grows: :func:`bench_mission_lengths`, :func:`bench_runs`, minutes long)."""
 
@@ -543,6 +597,10 @@ def run_benchmarks(repeats: int = 5, duration: float = 400.0, sweep_runs: int = 
     with reuse_extractions():   # the default, stated: the figures are for FMUs extracted once per process
         out = _run_benchmarks(fmus, fmu_dir, MissionConfig(duration=duration), repeats, sweep_runs, sweep_duration,
                               sweep_repeats, libcosim, sweep)
+    if hil or hil_realtime:
+        out["hil"] = bench_hil(fmus, duration, max(1, min(repeats, 3)), realtime=hil_realtime)
+    else:
+        out["notes"].append("hil (the split's costs) skipped: pass --hil, and --hil-realtime for the 1x mission")
     if scaling:
         out["scaling"] = {"mission_lengths": bench_mission_lengths(fmu_dir, scaling_durations),
                           "runs": bench_runs(fmu_dir, scaling_runs, scaling_workers, sweep_duration, scaling_runs_one)}
@@ -668,6 +726,22 @@ def format_table(res: dict) -> str:
         lines.append(f"  {'FMU':<12} {'doStep us':>10} {'get us':>8} {'set us':>8}")
         for name, d in sb["fmus"].items():
             lines.append(f"  {name:<12} {d['doStep'] * 1e6:>10.1f} {d['get'] * 1e6:>8.1f} {d['set'] * 1e6:>8.1f}")
+    hil = res.get("hil")
+    if hil:
+        lines.append("")
+        lines.append(f"the split in ecos ({hil['mission_s']:g} s, {hil['steps']} steps, Jacobi; our master "
+                     f"{hil['ours_jacobi_per_step_s'] * 1e3:.3f} ms per step):")
+        for name, what in (("inprocess", "every block in ecos's process"), ("isolated", "controller isolated"),
+                           ("remote", f"controller on {hil['booter']}")):
+            d = hil[name]
+            lines.append(f"  {what:<32} {d['per_step_s'] * 1e3:7.3f} ms per step, start-up {d['start_s']:6.2f} s")
+        lines.append(f"  extra per step: isolated {hil['isolated_extra_per_step_s'] * 1e3:.3f} ms, loopback-remote "
+                     f"{hil['remote_extra_per_step_s'] * 1e3:.3f} ms")
+        rt = hil.get("realtime_remote")
+        if rt:
+            lines.append(f"  1x real time, controller over loopback: {rt['status']}, {rt['deadline_misses']} deadline "
+                         f"misses (max lateness {rt['max_lateness_s'] * 1e3:.2f} ms), step time "
+                         f"{rt['step_time_mean_s'] * 1e3:.1f} +- {rt['step_time_std_s'] * 1e3:.2f} ms, wall {rt['wall_s']:.1f} s")
     sc = res.get("scaling")
     if sc:
         lines.append("")
@@ -710,6 +784,12 @@ def add_bench_arguments(parser) -> None:
                              "a 1000-run sweep on a local Dask cluster of 2 workers (minutes)")
     parser.add_argument("--scaling-runs", type=int, default=1000, help="runs of the scaling sweep, default 1000")
     parser.add_argument("--scaling-workers", type=int, default=2, help="Dask workers of the scaling sweep, default 2")
+    parser.add_argument("--hil", action="store_true",
+                        help="also measure the split's costs in ecos: per step and start-up of an isolated and of "
+                             "a loopback-remote controller against in-process (docs/hil.md)")
+    parser.add_argument("--hil-realtime", action="store_true",
+                        help="with --hil: one mission at 1x real time over loopback and its deadline misses "
+                             "(takes the mission's length in wall clock, 400 s by default)")
 
 
 def bench_command(args) -> int:
@@ -717,7 +797,8 @@ def bench_command(args) -> int:
     res = run_benchmarks(repeats=args.repeats, duration=args.duration, sweep_runs=args.sweep_runs,
                          sweep_duration=args.sweep_duration, fmu_dir=args.fmu_dir, libcosim=not args.no_libcosim,
                          sweep=not args.no_sweep, reproduce=not args.no_reproduce, scaling=args.scaling,
-                         scaling_runs=args.scaling_runs, scaling_workers=args.scaling_workers)
+                         scaling_runs=args.scaling_runs, scaling_workers=args.scaling_workers,
+                         hil=args.hil, hil_realtime=args.hil_realtime)
     if args.json:
         print(json.dumps(res, indent=2, default=float))
     else:

@@ -33,27 +33,39 @@ EXAMPLE = ROOT / "docs" / "examples" / "dcal_noise.toml"
 CLI = [sys.executable, "-m", "auvcosim.orchestrator.cli"]
 
 
+#: marks the proxyfmu processes of this test module (they inherit the environment): other runs on a shared
+#: machine have theirs
+TAG = f"AUVCOSIM_PROXYFMU_TEST={os.getpid()}"
+
+
 @pytest.fixture(scope="module", autouse=True)
 def _ecos():
     try:
         hosts.require("ecospy")
     except hosts.HostMissing as exc:
         pytest.skip(str(exc))
+    name, value = TAG.split("=")
+    old = os.environ.get(name)
+    os.environ[name] = value
     yield
+    if old is None:
+        os.environ.pop(name, None)
+    else:
+        os.environ[name] = old
     assert _proxyfmu_processes() == [], "a proxyfmu process was left behind"
 
 
 def _proxyfmu_processes() -> list:
-    """proxyfmu processes of this machine (pgrep), zombies excluded."""
-    out = subprocess.run(["pgrep", "-a", "-x", "proxyfmu"], capture_output=True, text=True).stdout.split("\n")
-    pids = [line.split()[0] for line in out if line.strip()]
+    """The live proxyfmu processes (pgrep) started by this module's tests, zombies excluded."""
+    out = subprocess.run(["pgrep", "-x", "proxyfmu"], capture_output=True, text=True).stdout.split()
     alive = []
-    for pid in pids:
+    for pid in out:
         try:
             state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+            mine = TAG.encode() in Path(f"/proc/{pid}/environ").read_bytes().split(b"\0")
         except OSError:
             continue
-        if state != "Z":
+        if state != "Z" and mine:
             alive.append(pid)
     return alive
 
@@ -73,9 +85,9 @@ def _free_port() -> int:
 
 @pytest.fixture(scope="module")
 def mission(built_fmus):
-    """dcal_noise (nothing default) over 30 s, Jacobi, and our master's run of it."""
+    """dcal_noise (nothing default) over 20 s, Jacobi, and our master's run of it."""
     sc = replace(load_scenario(EXAMPLE), bounds={}, algorithm=Algorithm.JACOBI)
-    sc = replace(sc, mission=replace(sc.mission, duration=30.0))
+    sc = replace(sc, mission=replace(sc.mission, duration=20.0))
     system = scenario_system(sc, built_fmus)
     exp = scenario_experiment(sc, system)
     return sc, system, exp, CoSimulation(system).run(exp)
@@ -132,6 +144,20 @@ def test_realtime_through_ecos_runner_equals_lockstep_and_reports_its_deadlines(
     assert rt.factor == 20.0 and rt.deadline_misses >= 0 and rt.step_time_mean > 0 and rt.step_time_max >= rt.step_time_mean
 
 
+def test_both_engines_record_the_realtime_figures_in_indices_json(mission, tmp_path, built_fmus):
+    import json
+
+    from auvcosim.orchestrator.auv.runner import run_scenario
+
+    sc = replace(mission[0], mission=replace(mission[0].mission, duration=5.0))
+    for name, ecos in (("ours", None), ("ecos", Placement())):
+        run_scenario(sc, tmp_path / name, built_fmus["plant"].parent, plots=False, ecos=ecos, realtime_factor=50.0)
+        meta = json.loads((tmp_path / name / "indices.json").read_text())
+        rt = meta["realtime"]
+        assert rt["factor"] == 50.0 and rt["deadline_misses"] >= 0 and rt["step_time_mean_s"] > 0, name
+        assert ("engine" in meta) == (ecos is not None)
+
+
 def test_sources_point_at_their_placement(mission, tmp_path):
     import zipfile
 
@@ -177,7 +203,7 @@ def _toml(tmp_path, duration: float) -> Path:
 
 def test_cli_isolated_and_remote_results_equal_run_jacobi(tmp_path, built_fmus):
     env = dict(os.environ, AUVCOSIM_FMU_DIR=str(built_fmus["plant"].parent))
-    scen = _toml(tmp_path, 40.0)
+    scen = _toml(tmp_path, 20.0)
     port = _free_port()
     before = _proxyfmu_processes()
     serve = subprocess.Popen(CLI + ["serve", "--port", str(port), "--allow-remote", "--duration", "120"], env=env,
@@ -228,12 +254,12 @@ def test_booter_killed_mid_run_names_block_host_and_time_and_keeps_the_rows(miss
     before = _proxyfmu_processes()
     with Booter(port, tmp_path / "boot") as booter:
         res = run_ecos(system, exp, Placement.parse(False, [f"controller=127.0.0.1:{port}"]),
-                       parameter_set=sc.name, progress=_stop_at(20, booter.stop))
+                       parameter_set=sc.name, progress=_stop_at(10, booter.stop))
     err = res.error
     assert res.status == "error" and isinstance(err, BlockLost)
     assert (err.instance, err.host) == ("controller", f"127.0.0.1:{port}")
     k = len(res.time)
-    assert 20 < k < len(ours.time) and err.time == (k - 1) * 0.5
+    assert 10 < k < len(ours.time) and err.time == (k - 1) * 0.5
     assert str(err).startswith(f"block 'controller' on 127.0.0.1:{port}: the proxyfmu process on 127.0.0.1:{port} "
                                f"ended or the booter there was stopped during the step at t = {err.time:g} s")
     assert f"{k} rows kept" in str(err)
@@ -254,7 +280,7 @@ def test_one_remote_process_killed_mid_run(mission, tmp_path):
     with Booter(port, tmp_path / "boot"):
         res = run_ecos(system, exp, Placement.parse(False, [f"controller=127.0.0.1:{port}",
                                                             f"guidance=127.0.0.1:{port}"]),
-                       parameter_set=sc.name, progress=_stop_at(20, kill_the_controllers_process))
+                       parameter_set=sc.name, progress=_stop_at(10, kill_the_controllers_process))
     assert res.status == "error" and isinstance(res.error, BlockLost), res.error
     assert res.error.instance == "controller", str(res.error)
     assert f"127.0.0.1:{port}" in str(res.error)
@@ -316,6 +342,7 @@ def test_a_hang_in_an_isolated_fmu_is_stopped_after_the_step_timeout(built_fmus,
     assert time.monotonic() - t0 < 120
     err = res.error
     assert res.status == "timeout" and isinstance(err, BlockTimeout)
+    print(f"\nhang: {err}")
     assert (err.instance, err.host, err.time, err.timeout) == ("fault", "localhost", 4.5, 2.0)
     assert str(err).startswith("block 'fault' on localhost: no answer to the step at t = 4.5 s within the step "
                                "timeout of 2 s")
