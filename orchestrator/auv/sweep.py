@@ -8,6 +8,7 @@ A sweep file is a scenario file (see :mod:`.scenario`) with three extra top-leve
     [grid]                            # dotted keys "section.key" of the scenario, each with a list of values
     "controller.Gamma" = [10.0, 100.0]
     "guidance.u_c" = [1.0, 1.5]
+    "link.command.delay_steps" = [0, 1, 2]   # a [link.NAME] key: "link.NAME.key"
     [controller]                      # the usual scenario sections
     law = "dcal"
     [run]
@@ -113,12 +114,19 @@ class SweepSpec:
         return out
 
 
+#: sections whose tables are named tables ([link.NAME]): their grid keys are "section.NAME.key"
+_NAMED_TABLES = ("link",)
+
+
 def _set_dotted(data: dict, key: str, value) -> None:
     section, _, name = key.partition(".")
     if not name:
         data[section] = value
         return
     table = data.setdefault(section, {})
+    if section in _NAMED_TABLES and "." in name and isinstance(table, dict):   # "link.command.delay_steps"
+        label, _, name = name.partition(".")
+        table = table.setdefault(label, {})
     if isinstance(table, dict):
         table[name] = copy.deepcopy(value)
 

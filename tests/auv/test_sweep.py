@@ -154,3 +154,15 @@ def test_fmu_folders_go_to_the_end_of_sys_path_before_a_child_starts(tmp_path, m
     others = sys.path[1:]
     fmu_paths_last()
     assert sys.path == others + [str(fmu_resources)]
+
+
+def test_a_grid_over_a_link_key_sets_that_link(tmp_path):
+    from auvcosim.orchestrator.auv.scenario import parse_scenario
+
+    path = tmp_path / "links.toml"
+    path.write_text('[grid]\n"link.command.delay_steps" = [0, 2]\n[link.command]\nfrom = "controller"\nto = "plant"\n')
+    runs = load_sweep(path).runs()
+    assert [r.scenario["link"]["command"]["delay_steps"] for r in runs] == [0, 2]
+    assert parse_scenario(runs[0].scenario).links == ()
+    (link,) = parse_scenario(runs[1].scenario).links
+    assert (link.source, link.destination, link.effect.delay_steps) == (("controller",), ("plant",), 2)
