@@ -121,3 +121,32 @@ def test_the_study_refuses_a_bad_output_before_running_and_an_interrupt_publishe
     with pytest.raises(Interrupted):
         hil_study(cfg, out, built_fmus["plant"].parent, progress=lambda k, n: request_stop("SIGTERM"))
     assert (out / "hil.csv").read_text() == "previous" and not (out / "report.md").exists()
+
+
+def test_sigterm_stops_the_command_with_128_plus_the_signal_and_publishes_nothing(built_fmus, tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "hil"
+    out.mkdir()
+    (out / "report.md").write_text("previous")
+    proc = subprocess.Popen([sys.executable, "-c", "import sys; from auvcosim.orchestrator.cli import main; "
+                             "sys.exit(main(sys.argv[1:]))", "hil-study", "--out", str(out), "--duration", "30",
+                             "--fmu-dir", str(built_fmus["plant"].parent)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not (out / ".auv-cosim.lock").exists() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.1)
+        time.sleep(3.0)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 128 + signal.SIGTERM, err
+    assert "SIGTERM" in err
+    assert (out / "report.md").read_text() == "previous" and not (out / "hil.csv").exists()
