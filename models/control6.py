@@ -58,7 +58,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .controllers import ControlLaw, Modification, _vec
+from .controllers import ControlLaw, Modification, check_law_gains, modification_gain, unknown_law
 from .errors import ModelError, ParameterError, check_range
 from .kinematics import J1, skew, wrap_angle
 from .regressor6 import RegressorStructure, regressor6, regressor6_times, regressor6_transpose_times
@@ -171,27 +171,15 @@ class Controller6Config:
 
     def __post_init__(self):
         problems: list[str] = []
-        for name, cls in (("law", ControlLaw), ("modification", Modification)):
-            try:
-                object.__setattr__(self, name, cls.parse(getattr(self, name)))
-            except ParameterError as exc:
-                problems.extend(exc.problems)
-        if not isinstance(self.adaptive, (bool, np.bool_)):
-            problems.append(f"adaptive = {self.adaptive!r} must be a bool")
+        a = check_law_gains(self, 6, problems)
         pos = tuple(self.position)
         if len(pos) != 6 or not all(isinstance(b, (bool, np.bool_)) for b in pos):
             problems.append(f"position = {self.position!r} must be 6 bools (True: position controlled)")
             pos = MISSION_COORDINATES
         object.__setattr__(self, "position", tuple(bool(b) for b in pos))
-        lam = _vec("Lambda", self.Lambda, 6, problems, lo=0.0, lo_open=True)
-        kdb = _vec("K_D", self.K_D, 6, problems, lo=0.0, lo_open=True)
-        kp = lam * kdb if self.K_p is None else _vec("K_p", self.K_p, 6, problems, lo=0.0)
-        kd = kdb if self.K_d is None else _vec("K_d", self.K_d, 6, problems, lo=0.0, lo_open=True)
-        kf = _vec("K_f", self.K_f, 6, problems, lo=0.0)
         gam = np.array(self.Gamma, dtype=float) if np.ndim(self.Gamma) else float(self.Gamma)
         for i, g in enumerate(np.atleast_1d(gam)):
             check_range(f"Gamma[{i}]", g, problems, lo=0.0)
-        check_range("mod_gain", self.mod_gain, problems, lo=0.0)
         tbar = None if self.theta_bar is None else np.array(self.theta_bar, dtype=float)
         if tbar is not None and not np.all(np.isfinite(tbar)):
             problems.append(f"theta_bar = {self.theta_bar!r} is not finite (allowed: finite real numbers)")
@@ -203,7 +191,7 @@ class Controller6Config:
         if tbar is not None:
             object.__setattr__(self, "theta_bar", tuple(float(t) for t in np.ravel(tbar)))
         mask = np.array(self.position, dtype=float)
-        object.__setattr__(self, "_arrays", dict(Lambda=lam * mask, K_D=kdb, K_p=kp * mask, K_d=kd, K_f=kf,
+        object.__setattr__(self, "_arrays", dict(a, Lambda=a["Lambda"] * mask, K_p=a["K_p"] * mask,
                                                  Gamma=gam, theta_bar=tbar, mask=mask))
 
     def array(self, name: str):
@@ -273,7 +261,7 @@ def controller6_step_reference(theta_hat, desired, eta, nu, h: float, cfg: Contr
         nu_r_dot = np.linalg.solve(T, rho_r_dot - transform_dot(eta, nu, pos) @ nu_r)   # T' along eta' = J(eta) nu
         Y = regressor6(structure, nu_r_dot, nu_r, nu)
         tau = Y @ theta_hat + restoring(eta, p) - T.T @ (a["K_D"] * s)    # (30)
-    else:
+    elif cfg.law is ControlLaw.DCAL:
         eta_d = desired_pose(d, eta, pos)
         Td = transform(eta_d, pos)
         nu_d = np.linalg.solve(Td, d[6:12])
@@ -281,14 +269,13 @@ def controller6_step_reference(theta_hat, desired, eta, nu, h: float, cfg: Contr
         Y = regressor6(structure, nu_d_dot, nu_d, nu_d)                  # desired states only
         fb = a["K_p"] * e_p + a["K_d"] * e_v + a["K_f"] * float(e_p @ e_p) * s
         tau = Y @ theta_hat + restoring(eta, p) - T.T @ fb              # (32)
+    else:
+        raise unknown_law(cfg.law)
     if cfg.adaptive:
         rate = -(Y.T @ np.linalg.solve(T, s))                           # (31) / (35), before Gamma
-        if cfg.modification is not Modification.NONE and cfg.mod_gain > 0.0:
-            tbar = a["theta_bar"]
-            if tbar is None:
-                raise ParameterError("theta_bar must be given when a modification is active", "controller")
-            gain = cfg.mod_gain if cfg.modification is Modification.SIGMA else cfg.mod_gain * math.sqrt(float(s @ s))
-            rate = rate - gain * (theta_hat - tbar)
+        gain = modification_gain(cfg, s)
+        if gain is not None:
+            rate = rate - gain * (theta_hat - a["theta_bar"])
         theta_next = theta_hat + h * (cfg.gamma(theta_hat.shape[0]) * rate)
     else:
         theta_next = np.array(theta_hat, dtype=float)
@@ -439,7 +426,7 @@ def controller6_step(theta_hat, desired, eta, nu, h: float, cfg: Controller6Conf
         nu_r_dot = _mul(Ai, Bi, [d[12 + k] - lam[k] * e_v[k] - tdn[k] for k in range(6)])
         args = (nu_r_dot, nu_r, n)
         fb = [K_D[k] * s[k] for k in range(6)]
-    else:
+    elif cfg.law is ControlLaw.DCAL:
         eta_d = [d[k] if pos[k] else e[k] for k in range(6)]
         Ad_, Bd_, _ = _blocks(eta_d, pos)
         Adi, Bdi = _inv3(Ad_), _inv3(Bd_)
@@ -450,6 +437,8 @@ def controller6_step(theta_hat, desired, eta, nu, h: float, cfg: Controller6Conf
         args = (nu_d_dot, nu_d, nu_d)                                            # desired states only
         ep2 = sum(x * x for x in e_p)
         fb = [K_p[k] * e_p[k] + K_d[k] * e_v[k] + K_f[k] * ep2 * s[k] for k in range(6)]
+    else:
+        raise unknown_law(cfg.law)
     y = regressor6_times(structure, th, *args)
     tfb = _mul_t(A, B, fb)
     tau = [y[k] + g[k] - tfb[k] for k in range(6)]                               # (30) / (32)
@@ -457,13 +446,9 @@ def controller6_step(theta_hat, desired, eta, nu, h: float, cfg: Controller6Conf
         z = _mul(Ai, Bi, s)
         yz = regressor6_transpose_times(structure, z, *args)                    # (31) / (35), before Gamma
         rate = [-v for v in yz]
-        if cfg.modification is not Modification.NONE and cfg.mod_gain > 0.0:
-            tbar = cfg._arrays["theta_bar"]
-            if tbar is None:
-                raise ParameterError("theta_bar must be given when a modification is active", "controller")
-            gain = (cfg.mod_gain if cfg.modification is Modification.SIGMA
-                    else cfg.mod_gain * math.sqrt(sum(x * x for x in s)))
-            tb = tbar.tolist()
+        gain = modification_gain(cfg, s)
+        if gain is not None:
+            tb = cfg._arrays["theta_bar"].tolist()
             rate = [rate[k] - gain * (th[k] - tb[k]) for k in range(len(th))]
         gam = _float_gamma(cfg, len(th))
         theta_next = np.array([th[k] + h * (gam[k] * rate[k]) for k in range(len(th))])

@@ -102,8 +102,32 @@ def _parse_enum(cls, value, name):
         raise ParameterError(f"{name} = {value!r} is not one of {[m.value for m in cls]}") from None
 
 
-def _vec(name, value, n, problems, *, lo=None, lo_open=False):
-    """Broadcast a scalar or length-n sequence to a read-only float array, checking each entry."""
+def law_of_code(code) -> ControlLaw:
+    """The law of an integer code (the controller FMUs' ``law``: the index in :data:`LAW_CODES`);
+    :class:`ParameterError` naming the code and the allowed ones otherwise."""
+    return _of_code(LAW_CODES, code, "law")
+
+
+def modification_of_code(code) -> Modification:
+    """The modification of an integer code (the controller FMUs' ``modification``: the index in
+    :data:`MODIFICATION_CODES`); :class:`ParameterError` naming the code and the allowed ones otherwise."""
+    return _of_code(MODIFICATION_CODES, code, "modification")
+
+
+def _of_code(codes, code, name):
+    if isinstance(code, (int, np.integer)) and not isinstance(code, (bool, np.bool_)) and 0 <= code < len(codes):
+        return codes[int(code)]
+    raise ParameterError(f"{name} = {code!r} is not one of {[f'{i} ({m.value})' for i, m in enumerate(codes)]}")
+
+
+def unknown_law(law) -> ParameterError:
+    """The error of a law a step function has no branch for (raised, never run as another law)."""
+    return ParameterError(f"law = {law!r} has no control law (known: {[m.value for m in ControlLaw]})", "controller")
+
+
+def diagonal(name, value, n, problems, *, lo=None, lo_open=False):
+    """Broadcast a scalar or length-n sequence to a read-only float array, checking each entry; a problem
+    is appended to ``problems`` (and zeros returned) for a wrong shape."""
     arr = np.array(np.broadcast_to(np.asarray(value, dtype=float), (n,)) if np.ndim(value) == 0
                    else np.asarray(value, dtype=float), dtype=float)
     if arr.shape != (n,):
@@ -113,6 +137,46 @@ def _vec(name, value, n, problems, *, lo=None, lo_open=False):
         check_range(f"{name}[{i}]", x, problems, lo=lo, lo_open=lo_open)
     arr.setflags(write=False)
     return arr
+
+
+def check_law_gains(cfg, n: int, problems: list[str]) -> dict:
+    """The checks both controller configurations (3 and 6 DOF) share, on an ``n``-DOF configuration ``cfg``:
+    ``law`` and ``modification`` parsed (set on the frozen ``cfg``), ``adaptive`` a bool, ``mod_gain`` >= 0
+    and the diagonals Lambda, K_D > 0, K_p >= 0 (default Lambda K_D, (33)), K_d > 0 (default K_D, (34)),
+    K_f >= 0. Every problem is appended to ``problems``; returns the diagonals by name."""
+    for name, cls in (("law", ControlLaw), ("modification", Modification)):
+        try:
+            object.__setattr__(cfg, name, cls.parse(getattr(cfg, name)))
+        except ParameterError as exc:
+            problems.extend(exc.problems)
+    if not isinstance(cfg.adaptive, (bool, np.bool_)):
+        problems.append(f"adaptive = {cfg.adaptive!r} must be a bool")
+    lam = diagonal("Lambda", cfg.Lambda, n, problems, lo=0.0, lo_open=True)
+    kd_big = diagonal("K_D", cfg.K_D, n, problems, lo=0.0, lo_open=True)
+    # K_p, K_d default to (33)-(34); only user-given values are checked (derived ones inherit K_D's checks)
+    kp = lam * kd_big if cfg.K_p is None else diagonal("K_p", cfg.K_p, n, problems, lo=0.0)
+    kd = kd_big if cfg.K_d is None else diagonal("K_d", cfg.K_d, n, problems, lo=0.0, lo_open=True)
+    kf = diagonal("K_f", cfg.K_f, n, problems, lo=0.0)
+    check_range("mod_gain", cfg.mod_gain, problems, lo=0.0)
+    return dict(Lambda=lam, K_D=kd_big, K_p=kp, K_d=kd, K_f=kf)
+
+
+def modification_gain(cfg, s) -> float | None:
+    """The gain of the robust modification's pull ``-gain (theta^ - theta_bar)`` added to the update law
+    (48)/(49) (3 DOF) or (31)/(35) (6 DOF) before Gamma: ``mod_gain`` (sigma-modification) or
+    ``mod_gain |s|`` (e1-modification); None when no modification acts (none, or ``mod_gain`` = 0).
+    ``s`` is the ndarray (|s|^2 = s @ s) or the list of floats (|s|^2 summed in order) of the caller's step.
+    Raises :class:`ParameterError` when a modification acts without ``theta_bar``."""
+    if cfg.modification is Modification.NONE or not cfg.mod_gain > 0.0:
+        return None
+    if cfg._arrays["theta_bar"] is None:
+        raise ParameterError("theta_bar must be given when a modification is active", "controller")
+    if cfg.modification is Modification.SIGMA:
+        return cfg.mod_gain
+    if cfg.modification is Modification.E1:
+        return cfg.mod_gain * math.sqrt(float(s @ s) if isinstance(s, np.ndarray) else sum(x * x for x in s))
+    raise ParameterError(f"modification = {cfg.modification!r} has no update (known: "
+                         f"{[m.value for m in Modification]})", "controller")
 
 
 @dataclass(frozen=True)
@@ -143,26 +207,12 @@ class ControllerConfig:
 
     def __post_init__(self):
         problems: list[str] = []
-        for name, cls in (("law", ControlLaw), ("modification", Modification)):
-            try:
-                object.__setattr__(self, name, cls.parse(getattr(self, name)))
-            except ParameterError as exc:
-                problems.extend(exc.problems)
-        if not isinstance(self.adaptive, (bool, np.bool_)):
-            problems.append(f"adaptive = {self.adaptive!r} must be a bool")
-        lam = _vec("Lambda", self.Lambda, 3, problems, lo=0.0, lo_open=True)
-        kd_big = _vec("K_D", self.K_D, 3, problems, lo=0.0, lo_open=True)
-        # K_p, K_d default to (33)-(34); only user-given values are checked (derived ones inherit K_D's checks)
-        kp = lam * kd_big if self.K_p is None else _vec("K_p", self.K_p, 3, problems, lo=0.0)
-        kd = kd_big if self.K_d is None else _vec("K_d", self.K_d, 3, problems, lo=0.0, lo_open=True)
-        kf = _vec("K_f", self.K_f, 3, problems, lo=0.0)
-        gam = _vec("Gamma", self.Gamma, 8, problems, lo=0.0)
-        check_range("mod_gain", self.mod_gain, problems, lo=0.0)
-        tbar = None if self.theta_bar is None else _vec("theta_bar", self.theta_bar, 8, problems)
+        a = check_law_gains(self, 3, problems)
+        gam = diagonal("Gamma", self.Gamma, 8, problems, lo=0.0)
+        tbar = None if self.theta_bar is None else diagonal("theta_bar", self.theta_bar, 8, problems)
         if problems:
             raise ParameterError(problems, "controller configuration")
-        object.__setattr__(self, "_arrays", dict(Lambda=lam, K_D=kd_big, K_p=kp, K_d=kd, K_f=kf,
-                                                 Gamma=gam, theta_bar=tbar))
+        object.__setattr__(self, "_arrays", dict(a, Gamma=gam, theta_bar=tbar))
 
     def array(self, name: str) -> np.ndarray:
         """The validated diagonal of gain ``name`` as a read-only ndarray."""
@@ -172,7 +222,7 @@ class ControllerConfig:
 def initial_state(theta0) -> np.ndarray:
     """Controller state at t = 0: theta^(0), shape (8,). Checks finiteness."""
     problems: list[str] = []
-    arr = _vec("theta0", theta0, 8, problems)
+    arr = diagonal("theta0", theta0, 8, problems)
     if problems:
         raise ParameterError(problems, "controller initial state")
     return np.array(arr)
@@ -207,20 +257,19 @@ def controller_step(theta_hat, desired, measured, h: float, cfg: ControllerConfi
         tau = Y @ theta_hat - a["K_D"] * s                            # (46)
     elif cfg.law is ControlLaw.PD:
         return np.array(theta_hat, dtype=float), -(a["K_D"] * s), s    # PD baseline: no feedforward, no estimate
-    else:
+    elif cfg.law is ControlLaw.DCAL:
         vd = (u_d, v_d, r_d)
         Y = regressor((udot_d, vdot_d, rdot_d), vd, vd)               # Y(v_d', v_d, v_d) (docs/paper-notes.md)
         e_p = np.array([0.0, 0.0, psi_e])
         e_v = np.array([u_e, v_e, r_e])
         tau = Y @ theta_hat - (a["K_p"] * e_p + a["K_d"] * e_v + a["K_f"] * (psi_e * psi_e) * s)
+    else:
+        raise unknown_law(cfg.law)
     if cfg.adaptive:
         rate = -(Y.T @ s)                                            # (48) / (49), before Gamma
-        if cfg.modification is not Modification.NONE and cfg.mod_gain > 0.0:
-            tbar = a["theta_bar"]
-            if tbar is None:
-                raise ParameterError("theta_bar must be given when a modification is active", "controller")
-            gain = cfg.mod_gain if cfg.modification is Modification.SIGMA else cfg.mod_gain * math.sqrt(float(s @ s))
-            rate = rate - gain * (theta_hat - tbar)
+        gain = modification_gain(cfg, s)
+        if gain is not None:
+            rate = rate - gain * (theta_hat - a["theta_bar"])
         theta_next = theta_hat + h * (a["Gamma"] * rate)
     else:
         theta_next = np.array(theta_hat, dtype=float)

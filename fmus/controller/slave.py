@@ -12,10 +12,9 @@ bit-identical. theta_hat[i] outputs the estimate used for the current tau.
 """
 from operator import attrgetter
 
-import numpy as np
-
-from auvcosim.fmus.interface import (Causality, InterfaceSlave, LazyArray, Var, Variability, VarType, array_vars,
+from auvcosim.fmus.interface import (Causality, InterfaceSlave, Var, Variability, VarType, array_vars,
                                      real_params)
+import auvcosim.fmus.blocks as blocks
 from auvcosim.models import controllers as ctl
 from auvcosim.models.params import PAPER, THETA_NAMES, THETA_UNITS
 
@@ -29,7 +28,7 @@ _INPUTS = ctl.DESIRED_NAMES + _MEAS
 _GET_INPUTS = attrgetter(*_INPUTS)
 
 INTERFACE = (
-    Var("law", _P, _FIXED, VarType.Integer, 0, min=0, max=2,
+    Var("law", _P, _FIXED, VarType.Integer, 0, min=0, max=len(ctl.LAW_CODES) - 1,
         description="0 = ASB (46), 1 = DCAL (47), 2 = PD baseline tau = -K_D s (theta^ unused, not adapted)"),
     Var("adaptive", _P, _FIXED, VarType.Boolean, True,
         description="true: update theta^ by (48)/(49); false: fixed theta^ = theta0 ('perfect model' when theta0 = theta)"),
@@ -49,7 +48,7 @@ INTERFACE = (
                 description="diagonal of the adaptation gain Gamma (SI units of theta), paper 100 I"),
     *array_vars("theta0", [float(t) for t in PAPER.theta], _P, _FIXED, units=THETA_UNITS, labels=THETA_NAMES,
                 description="initial estimate theta^(0) (default: the paper's true theta)"),
-    Var("modification", _P, _FIXED, VarType.Integer, 0, min=0, max=2,
+    Var("modification", _P, _FIXED, VarType.Integer, 0, min=0, max=len(ctl.MODIFICATION_CODES) - 1,
         description="robust modification of the update law: 0 none, 1 sigma, 2 e1 (Narendra & Annaswamy 1987)"),
     *real_params([("mod_gain", 0.0, "", "gain of the sigma- or e1-modification", 0.0, 1e9)]),
     Var("theta_bar_is_theta0", _P, _FIXED, VarType.Boolean, True,
@@ -72,7 +71,7 @@ INTERFACE = (
 )
 
 
-class AuvController(InterfaceSlave):
+class AuvController(blocks.HeldInputsController, InterfaceSlave):
     """ASB / DCAL / PD controller (see module docstring)."""
 
     INTERFACE = INTERFACE
@@ -82,59 +81,32 @@ class AuvController(InterfaceSlave):
         kw = {}
         if not self.dcal_paper_gains:
             kw.update(K_p=tuple(self.K_p), K_d=tuple(self.K_d))
-        mod = ctl.MODIFICATION_CODES[self.modification]
+        mod = ctl.modification_of_code(self.modification)
         tbar = None
         if mod is not ctl.Modification.NONE:
             tbar = tuple(self.theta0) if self.theta_bar_is_theta0 else tuple(self.theta_bar)
-        self._cfg = ctl.ControllerConfig(law=ctl.LAW_CODES[self.law], adaptive=bool(self.adaptive), Lambda=tuple(self.Lambda),
+        self._cfg = ctl.ControllerConfig(law=ctl.law_of_code(self.law), adaptive=bool(self.adaptive), Lambda=tuple(self.Lambda),
                                          K_D=tuple(self.K_D), K_f=tuple(self.K_f), Gamma=tuple(self.Gamma),
                                          modification=mod, mod_gain=self.mod_gain, theta_bar=tbar, **kw)
 
-    held = LazyArray(lambda inputs: np.array(inputs, dtype=float))   # kept as the tuple read, between reads
-    _cfg = None      # the law's configuration (_setup), None until set up
-    _next = None     # (h, theta_hat, held's tuple, theta^ at the next point) of the last _sample, see there
-    _h_last = 0.5    # the size of the last doStep (a guess before the first)
+    def _call(self, theta, inputs, h):
+        return ctl.controller_step(theta, inputs[:7], inputs[7:], h, self._cfg)
+
+    def _theta_in(self):
+        return self.theta_hat
 
     def _sample(self, theta):
         """Sample the inputs and output tau and s computed with the estimate ``theta`` (an array of
-        this block's own: it becomes ``theta_hat``).
-
-        The same call, with the step size of the previous doStep, also yields the estimate for the next
-        point; it is kept (not FMU state: a plain cache, valid while ``theta_hat`` is the very array --
-        read-only, so a change means a new array -- and ``held`` the very tuple it was computed from)
-        so that step() does not repeat the call when the next step has the same size -- the result is
-        the same call's.
-        """
+        this block's own: it becomes ``theta_hat``); keep the estimate for the next point
+        (:class:`~auvcosim.fmus.blocks.HeldInputsController`)."""
         inputs = _GET_INPUTS(self)    # plain floats: the checks of the set path made them so
         h = self._h_last
         theta_next, tau, s = ctl.controller_step(theta, inputs[:7], inputs[7:], h, self._cfg)
         self.tau_X, self.tau_Y, self.tau_N = tau.tolist()
         theta.setflags(write=False)
         self.s, self.theta_hat = s, theta
-        self._held_src, self._held_arr = inputs, None
-        self._next = (h, theta, inputs, theta_next)
+        self._keep(inputs, theta, h, theta_next)
 
     def initialize(self):
         self._setup()
         self._sample(ctl.initial_state(tuple(self.theta0)))
-
-    def step(self, current_time, step_size):
-        if self._cfg is None:   # restored from an FMU state into a fresh instance
-            self._setup()
-        cached = self._next
-        if (cached is not None and cached[0] == step_size and cached[1] is self.theta_hat
-                and cached[2] is self._held_src):
-            theta = cached[3]
-        else:
-            held = self.held
-            theta, _, _ = ctl.controller_step(self.theta_hat, held[:7], held[7:], step_size, self._cfg)
-        self._h_last = step_size
-        self._sample(theta)
-        return True
-
-    def _set_fmu_state(self, state):
-        super()._set_fmu_state(state)
-        # The parameters come back with the state and may differ from those this instance was initialised
-        # with: drop the configuration derived from them, step() rebuilds it.
-        vars(self).pop("_cfg", None)
-        vars(self).pop("_next", None)

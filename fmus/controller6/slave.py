@@ -15,15 +15,14 @@ from operator import attrgetter
 
 import numpy as np
 
-from auvcosim.fmus.interface import (Causality, InterfaceSlave, LazyArray, Var, Variability, VarType, array_vars,
+from auvcosim.fmus.interface import (Causality, InterfaceSlave, Var, Variability, VarType, array_vars,
                                      real_params)
+import auvcosim.fmus.blocks as blocks
 from auvcosim.models import control6 as c6
 from auvcosim.models import controllers as ctl
 from auvcosim.models.npsauv6 import NPSAUV_6DOF, SIXDOF_PARAMETER_SETS, sixdof_parameter_set
 from auvcosim.models.regressor6 import RegressorStructure
 
-LAWS = ctl.LAW_CODES
-MODIFICATIONS = ctl.MODIFICATION_CODES
 _STRUCTURE0 = RegressorStructure.of(NPSAUV_6DOF)
 MAX_THETA = _STRUCTURE0.size
 _P, _I, _O = Causality.parameter, Causality.input, Causality.output
@@ -43,7 +42,7 @@ _THETA_LABELS = tuple(f"{n} of the npsauv_6dof set" for n in _STRUCTURE0.names)
 _GAIN_UNITS = ("N.s/m", "N.s/m", "N.s/m", "N.m.s", "N.m.s", "N.m.s")
 
 INTERFACE = (
-    Var("law", _P, _FIXED, VarType.Integer, 0, min=0, max=2,
+    Var("law", _P, _FIXED, VarType.Integer, 0, min=0, max=len(ctl.LAW_CODES) - 1,
         description="0 = ASB (30)-(31), 1 = DCAL (32)-(35), 2 = PD baseline tau = g(eta) - T^T K_D s (theta^ unused)"),
     Var("adaptive", _P, _FIXED, VarType.Boolean, True,
         description="true: update theta^ by (31)/(35); false: fixed theta^ = theta0"),
@@ -68,7 +67,7 @@ INTERFACE = (
                 description="diagonal of Gamma (SI units of theta), paper 100 I; first n_theta used"),
     *array_vars("theta0", _THETA0, _P, _FIXED, labels=_THETA_LABELS,
                 description="initial estimate theta^(0), first n_theta used (default: the npsauv_6dof theta)"),
-    Var("modification", _P, _FIXED, VarType.Integer, 0, min=0, max=2,
+    Var("modification", _P, _FIXED, VarType.Integer, 0, min=0, max=len(ctl.MODIFICATION_CODES) - 1,
         description="robust modification: 0 none, 1 sigma, 2 e1 (Narendra & Annaswamy 1987)"),
     *real_params([("mod_gain", 0.0, "", "gain of the sigma- or e1-modification", 0.0, 1e9)]),
     Var("theta_bar_is_theta0", _P, _FIXED, VarType.Boolean, True,
@@ -91,7 +90,7 @@ INTERFACE = (
 )
 
 
-class AuvController6(InterfaceSlave):
+class AuvController6(blocks.HeldInputsController, InterfaceSlave):
     """6-DOF ASB / DCAL controller (see module docstring)."""
 
     INTERFACE = INTERFACE
@@ -105,19 +104,14 @@ class AuvController6(InterfaceSlave):
         kw = {}
         if not self.dcal_paper_gains:
             kw.update(K_p=tuple(self.K_p), K_d=tuple(self.K_d))
-        mod = MODIFICATIONS[self.modification]
+        mod = ctl.modification_of_code(self.modification)
         tbar = None
         if mod is not ctl.Modification.NONE:
             tbar = tuple(self.theta0[:n]) if self.theta_bar_is_theta0 else tuple(self.theta_bar[:n])
-        self._cfg = c6.Controller6Config(law=LAWS[self.law], adaptive=bool(self.adaptive),
+        self._cfg = c6.Controller6Config(law=ctl.law_of_code(self.law), adaptive=bool(self.adaptive),
                                          position=tuple(bool(getattr(self, f"position_{d}")) for d in _DOF), Lambda=tuple(self.Lambda),
                                          K_D=tuple(self.K_D), K_f=tuple(self.K_f), Gamma=np.array(self.Gamma[:n]),
                                          modification=mod, mod_gain=self.mod_gain, theta_bar=tbar, **kw)
-
-    held = LazyArray(lambda inputs: np.array(inputs, dtype=float))   # kept as the tuple read, between reads
-    _cfg = None      # the law's configuration (_setup), None until set up
-    _next = None     # (h, theta_hat, held's tuple, theta^ at the next point) of the last _sample
-    _h_last = 0.5    # the size of the last doStep (a guess before the first)
 
     def _call(self, theta, held, h):
         return c6.controller6_step(theta, held[:18], held[18:24], held[24:30], h, self._cfg, self._p, self._S)
@@ -125,7 +119,7 @@ class AuvController6(InterfaceSlave):
     def _sample(self, theta):
         """Sample the inputs, output tau and s computed with the estimate ``theta`` and keep the estimate
         for the next point (a cache valid while ``theta_hat`` -- read-only -- and ``held`` are the very
-        objects it was computed from, as in the 3-DOF controller)."""
+        objects it was computed from, :class:`~auvcosim.fmus.blocks.HeldInputsController`)."""
         inputs = _GET_INPUTS(self)    # plain floats: the checks of the set path made them so
         h = self._h_last
         theta_next, tau, s = self._call(theta, inputs, h)
@@ -135,27 +129,11 @@ class AuvController6(InterfaceSlave):
         out[:theta.size] = theta
         out.setflags(write=False)
         self.theta_hat = out
-        self._held_src, self._held_arr = inputs, None
-        self._next = (h, out, inputs, theta_next)
+        self._keep(inputs, out, h, theta_next)
+
+    def _theta_in(self):
+        return np.array(self.theta_hat[:self._S.size])
 
     def initialize(self):
         self._setup()
         self._sample(np.array(self.theta0[:self._S.size], dtype=float))
-
-    def step(self, current_time, step_size):
-        if self._cfg is None:   # restored from an FMU state into a fresh instance
-            self._setup()
-        cached = self._next
-        if (cached is not None and cached[0] == step_size and cached[1] is self.theta_hat
-                and cached[2] is self._held_src):
-            theta_next = cached[3]
-        else:
-            theta_next, _, _ = self._call(np.array(self.theta_hat[:self._S.size]), self.held, step_size)
-        self._h_last = step_size
-        self._sample(theta_next)
-        return True
-
-    def _set_fmu_state(self, state):
-        super()._set_fmu_state(state)
-        vars(self).pop("_cfg", None)
-        vars(self).pop("_next", None)

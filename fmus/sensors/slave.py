@@ -15,12 +15,11 @@ the generator itself and writes its words into ``state`` only when ``state`` is 
 import math
 from operator import attrgetter
 
-import numpy as np
-
-from auvcosim.fmus.interface import (Causality, InterfaceSlave, LazyArray, Var, Variability, VarType, array_vars,
+from auvcosim.fmus.interface import (Causality, InterfaceSlave, Var, Variability, VarType, array_vars,
                                      attrsetter, real_params)
+import auvcosim.fmus.blocks as blocks
 from auvcosim.models.sensors import (MEASUREMENT_NAMES, MEASUREMENT_UNITS, RNG_WORD_NAMES, STATE_NAMES, STATE_SIZE,
-                                     TRUTH_NAMES, TRUTH_UNITS, SensorConfig, rng_from_words, rng_state_to_words,
+                                     TRUTH_NAMES, TRUTH_UNITS, SensorConfig,
                                      sensor_initial_state, sensor_step_with)
 
 _P, _I, _O = Causality.parameter, Causality.input, Causality.output
@@ -64,26 +63,18 @@ INTERFACE = (
 )
 
 
-def _with_words(kept) -> np.ndarray:
-    """The state vector of a kept (state, generator): the generator's words written into the state (an
-    array of the block's own making, which sensor_step_with left with the words of the last restore)."""
-    state, rng = kept
-    state[_WORDS] = rng_state_to_words(rng)
-    return state
-
-
-class AuvSensors(InterfaceSlave):
+class AuvSensors(blocks.KeptGenerators, InterfaceSlave):
     """Noise + sample-and-hold sensor block (see module docstring)."""
 
     INTERFACE = INTERFACE
     MODEL_NAME = "AuvSensors"
-    # Between reads the block keeps (state, generator): the generator's state is written into the
-    # state's words when ``state`` is read (a get of state[i], the FMU state), not at every sample.
-    # Invariant: the kept generator is in the state the words of an up-to-date state hold.
-    state = LazyArray(_with_words)
-
-    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
-        self._t0 = float(start_time)
+    # Between reads the block keeps (state, generator), see blocks.KeptGenerators
+    WORDS = (_WORDS,)
+    state = blocks.kept_generators_state(*WORDS)
+    _get_truth = staticmethod(_GET_TRUTH)
+    _set_measurements = staticmethod(_SET_MEASUREMENTS)
+    _initial_state = staticmethod(sensor_initial_state)
+    _measure = staticmethod(sensor_step_with)
 
     def _config(self) -> SensorConfig:
         cfg = getattr(self, "_cfg", None)
@@ -94,29 +85,3 @@ class AuvSensors(InterfaceSlave):
                                r_a=(self.r_a_x, self.r_a_y, self.r_a_z), g=self.g, **kw)
             self._cfg = cfg
         return cfg
-
-    def _sample(self, t):
-        kept = self._state_src
-        if kept is None:          # the state was assigned (initialisation, a restore): its words are the truth
-            st = self.state
-            rng = rng_from_words(st[_WORDS])
-        else:
-            st, rng = kept
-        state, meas = sensor_step_with(st, _GET_TRUTH(self), t, self._config(), rng)
-        _SET_MEASUREMENTS(self, meas.tolist())   # plain float attributes
-        self._state_src, self._state_arr = (state, rng), None
-
-    def initialize(self):
-        self._cfg = None
-        self.state = sensor_initial_state(self._config())
-        self._sample(getattr(self, "_t0", 0.0))
-
-    def step(self, current_time, step_size):
-        self._sample(current_time + step_size)
-        return True
-
-    def _set_fmu_state(self, state):
-        super()._set_fmu_state(state)
-        # The parameters come back with the state and may differ from those this instance was initialised
-        # with: drop the configuration derived from them, _config() rebuilds it.
-        self._cfg = None

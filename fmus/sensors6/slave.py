@@ -14,10 +14,9 @@ state the block keeps the generators themselves and writes their words into ``st
 import math
 from operator import attrgetter
 
-import numpy as np
-
-from auvcosim.fmus.interface import (Causality, InterfaceSlave, LazyArray, Var, Variability, VarType, array_vars,
+from auvcosim.fmus.interface import (Causality, InterfaceSlave, Var, Variability, VarType, array_vars,
                                      attrsetter, real_params)
+import auvcosim.fmus.blocks as blocks
 from auvcosim.models import sensors as sn
 from auvcosim.models import sensors6 as s6
 
@@ -73,26 +72,18 @@ INTERFACE = (
 )
 
 
-def _with_words(kept) -> np.ndarray:
-    """The state vector of a kept (state, generator a, generator b): the generators' words written into
-    the state (an array of the block's own making)."""
-    state, rng_a, rng_b = kept
-    state[_WORDS_A] = sn.rng_state_to_words(rng_a)
-    state[_WORDS_B] = sn.rng_state_to_words(rng_b)
-    return state
-
-
-class AuvSensors6(InterfaceSlave):
+class AuvSensors6(blocks.KeptGenerators, InterfaceSlave):
     """6-DOF noise + sample-and-hold sensor block (see module docstring)."""
 
     INTERFACE = INTERFACE
     MODEL_NAME = "AuvSensors6"
-    # Between reads the block keeps (state, generator a, generator b); invariant: the kept generators
-    # are in the states the words of an up-to-date state hold (see the 3-DOF sensor FMU).
-    state = LazyArray(_with_words)
-
-    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
-        self._t0 = float(start_time)
+    # Between reads the block keeps (state, generator a, generator b), see blocks.KeptGenerators
+    WORDS = (_WORDS_A, _WORDS_B)
+    state = blocks.kept_generators_state(*WORDS)
+    _get_truth = staticmethod(_GET_TRUTH)
+    _set_measurements = staticmethod(_SET_MEASUREMENTS)
+    _initial_state = staticmethod(s6.sensor6_initial_state)
+    _measure = staticmethod(s6.sensor6_step_with)
 
     def _config(self) -> s6.Sensor6Config:
         cfg = getattr(self, "_cfg", None)
@@ -105,25 +96,3 @@ class AuvSensors6(InterfaceSlave):
                                    **{f"bound_{c}": getattr(self, f"bound_{c}") for c in _ADDED})
             self._cfg = cfg
         return cfg
-
-    def _sample(self, t):
-        kept = self._state_src
-        if kept is None:          # the state was assigned (initialisation, a restore): its words are the truth
-            st = self.state
-            kept = (st, sn.rng_from_words(st[_WORDS_A]), sn.rng_from_words(st[_WORDS_B]))
-        state, meas = s6.sensor6_step_with(kept[0], _GET_TRUTH(self), t, self._config(), kept[1], kept[2])
-        _SET_MEASUREMENTS(self, meas.tolist())   # plain float attributes
-        self._state_src, self._state_arr = (state, kept[1], kept[2]), None
-
-    def initialize(self):
-        self._cfg = None
-        self.state = s6.sensor6_initial_state(self._config())
-        self._sample(getattr(self, "_t0", 0.0))
-
-    def step(self, current_time, step_size):
-        self._sample(current_time + step_size)
-        return True
-
-    def _set_fmu_state(self, state):
-        super()._set_fmu_state(state)
-        self._cfg = None   # parameters come back with the state: _config() rebuilds the configuration

@@ -236,3 +236,53 @@ def test_float_controller_equals_the_numpy_formulation(law):
                 for a, b in zip(ref, out):
                     assert b.shape == a.shape
                     assert np.max(np.abs(a - b)) <= 1e-12 * np.max(np.abs(a))
+
+
+# -- the law dispatch: an unknown law is refused, never run as DCAL (issue: the `else:` branches) --------
+
+def _with_law(cfg, law):
+    """The configuration with a law no step function has a branch for (as a law added to ControlLaw
+    without its step would be): frozen, so set past the dataclass."""
+    object.__setattr__(cfg, "law", law)
+    return cfg
+
+
+@pytest.mark.parametrize("law", ["lqr", 3, None])
+def test_an_unknown_law_is_refused_by_every_step_never_run_as_dcal(law):
+    p = NPSAUV_6DOF
+    S = RegressorStructure.of(p)
+    des, eta, nu = np.zeros(18), np.zeros(6), np.array([1.0, 0, 0, 0, 0, 0])
+    cfg6 = _with_law(c6.Controller6Config(), law)
+    with pytest.raises(ParameterError, match=r"law = .* has no control law \(known: \['asb', 'dcal', 'pd'\]\)"):
+        c6.controller6_step(S.theta(p), des, eta, nu, 0.5, cfg6, p, S)
+    with pytest.raises(ParameterError, match="has no control law"):
+        c6.controller6_step_reference(S.theta(p), des, eta, nu, 0.5, cfg6, p, S)
+    cfg3 = _with_law(ctl.ControllerConfig(), law)
+    with pytest.raises(ParameterError, match="has no control law"):
+        ctl.controller_step(np.array(PAPER.theta), (0.0,) * 7, (0.0, 1.0, 0.0, 0.0), 0.5, cfg3)
+
+
+@pytest.mark.parametrize("bad", [3, -1, True, 1.5, "asb"])
+def test_law_and_modification_codes_refuse_an_unknown_code_naming_the_allowed_ones(bad):
+    with pytest.raises(ParameterError, match=r"law = .* is not one of \['0 \(asb\)', '1 \(dcal\)', '2 \(pd\)'\]"):
+        ctl.law_of_code(bad)
+    with pytest.raises(ParameterError, match=r"modification = .* is not one of \['0 \(none\)'"):
+        ctl.modification_of_code(bad)
+
+
+def test_law_codes_are_the_fmus_indices():
+    assert [ctl.law_of_code(k) for k in range(3)] == list(ctl.LAW_CODES)
+    assert [ctl.modification_of_code(k) for k in range(3)] == list(ctl.MODIFICATION_CODES)
+
+
+@pytest.mark.parametrize("mod", [ctl.Modification.SIGMA, ctl.Modification.E1])
+def test_modification_gain_is_sigma_or_e1_and_none_when_off(mod):
+    s = np.array([0.3, -0.4, 1.2])
+    cfg = ctl.ControllerConfig(modification=mod, mod_gain=0.05, theta_bar=PAPER.theta)
+    want = 0.05 if mod is ctl.Modification.SIGMA else 0.05 * 1.3
+    assert ctl.modification_gain(cfg, s) == pytest.approx(want, rel=1e-15)
+    assert ctl.modification_gain(cfg, s.tolist()) == pytest.approx(want, rel=1e-15)
+    assert ctl.modification_gain(ctl.ControllerConfig(modification=mod, mod_gain=0.0), s) is None
+    assert ctl.modification_gain(ctl.ControllerConfig(), s) is None
+    with pytest.raises(ParameterError, match="theta_bar must be given"):
+        ctl.modification_gain(ctl.ControllerConfig(modification=mod, mod_gain=0.05), s)
