@@ -344,7 +344,13 @@ def _cmd_reproduce(args) -> int:
 
 
 def _cmd_reproduce6(args) -> int:
-    summary = reproduce6(args.out, Reproduce6Config(), args.fmu_dir)
+    cfg = Reproduce6Config(seeds=args.seeds, workers=args.workers)
+    with OutputDir(args.out):      # checked and locked before anything runs
+        progress, close = _progress("reproduce --dof 6")
+        try:
+            summary = reproduce6(args.out, cfg, args.fmu_dir, progress=progress)
+        finally:
+            close()
     print(f"6-DOF study written to {args.out}/ in {summary['wall_time_s']:.1f} s ({summary['cosimulations']} co-simulations)")
     for title, key in (("Table 1 (no noise)", "table1"), ("Table 2 (noise)", "table2")):
         print(title)

@@ -9,7 +9,9 @@ import numpy as np
 from auvcosim.models.kinematics import wrap_angle
 
 
-def _plt():
+def pyplot():
+    """``matplotlib.pyplot`` on the Agg backend: the project's one matplotlib set-up, imported when first
+    drawn (matplotlib is heavy and optional)."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -20,7 +22,7 @@ def _plt():
 
 def plot_mission(sig: dict, waypoints, out_dir, title: str = "") -> list[Path]:
     """Path over the way-points, heading and rates, speeds, forces and parameter estimates."""
-    plt = _plt()
+    plt = pyplot()
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     t = sig["t"]

@@ -40,7 +40,7 @@ from auvcosim.models.kinematics import wrap_angle
 from auvcosim.orchestrator.auv.auv_system import SIGNAL_MAP, ensure_fmus
 from auvcosim.orchestrator.auv.closed_loop import INDEX_SIGNALS, ControllerCase, mission_indices
 from auvcosim.orchestrator.auv.controller_interface import INTERFACE_DOC, controller_problems
-from auvcosim.orchestrator.auv.plots import _plt  # the project's one matplotlib set-up (Agg)
+from auvcosim.orchestrator.auv.plots import pyplot  # the project's one matplotlib set-up (Agg)
 from auvcosim.orchestrator.auv.runner import scenario_system
 from auvcosim.orchestrator.auv.scenario import Scenario, load_scenario
 from auvcosim.orchestrator.cosim.errors import ConfigurationError
@@ -301,7 +301,7 @@ def markdown(result: CompareResult, scenario_name: str, paper: dict | None) -> s
 
 
 def figures(rows: list, labels: list, out: Path) -> list[Path]:
-    plt = _plt()
+    plt = pyplot()
     runs = {r["label"]: r["signals"] for r in rows if "signals" in r and len(r["signals"]["t"]) > 1}
     files = []
     specs = (("compare_errors.png", (("u~ [m/s]", lambda s: s["u"] - s["u_d"]),

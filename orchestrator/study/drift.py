@@ -172,40 +172,77 @@ def predicted_drift_rate(p: NPSAUVParameters, cfg: ctl.ControllerConfig, bounds:
         return DriftPrediction(z, z, z, np.zeros((4, 4)), np.eye(4), np.zeros((4, 4)))
     desired, z0 = _cruise(u0)
     theta = np.array(p.theta)
+    pred = predict_noise_drift(lambda z, eta: _closed_loop_map(z, eta, desired, theta, p, cfg, h, integrator),
+                               lambda w: _update_rate(w, desired, theta, cfg, h), z0, np.diag(bounds.variance),
+                               f"linearised closed loop at u0 = {u0} m/s")
+    return DriftPrediction(pred.rate, pred.direct, pred.induced, pred.P, pred.A, pred.B)
+
+
+@dataclass(frozen=True)
+class NoiseDrift:
+    """What :func:`predict_noise_drift` finds (shapes for m loop states and n parameters)."""
+
+    rate: np.ndarray      # (n,) g(w0) + direct + induced [SI units / s]
+    direct: np.ndarray    # (n,) 1/2 tr(H_eta,eta Sigma)
+    induced: np.ndarray   # (n,) 1/2 tr(H_zz P)
+    P: np.ndarray         # (m, m) stationary covariance of the true errors
+    A: np.ndarray         # (m, m) linearised closed-loop transition
+    B: np.ndarray         # (m, m) noise input matrix
+    rho: float            # spectral radius of A
+
+
+def predict_noise_drift(step, rate, z0, Sigma, what: str, skip_silent: bool = False) -> NoiseDrift:
+    """The predicted mean noise-driven rate of theta^ of a sampled loop linearised at an equilibrium (the
+    module docstring's method, for any DOF set).
+
+    step(z, eta) -> z+ : the true loop errors (m,) one sample later, with the measurement noise eta (m,)
+    rate(w) -> (n,)    : the update law's rate of theta^ at w = (z, eta) (2m,)
+    z0 : (m,) the equilibrium; Sigma : (m, m) the noise covariance (diagonal);
+    what : the loop, named in the error when the linearisation is unstable (ValueError);
+    skip_silent : leave out of the Hessian the noise entries of zero variance (they cannot contribute).
+
+    A, B by central differences (1e-6), P = the discrete Lyapunov solution of (A, B Sigma B^T), the Hessian
+    of the rate by central second differences (1e-3; the rate is polynomial: exact up to rounding).
+    """
+    m = len(z0)
     eps = 1e-6
-    A = np.zeros((4, 4))
-    B = np.zeros((4, 4))
-    zero = np.zeros(4)
-    for j in range(4):
-        d = np.zeros(4)
+    A = np.zeros((m, m))
+    B = np.zeros((m, m))
+    zero = np.zeros(m)
+    for j in range(m):
+        d = np.zeros(m)
         d[j] = eps
-        A[:, j] = (_closed_loop_map(z0 + d, zero, desired, theta, p, cfg, h, integrator)
-                   - _closed_loop_map(z0 - d, zero, desired, theta, p, cfg, h, integrator)) / (2 * eps)
-        B[:, j] = (_closed_loop_map(z0, d, desired, theta, p, cfg, h, integrator)
-                   - _closed_loop_map(z0, -d, desired, theta, p, cfg, h, integrator)) / (2 * eps)
+        A[:, j] = (step(z0 + d, zero) - step(z0 - d, zero)) / (2 * eps)
+        B[:, j] = (step(z0, d) - step(z0, -d)) / (2 * eps)
     rho = max(abs(np.linalg.eigvals(A)))
     if not rho < 1.0:
-        raise ValueError(f"linearised closed loop at u0 = {u0} m/s is unstable (spectral radius {rho:.4f})")
-    Sigma = np.diag(bounds.variance)
+        raise ValueError(f"{what} is unstable (spectral radius {rho:.4f})")
     P = solve_discrete_lyapunov(A, B @ Sigma @ B.T)
-    # Hessian of g over w = (z, eta) by central second differences (g is polynomial: exact up to rounding)
     w0 = np.concatenate([z0, zero])
-    step = 1e-3
-    g = lambda w: _update_rate(w, desired, theta, cfg, h)   # noqa: E731
-    H = np.zeros((8, 8, 8))
-    for i in range(8):
-        for j in range(i, 8):
-            ei = np.zeros(8)
-            ej = np.zeros(8)
-            ei[i] = step
-            ej[j] = step
-            hij = (g(w0 + ei + ej) - g(w0 + ei - ej) - g(w0 - ei + ej) + g(w0 - ei - ej)) / (4 * step * step)
+    h2 = 1e-3
+    active = [i for i in range(2 * m) if not skip_silent or i < m or Sigma[i - m, i - m] > 0.0]
+    g0 = rate(w0)
+    H = np.zeros((g0.shape[0], 2 * m, 2 * m))
+    for a_i, i in enumerate(active):
+        for j in active[a_i:]:
+            ei = np.zeros(2 * m)
+            ej = np.zeros(2 * m)
+            ei[i] = h2
+            ej[j] = h2
+            hij = (rate(w0 + ei + ej) - rate(w0 + ei - ej) - rate(w0 - ei + ej) + rate(w0 - ei - ej)) / (4 * h2 * h2)
             H[:, i, j] = hij
             H[:, j, i] = hij
-    direct = 0.5 * np.einsum("kij,ij->k", H[:, 4:, 4:], Sigma)
-    induced = 0.5 * np.einsum("kij,ij->k", H[:, :4, :4], P)
-    g0 = g(w0)
-    return DriftPrediction(g0 + direct + induced, direct, induced, P, A, B)
+    direct = 0.5 * np.einsum("kij,ij->k", H[:, m:, m:], Sigma)
+    induced = 0.5 * np.einsum("kij,ij->k", H[:, :m, :m], P)
+    return NoiseDrift(g0 + direct + induced, direct, induced, P, A, B, float(rho))
+
+
+def mean_and_error(rates) -> tuple[np.ndarray, np.ndarray]:
+    """The mean over seeds of per-seed rates (n_seeds, n) and its standard error (std / sqrt(n_seeds),
+    inf for one seed)."""
+    rates = np.asarray(rates)
+    se = rates.std(axis=0, ddof=1) / math.sqrt(len(rates)) if len(rates) > 1 else np.full(rates.shape[1], np.inf)
+    return rates.mean(axis=0), se
 
 
 @dataclass(frozen=True)
@@ -238,10 +275,9 @@ def measure_drift_rate(mission: MissionConfig, seeds=range(8), settle: float = 4
         re = res["r"][k0:] - res["r_d"][k0:]
         moments.append((np.mean(pe * pe), np.mean(re * re), np.mean(pe * re)))
     rates = np.array(rates)
-    n = len(rates)
-    se = rates.std(axis=0, ddof=1) / math.sqrt(n) if n > 1 else np.full(8, np.inf)
+    mean, se = mean_and_error(rates)
     m = np.mean(moments, axis=0)
-    return DriftMeasurement(rates.mean(axis=0), se, rates,
+    return DriftMeasurement(mean, se, rates,
                             {"psi2": float(m[0]), "r2": float(m[1]), "psi_r": float(m[2])})
 
 

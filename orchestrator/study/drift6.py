@@ -22,17 +22,16 @@ theta^ over noise seeds on the same cruise, in-process.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy.linalg import solve_discrete_lyapunov
 
 from auvcosim.models import control6 as c6
 from auvcosim.models import sensors6 as s6
 from auvcosim.models.integration import integrate_step
 from auvcosim.models.npsauv6 import plant6_functions
 from auvcosim.orchestrator.auv.closed_loop6 import Mission6Config, run_closed_loop6
+from auvcosim.orchestrator.study.drift import mean_and_error, predict_noise_drift
 
 #: The true-state components of the linearised loop and the measured channels whose noise drives it:
 #: z, phi, theta, psi, u, v, w, p, q, r (x, y do not enter the loop on a cruise with constant desired state).
@@ -104,41 +103,10 @@ def predicted_drift_rate6(cfg: Mission6Config, u0: float = 1.0, z0: float = 10.0
     d = _cruise_desired(u0, z0)
     x0 = cruise_equilibrium(cfg, u0, z0, settle)
     z0v = x0[list(LOOP_STATE)]
-    zero = np.zeros(10)
-    eps = 1e-6
-    A = np.zeros((10, 10))
-    B = np.zeros((10, 10))
-    for j in range(10):
-        e = np.zeros(10)
-        e[j] = eps
-        A[:, j] = (_step_true(z0v + e, zero, x0, d, theta, cfg, rhs, pp)
-                   - _step_true(z0v - e, zero, x0, d, theta, cfg, rhs, pp)) / (2 * eps)
-        B[:, j] = (_step_true(z0v, e, x0, d, theta, cfg, rhs, pp)
-                   - _step_true(z0v, -e, x0, d, theta, cfg, rhs, pp)) / (2 * eps)
-    rho = float(max(abs(np.linalg.eigvals(A))))
-    if not rho < 1.0:
-        raise ValueError(f"linearised 6-DOF loop at u0 = {u0} m/s is unstable (spectral radius {rho:.4f})")
-    Sigma = np.diag(noise_variance(cfg.sensors))
-    P = solve_discrete_lyapunov(A, B @ Sigma @ B.T)
-    w0 = np.concatenate([z0v, zero])
-    step = 1e-3
-    active = [i for i in range(20) if i < 10 or Sigma[i - 10, i - 10] > 0.0]
-    n = theta.size
-    H = np.zeros((n, 20, 20))
-    g = lambda w: _rate(w, x0, d, theta, cfg)   # noqa: E731
-    for a_i, i in enumerate(active):
-        for j in active[a_i:]:
-            ei = np.zeros(20)
-            ej = np.zeros(20)
-            ei[i] = step
-            ej[j] = step
-            hij = (g(w0 + ei + ej) - g(w0 + ei - ej) - g(w0 - ei + ej) + g(w0 - ei - ej)) / (4 * step * step)
-            H[:, i, j] = hij
-            H[:, j, i] = hij
-    direct = 0.5 * np.einsum("kij,ij->k", H[:, 10:, 10:], Sigma)
-    induced = 0.5 * np.einsum("kij,ij->k", H[:, :10, :10], P)
-    g0 = g(w0)
-    return DriftPrediction6(g0 + direct + induced, direct, induced, P, rho)
+    pred = predict_noise_drift(lambda z, eta: _step_true(z, eta, x0, d, theta, cfg, rhs, pp),
+                               lambda w: _rate(w, x0, d, theta, cfg), z0v, np.diag(noise_variance(cfg.sensors)),
+                               f"linearised 6-DOF loop at u0 = {u0} m/s", skip_silent=True)
+    return DriftPrediction6(pred.rate, pred.direct, pred.induced, pred.P, pred.rho)
 
 
 @dataclass(frozen=True)
@@ -167,8 +135,8 @@ def measure_drift_rate6(mission: Mission6Config, seeds=range(6), settle: float =
         planar = replace(mission.sensors.planar, seed=int(seed))
         rates.append(slope(run_closed_loop6(replace(mission, sensors=replace(mission.sensors, planar=planar)))) - base)
     rates = np.array(rates)
-    se = rates.std(axis=0, ddof=1) / math.sqrt(len(rates)) if len(rates) > 1 else np.full(rates.shape[1], np.inf)
-    return DriftMeasurement6(rates.mean(axis=0), se, rates)
+    mean, se = mean_and_error(rates)
+    return DriftMeasurement6(mean, se, rates)
 
 
 def cruise_mission6(base: Mission6Config, u0: float = 1.0, z0: float = 10.0, duration: float = 200.0) -> Mission6Config:

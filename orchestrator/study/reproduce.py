@@ -24,8 +24,10 @@ from auvcosim.models.indices import INDEX_NAMES, INDEX_UNITS
 from auvcosim.models.kinematics import wrap_angle
 from auvcosim.models.params import PAPER, PARAMETER_SET_NAMES, THETA_NAMES, parameter_set
 from auvcosim.orchestrator.auv.auv_system import auv_system, ensure_fmus, run_cosim
+from auvcosim.orchestrator.auv.auv_system6 import run_cosim6
 from auvcosim.orchestrator.auv.closed_loop import ControllerCase, MissionConfig, mission_indices
-from auvcosim.orchestrator.auv.plots import _plt  # the project's one matplotlib set-up (Agg)
+from auvcosim.orchestrator.auv.closed_loop6 import Mission6Config
+from auvcosim.orchestrator.auv.plots import pyplot  # the project's one matplotlib set-up (Agg)
 from auvcosim.orchestrator.cosim.errors import ConfigurationError, DivergenceError
 from auvcosim.orchestrator.cosim.master import Component, Connection, CoSimulation, Experiment, System
 from auvcosim.orchestrator.cosim.pool import run_pool
@@ -55,7 +57,8 @@ UNITS = dict(zip(INDEX_NAMES, INDEX_UNITS))
 
 @dataclass(frozen=True)
 class Job:
-    """One co-simulation run: a label, the mission, divergence bounds ((inst, var, bound), ...).
+    """One co-simulation run: a label, the mission (a 3-DOF ``MissionConfig`` or a ``Mission6Config``, run
+    through its own FMUs), divergence bounds ((inst, var, bound), ...).
 
     ``parameter_set``, ``kind`` (``t1``, ``t2``, ``t1deg``, ``t2deg``, ``mc``, ``long``, ``t1mod``,
     ``t2mod``, ``obsloop``) and ``variant`` say what the job is; the label is made from them
@@ -65,7 +68,7 @@ class Job:
     to read while it draws figures -- a worker waited up to 0.3-1.5 s in sending one."""
 
     label: str
-    mission: MissionConfig
+    mission: MissionConfig | Mission6Config
     bounds: tuple = ()          # ((instance, variable, bound), ...)
     parameter_set: str = "paper"
     kind: str = ""
@@ -73,7 +76,7 @@ class Job:
     keep_signals: bool | tuple = True
 
     @classmethod
-    def of(cls, parameter_set: str, kind: str, variant: tuple, mission: MissionConfig, bounds: tuple = ()) -> "Job":
+    def of(cls, parameter_set: str, kind: str, variant: tuple, mission, bounds: tuple = ()) -> "Job":
         label = "/".join((parameter_set, kind) + tuple(str(v) for v in variant))
         return cls(label, mission, bounds, parameter_set, kind, tuple(variant))
 
@@ -91,7 +94,8 @@ class JobResult:
 
 
 def _run_job(job: Job, fmus: dict) -> JobResult:
-    res, raw = run_cosim(job.mission, fmus, bounds={(i, v): b for i, v, b in job.bounds})
+    run = run_cosim6 if isinstance(job.mission, Mission6Config) else run_cosim
+    res, raw = run(job.mission, fmus, bounds={(i, v): b for i, v, b in job.bounds})
     err = raw.error
     stop = (err.instance, err.variable, err.bound) if isinstance(err, DivergenceError) else ()
     keep = job.keep_signals
@@ -329,7 +333,8 @@ def measured_table(results: dict, prefix: str) -> dict:
 
 
 def write_table_csv(tab: dict, path: Path) -> None:
-    lines = ["index," + ",".join(COLUMNS)] + [f"{row}," + ",".join(tab[row]) for row in ROWS]
+    """CSV of a table {row: [cell per case]}: a header ``index,<COLUMNS>``, then a line a row."""
+    lines = ["index," + ",".join(COLUMNS)] + [f"{row}," + ",".join(cells) for row, cells in tab.items()]
     path.write_text("\n".join(lines) + "\n")
 
 
@@ -337,12 +342,14 @@ def _fmt(x) -> str:
     return "—" if x is None else (f"{x:.4g}" if isinstance(x, float) else str(x))
 
 
-def markdown_table(tab: dict, paper: dict | None) -> str:
+def markdown_table(tab: dict, paper: dict | None, units: dict = UNITS) -> str:
+    """Markdown of a table {row: [cell per case]}; with ``paper`` ({row: paper value per case}) each cell
+    is ours / the paper's = ratio. A row is labelled with its unit when ``units`` has one."""
     head = "| index | " + " | ".join(COLUMNS) + " |\n|---|" + "---|" * len(COLUMNS) + "\n"
     lines = []
-    for row in ROWS:
+    for row, ours_row in tab.items():
         cells = []
-        for j, ours in enumerate(tab[row]):
+        for j, ours in enumerate(ours_row):
             ref = paper[row][j] if paper else None
             if paper is None:
                 cells.append(ours)
@@ -352,7 +359,8 @@ def markdown_table(tab: dict, paper: dict | None) -> str:
                 cells.append(f"{ours} (paper {_fmt(ref)})")
             else:
                 cells.append(f"{float(ours):.4g} / {_fmt(ref)} = ×{float(ours) / ref:.3g}")
-        lines.append(f"| {row} [{UNITS[row]}] | " + " | ".join(cells) + " |")
+        label = f"{row} [{units[row]}]" if row in units else row
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
     return head + "\n".join(lines) + "\n"
 
 
@@ -364,19 +372,22 @@ def _is_num(s) -> bool:
         return False
 
 
-def monte_carlo_table(results: dict, seeds: int) -> tuple[dict, dict]:
-    """Mean and 95 % confidence half-width (Student t) of each index over the seeds; drifted runs
-    are counted and excluded."""
+def monte_carlo_table(results: dict, seeds: int, prefix: str = "paper/mc", rows=ROWS,
+                      is_drift=None) -> tuple[dict, dict]:
+    """Mean and 95 % confidence half-width (Student t) of each index over the seeds (the runs
+    ``{prefix}/{case}/{seed}``); drifted runs (``is_drift(result)``, default: stopped by the 3-DOF study's
+    "par. drift" bound) are counted and excluded, as are failed ones."""
     from scipy.stats import t as student
 
+    is_drift = is_drift or _is_drift
     mean, half = {}, {}
-    for row in ROWS:
+    for row in rows:
         mean[row], half[row] = [], []
         for case in CASES:
-            vals = [results[f"paper/mc/{case.name.lower()}/{s}"] for s in range(seeds)]
+            vals = [results[f"{prefix}/{case.name.lower()}/{s}"] for s in range(seeds)]
             ok = np.array([r.indices[row] for r in vals if r.status == "ok"])
-            n_drift = sum(_is_drift(r) for r in vals)
-            n_other = sum(r.status != "ok" and not _is_drift(r) for r in vals)
+            n_drift = sum(is_drift(r) for r in vals)
+            n_other = sum(r.status != "ok" and not is_drift(r) for r in vals)
             note = ", ".join(x for x in (f"{n_drift} drift" if n_drift else "", f"{n_other} failed" if n_other else "") if x)
             if len(ok) >= 2:
                 hw = student.ppf(0.975, len(ok) - 1) * ok.std(ddof=1) / math.sqrt(len(ok))
@@ -448,7 +459,7 @@ _DEG = 180.0 / math.pi
 
 
 def fig2(obs: dict, path: Path) -> None:
-    plt = _plt()
+    plt = pyplot()
     sig = obs["nonlinear"]["signals"]
     t = sig["time"]
     fig, ax = plt.subplots(2, 2, figsize=(11, 6.5), sharex=True)
@@ -481,7 +492,7 @@ def fig2(obs: dict, path: Path) -> None:
 
 def fig_theta(results: dict, labels: dict, path: Path, title: str, mark=(3, 6)) -> None:
     """theta^_i / theta_i for the given runs {legend: label}."""
-    plt = _plt()
+    plt = pyplot()
     fig, axs = plt.subplots(2, 4, figsize=(13, 5.5), sharex=True)
 
     for name, label in labels.items():
@@ -505,7 +516,7 @@ def fig_theta(results: dict, labels: dict, path: Path, title: str, mark=(3, 6)) 
 
 
 def fig6(results: dict, path: Path) -> None:
-    plt = _plt()
+    plt = pyplot()
     a, d = results["paper/t1/asb_adaptive"].signals, results["paper/t1/dcal_adaptive"].signals
     t = a["t"]
     fig, ax = plt.subplots(2, 3, figsize=(13, 6), sharex=True)
@@ -535,7 +546,7 @@ def fig6(results: dict, path: Path) -> None:
 
 
 def fig8(results: dict, path: Path) -> None:
-    plt = _plt()
+    plt = pyplot()
     s = results["paper/t2/dcal_adaptive"].signals
     t = s["t"]
     fig, ax = plt.subplots(2, 2, figsize=(11, 6), sharex=True)
@@ -555,7 +566,7 @@ def fig8(results: dict, path: Path) -> None:
 
 
 def fig_path(results: dict, path: Path) -> None:
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(9, 4))
     wp = np.array(WAYPOINTS)
     ax.plot(wp[:, 1], wp[:, 0], "o--", color="grey", label="way-points")
@@ -574,7 +585,7 @@ def fig_path(results: dict, path: Path) -> None:
 
 
 def fig_modifications(results: dict, path: Path) -> None:
-    plt = _plt()
+    plt = pyplot()
 
     fig, ax = plt.subplots(1, 2, figsize=(11, 4), sharex=True)
     for mod in ("none", "sigma", "e1"):

@@ -4,7 +4,8 @@ What runs (all on the diving-and-steering mission of :mod:`auvcosim.orchestrator
 
 * Table 1 / Table 2: the paper's four controller cases without and with noise (the paper's bounds
   (50)-(53) on psi, u, v, r; the chosen bounds of :mod:`auvcosim.models.sensors6` on z, phi, theta,
-  w, p, q), seven indices (J_tau over all six components);
+  w, p, q), seven indices (J_tau over all six components); Table 2 also as the mean and 95 % interval
+  over ``seeds`` noise seeds (seed 0 is the table's run);
 * robustness: the same on the full Healey & Lienard plant (the controllers keep their Appendix-A model);
 * drift: ASB and DCAL adaptive with noise and the diagonal rotational parameters adapted in degree
   units (Gamma x (180/pi)^2, as the 3-DOF study's yaw parameters), with sigma- and e1-modification; a parameter *drifts* when |theta^| exceeds 2 |theta|
@@ -12,9 +13,13 @@ What runs (all on the diving-and-steering mission of :mod:`auvcosim.orchestrator
 * the drift-rate prediction from the update law against the measured rate on a straight, level
   cruise (:mod:`.drift6`), in-process;
 * figures: 3-D path, depth, attitude, tracking errors, parameter estimates; ``results.json``, ``report.md``.
+
+The co-simulations are jobs of the 3-DOF study's runner (:func:`.reproduce.run_jobs`: the process pool,
+longest first, equal runs shared); the in-process drift-rate analysis runs meanwhile in this process.
 """
 from __future__ import annotations
 
+import concurrent.futures as cf
 import json
 import math
 import time
@@ -27,17 +32,15 @@ from auvcosim.models import sensors as sn
 from auvcosim.models import sensors6 as s6
 from auvcosim.models.indices6 import INDEX6_NAMES, INDEX6_UNITS
 from auvcosim.orchestrator.auv.auv_system import ensure_fmus
-from auvcosim.orchestrator.auv.auv_system6 import run_cosim6
 from auvcosim.orchestrator.auv.closed_loop import ControllerCase
 from auvcosim.orchestrator.auv.closed_loop6 import (DIVE_WAYPOINTS, MISSION6_K_D, MISSION6_LAMBDA, Mission6Config,
                                                     Mission6Result)
-from auvcosim.orchestrator.auv.plots import _plt
+from auvcosim.orchestrator.auv.plots import pyplot
+from auvcosim.orchestrator.cosim.errors import ConfigurationError
 
 from .drift6 import cruise_mission6, measure_drift_rate6, predicted_drift_rate6
-
-CASES = (ControllerCase.ASB_ADAPTIVE, ControllerCase.ASB_PERFECT, ControllerCase.DCAL_ADAPTIVE,
-         ControllerCase.DCAL_PERFECT)
-COLUMNS = ("ASB adaptive", "ASB perfect", "DCAL adaptive", "DCAL perfect")
+from .reproduce import (CASES, COLUMNS, MAX_SEEDS, Job, JobResult, markdown_table, monte_carlo_table, run_jobs,
+                        schedule, write_table_csv)
 DEG2 = (180.0 / math.pi) ** 2
 #: sigma and e1 gains of the modification runs: the 3-DOF study's (the leak is Gamma x gain: with the
 #: degree-unit Gamma 3.3e5 the sigma leak is 0.33 1/s, stable under the 0.5 s forward-Euler update)
@@ -48,10 +51,28 @@ E1_GAIN = 1e-4
 @dataclass(frozen=True)
 class Reproduce6Config:
     duration: float = 400.0
-    seed: int = 0
+    seed: int = 0                   # the noise seed of the tables' runs
     drift_seeds: int = 4
     drift_duration: float = 200.0
     drift_settle: float = 300.0     # noise-free run to the cruise equilibrium of the prediction [s]
+    seeds: int = 20                 # noise seeds (seed, seed + 1, ...) of Table 2's means and 95 % intervals
+    workers: int | None = None      # process pool size (default: CPU count)
+
+    def __post_init__(self):
+        problems = []
+        for name, lo in (("seeds", 2), ("drift_seeds", 1)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= MAX_SEEDS:
+                problems.append(f"{name} = {v!r} must be an integer in [{lo}, {MAX_SEEDS}]")
+        if self.workers is not None and (isinstance(self.workers, bool) or not isinstance(self.workers, int)
+                                         or self.workers < 1):
+            problems.append(f"workers = {self.workers!r} must be an integer >= 1 (or unset: the CPU count)")
+        if problems:
+            raise ConfigurationError(problems, "6-DOF reproduction")
+
+
+#: the jobs' parameter-set tag (labels ``6dof/<kind>/...``)
+STUDY6 = "6dof"
 
 
 def degree_gamma(base: Mission6Config, gamma: float = 100.0) -> np.ndarray:
@@ -77,6 +98,47 @@ def drift_bounds(m: Mission6Config) -> dict:
         return {}
     return {("controller6", f"theta_hat[{k + 1}]"): DRIFT_FACTOR * abs(float(t))
             for k, t in enumerate(m.true_theta())}
+
+
+def is_drift6(res: JobResult) -> bool:
+    """A run stopped by one of the :func:`drift_bounds` (not by another divergence, e.g. a NaN)."""
+    return (res.status == "diverged" and res.stop[:1] == ("controller6",) and res.stop[1].startswith("theta_hat[")
+            and res.stop[2] is not None)
+
+
+def _job(kind: str, variant: tuple, m: Mission6Config, keep: bool = True) -> Job:
+    bounds = tuple((i, v, b) for (i, v), b in drift_bounds(m).items())
+    return replace(Job.of(STUDY6, kind, variant, m, bounds), keep_signals=keep)
+
+
+def _noise(seed: int) -> s6.Sensor6Config:
+    return s6.Sensor6Config(planar=sn.PAPER_NOISE.with_values(seed=seed))
+
+
+#: the drift variants: label, law, modification, gain (Gamma in degree units, noise)
+VARIANTS = (("ASB, Gamma deg", "asb", "none", 0.0), ("DCAL, Gamma deg", "dcal", "none", 0.0),
+            ("ASB, Gamma deg, sigma", "asb", "sigma", SIGMA_GAIN), ("ASB, Gamma deg, e1", "asb", "e1", E1_GAIN))
+#: the tables' groups of the four cases: key, plant, noise
+GROUPS = (("t1", "appendix_a", False), ("t2", "appendix_a", True), ("hl_t1", "healey_lienard", False),
+          ("hl_t2", "healey_lienard", True))
+
+
+def build_jobs6(cfg: Reproduce6Config) -> list[Job]:
+    """The study's co-simulations: the four groups of Tables 1-2 and robustness, the drift variants and
+    Table 2's seeds (indices only; the tables' seed is the Table 2 run itself, shared by the runner)."""
+    base = Mission6Config(duration=cfg.duration)
+    jobs = []
+    for key, plant, noisy in GROUPS:
+        m = replace(base, plant=plant, sensors=_noise(cfg.seed) if noisy else s6.Sensor6Config())
+        jobs += [_job(key, (c.name.lower(),), m.with_case(c)) for c in CASES]
+    gam = degree_gamma(base)
+    for label, law, mod, gain in VARIANTS:
+        ctrl = replace(base.controller, law=law, adaptive=True, Gamma=gam, modification=mod, mod_gain=gain)
+        jobs.append(_job("variant", (label,), replace(base, sensors=_noise(cfg.seed), controller=ctrl)))
+    for seed in range(cfg.seed, cfg.seed + cfg.seeds):
+        m = replace(base, sensors=_noise(seed))
+        jobs += [_job("mc", (c.name.lower(), seed - cfg.seed), m.with_case(c), keep=False) for c in CASES]
+    return jobs
 
 
 def drifting(res: Mission6Result) -> list[str]:
@@ -105,22 +167,19 @@ def write_table(path: Path, results: dict, drift_row: bool = False) -> dict:
     tab = {k: [_row_cells(results[c])[k] for c in CASES] for k in INDEX6_NAMES}
     if drift_row:
         tab["drifting parameters"] = [str(len(drifting(results[c]))) for c in CASES]
-    lines = ["index," + ",".join(COLUMNS)] + [f"{k}," + ",".join(v) for k, v in tab.items()]
-    path.write_text("\n".join(lines) + "\n")
+    write_table_csv(tab, path)
     return tab
 
 
+UNITS6 = dict(zip(INDEX6_NAMES, INDEX6_UNITS))
+
+
 def _md_table(tab: dict) -> str:
-    units = dict(zip(INDEX6_NAMES, INDEX6_UNITS))
-    out = "| index | " + " | ".join(COLUMNS) + " |\n|---|" + "---|" * len(COLUMNS) + "\n"
-    for k, cells in tab.items():
-        label = f"{k} [{units[k]}]" if k in units else k
-        out += f"| {label} | " + " | ".join(cells) + " |\n"
-    return out
+    return markdown_table(tab, None, UNITS6)
 
 
 def _figures(t1: dict, t2: dict, out: Path) -> list[str]:
-    plt = _plt()
+    plt = pyplot()
     files = []
     deg = 180.0 / math.pi
     asb, dcal = t1[ControllerCase.ASB_ADAPTIVE], t1[ControllerCase.DCAL_ADAPTIVE]
@@ -181,7 +240,7 @@ def _figures(t1: dict, t2: dict, out: Path) -> list[str]:
 
 
 def _estimates_figure(runs: dict, out: Path) -> str:
-    plt = _plt()
+    plt = pyplot()
     fig, axs = plt.subplots(len(runs), 1, figsize=(8, 3 * len(runs)), sharex=True, squeeze=False)
     for ax, (label, res) in zip(axs[:, 0], runs.items()):
         th = res.config.true_theta()
@@ -199,43 +258,44 @@ def _estimates_figure(runs: dict, out: Path) -> str:
     return "estimates.png"
 
 
-def reproduce6(out_dir, cfg: Reproduce6Config = Reproduce6Config(), fmu_dir=None) -> dict:
+def reproduce6(out_dir, cfg: Reproduce6Config = Reproduce6Config(), fmu_dir=None, progress=None) -> dict:
     """Run the 6-DOF study through the FMUs and write tables, figures, results.json and report.md."""
     t0 = time.perf_counter()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     fmus = ensure_fmus(fmu_dir)
-    noise = s6.Sensor6Config(planar=sn.PAPER_NOISE.with_values(seed=cfg.seed))
+    noise = _noise(cfg.seed)
     base = Mission6Config(duration=cfg.duration)
-    runs = 0
+    jobs = build_jobs6(cfg)
+    with cf.ThreadPoolExecutor(max_workers=1) as side:
+        # the pool's worker processes run the co-simulations; meanwhile this process runs the in-process
+        # drift-rate analysis (the two cores are shared, as in the 3-DOF study)
+        pending = side.submit(run_jobs, jobs, fmus["plant6"].parent, cfg.workers, progress)
+        rate_rows = _drift_rates(base, noise, cfg)
+        done = pending.result()
     failures = []
-
-    def cosim(m: Mission6Config) -> Mission6Result:
-        nonlocal runs
-        runs += 1
-        res, raw = run_cosim6(m, fmus, bounds=drift_bounds(m))
-        if raw.status != "ok" and not drifting(res):
-            failures.append(f"{raw.status}: {raw.error}")
-        return res
-
-    groups = {}
-    for key, plant, sens in (("t1", "appendix_a", s6.Sensor6Config()), ("t2", "appendix_a", noise),
-                             ("hl_t1", "healey_lienard", s6.Sensor6Config()), ("hl_t2", "healey_lienard", noise)):
-        m = replace(base, plant=plant, sensors=sens)
-        groups[key] = {c: cosim(m.with_case(c)) for c in CASES}
+    results = {}
+    for job in jobs:
+        r = done[job.label]
+        if job.kind == "mc":
+            continue
+        res = Mission6Result(job.mission, r.signals, r.indices, r.wall_time)
+        if r.status != "ok" and not drifting(res):
+            failures.append(f"{r.status}: {r.error}")
+        results[job.label] = res
+    groups = {key: {c: results[f"{STUDY6}/{key}/{c.name.lower()}"] for c in CASES} for key, _, _ in GROUPS}
     tables = {
         "table1": write_table(out / "table1.csv", groups["t1"]),
         "table2": write_table(out / "table2.csv", groups["t2"], drift_row=True),
         "robustness_table1": write_table(out / "robustness_table1.csv", groups["hl_t1"]),
         "robustness_table2": write_table(out / "robustness_table2.csv", groups["hl_t2"], drift_row=True),
     }
-    gam = degree_gamma(base)
-    variants = {}
-    for label, law, mod, gain in (("ASB, Gamma deg", "asb", "none", 0.0), ("DCAL, Gamma deg", "dcal", "none", 0.0),
-                                  ("ASB, Gamma deg, sigma", "asb", "sigma", SIGMA_GAIN),
-                                  ("ASB, Gamma deg, e1", "asb", "e1", E1_GAIN)):
-        ctrl = replace(base.controller, law=law, adaptive=True, Gamma=gam, modification=mod, mod_gain=gain)
-        variants[label] = cosim(replace(base, sensors=noise, controller=ctrl))
+    mc_mean, _ = monte_carlo_table(done, cfg.seeds, f"{STUDY6}/mc", INDEX6_NAMES, is_drift6)
+    tables["table2_seeds"] = mc_mean
+    write_table_csv(mc_mean, out / "table2_seeds.csv")
+    failures += [f"{r.status}: {r.error}" for label, r in done.items()
+                 if label.startswith(f"{STUDY6}/mc/") and r.status != "ok" and not is_drift6(r)]
+    variants = {label: results[f"{STUDY6}/variant/{label}"] for label, _, _, _ in VARIANTS}
     lines = ["variant," + ",".join(INDEX6_NAMES) + ",drifting parameters,stopped at t [s],"
              + ",".join(f"final {w} / true" for w in WATCHED)]
     for label, res in variants.items():
@@ -244,19 +304,6 @@ def reproduce6(out_dir, cfg: Reproduce6Config = Reproduce6Config(), fmu_dir=None
                      + f",{' '.join(drifting(res)) or '-'},{res['t'][-1]:g},"
                      + ",".join(f"{r:.4f}" for r in final_ratios(res).values()))
     (out / "drift_variants.csv").write_text("\n".join(lines) + "\n")
-
-    # drift rate: prediction from the update law against the measurement, straight level cruise
-    rate_rows = []
-    for law in ("asb", "dcal"):
-        ctrl = replace(base.controller, law=law, adaptive=True, Gamma=gam)
-        cm = cruise_mission6(replace(base, sensors=noise, controller=ctrl), duration=cfg.drift_duration)
-        pred = predicted_drift_rate6(cm, settle=cfg.drift_settle)
-        meas = measure_drift_rate6(cm, seeds=range(cfg.drift_seeds), settle=min(40.0, 0.5 * cfg.drift_duration))
-        th = cm.true_theta()
-        for k, name in enumerate(cm.structure.names):
-            rate_rows.append(dict(law=law, parameter=name, theta=float(th[k]), predicted=float(pred.rate[k]),
-                                  direct=float(pred.direct[k]), induced=float(pred.induced[k]),
-                                  measured=float(meas.rate[k]), std_error=float(meas.std_error[k])))
     (out / "drift_rates.csv").write_text(
         "law,parameter,theta,predicted_rate,direct,induced,measured_rate,std_error\n"
         + "".join(f"{r['law']},{r['parameter']},{r['theta']:.6g},{r['predicted']:.6g},{r['direct']:.6g},"
@@ -271,13 +318,31 @@ def reproduce6(out_dir, cfg: Reproduce6Config = Reproduce6Config(), fmu_dir=None
                              final_ratio=final_ratios(v)) for k, v in variants.items()},
         "drift_rates": rate_rows,
         "figures": figures,
-        "cosimulations": runs,
+        "cosimulations": len(schedule(jobs)),
+        "seeds": cfg.seeds,
         "wall_time_s": time.perf_counter() - t0,
         "failed": failures,
     }
     (out / "results.json").write_text(json.dumps(summary, indent=2))
     (out / "report.md").write_text(render_report6(summary, cfg))
     return summary
+
+
+def _drift_rates(base: Mission6Config, noise: s6.Sensor6Config, cfg: Reproduce6Config) -> list[dict]:
+    """Drift rate: the prediction from the update law against the measurement, straight level cruise."""
+    gam = degree_gamma(base)
+    rate_rows = []
+    for law in ("asb", "dcal"):
+        ctrl = replace(base.controller, law=law, adaptive=True, Gamma=gam)
+        cm = cruise_mission6(replace(base, sensors=noise, controller=ctrl), duration=cfg.drift_duration)
+        pred = predicted_drift_rate6(cm, settle=cfg.drift_settle)
+        meas = measure_drift_rate6(cm, seeds=range(cfg.drift_seeds), settle=min(40.0, 0.5 * cfg.drift_duration))
+        th = cm.true_theta()
+        for k, name in enumerate(cm.structure.names):
+            rate_rows.append(dict(law=law, parameter=name, theta=float(th[k]), predicted=float(pred.rate[k]),
+                                  direct=float(pred.direct[k]), induced=float(pred.induced[k]),
+                                  measured=float(meas.rate[k]), std_error=float(meas.std_error[k])))
+    return rate_rows
 
 
 def _top_rates(rows: list, law: str, n: int = 6) -> list:
@@ -314,7 +379,13 @@ def render_report6(s: dict, cfg: Reproduce6Config) -> str:
         _md_table(t["table1"]),
         "## Table 2 (noise)",
         "",
+        f"Noise seed {cfg.seed}:",
+        "",
         _md_table(t["table2"]),
+        f"Mean ± 95 % confidence half-width (Student t) over {s['seeds']} noise seeds ({cfg.seed} to "
+        f"{cfg.seed + s['seeds'] - 1}; drifted runs counted and left out):",
+        "",
+        _md_table(t["table2_seeds"]),
         "## Robustness: the full Healey & Lienard plant, no noise / noise",
         "",
         _md_table(t["robustness_table1"]),

@@ -1,6 +1,7 @@
 """The 6-DOF study (orchestrator/study/reproduce6.py, drift6.py): the drift prediction against the
 measurement, and ``reproduce --dof 6`` on a short horizon."""
 import csv
+import json
 import math
 from dataclasses import replace
 
@@ -54,8 +55,8 @@ def test_reproduce_dof6_writes_the_study(tmp_path, capsys, monkeypatch):
     from auvcosim.orchestrator.study import reproduce6 as r6
 
     short = r6.Reproduce6Config(duration=10.0, drift_seeds=2, drift_duration=10.0, drift_settle=20.0)
-    monkeypatch.setattr(cli, "Reproduce6Config", lambda: short)
-    assert main(["reproduce", "--dof", "6", "--out", str(tmp_path)]) == 0
+    monkeypatch.setattr(cli, "Reproduce6Config", lambda **kw: replace(short, **kw))
+    assert main(["reproduce", "--dof", "6", "--out", str(tmp_path), "--seeds", "3", "--workers", "2"]) == 0
     for f in ("table1.csv", "table2.csv", "robustness_table1.csv", "robustness_table2.csv", "drift_variants.csv",
               "drift_rates.csv", "report.md", "results.json", "path3d.png", "depth.png", "attitude.png", "errors.png",
               "estimates.png"):
@@ -65,3 +66,34 @@ def test_reproduce_dof6_writes_the_study(tmp_path, capsys, monkeypatch):
     assert [r[0] for r in rows[1:]] == ["J_uv", "J_r", "J_psi", "J_tau", "J_z", "J_phi", "J_theta"]
     assert all(math.isfinite(float(c)) for r in rows[1:] for c in r[1:])
     assert "6-DOF study written" in capsys.readouterr().out
+    # Table 2 over the seeds: mean +- 95 % half-width per case, the seed-0 table's run among them
+    seeds = list(csv.reader((tmp_path / "table2_seeds.csv").open()))
+    assert seeds[0] == rows[0] and [r[0] for r in seeds[1:]] == [r[0] for r in rows[1:]]
+    assert all(" ± " in c for r in seeds[1:] for c in r[1:])
+    summary = json.loads((tmp_path / "results.json").read_text())
+    assert summary["seeds"] == 3 and summary["failed"] == []
+    assert "over 3 noise seeds" in (tmp_path / "report.md").read_text()
+
+
+def test_the_6dof_jobs_share_seed_0_with_table_2_and_run_on_the_pool_as_serially():
+    """build_jobs6: Table 2's runs are the seeds' first (one run each, see reproduce.schedule); the pool
+    gives the serial results bit for bit."""
+    from auvcosim.orchestrator.study import reproduce as rp
+    from auvcosim.orchestrator.study import reproduce6 as r6
+
+    cfg = r6.Reproduce6Config(duration=4.0, seeds=2)
+    jobs = r6.build_jobs6(cfg)
+    by = {j.label: j for j in jobs}
+    for case in r6.CASES:
+        tag = case.name.lower()
+        assert by[f"6dof/mc/{tag}/0"].mission == by[f"6dof/t2/{tag}"].mission
+        assert by[f"6dof/mc/{tag}/0"].bounds == by[f"6dof/t2/{tag}"].bounds
+        assert by[f"6dof/mc/{tag}/1"].mission != by[f"6dof/t2/{tag}"].mission
+    assert len(rp.schedule(jobs)) == len(jobs) - len(r6.CASES)
+    some = [by["6dof/t2/asb_adaptive"], by["6dof/mc/asb_adaptive/1"], by["6dof/variant/ASB, Gamma deg"]]
+    serial = rp.run_jobs(some, None, workers=1)
+    pooled = rp.run_jobs(some, None, workers=2)
+    for label, res in serial.items():
+        assert res.status == pooled[label].status == "ok", label
+        assert res.indices == pooled[label].indices and res.indices, label
+        assert all(res.signals[k].tobytes() == pooled[label].signals[k].tobytes() for k in res.signals), label
