@@ -123,44 +123,25 @@ def _check_raw(raw: ET.Element, variables: Sequence[Var]) -> list[str]:
     return problems
 
 
-def normalize_model_description(raw_xml: bytes, variables: tuple[Var, ...], *, guid: str,
-                                experiment: Experiment = Experiment(), generation_tool: str,
-                                can_handle_state: bool = True) -> bytes:
-    """Return the normalised modelDescription.xml for pythonfmu's ``raw_xml`` and the declarations."""
-    check_interface(variables)
-    raw = ET.fromstring(raw_xml)
-    problems = _check_raw(raw, variables)
-    if problems:
-        raise NormalizeError(problems)
-    cs_raw = raw.find("CoSimulation")
+# -- the skeleton both standards share ---------------------------------------------------------------
 
-    attrib = {"fmiVersion": "2.0", "modelName": raw.get("modelName"), "guid": guid}
+def _root(raw: ET.Element, head: Mapping[str, str], tail: Mapping[str, str], generation_tool: str) -> ET.Element:
+    """<fmiModelDescription>: ``head`` (version, name, token), pythonfmu's description .. license, the
+    generation tool and date, ``tail``."""
+    attrib = dict(head)
     for key in ("description", "author", "version", "copyright", "license"):
         if raw.get(key):
             attrib[key] = raw.get(key)
     attrib.update(generationTool=generation_tool, generationDateAndTime=GENERATION_DATE,
-                  variableNamingConvention="structured", numberOfEventIndicators="0")
-    root = ET.Element("fmiModelDescription", attrib)
+                  variableNamingConvention="structured", **tail)
+    return ET.Element("fmiModelDescription", attrib)
 
-    flag = "true" if can_handle_state else "false"
-    ET.SubElement(root, "CoSimulation", {
-        "modelIdentifier": cs_raw.get("modelIdentifier"),
-        "needsExecutionTool": "true",
-        "canHandleVariableCommunicationStepSize": "true",
-        "canInterpolateInputs": "false",
-        "maxOutputDerivativeOrder": "0",
-        "canRunAsynchronuously": "false",
-        "canBeInstantiatedOnlyOncePerProcess": "false",
-        "canNotUseMemoryManagementFunctions": "true",
-        "canGetAndSetFMUstate": flag,
-        "canSerializeFMUstate": flag,
-        "providesDirectionalDerivative": "false",
-    })
 
-    units = sorted({v.unit for v in variables if v.unit})
+def _common_sections(root: ET.Element, raw: ET.Element, units, experiment: Experiment) -> None:
+    """<UnitDefinitions> (when there are units), pythonfmu's <LogCategories>, <DefaultExperiment>."""
     if units:
         unit_defs = ET.SubElement(root, "UnitDefinitions")
-        for u in units:
+        for u in sorted(units):
             unit = ET.SubElement(unit_defs, "Unit", {"name": u})
             if u in _BASE_UNITS:
                 ET.SubElement(unit, "BaseUnit", _BASE_UNITS[u])
@@ -177,6 +158,69 @@ def normalize_model_description(raw_xml: bytes, variables: tuple[Var, ...], *, g
     exp["stepSize"] = repr(float(experiment.step_size))
     ET.SubElement(root, "DefaultExperiment", exp)
 
+
+def _is_init_known(v: Var) -> bool:
+    """Known during initialization besides the inputs: parameters and locals the host may set (exact/approx)."""
+    return (v.causality == Causality.parameter
+            or (v.causality == Causality.local
+                and (v.initial or default_initial(v.causality, v.variability)) in (Initial.exact, Initial.approx)))
+
+
+def _is_initial_unknown(v: Var) -> bool:
+    return (v.causality == Causality.calculatedParameter
+            or (v.causality == Causality.output
+                and (v.initial or default_initial(v.causality, v.variability)) in (Initial.approx, Initial.calculated)))
+
+
+def _typed_attributes(v: Var) -> dict:
+    """unit, min, max of a variable (both standards write them alike; FMI 2 on the type element)."""
+    typed = {}
+    if v.type == VarType.Real and v.unit:
+        typed["unit"] = v.unit
+    if v.min is not None:
+        typed["min"] = _num(v, v.min)
+    if v.max is not None:
+        typed["max"] = _num(v, v.max)
+    return typed
+
+
+def _serialised(root: ET.Element) -> bytes:
+    ET.indent(root, space="  ")
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8",
+                                                                     xml_declaration=False) + b"\n"
+
+
+# -- FMI 2.0 ------------------------------------------------------------------------------------------
+
+def normalize_model_description(raw_xml: bytes, variables: tuple[Var, ...], *, guid: str,
+                                experiment: Experiment = Experiment(), generation_tool: str,
+                                can_handle_state: bool = True) -> bytes:
+    """Return the normalised modelDescription.xml for pythonfmu's ``raw_xml`` and the declarations."""
+    check_interface(variables)
+    raw = ET.fromstring(raw_xml)
+    problems = _check_raw(raw, variables)
+    if problems:
+        raise NormalizeError(problems)
+    cs_raw = raw.find("CoSimulation")
+    root = _root(raw, {"fmiVersion": "2.0", "modelName": raw.get("modelName"), "guid": guid},
+                 {"numberOfEventIndicators": "0"}, generation_tool)
+
+    flag = "true" if can_handle_state else "false"
+    ET.SubElement(root, "CoSimulation", {
+        "modelIdentifier": cs_raw.get("modelIdentifier"),
+        "needsExecutionTool": "true",
+        "canHandleVariableCommunicationStepSize": "true",
+        "canInterpolateInputs": "false",
+        "maxOutputDerivativeOrder": "0",
+        "canRunAsynchronuously": "false",
+        "canBeInstantiatedOnlyOncePerProcess": "false",
+        "canNotUseMemoryManagementFunctions": "true",
+        "canGetAndSetFMUstate": flag,
+        "canSerializeFMUstate": flag,
+        "providesDirectionalDerivative": "false",
+    })
+    _common_sections(root, raw, {v.unit for v in variables if v.unit}, experiment)
+
     model_vars = ET.SubElement(root, "ModelVariables")
     for vr, v in enumerate(variables):
         sv = {"name": v.name, "valueReference": str(vr)}
@@ -186,25 +230,14 @@ def normalize_model_description(raw_xml: bytes, variables: tuple[Var, ...], *, g
         if v.initial is not None:
             sv["initial"] = v.initial.name
         node = ET.SubElement(model_vars, "ScalarVariable", sv)
-        typed = {}
-        if v.type == VarType.Real and v.unit:
-            typed["unit"] = v.unit
-        if v.min is not None:
-            typed["min"] = _num(v, v.min)
-        if v.max is not None:
-            typed["max"] = _num(v, v.max)
+        typed = _typed_attributes(v)
         if has_start(v):
             typed["start"] = _value(v, v.start)
         ET.SubElement(node, v.type.value, typed)
 
     index = {v.name: i + 1 for i, v in enumerate(variables)}  # ModelStructure indices are 1-based
     deps = output_dependencies(variables)
-    # Knowns during initialization besides the inputs: parameters and locals the host may set (exact/approx).
-    init_knowns = [index[v.name] for v in variables
-                   if v.causality == Causality.parameter
-                   or (v.causality == Causality.local
-                       and (v.initial or default_initial(v.causality, v.variability)) in (Initial.exact,
-                                                                                           Initial.approx))]
+    init_knowns = [index[v.name] for v in variables if _is_init_known(v)]
     structure = ET.SubElement(root, "ModelStructure")
     outputs = [v for v in variables if v.causality == Causality.output]
     if outputs:
@@ -212,22 +245,17 @@ def normalize_model_description(raw_xml: bytes, variables: tuple[Var, ...], *, g
         for v in outputs:
             ET.SubElement(out_node, "Unknown", {"index": str(index[v.name]),
                                                 "dependencies": " ".join(str(index[d]) for d in deps[v.name])})
-    initial_unknowns = [v for v in variables
-                        if v.causality == Causality.calculatedParameter
-                        or (v.causality == Causality.output
-                            and (v.initial or default_initial(v.causality, v.variability))
-                            in (Initial.approx, Initial.calculated))]
+    initial_unknowns = [v for v in variables if _is_initial_unknown(v)]
     if initial_unknowns:
         init_node = ET.SubElement(structure, "InitialUnknowns")
         for v in initial_unknowns:
             known = sorted(set(init_knowns) | {index[d] for d in deps.get(v.name, ())})
             ET.SubElement(init_node, "Unknown", {"index": str(index[v.name]),
                                                  "dependencies": " ".join(map(str, known))})
+    return _serialised(root)
 
-    ET.indent(root, space="  ")
-    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8",
-                                                                     xml_declaration=False) + b"\n"
 
+# -- FMI 3.0 ------------------------------------------------------------------------------------------
 
 def _check_raw_fmi3(raw: ET.Element, expected: Sequence[tuple[str, str, str]]) -> list[str]:
     problems = []
@@ -256,14 +284,8 @@ def normalize_model_description_fmi3(raw_xml: bytes, variables: tuple[Var, ...],
     if problems:
         raise NormalizeError(problems)
     cs_raw = raw.find("CoSimulation")
-
-    attrib = {"fmiVersion": "3.0", "modelName": raw.get("modelName"), "instantiationToken": guid}
-    for key in ("description", "author", "version", "copyright", "license"):
-        if raw.get(key):
-            attrib[key] = raw.get(key)
-    attrib.update(generationTool=generation_tool, generationDateAndTime=GENERATION_DATE,
-                  variableNamingConvention="structured")
-    root = ET.Element("fmiModelDescription", attrib)
+    root = _root(raw, {"fmiVersion": "3.0", "modelName": raw.get("modelName"), "instantiationToken": guid}, {},
+                 generation_tool)
 
     flag = "true" if can_handle_state else "false"
     ET.SubElement(root, "CoSimulation", {
@@ -283,25 +305,7 @@ def normalize_model_description_fmi3(raw_xml: bytes, variables: tuple[Var, ...],
         "hasEventMode": "false",
         "providesEvaluateDiscreteStates": "false",
     })
-
-    units = sorted({v.unit for v in variables if v.unit} | {"s"})    # "s": the unit of time
-    unit_defs = ET.SubElement(root, "UnitDefinitions")
-    for u in units:
-        unit = ET.SubElement(unit_defs, "Unit", {"name": u})
-        if u in _BASE_UNITS:
-            ET.SubElement(unit, "BaseUnit", _BASE_UNITS[u])
-
-    categories = raw.find("LogCategories")
-    if categories is not None and len(categories):
-        cats = ET.SubElement(root, "LogCategories")
-        for c in categories:
-            ET.SubElement(cats, "Category", {k: c.get(k) for k in ("name", "description") if c.get(k)})
-
-    exp = {"startTime": repr(float(experiment.start_time))}
-    if experiment.stop_time is not None:
-        exp["stopTime"] = repr(float(experiment.stop_time))
-    exp["stepSize"] = repr(float(experiment.step_size))
-    ET.SubElement(root, "DefaultExperiment", exp)
+    _common_sections(root, raw, {v.unit for v in variables if v.unit} | {"s"}, experiment)  # "s": time's unit
 
     model_vars = ET.SubElement(root, "ModelVariables")
     ET.SubElement(model_vars, "Float64", {"name": TIME, "valueReference": str(TIME_VR),
@@ -316,12 +320,7 @@ def normalize_model_description_fmi3(raw_xml: bytes, variables: tuple[Var, ...],
         attrs.update(causality=v.causality.name, variability=v.variability.name)
         if v.initial is not None:
             attrs["initial"] = v.initial.name
-        if v.type == VarType.Real and v.unit:
-            attrs["unit"] = v.unit
-        if v.min is not None:
-            attrs["min"] = _num(v, v.min)
-        if v.max is not None:
-            attrs["max"] = _num(v, v.max)
+        attrs.update(_typed_attributes(v))
         if has_start(v) and v.type != VarType.String:
             attrs["start"] = _starts(v, [m.start for m in fv.members])
         node = ET.SubElement(model_vars, TYPE_NAMES[v.type], attrs)
@@ -332,28 +331,18 @@ def normalize_model_description_fmi3(raw_xml: bytes, variables: tuple[Var, ...],
 
     vr_of = {m.name: fv.vr for fv in layout for m in fv.members}
     deps = output_dependencies(variables)
-    init_knowns = sorted({vr_of[v.name] for v in variables
-                          if v.causality == Causality.parameter
-                          or (v.causality == Causality.local
-                              and (v.initial or default_initial(v.causality, v.variability)) in (Initial.exact,
-                                                                                                  Initial.approx))})
+    init_knowns = sorted({vr_of[v.name] for v in variables if _is_init_known(v)})
     structure = ET.SubElement(root, "ModelStructure")
     for v in variables:
         if v.causality == Causality.output:
             ET.SubElement(structure, "Output", {"valueReference": str(vr_of[v.name]),
                                                 "dependencies": " ".join(str(vr_of[d]) for d in deps[v.name])})
     for v in variables:
-        if (v.causality == Causality.calculatedParameter
-                or (v.causality == Causality.output
-                    and (v.initial or default_initial(v.causality, v.variability)) in (Initial.approx,
-                                                                                       Initial.calculated))):
+        if _is_initial_unknown(v):
             known = sorted(set(init_knowns) | {vr_of[d] for d in deps.get(v.name, ())})
             ET.SubElement(structure, "InitialUnknown", {"valueReference": str(vr_of[v.name]),
                                                         "dependencies": " ".join(map(str, known))})
-
-    ET.indent(root, space="  ")
-    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8",
-                                                                     xml_declaration=False) + b"\n"
+    return _serialised(root)
 
 
 def write_reproducible_zip(entries: Mapping[str, bytes], out_path: Path) -> Path:
@@ -388,19 +377,27 @@ def _read_raw(raw_fmu: Path, drop_prefixes: Sequence[str]) -> dict[str, bytes]:
     return entries
 
 
+def _normalize(describe, raw_fmu: Path, out_fmu: Path, variables: tuple[Var, ...], *, guid: str,
+               generation_tool: str, experiment: Experiment, extra_entries: Mapping[str, bytes] | None,
+               drop_prefixes: Sequence[str], can_handle_state: bool) -> Path:
+    entries = _read_raw(raw_fmu, drop_prefixes)
+    entries["modelDescription.xml"] = describe(
+        entries["modelDescription.xml"], variables, guid=guid, experiment=experiment,
+        generation_tool=generation_tool, can_handle_state=can_handle_state)
+    for name, data in (extra_entries or {}).items():
+        entries[name] = data
+    return write_reproducible_zip(entries, out_fmu)
+
+
 def normalize_fmu(raw_fmu: Path, out_fmu: Path, variables: tuple[Var, ...], *, guid: str,
                   generation_tool: str, experiment: Experiment = Experiment(),
                   extra_entries: Mapping[str, bytes] | None = None,
                   drop_prefixes: Sequence[str] = (), can_handle_state: bool = True) -> Path:
     """Rewrite pythonfmu's ``raw_fmu`` into ``out_fmu``: normalised XML, ``extra_entries`` added, entries
     under ``drop_prefixes`` and byte-code caches removed, reproducible zip."""
-    entries = _read_raw(raw_fmu, drop_prefixes)
-    entries["modelDescription.xml"] = normalize_model_description(
-        entries["modelDescription.xml"], variables, guid=guid, experiment=experiment,
-        generation_tool=generation_tool, can_handle_state=can_handle_state)
-    for name, data in (extra_entries or {}).items():
-        entries[name] = data
-    return write_reproducible_zip(entries, out_fmu)
+    return _normalize(normalize_model_description, raw_fmu, out_fmu, variables, guid=guid,
+                      generation_tool=generation_tool, experiment=experiment, extra_entries=extra_entries,
+                      drop_prefixes=drop_prefixes, can_handle_state=can_handle_state)
 
 
 def normalize_fmu3(raw_fmu: Path, out_fmu: Path, variables: tuple[Var, ...], *, guid: str,
@@ -408,10 +405,6 @@ def normalize_fmu3(raw_fmu: Path, out_fmu: Path, variables: tuple[Var, ...], *, 
                    extra_entries: Mapping[str, bytes] | None = None,
                    drop_prefixes: Sequence[str] = (), can_handle_state: bool = True) -> Path:
     """:func:`normalize_fmu` for pythonfmu3's FMI 3.0 output."""
-    entries = _read_raw(raw_fmu, drop_prefixes)
-    entries["modelDescription.xml"] = normalize_model_description_fmi3(
-        entries["modelDescription.xml"], variables, guid=guid, experiment=experiment,
-        generation_tool=generation_tool, can_handle_state=can_handle_state)
-    for name, data in (extra_entries or {}).items():
-        entries[name] = data
-    return write_reproducible_zip(entries, out_fmu)
+    return _normalize(normalize_model_description_fmi3, raw_fmu, out_fmu, variables, guid=guid,
+                      generation_tool=generation_tool, experiment=experiment, extra_entries=extra_entries,
+                      drop_prefixes=drop_prefixes, can_handle_state=can_handle_state)

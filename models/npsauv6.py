@@ -2,11 +2,13 @@
 
 Source of every number: Healey & Lienard (1993), "Multivariable sliding mode control for
 autonomous diving and steering of unmanned underwater vehicles", IEEE J. Oceanic Eng. 18(3), as
-carried by Fossen's Marine Systems Simulator, ``VESSELS/npsauv.m`` (cybergalactic/MSS): L = 5.3 m,
+carried by Fossen's Marine Systems Simulator, ``VESSELS/npsauv.m`` (cybergalactic/MSS, revision 2a04df5 of
+2019-08-01; why that one and where the model departs from it: docs/paper-notes.md, "Where the 6-DOF model comes
+from"): L = 5.3 m,
 rho = 1000 kg/m^3, m = 5454.54 kg, W = B = 53 400 N, r_G = (0, 0, 0.061) m, r_B = 0,
 Ix = 2038, Iy = Iz = 13 587 kg m^2, Ixy = Iyz = Ixz = -13.58 kg m^2, surge drag Cd0 = 0.00385,
-cross-flow drag integrand 0.5 * 0.6 (the file declares C_dy = 0.5, C_dz = 0.6 but its integrals use
-0.6 for both) over 11 stations 0.53 m apart, and the nondimensional hydrodynamic derivatives below,
+cross-flow drag integrand 0.5 * 0.6 for sway and heave (the file declares C_dy = 0.5, C_dz = 0.6 but that
+revision's integrals use 0.6 for both; later ones 0.6 for heave only) over 11 stations 0.53 m apart, and the nondimensional hydrodynamic derivatives below,
 scaled by ``rho L^k / 2`` (k = 2 .. 5, the power that makes each term dimensional).
 
 Two plants

@@ -30,7 +30,7 @@ import numpy as np
 
 from .errors import CosimError
 
-C_HOST_SOURCE = Path(__file__).resolve().parent / "chost" / "fmi2_run.c"
+C_HOST_SOURCE = Path(__file__).resolve().parent / "chost" / "fmi_host.c"   # FMI 2.0 and 3.0 (-DFMI_VERSION)
 INSTALL = {
     "libcosimpy": "pip install libcosimpy",
     "ecospy": "pip install ecospy (and the Debian package libtbb12: sudo .ci/system-deps)",
@@ -200,18 +200,21 @@ def c_host_env() -> dict:
     return env
 
 
-def compile_c_host(dest_dir) -> Path:
-    """Compile :data:`C_HOST_SOURCE` with gcc against fmpy's FMI 2.0 headers; returns the program."""
+def compile_c_host(dest_dir, fmi: int = 2) -> Path:
+    """Compile :data:`C_HOST_SOURCE` for FMI ``fmi`` (2 or 3) with gcc against fmpy's FMI headers; returns the
+    program (``fmi2_host`` or ``fmi3_host`` in ``dest_dir``; its modes ``run`` and ``cycles``: see the source)."""
+    if fmi not in (2, 3):
+        raise ValueError(f"fmi = {fmi!r} is not one of [2, 3]")
     if shutil.which("gcc") is None:
         raise HostMissing("gcc", INSTALL["gcc"])
     if libpython() is None:
         raise HostMissing("a shared libpython", INSTALL["gcc"], "this Python has none to preload")
     import fmpy
 
-    exe = Path(dest_dir) / "fmi2_run"
+    exe = Path(dest_dir) / f"fmi{fmi}_host"
     headers = Path(fmpy.__file__).parent / "c-code"
-    proc = subprocess.run(["gcc", "-O1", "-Wall", "-Werror", f"-I{headers}", str(C_HOST_SOURCE), "-o", str(exe),
-                           "-ldl"], capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(["gcc", "-O1", "-Wall", "-Werror", f"-DFMI_VERSION={fmi}", f"-I{headers}", str(C_HOST_SOURCE),
+                           "-o", str(exe), "-ldl"], capture_output=True, text=True, timeout=120)
     if proc.returncode != 0:
         raise CosimError(f"compiling the C host failed:\n{proc.stderr}")
     return exe
@@ -231,7 +234,7 @@ def run_fmu_c(fmu_path, variables, stop_time: float, step_size: float, exe=None)
         unzip = Path(fmpy.extract(str(fmu_path), unzipdir=str(Path(tmp) / "fmu")))
         lib = unzip / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"
         n = _steps(stop_time, step_size)
-        args = [str(exe), str(lib), (unzip / "resources").as_uri(), md.guid, str(n), repr(float(step_size)),
+        args = [str(exe), "run", str(lib), (unzip / "resources").as_uri(), md.guid, str(n), repr(float(step_size)),
                 *[str(vrs[v]) for v in wanted]]
         proc = subprocess.run(args, env=c_host_env(), capture_output=True, text=True, timeout=600)
     if proc.returncode != 0:

@@ -5,27 +5,21 @@
   per test;
 * ``fmi_instance`` (function): a factory of :class:`Instance` -- an fmpy ``FMU2Slave`` instantiated with
   ``loggingOn`` and a logger that records every message -- freeing what the test left open;
-* ``c_host`` (session): the plain C host tests/fmus/chost/fmi2_host.c compiled once, with the
-  environment an embedded pythonfmu interpreter needs (skips without gcc or a shared libpython);
-  ``c_host3`` (session): its FMI 3.0 twin tests/fmus/chost/fmi3_host.c.
+* ``c_host`` (session): the plain C host orchestrator/cosim/chost/fmi_host.c compiled once for FMI 2.0
+  (its ``cycles`` mode), with the environment an embedded pythonfmu interpreter needs (skips without gcc or
+  a shared libpython); ``c_host3`` (session): the same source compiled for FMI 3.0.
 """
 from __future__ import annotations
 
 import functools
-import os
-import shutil
 import subprocess
-import sys
-import sysconfig
 from pathlib import Path
 
 import fmpy
 import pytest
 from fmpy.fmi2 import FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Error
 
-
-CHOST = Path(__file__).parent / "chost" / "fmi2_host.c"
-CHOST3 = Path(__file__).parent / "chost" / "fmi3_host.c"
+from auvcosim.orchestrator.cosim.hosts import HostMissing, c_host_env, compile_c_host
 
 
 @functools.lru_cache(maxsize=None)
@@ -120,14 +114,6 @@ def fmu_dirs(built_fmus, tmp_path_factory) -> dict[str, Path]:
     return {name: Path(fmpy.extract(str(path), unzipdir=str(root / name))) for name, path in built_fmus.items()}
 
 
-def libpython() -> Path | None:
-    """The shared libpython of this interpreter (None if it has none)."""
-    if not sysconfig.get_config_var("Py_ENABLE_SHARED"):
-        return None
-    lib = Path(sysconfig.get_config_var("LIBDIR")) / sysconfig.get_config_var("INSTSONAME")
-    return lib if lib.is_file() else None
-
-
 class CHost:
     """The compiled C host: ``run(unzip_dir, vr_in, value, vr_out, steps, h)`` starts it on an FMU
     (two instantiate/step/free cycles in one process) and returns the Popen; ``values(proc)`` waits,
@@ -135,16 +121,12 @@ class CHost:
 
     def __init__(self, exe: Path):
         self.exe = exe
-        self.env = dict(os.environ)
-        self.env.update(LD_PRELOAD=str(libpython()),  # pythonfmu #202: the FMU library does not link libpython
-                        PYTHONHOME=sys.base_prefix,
-                        PYTHONPATH=os.pathsep.join(dict.fromkeys([sysconfig.get_paths()["purelib"],
-                                                                  sysconfig.get_paths()["platlib"]])))
+        self.env = c_host_env()   # libpython preloaded (pythonfmu #202), this Python's home and site-packages
 
     def run(self, unzip_dir: Path, vr_in: int, value: float, vr_out: int, steps: int, h: float = 0.5):
         md = model_description(str(unzip_dir))
         lib = Path(unzip_dir) / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"
-        args = [str(self.exe), str(lib), Path(unzip_dir, "resources").as_uri(), md.guid,
+        args = [str(self.exe), "cycles", str(lib), Path(unzip_dir, "resources").as_uri(), md.guid,
                 str(vr_in), repr(float(value)), str(vr_out), str(steps), repr(float(h))]
         return subprocess.Popen(args, env=self.env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
@@ -157,24 +139,19 @@ class CHost:
         return [float(line.split()[2]) for line in lines]  # printed with %.17g: round-trips exactly
 
 
-def _compiled_host(source: Path, tmp_path_factory) -> CHost:
-    if shutil.which("gcc") is None:
-        pytest.skip("gcc not available")
-    if libpython() is None:
-        pytest.skip("this Python has no shared libpython to preload")
-    exe = tmp_path_factory.mktemp("chost") / source.stem
-    headers = Path(fmpy.__file__).parent / "c-code"
-    subprocess.run(["gcc", "-O1", "-Wall", "-Werror", f"-I{headers}", str(source), "-o", str(exe), "-ldl"],
-                   check=True, capture_output=True, timeout=60)
-    return CHost(exe)
+def _compiled_host(fmi: int, tmp_path_factory) -> CHost:
+    try:
+        return CHost(compile_c_host(tmp_path_factory.mktemp("chost"), fmi))
+    except HostMissing as exc:
+        pytest.skip(str(exc))
 
 
 @pytest.fixture(scope="session")
 def c_host(tmp_path_factory) -> CHost:
-    return _compiled_host(CHOST, tmp_path_factory)
+    return _compiled_host(2, tmp_path_factory)
 
 
 @pytest.fixture(scope="session")
 def c_host3(tmp_path_factory) -> CHost:
     """The FMI 3.0 host (``run`` is FMI 2 specific: start it with its own arguments, see test_fmi3.py)."""
-    return _compiled_host(CHOST3, tmp_path_factory)
+    return _compiled_host(3, tmp_path_factory)

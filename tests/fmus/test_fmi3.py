@@ -285,7 +285,7 @@ def c_host3_runs(c_host3, fmu3_dirs):
         d = fmu3_dirs[folder]
         var = {v.name: v for v in md(str(d)).modelVariables}
         lib = d / "binaries" / "x86_64-linux" / f"{md(str(d)).coSimulation.modelIdentifier}.so"
-        args = [str(c_host3.exe), str(lib), str(d / "resources") + "/", md(str(d)).guid,
+        args = [str(c_host3.exe), "cycles", str(lib), str(d / "resources") + "/", md(str(d)).guid,
                 str(var[inp].valueReference), repr(value), str(var[out].valueReference), str(steps), "0.5"]
         procs[folder] = subprocess.Popen(args, env=c_host3.env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                          text=True)
