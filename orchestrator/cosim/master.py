@@ -16,6 +16,10 @@ Algorithms
   libcosim and ecos). Each FMU-to-FMU hop with direct feedthrough then costs one step h: a chain of
   n hops lags n h.
 
+Link effects: a connection may carry a :class:`LinkEffect` (transport delay, jitter, drops, in
+communication steps, seeded): in either algorithm its consumer then gets the samples the link delivers
+(:mod:`.links`); the generated loop gains one line per set call with such a link, and none without.
+
 Initialisation: all instances enter initialisation mode; then, in causal order, each gets its
 connected inputs from upstream outputs and exits initialisation mode, so its outputs at t0 are
 valid for the next one. A final propagation sets every input before the first step.
@@ -69,6 +73,7 @@ from .system import (
     CosimResult,
     Experiment,
     InitialInputs,
+    LinkEffect,
     RealtimeStats,
     RunStatus,
     System,
@@ -78,7 +83,7 @@ from .system import (
 # The core's public API in one import (each name lives in the module named above).
 __all__ = ["Algorithm", "Component", "Connection", "CoSimulation", "CosimResult", "Experiment", "RealtimeStats",
            "RunStatus", "System", "CACHE_MAX_AGE_S", "causal_order", "check_system", "fmu_paths_last",
-           "read_interface", "reuse_extractions", "InitialInputs"]
+           "read_interface", "reuse_extractions", "InitialInputs", "LinkEffect"]
 
 
 class CoSimulation:
@@ -177,6 +182,7 @@ class CoSimulation:
                                   run.callers, run.router["*"])
             finally:
                 k_done = max(k_done, loop.k_done)
+                result.links = loop.link_report()
                 if exp.profile:
                     result.step_profile = loop.profile_report()
             result.status = RunStatus.OK
