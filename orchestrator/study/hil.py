@@ -35,7 +35,7 @@ from auvcosim.models import sensors as sn
 from auvcosim.models.indices import INDEX_NAMES
 from auvcosim.orchestrator.auv.auv_system import SIGNAL_MAP, auv_system, ensure_fmus, signals_and_indices
 from auvcosim.orchestrator.auv.closed_loop import INDEX_SIGNALS, ControllerCase, MissionConfig
-from auvcosim.orchestrator.auv.plots import _plt  # the project's one matplotlib set-up (Agg)
+from auvcosim.orchestrator.auv.plots import pyplot  # the project's one matplotlib set-up (Agg)
 from auvcosim.orchestrator.cosim.errors import ConfigurationError, Interrupted
 from auvcosim.orchestrator.cosim.interrupt import STOP, stop_on_signals
 from auvcosim.orchestrator.cosim.master import CoSimulation, Experiment, LinkEffect
@@ -254,7 +254,7 @@ def margins_csv(res: HilResult) -> str:
 
 
 def figures(res: HilResult, out: Path) -> list[Path]:
-    plt = _plt()
+    plt = pyplot()
     rows, cfg = res.rows, res.config
     colours = dict(zip(ControllerCase, plt.rcParams["axes.prop_cycle"].by_key()["color"]))
     files = []
