@@ -167,7 +167,7 @@ def bench_step_breakdown(cfg, fmus, repeats: int) -> dict:
 # (``P.slave``): names it imported, or ``module.function`` of a models module it imported as a module.
 MODEL_CALLS = {
     "plant": ("integrate_step", "nu_dot"),
-    "sensors": ("sensor_step_with",),
+    "sensors": ("AuvSensors._measure",),        # sensor_step_with, held by the slave class (blocks.KeptGenerators)
     "observer": ("ob.acceleration_correction", "ob.observer_step", "ob.kalman_step", "ob.acc_observer_step"),
     "guidance": ("gd.guidance_sample", "gd.guidance_propagate"),
     "controller": ("ctl.controller_step",),
@@ -202,10 +202,12 @@ def bench_model_time(cfg, fmus, repeats: int) -> dict:
 
     def patched_run(c):
         accs = {key: [0.0, 0] for key in targets}
-        saved = [(obj, attr, getattr(obj, attr)) for obj, attr in targets.values()]
+        saved = [(obj, attr, inspect.getattr_static(obj, attr)) for obj, attr in targets.values()]
         try:
             for key, (obj, attr) in targets.items():
-                setattr(obj, attr, timed(getattr(obj, attr), accs[key]))
+                wrapper = timed(getattr(obj, attr), accs[key])
+                static = isinstance(inspect.getattr_static(obj, attr), staticmethod)
+                setattr(obj, attr, staticmethod(wrapper) if static else wrapper)
             _, raw = run_cosim(c, fmus, profile=True)
         finally:
             for obj, attr, fn in saved:
