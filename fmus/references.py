@@ -71,7 +71,8 @@ from .tolerance import REFERENCE_RTOL, Deviation, deviation
 __all__ = ["FMUS_ROOT", "FMU_FOLDERS", "MODEL_IDENTIFIERS", "ReferenceExperiment", "EXPERIMENTS",
            "ReferenceSet", "REFERENCE_SETS", "Table", "load_interface", "parameter_defaults",
            "reference_inputs", "reference_outputs", "opt_text", "write_references", "check_references",
-           "FileCheck", "compare_file", "compare_files", "check_summary",
+           "FileCheck", "compare_file", "compare_files", "check_summary", "Registry", "REGISTRY", "registry_inputs",
+           "registry_outputs", "registry_files", "write_registry", "check_registry", "run_command", "expected_files",
            "readme_text", "update_readmes", "readme_problems", "main"]
 
 FMUS_ROOT = Path(__file__).resolve().parent
@@ -237,7 +238,7 @@ def _plus_zero(values) -> np.ndarray:
 
 # -- inputs ---------------------------------------------------------------------------------------------
 
-def _steps(t: float, levels: Sequence[tuple[float, float]]) -> float:
+def piecewise_constant(t: float, levels: Sequence[tuple[float, float]]) -> float:
     """Piecewise-constant signal: the level of the last (t_start, level) with t_start <= t (0 before)."""
     value = 0.0
     for t_start, level in levels:
@@ -306,7 +307,7 @@ def waypoint_track(times: np.ndarray, waypoints: Sequence[tuple[float, float]], 
 
 
 def _plant_inputs(times):
-    return {name: [_steps(t, levels) for t in times] for name, levels in _TAU_STEPS.items()}
+    return {name: [piecewise_constant(t, levels) for t in times] for name, levels in _TAU_STEPS.items()}
 
 
 def _sensor_inputs(times):
@@ -366,15 +367,6 @@ _INPUT_GENERATORS: dict[str, Callable] = {
     "plant": _plant_inputs, "sensors": _sensor_inputs, "observer": _observer_inputs,
     "guidance": _guidance_inputs, "controller": _controller_inputs,
 }
-
-
-def reference_inputs(folder: str, root: Path | None = None) -> Table:
-    """The ``_in.csv`` table of an FMU: time and every input, in declaration order."""
-    times = EXPERIMENTS[folder].times()
-    cols = _INPUT_GENERATORS[folder](times)
-    names = _names(load_interface(folder, root), Causality.input)
-    values = np.column_stack([times] + [_plus_zero(cols[n]) for n in names])
-    return Table(("time",) + names, values)
 
 
 # -- the emulated FMUs ------------------------------------------------------------------------------------
@@ -521,11 +513,50 @@ _EMULATORS: dict[str, Callable] = {
 }
 
 
-def reference_outputs(ref: ReferenceSet, inputs: Table | None = None, root: Path | None = None) -> Table:
+def opt_text(experiment: ReferenceExperiment) -> str:
+    """Content of a ``_ref.opt`` file (FMI cross-check rules)."""
+    return (f"StartTime, {experiment.start_time!r}\nStopTime, {experiment.stop_time!r}\n"
+            f"StepSize, {experiment.step_size!r}\nRelTol, {experiment.rel_tol!r}\n")
+
+
+# -- one driver for every registry of FMUs with references --------------------------------------------------
+
+@dataclass(frozen=True)
+class Registry:
+    """A family of FMUs with cross-check references: its sets (each folder's default first), how a folder's
+    inputs are made (``inputs[folder](times) -> {input name: column}``) and its emulator
+    (``emulators[folder](p, times, rows)``: one dict of outputs per communication point). The five 3-DOF FMUs
+    are :data:`REGISTRY`, the five 6-DOF ones ``references6.REGISTRY6``; one set of functions serves both."""
+
+    command: str                                   # the module that rewrites the files (python -m ...)
+    sets: tuple
+    inputs: Mapping[str, Callable]
+    emulators: Mapping[str, Callable]
+    readmes: bool = False                          # its READMEs carry the generated reference blocks
+
+    @property
+    def folders(self) -> tuple[str, ...]:
+        return tuple(dict.fromkeys(r.folder for r in self.sets))
+
+    def experiment(self, folder: str) -> ReferenceExperiment:
+        return next(r.experiment for r in self.sets if r.folder == folder)
+
+
+def registry_inputs(registry: Registry, folder: str, root: Path | None = None) -> Table:
+    """The ``_in.csv`` table of an FMU: time and every input, in declaration order."""
+    times = registry.experiment(folder).times()
+    cols = registry.inputs[folder](times)
+    names = _names(load_interface(folder, root), Causality.input)
+    values = np.column_stack([times] + [_plus_zero(cols[n]) for n in names])
+    return Table(("time",) + names, values)
+
+
+def registry_outputs(registry: Registry, ref: ReferenceSet, inputs: Table | None = None,
+                     root: Path | None = None) -> Table:
     """The ``_ref.csv`` table of ``ref``: time and every output (declaration order) at every communication
-    point, as fmpy.simulate_fmu would record it with ``inputs`` (default: :func:`reference_inputs`)."""
+    point, as fmpy.simulate_fmu would record it with ``inputs`` (default: :func:`registry_inputs`)."""
     variables = load_interface(ref.folder, root)
-    inputs = reference_inputs(ref.folder, root) if inputs is None else inputs
+    inputs = registry_inputs(registry, ref.folder, root) if inputs is None else inputs
     p = {v.name: v.start for v in variables if v.causality == Causality.parameter}
     unknown = sorted(set(ref.start()) - set(p))
     if unknown:
@@ -533,37 +564,34 @@ def reference_outputs(ref: ReferenceSet, inputs: Table | None = None, root: Path
     p.update(ref.start())
     times = inputs.column("time")
     rows = [dict(zip(inputs.names, row)) for row in inputs.values]
-    result = _EMULATORS[ref.folder](p, times, rows)
+    result = registry.emulators[ref.folder](p, times, rows)
     outputs = [v for v in variables if v.causality == Causality.output]
     values = np.array([[times[k]] + [float(r[v.name]) for v in outputs] for k, r in enumerate(result)])
     integer = frozenset(v.name for v in outputs if v.type in (VarType.Integer, VarType.Boolean))
     return Table(("time",) + tuple(v.name for v in outputs), values, integer)
 
 
-def opt_text(experiment: ReferenceExperiment) -> str:
-    """Content of a ``_ref.opt`` file (FMI cross-check rules)."""
-    return (f"StartTime, {experiment.start_time!r}\nStopTime, {experiment.stop_time!r}\n"
-            f"StepSize, {experiment.step_size!r}\nRelTol, {experiment.rel_tol!r}\n")
-
-
-def expected_files(root: Path | None = None, folders: Sequence[str] = FMU_FOLDERS) -> dict[Path, str]:
+def registry_files(registry: Registry, root: Path | None = None,
+                   folders: Sequence[str] | None = None) -> dict[Path, str]:
+    """{path: fresh text} of every ``_in.csv``, ``_ref.opt`` and ``_ref.csv`` of ``folders`` (default all)."""
     root = FMUS_ROOT if root is None else Path(root)
+    folders = registry.folders if folders is None else folders
     files: dict[Path, str] = {}
     inputs = {}
-    for ref in (r for r in REFERENCE_SETS if r.folder in folders):
+    for ref in (r for r in registry.sets if r.folder in folders):
         folder = root / ref.folder
         if ref.folder not in inputs:
-            inputs[ref.folder] = reference_inputs(ref.folder, root)
+            inputs[ref.folder] = registry_inputs(registry, ref.folder, root)
             files[folder / ref.in_file] = inputs[ref.folder].to_csv()
             files[folder / ref.opt_file] = opt_text(ref.experiment)
-        files[folder / ref.ref_file] = reference_outputs(ref, inputs[ref.folder], root).to_csv()
+        files[folder / ref.ref_file] = registry_outputs(registry, ref, inputs[ref.folder], root).to_csv()
     return files
 
 
-def write_references(root: Path | None = None) -> list[Path]:
+def write_registry(registry: Registry, root: Path | None = None) -> list[Path]:
     """(Re)write every ``_in.csv``, ``_ref.csv`` and ``_ref.opt``; return the files whose content changed."""
     changed = []
-    for path, text in expected_files(root).items():
+    for path, text in registry_files(registry, root).items():
         if not path.is_file() or path.read_text(encoding="utf-8") != text:
             path.write_text(text, encoding="utf-8")
             changed.append(path)
@@ -612,11 +640,11 @@ def compare_files(files: Mapping[Path, str], rtol: float = REFERENCE_RTOL) -> li
     return [compare_file(path, text, rtol) for path, text in files.items()]
 
 
-def check_references(root: Path | None = None, folders: Sequence[str] = FMU_FOLDERS) -> list[str]:
+def check_registry(registry: Registry, root: Path | None = None, folders: Sequence[str] | None = None) -> list[str]:
     """Problems (missing or stale reference files of ``folders``) against a fresh generation, the CSV
     tables within :data:`.tolerance.REFERENCE_RTOL` of each column's scale; [] if current."""
-    return [f"{c.path}: {c.problem} (run python -m auvcosim.fmus.references)"
-            for c in compare_files(expected_files(root, folders)) if c.problem]
+    return [f"{c.path}: {c.problem} (run python -m {registry.command})"
+            for c in compare_files(registry_files(registry, root, folders)) if c.problem]
 
 
 def check_summary(checks: Sequence[FileCheck], rtol: float = REFERENCE_RTOL) -> str:
@@ -699,25 +727,60 @@ def readme_problems(root: Path | None = None) -> list[str]:
     return problems
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m auvcosim.fmus.references", description=__doc__.split("\n")[0])
+def run_command(registry: Registry, argv: Sequence[str] | None = None, description: str = "") -> int:
+    """The command line of a registry: write its files (and README blocks), or ``--check`` them."""
+    parser = argparse.ArgumentParser(prog=f"python -m {registry.command}", description=description)
     group = parser.add_mutually_exclusive_group()
-    group.add_argument("--readme", action="store_true", help="only rewrite the generated README blocks")
-    group.add_argument("--check", action="store_true", help="report stale files; exit status 1 if any")
+    if registry.readmes:
+        group.add_argument("--readme", action="store_true", help="only rewrite the generated README blocks")
+    group.add_argument("--check", action="store_true", help="report stale files (beyond the tolerance); "
+                                                           "exit status 1 if any")
     args = parser.parse_args(argv)
     if args.check:
-        checks = compare_files(expected_files())
-        problems = [f"{c.path}: {c.problem}" for c in checks if c.problem] + readme_problems()
+        checks = compare_files(registry_files(registry))
+        problems = [f"{c.path}: {c.problem}" for c in checks if c.problem]
+        problems += readme_problems() if registry.readmes else []
         for problem in problems:
             print(problem)
         print(check_summary(checks))
         return 1 if problems else 0
-    changed = update_readmes()
-    if not args.readme:
-        changed += write_references()
+    changed = update_readmes() if registry.readmes else []
+    if not getattr(args, "readme", False):
+        changed += write_registry(registry)
     for path in changed:
         print(f"wrote {path}")
     return 0
+
+
+# -- the five 3-DOF FMUs ----------------------------------------------------------------------------------
+
+REGISTRY = Registry("auvcosim.fmus.references", REFERENCE_SETS, _INPUT_GENERATORS, _EMULATORS, readmes=True)
+
+
+def reference_inputs(folder: str, root: Path | None = None) -> Table:
+    """The ``_in.csv`` table of a 3-DOF FMU (:func:`registry_inputs`)."""
+    return registry_inputs(REGISTRY, folder, root)
+
+
+def reference_outputs(ref: ReferenceSet, inputs: Table | None = None, root: Path | None = None) -> Table:
+    """The ``_ref.csv`` table of a 3-DOF reference set (:func:`registry_outputs`)."""
+    return registry_outputs(REGISTRY, ref, inputs, root)
+
+
+def expected_files(root: Path | None = None, folders: Sequence[str] = FMU_FOLDERS) -> dict[Path, str]:
+    return registry_files(REGISTRY, root, folders)
+
+
+def write_references(root: Path | None = None) -> list[Path]:
+    return write_registry(REGISTRY, root)
+
+
+def check_references(root: Path | None = None, folders: Sequence[str] = FMU_FOLDERS) -> list[str]:
+    return check_registry(REGISTRY, root, folders)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    return run_command(REGISTRY, argv, __doc__.split("\n")[0])
 
 
 if __name__ == "__main__":

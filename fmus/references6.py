@@ -1,7 +1,8 @@
 """Reference results of the five 6-DOF FMUs in FMI cross-check form, computed from the pure ``models/``
-functions -- the counterpart of :mod:`.references` (whose file layout, table format and emulation of
-fmpy's ``simulate_fmu`` are used unchanged) for ``plant6``, ``sensors6``, ``observer6``, ``guidance6``
-and ``controller6``.
+functions: the 6-DOF registry (:data:`REGISTRY6`: sets, inputs, emulators) of the one driver of
+:mod:`.references` (its file layout, table format, emulation of fmpy's ``simulate_fmu``, writing and
+``--check`` within the tolerance) for ``plant6``, ``sensors6``, ``observer6``, ``guidance6`` and
+``controller6``.
 
 Files per folder (``<Model>`` = AuvPlant6, ...): ``<Model>_in.csv``, ``<Model>_ref.csv``,
 ``<Model>_<variant>_ref.csv``, ``<Model>_ref.opt``. Command line::
@@ -11,7 +12,6 @@ Files per folder (``<Model>`` = AuvPlant6, ...): ``<Model>_in.csv``, ``<Model>_r
 """
 from __future__ import annotations
 
-import argparse
 import functools
 import math
 import sys
@@ -32,9 +32,10 @@ from auvcosim.models.npsauv6 import NPSAUV_6DOF, SIXDOF_PARAMETER_SETS, Plant6, 
 from auvcosim.models.regressor6 import RegressorStructure
 from auvcosim.models.sixdof import sixdof_nu_dot, sixdof_rhs
 
-from .interface import Causality, VarType
-from .references import (FMUS_ROOT, ReferenceExperiment, ReferenceSet, Table, check_summary, compare_files, load_interface,
-                         opt_text, waypoint_track)
+from .interface import Causality
+from .references import (ReferenceExperiment, ReferenceSet, Registry, Table, check_registry, load_interface,
+                         piecewise_constant, registry_files, registry_inputs, registry_outputs, run_command,
+                         waypoint_track, write_registry)
 
 FMU6_FOLDERS = ("plant6", "sensors6", "observer6", "guidance6", "controller6")
 MODEL_IDENTIFIERS6 = {"plant6": "AuvPlant6", "sensors6": "AuvSensors6", "observer6": "AuvObserver6",
@@ -81,14 +82,6 @@ REFERENCE_SETS6 = (
 
 
 # -- inputs ---------------------------------------------------------------------------------------------
-
-def _steps(t: float, levels) -> float:
-    value = 0.0
-    for t_start, level in levels:
-        if t >= t_start:
-            value = level
-    return value
-
 
 _TAU6_STEPS = {
     "tau_X": ((2.0, 400.0), (40.0, 100.0)),
@@ -157,7 +150,7 @@ def _track(times):
 
 def _inputs(folder: str, times) -> dict:
     if folder == "plant6":
-        return {n: np.array([_steps(t, lv) for t in times]) for n, lv in _TAU6_STEPS.items()}
+        return {n: np.array([piecewise_constant(t, lv) for t in times]) for n, lv in _TAU6_STEPS.items()}
     if folder == "sensors6":
         truth = smooth_truth6(times)
         return {n: truth[:, i] for i, n in enumerate(s6.TRUTH6_NAMES)}
@@ -179,14 +172,6 @@ def _inputs(folder: str, times) -> dict:
             cols[n] = truth[:, i]
         return cols
     raise KeyError(folder)
-
-
-def reference_inputs6(folder: str) -> Table:
-    times = EXPERIMENTS6[folder].times()
-    cols = _inputs(folder, times)
-    names = tuple(v.name for v in load_interface(folder) if v.causality == Causality.input)
-    values = np.column_stack([times] + [np.asarray(cols[n], dtype=float) + 0.0 for n in names])
-    return Table(("time",) + names, values)
 
 
 # -- the emulated FMUs (the same models calls, with the same arguments, as the slaves) -------------------
@@ -332,66 +317,35 @@ _EMULATORS = {"plant6": _plant, "sensors6": _sensors, "observer6": _observer, "g
               "controller6": _controller}
 
 
+REGISTRY6 = Registry("auvcosim.fmus.references6", REFERENCE_SETS6,
+                     {f: functools.partial(_inputs, f) for f in FMU6_FOLDERS}, _EMULATORS)
+
+
+def reference_inputs6(folder: str) -> Table:
+    """The ``_in.csv`` table of a 6-DOF FMU (:func:`.references.registry_inputs`)."""
+    return registry_inputs(REGISTRY6, folder)
+
+
 def reference_outputs6(ref: ReferenceSet6, inputs: Table | None = None) -> Table:
-    variables = load_interface(ref.folder)
-    inputs = reference_inputs6(ref.folder) if inputs is None else inputs
-    p = {v.name: v.start for v in variables if v.causality == Causality.parameter}
-    unknown = sorted(set(ref.start()) - set(p))
-    if unknown:
-        raise ValueError(f"reference set {ref.name}: {unknown} are not parameters of {ref.model}")
-    p.update(ref.start())
-    times = inputs.column("time")
-    rows = [dict(zip(inputs.names, row)) for row in inputs.values]
-    result = _EMULATORS[ref.folder](p, times, rows)
-    outputs = [v for v in variables if v.causality == Causality.output]
-    values = np.array([[times[k]] + [float(r[v.name]) for v in outputs] for k, r in enumerate(result)])
-    integer = frozenset(v.name for v in outputs if v.type in (VarType.Integer, VarType.Boolean))
-    return Table(("time",) + tuple(v.name for v in outputs), values, integer)
+    """The ``_ref.csv`` table of a 6-DOF reference set (:func:`.references.registry_outputs`)."""
+    return registry_outputs(REGISTRY6, ref, inputs)
 
 
 def expected_files(root: Path | None = None) -> dict:
-    root = FMUS_ROOT if root is None else Path(root)
-    files, inputs = {}, {}
-    for ref in REFERENCE_SETS6:
-        folder = root / ref.folder
-        if ref.folder not in inputs:
-            inputs[ref.folder] = reference_inputs6(ref.folder)
-            files[folder / ref.in_file] = inputs[ref.folder].to_csv()
-            files[folder / ref.opt_file] = opt_text(ref.experiment)
-        files[folder / ref.ref_file] = reference_outputs6(ref, inputs[ref.folder]).to_csv()
-    return files
+    return registry_files(REGISTRY6, root)
 
 
 def write_references6(root: Path | None = None) -> list:
-    changed = []
-    for path, text in expected_files(root).items():
-        if not path.is_file() or path.read_text(encoding="utf-8") != text:
-            path.write_text(text, encoding="utf-8")
-            changed.append(path)
-    return changed
+    return write_registry(REGISTRY6, root)
 
 
 def check_references6(root: Path | None = None) -> list:
-    """Problems (missing or stale 6-DOF reference files), the tables within the tolerance of
-    :func:`.references.compare_file`; [] if current."""
-    return [f"{c.path}: {c.problem} (run python -m auvcosim.fmus.references6)"
-            for c in compare_files(expected_files(root)) if c.problem]
+    """Problems (missing or stale 6-DOF reference files) by the rule of :func:`.references.compare_file`."""
+    return check_registry(REGISTRY6, root)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m auvcosim.fmus.references6", description=__doc__.split("\n")[0])
-    parser.add_argument("--check", action="store_true", help="report stale files; exit status 1 if any")
-    args = parser.parse_args(argv)
-    if args.check:
-        checks = compare_files(expected_files())
-        problems = [f"{c.path}: {c.problem}" for c in checks if c.problem]
-        for problem in problems:
-            print(problem)
-        print(check_summary(checks))
-        return 1 if problems else 0
-    for path in write_references6():
-        print(f"wrote {path}")
-    return 0
+    return run_command(REGISTRY6, argv, __doc__.split("\n")[0])
 
 
 if __name__ == "__main__":
