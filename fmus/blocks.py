@@ -6,11 +6,87 @@ one process each run their own copy (no module name is shared, see ``fmus/build.
 """
 import numpy as np
 
-from auvcosim.fmus.interface import LazyArray
+from auvcosim.fmus.interface import Causality, LazyArray, Var, Variability, VarType, array_vars, real_params
+from auvcosim.models import controllers as ctl
 from auvcosim.models import observers as ob
 from auvcosim.models import sensors as sn
 
-__all__ = ["observer_setup", "HeldInputsController", "kept_generators_state", "KeptGenerators"]
+__all__ = ["LEVER_ARM_AND_GRAVITY", "OBSERVER_PARAMETERS", "SENSOR_SWITCHES", "SEED", "SAMPLING", "dcal_gain_vars",
+           "modification_vars", "observer_setup", "HeldInputsController", "kept_generators_state", "KeptGenerators"]
+
+_P, _FIXED = Causality.parameter, Variability.fixed
+_XYZ = ("x", "y", "z")
+
+# -- declarations several FMUs share (the same names, ranges and texts in each) ------------------------------
+
+#: the accelerometer lever arm r_a (4) and gravity g of g1(q) (6): sensors and observers
+LEVER_ARM_AND_GRAVITY = real_params([
+    ("r_a_x", 0.0, "m", "accelerometer lever arm x_a, (4)", -100.0, 100.0),
+    ("r_a_y", 0.0, "m", "accelerometer lever arm y_a, (4)", -100.0, 100.0),
+    ("r_a_z", 0.0, "m", "accelerometer lever arm z_a, (4)", -100.0, 100.0),
+    ("g", ob.G_DEFAULT, "m/s2", "gravity in g1(q), (6)", 0.0, 100.0),
+])
+
+_K = ob.KalmanConfig()
+#: the observer FMUs' parameters before their initial estimates: the method, the gains (20)/(25), the Kalman
+#: noise model, r_a and g
+OBSERVER_PARAMETERS = (
+    Var("method", _P, _FIXED, VarType.Integer, 0, min=0, max=len(ob.ObserverMethod) - 1,
+        description="0 = nonlinear observer (10)-(11), 1 = Kalman filter (12)-(17), 2 = nonlinear with filter (25)"),
+    *array_vars("K10", [0.001] * 3, _P, _FIXED, units="1/s2", labels=_XYZ, min=1e-12, max=1e6,
+                description="diagonal of K10, eq. (20) (paper: 0.001 I)"),
+    *array_vars("K20", [1.0] * 3, _P, _FIXED, units="1/s", labels=_XYZ, min=1e-12, max=1e6,
+                description="diagonal of K20, eq. (20) (paper: 1.0 I)"),
+    *real_params([("T", 10.0, "s", "low-pass time constant of filter (25)", 1e-6, 1e6)]),
+    *array_vars("K00", [0.1] * 3, _P, _FIXED, units="1/s2", labels=_XYZ, min=1e-12, max=1e6,
+                description="diagonal of K00 of filter (25), K0 = K00 / T"),
+    *array_vars("Q", [float(q) for q in np.diag(_K.Q_m)], _P, _FIXED, labels=ob.OBSERVER_STATE_NAMES,
+                min=0.0, max=1e6, description="diagonal of the Kalman process-noise density Q"),
+    *array_vars("R", [float(r) for r in np.diag(_K.R_m)], _P, _FIXED, units="m2", labels=_XYZ,
+                min=1e-12, max=1e6, description="diagonal of the Kalman position-noise covariance R"),
+    *array_vars("P0", [float(p) for p in np.diag(_K.P0_m)], _P, _FIXED, labels=ob.OBSERVER_STATE_NAMES,
+                min=0.0, max=1e9, description="diagonal of the initial Kalman covariance P(0)"),
+    *LEVER_ARM_AND_GRAVITY,
+)
+
+#: the sensor FMUs' noise switches: all noise, then each channel of the planar set
+SENSOR_SWITCHES = (
+    Var("noise_enabled", _P, _FIXED, VarType.Boolean, True, description="master switch of all noise"),
+    *(Var(f"enable_{c}", _P, _FIXED, VarType.Boolean, True, description=f"noise on channel {c}")
+      for c in sn.NOISE_CHANNELS),
+)
+SEED = Var("seed", _P, _FIXED, VarType.Integer, 0, min=0, max=2 ** 31 - 1, description="PCG64 seed of the noise")
+#: the sample period, r_a and g of the sensor FMUs
+SAMPLING = (*real_params([("sample_period", 0.5, "s", "sample period T_s (2 Hz in the paper)", 1e-6, 1e6)]),
+            *LEVER_ARM_AND_GRAVITY)
+
+
+def dcal_gain_vars(n: int, labels) -> tuple:
+    """``dcal_paper_gains`` and DCAL's own diagonals K_p, K_d, K_f of an ``n``-DOF controller FMU."""
+    return (
+        Var("dcal_paper_gains", _P, _FIXED, VarType.Boolean, True,
+            description="DCAL: true -> K_p = Lambda K_D, K_d = K_D (33)-(34); false -> the K_p, K_d below"),
+        *array_vars("K_p", [500.0] * n, _P, _FIXED, labels=labels, min=0.0, max=1e12,
+                    description="DCAL position gain diagonal (used when dcal_paper_gains is false)"),
+        *array_vars("K_d", [5000.0] * n, _P, _FIXED, labels=labels, min=1e-9, max=1e12,
+                    description="DCAL velocity gain diagonal (used when dcal_paper_gains is false)"),
+        *array_vars("K_f", [0.0] * n, _P, _FIXED, labels=labels, min=0.0, max=1e12,
+                    description="DCAL nonlinear gain diagonal K_f, (35): 0"),
+    )
+
+
+def modification_vars(description: str, theta_bar, **theta_labels) -> tuple:
+    """The robust modification of a controller FMU's update law: its code (``description`` says them), gain,
+    and prior ``theta_bar`` (start values; ``theta_labels``: the labels/units of its elements)."""
+    return (
+        Var("modification", _P, _FIXED, VarType.Integer, 0, min=0, max=len(ctl.MODIFICATION_CODES) - 1,
+            description=description),
+        *real_params([("mod_gain", 0.0, "", "gain of the sigma- or e1-modification", 0.0, 1e9)]),
+        Var("theta_bar_is_theta0", _P, _FIXED, VarType.Boolean, True,
+            description="the modification pulls towards theta0 (true) or towards theta_bar (false)"),
+        *array_vars("theta_bar", theta_bar, _P, _FIXED, description="prior estimate of the modification",
+                    **theta_labels),
+    )
 
 _OBSERVER_DIAGONALS = ("K10", "K20", "K00", "Q", "R", "P0")
 

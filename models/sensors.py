@@ -100,6 +100,8 @@ class Channel(enum.IntEnum):
 
 
 N_CHANNELS = len(Channel)
+#: The channels' names, in :class:`Channel` order: the sensor FMUs' ``bound_<c>``, ``enable_<c>`` parameters.
+NOISE_CHANNELS = tuple(c.name.lower() for c in Channel)
 
 #: Truth input layout of :func:`sensor_step` (plant state followed by nu_dot).
 TRUTH_NAMES = ("x", "y", "psi", "u", "v", "r", "u_dot", "v_dot", "r_dot")

@@ -12,8 +12,7 @@ bit-identical. theta_hat[i] outputs the estimate used for the current tau.
 """
 from operator import attrgetter
 
-from auvcosim.fmus.interface import (Causality, InterfaceSlave, Var, Variability, VarType, array_vars,
-                                     real_params)
+from auvcosim.fmus.interface import Causality, InterfaceSlave, Var, Variability, VarType, array_vars
 import auvcosim.fmus.blocks as blocks
 from auvcosim.models import controllers as ctl
 from auvcosim.models.params import PAPER, THETA_NAMES, THETA_UNITS
@@ -36,25 +35,13 @@ INTERFACE = (
                 description="diagonal of Lambda (only yaw acts), paper 0.1 I"),
     *array_vars("K_D", [5000.0] * 3, _P, _FIXED, units=("N.s/m", "N.s/m", "N.m.s"), labels=_DOF, min=1e-9, max=1e12,
                 description="diagonal of K_D, (32)/(34), paper 5000 I"),
-    Var("dcal_paper_gains", _P, _FIXED, VarType.Boolean, True,
-        description="DCAL: true -> K_p = Lambda K_D, K_d = K_D (33)-(34); false -> the K_p, K_d below"),
-    *array_vars("K_p", [500.0] * 3, _P, _FIXED, labels=_DOF, min=0.0, max=1e12,
-                description="DCAL position gain diagonal (used when dcal_paper_gains is false)"),
-    *array_vars("K_d", [5000.0] * 3, _P, _FIXED, labels=_DOF, min=1e-9, max=1e12,
-                description="DCAL velocity gain diagonal (used when dcal_paper_gains is false)"),
-    *array_vars("K_f", [0.0] * 3, _P, _FIXED, labels=_DOF, min=0.0, max=1e12,
-                description="DCAL nonlinear gain diagonal K_f, (35): 0"),
+    *blocks.dcal_gain_vars(3, _DOF),
     *array_vars("Gamma", [100.0] * 8, _P, _FIXED, labels=THETA_NAMES, min=0.0, max=1e15,
                 description="diagonal of the adaptation gain Gamma (SI units of theta), paper 100 I"),
     *array_vars("theta0", [float(t) for t in PAPER.theta], _P, _FIXED, units=THETA_UNITS, labels=THETA_NAMES,
                 description="initial estimate theta^(0) (default: the paper's true theta)"),
-    Var("modification", _P, _FIXED, VarType.Integer, 0, min=0, max=len(ctl.MODIFICATION_CODES) - 1,
-        description="robust modification of the update law: 0 none, 1 sigma, 2 e1 (Narendra & Annaswamy 1987)"),
-    *real_params([("mod_gain", 0.0, "", "gain of the sigma- or e1-modification", 0.0, 1e9)]),
-    Var("theta_bar_is_theta0", _P, _FIXED, VarType.Boolean, True,
-        description="the modification pulls towards theta0 (true) or towards theta_bar (false)"),
-    *array_vars("theta_bar", [float(t) for t in PAPER.theta], _P, _FIXED, units=THETA_UNITS, labels=THETA_NAMES,
-                description="prior estimate of the modification"),
+    *blocks.modification_vars("robust modification of the update law: 0 none, 1 sigma, 2 e1 (Narendra & Annaswamy 1987)",
+                              [float(t) for t in PAPER.theta], units=THETA_UNITS, labels=THETA_NAMES),
     *(Var(n, _I, _CONT, VarType.Real, 0.0, unit=u, description=f"desired {n[:-2]} from guidance")
       for n, u in zip(ctl.DESIRED_NAMES, _DES_UNITS)),
     *(Var(n, _I, _CONT, VarType.Real, 0.0, unit=u, description=f"measured or estimated {n[:-2]}")

@@ -15,8 +15,7 @@ from operator import attrgetter
 
 import numpy as np
 
-from auvcosim.fmus.interface import (Causality, InterfaceSlave, Var, Variability, VarType, array_vars,
-                                     real_params)
+from auvcosim.fmus.interface import Causality, InterfaceSlave, Var, Variability, VarType, array_vars
 import auvcosim.fmus.blocks as blocks
 from auvcosim.models import control6 as c6
 from auvcosim.models import controllers as ctl
@@ -55,24 +54,13 @@ INTERFACE = (
                 description="diagonal of Lambda (acts on position-controlled rows), paper 0.1 I"),
     *array_vars("K_D", [5000.0] * 6, _P, _FIXED, units=_GAIN_UNITS, labels=_DOF, min=1e-9, max=1e12,
                 description="diagonal of K_D, paper 5000 I"),
-    Var("dcal_paper_gains", _P, _FIXED, VarType.Boolean, True,
-        description="DCAL: true -> K_p = Lambda K_D, K_d = K_D (33)-(34); false -> the K_p, K_d below"),
-    *array_vars("K_p", [500.0] * 6, _P, _FIXED, labels=_DOF, min=0.0, max=1e12,
-                description="DCAL position gain diagonal (used when dcal_paper_gains is false)"),
-    *array_vars("K_d", [5000.0] * 6, _P, _FIXED, labels=_DOF, min=1e-9, max=1e12,
-                description="DCAL velocity gain diagonal (used when dcal_paper_gains is false)"),
-    *array_vars("K_f", [0.0] * 6, _P, _FIXED, labels=_DOF, min=0.0, max=1e12,
-                description="DCAL nonlinear gain diagonal K_f, (35): 0"),
+    *blocks.dcal_gain_vars(6, _DOF),
     *array_vars("Gamma", [100.0] * MAX_THETA, _P, _FIXED, labels=_THETA_LABELS, min=0.0, max=1e15,
                 description="diagonal of Gamma (SI units of theta), paper 100 I; first n_theta used"),
     *array_vars("theta0", _THETA0, _P, _FIXED, labels=_THETA_LABELS,
                 description="initial estimate theta^(0), first n_theta used (default: the npsauv_6dof theta)"),
-    Var("modification", _P, _FIXED, VarType.Integer, 0, min=0, max=len(ctl.MODIFICATION_CODES) - 1,
-        description="robust modification: 0 none, 1 sigma, 2 e1 (Narendra & Annaswamy 1987)"),
-    *real_params([("mod_gain", 0.0, "", "gain of the sigma- or e1-modification", 0.0, 1e9)]),
-    Var("theta_bar_is_theta0", _P, _FIXED, VarType.Boolean, True,
-        description="the modification pulls towards theta0 (true) or towards theta_bar (false)"),
-    *array_vars("theta_bar", _THETA0, _P, _FIXED, labels=_THETA_LABELS, description="prior estimate of the modification"),
+    *blocks.modification_vars("robust modification: 0 none, 1 sigma, 2 e1 (Narendra & Annaswamy 1987)", _THETA0,
+                              labels=_THETA_LABELS),
     *(Var(n, _I, _CONT, VarType.Real, 0.0, unit=u,
           description=f"desired {_WORD[n.split('_')[0]]} of the {n.split('_')[-1]} coordinate (guidance)")
       for n, u in zip(DESIRED_INPUTS, _POS_UNITS + _RATE_UNITS + _ACC_UNITS)),

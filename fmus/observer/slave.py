@@ -26,29 +26,10 @@ INPUT_NAMES = ("x_m", "y_m", "psi_m", "r_m", "ax_m", "ay_m", "az_m")
 _GET_INPUTS = attrgetter(*INPUT_NAMES)
 INPUT_UNITS = ("m", "m", "rad", "rad/s", "m/s2", "m/s2", "m/s2")
 N_STATE = len(ob.KALMAN_STATE_NAMES)   # the largest of the three layouts
-_K = ob.KalmanConfig()
 
 INTERFACE = (
-    Var("method", _P, _FIXED, VarType.Integer, 0, min=0, max=2,
-        description="0 = nonlinear observer (10)-(11), 1 = Kalman filter (12)-(17), 2 = nonlinear with filter (25)"),
-    *array_vars("K10", [0.001] * 3, _P, _FIXED, units="1/s2", labels=("x", "y", "z"), min=1e-12, max=1e6,
-                description="diagonal of K10, eq. (20) (paper: 0.001 I)"),
-    *array_vars("K20", [1.0] * 3, _P, _FIXED, units="1/s", labels=("x", "y", "z"), min=1e-12, max=1e6,
-                description="diagonal of K20, eq. (20) (paper: 1.0 I)"),
-    *real_params([("T", 10.0, "s", "low-pass time constant of filter (25)", 1e-6, 1e6)]),
-    *array_vars("K00", [0.1] * 3, _P, _FIXED, units="1/s2", labels=("x", "y", "z"), min=1e-12, max=1e6,
-                description="diagonal of K00 of filter (25), K0 = K00 / T"),
-    *array_vars("Q", [float(q) for q in np.diag(_K.Q_m)], _P, _FIXED, labels=ob.OBSERVER_STATE_NAMES,
-                min=0.0, max=1e6, description="diagonal of the Kalman process-noise density Q"),
-    *array_vars("R", [float(r) for r in np.diag(_K.R_m)], _P, _FIXED, units="m2", labels=("x", "y", "z"),
-                min=1e-12, max=1e6, description="diagonal of the Kalman position-noise covariance R"),
-    *array_vars("P0", [float(p) for p in np.diag(_K.P0_m)], _P, _FIXED, labels=ob.OBSERVER_STATE_NAMES,
-                min=0.0, max=1e9, description="diagonal of the initial Kalman covariance P(0)"),
+    *blocks.OBSERVER_PARAMETERS,
     *real_params([
-        ("r_a_x", 0.0, "m", "accelerometer lever arm x_a, (4)", -100.0, 100.0),
-        ("r_a_y", 0.0, "m", "accelerometer lever arm y_a, (4)", -100.0, 100.0),
-        ("r_a_z", 0.0, "m", "accelerometer lever arm z_a, (4)", -100.0, 100.0),
-        ("g", ob.G_DEFAULT, "m/s2", "gravity in g1(q), (6)", 0.0, 100.0),
         ("u_hat0", 0.0, "m/s", "initial surge velocity estimate", -20.0, 20.0),
         ("v_hat0", 0.0, "m/s", "initial sway velocity estimate", -20.0, 20.0),
         ("x_hat0", 0.0, "m", "initial north position estimate", None, None),

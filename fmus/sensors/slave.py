@@ -18,13 +18,13 @@ from operator import attrgetter
 from auvcosim.fmus.interface import (Causality, InterfaceSlave, Var, Variability, VarType, array_vars,
                                      attrsetter, real_params)
 import auvcosim.fmus.blocks as blocks
-from auvcosim.models.sensors import (MEASUREMENT_NAMES, MEASUREMENT_UNITS, RNG_WORD_NAMES, STATE_NAMES, STATE_SIZE,
+from auvcosim.models.sensors import (MEASUREMENT_NAMES, MEASUREMENT_UNITS, NOISE_CHANNELS, RNG_WORD_NAMES, STATE_NAMES, STATE_SIZE,
                                      TRUTH_NAMES, TRUTH_UNITS, SensorConfig,
                                      sensor_initial_state, sensor_step_with)
 
 _P, _I, _O = Causality.parameter, Causality.input, Causality.output
 _FIXED, _CONT = Variability.fixed, Variability.continuous
-_CHANNELS = ("x", "y", "psi", "u", "v", "r", "ax", "ay", "az")
+_CHANNELS = NOISE_CHANNELS
 _DEFAULT = SensorConfig()
 
 _GET_TRUTH = attrgetter(*TRUTH_NAMES)
@@ -43,17 +43,9 @@ INTERFACE = (
         ("bound_ay", 0.0, "m/s2", "accelerometer noise bound, y", 0.0, 1e3),
         ("bound_az", 0.0, "m/s2", "accelerometer noise bound, z", 0.0, 1e3),
     ]),
-    Var("noise_enabled", _P, _FIXED, VarType.Boolean, True, description="master switch of all noise"),
-    *(Var(f"enable_{c}", _P, _FIXED, VarType.Boolean, True, description=f"noise on channel {c}")
-      for c in _CHANNELS),
-    Var("seed", _P, _FIXED, VarType.Integer, 0, min=0, max=2 ** 31 - 1, description="PCG64 seed of the noise"),
-    *real_params([
-        ("sample_period", 0.5, "s", "sample period T_s (2 Hz in the paper)", 1e-6, 1e6),
-        ("r_a_x", 0.0, "m", "accelerometer lever arm x_a, (4)", -100.0, 100.0),
-        ("r_a_y", 0.0, "m", "accelerometer lever arm y_a, (4)", -100.0, 100.0),
-        ("r_a_z", 0.0, "m", "accelerometer lever arm z_a, (4)", -100.0, 100.0),
-        ("g", 9.81, "m/s2", "gravity in g1(q), (6)", 0.0, 100.0),
-    ]),
+    *blocks.SENSOR_SWITCHES,
+    blocks.SEED,
+    *blocks.SAMPLING,
     *(Var(n, _I, _CONT, VarType.Real, 0.0, unit=u, description=f"true {n}")
       for n, u in zip(TRUTH_NAMES, TRUTH_UNITS)),
     *(Var(n, _O, _CONT, VarType.Real, 0.0, unit=u, depends_on=None, description=f"measured {n[:-2]} (held sample)")

@@ -22,7 +22,7 @@ from auvcosim.models import sensors6 as s6
 
 _P, _I, _O = Causality.parameter, Causality.input, Causality.output
 _FIXED, _CONT = Variability.fixed, Variability.continuous
-_CHANNELS = ("x", "y", "psi", "u", "v", "r", "ax", "ay", "az")
+_CHANNELS = sn.NOISE_CHANNELS
 _ADDED = ("z", "phi", "theta", "w", "p", "q")
 _DEFAULT = sn.SensorConfig()
 _DEFAULT6 = s6.Sensor6Config()
@@ -50,19 +50,11 @@ INTERFACE = (
         ("bound_p", _DEFAULT6.bound_p, "rad/s", "roll rate noise bound (chosen: 0.1 deg/s)", 0.0, 10.0),
         ("bound_q", _DEFAULT6.bound_q, "rad/s", "pitch rate noise bound (chosen: 0.1 deg/s)", 0.0, 10.0),
     ]),
-    Var("noise_enabled", _P, _FIXED, VarType.Boolean, True, description="master switch of all noise"),
-    *(Var(f"enable_{c}", _P, _FIXED, VarType.Boolean, True, description=f"noise on channel {c}")
-      for c in _CHANNELS),
+    *blocks.SENSOR_SWITCHES,
     Var("enable_added", _P, _FIXED, VarType.Boolean, True,
         description="noise on the added channels z, phi, theta, w, p, q"),
-    Var("seed", _P, _FIXED, VarType.Integer, 0, min=0, max=2 ** 31 - 1, description="PCG64 seed of the noise"),
-    *real_params([
-        ("sample_period", 0.5, "s", "sample period T_s (2 Hz in the paper)", 1e-6, 1e6),
-        ("r_a_x", 0.0, "m", "accelerometer lever arm x_a, (4)", -100.0, 100.0),
-        ("r_a_y", 0.0, "m", "accelerometer lever arm y_a, (4)", -100.0, 100.0),
-        ("r_a_z", 0.0, "m", "accelerometer lever arm z_a, (4)", -100.0, 100.0),
-        ("g", 9.81, "m/s2", "gravity in g1(q), (6)", 0.0, 100.0),
-    ]),
+    blocks.SEED,
+    *blocks.SAMPLING,
     *(Var(n, _I, _CONT, VarType.Real, 0.0, unit=u, description=f"true {n}")
       for n, u in zip(s6.TRUTH6_NAMES, s6.TRUTH6_UNITS)),
     *(Var(n, _O, _CONT, VarType.Real, 0.0, unit=u, depends_on=None, description=f"measured {n[:-2]} (held sample)")

@@ -232,16 +232,22 @@ class ReproduceConfig:
     drift_seeds: int = 8            # seeds of the in-process drift-rate measurement
 
     def __post_init__(self):
-        problems = []
-        for name, lo in (("seeds", 2), ("drift_seeds", 1)):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= MAX_SEEDS:
-                problems.append(f"{name} = {v!r} must be an integer in [{lo}, {MAX_SEEDS}]")
-        if self.workers is not None and (isinstance(self.workers, bool) or not isinstance(self.workers, int)
-                                         or self.workers < 1):
-            problems.append(f"workers = {self.workers!r} must be an integer >= 1 (or unset: the CPU count)")
-        if problems:
-            raise ConfigurationError(problems, "reproduction")
+        check_study_config(self, "reproduction")
+
+
+def check_study_config(cfg, owner: str) -> None:
+    """The checks both studies' configurations share: ``seeds`` in [2, MAX_SEEDS], ``drift_seeds`` in
+    [1, MAX_SEEDS], ``workers`` unset or >= 1; every problem at once (:class:`ConfigurationError`)."""
+    problems = []
+    for name, lo in (("seeds", 2), ("drift_seeds", 1)):
+        v = getattr(cfg, name)
+        if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= MAX_SEEDS:
+            problems.append(f"{name} = {v!r} must be an integer in [{lo}, {MAX_SEEDS}]")
+    if cfg.workers is not None and (isinstance(cfg.workers, bool) or not isinstance(cfg.workers, int)
+                                    or cfg.workers < 1):
+        problems.append(f"workers = {cfg.workers!r} must be an integer >= 1 (or unset: the CPU count)")
+    if problems:
+        raise ConfigurationError(problems, owner)
 
 
 def build_jobs(cfg: ReproduceConfig) -> list[Job]:

@@ -36,11 +36,10 @@ from auvcosim.orchestrator.auv.closed_loop import ControllerCase
 from auvcosim.orchestrator.auv.closed_loop6 import (DIVE_WAYPOINTS, MISSION6_K_D, MISSION6_LAMBDA, Mission6Config,
                                                     Mission6Result)
 from auvcosim.orchestrator.auv.plots import pyplot
-from auvcosim.orchestrator.cosim.errors import ConfigurationError
 
 from .drift6 import cruise_mission6, measure_drift_rate6, predicted_drift_rate6
-from .reproduce import (CASES, COLUMNS, MAX_SEEDS, Job, JobResult, markdown_table, monte_carlo_table, run_jobs,
-                        schedule, write_table_csv)
+from .reproduce import (CASES, COLUMNS, Job, JobResult, check_study_config, markdown_table, monte_carlo_table,
+                        run_jobs, schedule, write_table_csv)
 DEG2 = (180.0 / math.pi) ** 2
 #: sigma and e1 gains of the modification runs: the 3-DOF study's (the leak is Gamma x gain: with the
 #: degree-unit Gamma 3.3e5 the sigma leak is 0.33 1/s, stable under the 0.5 s forward-Euler update)
@@ -59,16 +58,7 @@ class Reproduce6Config:
     workers: int | None = None      # process pool size (default: CPU count)
 
     def __post_init__(self):
-        problems = []
-        for name, lo in (("seeds", 2), ("drift_seeds", 1)):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= MAX_SEEDS:
-                problems.append(f"{name} = {v!r} must be an integer in [{lo}, {MAX_SEEDS}]")
-        if self.workers is not None and (isinstance(self.workers, bool) or not isinstance(self.workers, int)
-                                         or self.workers < 1):
-            problems.append(f"workers = {self.workers!r} must be an integer >= 1 (or unset: the CPU count)")
-        if problems:
-            raise ConfigurationError(problems, "6-DOF reproduction")
+        check_study_config(self, "6-DOF reproduction")
 
 
 #: the jobs' parameter-set tag (labels ``6dof/<kind>/...``)

@@ -94,5 +94,9 @@ def test_the_6dof_jobs_share_seed_0_with_table_2_and_run_on_the_pool_as_serially
     pooled = rp.run_jobs(some, None, workers=2)
     for label, res in serial.items():
         assert res.status == pooled[label].status == "ok", label
-        assert res.indices == pooled[label].indices and res.indices, label
         assert all(res.signals[k].tobytes() == pooled[label].signals[k].tobytes() for k in res.signals), label
+        # the indices are sums over the recorded signals: numpy's pairwise sums may group them otherwise in
+        # another process (array alignment), so equal signals give indices equal to rounding
+        assert res.indices.keys() == pooled[label].indices.keys() and res.indices, label
+        assert all(res.indices[k] == pytest.approx(pooled[label].indices[k], rel=1e-12, abs=0.0)
+                   for k in res.indices), label
