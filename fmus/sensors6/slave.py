@@ -14,16 +14,15 @@ state the block keeps the generators themselves and writes their words into ``st
 import math
 from operator import attrgetter
 
-import numpy as np
-
-from auvcosim.fmus.interface import (Causality, InterfaceSlave, LazyArray, Var, Variability, VarType, array_vars,
+from auvcosim.fmus.interface import (Causality, InterfaceSlave, Var, Variability, VarType, array_vars,
                                      attrsetter, real_params)
+import auvcosim.fmus.blocks as blocks
 from auvcosim.models import sensors as sn
 from auvcosim.models import sensors6 as s6
 
 _P, _I, _O = Causality.parameter, Causality.input, Causality.output
 _FIXED, _CONT = Variability.fixed, Variability.continuous
-_CHANNELS = ("x", "y", "psi", "u", "v", "r", "ax", "ay", "az")
+_CHANNELS = sn.NOISE_CHANNELS
 _ADDED = ("z", "phi", "theta", "w", "p", "q")
 _DEFAULT = sn.SensorConfig()
 _DEFAULT6 = s6.Sensor6Config()
@@ -51,19 +50,11 @@ INTERFACE = (
         ("bound_p", _DEFAULT6.bound_p, "rad/s", "roll rate noise bound (chosen: 0.1 deg/s)", 0.0, 10.0),
         ("bound_q", _DEFAULT6.bound_q, "rad/s", "pitch rate noise bound (chosen: 0.1 deg/s)", 0.0, 10.0),
     ]),
-    Var("noise_enabled", _P, _FIXED, VarType.Boolean, True, description="master switch of all noise"),
-    *(Var(f"enable_{c}", _P, _FIXED, VarType.Boolean, True, description=f"noise on channel {c}")
-      for c in _CHANNELS),
+    *blocks.SENSOR_SWITCHES,
     Var("enable_added", _P, _FIXED, VarType.Boolean, True,
         description="noise on the added channels z, phi, theta, w, p, q"),
-    Var("seed", _P, _FIXED, VarType.Integer, 0, min=0, max=2 ** 31 - 1, description="PCG64 seed of the noise"),
-    *real_params([
-        ("sample_period", 0.5, "s", "sample period T_s (2 Hz in the paper)", 1e-6, 1e6),
-        ("r_a_x", 0.0, "m", "accelerometer lever arm x_a, (4)", -100.0, 100.0),
-        ("r_a_y", 0.0, "m", "accelerometer lever arm y_a, (4)", -100.0, 100.0),
-        ("r_a_z", 0.0, "m", "accelerometer lever arm z_a, (4)", -100.0, 100.0),
-        ("g", 9.81, "m/s2", "gravity in g1(q), (6)", 0.0, 100.0),
-    ]),
+    blocks.SEED,
+    *blocks.SAMPLING,
     *(Var(n, _I, _CONT, VarType.Real, 0.0, unit=u, description=f"true {n}")
       for n, u in zip(s6.TRUTH6_NAMES, s6.TRUTH6_UNITS)),
     *(Var(n, _O, _CONT, VarType.Real, 0.0, unit=u, depends_on=None, description=f"measured {n[:-2]} (held sample)")
@@ -73,26 +64,18 @@ INTERFACE = (
 )
 
 
-def _with_words(kept) -> np.ndarray:
-    """The state vector of a kept (state, generator a, generator b): the generators' words written into
-    the state (an array of the block's own making)."""
-    state, rng_a, rng_b = kept
-    state[_WORDS_A] = sn.rng_state_to_words(rng_a)
-    state[_WORDS_B] = sn.rng_state_to_words(rng_b)
-    return state
-
-
-class AuvSensors6(InterfaceSlave):
+class AuvSensors6(blocks.KeptGenerators, InterfaceSlave):
     """6-DOF noise + sample-and-hold sensor block (see module docstring)."""
 
     INTERFACE = INTERFACE
     MODEL_NAME = "AuvSensors6"
-    # Between reads the block keeps (state, generator a, generator b); invariant: the kept generators
-    # are in the states the words of an up-to-date state hold (see the 3-DOF sensor FMU).
-    state = LazyArray(_with_words)
-
-    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
-        self._t0 = float(start_time)
+    # Between reads the block keeps (state, generator a, generator b), see blocks.KeptGenerators
+    WORDS = (_WORDS_A, _WORDS_B)
+    state = blocks.kept_generators_state(*WORDS)
+    _get_truth = staticmethod(_GET_TRUTH)
+    _set_measurements = staticmethod(_SET_MEASUREMENTS)
+    _initial_state = staticmethod(s6.sensor6_initial_state)
+    _measure = staticmethod(s6.sensor6_step_with)
 
     def _config(self) -> s6.Sensor6Config:
         cfg = getattr(self, "_cfg", None)
@@ -105,25 +88,3 @@ class AuvSensors6(InterfaceSlave):
                                    **{f"bound_{c}": getattr(self, f"bound_{c}") for c in _ADDED})
             self._cfg = cfg
         return cfg
-
-    def _sample(self, t):
-        kept = self._state_src
-        if kept is None:          # the state was assigned (initialisation, a restore): its words are the truth
-            st = self.state
-            kept = (st, sn.rng_from_words(st[_WORDS_A]), sn.rng_from_words(st[_WORDS_B]))
-        state, meas = s6.sensor6_step_with(kept[0], _GET_TRUTH(self), t, self._config(), kept[1], kept[2])
-        _SET_MEASUREMENTS(self, meas.tolist())   # plain float attributes
-        self._state_src, self._state_arr = (state, kept[1], kept[2]), None
-
-    def initialize(self):
-        self._cfg = None
-        self.state = s6.sensor6_initial_state(self._config())
-        self._sample(getattr(self, "_t0", 0.0))
-
-    def step(self, current_time, step_size):
-        self._sample(current_time + step_size)
-        return True
-
-    def _set_fmu_state(self, state):
-        super()._set_fmu_state(state)
-        self._cfg = None   # parameters come back with the state: _config() rebuilds the configuration
