@@ -225,7 +225,7 @@ def proxied_ssp(ssp, out, placement: Placement) -> Path:
 
 # -- the child process ----------------------------------------------------------------------------------
 
-_START, _TIME, _PHASE = range(3)
+_START, _TIME, _PHASE, _STOP_ASKED = range(4)
 
 
 def _socket_inodes() -> dict:
@@ -386,6 +386,9 @@ def _child(conn, shared, ssp: str, workdir: str, env: dict, ids: list, types: li
     stats = None
     if realtime is None:
         for k in range(1, n + 1):
+            if shared[_STOP_ASKED]:
+                conn.send(("stopped", k - 1))
+                break
             shared[_TIME] = t0 + (k - 1) * h
             shared[_START] = time.monotonic()
             sim.step()
@@ -400,6 +403,8 @@ def _child(conn, shared, ssp: str, workdir: str, env: dict, ids: list, types: li
         stats = _run_paced(sim, row, shared, n, h, t0, float(realtime))
         if stats is None:
             os._exit(0)
+        if stats == "stopped":
+            stats = None
     stepped = time.perf_counter() - started
     sim.terminate()
     sim.free()
@@ -427,6 +432,11 @@ def _run_paced(sim, row, shared, n: int, h: float, t0: float, factor: float):
             shared[_START] = 0.0
             if done.is_set():
                 return
+            if shared[_STOP_ASKED]:
+                conn.send(("stopped", state["k"]))
+                state["stopped"] = True
+                done.set()
+                return
             state["k"] += 1
             k = state["k"]
             now = time.perf_counter()
@@ -452,6 +462,8 @@ def _run_paced(sim, row, shared, n: int, h: float, t0: float, factor: float):
     runner.free()
     if not state["ok"]:
         return None
+    if state.get("stopped"):
+        return "stopped"
     return state["misses"], state["late"], [wall0[0]] + state["ends"][:n]
 
 
@@ -546,9 +558,10 @@ def run_ecos(system: System, exp: Experiment, placement: Placement | None = None
     error: SimulationError | None = None
     sockets: dict = {}
     pids: dict = {}
+    stopped_at, asked = None, 0.0
     wall = time.perf_counter()
     ctx = mp.get_context("spawn")
-    shared = ctx.Array("d", 3, lock=False)
+    shared = ctx.Array("d", 4, lock=False)
     recv, send = ctx.Pipe(duplex=False)
     proc = None
     from .ssp import export_ssp
@@ -577,6 +590,8 @@ def run_ecos(system: System, exp: Experiment, placement: Placement | None = None
                                 progress(msg[1], n)
                         elif msg[0] == "blocks":
                             sockets, pids = msg[1], msg[2]
+                        elif msg[0] == "stopped":
+                            stopped_at = msg[1]
                         else:
                             final = msg
                         continue
@@ -585,10 +600,11 @@ def run_ecos(system: System, exp: Experiment, placement: Placement | None = None
                 if not proc.is_alive() and not recv.poll(0):
                     break
                 now = time.monotonic()
-                if STOP.signal is not None:
-                    k = len(_contiguous(rows)) - 1
-                    error = Interrupted(STOP.signal, t0 + h * max(k, 0), max(k, 0))
-                    break
+                if STOP.signal is not None:       # the child stops before its next step; killed if it does not
+                    if not shared[_STOP_ASKED]:
+                        shared[_STOP_ASKED], asked = 1.0, now
+                    elif now - asked > 5.0:
+                        break
                 started = shared[_START]
                 if shared[_PHASE] == 1.0 and started > 0 and step_timeout and now - started > step_timeout:
                     error = _timeout(system, placement, _waited_on(proc.pid, sockets, pids), shared[_TIME], step_timeout,
@@ -619,6 +635,9 @@ def run_ecos(system: System, exp: Experiment, placement: Placement | None = None
     res.wall_time = time.perf_counter() - wall
     if final is not None and final[0] == "failed":
         raise _start_error(final[1], final[2], system, placement)
+    if stopped_by is not None and (final is None or stopped_at is not None):
+        k = len(kept) - 1
+        error = Interrupted(stopped_by, t0 + h * max(k, 0), max(k, 0))
     if final is not None and final[0] == "lost":
         error = _lost(final[1], final[2], placement, _rows_kept(len(kept), t0, h))
     if error is None and (final is None or final[0] != "done"):

@@ -158,6 +158,22 @@ def test_both_engines_record_the_realtime_figures_in_indices_json(mission, tmp_p
         assert ("engine" in meta) == (ecos is not None)
 
 
+def test_a_stop_request_ends_the_run_at_a_step_and_keeps_the_rows(mission):
+    from auvcosim.orchestrator.cosim.errors import Interrupted
+    from auvcosim.orchestrator.cosim.interrupt import request_stop, stop_on_signals
+
+    sc, system, exp, ours = mission
+    long = replace(exp, stop_time=400.0)
+    with stop_on_signals():         # what run does; request_stop is what its SIGINT handler does
+        res = run_ecos(system, long, Placement(isolate=frozenset({"controller"})), parameter_set=sc.name,
+                       progress=_stop_at(5, request_stop))
+    assert res.status == "interrupted" and isinstance(res.error, Interrupted) and res.stopped_by == "SIGINT"
+    k = len(res.time)
+    assert 5 <= k < long.n_steps + 1 and res.error.time == (k - 1) * 0.5
+    m = min(k, len(ours.time))
+    np.testing.assert_array_equal(res.values[:m], ours.values[:m])
+
+
 def test_sources_point_at_their_placement(mission, tmp_path):
     import zipfile
 
@@ -206,7 +222,8 @@ def test_cli_isolated_and_remote_results_equal_run_jacobi(tmp_path, built_fmus):
     scen = _toml(tmp_path, 20.0)
     port = _free_port()
     before = _proxyfmu_processes()
-    serve = subprocess.Popen(CLI + ["serve", "--port", str(port), "--allow-remote", "--duration", "120"], env=env,
+    serve = subprocess.Popen(CLI + ["serve", "--port", str(port), "--allow-remote", "--duration", "120", "--out",
+                                    str(tmp_path / "serve")], env=env,
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
         assert serve.stdout.readline().startswith("serving proxyfmu's booter on 0.0.0.0:")
@@ -223,6 +240,7 @@ def test_cli_isolated_and_remote_results_equal_run_jacobi(tmp_path, built_fmus):
         serve.send_signal(signal.SIGINT)
         out, err = serve.communicate(timeout=30)
     assert serve.returncode == 0 and "no proxyfmu process left" in out, err
+    assert (tmp_path / "serve" / "booter.log").is_file() and (tmp_path / "serve" / "controller.txt").is_file()
     assert _ours_before(before) == []
 
 
