@@ -12,7 +12,7 @@ from auvcosim.models import observers as ob
 from auvcosim.models import sensors as sn
 
 __all__ = ["LEVER_ARM_AND_GRAVITY", "OBSERVER_PARAMETERS", "SENSOR_SWITCHES", "SEED", "SAMPLING", "dcal_gain_vars",
-           "modification_vars", "observer_setup", "HeldInputsController", "kept_generators_state", "KeptGenerators"]
+           "modification_vars", "law_options", "observer_setup", "HeldInputsController", "kept_generators_state", "KeptGenerators"]
 
 _P, _FIXED = Causality.parameter, Variability.fixed
 _XYZ = ("x", "y", "z")
@@ -102,6 +102,22 @@ def observer_setup(slave) -> ob.ObserverSetup:
 
 
 # -- controllers: the held inputs and the estimate kept for the next point ------------------------------------
+
+def law_options(slave, n: int | None = None) -> dict:
+    """The keyword arguments of a controller configuration (3- or 6-DOF) that come alike from a controller
+    FMU's parameters: the law and modification of their codes, ``adaptive``, the diagonals Lambda, K_D, K_f,
+    DCAL's own K_p, K_d (unless ``dcal_paper_gains``), ``mod_gain`` and the modification's prior (theta0 or
+    theta_bar, the first ``n`` entries; None without a modification). Gamma is the caller's."""
+    mod = ctl.modification_of_code(slave.modification)
+    tbar = None
+    if mod is not ctl.Modification.NONE:
+        tbar = tuple((slave.theta0 if slave.theta_bar_is_theta0 else slave.theta_bar)[:n])
+    kw = dict(law=ctl.law_of_code(slave.law), adaptive=bool(slave.adaptive), Lambda=tuple(slave.Lambda),
+              K_D=tuple(slave.K_D), K_f=tuple(slave.K_f), modification=mod, mod_gain=slave.mod_gain, theta_bar=tbar)
+    if not slave.dcal_paper_gains:
+        kw.update(K_p=tuple(slave.K_p), K_d=tuple(slave.K_d))
+    return kw
+
 
 class HeldInputsController:
     """The communication-point logic of a controller FMU (mixed in before ``InterfaceSlave``).

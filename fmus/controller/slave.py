@@ -65,16 +65,7 @@ class AuvController(blocks.HeldInputsController, InterfaceSlave):
     MODEL_NAME = "AuvController"
 
     def _setup(self):
-        kw = {}
-        if not self.dcal_paper_gains:
-            kw.update(K_p=tuple(self.K_p), K_d=tuple(self.K_d))
-        mod = ctl.modification_of_code(self.modification)
-        tbar = None
-        if mod is not ctl.Modification.NONE:
-            tbar = tuple(self.theta0) if self.theta_bar_is_theta0 else tuple(self.theta_bar)
-        self._cfg = ctl.ControllerConfig(law=ctl.law_of_code(self.law), adaptive=bool(self.adaptive), Lambda=tuple(self.Lambda),
-                                         K_D=tuple(self.K_D), K_f=tuple(self.K_f), Gamma=tuple(self.Gamma),
-                                         modification=mod, mod_gain=self.mod_gain, theta_bar=tbar, **kw)
+        self._cfg = ctl.ControllerConfig(Gamma=tuple(self.Gamma), **blocks.law_options(self))
 
     def _call(self, theta, inputs, h):
         return ctl.controller_step(theta, inputs[:7], inputs[7:], h, self._cfg)

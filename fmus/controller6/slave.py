@@ -89,17 +89,8 @@ class AuvController6(blocks.HeldInputsController, InterfaceSlave):
         self._S = RegressorStructure.of(self._p)
         n = self._S.size
         self.n_theta = n
-        kw = {}
-        if not self.dcal_paper_gains:
-            kw.update(K_p=tuple(self.K_p), K_d=tuple(self.K_d))
-        mod = ctl.modification_of_code(self.modification)
-        tbar = None
-        if mod is not ctl.Modification.NONE:
-            tbar = tuple(self.theta0[:n]) if self.theta_bar_is_theta0 else tuple(self.theta_bar[:n])
-        self._cfg = c6.Controller6Config(law=ctl.law_of_code(self.law), adaptive=bool(self.adaptive),
-                                         position=tuple(bool(getattr(self, f"position_{d}")) for d in _DOF), Lambda=tuple(self.Lambda),
-                                         K_D=tuple(self.K_D), K_f=tuple(self.K_f), Gamma=np.array(self.Gamma[:n]),
-                                         modification=mod, mod_gain=self.mod_gain, theta_bar=tbar, **kw)
+        self._cfg = c6.Controller6Config(position=tuple(bool(getattr(self, f"position_{d}")) for d in _DOF),
+                                         Gamma=np.array(self.Gamma[:n]), **blocks.law_options(self, n))
 
     def _call(self, theta, held, h):
         return c6.controller6_step(theta, held[:18], held[18:24], held[24:30], h, self._cfg, self._p, self._S)
