@@ -12,7 +12,7 @@ from auvcosim.models import observers as ob
 from auvcosim.models import sensors as sn
 
 __all__ = ["LEVER_ARM_AND_GRAVITY", "OBSERVER_PARAMETERS", "SENSOR_SWITCHES", "SEED", "SAMPLING", "dcal_gain_vars",
-           "modification_vars", "law_options", "observer_setup", "HeldInputsController", "kept_generators_state", "KeptGenerators"]
+           "modification_vars", "law_options", "observer_setup", "SetUpFromParameters", "HeldInputsController", "kept_generators_state", "KeptGenerators"]
 
 _P, _FIXED = Causality.parameter, Variability.fixed
 _XYZ = ("x", "y", "z")
@@ -99,6 +99,26 @@ def observer_setup(slave) -> ob.ObserverSetup:
                            *(np.asarray(getattr(slave, n), dtype=float).tobytes() for n in _OBSERVER_DIAGONALS),
                            np.array((slave.r_a_x, slave.r_a_y, slave.r_a_z), dtype=float).tobytes(),
                            np.array(slave.g, dtype=float).tobytes())
+
+
+# -- set up from the parameters, again after a restore -------------------------------------------------------
+
+class SetUpFromParameters:
+    """A block whose ``_setup()`` derives from its parameters what its steps use, kept in the attributes
+    ``DERIVED`` (the first one None until set up). The parameters come back with a restored FMU state and may
+    differ from those the instance was set up with: the derived attributes are dropped then, and
+    :meth:`_set_up` (called at the start of a step) makes them again. Mixed in before ``InterfaceSlave``."""
+
+    DERIVED: tuple = ("_params",)
+
+    def _set_up(self):
+        if getattr(self, self.DERIVED[0], None) is None:   # restored from an FMU state into a fresh instance
+            self._setup()
+
+    def _set_fmu_state(self, state):
+        super()._set_fmu_state(state)
+        for name in self.DERIVED:
+            vars(self).pop(name, None)
 
 
 # -- controllers: the held inputs and the estimate kept for the next point ------------------------------------

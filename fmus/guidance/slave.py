@@ -16,6 +16,7 @@ import numpy as np
 
 from auvcosim.fmus.interface import (Causality, InterfaceSlave, LazyArray, Var, Variability, VarType, array_vars,
                                      attrsetter, real_params)
+import auvcosim.fmus.blocks as blocks
 from auvcosim.models import guidance as gd
 
 MAX_WAYPOINTS = 32
@@ -62,7 +63,7 @@ INTERFACE = (
 )
 
 
-class AuvGuidance(InterfaceSlave):
+class AuvGuidance(blocks.SetUpFromParameters, InterfaceSlave):
     """LOS guidance and reference models (see module docstring)."""
 
     INTERFACE = INTERFACE
@@ -91,13 +92,6 @@ class AuvGuidance(InterfaceSlave):
         self._sample(gd.initial_guidance_state(self._params, self.psi0, self.u0, self.v0, self.x_m, self.y_m))
 
     def step(self, current_time, step_size):
-        if self._params is None:   # restored from an FMU state into a fresh instance
-            self._setup()
+        self._set_up()
         self._sample(gd.guidance_propagate(self.z, step_size, self._params))
         return True
-
-    def _set_fmu_state(self, state):
-        super()._set_fmu_state(state)
-        # The parameters come back with the state and may differ from those this instance was initialised
-        # with: drop the configuration derived from them, step() rebuilds it.
-        vars(self).pop("_params", None)

@@ -16,6 +16,7 @@ import numpy as np
 
 from auvcosim.fmus.interface import (Causality, InterfaceSlave, Var, Variability, VarType, array_vars, attrsetter,
                                      real_params)
+import auvcosim.fmus.blocks as blocks
 from auvcosim.models import guidance as gd
 from auvcosim.models import guidance6 as g6
 
@@ -79,7 +80,7 @@ INTERFACE = (
 )
 
 
-class AuvGuidance6(InterfaceSlave):
+class AuvGuidance6(blocks.SetUpFromParameters, InterfaceSlave):
     """3-D LOS guidance and reference models (see module docstring)."""
 
     INTERFACE = INTERFACE
@@ -106,14 +107,9 @@ class AuvGuidance6(InterfaceSlave):
         self._sample()
 
     def step(self, current_time, step_size):
-        if not hasattr(self, "_params"):   # restored from an FMU state into a fresh instance
-            self._setup()
+        self._set_up()
         self.z = g6.guidance6_propagate(self.z, step_size, self._params)
         self._sample()
         return True
-
-    def _set_fmu_state(self, state):
-        super()._set_fmu_state(state)
-        vars(self).pop("_params", None)   # parameters come back with the state: step() rebuilds them
 
 

@@ -100,3 +100,13 @@ def test_the_6dof_jobs_share_seed_0_with_table_2_and_run_on_the_pool_as_serially
         assert res.indices.keys() == pooled[label].indices.keys() and res.indices, label
         assert all(res.indices[k] == pytest.approx(pooled[label].indices[k], rel=1e-12, abs=0.0)
                    for k in res.indices), label
+
+
+@pytest.mark.parametrize("bad, field", [({"seeds": 1}, "seeds"), ({"workers": 0}, "workers"),
+                                        ({"drift_seeds": True}, "drift_seeds")])
+def test_the_6dof_study_refuses_bad_seeds_and_workers_naming_them(bad, field):
+    from auvcosim.orchestrator.cosim.errors import ConfigurationError
+    from auvcosim.orchestrator.study import reproduce6 as r6
+
+    with pytest.raises(ConfigurationError, match=rf"{field} = .* must be an integer"):
+        r6.Reproduce6Config(**bad)
