@@ -107,13 +107,24 @@ from .kinematics import J1, skew
 from .sensors import gravity_g1
 
 
-def expm(a: np.ndarray) -> np.ndarray:
-    """:func:`scipy.linalg.expm`, imported at the first call: importing scipy.linalg takes ~0.2 s, which a
-    process that never discretises an observer (a command line, a run without the observer's exact
-    ZOH) should not pay."""
-    from scipy.linalg import expm as scipy_expm
+_scipy_expm = None
 
-    return scipy_expm(a)
+
+def load_expm():
+    """:func:`scipy.linalg.expm`, imported on first use: importing scipy.linalg takes ~0.2 s, which a process
+    that never discretises an observer (a command line refusing bad input) should not pay. An
+    :class:`ObserverSetup` loads it when it is made (initialisation), so no step waits for the import."""
+    global _scipy_expm
+    if _scipy_expm is None:
+        from scipy.linalg import expm as scipy_expm
+
+        _scipy_expm = scipy_expm
+    return _scipy_expm
+
+
+def expm(a: np.ndarray) -> np.ndarray:
+    """:func:`scipy.linalg.expm` (:func:`load_expm`)."""
+    return (_scipy_expm or load_expm())(a)
 
 # --------------------------------------------------------------------------------------------
 # Layouts
@@ -840,6 +851,7 @@ class ObserverSetup:
     g: float = G_DEFAULT
 
     def __post_init__(self):
+        load_expm()          # every method's step discretises exactly: import it now, not in the first step
         problems: list[str] = []
         try:
             object.__setattr__(self, "method", ObserverMethod.parse(self.method))
