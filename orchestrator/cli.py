@@ -30,10 +30,11 @@ from pathlib import Path
 from auvcosim.fmus.build import BuildError, build_all, build_fmu, is_stale
 from auvcosim.models import sensors as sn
 from auvcosim.models.errors import ModelError, ParameterError
+from auvcosim.models.npsauv6 import SIXDOF_SET, Plant6
 from auvcosim.models.params import PARAMETER_SET_NAMES
 from auvcosim.orchestrator.auv.auv_system import default_fmu_dir, ensure_fmus
-from auvcosim.orchestrator.auv.closed_loop import ControllerCase, MissionConfig, run_closed_loop
-from auvcosim.orchestrator.auv.closed_loop6 import SIXDOF_SET, Mission6Config, Plant6, run_closed_loop6
+from auvcosim.orchestrator.auv.closed_loop import run_closed_loop
+from auvcosim.orchestrator.auv.mission import ControllerCase, Mission6Config, MissionConfig
 from auvcosim.orchestrator.auv.interop import build_scenario_fmus, export_fmu, format_rows, interop
 from auvcosim.orchestrator.auv.runner import run_scenario, scenario_experiment, scenario_system
 from auvcosim.orchestrator.auv.scenario import Scenario, load_scenario
@@ -115,7 +116,7 @@ def _cmd_mission6(args) -> int:
           f"{'J_z m^2':>12}{'J_phi deg^2':>13}{'J_theta deg^2':>15}{'wall s':>8}")
     rows = {}
     for case in _cases(args):
-        res = run_closed_loop6(base.with_case(case))
+        res = run_closed_loop(base.with_case(case))
         J = res.indices
         rows[case.name.lower()] = dict(J, wall_time_s=res.wall_time)
         print(f"{case.label:<16}{J['J_uv']:>14.4e}{J['J_r']:>15.4e}{J['J_psi']:>13.4e}{J['J_tau']:>12.4e}"

@@ -23,24 +23,25 @@ import numpy as np
 from auvcosim.fmus.record import BUILD_RECORD
 from auvcosim.models import controllers as ctl
 from auvcosim.models.integration import METHOD_CODES
+from auvcosim.models.npsauv6 import SIXDOF_PARAMETER_SETS, Plant6
 from auvcosim.models.params import PARAMETER_SET_NAMES
-from auvcosim.models.sensors import MEASUREMENT_NAMES, TRUTH_NAMES
 from auvcosim.orchestrator.cosim.errors import ConfigurationError
 from auvcosim.orchestrator.cosim.master import (
     Algorithm,
     Component,
-    Connection,
     CosimResult,
     CoSimulation,
     Experiment,
     RunStatus,
     System,
+    read_interface,
 )
 
-from .closed_loop import INDEX_SIGNALS, SIGNALS, MissionConfig, MissionResult, mission_indices
+from .layout import CHANNELS, DOF_NAMES, LAYOUTS, PLANAR, ROLES, Layout, layout_of
+from .mission import MissionResult
 
-FMU_NAMES = ("plant", "sensors", "observer", "guidance", "controller")
-ORDER = FMU_NAMES
+#: The 3-DOF system's FMUs, in the Gauss-Seidel order (the 6-DOF ones: ``layout.SPATIAL.fmus``).
+FMU_NAMES = PLANAR.fmus
 
 
 def default_fmu_dir() -> Path:
@@ -89,105 +90,214 @@ def scenario_builds(fmu_dir) -> dict:
     return found
 
 
-def _vector(prefix: str, values) -> dict:
+def vector_parameters(prefix: str, values) -> dict:
+    """``{prefix[1]: v1, prefix[2]: v2, ...}``: an array parameter of an FMU, element by element."""
     return {f"{prefix}[{i + 1}]": float(v) for i, v in enumerate(values)}
 
 
-def component_parameters(cfg: MissionConfig) -> dict:
-    """{fmu name: {variable: value}} realising ``cfg``."""
-    x0 = cfg.initial_state
-    integ = cfg.integrator
-    plant = {"parameter_set": PARAMETER_SET_NAMES.index(cfg.parameter_set),
-             "x0": x0[0], "y0": x0[1], "psi0": x0[2], "u0": x0[3], "v0": x0[4], "r0": x0[5],
-             "integration_method": METHOD_CODES.index(integ.method), "max_step": integ.max_step,
-             "rtol": integ.rtol, "atol": integ.atol}
-    s = cfg.sensors
-    chans = ("x", "y", "psi", "u", "v", "r", "ax", "ay", "az")
-    sensors = {f"bound_{c}": getattr(s, f"bound_{c}") for c in chans}
-    sensors.update({f"enable_{c}": bool(getattr(s, f"enable_{c}")) for c in chans})
-    sensors.update(noise_enabled=bool(s.noise_enabled), seed=int(s.seed), sample_period=s.sample_period,
-                   r_a_x=s.r_a[0], r_a_y=s.r_a[1], r_a_z=s.r_a[2], g=s.g)
+def _observer_parameters(cfg, r_a, g, v0, x0) -> dict:
+    """The observer FMU's parameters (both DOF sets): method, gains (diagonal only), lever arm, start."""
     gains, kal = cfg.observer_gains, cfg.kalman
-    observer = {"method": cfg.observer.method, "T": gains.T, "r_a_x": s.r_a[0], "r_a_y": s.r_a[1],
-                "r_a_z": s.r_a[2], "g": s.g, "u_hat0": x0[3], "v_hat0": x0[4], "x_hat0": x0[0], "y_hat0": x0[1]}
+    out = {"method": cfg.observer.method, "T": gains.T, "r_a_x": r_a[0], "r_a_y": r_a[1], "r_a_z": r_a[2], "g": g}
+    out.update({f"{c}_hat0": v for c, v in zip("uvw", v0)})
+    out.update({f"{c}_hat0": v for c, v in zip("xyz", x0)})
     for name, mat in (("K10", gains.K10_m), ("K20", gains.K20_m), ("K00", gains.K00_m), ("Q", kal.Q_m),
                       ("R", kal.R_m), ("P0", kal.P0_m)):
         if np.count_nonzero(mat - np.diag(np.diag(mat))):
             raise ValueError(f"the observer FMU takes diagonal {name} only, got {mat.tolist()}")
-        observer.update(_vector(name, np.diag(mat)))
+        out.update(vector_parameters(name, np.diag(mat)))
+    return out
+
+
+def _sensor_parameters(s) -> dict:
+    """The 3-DOF sensor block's parameters (also the planar channels of the 6-DOF block)."""
+    out = {f"bound_{c}": getattr(s, f"bound_{c}") for c in CHANNELS}
+    out.update({f"enable_{c}": bool(getattr(s, f"enable_{c}")) for c in CHANNELS})
+    out.update(noise_enabled=bool(s.noise_enabled), seed=int(s.seed), sample_period=s.sample_period,
+               r_a_x=s.r_a[0], r_a_y=s.r_a[1], r_a_z=s.r_a[2], g=s.g)
+    return out
+
+
+def _controller_common(c) -> dict:
+    return {"law": ctl.LAW_CODES.index(c.law), "adaptive": bool(c.adaptive),
+            "dcal_paper_gains": c.K_p is None and c.K_d is None,
+            "modification": ctl.MODIFICATION_CODES.index(c.modification), "mod_gain": c.mod_gain,
+            "theta_bar_is_theta0": c.array("theta_bar") is None}
+
+
+def _theta_parameters(c, theta0) -> dict:
+    out = vector_parameters("theta0", theta0)
+    if c.array("theta_bar") is not None:
+        out.update(vector_parameters("theta_bar", c.array("theta_bar")))
+    return out
+
+
+def _integrator(integ) -> dict:
+    return {"integration_method": METHOD_CODES.index(integ.method), "max_step": integ.max_step,
+            "rtol": integ.rtol, "atol": integ.atol}
+
+
+def _parameters3(cfg) -> dict:
+    x0 = cfg.initial_state
+    plant = {"parameter_set": PARAMETER_SET_NAMES.index(cfg.parameter_set),
+             **{f"{n}0": x0[i] for i, n in enumerate(PLANAR.state_names)}, **_integrator(cfg.integrator)}
+    s = cfg.sensors
+    observer = _observer_parameters(cfg, s.r_a, s.g, (x0[3], x0[4]), (x0[0], x0[1]))
     wps = cfg.guidance().waypoint_array
     guidance = {"n_waypoints": len(wps), "u_c": cfg.u_c, "v_c": cfg.v_c, "rho0": cfg.rho0,
                 "psi0": x0[2], "u0": x0[3], "v0": x0[4]}
-    guidance.update(_vector("wp_x", wps[:, 0]))
-    guidance.update(_vector("wp_y", wps[:, 1]))
+    guidance.update(vector_parameters("wp_x", wps[:, 0]))
+    guidance.update(vector_parameters("wp_y", wps[:, 1]))
     c = cfg.controller
-    controller = {"law": ctl.LAW_CODES.index(c.law), "adaptive": bool(c.adaptive),
-                  "dcal_paper_gains": c.K_p is None and c.K_d is None,
-                  "modification": ctl.MODIFICATION_CODES.index(c.modification), "mod_gain": c.mod_gain,
-                  "theta_bar_is_theta0": c.array("theta_bar") is None}
+    controller = _controller_common(c)
     for name in ("Lambda", "K_D", "K_p", "K_d", "K_f", "Gamma"):
-        controller.update(_vector(name, c.array(name)))
-    controller.update(_vector("theta0", cfg.initial_theta()))
-    if c.array("theta_bar") is not None:
-        controller.update(_vector("theta_bar", c.array("theta_bar")))
-    return {"plant": plant, "sensors": sensors, "observer": observer, "guidance": guidance, "controller": controller}
+        controller.update(vector_parameters(name, c.array(name)))
+    controller.update(_theta_parameters(c, cfg.initial_theta()))
+    return {"plant": plant, "sensors": _sensor_parameters(s), "observer": observer, "guidance": guidance,
+            "controller": controller}
 
 
-def connections(use_observer: bool) -> tuple[Connection, ...]:
-    conns = [Connection(("plant", n), ("sensors", n)) for n in TRUTH_NAMES]
-    conns += [Connection(("sensors", n), ("observer", n)) for n in ("x_m", "y_m", "psi_m", "r_m", "ax_m", "ay_m", "az_m")]
-    conns += [Connection(("sensors", n), ("guidance", n)) for n in ("x_m", "y_m")]
-    conns += [Connection(("guidance", n), ("controller", n)) for n in ctl.DESIRED_NAMES]
-    conns += [Connection(("sensors", n), ("controller", n)) for n in ("psi_m", "r_m")]
-    if use_observer:
-        conns += [Connection(("observer", "u_hat"), ("controller", "u_m")),
-                  Connection(("observer", "v_hat"), ("controller", "v_m"))]
-    else:
-        conns += [Connection(("sensors", n), ("controller", n)) for n in ("u_m", "v_m")]
-    conns += [Connection(("controller", n), ("plant", n)) for n in ("tau_X", "tau_Y", "tau_N")]
-    return tuple(conns)
+def _parameters6(cfg) -> dict:
+    x0 = cfg.initial_state
+    lay = LAYOUTS[6]
+    plant = {"parameter_set": SIXDOF_PARAMETER_SETS.index(cfg.parameter_set), "plant": list(Plant6).index(cfg.plant),
+             **_integrator(cfg.integrator), **{f"{n}0": float(v) for n, v in zip(lay.state_names, x0)}}
+    sp, sc = cfg.sensors.planar, cfg.sensors
+    sensors = _sensor_parameters(sp)
+    sensors.update({f"bound_{c}": getattr(sc, f"bound_{c}") for c in ADDED_CHANNELS})
+    sensors["enable_added"] = bool(sc.enable_added)
+    observer = _observer_parameters(cfg, sp.r_a, sp.g, (x0[6], x0[7], x0[8]), (x0[0], x0[1], x0[2]))
+    gp = cfg.guidance()
+    wps = np.array(gp.waypoints)
+    guidance = {"n_waypoints": len(wps), "u_c": gp.u_c, "v_c": gp.v_c, "rho0": gp.rho0, "theta_max": gp.theta_max,
+                "psi0": x0[5], "u0": x0[6], "v0": x0[7], "z0": x0[2], "theta0": x0[4]}
+    for k, axis in enumerate("xyz"):
+        guidance.update(vector_parameters(f"wp_{axis}", wps[:, k]))
+    c = cfg.controller
+    controller = _controller_common(c)
+    controller["parameter_set"] = SIXDOF_PARAMETER_SETS.index(cfg.parameter_set)
+    controller.update({f"position_{d}": bool(b) for d, b in zip(DOF_NAMES, c.position)})
+    # The FMU takes the gains as the configuration was given them and derives the masked arrays itself
+    # (Lambda, K_p act on the position rows only): Lambda is the given diagonal (the FMU's range is
+    # Lambda > 0 on every row), K_p, K_d the configuration's own arrays when DCAL's are not the paper's.
+    controller.update(vector_parameters("Lambda", np.broadcast_to(np.asarray(c.Lambda, dtype=float), (6,))))
+    controller.update(vector_parameters("K_D", c.array("K_D")))
+    controller.update(vector_parameters("K_f", c.array("K_f")))
+    if not controller["dcal_paper_gains"]:
+        controller.update(vector_parameters("K_p", c.array("K_p")))
+        controller.update(vector_parameters("K_d", c.array("K_d")))
+    controller.update(vector_parameters("Gamma", c.gamma(cfg.structure.size)))
+    controller.update(_theta_parameters(c, cfg.initial_theta()))
+    return dict(zip(lay.fmus, (plant, sensors, observer, guidance, controller)))
 
 
-def auv_system(cfg: MissionConfig, fmus: dict) -> System:
-    """The five-FMU :class:`System` for ``cfg``; ``fmus`` maps FMU name -> .fmu path."""
+#: The 6-DOF sensor block's added channels (bound_z .. bound_q).
+ADDED_CHANNELS = ("z", "phi", "theta", "w", "p", "q")
+_PARAMETERS = {3: _parameters3, 6: _parameters6}
+
+
+def component_parameters(cfg) -> dict:
+    """{fmu name: {variable: value}} realising ``cfg`` (either DOF set)."""
+    return _PARAMETERS[cfg.dof](cfg)
+
+
+def connections(use_observer: bool, layout: Layout = PLANAR) -> tuple:
+    """The connections of a DOF set's five FMUs (:meth:`.layout.Layout.connections`)."""
+    return layout.connections(use_observer)
+
+
+def auv_system(cfg, fmus: dict) -> System:
+    """The five-FMU :class:`System` for ``cfg``; ``fmus`` maps FMU name -> .fmu path. An FMU of the other
+    DOF set among them is refused (:func:`dof_problems`, a ConfigurationError)."""
+    lay = layout_of(cfg)
     params = component_parameters(cfg)
-    comps = tuple(Component(name, str(fmus[name]), params[name]) for name in FMU_NAMES)
-    return System(comps, connections(cfg.use_observer), ORDER)
+    comps = tuple(Component(name, str(fmus[name]), params[name]) for name in lay.fmus)
+    system = System(comps, lay.connections(cfg.use_observer), lay.fmus)
+    check_dof(system, lay)
+    return system
 
 
-#: in-process signal name -> (instance, variable) in the co-simulation
-SIGNAL_MAP = {
-    **{n: ("plant", n) for n in TRUTH_NAMES},
-    **{n: ("sensors", n) for n in MEASUREMENT_NAMES},
-    **{n: ("guidance", n) for n in ctl.DESIRED_NAMES + ("wp_index", "finished")},
-    **{n: ("controller", n) for n in ("tau_X", "tau_Y", "tau_N")},
-    **{f"theta_hat{i}": ("controller", f"theta_hat[{i}]") for i in range(1, 9)},
-    **{n: ("observer", n) for n in ("u_hat", "v_hat", "x_hat", "y_hat")},
-}
+def _declared(fmu) -> set | None:
+    try:
+        return set(read_interface(fmu)[1])
+    except Exception:  # noqa: BLE001 -- an unreadable FMU is reported by the master's checks
+        return None
 
 
-def signals_and_indices(res: CosimResult) -> tuple[dict, dict]:
+def _role_variables(layout: Layout, name: str) -> set:
+    """The variables of instance ``name`` that ``layout`` connects (with or without the observer)."""
+    out = set()
+    for c in layout.connections(False) + layout.connections(True):
+        out.update(v for inst, v in (c.start, c.end) if inst == name)
+    return out
+
+
+def dof_problems(system: System, layout: Layout) -> list[str]:
+    """Each component of ``system`` (a ``layout`` system) whose FMU belongs to another DOF set: it
+    declares every variable that set connects to that role and this one does not (a 6-DOF plant's
+    tau_Z, tau_K, tau_M in a 3-DOF system), or none of those this set alone connects while having all
+    of the other set's (a 3-DOF plant in a 6-DOF system, which the master's connection check would
+    report as missing variables without saying why)."""
+    problems = []
+    for other in LAYOUTS.values():
+        if other is layout:
+            continue
+        for role, name in zip(ROLES, layout.fmus):
+            try:
+                comp = system.component(name)
+            except KeyError:
+                continue
+            mine, theirs = _role_variables(layout, name), _role_variables(other, other.instance(role))
+            extra, missing = sorted(theirs - mine), sorted(mine - theirs)
+            declared = _declared(comp.fmu)
+            if declared is None:
+                continue
+            if extra and set(extra) <= declared:
+                why = f"it has {', '.join(extra)}, variables of the {other.dof}-DOF {role}"
+            elif missing and not set(missing) & declared and theirs <= declared:
+                why = f"it lacks {', '.join(missing)}, variables of the {layout.dof}-DOF {role}"
+            else:
+                continue
+            problems.append(f"{name}: {comp.fmu!r} is a {other.dof}-DOF {role} FMU ({why}), but this is the "
+                            f"{layout.dof}-DOF system: use a {layout.dof}-DOF {role} FMU, or a {other.dof}-DOF "
+                            f"mission ([vehicle] dof = {other.dof})")
+    return problems
+
+
+def check_dof(system: System, layout: Layout) -> None:
+    """Raise a ConfigurationError naming every FMU of the other DOF set in ``system`` (:func:`dof_problems`)."""
+    problems = dof_problems(system, layout)
+    if problems:
+        raise ConfigurationError(problems, f"{layout.dof}-DOF system")
+
+
+def signals_and_indices(res: CosimResult, cfg=None) -> tuple[dict, dict]:
     """The mission signals found in a co-simulation result (in-process names, ``"t"`` first) and their
-    J indices -- ``{}`` unless the run ended ``ok`` with the signals of the indices (:data:`INDEX_SIGNALS`)
-    recorded and more than one row (a controller FMU of your own has no theta_hat: its indices count).
-    The one path from a result to signals and indices (run_cosim, the runner, the sweep)."""
+    indices -- ``{}`` unless the run ended ``ok`` with the signals of the indices
+    (:attr:`.layout.Layout.index_signals`) recorded and more than one row (a controller FMU of your own
+    has no theta_hat: its indices count). ``cfg`` (default: a 3-DOF mission) gives the DOF layout and the
+    number of estimates. The one path from a result to signals and indices (run_cosim, the runner, the
+    sweep, the comparison)."""
+    lay = layout_of(cfg) if cfg is not None else PLANAR
+    n_theta = cfg.n_theta if cfg is not None else len(ctl.STATE_NAMES)
     sig = {"t": res.time}
-    for name in SIGNALS[1:]:
-        key = "{}.{}".format(*SIGNAL_MAP[name])
+    smap = lay.signal_map(n_theta)
+    for name in lay.signal_names(n_theta)[1:]:
+        key = "{}.{}".format(*smap[name])
         if key in res.names:
             sig[name] = res[key]
-    complete = all(n in sig for n in INDEX_SIGNALS) and res.status == RunStatus.OK and len(res.time) > 1
-    return sig, (mission_indices(sig) if complete else {})
+    complete = all(n in sig for n in lay.index_signals) and res.status == RunStatus.OK and len(res.time) > 1
+    return sig, (lay.indices(sig) if complete else {})
 
 
-def run_cosim(cfg: MissionConfig, fmus: dict | None = None, algorithm=Algorithm.GAUSS_SEIDEL,
+def run_cosim(cfg, fmus: dict | None = None, algorithm=Algorithm.GAUSS_SEIDEL,
               progress=None, **experiment) -> tuple[MissionResult, object]:
-    """Run ``cfg`` through the five FMUs. Returns (MissionResult with the in-process signal names,
-    the raw :class:`CosimResult`). ``experiment`` passes extra Experiment fields (bounds, ...)."""
+    """Run ``cfg`` (either DOF set) through its five FMUs. Returns (MissionResult with the in-process
+    signal names, the raw :class:`CosimResult`). ``experiment`` passes extra Experiment fields (bounds, ...)."""
     fmus = fmus or ensure_fmus()
     system = auv_system(cfg, fmus)
-    record = tuple(SIGNAL_MAP[n] for n in SIGNALS[1:])
+    record = layout_of(cfg).record(cfg.n_theta)
     exp = Experiment(stop_time=cfg.duration, step_size=cfg.step, algorithm=algorithm, record=record, **experiment)
     raw = CoSimulation(system).run(exp, progress=progress)
-    sig, indices = signals_and_indices(raw)
+    sig, indices = signals_and_indices(raw, cfg)
     return MissionResult(cfg, sig, indices, raw.wall_time), raw

@@ -1,13 +1,15 @@
-"""The way-point mission run in-process, no FMI: guidance -> controller -> plant at 2 Hz.
+"""The way-point mission run in-process, no FMI: guidance -> controller -> plant at 2 Hz, for both DOF sets.
 
 This is the baseline the co-simulation must reproduce. Timing of one communication step
 k (t_k = k h, integer counter, no drift), k = 0 .. N with N = duration / h:
 
 1. plant   : true state x(t_k) and the acceleration nu'(t_k^-) (evaluated with the input held
              over the previous step, tau_{k-1}; tau_{-1} = 0) -- the plant has no direct feedthrough;
-2. sensors : sample the truth at t_k (sample-and-hold, bounded noise);
+2. sensors : sample the truth at t_k (sample-and-hold, bounded noise; the generators kept across
+             samples, as the sensor FMUs keep theirs);
 3. observer: outputs its estimate at t_k (built from samples up to t_k-1), then takes the
-             measurement at t_k for the next step; the controller uses u^, v^ if ``use_observer``;
+             measurement at t_k for the next step; the controller uses the estimated velocities if
+             ``use_observer``;
 4. guidance: takes the measured x, y at t_k, gives the desired states at t_k;
 5. controller: takes desired and measured/estimated states at t_k, gives tau_k and theta^_{k+1};
 6. record everything at t_k; then the plant integrates [t_k, t_{k+1}] with tau_k held (ZOH).
@@ -16,248 +18,177 @@ A Gauss-Seidel master stepping plant -> sensors -> observer -> guidance -> contr
 this timing (each discrete block computes its output from inputs sampled at the end of the master
 step). Indices are taken over samples k = 1 .. N (800 samples for 400 s at 2 Hz), i.e. excluding
 the initial condition at t = 0.
+
+One driver (:func:`run_closed_loop`) runs both DOF sets: the observer, the step loop, the recording and
+the result are shared; what differs -- the plant, sensor, guidance and controller kernels of
+``models/`` and the columns they fill (:mod:`.layout`) -- is a small per-DOF class (:class:`_Planar`,
+:class:`_Spatial`).
 """
 from __future__ import annotations
 
-import enum
-import math
 import time
-from dataclasses import dataclass, field
 
 import numpy as np
 
+from auvcosim.models import control6 as c6
 from auvcosim.models import controllers as ctl
 from auvcosim.models import guidance as gd
+from auvcosim.models import guidance6 as g6
 from auvcosim.models import observers as ob
 from auvcosim.models import sensors as sn
-from auvcosim.models.errors import ParameterError, check_range
-from auvcosim.models.indices import performance_indices
-from auvcosim.models.integration import IntegratorConfig, integrate_step
-from auvcosim.models.params import NPSAUVParameters, parameter_set
+from auvcosim.models import sensors6 as s6
+from auvcosim.models.integration import integrate_step
+from auvcosim.models.npsauv6 import plant6_functions
 from auvcosim.models.plant import nu_dot, vehicle_rhs
 
-#: Default way-points [m] (x north, y east): a 5-leg loop whose LOS angle crosses +-pi on the
-#: fourth leg, so the no-2-pi-jump handling is exercised by every default mission.
-DEFAULT_WAYPOINTS = ((0.0, 0.0), (100.0, 0.0), (150.0, 100.0), (50.0, 150.0), (-50.0, 50.0), (0.0, 0.0))
+from .layout import layout_of
+from .mission import PAPER_CASES, MissionConfig, MissionResult, ObserverKind
 
 
-class ObserverKind(enum.Enum):
-    """The observer block's method (the block always runs; ``use_observer`` decides whether the
-    controller uses its u^, v^ or the measured u, v). Values are the observer FMU's ``method``."""
+class _Planar:
+    """The 3-DOF kernels: plant (x, y, psi, u, v, r), sensors (nine channels), guidance, controller."""
 
-    NONLINEAR = "nonlinear"    # observer (10)-(11) with gains (20), from positions and accelerations
-    KALMAN = "kalman"          # Kalman-filter observer (12)-(17)
-    ACC_FILTER = "acc-filter"  # observer (10)-(11) with the acceleration filter (25), no accelerometer
+    def __init__(self, cfg: MissionConfig, ctrl):
+        self.cfg, self.ctrl, self.p = cfg, ctrl, cfg.vehicle()
+        self.gp = cfg.guidance()
+        self.sens = sn.sensor_initial_state(cfg.sensors)
+        self.rng = sn.rng_from_words(sn.state_rng_words(self.sens))   # the sensors' generator, kept
+        self.guid = None   # initialised from the first measured position (the guidance only sees measurements)
+        self.r_a, self.g = cfg.sensors.r_a, cfg.sensors.g
 
-    @property
-    def method(self) -> int:
-        return list(ObserverKind).index(self)
+    def start(self, x):
+        """nu'(t_0^-) and the observer's start (v_hat0, x_hat0): the true initial velocity and position."""
+        return nu_dot(x[3:], np.zeros(3), self.p), (x[3], x[4], 0.0), (x[0], x[1], 0.0)
 
-    @classmethod
-    def parse(cls, value) -> "ObserverKind":
-        if isinstance(value, cls):
-            return value
-        try:
-            return cls(str(value).lower())
-        except ValueError:
-            raise ParameterError(f"observer = {value!r} is not one of {[m.value for m in cls]}") from None
+    def sense(self, x, acc, t):
+        """The measurement at t and the observer's inputs (pos, q, omega, accelerometer)."""
+        self.sens, m = sn.sensor_step_with(self.sens, sn.truth_vector(x, acc), t, self.cfg.sensors, self.rng)
+        return m, (m[0], m[1], 0.0), (0.0, 0.0, m[2]), (0.0, 0.0, m[5]), m[6:9]
 
+    def control(self, x, m, obs, theta, h):
+        """Guidance and controller at t_k: (theta_next, tau, the desired columns with wp_index, finished)."""
+        u_c, v_c = (obs[0], obs[1]) if self.cfg.use_observer else (m[3], m[4])
+        if self.guid is None:
+            self.guid = gd.initial_guidance_state(self.gp, x[2], x[3], x[4], m[0], m[1])
+        self.guid, des = gd.guidance_step(self.guid, m[0], m[1], h, self.gp)
+        theta_next, tau, _ = ctl.controller_step(theta, des[:7], (m[2], u_c, v_c, m[5]), h, self.ctrl)
+        return theta_next, tau, des[:9]
 
-class ControllerCase(enum.Enum):
-    """The paper's four cases (section 4.3) and the PD baseline tau = -K_D s (no model, no estimate)."""
+    @staticmethod
+    def estimates(obs):
+        return obs[0], obs[1], obs[3], obs[4]
 
-    ASB_ADAPTIVE = ("asb", True)
-    ASB_PERFECT = ("asb", False)
-    DCAL_ADAPTIVE = ("dcal", True)
-    DCAL_PERFECT = ("dcal", False)
-    PD = ("pd", False)
-
-    @property
-    def label(self) -> str:
-        law, adaptive = self.value
-        if law == "pd":
-            return "PD"
-        return f"{law.upper()} {'adaptive' if adaptive else 'perfect'}"
-
-
-#: The paper's four cases, in the column order of its Tables 1-2.
-PAPER_CASES = (ControllerCase.ASB_ADAPTIVE, ControllerCase.ASB_PERFECT, ControllerCase.DCAL_ADAPTIVE,
-               ControllerCase.DCAL_PERFECT)
+    def advance(self, t, x, h, tau):
+        x = integrate_step(vehicle_rhs, t, x, h, tau, self.p, self.cfg.integrator)
+        return x, nu_dot(x[3:], tau, self.p)
 
 
-#: Limits of one mission (checked before anything runs). A simulated second costs the plant 20
-#: internal RK4 steps, so MAX_DURATION bounds the work whatever the communication step; MAX_STEPS
-#: bounds the rows every recorder holds in memory (2e6 rows x 42 signals x 8 bytes = 0.67 GB).
-MAX_DURATION = 1.0e6   # [s] (11.6 simulated days)
-MAX_STEPS = 2_000_000  # communication steps per run
+class _Spatial:
+    """The 6-DOF kernels: plant (eta, nu; Appendix A or Healey & Lienard), sensors (15 channels, two
+    generators), 3-D guidance, the controller through T(eta)."""
+
+    def __init__(self, cfg, ctrl):
+        self.cfg, self.ctrl = cfg, ctrl
+        self.rhs, self.acc_fn, self.pp = plant6_functions(cfg.plant, cfg.parameter_set)
+        self.gp = cfg.guidance()
+        self.sens = s6.sensor6_initial_state(cfg.sensors)
+        self.rngs = (sn.seeded_rng(cfg.sensors.seed), s6.second_rng(cfg.sensors.seed))   # kept, as the FMU's
+        self.guid = None
+        self.r_a, self.g = cfg.sensors.planar.r_a, cfg.sensors.planar.g
+
+    def start(self, x):
+        return self.acc_fn(x[:6], x[6:], np.zeros(6), self.pp), (x[6], x[7], x[8]), (x[0], x[1], x[2])
+
+    def sense(self, x, acc, t):
+        # m: x, y, psi, u, v, r, ax, ay, az, z, phi, theta, w, p, q
+        self.sens, m = s6.sensor6_step_with(self.sens, s6.truth6_vector(x, acc), t, self.cfg.sensors, *self.rngs)
+        return m, (m[0], m[1], m[9]), (m[10], m[11], m[2]), (m[13], m[14], m[5]), m[6:9]
+
+    def control(self, x, m, obs, theta, h):
+        cfg = self.cfg
+        vel = (obs[0], obs[1], obs[2]) if cfg.use_observer else (m[3], m[4], m[12])
+        if self.guid is None:
+            self.guid = g6.initial_guidance6_state(self.gp, x[5], x[6], x[7], m[0], m[1], x[2], x[4])
+        self.guid, hout, des = g6.guidance6_step(self.guid, m[0], m[1], h, self.gp)
+        eta_m = (m[0], m[1], m[9], m[10], m[11], m[2])
+        nu_m = (vel[0], vel[1], vel[2], m[13], m[14], m[5])
+        theta_next, tau, _ = c6.controller6_step(theta, des, eta_m, nu_m, h, self.ctrl, cfg.vehicle_params,
+                                                 cfg.structure)
+        return theta_next, tau, (*des, hout.wp_index, hout.finished)
+
+    @staticmethod
+    def estimates(obs):
+        return obs[0], obs[1], obs[2], obs[3], obs[4], obs[5]
+
+    def advance(self, t, x, h, tau):
+        x = integrate_step(self.rhs, t, x, h, tau, self.pp, self.cfg.integrator)
+        return x, self.acc_fn(x[:6], x[6:], tau, self.pp)
 
 
-@dataclass(frozen=True)
-class MissionConfig:
-    """Everything that defines one in-process mission. Choices the paper does not state are
-    defaults here and are recorded with every run (:attr:`MissionResult.config`)."""
-
-    parameter_set: str = "paper"
-    controller: ctl.ControllerConfig = ctl.ControllerConfig()
-    theta0_factor: float = 0.5            # adaptive cases start from theta^(0) = factor * theta_true
-    theta0: tuple | None = None           # explicit theta^(0) overrides the factor
-    waypoints: tuple = DEFAULT_WAYPOINTS
-    u_c: float = 1.0                      # commanded surge speed [m/s] (2 m/s can destabilise DCAL: docs/paper-notes.md)
-    v_c: float = 0.0                      # commanded sway speed [m/s]
-    rho0: float = 10.0                    # circle of acceptance radius [m]
-    initial_state: tuple = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # x, y, psi, u, v, r
-    sensors: sn.SensorConfig = sn.NO_NOISE
-    observer: ObserverKind = ObserverKind.NONLINEAR
-    use_observer: bool = False            # controller uses u^, v^ (True) or the measured u, v (paper, False)
-    observer_gains: ob.ObserverGains = ob.PAPER_GAINS
-    kalman: ob.KalmanConfig = ob.KalmanConfig()
-    duration: float = 400.0               # [s]
-    step: float = 0.5                     # communication step h [s] (2 Hz)
-    integrator: IntegratorConfig = IntegratorConfig()
-
-    def __post_init__(self):
-        problems: list[str] = []
-        try:
-            object.__setattr__(self, "observer", ObserverKind.parse(self.observer))
-        except ParameterError as exc:
-            problems.extend(exc.problems)
-        ok = check_range("duration", self.duration, problems, lo=0.0, lo_open=True, hi=MAX_DURATION, unit="s")
-        ok &= check_range("step", self.step, problems, lo=0.0, lo_open=True, hi=MAX_DURATION, unit="s")
-        if ok and self.duration / self.step > MAX_STEPS:
-            problems.append(f"duration = {self.duration!r} s at step = {self.step!r} s is "
-                            f"{self.duration / self.step:.4g} steps, more than the limit of {MAX_STEPS} steps "
-                            f"(every step is recorded in memory); use a longer step or a shorter duration")
-        check_range("theta0_factor", self.theta0_factor, problems)
-        if len(self.initial_state) != 6:
-            problems.append(f"initial_state has {len(self.initial_state)} entries, expected 6 (x, y, psi, u, v, r)")
-        if not problems and abs(self.duration / self.step - round(self.duration / self.step)) > 1e-9:
-            problems.append(f"duration = {self.duration} s is not a whole number of steps of {self.step} s")
-        if problems:
-            raise ParameterError(problems, "mission configuration")
-
-    @property
-    def n_steps(self) -> int:
-        return int(round(self.duration / self.step))
-
-    def vehicle(self) -> NPSAUVParameters:
-        return parameter_set(self.parameter_set)
-
-    def guidance(self) -> gd.GuidanceParameters:
-        return gd.GuidanceParameters(waypoints=self.waypoints, u_c=self.u_c, v_c=self.v_c, rho0=self.rho0)
-
-    def initial_theta(self) -> np.ndarray:
-        theta = self.vehicle().theta
-        if not self.controller.adaptive:
-            return np.array(theta) if self.theta0 is None else ctl.initial_state(self.theta0)
-        return ctl.initial_state(self.theta0 if self.theta0 is not None else self.theta0_factor * theta)
-
-    def with_case(self, case: ControllerCase, **changes) -> "MissionConfig":
-        from dataclasses import replace
-
-        law, adaptive = case.value
-        return replace(self, controller=replace(self.controller, law=law, adaptive=adaptive), **changes)
+_KERNELS = {3: _Planar, 6: _Spatial}
 
 
-#: Recorded signal names, in column order.
-SIGNALS = (("t",) + ("x", "y", "psi", "u", "v", "r", "u_dot", "v_dot", "r_dot")
-           + sn.MEASUREMENT_NAMES
-           + ("psi_d", "r_d", "rdot_d", "u_d", "udot_d", "v_d", "vdot_d", "wp_index", "finished")
-           + ("tau_X", "tau_Y", "tau_N") + ctl.STATE_NAMES
-           + ("u_hat", "v_hat", "x_hat", "y_hat"))
-
-
-@dataclass
-class MissionResult:
-    config: MissionConfig
-    signals: dict = field(repr=False)
-    indices: dict = field(default_factory=dict)
-    wall_time: float = 0.0
-
-    def __getitem__(self, name: str) -> np.ndarray:
-        return self.signals[name]
-
-
-#: The signals the J indices are computed from (true states; the measured variant adds the *_m ones).
-INDEX_SIGNALS = ("u", "v", "r", "psi", "u_d", "v_d", "r_d", "psi_d", "tau_X", "tau_Y", "tau_N")
-
-
-def mission_indices(sig: dict, first: int = 1, measured: bool = False) -> dict:
-    """J indices over samples ``first`` .. end: true states against desired (default), or the
-    *measured* states u_m, v_m, r_m, psi_m against desired (what a rig without ground truth computes)."""
-    s = slice(first, None)
-    m = "_m" if measured else ""
-    tau = np.column_stack([sig["tau_X"][s], sig["tau_Y"][s], sig["tau_N"][s]])
-    return performance_indices(sig["u" + m][s], sig["v" + m][s], sig["r" + m][s], sig["psi" + m][s],
-                               sig["u_d"][s], sig["v_d"][s], sig["r_d"][s], sig["psi_d"][s], tau)
-
-
-def run_closed_loop(cfg: MissionConfig = MissionConfig()) -> MissionResult:
-    """Run one mission in-process and return all recorded signals and the four indices."""
-    t_wall = time.perf_counter()
-    p = cfg.vehicle()
-    gp = cfg.guidance()
-    h = cfg.step
-    n = cfg.n_steps
-    x = np.array(cfg.initial_state, dtype=float)
-    acc = nu_dot(x[3:], np.zeros(3), p)
-    sens = sn.sensor_initial_state(cfg.sensors)
-    rng = sn.rng_from_words(sn.state_rng_words(sens))   # the sensors' generator, kept (its words are not needed)
-    guid = None  # initialised from the first measured position (the guidance only sees measurements)
-    theta = cfg.initial_theta()
-    ctrl = cfg.controller
-    if ctrl.modification is not ctl.Modification.NONE and ctrl.array("theta_bar") is None:
-        # as the controller FMU (theta_bar_is_theta0): the modification pulls towards theta^(0)
-        from dataclasses import replace as _replace
-
-        ctrl = _replace(ctrl, theta_bar=tuple(theta))
-    obs_kind = cfg.observer
-    # The observer starts at the true initial velocity and position: with K10 = 0.001 I an initial
-    # velocity error decays with a 1000 s time constant (poles -0.001, -0.999 1/s).
-    v_hat0, x_hat0 = (x[3], x[4], 0.0), (x[0], x[1], 0.0)
-    if obs_kind is ObserverKind.KALMAN:
-        obs = ob.kalman_initial_state(v_hat0, x_hat0, cfg.kalman)
-    elif obs_kind is ObserverKind.ACC_FILTER:
-        obs = ob.acc_observer_initial_state(v_hat0, x_hat0)
+def _observer(cfg, kernel, v_hat0, x_hat0):
+    """The observer's initial state and its step ``(obs, pos, q, omega, a_m, h) -> obs_next`` for
+    ``cfg.observer``. The observer starts at the true initial velocity and position: with K10 = 0.001 I
+    an initial velocity error decays with a 1000 s time constant (poles -0.001, -0.999 1/s)."""
+    kind, gains, r_a, g = cfg.observer, cfg.observer_gains, kernel.r_a, kernel.g
+    if kind is ObserverKind.ACC_FILTER:
+        return (ob.acc_observer_initial_state(v_hat0, x_hat0),
+                lambda obs, pos, q, omega, a_m, h: ob.acc_observer_step(obs, pos, q, omega, h, gains))
+    if kind is ObserverKind.KALMAN:
+        step, extra, obs0 = ob.kalman_step, cfg.kalman, ob.kalman_initial_state(v_hat0, x_hat0, cfg.kalman)
     else:
-        obs = ob.observer_initial_state(v_hat0, x_hat0)
-    r_a, g = cfg.sensors.r_a, cfg.sensors.g
-    rec = np.empty((n + 1, len(SIGNALS)))
+        step, extra, obs0 = ob.observer_step, gains, ob.observer_initial_state(v_hat0, x_hat0)
+
+    def observe(obs, pos, q, omega, a_m, h):
+        a_c = ob.acceleration_correction(q, omega, (0.0, 0.0, 0.0), r_a, g)
+        return step(obs, pos, q, omega, a_m, a_c, h, extra)
+
+    return obs0, observe
+
+
+def run_closed_loop(cfg=MissionConfig()) -> MissionResult:
+    """Run one mission in-process (a :class:`MissionConfig` or a :class:`Mission6Config`) and return all
+    recorded signals (:meth:`.layout.Layout.signal_names`) and the indices."""
+    t_wall = time.perf_counter()
+    lay = layout_of(cfg)
+    h, n = cfg.step, cfg.n_steps
+    x = np.array(cfg.initial_state, dtype=float)
+    theta = cfg.initial_theta()
+    kernel = _KERNELS[cfg.dof](cfg, cfg.theta_bar_default(theta))
+    acc, v_hat0, x_hat0 = kernel.start(x)
+    obs, observe = _observer(cfg, kernel, v_hat0, x_hat0)
+    names = lay.signal_names(theta.size)
+    nx, nacc, nm, nd = x.size, acc.size, len(lay.measurements), len(lay.desired) + 2
+    i_meas = 1 + nx + nacc
+    i_des = i_meas + nm
+    i_tau = i_des + nd
+    i_th = i_tau + len(lay.tau)
+    i_obs = i_th + theta.size
+    rec = np.empty((n + 1, len(names)))
     for k in range(n + 1):
         t = k * h
-        sens, meas = sn.sensor_step_with(sens, sn.truth_vector(x, acc), t, cfg.sensors, rng)
+        m, pos, q, omega, a_m = kernel.sense(x, acc, t)
         # observer: the estimate at t_k (from samples up to t_k-1), then the step with the sample at t_k
-        u_c, v_c = (obs[0], obs[1]) if cfg.use_observer else (meas[3], meas[4])
-        q, omega, pos = (0.0, 0.0, meas[2]), (0.0, 0.0, meas[5]), (meas[0], meas[1], 0.0)
-        if obs_kind is ObserverKind.ACC_FILTER:
-            obs_next = ob.acc_observer_step(obs, pos, q, omega, h, cfg.observer_gains)
-        else:
-            a_c = ob.acceleration_correction(q, omega, (0.0, 0.0, 0.0), r_a, g)
-            args = (obs, pos, q, omega, meas[6:9], a_c, h)
-            obs_next = (ob.kalman_step(*args, cfg.kalman) if obs_kind is ObserverKind.KALMAN
-                        else ob.observer_step(*args, cfg.observer_gains))
-        if guid is None:
-            guid = gd.initial_guidance_state(gp, x[2], x[3], x[4], meas[0], meas[1])
-        guid, des = gd.guidance_step(guid, meas[0], meas[1], h, gp)
-        desired = des[:7]
-        measured = (meas[2], u_c, v_c, meas[5])
-        theta_next, tau, _ = ctl.controller_step(theta, desired, measured, h, ctrl)
-        rec[k, 0] = t
-        rec[k, 1:7] = x
-        rec[k, 7:10] = acc
-        rec[k, 10:19] = meas
-        rec[k, 19:28] = des[:9]
-        rec[k, 28:31] = tau
-        rec[k, 31:39] = theta
-        rec[k, 39:43] = (obs[0], obs[1], obs[3], obs[4])
-        theta = theta_next
-        obs = obs_next
+        obs_next = observe(obs, pos, q, omega, a_m, h)
+        theta_next, tau, des = kernel.control(x, m, obs, theta, h)
+        row = rec[k]
+        row[0] = t
+        row[1:1 + nx] = x
+        row[1 + nx:i_meas] = acc
+        row[i_meas:i_des] = m
+        row[i_des:i_tau] = des
+        row[i_tau:i_th] = tau
+        row[i_th:i_obs] = theta
+        row[i_obs:] = kernel.estimates(obs)
+        theta, obs = theta_next, obs_next
         if k < n:
-            x = integrate_step(vehicle_rhs, t, x, h, tau, p, cfg.integrator)
-            acc = nu_dot(x[3:], tau, p)
-    sig = {name: rec[:, i].copy() for i, name in enumerate(SIGNALS)}
-    return MissionResult(cfg, sig, mission_indices(sig), time.perf_counter() - t_wall)
+            x, acc = kernel.advance(t, x, h, tau)
+    sig = {name: rec[:, i].copy() for i, name in enumerate(names)}
+    return MissionResult(cfg, sig, lay.indices(sig), time.perf_counter() - t_wall)
 
 
-def run_four_cases(base: MissionConfig = MissionConfig()) -> dict:
+def run_four_cases(base=MissionConfig()) -> dict:
     """The paper's four controller cases on one mission; returns {case: MissionResult}."""
     return {case: run_closed_loop(base.with_case(case)) for case in PAPER_CASES}

@@ -1,7 +1,8 @@
-"""The controller interface: what a controller FMU must offer to take the controller's place in the AUV system.
+"""The controller interface: what a controller FMU must offer to take the controller's place in the AUV system,
+for each DOF set (:data:`PORTS`: the 3-DOF :data:`CONTROLLER_PORTS`, the 6-DOF :data:`CONTROLLER6_PORTS`).
 
 This is the contract documented in docs/controller-interface.md (names, causalities, units, timing); that
-page is checked against :data:`CONTROLLER_PORTS` by the tests, and so is the project's own controller FMU.
+page is checked against the ports by the tests, and so are the project's own controller FMUs.
 Anything else an FMU declares (parameters, extra outputs, locals) is its own business: the system sets no
 parameter of a foreign controller and connects only these ports.
 
@@ -17,7 +18,8 @@ from pathlib import Path
 from auvcosim.orchestrator.cosim.master import check_system, read_interface
 
 from .auv_system import auv_system
-from .closed_loop import MissionConfig
+from .layout import DOF_NAMES, PLANAR, SPATIAL, Layout
+from .mission import MISSION_CLASSES
 
 #: Where the contract is written for people (relative to the repository root).
 INTERFACE_DOC = "docs/controller-interface.md"
@@ -53,6 +55,32 @@ CONTROLLER_PORTS = (
 INPUT_NAMES = tuple(p.name for p in CONTROLLER_PORTS if p.causality == "input")
 OUTPUT_NAMES = tuple(p.name for p in CONTROLLER_PORTS if p.causality == "output")
 
+_COORD = ("x", "y", "z", "φ", "θ", "ψ")
+_POSE_UNITS = ("m", "m", "m", "rad", "rad", "rad")
+_RATE_UNITS = ("m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s")
+_ACC_UNITS = ("m/s2", "m/s2", "m/s2", "rad/s2", "rad/s2", "rad/s2")
+_FORCE_UNITS = ("N", "N", "N", "N.m", "N.m", "N.m")
+_G, _S, _O = (SPATIAL.instance(r) for r in ("guidance", "sensors", "observer"))
+_VELOCITY = dict(SPATIAL.velocities)
+_MEASURED6 = SPATIAL.controller_measured[:6] + tuple(_VELOCITY) + SPATIAL.controller_measured[6:]
+
+#: The 6-DOF contract: the 18 desired values (pose, its rate -- for a velocity-controlled DOF the body
+#: velocity -- and acceleration of each DOF's controlled coordinate), the measured pose and velocities,
+#: the six generalised forces.
+CONTROLLER6_PORTS = (
+    *(Port(v, "input", u, f"{_G}.{v}", f"desired {what} of the {dof} coordinate")
+      for k, (what, units) in enumerate((("pose", _POSE_UNITS), ("rate", _RATE_UNITS), ("acceleration", _ACC_UNITS)))
+      for (_, v), dof, u in zip(SPATIAL.desired[6 * k:6 * k + 6], DOF_NAMES, units)),
+    *(Port(n, "input", u, f"{_S}.{n}" + (f" or {_O}.{_VELOCITY[n]}" if n in _VELOCITY else ""),
+           f"measured {'(or observed) ' if n in _VELOCITY else ''}{n[:-2]}")
+      for n, u in zip(_MEASURED6, _POSE_UNITS + _RATE_UNITS)),
+    *(Port(n, "output", u, f"{SPATIAL.instance('plant')}.{n}",
+           f"generalised force {n[4:]}, held by the plant until the next communication point")
+      for n, u in zip(SPATIAL.tau, _FORCE_UNITS)),
+)
+#: The contract of each DOF set.
+PORTS = {PLANAR.dof: CONTROLLER_PORTS, SPATIAL.dof: CONTROLLER6_PORTS}
+
 
 def _unit(var) -> str | None:
     """The unit an fmpy ScalarVariable declares (its own, else its declared type's), or None."""
@@ -62,8 +90,8 @@ def _unit(var) -> str | None:
     return unit or None
 
 
-def controller_problems(fmu, fmus: dict, label: str | None = None) -> list[str]:
-    """Every way the FMU file ``fmu`` misses the controller contract ([] if it fits).
+def controller_problems(fmu, fmus: dict, label: str | None = None, layout: Layout = PLANAR) -> list[str]:
+    """Every way the FMU file ``fmu`` misses the controller contract of ``layout``'s DOF set ([] if it fits).
 
     fmus  : {name: path} of the AUV system's five FMUs (the other ends of the connections)
     label : how the messages name the controller (default: the file name)
@@ -78,13 +106,14 @@ def controller_problems(fmu, fmus: dict, label: str | None = None) -> list[str]:
     problems = []
     if md.coSimulation is None:
         problems.append(f"{who}: {str(fmu)!r} does not support co-simulation")
-    system = auv_system(MissionConfig(), fmus).replace_component("controller", str(fmu), {})
-    interfaces = {c.name: read_interface(c.fmu)[1] for c in system.components if c.name != "controller"}
-    interfaces["controller"] = variables
+    name = layout.instance("controller")
+    system = auv_system(MISSION_CLASSES[layout.dof](), fmus).replace_component(name, str(fmu), {})
+    interfaces = {c.name: read_interface(c.fmu)[1] for c in system.components if c.name != name}
+    interfaces[name] = variables
     for p in check_system(system, interfaces):
-        if "controller" in p:
+        if name in p:
             problems.append(f"{who}: {p}")
-    for port in CONTROLLER_PORTS:
+    for port in PORTS[layout.dof]:
         var = variables.get(port.name)
         if var is None:
             continue   # reported by check_system

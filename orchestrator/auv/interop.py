@@ -1,10 +1,10 @@
 """The AUV system in other tools: the closed loop as one FMU, and one scenario in every importer.
 
-* :func:`export_fmu` -- ``auv-cosim export-fmu``: the scenario's system, exported as an SSP archive,
-  read back and built into one FMU Container (:mod:`.container`) exposing the recorded signals
-  (:data:`CONTAINER_OUTPUTS`: true state, measurements, desired states, tau, theta^, observer
-  estimates, way-point index) and the parameters worth tuning (:data:`TUNABLE`), with the
-  scenario's values as start values.
+* :func:`export_fmu` -- ``auv-cosim export-fmu``: the scenario's system (either DOF set), exported as an
+  SSP archive, read back and built into one FMU Container (:mod:`.container`) exposing the recorded
+  signals (:func:`container_outputs`: true state, measurements, desired states, tau, theta^, observer
+  estimates, way-point index) and the parameters worth tuning (:func:`tunable`), with the scenario's
+  values as start values.
 * :func:`interop` -- ``auv-cosim interop``: one scenario in our Gauss-Seidel and Jacobi masters,
   libcosim, ecos and fmpy.ssp on the exported SSP, and the one-FMU form in fmpy, libcosim, ecos and
   the plain C host; each compared with the reference run of matching semantics (one row each of
@@ -23,30 +23,43 @@ import numpy as np
 from auvcosim.orchestrator.cosim import hosts
 from auvcosim.orchestrator.cosim.container import ContainerBuild, ContainerSpec, build_container
 from auvcosim.orchestrator.cosim.foreign import fmpy_ssp_semantics, run_fmpy_ssp, run_libcosim
-from auvcosim.orchestrator.cosim.master import Algorithm, CoSimulation, read_interface
+from auvcosim.orchestrator.cosim.master import Algorithm, CoSimulation, RunStatus, read_interface
 from auvcosim.orchestrator.cosim.ssp import export_ssp, load_ssp
 
-from .auv_system import FMU_NAMES, SIGNAL_MAP, component_parameters, ensure_fmus
-from .closed_loop import SIGNALS, run_closed_loop
+from .auv_system import component_parameters, ensure_fmus
+from .closed_loop import run_closed_loop
+from .layout import layout_of
+from .mission import MissionConfig
 from .runner import scenario_experiment, scenario_system
 from .scenario import Scenario
 
-#: container output name (the FMU variable's own name) -> (instance, variable): the mission signals
-CONTAINER_OUTPUTS = {SIGNAL_MAP[n][1]: SIGNAL_MAP[n] for n in SIGNALS[1:]}
+
+def container_outputs(mission=MissionConfig()) -> dict:
+    """container output name (the FMU variable's own name) -> (instance, variable): the mission signals
+    of ``mission``'s DOF set."""
+    lay = layout_of(mission)
+    smap = lay.signal_map(mission.n_theta)
+    return {smap[n][1]: smap[n] for n in lay.signal_names(mission.n_theta)[1:]}
 
 
-def _vec(name: str, n: int) -> tuple[str, ...]:
+def _elements(name: str, n: int) -> tuple[str, ...]:
     return tuple(f"{name}[{i}]" for i in range(1, n + 1))
 
 
-#: instance -> parameters exposed by the one-FMU form (name there: "instance.parameter")
-TUNABLE = {
-    "plant": ("parameter_set",),
-    "sensors": ("noise_enabled", "seed"),
-    "guidance": ("u_c", "rho0"),
-    "controller": ("law", "adaptive", *_vec("Lambda", 3), *_vec("K_D", 3), *_vec("Gamma", 8), "modification",
-                   "mod_gain"),
-}
+def tunable(mission=MissionConfig()) -> dict:
+    """instance -> parameters exposed by the one-FMU form (name there: "instance.parameter")."""
+    lay = layout_of(mission)
+    plant = ("parameter_set", "plant") if lay.dof == 6 else ("parameter_set",)
+    return {lay.instance("plant"): plant, lay.instance("sensors"): ("noise_enabled", "seed"),
+            lay.instance("guidance"): ("u_c", "rho0"),
+            lay.instance("controller"): ("law", "adaptive", *_elements("Lambda", len(lay.tau)),
+                                         *_elements("K_D", len(lay.tau)), *_elements("Gamma", mission.n_theta),
+                                         "modification", "mod_gain")}
+
+
+#: The 3-DOF system's container outputs and tunable parameters.
+CONTAINER_OUTPUTS = container_outputs()
+TUNABLE = tunable()
 
 
 def container_spec(sc: Scenario, fmi_version: int = 2, algorithm: Algorithm | None = None,
@@ -54,8 +67,8 @@ def container_spec(sc: Scenario, fmi_version: int = 2, algorithm: Algorithm | No
     """The :class:`ContainerSpec` of the one-FMU form of ``sc``. A swapped component (``components``:
     names present in the system) exposes only the outputs and parameters its FMU has."""
     alg = Algorithm.parse(algorithm) if algorithm is not None else sc.algorithm
-    outputs = dict(CONTAINER_OUTPUTS)
-    params = {f"{inst}.{p}": (inst, p) for inst, names in TUNABLE.items() for p in names}
+    outputs = container_outputs(sc.mission)
+    params = {f"{inst}.{p}": (inst, p) for inst, names in tunable(sc.mission).items() for p in names}
     if components is not None:
         outputs = {k: v for k, v in outputs.items() if v[1] in components.get(v[0], ())}
         params = {k: v for k, v in params.items() if v[1] in components.get(v[0], ())}
@@ -86,7 +99,7 @@ def build_scenario_fmus(sc: Scenario, out_dir, force: bool = False) -> dict:
     params = component_parameters(sc.mission)
     out_dir = Path(out_dir)
     paths = {}
-    for name in FMU_NAMES:
+    for name in layout_of(sc.mission).fmus:
         if name in sc.components:
             continue
         folder, target = FMUS_ROOT / name, out_dir / f"{name}.fmu"
@@ -165,7 +178,9 @@ class _Matrix:
         self.fmus = ensure_fmus(fmu_dir)
         self.system = scenario_system(sc, self.fmus)
         self.h, self.stop = sc.mission.step, sc.mission.duration
-        self.signals = [SIGNAL_MAP[n] for n in SIGNALS[1:]]
+        self.names = layout_of(sc.mission).signal_names(sc.mission.n_theta)[1:]
+        self.signals = list(layout_of(sc.mission).record(sc.mission.n_theta))
+        self.outputs = container_outputs(sc.mission)
         self.full = [(f"{i}.{v}",) * 2 for i, v in self.signals]        # (reference key, host key)
         self.types = {f"{i}.{v}": read_interface(self.fmus[i])[1][v].type for i, v in self.signals}
         self.rows: list[InteropRow] = []
@@ -195,7 +210,7 @@ class _Matrix:
 
     def _ours(self, algorithm: Algorithm) -> dict:
         res = CoSimulation(self.system).run(replace(scenario_experiment(self.sc, self.system), algorithm=algorithm))
-        if res.status != "ok":
+        if res.status != RunStatus.OK:
             raise RuntimeError(f"our {algorithm.value} run: {res.status}: {res.error}")
         self.refs[algorithm] = res.as_dict()
         return self.refs[algorithm]
@@ -207,7 +222,7 @@ class _Matrix:
             inproc, ref = None, "(reference)"
         else:
             mission = run_closed_loop(self.sc.mission)
-            inproc = {f"{i}.{v}": mission[n] for n, (i, v) in zip(SIGNALS[1:], self.signals)}
+            inproc = {f"{i}.{v}": mission[n] for n, (i, v) in zip(self.names, self.signals)}
             ref = "in-process loop"
         self.row(InteropRow("auv-cosim gauss-seidel", version, GS, ref),
                  lambda: self._ours(Algorithm.GAUSS_SEIDEL), inproc, self.full)
@@ -246,14 +261,14 @@ class _Matrix:
                                             note=f"install: {hosts.INSTALL['fmu_manipulation_toolbox']}"))
             return
         sc, stop, h = self.sc, self.stop, self.h
-        keys = [(f"{i}.{v}", k) for k, (i, v) in CONTAINER_OUTPUTS.items()]
-        types = {k: self.types[f"{i}.{v}"] for k, (i, v) in CONTAINER_OUTPUTS.items()}
+        keys = [(f"{i}.{v}", k) for k, (i, v) in self.outputs.items()]
+        types = {k: self.types[f"{i}.{v}"] for k, (i, v) in self.outputs.items()}
         fmpy_version = f"{hosts.host_version('fmpy')}; fmu-manipulation-toolbox {toolbox}"
         for alg in (Algorithm.GAUSS_SEIDEL, Algorithm.JACOBI):
             fmu = self.out / f"closed_loop_{alg.value}.fmu"
             export_fmu(replace(sc, algorithm=alg), fmu, fmu_dir=self.fmu_dir)
             label, ref, rname = _container_semantics(alg), self.refs[alg], f"auv-cosim {alg.value}"
-            names = list(CONTAINER_OUTPUTS)
+            names = list(self.outputs)
             self.row(InteropRow(f"one FMU ({alg.value}) in fmpy", fmpy_version, label, rname),
                      lambda: hosts.run_fmu_fmpy(fmu, stop, h), ref, keys)
             self.row(InteropRow(f"one FMU ({alg.value}) in libcosim", hosts.host_version("libcosimpy") or "", label,
@@ -267,9 +282,9 @@ class _Matrix:
         alg = sc.algorithm
         fmu3 = self.out / f"closed_loop_{alg.value}_fmi3.fmu"
         build3 = export_fmu(sc, fmu3, fmi_version=3, fmu_dir=self.fmu_dir)
-        dropped = sorted(k for k in CONTAINER_OUTPUTS if any(f"'{k}'" in w for w in build3.warnings))
+        dropped = sorted(k for k in self.outputs if any(f"'{k}'" in w for w in build3.warnings))
         note = "FMI 3.0 container" + (f"; not exposed (Boolean): {', '.join(dropped)}" if dropped else "")
-        names3 = [k for k in CONTAINER_OUTPUTS if k not in dropped]
+        names3 = [k for k in self.outputs if k not in dropped]
         label, ref, rname = _container_semantics(alg), self.refs[alg], f"auv-cosim {alg.value}"
         self.row(InteropRow(f"one FMU FMI 3 ({alg.value}) in fmpy", fmpy_version, label, rname, note=note),
                  lambda: hosts.run_fmu_fmpy(fmu3, stop, h), ref, keys)

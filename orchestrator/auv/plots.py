@@ -9,7 +9,8 @@ import numpy as np
 from auvcosim.models.kinematics import wrap_angle
 
 
-def _plt():
+def pyplot():
+    """matplotlib.pyplot on the Agg backend: the project's one matplotlib set-up (imported when called)."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -18,29 +19,30 @@ def _plt():
     return plt
 
 
-def plot_mission(sig: dict, waypoints, out_dir, title: str = "") -> list[Path]:
-    """Path over the way-points, heading and rates, speeds, forces and parameter estimates."""
-    plt = _plt()
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    t = sig["t"]
-    files = []
-    wp = np.asarray(waypoints, dtype=float)
-
+def _path(plt, sig, wp, out_dir: Path, title: str) -> Path:
+    """path.png: the track (x north up, y east right) over the way-points (their x, y)."""
     fig, ax = plt.subplots(figsize=(6, 6))
     ax.plot(sig["y"], sig["x"], label="vehicle")
     ax.plot(wp[:, 1], wp[:, 0], "o--", color="grey", label="way-points")
-    for i, (x, y) in enumerate(wp):
-        ax.annotate(str(i), (y, x), textcoords="offset points", xytext=(4, 4))
+    for i, point in enumerate(wp):
+        ax.annotate(str(i), (point[1], point[0]), textcoords="offset points", xytext=(4, 4))
     ax.set_xlabel("y east [m]")
     ax.set_ylabel("x north [m]")
     ax.set_aspect("equal", adjustable="datalim")
     ax.legend()
     ax.set_title(title or "path")
-    files.append(out_dir / "path.png")
-    fig.savefig(files[-1], dpi=110, bbox_inches="tight")
+    fig.savefig(out_dir / "path.png", dpi=110, bbox_inches="tight")
     plt.close(fig)
+    return out_dir / "path.png"
 
+
+def plot_mission(sig: dict, waypoints, out_dir, title: str = "") -> list[Path]:
+    """Path over the way-points, heading and rates, speeds, forces and parameter estimates."""
+    plt = pyplot()
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    t = sig["t"]
+    files = [_path(plt, sig, np.asarray(waypoints, dtype=float), out_dir, title)]
     deg = 180.0 / math.pi
     fig, axs = plt.subplots(3, 2, figsize=(11, 8), sharex=True)
     axs[0, 0].plot(t, sig["psi_d"] * deg, label="psi_d")
@@ -68,6 +70,39 @@ def plot_mission(sig: dict, waypoints, out_dir, title: str = "") -> list[Path]:
         a.grid(True, alpha=0.3)
         if a.get_legend_handles_labels()[0]:
             a.legend(fontsize=7)
+    for a in axs[-1]:
+        a.set_xlabel("t [s]")
+    fig.suptitle(title)
+    files.append(out_dir / "states.png")
+    fig.savefig(files[-1], dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return files
+
+
+def plot_mission6(sig: dict, waypoints, out_dir, title: str = "") -> list[Path]:
+    """A 6-DOF mission: the path over the way-points, depth and attitude against their references, tau."""
+    plt = pyplot()
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    t = sig["t"]
+    files = [_path(plt, sig, np.asarray(waypoints, dtype=float), out_dir, title)]
+    deg = 180.0 / math.pi
+    fig, axs = plt.subplots(3, 2, figsize=(11, 8), sharex=True)
+    panels = ((axs[0, 0], "z", "pos_d2", 1.0, "depth z [m]"), (axs[0, 1], "psi", "pos_d5", deg, "heading [deg]"),
+              (axs[1, 0], "theta", "pos_d4", deg, "pitch [deg]"), (axs[1, 1], "phi", "pos_d3", deg, "roll [deg]"))
+    for ax, name, ref, scale, label in panels:
+        ax.plot(t, sig[ref] * scale, label=f"{name}_d")
+        ax.plot(t, (np.unwrap(sig[name]) if name == "psi" else sig[name]) * scale, "--", label=name)
+        ax.set_ylabel(label)
+    for n in ("tau_X", "tau_Y", "tau_Z"):
+        axs[2, 0].plot(t, sig[n], label=n[4:])
+    axs[2, 0].set_ylabel("force [N]")
+    for n in ("tau_K", "tau_M", "tau_N"):
+        axs[2, 1].plot(t, sig[n], label=n[4:])
+    axs[2, 1].set_ylabel("moment [N m]")
+    for a in axs.flat:
+        a.grid(True, alpha=0.3)
+        a.legend(fontsize=7)
     for a in axs[-1]:
         a.set_xlabel("t [s]")
     fig.suptitle(title)

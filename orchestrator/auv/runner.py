@@ -1,17 +1,18 @@
-"""Run a scenario through the five FMUs and write its results: the engine behind ``auv-cosim run``."""
+"""Run a scenario (either DOF set) through its five FMUs and write its results: the engine behind
+``auv-cosim run``."""
 from __future__ import annotations
 
 import json
 from dataclasses import dataclass
 
-from auvcosim.orchestrator.auv.plots import plot_mission
 from auvcosim.orchestrator.cosim.errors import ConfigurationError, OutputError
 from auvcosim.orchestrator.cosim.master import CosimResult, CoSimulation, Experiment, System, read_interface
 from auvcosim.orchestrator.cosim.output import OutputDir
 from auvcosim.orchestrator.cosim.watchdog import run_watched
 
-from .auv_system import SIGNAL_MAP, auv_system, ensure_fmus, signals_and_indices
-from .closed_loop import INDEX_SIGNALS, SIGNALS
+from .auv_system import auv_system, check_dof, ensure_fmus, signals_and_indices
+from .layout import layout_of
+from .plots import plot_mission, plot_mission6
 from .scenario import Scenario
 
 
@@ -35,7 +36,8 @@ def scenario_system(sc: Scenario, fmus: dict) -> System:
 
     A swapped component without ``parameters`` keeps those of the system's parameters that its FMU
     declares as parameters (a modified copy of a project FMU gets the scenario's values; a foreign
-    FMU, e.g. a controller of your own, runs on its own start values)."""
+    FMU, e.g. a controller of your own, runs on its own start values). An FMU of the other DOF set is
+    refused (:func:`.auv_system.check_dof`)."""
     system = auv_system(sc.mission, fmus)
     for name, (fmu, params) in sc.components.items():
         if name not in {c.name for c in system.components}:
@@ -47,6 +49,7 @@ def scenario_system(sc: Scenario, fmus: dict) -> System:
                 params = {k: v for k, v in system.component(name).parameters.items()
                           if k in declared and declared[k].causality == "parameter"}
         system = system.replace_component(name, fmu, params)
+    check_dof(system, layout_of(sc.mission))
     _check_waypoint_capacity(sc, system)
     return system
 
@@ -54,7 +57,7 @@ def scenario_system(sc: Scenario, fmus: dict) -> System:
 def _check_waypoint_capacity(sc: Scenario, system: System) -> None:
     """The guidance FMU holds at most ``n_waypoints``' declared maximum way-points (32 for ours)."""
     try:
-        comp = system.component("guidance")
+        comp = system.component(layout_of(sc.mission).instance("guidance"))
     except KeyError:
         return
     n = len(sc.mission.waypoints)
@@ -73,18 +76,12 @@ def _check_waypoint_capacity(sc: Scenario, system: System) -> None:
                                  f"holds at most {cap} (its n_waypoints maximum)", "scenario")
 
 
-def scenario_experiment(sc: Scenario, **extra) -> Experiment:
-    record = sc.record if sc.record is not None else tuple(SIGNAL_MAP[n] for n in SIGNALS[1:])
-    return Experiment(stop_time=sc.mission.duration, step_size=sc.mission.step, algorithm=sc.algorithm,
-                      record=record, bounds=dict(sc.bounds), logging_on=True, **extra)
-
-
 def scenario_experiment(sc: Scenario, system: System | None = None, **extra) -> Experiment:
     """The experiment of ``sc``. Without a ``[run] record`` list the mission signals are recorded -- with
     ``system`` given, those its FMUs declare (a swapped-in controller of your own has no theta_hat)."""
     record = sc.record
     if record is None:
-        record = tuple(SIGNAL_MAP[n] for n in SIGNALS[1:])
+        record = layout_of(sc.mission).record(sc.mission.n_theta)
         if system is not None:
             declared = {c.name: _declared(c.fmu) for c in system.components}
             record = tuple((i, v) for i, v in record if declared.get(i) is None or v in declared[i])
@@ -122,23 +119,26 @@ def run_scenario(sc: Scenario, out_dir=None, fmu_dir=None, progress=None, plots:
     if out_dir is None:
         system = scenario_system(sc, ensure_fmus(fmu_dir, fmi=fmi))
         res = _simulate(system, scenario_experiment(sc, system, **experiment), progress, step_timeout)
-        return RunOutput(res, signals_and_indices(res)[1], [])
+        return RunOutput(res, signals_and_indices(res, sc.mission)[1], [])
     with OutputDir(out_dir, need_bytes=csv_bytes_estimate(scenario_experiment(sc, **experiment))) as out:
         system = scenario_system(sc, ensure_fmus(fmu_dir, fmi=fmi))
         exp = scenario_experiment(sc, system, **experiment)
         res = _simulate(system, exp, progress, step_timeout)
-        sig, indices = signals_and_indices(res)
+        sig, indices = signals_and_indices(res, sc.mission)
         out.write("results.csv", res.write_csv)
         meta = {"scenario": sc.name, "status": res.status, "algorithm": exp.algorithm.value,
+                **({"dof": 6, "plant": sc.mission.plant.value} if sc.mission.dof == 6 else {}),
                 "parameter_set": sc.mission.parameter_set, "samples": max(len(res.time) - 1, 0),
                 "indices": indices, "wall_time_s": res.wall_time,
                 "error": str(res.error) if res.error else None}
         if res.stopped_by:
             meta["stopped_by"] = res.stopped_by
         out.write("indices.json", lambda p: p.write_text(json.dumps(meta, indent=2)))
-        if plots and len(res.time) > 1 and all(n in sig for n in INDEX_SIGNALS + ("x", "y")):
+        lay = layout_of(sc.mission)
+        if plots and len(res.time) > 1 and all(n in sig for n in lay.index_signals + ("x", "y")):
+            plot = plot_mission6 if lay.dof == 6 else plot_mission
             try:
-                plot_mission(sig, sc.mission.waypoints, out.staging_folder(), f"{sc.name} ({exp.algorithm.value})")
+                plot(sig, sc.mission.waypoints, out.staging_folder(), f"{sc.name} ({exp.algorithm.value})")
             except OSError as exc:
                 raise OutputError(f"could not write the plots into {str(out.path)!r}: {exc.strerror or exc}; "
                                   "the folder's previous results are unchanged") from None

@@ -1,22 +1,23 @@
-"""Scenario files (TOML): everything one co-simulation run needs, validated in one pass.
+"""Scenario files (TOML): everything one co-simulation run needs, validated in one pass, for both DOF sets.
 
 Example (every key optional; the defaults are the documented default mission)::
 
     name = "dcal-noise"
     [vehicle]
-    parameter_set = "paper"            # or "healey_lienard"
-    initial_state = [0, 0, 0, 0, 0, 0] # x, y, psi, u, v, r
+    dof = 3                            # 3 (the paper's planar system) | 6 (the 6-DOF system)
+    parameter_set = "paper"            # 3 DOF: "paper" | "healey_lienard"; 6 DOF: also "npsauv_6dof" (default)
+    initial_state = [0, 0, 0, 0, 0, 0] # x, y, psi, u, v, r (6 DOF: x, y, z, phi, theta, psi, u, v, w, p, q, r)
     [controller]
     law = "dcal"                       # "asb" | "dcal" | "pd" (PD baseline: tau = -K_D s)
     adaptive = true
-    theta0_factor = 0.5                # or theta0 = [8 numbers]
-    Lambda = 0.1
+    theta0_factor = 0.5                # or theta0 = [8 numbers] (6 DOF: one per parameter of the set)
+    Lambda = 0.1                       # a scalar or one number per DOF (3, or 6 with dof = 6)
     K_D = 5000.0
-    Gamma = 100.0                      # scalar or 8 numbers
+    Gamma = 100.0                      # scalar or 8 numbers (6 DOF: one per parameter of the set)
     modification = "none"              # "none" | "sigma" | "e1"
     mod_gain = 0.0
     [guidance]
-    waypoints = [[0, 0], [100, 0], [150, 100]]
+    waypoints = [[0, 0], [100, 0], [150, 100]]   # 6 DOF: [x, y, z] with z the depth (down) [m]
     u_c = 1.0
     v_c = 0.0
     rho0 = 10.0
@@ -42,7 +43,25 @@ Example (every key optional; the defaults are the documented default mission)::
     fmu = "my_controller.fmu"
     parameters = { law = 1 }           # replaces the default parameters of that component
 
-Unknown sections or keys, wrong types and invalid values are all reported at once.
+With ``dof = 6`` the system is the 6-DOF one (instances plant6, sensors6, observer6, guidance6,
+controller6; ``[components.<instance>]`` names them) and these keys exist besides::
+
+    [vehicle]
+    plant = "appendix_a"               # "appendix_a" (the controllers' model) | "healey_lienard" (the true vehicle)
+    [guidance]
+    theta_max_deg = 15.0               # largest pitch reference [deg]
+    [noise]
+    z = 0.1                            # bounds of the added channels: depth [m], roll and pitch [deg],
+    phi_deg = 0.5                      # heave speed [m/s], roll and pitch rates [deg/s]
+    theta_deg = 0.5
+    w = 0.1
+    p_deg_s = 0.1
+    q_deg_s = 0.1
+    added = true                       # noise on the added channels too (when enabled)
+
+The 6-DOF defaults are the 6-DOF study's diving-and-steering mission (:mod:`.mission`). A 3-DOF file
+means what it always meant. Unknown sections or keys, keys of the other DOF set, wrong types and invalid
+values are all reported at once, each under its section.
 """
 from __future__ import annotations
 
@@ -51,15 +70,16 @@ import sys
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+from auvcosim.models import control6 as c6
 from auvcosim.models import controllers as ctl
-from auvcosim.models import guidance as gd
 from auvcosim.models import sensors as sn
+from auvcosim.models import sensors6 as s6
 from auvcosim.models.errors import ParameterError
-from auvcosim.models.params import PARAMETER_SET_NAMES
 from auvcosim.orchestrator.cosim.errors import ConfigurationError
 from auvcosim.orchestrator.cosim.master import Algorithm
 
-from .closed_loop import MissionConfig
+from .layout import DOF_CHOICES, LAYOUTS
+from .mission import MISSION_CLASSES, MissionConfig
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -70,25 +90,39 @@ _NUM = (int, float)
 # section -> key -> accepted Python types (a tuple) or "list" for lists of numbers
 SCHEMA = {
     "": {"name": (str,), "description": (str,)},
-    "vehicle": {"parameter_set": (str,), "initial_state": "list"},
+    "vehicle": {"dof": (int,), "parameter_set": (str,), "plant": (str,), "initial_state": "list"},
     "controller": {"law": (str,), "adaptive": (bool,), "theta0_factor": _NUM, "theta0": "list",
                    "Lambda": "num_or_list", "K_D": "num_or_list", "K_p": "num_or_list", "K_d": "num_or_list",
                    "K_f": "num_or_list", "Gamma": "num_or_list", "modification": (str,), "mod_gain": _NUM,
                    "theta_bar": "list"},
-    "guidance": {"waypoints": "points", "u_c": _NUM, "v_c": _NUM, "rho0": _NUM},
+    "guidance": {"waypoints": "points", "u_c": _NUM, "v_c": _NUM, "rho0": _NUM, "theta_max_deg": _NUM},
     "noise": {"enabled": (bool,), "seed": (int,), "psi_deg": _NUM, "u": _NUM, "v": _NUM, "r_deg_s": _NUM,
-              "position": _NUM, "accel": _NUM, "r_a": "list"},
+              "position": _NUM, "accel": _NUM, "r_a": "list", "z": _NUM, "phi_deg": _NUM, "theta_deg": _NUM,
+              "w": _NUM, "p_deg_s": _NUM, "q_deg_s": _NUM, "added": (bool,)},
     "observer": {"method": (str,), "use": (bool,)},
     "run": {"duration": _NUM, "step": _NUM, "algorithm": (str,), "record": "strings", "bounds": "bounds"},
     "components": {},
 }
+#: The keys only a 6-DOF scenario has ({section: keys}).
+SIXDOF_KEYS = {"vehicle": ("plant",), "guidance": ("theta_max_deg",),
+               "noise": ("z", "phi_deg", "theta_deg", "w", "p_deg_s", "q_deg_s", "added")}
+#: Noise keys -> (sensor configuration field, scale to SI): the 3-DOF channels, then the 6-DOF added ones.
+_DEG = math.pi / 180
+NOISE_KEYS = (("psi_deg", "bound_psi", _DEG), ("u", "bound_u", 1.0), ("v", "bound_v", 1.0),
+              ("r_deg_s", "bound_r", _DEG), ("position", "bound_x", 1.0), ("position", "bound_y", 1.0),
+              ("accel", "bound_ax", 1.0), ("accel", "bound_ay", 1.0))
+NOISE6_KEYS = (("z", "bound_z", 1.0), ("phi_deg", "bound_phi", _DEG), ("theta_deg", "bound_theta", _DEG),
+               ("w", "bound_w", 1.0), ("p_deg_s", "bound_p", _DEG), ("q_deg_s", "bound_q", _DEG))
+_CONTROLLER_KEYS = ("law", "adaptive", "Lambda", "K_D", "K_p", "K_d", "K_f", "Gamma", "modification", "mod_gain",
+                    "theta_bar")
 
 
 @dataclass(frozen=True)
 class Scenario:
-    """A validated scenario: the mission plus how to run it through the FMUs."""
+    """A validated scenario: the mission (a :class:`.mission.MissionConfig` or, with ``[vehicle] dof = 6``,
+    a :class:`.mission.Mission6Config`) plus how to run it through the FMUs."""
 
-    mission: MissionConfig = MissionConfig()
+    mission: object = MissionConfig()
     name: str = "default"
     description: str = ""
     algorithm: Algorithm = Algorithm.GAUSS_SEIDEL
@@ -104,7 +138,7 @@ def _type_ok(value, spec) -> bool:
     if spec == "num_or_list":
         return isnum(value) or (isinstance(value, list) and all(isnum(x) for x in value))
     if spec == "points":
-        return isinstance(value, list) and all(isinstance(p, list) and len(p) == 2 and all(isnum(x) for x in p)
+        return isinstance(value, list) and all(isinstance(p, list) and len(p) in (2, 3) and all(isnum(x) for x in p)
                                                for p in value)
     if spec == "strings":
         return isinstance(value, list) and all(isinstance(x, str) for x in value)
@@ -116,7 +150,7 @@ def _type_ok(value, spec) -> bool:
 
 
 _TYPE_NAMES = {"list": "a list of numbers", "num_or_list": "a number or a list of numbers",
-               "points": "a list of [x, y] pairs", "strings": "a list of strings",
+               "points": "a list of [x, y] pairs ([x, y, z] with dof = 6)", "strings": "a list of strings",
                "bounds": "a table of numbers"}
 
 
@@ -128,9 +162,17 @@ def _split_var(text: str, where: str, problems: list) -> tuple[str, str] | None:
     return inst, var
 
 
-def parse_scenario(data: dict, base_dir: Path | None = None) -> Scenario:
-    """Validate a scenario dict (parsed TOML); raise ConfigurationError listing every problem."""
-    problems: list[str] = []
+def _checked(section: str, make, problems: list):
+    """``make()``, or None with its ParameterError's problems added under ``[section]``."""
+    try:
+        return make()
+    except ParameterError as exc:
+        problems.extend(f"[{section}] {p}" if section else p for p in exc.problems)
+        return None
+
+
+def _sections(data: dict, problems: list) -> dict:
+    """{section: its table} with unknown keys and wrong types reported (and dropped)."""
     for key, value in data.items():
         if key in SCHEMA and key != "":
             continue                  # a section (one that is not a table is reported below)
@@ -159,77 +201,137 @@ def parse_scenario(data: dict, base_dir: Path | None = None) -> Scenario:
     for s, table in sec.items():
         if s != "components":
             sec[s] = {k: v for k, v in table.items() if k in SCHEMA[s] and _type_ok(v, SCHEMA[s][k])}
+    return sec
 
-    kw = {}
-    veh, con, gui, noi, obs, run = (sec[s] for s in ("vehicle", "controller", "guidance", "noise", "observer", "run"))
-    ps_ok = True
-    if "parameter_set" in veh:
-        kw["parameter_set"] = veh["parameter_set"]
-        if veh["parameter_set"] not in PARAMETER_SET_NAMES:
-            ps_ok = False
-            problems.append(f"[vehicle] parameter_set = {veh['parameter_set']!r} is not one of {list(PARAMETER_SET_NAMES)}")
+
+def _dof(veh: dict, sec: dict, problems: list) -> int:
+    """The scenario's DOF set ([vehicle] dof, default 3); the 6-DOF keys of a 3-DOF file are reported."""
+    dof = veh.get("dof", 3)
+    if dof not in DOF_CHOICES:
+        problems.append(f"[vehicle] dof = {dof!r} is not one of {list(DOF_CHOICES)}")
+        return 3
+    if dof == 3:
+        for s, keys in SIXDOF_KEYS.items():
+            problems.extend(f"[{s}] {k} needs [vehicle] dof = 6 (it is a key of the 6-DOF system)"
+                            for k in keys if k in sec[s])
+            for k in keys:
+                sec[s].pop(k, None)
+    return dof
+
+
+def _vehicle(veh: dict, dof: int, kw: dict, problems: list) -> None:
+    cls = MISSION_CLASSES[dof]
+    for key in ("parameter_set", "plant"):   # true_theta: the 3-DOF set is looked up when used
+        if key in veh and _checked("vehicle", lambda: cls(**{key: veh[key]}).true_theta(), problems) is not None:
+            kw[key] = veh[key]
+    if "parameter_set" in kw and "plant" in kw:
+        if _checked("vehicle", lambda: cls(parameter_set=kw["parameter_set"], plant=kw["plant"]), problems) is None:
+            kw.pop("plant")
     if "initial_state" in veh:
-        if len(veh["initial_state"]) != 6:
-            problems.append(f"[vehicle] initial_state has {len(veh['initial_state'])} numbers, expected 6 "
-                            "(x, y, psi, u, v, r)")
-        else:
-            kw["initial_state"] = tuple(float(x) for x in veh["initial_state"])
-    ckw = {k: v for k, v in con.items() if k in ("law", "adaptive", "Lambda", "K_D", "K_p", "K_d", "K_f", "Gamma",
-                                                  "modification", "mod_gain", "theta_bar")}
-    try:
-        kw["controller"] = ctl.ControllerConfig(**ckw)
-    except ParameterError as exc:
-        problems.extend(f"[controller] {p}" for p in exc.problems)
+        state = tuple(float(x) for x in veh["initial_state"])
+        if _checked("vehicle", lambda: cls(initial_state=state), problems) is not None:
+            kw["initial_state"] = state
+
+
+def _controller(con: dict, dof: int, kw: dict, problems: list) -> None:
+    ckw = {k: v for k, v in con.items() if k in _CONTROLLER_KEYS}
+    if dof == 6:
+        base = MISSION_CLASSES[6]().controller
+        ckw = {"Lambda": base.Lambda, "K_D": base.K_D, **ckw}
+        made = _checked("controller", lambda: c6.Controller6Config(**ckw), problems)
+    else:
+        made = _checked("controller", lambda: ctl.ControllerConfig(**ckw), problems)
+    if made is not None:
+        kw["controller"] = made
     if "theta0" in con:
-        if len(con["theta0"]) != 8:
-            problems.append(f"[controller] theta0 has {len(con['theta0'])} numbers, expected 8")
-        else:
-            kw["theta0"] = tuple(con["theta0"])
+        kw["theta0"] = tuple(float(x) for x in con["theta0"])
     if "theta0_factor" in con:
-        kw["theta0_factor"] = float(con["theta0_factor"])
+        factor = float(con["theta0_factor"])
+        if _checked("controller", lambda: MISSION_CLASSES[dof](theta0_factor=factor), problems) is not None:
+            kw["theta0_factor"] = factor
+
+
+def _guidance(gui: dict, dof: int, kw: dict, problems: list) -> None:
     if "waypoints" in gui:
-        kw["waypoints"] = tuple((float(x), float(y)) for x, y in gui["waypoints"])
+        width = 3 if dof == 6 else 2
+        bad = sorted({len(p) for p in gui["waypoints"]} - {width})
+        if bad:
+            what = "[x, y, z] (z the depth, down)" if dof == 6 else "[x, y] (dof = 6 for [x, y, z])"
+            problems.append(f"[guidance] waypoints has rows of {bad[0]} numbers, expected {what}")
+        else:
+            kw["waypoints"] = tuple(tuple(float(x) for x in p) for p in gui["waypoints"])
     for k in ("u_c", "v_c", "rho0"):
         if k in gui:
             kw[k] = float(gui[k])
-    nkw = {}
+    if "theta_max_deg" in gui:
+        kw["theta_max"] = gui["theta_max_deg"] * _DEG
+    # the guidance's own checks, with every other key at its default (the problems are [guidance]'s)
+    defaults = MISSION_CLASSES[dof]()
+    gkw = {k: kw.get(k, getattr(defaults, k)) for k in ("waypoints", "u_c", "v_c", "rho0", "theta_max")
+           if hasattr(defaults, k)}
+    if _checked("guidance", lambda: replace(defaults, **gkw).guidance(), problems) is None:
+        for k in gkw:
+            kw.pop(k, None)
+
+
+def _noise(noi: dict, dof: int, kw: dict, problems: list) -> None:
+    nkw = {field_: noi[key] * scale for key, field_, scale in NOISE_KEYS if key in noi}
     if "seed" in noi:
         nkw["seed"] = noi["seed"]
-    for key, field_, scale in (("psi_deg", "bound_psi", math.pi / 180), ("u", "bound_u", 1.0), ("v", "bound_v", 1.0),
-                               ("r_deg_s", "bound_r", math.pi / 180), ("position", "bound_x", 1.0),
-                               ("position", "bound_y", 1.0), ("accel", "bound_ax", 1.0), ("accel", "bound_ay", 1.0)):
-        if key in noi:
-            nkw[field_] = noi[key] * scale
     if "r_a" in noi:
         nkw["r_a"] = tuple(noi["r_a"])
     nkw["noise_enabled"] = bool(noi.get("enabled", False))
-    try:
-        kw["sensors"] = sn.SensorConfig(**nkw)
-    except ParameterError as exc:
-        problems.extend(f"[noise] {p}" for p in exc.problems)
-    if "method" in obs:
+    planar = _checked("noise", lambda: sn.SensorConfig(**nkw), problems)
+    if dof == 6:
+        akw = {field_: noi[key] * scale for key, field_, scale in NOISE6_KEYS if key in noi}
+        if "added" in noi:
+            akw["enable_added"] = noi["added"]
+        sensors = _checked("noise", lambda: s6.Sensor6Config(planar=planar or sn.NO_NOISE, **akw), problems)
+        if planar is not None and sensors is not None:
+            kw["sensors"] = sensors
+    elif planar is not None:
+        kw["sensors"] = planar
+
+
+def _run_and_observer(run: dict, obs: dict, dof: int, kw: dict, problems: list) -> None:
+    cls = MISSION_CLASSES[dof]
+    if "method" in obs and _checked("observer", lambda: cls(observer=obs["method"]), problems) is not None:
         kw["observer"] = obs["method"]
     if "use" in obs:
         kw["use_observer"] = obs["use"]
-    for k in ("duration", "step"):
-        if k in run:
-            kw[k] = float(run[k])
+    rkw = {k: float(run[k]) for k in ("duration", "step") if k in run}
+    if _checked("run", lambda: cls(**rkw), problems) is not None:
+        kw.update(rkw)
+
+
+def parse_scenario(data: dict, base_dir: Path | None = None) -> Scenario:
+    """Validate a scenario dict (parsed TOML); raise ConfigurationError listing every problem.
+
+    Each section is checked by the configuration's own checks with the other sections at their
+    defaults, so each problem is reported once, under its section; what only the whole shows (a theta0
+    of the wrong length for the parameter set) is checked last."""
+    problems: list[str] = []
+    sec = _sections(data, problems)
+    veh, con, gui, noi, obs, run = (sec[s] for s in ("vehicle", "controller", "guidance", "noise", "observer", "run"))
+    dof = _dof(veh, sec, problems)
+    kw: dict = {}
+    _vehicle(veh, dof, kw, problems)
+    _controller(con, dof, kw, problems)
+    _guidance(gui, dof, kw, problems)
+    _noise(noi, dof, kw, problems)
+    _run_and_observer(run, obs, dof, kw, problems)
     mission = None
-    try:
-        mission = MissionConfig(**kw)
-    except ParameterError as exc:
-        problems.extend(f"[run] {p}" if p.split(" ")[0] in ("duration", "step") else p for p in exc.problems)
-    # the guidance and theta0 are checked whatever the rest gave (one round reports every fault)
-    defaults = MissionConfig()
-    try:
-        gd.GuidanceParameters(**{k: kw.get(k, getattr(defaults, k)) for k in ("waypoints", "u_c", "v_c", "rho0")})
-    except ParameterError as exc:
-        problems.extend(f"[guidance] {p}" for p in exc.problems)
-    try:
-        theta_keys = ("controller", "theta0", "theta0_factor") + (("parameter_set",) if ps_ok else ())
-        MissionConfig(**{k: kw[k] for k in theta_keys if k in kw}).initial_theta()
-    except ParameterError as exc:
-        problems.extend(f"[controller] {p}" for p in exc.problems if not p.startswith("theta0_factor"))
+    if not problems:
+        mission = _checked("", lambda: MISSION_CLASSES[dof](**kw), problems)
+        if mission is not None:
+            _checked("controller", mission.initial_theta, problems)
+            if dof == 6 and "controller" in kw:
+                _checked("controller", lambda: mission.controller.gamma(mission.n_theta), problems)
+    elif "theta0" in kw:   # theta0 against the parameter set, whatever the rest gave
+        theta_kw = {k: kw[k] for k in ("controller", "theta0", "theta0_factor", "parameter_set") if k in kw}
+        cfg = _checked("controller", lambda: MISSION_CLASSES[dof](**theta_kw), [])
+        if cfg is not None:
+            _checked("controller", cfg.initial_theta, problems)
     algorithm = Algorithm.GAUSS_SEIDEL
     if "algorithm" in run:
         try:
@@ -247,8 +349,20 @@ def parse_scenario(data: dict, base_dir: Path | None = None) -> Scenario:
             if not bound > 0:
                 problems.append(f"[run.bounds] {name} = {bound!r} must be > 0")
             bounds[iv] = float(bound)
+    components = _components(sec["components"], LAYOUTS[dof].fmus, base_dir, problems)
+    if problems:
+        raise ConfigurationError(problems, "scenario")
+    return Scenario(mission=mission, name=data.get("name", "scenario"), description=data.get("description", ""),
+                    algorithm=algorithm, record=record, bounds=bounds, components=components)
+
+
+def _components(tables: dict, instances: tuple, base_dir, problems: list) -> dict:
     components = {}
-    for name, table in sec["components"].items():
+    for name, table in tables.items():
+        if name not in instances:
+            problems.append(f"[components.{name}]: the AUV system has no component {name!r} (it has "
+                            f"{list(instances)}; [vehicle] dof selects the 3- or the 6-DOF system)")
+            continue
         if not isinstance(table, dict):
             problems.append(f"[components] {name} must be a table with 'fmu' (and optional 'parameters')")
             continue
@@ -271,19 +385,16 @@ def parse_scenario(data: dict, base_dir: Path | None = None) -> Scenario:
             problems.append(f"[components.{name}] parameters must be a table")
             params = None
         components[name] = (str(path), params)
-    if problems:
-        raise ConfigurationError(problems, "scenario")
-    return Scenario(mission=mission, name=data.get("name", "scenario"), description=data.get("description", ""),
-                    algorithm=algorithm, record=record, bounds=bounds, components=components)
+    return components
 
 
 def read_toml(path, what: str) -> dict:
     """The parsed TOML file ``path``; a missing file or a syntax error is a ConfigurationError about ``what``."""
     path = Path(path)
+    if path.is_dir():
+        raise ConfigurationError(f"{what} file {str(path)!r} is a directory, not a TOML file", what)
     if not path.is_file():
         raise ConfigurationError(f"{what} file {str(path)!r} does not exist", what)
-    if path.is_dir():
-        raise ConfigurationError(f"{what} file {str(path)!r} is a directory", what)
     try:
         return tomllib.loads(path.read_bytes().decode("utf-8"))
     except UnicodeDecodeError as exc:

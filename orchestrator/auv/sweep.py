@@ -1,4 +1,5 @@
-"""Sweeps: a Monte Carlo over noise seeds and/or a grid over scenario parameters, run through the FMUs.
+"""Sweeps: a Monte Carlo over noise seeds and/or a grid over scenario parameters, run through the FMUs
+(either DOF set: a 6-DOF base scenario gives the seven indices of the 6-DOF system as columns).
 
 A sweep file is a scenario file (see :mod:`.scenario`) with three extra top-level keys::
 
@@ -53,6 +54,7 @@ from auvcosim.orchestrator.cosim.output import check_target, publish_file
 from auvcosim.orchestrator.cosim.pool import run_pool
 
 from .auv_system import ensure_fmus, signals_and_indices
+from .layout import layout_of
 from .runner import scenario_experiment, scenario_system
 from .scenario import parse_scenario, read_toml, tomllib
 
@@ -256,7 +258,7 @@ def run_task(task: _Task) -> dict:
             res = CoSimulation(system).run(scenario_experiment(sc, system))
         row["status"] = res.status
         row["error"] = "" if res.error is None else _one_line(res.error)
-        row.update(signals_and_indices(res)[1])
+        row.update(signals_and_indices(res, sc.mission)[1])
     except Exception as exc:  # noqa: BLE001 -- a failing run is a row of the table, not the end of the sweep
         row["status"], row["error"] = "failed", _one_line(f"{type(exc).__name__}: {exc}")
     return row
@@ -382,7 +384,7 @@ def run_sweep(spec: SweepSpec, engine=Engine.POOL, workers: int | None = None, s
     if scheduler is not None:
         engine = Engine.DASK
     runs = spec.runs()
-    columns = ("index",) + spec.columns + INDEX_NAMES + STATUS_COLUMNS
+    index_names = INDEX_NAMES
     rows: dict = {}
     tasks = []
     problems = []
@@ -390,15 +392,18 @@ def run_sweep(spec: SweepSpec, engine=Engine.POOL, workers: int | None = None, s
     base_dir = str(spec.base_dir) if spec.base_dir is not None else None
     for run in runs:
         try:
-            parse_scenario(run.scenario, spec.base_dir)
+            sc = parse_scenario(run.scenario, spec.base_dir)
         except ConfigurationError as exc:
             msg = "; ".join(exc.problems) if getattr(exc, "problems", None) else str(exc)
             rows[run.index] = {"index": run.index, "status": "invalid", "error": msg}
             problems.append(f"run {run.index} {run.params}: {msg}")
             continue
+        names = layout_of(sc.mission).index_names      # a grid over [vehicle] dof: the 6-DOF columns
+        index_names = names if len(names) > len(index_names) else index_names
         tasks.append(_Task(run.index, run.scenario, base_dir, fmus, 3 if run.index in set(_exit_on) else None))
     if runs and not tasks:
         raise ConfigurationError(problems, "sweep")
+    columns = ("index",) + spec.columns + index_names + STATUS_COLUMNS
     bar = _progress_bar(len(runs), progress, spec.name)
     if bar is not None:
         bar.update(len(rows))

@@ -45,10 +45,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from auvcosim.orchestrator.auv.auv_system import SIGNAL_MAP, auv_system, ensure_fmus, run_cosim
-from auvcosim.orchestrator.auv.auv_system6 import run_cosim6
-from auvcosim.orchestrator.auv.closed_loop import SIGNALS, MissionConfig, run_closed_loop
-from auvcosim.orchestrator.auv.closed_loop6 import Mission6Config, run_closed_loop6
+from auvcosim.orchestrator.auv.auv_system import auv_system, ensure_fmus, run_cosim
+from auvcosim.orchestrator.auv.layout import SIGNALS, SIGNAL_MAP
+from auvcosim.orchestrator.auv.closed_loop import run_closed_loop
+from auvcosim.orchestrator.auv.mission import Mission6Config, MissionConfig
 from auvcosim.orchestrator.auv.sweep import Engine, parse_sweep, run_sweep
 from auvcosim.orchestrator.cosim.foreign import run_libcosim
 from auvcosim.orchestrator.cosim.master import Algorithm, CoSimulation, Experiment, reuse_extractions
@@ -114,14 +114,14 @@ def bench_cosim(cfg, fmus, repeats: int) -> dict:
 def bench_cosim6(duration: float, fmus, repeats: int) -> dict:
     """cosim_over_inprocess_6dof and realtime_factor_6dof on the 6-DOF diving mission (ASB adaptive)."""
     cfg = Mission6Config(duration=duration)
-    run_closed_loop6(cfg)
-    run_cosim6(cfg, fmus)                    # warm-up
+    run_closed_loop(cfg)
+    run_cosim(cfg, fmus)                    # warm-up
     cos, inp, ratios = [], [], []
     for _ in range(repeats):
-        a, (_, raw) = _timed(run_cosim6, cfg, fmus)
+        a, (_, raw) = _timed(run_cosim, cfg, fmus)
         if raw.status != "ok":
             raise RuntimeError(f"6-DOF benchmark mission failed: {raw.error}")
-        b, _ = _timed(run_closed_loop6, cfg)
+        b, _ = _timed(run_closed_loop, cfg)
         cos.append(a)
         inp.append(b)
         ratios.append(a / b)

@@ -35,26 +35,45 @@ from pathlib import Path
 import numpy as np
 from scipy.stats import t as student
 
-from auvcosim.models.indices import INDEX_NAMES, INDEX_UNITS
+from auvcosim.models.indices import INDEX_NAMES
+from auvcosim.models.indices6 import INDEX6_NAMES, INDEX6_UNITS
 from auvcosim.models.kinematics import wrap_angle
-from auvcosim.orchestrator.auv.auv_system import SIGNAL_MAP, ensure_fmus
-from auvcosim.orchestrator.auv.closed_loop import INDEX_SIGNALS, ControllerCase, mission_indices
+from auvcosim.orchestrator.auv.auv_system import ensure_fmus
+from auvcosim.orchestrator.auv.layout import PLANAR, Layout, layout_of
+from auvcosim.orchestrator.auv.mission import ControllerCase
 from auvcosim.orchestrator.auv.controller_interface import INTERFACE_DOC, controller_problems
-from auvcosim.orchestrator.auv.plots import _plt  # the project's one matplotlib set-up (Agg)
+from auvcosim.orchestrator.auv.plots import pyplot
 from auvcosim.orchestrator.auv.runner import scenario_system
 from auvcosim.orchestrator.auv.scenario import Scenario, load_scenario
 from auvcosim.orchestrator.cosim.errors import ConfigurationError
-from auvcosim.orchestrator.cosim.master import CoSimulation, Experiment
+from auvcosim.orchestrator.cosim.master import CoSimulation, Experiment, RunStatus
 from auvcosim.orchestrator.cosim.pool import run_pool
 
 from .reproduce import CASES, PAPER_TABLE1, PAPER_TABLE2, paper_scenario
 
 #: Built-in controllers by command-line name.
 BUILTIN = {case.name.lower(): case for case in ControllerCase}
-#: Signals recorded in every run (in-process names; see auv_system.SIGNAL_MAP), enough for the indices
-#: and the figures, and offered by any controller that fits the interface.
-RECORDED = ("x", "y") + INDEX_SIGNALS
+#: The units of each index, by name (the 3-DOF indices are the first four of the 6-DOF ones).
+INDEX_UNITS = dict(zip(INDEX6_NAMES, INDEX6_UNITS))
+
+
+def recorded(layout: Layout) -> tuple:
+    """Signals recorded in every run (in-process names; see :meth:`.layout.Layout.signal_map`), enough for
+    the indices and the figures, and offered by any controller that fits the interface."""
+    return tuple(dict.fromkeys(("x", "y") + layout.index_signals))
 _LABEL = re.compile(r"[A-Za-z0-9_.+-]+")
+
+
+def _noise_enabled(mission) -> bool:
+    """Whether ``mission`` (either DOF set) has the measurement noise on."""
+    return (mission.sensors.planar if mission.dof == 6 else mission.sensors).noise_enabled
+
+
+def _with_seed(mission, seed: int):
+    """``mission`` with the noise on and seed ``seed`` (6 DOF: both generators derive from it)."""
+    planar = mission.sensors.planar if mission.dof == 6 else mission.sensors
+    planar = replace(planar, noise_enabled=True, seed=seed)
+    return replace(mission, sensors=replace(mission.sensors, planar=planar) if mission.dof == 6 else planar)
 
 
 @dataclass(frozen=True)
@@ -107,14 +126,20 @@ class CompareConfig:
             problems.append(f"seeds = {self.seeds} without noise: every seed would give the same run (add --noise)")
         if self.duration is not None and not (self.duration > 0):
             problems.append(f"duration = {self.duration!r} s must be > 0")
-        if self.scenario is not None and "controller" in self.scenario.components:
-            problems.append("the scenario swaps the controller ([components.controller]); compare chooses the "
+        name = self.layout.instance("controller")
+        if self.scenario is not None and name in self.scenario.components:
+            problems.append(f"the scenario swaps the controller ([components.{name}]); compare chooses the "
                             "controllers itself")
         if problems:
             raise ConfigurationError(problems, "compare")
 
+    @property
+    def layout(self) -> Layout:
+        """The DOF layout of the scenario (3 DOF without one)."""
+        return layout_of(self.scenario.mission) if self.scenario is not None else PLANAR
+
     def _scenario_noise(self) -> bool:
-        return self.scenario is not None and self.scenario.mission.sensors.noise_enabled
+        return self.scenario is not None and _noise_enabled(self.scenario.mission)
 
     def base_scenario(self):
         """The scenario every controller runs (duration override applied)."""
@@ -143,6 +168,7 @@ class CompareTask:
     system: object = field(repr=False)      # master.System
     experiment: object = field(repr=False)  # master.Experiment
     keep_signals: bool = False
+    layout: Layout = field(default=PLANAR, repr=False)   # the DOF set
 
 
 def run_compare_task(task: CompareTask) -> dict:
@@ -153,10 +179,11 @@ def run_compare_task(task: CompareTask) -> dict:
         row["status"] = res.status
         row["error"] = "" if res.error is None else str(res.error).strip().splitlines()[0]
         sig = {"t": np.asarray(res.time)}
-        for name in RECORDED:
-            sig[name] = np.asarray(res["{}.{}".format(*SIGNAL_MAP[name])])
-        if res.status == "ok" and len(res.time) > 1:
-            row.update(mission_indices(sig))
+        smap = task.layout.signal_map(0)
+        for name in recorded(task.layout):
+            sig[name] = np.asarray(res["{}.{}".format(*smap[name])])
+        if res.status == RunStatus.OK and len(res.time) > 1:
+            row.update(task.layout.indices(sig))
         if task.keep_signals:
             row["signals"] = sig
     except Exception as exc:  # noqa: BLE001 -- a failing run is a cell of the table, not the end of the comparison
@@ -174,30 +201,33 @@ def build_tasks(cfg: CompareConfig, fmus: dict) -> list[CompareTask]:
     problems = []
     for spec in cfg.controllers:
         if spec.fmu is not None:
-            problems += controller_problems(spec.fmu, fmus, spec.label)
+            problems += controller_problems(spec.fmu, fmus, spec.label, cfg.layout)
     if problems:
         raise ConfigurationError(problems + [f"the controller interface is described in {INTERFACE_DOC}"],
                                  "compare: controller interface")
     sc = cfg.base_scenario()
     seeds = cfg.seed_list()
-    record = tuple(SIGNAL_MAP[n] for n in RECORDED)
+    lay = cfg.layout
+    smap = lay.signal_map(0)
+    record = tuple(smap[n] for n in recorded(lay))
+    controller = lay.instance("controller")
     tasks = []
     for spec in cfg.controllers:
         for j, seed in enumerate(seeds):
             mission = sc.mission
             if seed is not None:
-                mission = replace(mission, sensors=replace(mission.sensors, noise_enabled=True, seed=seed))
+                mission = _with_seed(mission, seed)
             if spec.case is not None:
                 mission = mission.with_case(spec.case)
             system = scenario_system(replace(sc, mission=mission), fmus)
             bounds = dict(sc.bounds)
             if spec.fmu is not None:
-                system = system.replace_component("controller", str(Path(spec.fmu).resolve()), {})
-                bounds = {k: b for k, b in bounds.items() if k[0] != "controller"}
+                system = system.replace_component(controller, str(Path(spec.fmu).resolve()), {})
+                bounds = {k: b for k, b in bounds.items() if k[0] != controller}
             rec = record + tuple(k for k in bounds if k not in record)
             exp = Experiment(stop_time=mission.duration, step_size=mission.step, algorithm=sc.algorithm,
                              record=rec, bounds=bounds, logging_on=True)
-            tasks.append(CompareTask(len(tasks), spec.label, seed, system, exp, keep_signals=j == 0))
+            tasks.append(CompareTask(len(tasks), spec.label, seed, system, exp, keep_signals=j == 0, layout=lay))
     return tasks
 
 
@@ -216,11 +246,11 @@ class CompareResult:
         return [r for r in self.rows if r["status"] != "ok"]
 
 
-def summarise(rows: list, labels: list) -> dict:
+def summarise(rows: list, labels: list, names: tuple = INDEX_NAMES) -> dict:
     """{index: {label: (mean, 95 % half-width or None, note)}} over the finished runs of each controller;
     ``note`` counts the runs that did not finish (mean NaN when none did)."""
     table = {}
-    for name in INDEX_NAMES:
+    for name in names:
         table[name] = {}
         for label in labels:
             mine = [r for r in rows if r["label"] == label]
@@ -247,7 +277,7 @@ def table_csv(table: dict, labels: list, seeds: int) -> str:
     for label in labels:
         head += [label] if seeds == 1 else [f"{label} mean", f"{label} ci95"]
     w.writerow(head)
-    for name in INDEX_NAMES:
+    for name in table:
         line = [name]
         for label in labels:
             mean, half, note = table[name][label]
@@ -281,7 +311,7 @@ def markdown(result: CompareResult, scenario_name: str, paper: dict | None) -> s
                                          else f"FMU `{s.fmu}`") + " |")
     lines += ["", "| index | " + " | ".join(labels) + (" | paper (same case) |" if paper else " |"),
               "|---|" + "---|" * (len(labels) + (1 if paper else 0))]
-    for name, unit in zip(INDEX_NAMES, INDEX_UNITS):
+    for name, unit in ((n, INDEX_UNITS[n]) for n in result.table):
         cells = [_cell_md(*result.table[name][label]) for label in labels]
         extra = ""
         if paper:
@@ -300,16 +330,29 @@ def markdown(result: CompareResult, scenario_name: str, paper: dict | None) -> s
     return "\n".join(lines)
 
 
-def figures(rows: list, labels: list, out: Path) -> list[Path]:
-    plt = _plt()
+#: The panels of the two figures, per DOF set: (file, ((y label, signals -> curve), ...)). The 6-DOF
+#: desired states are the controlled coordinates' (rate_d0 = u_d, pos_d2 = z_d, pos_d4 = theta_d, pos_d5 = psi_d).
+FIGURES = {
+    3: (("compare_errors.png", (("u~ [m/s]", lambda s: s["u"] - s["u_d"]),
+                                ("v~ [m/s]", lambda s: s["v"] - s["v_d"]),
+                                ("r~ [deg/s]", lambda s: np.degrees(s["r"] - s["r_d"])),
+                                ("psi~ [deg]", lambda s: np.degrees(wrap_angle(s["psi"] - s["psi_d"]))))),
+        ("compare_tau.png", (("tau_X [N]", lambda s: s["tau_X"]), ("tau_Y [N]", lambda s: s["tau_Y"]),
+                             ("tau_N [N m]", lambda s: s["tau_N"])))),
+    6: (("compare_errors.png", (("u~ [m/s]", lambda s: s["u"] - s["rate_d0"]),
+                                ("z~ [m]", lambda s: s["z"] - s["pos_d2"]),
+                                ("theta~ [deg]", lambda s: np.degrees(s["theta"] - s["pos_d4"])),
+                                ("psi~ [deg]", lambda s: np.degrees(wrap_angle(s["psi"] - s["pos_d5"]))))),
+        ("compare_tau.png", (("tau_X [N]", lambda s: s["tau_X"]), ("tau_Z [N]", lambda s: s["tau_Z"]),
+                             ("tau_M [N m]", lambda s: s["tau_M"]), ("tau_N [N m]", lambda s: s["tau_N"])))),
+}
+
+
+def figures(rows: list, labels: list, out: Path, dof: int = 3) -> list[Path]:
+    plt = pyplot()
     runs = {r["label"]: r["signals"] for r in rows if "signals" in r and len(r["signals"]["t"]) > 1}
     files = []
-    specs = (("compare_errors.png", (("u~ [m/s]", lambda s: s["u"] - s["u_d"]),
-                                     ("v~ [m/s]", lambda s: s["v"] - s["v_d"]),
-                                     ("r~ [deg/s]", lambda s: np.degrees(s["r"] - s["r_d"])),
-                                     ("psi~ [deg]", lambda s: np.degrees(wrap_angle(s["psi"] - s["psi_d"]))))),
-             ("compare_tau.png", (("tau_X [N]", lambda s: s["tau_X"]), ("tau_Y [N]", lambda s: s["tau_Y"]),
-                                  ("tau_N [N m]", lambda s: s["tau_N"]))))
+    specs = FIGURES[dof]
     for fname, panels in specs:
         fig, axes = plt.subplots(len(panels), 1, figsize=(8, 2.2 * len(panels)), sharex=True)
         for ax, (ylabel, f) in zip(axes, panels):
@@ -348,12 +391,12 @@ def compare(cfg: CompareConfig, out_dir=None, fmu_dir=None, progress=None) -> Co
         run_pool(tasks, on_row, workers, run=run_compare_task, died=_task_died)
     ordered = [rows[t.index] for t in tasks]
     labels = [s.label for s in cfg.controllers]
-    result = CompareResult(cfg, ordered, summarise(ordered, labels))
+    result = CompareResult(cfg, ordered, summarise(ordered, labels, cfg.layout.index_names))
     if out_dir is not None:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         (out / "compare.csv").write_text(table_csv(result.table, labels, cfg.seeds))
-        result.files = [out / "compare.csv"] + figures(ordered, labels, out)
+        result.files = [out / "compare.csv"] + figures(ordered, labels, out, cfg.layout.dof)
         sc = cfg.base_scenario()
         (out / "compare.md").write_text(markdown(result, sc.name, _paper_reference(cfg)))
         result.files.append(out / "compare.md")
@@ -403,7 +446,7 @@ def compare_command(args) -> int:
         return 2
     labels = [s.label for s in cfg.controllers]
     lines = {}
-    for name in INDEX_NAMES:
+    for name in res.table:
         lines[name] = []
         for label in labels:
             mean, half, note = res.table[name][label]

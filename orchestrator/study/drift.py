@@ -78,7 +78,8 @@ from auvcosim.models.integration import IntegratorConfig, integrate_step
 from auvcosim.models.params import NPSAUVParameters
 from auvcosim.models.params import parameter_set as ps
 from auvcosim.models.plant import vehicle_rhs
-from auvcosim.orchestrator.auv.closed_loop import MissionConfig, run_closed_loop
+from auvcosim.orchestrator.auv.closed_loop import run_closed_loop
+from auvcosim.orchestrator.auv.mission import MissionConfig
 
 #: Order of the linearised true state z and of the noise eta (same channels).
 LINEAR_STATE_NAMES = ("psi", "u", "v", "r")

@@ -32,7 +32,8 @@ from auvcosim.models import control6 as c6
 from auvcosim.models import sensors6 as s6
 from auvcosim.models.integration import integrate_step
 from auvcosim.models.npsauv6 import plant6_functions
-from auvcosim.orchestrator.auv.closed_loop6 import Mission6Config, run_closed_loop6
+from auvcosim.orchestrator.auv.closed_loop import run_closed_loop
+from auvcosim.orchestrator.auv.mission import Mission6Config
 
 #: The true-state components of the linearised loop and the measured channels whose noise drives it:
 #: z, phi, theta, psi, u, v, w, p, q, r (x, y do not enter the loop on a cruise with constant desired state).
@@ -90,7 +91,7 @@ def cruise_equilibrium(cfg: Mission6Config, u0: float = 1.0, z0: float = 10.0, s
     equilibrium of the linearisation (small residual pitch/heave from the restoring and Munk terms)."""
     m = replace(cruise_mission6(cfg, u0, z0, duration=settle), sensors=s6.Sensor6Config())
     m = replace(m, controller=replace(m.controller, adaptive=False))
-    res = run_closed_loop6(m)
+    res = run_closed_loop(m)
     return np.array([res[n][-1] for n in s6.TRUTH6_NAMES[:12]])
 
 
@@ -161,11 +162,11 @@ def measure_drift_rate6(mission: Mission6Config, seeds=range(6), settle: float =
     base = 0.0
     if subtract_noise_free:
         planar = replace(mission.sensors.planar, noise_enabled=False)
-        base = slope(run_closed_loop6(replace(mission, sensors=replace(mission.sensors, planar=planar))))
+        base = slope(run_closed_loop(replace(mission, sensors=replace(mission.sensors, planar=planar))))
     rates = []
     for seed in seeds:
         planar = replace(mission.sensors.planar, seed=int(seed))
-        rates.append(slope(run_closed_loop6(replace(mission, sensors=replace(mission.sensors, planar=planar)))) - base)
+        rates.append(slope(run_closed_loop(replace(mission, sensors=replace(mission.sensors, planar=planar)))) - base)
     rates = np.array(rates)
     se = rates.std(axis=0, ddof=1) / math.sqrt(len(rates)) if len(rates) > 1 else np.full(rates.shape[1], np.inf)
     return DriftMeasurement6(rates.mean(axis=0), se, rates)

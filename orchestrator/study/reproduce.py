@@ -24,8 +24,9 @@ from auvcosim.models.indices import INDEX_NAMES, INDEX_UNITS
 from auvcosim.models.kinematics import wrap_angle
 from auvcosim.models.params import PAPER, PARAMETER_SET_NAMES, THETA_NAMES, parameter_set
 from auvcosim.orchestrator.auv.auv_system import auv_system, ensure_fmus, run_cosim
-from auvcosim.orchestrator.auv.closed_loop import ControllerCase, MissionConfig, mission_indices
-from auvcosim.orchestrator.auv.plots import _plt  # the project's one matplotlib set-up (Agg)
+from auvcosim.orchestrator.auv.layout import mission_indices
+from auvcosim.orchestrator.auv.mission import ControllerCase, MissionConfig
+from auvcosim.orchestrator.auv.plots import pyplot
 from auvcosim.orchestrator.cosim.errors import ConfigurationError, DivergenceError
 from auvcosim.orchestrator.cosim.master import Component, Connection, CoSimulation, Experiment, System
 from auvcosim.orchestrator.cosim.pool import run_pool
@@ -448,7 +449,7 @@ _DEG = 180.0 / math.pi
 
 
 def fig2(obs: dict, path: Path) -> None:
-    plt = _plt()
+    plt = pyplot()
     sig = obs["nonlinear"]["signals"]
     t = sig["time"]
     fig, ax = plt.subplots(2, 2, figsize=(11, 6.5), sharex=True)
@@ -481,7 +482,7 @@ def fig2(obs: dict, path: Path) -> None:
 
 def fig_theta(results: dict, labels: dict, path: Path, title: str, mark=(3, 6)) -> None:
     """theta^_i / theta_i for the given runs {legend: label}."""
-    plt = _plt()
+    plt = pyplot()
     fig, axs = plt.subplots(2, 4, figsize=(13, 5.5), sharex=True)
 
     for name, label in labels.items():
@@ -505,7 +506,7 @@ def fig_theta(results: dict, labels: dict, path: Path, title: str, mark=(3, 6)) 
 
 
 def fig6(results: dict, path: Path) -> None:
-    plt = _plt()
+    plt = pyplot()
     a, d = results["paper/t1/asb_adaptive"].signals, results["paper/t1/dcal_adaptive"].signals
     t = a["t"]
     fig, ax = plt.subplots(2, 3, figsize=(13, 6), sharex=True)
@@ -535,7 +536,7 @@ def fig6(results: dict, path: Path) -> None:
 
 
 def fig8(results: dict, path: Path) -> None:
-    plt = _plt()
+    plt = pyplot()
     s = results["paper/t2/dcal_adaptive"].signals
     t = s["t"]
     fig, ax = plt.subplots(2, 2, figsize=(11, 6), sharex=True)
@@ -555,7 +556,7 @@ def fig8(results: dict, path: Path) -> None:
 
 
 def fig_path(results: dict, path: Path) -> None:
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(9, 4))
     wp = np.array(WAYPOINTS)
     ax.plot(wp[:, 1], wp[:, 0], "o--", color="grey", label="way-points")
@@ -574,7 +575,7 @@ def fig_path(results: dict, path: Path) -> None:
 
 
 def fig_modifications(results: dict, path: Path) -> None:
-    plt = _plt()
+    plt = pyplot()
 
     fig, ax = plt.subplots(1, 2, figsize=(11, 4), sharex=True)
     for mod in ("none", "sigma", "e1"):

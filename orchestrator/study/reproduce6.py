@@ -1,6 +1,6 @@
 """The 6-DOF study: ``auv-cosim reproduce --dof 6 --out DIR``, through the five 6-DOF FMUs (Gauss-Seidel).
 
-What runs (all on the diving-and-steering mission of :mod:`auvcosim.orchestrator.auv.closed_loop6`):
+What runs (all on the diving-and-steering mission of :mod:`auvcosim.orchestrator.auv.mission`):
 
 * Table 1 / Table 2: the paper's four controller cases without and with noise (the paper's bounds
   (50)-(53) on psi, u, v, r; the chosen bounds of :mod:`auvcosim.models.sensors6` on z, phi, theta,
@@ -26,12 +26,10 @@ import numpy as np
 from auvcosim.models import sensors as sn
 from auvcosim.models import sensors6 as s6
 from auvcosim.models.indices6 import INDEX6_NAMES, INDEX6_UNITS
-from auvcosim.orchestrator.auv.auv_system import ensure_fmus
-from auvcosim.orchestrator.auv.auv_system6 import run_cosim6
-from auvcosim.orchestrator.auv.closed_loop import ControllerCase
-from auvcosim.orchestrator.auv.closed_loop6 import (DIVE_WAYPOINTS, MISSION6_K_D, MISSION6_LAMBDA, Mission6Config,
-                                                    Mission6Result)
-from auvcosim.orchestrator.auv.plots import _plt
+from auvcosim.orchestrator.auv.auv_system import ensure_fmus, run_cosim
+from auvcosim.orchestrator.auv.mission import (DIVE_WAYPOINTS, MISSION6_K_D, MISSION6_LAMBDA, ControllerCase,
+                                               Mission6Config, MissionResult)
+from auvcosim.orchestrator.auv.plots import pyplot
 
 from .drift6 import cruise_mission6, measure_drift_rate6, predicted_drift_rate6
 
@@ -79,7 +77,7 @@ def drift_bounds(m: Mission6Config) -> dict:
             for k, t in enumerate(m.true_theta())}
 
 
-def drifting(res: Mission6Result) -> list[str]:
+def drifting(res: MissionResult) -> list[str]:
     """Parameters whose estimate exceeded DRIFT_FACTOR |theta| (names of the structure)."""
     cfg = res.config
     th = cfg.true_theta()
@@ -87,13 +85,13 @@ def drifting(res: Mission6Result) -> list[str]:
             if np.any(np.abs(res[f"theta_hat{k + 1}"]) > DRIFT_FACTOR * abs(th[k]))]
 
 
-def final_ratios(res: Mission6Result) -> dict:
+def final_ratios(res: MissionResult) -> dict:
     """theta^(T) / theta of the :data:`WATCHED` parameters."""
     S, th = res.config.structure, res.config.true_theta()
     return {w: float(res[f"theta_hat{S.names.index(w) + 1}"][-1] / th[S.names.index(w)]) for w in WATCHED}
 
 
-def _row_cells(res: Mission6Result) -> dict:
+def _row_cells(res: MissionResult) -> dict:
     if res.indices:
         return {k: f"{res.indices[k]:.6g}" for k in INDEX6_NAMES}
     cell = "drift" if drifting(res) else "failed"
@@ -120,7 +118,7 @@ def _md_table(tab: dict) -> str:
 
 
 def _figures(t1: dict, t2: dict, out: Path) -> list[str]:
-    plt = _plt()
+    plt = pyplot()
     files = []
     deg = 180.0 / math.pi
     asb, dcal = t1[ControllerCase.ASB_ADAPTIVE], t1[ControllerCase.DCAL_ADAPTIVE]
@@ -181,7 +179,7 @@ def _figures(t1: dict, t2: dict, out: Path) -> list[str]:
 
 
 def _estimates_figure(runs: dict, out: Path) -> str:
-    plt = _plt()
+    plt = pyplot()
     fig, axs = plt.subplots(len(runs), 1, figsize=(8, 3 * len(runs)), sharex=True, squeeze=False)
     for ax, (label, res) in zip(axs[:, 0], runs.items()):
         th = res.config.true_theta()
@@ -210,10 +208,10 @@ def reproduce6(out_dir, cfg: Reproduce6Config = Reproduce6Config(), fmu_dir=None
     runs = 0
     failures = []
 
-    def cosim(m: Mission6Config) -> Mission6Result:
+    def cosim(m: Mission6Config) -> MissionResult:
         nonlocal runs
         runs += 1
-        res, raw = run_cosim6(m, fmus, bounds=drift_bounds(m))
+        res, raw = run_cosim(m, fmus, bounds=drift_bounds(m))
         if raw.status != "ok" and not drifting(res):
             failures.append(f"{raw.status}: {raw.error}")
         return res

@@ -7,7 +7,8 @@ import pytest
 from auvcosim.models import controllers as ctl
 from auvcosim.models import sensors as sn
 from auvcosim.orchestrator.cli import main
-from auvcosim.orchestrator.auv.closed_loop import ControllerCase, MissionConfig, run_closed_loop, run_four_cases
+from auvcosim.orchestrator.auv.closed_loop import run_closed_loop, run_four_cases
+from auvcosim.orchestrator.auv.mission import ControllerCase, MissionConfig
 
 SHORT = MissionConfig(duration=100.0)
 

@@ -1,4 +1,4 @@
-"""The in-process 6-DOF loop (orchestrator/auv/closed_loop6.py) and ``mission --dof 6``."""
+"""The in-process 6-DOF loop (orchestrator/auv/closed_loop.py on a Mission6Config) and ``mission --dof 6``."""
 import json
 import math
 
@@ -7,8 +7,8 @@ import pytest
 
 from auvcosim.models import sensors as sn
 from auvcosim.models.errors import ParameterError
-from auvcosim.orchestrator.auv.closed_loop import ControllerCase, MissionConfig, run_closed_loop
-from auvcosim.orchestrator.auv.closed_loop6 import DIVE_WAYPOINTS, Mission6Config, run_closed_loop6
+from auvcosim.orchestrator.auv.closed_loop import run_closed_loop
+from auvcosim.orchestrator.auv.mission import DIVE_WAYPOINTS, ControllerCase, Mission6Config, MissionConfig
 from auvcosim.orchestrator.cli import main
 
 PLANAR = ("J_uv", "J_r", "J_psi", "J_tau")
@@ -22,7 +22,7 @@ def test_planar_mission_through_the_6dof_path_gives_the_3dof_indices(noise):
                          sensors=sn.PAPER_NOISE.with_values(seed=3) if noise else sn.NO_NOISE)
     for case in ControllerCase:
         c3 = base.with_case(case)
-        r3, r6 = run_closed_loop(c3), run_closed_loop6(Mission6Config.from_3dof(c3))
+        r3, r6 = run_closed_loop(c3), run_closed_loop(Mission6Config.from_3dof(c3))
         for k in PLANAR:
             assert r6.indices[k] == pytest.approx(r3.indices[k], rel=1e-9, abs=0.0), (case, k)
         assert r6.indices["J_z"] == r6.indices["J_phi"] == r6.indices["J_theta"] == 0.0
@@ -32,7 +32,7 @@ def test_planar_mission_through_the_6dof_path_gives_the_3dof_indices(noise):
 
 
 def test_diving_mission_tracks_depth_attitude_and_heading():
-    res = run_closed_loop6(Mission6Config().with_case(ControllerCase.ASB_PERFECT))
+    res = run_closed_loop(Mission6Config().with_case(ControllerCase.ASB_PERFECT))
     J = res.indices
     assert res["finished"][-1] == 1.0                                           # every way-point reached
     assert res["z"].max() > 19.0 and abs(res["z"][-1] - DIVE_WAYPOINTS[-1][2]) < 0.1
@@ -45,7 +45,7 @@ def test_true_vehicle_robustness_and_reproducibility():
     """The Healey & Lienard plant under the controllers' Appendix-A model: ASB still tracks; two runs are
     bit-identical."""
     cfg = Mission6Config(plant="healey_lienard", duration=150.0).with_case(ControllerCase.ASB_PERFECT)
-    a, b = run_closed_loop6(cfg), run_closed_loop6(cfg)
+    a, b = run_closed_loop(cfg), run_closed_loop(cfg)
     for n in a.signals:
         assert np.array_equal(a[n], b[n]), n
     assert a.indices["J_z"] < 0.05 and a.indices["J_theta"] < 5.0 and a.indices["J_psi"] < 1.0

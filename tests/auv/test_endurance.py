@@ -27,7 +27,7 @@ import numpy as np
 import pytest
 
 from auvcosim.orchestrator.auv.auv_system import auv_system
-from auvcosim.orchestrator.auv.closed_loop import MissionConfig
+from auvcosim.orchestrator.auv.mission import MissionConfig
 from auvcosim.orchestrator.cosim.master import Component, Connection, CoSimulation, Experiment, System
 
 CYCLES = 1000

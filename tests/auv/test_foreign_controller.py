@@ -4,7 +4,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from auvcosim.orchestrator.auv.closed_loop import ControllerCase, MissionConfig, run_closed_loop
+from auvcosim.orchestrator.auv.closed_loop import run_closed_loop
+from auvcosim.orchestrator.auv.mission import ControllerCase, MissionConfig
 from auvcosim.orchestrator.auv.runner import run_scenario, scenario_experiment, scenario_system
 from auvcosim.orchestrator.auv.scenario import parse_scenario
 

@@ -7,7 +7,8 @@ from scipy.optimize import fsolve
 from auvcosim.models.kinematics import wrap_angle
 from auvcosim.models.params import PAPER
 from auvcosim.models.plant import nu_dot
-from auvcosim.orchestrator.auv.closed_loop import ControllerCase, MissionConfig, run_closed_loop
+from auvcosim.orchestrator.auv.closed_loop import run_closed_loop
+from auvcosim.orchestrator.auv.mission import ControllerCase, MissionConfig
 from auvcosim.orchestrator.study.reproduce import paper_scenario
 
 
@@ -47,11 +48,12 @@ def test_pd_follows_the_way_points_where_no_sway_is_commanded():
 def test_pd_in_six_dof_on_the_diving_mission_is_bounded_and_worse_than_the_perfect_model_law():
     """g(eta) compensated, no model: it dives (depth within 1 m of the 20 m way-point depth) but tracks
     every DOF worse than ASB with the perfect model."""
-    from auvcosim.orchestrator.auv.closed_loop6 import Mission6Config, run_closed_loop6
+    from auvcosim.orchestrator.auv.closed_loop import run_closed_loop
+    from auvcosim.orchestrator.auv.mission import Mission6Config
 
-    pd = run_closed_loop6(Mission6Config().with_case(ControllerCase.PD))
+    pd = run_closed_loop(Mission6Config().with_case(ControllerCase.PD))
     assert all(np.all(np.isfinite(pd[n])) for n in ("z", "phi", "theta", "u", "w", "q", "tau_M"))
     assert np.abs(pd["theta"]).max() < math.radians(45.0) and 19.0 < pd["z"].max() < 21.0
-    pf = run_closed_loop6(Mission6Config().with_case(ControllerCase.ASB_PERFECT)).indices
+    pf = run_closed_loop(Mission6Config().with_case(ControllerCase.ASB_PERFECT)).indices
     for row in ("J_uv", "J_r", "J_psi", "J_z", "J_phi", "J_theta"):
         assert pd.indices[row] > 100.0 * pf[row], (row, pd.indices[row], pf[row])

@@ -100,7 +100,7 @@ def test_unusual_characters_in_the_fmu_name_and_in_tmpdir(fmu_dir, tmp_path):
 _WORKDIR_RUN = """
 import sys
 from auvcosim.orchestrator.auv.auv_system import auv_system
-from auvcosim.orchestrator.auv.closed_loop import MissionConfig
+from auvcosim.orchestrator.auv.mission import MissionConfig
 from auvcosim.orchestrator.cosim.master import CoSimulation, Experiment
 from auvcosim.orchestrator.cosim.errors import ConfigurationError
 fmus = {n: f"%(fmu_dir)s/{n}.fmu" for n in ("plant", "sensors", "observer", "guidance", "controller")}
@@ -300,7 +300,7 @@ def test_a_stop_request_ends_the_step_loop_at_a_boundary(built_fmus):
     """In-process: the flag set by the handler stops the loop; every instance is freed; rows kept."""
     from auvcosim.orchestrator.cosim import interrupt
     from auvcosim.orchestrator.auv.auv_system import auv_system
-    from auvcosim.orchestrator.auv.closed_loop import MissionConfig
+    from auvcosim.orchestrator.auv.mission import MissionConfig
     from auvcosim.orchestrator.cosim.master import CoSimulation, Experiment
 
     system = auv_system(MissionConfig(duration=50.0), built_fmus)
@@ -473,7 +473,7 @@ def test_durations_and_steps_beyond_the_limits_are_refused(tmp_path, capsys, cas
 
 def test_the_recorder_refuses_more_rows_than_memory_holds(built_fmus):
     from auvcosim.orchestrator.auv.auv_system import auv_system
-    from auvcosim.orchestrator.auv.closed_loop import MissionConfig
+    from auvcosim.orchestrator.auv.mission import MissionConfig
     from auvcosim.orchestrator.cosim.errors import ConfigurationError
     from auvcosim.orchestrator.cosim.master import CoSimulation, Experiment
 

@@ -8,8 +8,10 @@ import numpy as np
 import pytest
 
 from auvcosim.models import sensors as sn
-from auvcosim.orchestrator.auv.auv_system import SIGNAL_MAP, auv_system, run_cosim
-from auvcosim.orchestrator.auv.closed_loop import SIGNALS, ControllerCase, MissionConfig, run_closed_loop
+from auvcosim.orchestrator.auv.auv_system import auv_system, run_cosim
+from auvcosim.orchestrator.auv.layout import SIGNALS, SIGNAL_MAP
+from auvcosim.orchestrator.auv.closed_loop import run_closed_loop
+from auvcosim.orchestrator.auv.mission import ControllerCase, MissionConfig
 from auvcosim.orchestrator.cosim.errors import ConfigurationError
 from auvcosim.orchestrator.cosim.master import (Algorithm, Component, Connection, CoSimulation, Experiment, System,
                                           causal_order)

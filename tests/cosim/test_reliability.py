@@ -19,7 +19,8 @@ import pytest
 
 from auvcosim.orchestrator.auv.auv_system import auv_system
 from auvcosim.orchestrator.cli import main
-from auvcosim.orchestrator.auv.closed_loop import MissionConfig, run_closed_loop
+from auvcosim.orchestrator.auv.closed_loop import run_closed_loop
+from auvcosim.orchestrator.auv.mission import MissionConfig
 from auvcosim.orchestrator.cosim.errors import ArchiveError, ConfigurationError, StepTimeoutError
 from auvcosim.orchestrator.cosim.integrity import check_fmu_integrity, require_integrity
 from auvcosim.orchestrator.cosim.master import Component, Connection, CoSimulation, Experiment, System

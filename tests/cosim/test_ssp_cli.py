@@ -7,9 +7,10 @@ import numpy as np
 import pytest
 
 from auvcosim.models import sensors as sn
-from auvcosim.orchestrator.auv.auv_system import SIGNAL_MAP, auv_system
+from auvcosim.orchestrator.auv.auv_system import auv_system
+from auvcosim.orchestrator.auv.layout import SIGNALS, SIGNAL_MAP
 from auvcosim.orchestrator.cli import main
-from auvcosim.orchestrator.auv.closed_loop import SIGNALS, ControllerCase, MissionConfig
+from auvcosim.orchestrator.auv.mission import ControllerCase, MissionConfig
 from auvcosim.orchestrator.cosim.errors import ConfigurationError
 from auvcosim.orchestrator.cosim.master import Algorithm, CoSimulation, Experiment
 from auvcosim.orchestrator.auv.scenario import load_scenario, parse_scenario

@@ -11,7 +11,7 @@ from auvcosim.models.integration import IntegratorConfig, integrate_step, rk4_st
 from auvcosim.models.params import parameter_set
 from auvcosim.models.plant import _vehicle_rk4, vehicle_rhs
 from auvcosim.orchestrator.auv.auv_system import run_cosim
-from auvcosim.orchestrator.auv.closed_loop import ControllerCase, MissionConfig
+from auvcosim.orchestrator.auv.mission import ControllerCase, MissionConfig
 
 
 def _bits(a):

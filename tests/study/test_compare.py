@@ -153,7 +153,7 @@ def test_builtin_cases_through_compare_equal_run_cosim(built_fmus):
     from dataclasses import replace
 
     from auvcosim.orchestrator.auv.auv_system import run_cosim
-    from auvcosim.orchestrator.auv.closed_loop import ControllerCase
+    from auvcosim.orchestrator.auv.mission import ControllerCase
     from auvcosim.orchestrator.study.reproduce import paper_scenario
 
     cfg = CompareConfig(("asb_adaptive", "pd"), duration=30.0)

@@ -77,7 +77,7 @@ def test_dcal_measured_rate_zero_on_cruise_and_small_on_turning_mission():
     noise-driven part of the slope (noisy minus noise-free) is below 15 % of ASB's on the same
     mission. It is not exactly zero there: the noise changes the trajectory and, at second order,
     the mean error E[s] that Y_d multiplies (docs/calibration.md, claim 3)."""
-    from auvcosim.orchestrator.auv.closed_loop import ControllerCase, MissionConfig
+    from auvcosim.orchestrator.auv.mission import ControllerCase, MissionConfig
 
     bounds = dr.NoiseBounds(u=0.0, v=0.0, psi=math.radians(3.0), r=math.radians(0.3))
     asb_pred = dr.predicted_drift_rate(parameter_set("paper"), ASB, bounds, u0=1.0).rate

@@ -9,7 +9,8 @@ from auvcosim.models import controllers as ctl
 from auvcosim.models import sensors as sn
 from auvcosim.models.params import PAPER
 from auvcosim.orchestrator.auv.auv_system import run_cosim
-from auvcosim.orchestrator.auv.closed_loop import ControllerCase, run_closed_loop
+from auvcosim.orchestrator.auv.closed_loop import run_closed_loop
+from auvcosim.orchestrator.auv.mission import ControllerCase
 from auvcosim.orchestrator.study.reproduce import (CASES, DRIFT_FACTOR, GAMMA_DEG, ReproduceConfig, observer_study,
                                              paper_scenario, reproduce)
 
@@ -69,7 +70,7 @@ def test_claim5_noisy_dcal_adaptive_close_to_perfect():
 def test_measured_state_indices_carry_the_noise_floor():
     """On measured states J_uv carries the noise variance 2 b^2/3 (b = 0.1 m/s), the level of the
     paper's Table 2 J_uv; on true states it does not."""
-    from auvcosim.orchestrator.auv.closed_loop import mission_indices
+    from auvcosim.orchestrator.auv.layout import mission_indices
 
     res = run_closed_loop(replace(BASE, sensors=sn.PAPER_NOISE).with_case(ControllerCase.DCAL_PERFECT))
     true, meas = mission_indices(res.signals), mission_indices(res.signals, measured=True)

@@ -9,7 +9,7 @@ import pytest
 
 from auvcosim.models import sensors as sn
 from auvcosim.models import sensors6 as s6
-from auvcosim.orchestrator.auv.closed_loop6 import Mission6Config
+from auvcosim.orchestrator.auv.mission import Mission6Config
 from auvcosim.orchestrator.cli import main
 from auvcosim.orchestrator.study.drift6 import cruise_mission6, measure_drift_rate6, predicted_drift_rate6
 from auvcosim.orchestrator.study.reproduce6 import degree_gamma
