@@ -2,12 +2,13 @@
 
 - ``auv-cosim build-fmus [--fmi 2|3] [--out DIR] [--force] [--source DIR] [--scenario FILE]`` -- build every
   FMU of fmus/ (or your FMU folder) into DIR (missing/stale only), FMI 2.0 (default) or 3.0; with a scenario,
-  the five 3-DOF FMUs with its parameters as their start values
+  the five FMUs of its DOF set with its parameters as their start values
 - ``auv-cosim export-ssp [SCENARIO] OUT.ssp [--fmi 2|3]`` -- the AUV system as an SSP 1.0 archive
 - ``auv-cosim export-fmu [SCENARIO] OUT.fmu [--fmi 2|3] [--algorithm ...]`` -- the closed loop as one FMU
 - ``auv-cosim interop [SCENARIO] [--out DIR] [--duration S]`` -- the scenario in every importer installed
 - ``auv-cosim run [SCENARIO] [--algorithm gauss-seidel|jacobi] [--out DIR]`` -- co-simulate through
-  the FMUs; writes DIR/results.csv, DIR/indices.json and plots
+  the FMUs of the scenario's DOF set (3 or 6, ``[vehicle] dof``); writes DIR/results.csv, DIR/indices.json
+  and plots
 - ``auv-cosim validate PATH`` -- check an FMU or an SSP archive
 - ``auv-cosim mission [--dof 3|6]`` -- the same mission in-process (no FMI), the four controller cases;
   ``--dof 6`` runs the 6-DOF code path (the diving mission, or the planar one of a 3-DOF set)
@@ -27,20 +28,22 @@ import tempfile
 import threading
 from pathlib import Path
 
-from auvcosim.fmus.build import BuildError, build_all, build_fmu, is_stale
+from auvcosim.fmus.build import STANDARDS, BuildError, build_all, build_fmu, is_stale
 from auvcosim.models import sensors as sn
 from auvcosim.models.errors import ModelError, ParameterError
 from auvcosim.models.npsauv6 import SIXDOF_SET, Plant6
 from auvcosim.models.params import PARAMETER_SET_NAMES
 from auvcosim.orchestrator.auv.auv_system import default_fmu_dir, ensure_fmus
 from auvcosim.orchestrator.auv.closed_loop import run_closed_loop
-from auvcosim.orchestrator.auv.mission import ControllerCase, Mission6Config, MissionConfig
+from auvcosim.orchestrator.auv.layout import DOF_CHOICES
+from auvcosim.orchestrator.auv.mission import ControllerCase, Mission6Config, MissionConfig, ObserverKind
 from auvcosim.orchestrator.auv.interop import build_scenario_fmus, export_fmu, format_rows, interop
 from auvcosim.orchestrator.auv.runner import run_scenario, scenario_experiment, scenario_system
 from auvcosim.orchestrator.auv.scenario import Scenario, load_scenario
 from auvcosim.orchestrator.auv.sweep import add_sweep_arguments, sweep_command
 from auvcosim.orchestrator.cosim import extraction
 from auvcosim.orchestrator.cosim.archive import check_archive
+from auvcosim.orchestrator.cosim.container import FMI_VERSIONS
 from auvcosim.orchestrator.cosim.errors import ArchiveError, ConfigurationError, CosimError
 from auvcosim.orchestrator.cosim.integrity import check_fmu_integrity
 from auvcosim.orchestrator.cosim.interrupt import stop_on_signals
@@ -362,17 +365,17 @@ def _cmd_reproduce6(args) -> int:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="auv-cosim",
-        description="FMI 2.0 co-simulation testbed reproducing Fossen & Fjellstad's comparison of the ASB and "
-                    "DCAL adaptive controllers on the NPS AUV II.")
+        description="Co-simulation of an AUV's guidance, sensors, observer, controller and plant as FMUs (FMI 2.0 "
+                    "and 3.0), in 3 or 6 degrees of freedom, reproducing Fossen & Fjellstad's comparison of the "
+                    "ASB and DCAL adaptive controllers on the NPS AUV II.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     m = sub.add_parser("mission", help="run the default way-point mission in-process (no FMI) and print the J indices",
                        description="Run the default way-point mission in-process (guidance -> controller -> plant "
                                    "at 2 Hz, no FMI) for the paper's controller cases and print J_uv, J_r, J_psi, "
                                    "J_tau (800 samples for the default 400 s).")
-    m.add_argument("--case", default="all", choices=["all", "asb_adaptive", "asb_perfect", "dcal_adaptive",
-                                                     "dcal_perfect", "pd"],
+    m.add_argument("--case", default="all", choices=["all"] + [c.key for c in ControllerCase],
                    help="controller case (default: all: the paper's four and the PD baseline)")
-    m.add_argument("--dof", type=int, default=3, choices=[3, 6],
+    m.add_argument("--dof", type=int, default=3, choices=DOF_CHOICES,
                    help="3: the planar loop (default); 6: the 6-DOF code path -- the diving mission of the 6-DOF "
                         "NPS AUV II, or with a 3-DOF --parameter-set its planar mission")
     m.add_argument("--parameter-set", default=None, choices=list(PARAMETER_SET_NAMES) + [SIXDOF_SET],
@@ -382,7 +385,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "Healey & Lienard equations (the true vehicle)")
     m.add_argument("--noise", action="store_true", help="add the measurement noise (51)-(54)")
     m.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
-    m.add_argument("--observer", default="none", choices=["none", "nonlinear", "kalman", "acc-filter"],
+    m.add_argument("--observer", default="none", choices=["none"] + [k.value for k in ObserverKind],
                    help="estimate u, v with an observer from positions and accelerations (default: measured u, v)")
     m.add_argument("--position-noise", type=float, default=0.0, metavar="M",
                    help="with --noise: bound of the position noise in m (the observer study uses 1.0)")
@@ -391,18 +394,19 @@ def build_parser() -> argparse.ArgumentParser:
     m.set_defaults(func=_cmd_mission)
 
     b = sub.add_parser("build-fmus", help="build every FMU of fmus/, FMI 2.0 or 3.0 (only missing or stale ones)",
-                       description="Build plant, sensors, observer, guidance and controller FMUs with pythonfmu (FMI 2.0) or pythonfmu3 (FMI 3.0) "
-                                   "and normalise them (validated, reproducible). Missing or stale FMUs only, "
-                                   "unless --force.")
+                       description="Build the FMUs of fmus/ (plant, sensors, observer, guidance and controller of "
+                                   "both DOF sets, and the reference FMU) with pythonfmu (FMI 2.0) or pythonfmu3 "
+                                   "(FMI 3.0) and normalise them (validated, reproducible). Missing or stale FMUs "
+                                   "only, unless --force.")
     b.add_argument("--out", metavar="DIR", help="output folder (default: $AUVCOSIM_FMU_DIR or ~/.cache/auv-cosim/fmus)")
     b.add_argument("--force", action="store_true", help="rebuild even if up to date")
-    b.add_argument("--fmi", type=int, choices=(2, 3), default=2,
+    b.add_argument("--fmi", type=int, choices=tuple(STANDARDS), default=2,
                    help="FMI version: 2 (pythonfmu, the default) or 3 (pythonfmu3; default folder: the fmi3/ "
                         "sub-folder of the FMU folder)")
     b.add_argument("--source", metavar="DIR", help="build the FMU folder DIR (a folder with a slave.py), or every "
-                   "FMU folder under DIR, instead of the project's five (see docs/your-controller.md)")
-    b.add_argument("--scenario", metavar="FILE", help="build the FMUs with this scenario's parameters as their start "
-                   "values (in modelDescription.xml and in the FMUs' own defaults), so a host that sets no "
+                   "FMU folder under DIR, instead of the project's (see docs/your-controller.md)")
+    b.add_argument("--scenario", metavar="FILE", help="build the five FMUs of this scenario's DOF set with its "
+                   "parameters as their start values (in modelDescription.xml and in the FMUs' own defaults), so a host that sets no "
                    "parameters runs the scenario; needs --out")
     b.set_defaults(func=_cmd_build)
 
@@ -414,9 +418,9 @@ def build_parser() -> argparse.ArgumentParser:
                                    "scenario's values. Without SCENARIO the default mission.")
     e.add_argument("scenario", nargs="?", metavar="SCENARIO", help="scenario TOML file (default: the default mission)")
     e.add_argument("out", metavar="OUT.fmu", help="FMU to write")
-    e.add_argument("--fmi", type=int, choices=[2, 3], default=2, help="FMI version of the container's own interface "
-                   "(the five FMUs inside stay FMI 2.0; default 2)")
-    e.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], help="how the container steps the FMUs: "
+    e.add_argument("--fmi", type=int, choices=FMI_VERSIONS, default=2, help="FMI version of the container's own interface "
+                   "(the FMUs inside stay FMI 2.0; default 2)")
+    e.add_argument("--algorithm", choices=[a.value for a in Algorithm], help="how the container steps the FMUs: "
                    "gauss-seidel (its sequential mode, causal order) or jacobi (its parallel mode); default: the "
                    "scenario's")
     e.add_argument("--fmu-dir", metavar="DIR", help="where the FMUs are built (default as for build-fmus)")
@@ -436,7 +440,7 @@ def build_parser() -> argparse.ArgumentParser:
     io.add_argument("--fmu-dir", metavar="DIR", help="where the FMUs are built (default as for build-fmus)")
     io.set_defaults(func=_cmd_interop)
 
-    for name, func, helptext in (("run", _cmd_run, "co-simulate a scenario through the five FMUs"),
+    for name, func, helptext in (("run", _cmd_run, "co-simulate a scenario through the FMUs of its DOF set"),
                                  ("export-ssp", _cmd_export, "write the AUV system of a scenario as an SSP 1.0 archive")):
         s = sub.add_parser(name, help=helptext, description=helptext + ". Without SCENARIO the documented default "
                            "mission runs (see README).")
@@ -444,7 +448,7 @@ def build_parser() -> argparse.ArgumentParser:
         if name == "export-ssp":
             s.add_argument("out", metavar="OUT.ssp", help="archive to write")
         else:
-            s.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], help="master algorithm (default: the "
+            s.add_argument("--algorithm", choices=[a.value for a in Algorithm], help="master algorithm (default: the "
                            "scenario's, gauss-seidel)")
             s.add_argument("--out", metavar="DIR", help="write results.csv, indices.json and plots into DIR")
             s.add_argument("--step-timeout", type=float, metavar="S",
@@ -454,17 +458,17 @@ def build_parser() -> argparse.ArgumentParser:
                            help="pace steps to the wall clock (FACTOR x real time, default 1) and report deadline "
                                 "misses and step-time jitter")
         s.add_argument("--fmu-dir", metavar="DIR", help="where the FMUs are built (default as for build-fmus)")
-        s.add_argument("--fmi", type=int, choices=(2, 3), default=2,
+        s.add_argument("--fmi", type=int, choices=tuple(STANDARDS), default=2,
                        help="run the FMI 2.0 (default) or the FMI 3.0 builds of the FMUs")
         s.set_defaults(func=func)
 
     r = sub.add_parser("reproduce", help="reproduce the paper's Tables 1-2 and figures through the FMUs",
                        description="Run the paper's four controller cases with and without noise for both parameter "
                                    "sets, the drift study, the modifications, the observer study and a Monte Carlo over "
-                                   "noise seeds through the five FMUs, and write table1.csv, table2.csv, the figures "
+                                   "noise seeds through the FMUs, and write table1.csv, table2.csv, the figures "
                                    "and report.md into DIR.")
     r.add_argument("--out", default="reproduction", metavar="DIR", help="output folder (default: ./reproduction)")
-    r.add_argument("--dof", type=int, default=3, choices=[3, 6],
+    r.add_argument("--dof", type=int, default=3, choices=DOF_CHOICES,
                    help="3: the paper's planar study (default); 6: the 6-DOF study of the diving NPS AUV II "
                         "(tables, robustness, drift, figures, report)")
     r.add_argument("--seeds", type=int, default=20, help="noise seeds of the Monte Carlo table (default 20)")

@@ -47,10 +47,11 @@ def module_name(path: Path) -> str:
     return ".".join(["auvcosim"] + parts)
 
 
-def imports_of(path: Path) -> list[tuple[int, str]]:
-    """(line, absolute module) of every project import in ``path``, relative ones resolved."""
+def imports_of(path: Path, name: str | None = None) -> list[tuple[int, str]]:
+    """(line, absolute module) of every project import in ``path`` (the module ``name``, default: the one
+    its place in the repository makes it), relative ones resolved."""
     tree = ast.parse(path.read_text(), str(path))
-    here = module_name(path).split(".")
+    here = (name or module_name(path)).split(".")
     package = here if path.name == "__init__.py" else here[:-1]
     found = []
     for node in ast.walk(tree):
@@ -76,14 +77,17 @@ def sources() -> list[Path]:
     return [p for p in out if "__pycache__" not in p.parts]
 
 
-def violations(paths) -> list[str]:
+def violations(paths, names: dict | None = None) -> list[str]:
+    """Every import arrow of ``paths`` that runs up; ``names`` ({path: module}) places a file that is not
+    in the repository (a probe) on a floor."""
     bad = []
     for path in paths:
-        own = floor_of(module_name(path))
-        for line, mod in imports_of(path):
+        name = (names or {}).get(path) or module_name(path)
+        own = floor_of(name)
+        for line, mod in imports_of(path, name):
             target = floor_of(mod)
             if target not in ALLOWED[own]:
-                bad.append(f"{path.relative_to(ROOT)}:{line}: {own} imports {mod} ({target})")
+                bad.append(f"{path}:{line}: {own} imports {mod} ({target})")
     return bad
 
 
@@ -91,16 +95,30 @@ def test_every_import_arrow_points_down_or_sideways():
     assert violations(sources()) == []
 
 
-def test_the_scan_sees_the_floors_and_the_imports_inside_functions():
+def test_the_scan_sees_the_floors_and_the_imports_inside_functions(tmp_path):
     names = {floor_of(module_name(p)) for p in sources()}
     assert {"models", "fmus", "cosim", "auv", "study", "cli"} <= names
-    # an import inside a function of the core counts as much as one at the top
-    sample = ROOT / "orchestrator" / "cosim" / "_probe_for_test.py"
-    try:
-        sample.write_text("def f():\n    from auvcosim.models import params\n    from ..auv import runner\n")
-        assert len(violations([sample])) == 2
-    finally:
-        sample.unlink()
+    # an import inside a function of the core counts as much as one at the top (the probe is placed on
+    # the core's floor by name: nothing is written into the source tree)
+    sample = tmp_path / "_probe_for_test.py"
+    sample.write_text("def f():\n    from auvcosim.models import params\n    from ..auv import runner\n")
+    assert len(violations([sample], {sample: "auvcosim.orchestrator.cosim._probe_for_test"})) == 2
+    assert not list((ROOT / "orchestrator" / "cosim").glob("_probe*"))
+
+
+def _private_imports(path: Path) -> list[str]:
+    """``from <project module> import _name`` in ``path``: a private name used across modules."""
+    tree = ast.parse(path.read_text(), str(path))
+    return [f"{path.relative_to(ROOT)}:{node.lineno}: {a.name} from {node.module or '.'}"
+            for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)
+            and (node.level or floor_of(node.module or "")) for a in node.names if a.name.startswith("_")
+            and not a.name.startswith("__")]
+
+
+def test_orchestrator_modules_import_no_private_name_of_another_module():
+    """A name another module needs is public (or moved): no ``from .x import _y`` in orchestrator/."""
+    bad = [p for path in sorted((ROOT / "orchestrator").rglob("*.py")) for p in _private_imports(path)]
+    assert bad == []
 
 
 @pytest.mark.parametrize("floor", ["cosim", "auv", "study"])

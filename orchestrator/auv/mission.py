@@ -92,19 +92,23 @@ class ObserverKind(enum.Enum):
 
 
 class ControllerCase(enum.Enum):
-    """The paper's four cases (section 4.3) and the PD baseline tau = -K_D s (no model, no estimate)."""
+    """The controller cases, made from the laws of :data:`auvcosim.models.controllers.LAW_CODES`: each law
+    with an estimate adaptive and perfect (the paper's four cases of section 4.3: ASB_ADAPTIVE, ASB_PERFECT,
+    DCAL_ADAPTIVE, DCAL_PERFECT), a law without one once (the PD baseline tau = -K_D s: PD). The value is
+    (law, adaptive); a new law in ``models/controllers.py`` is a case here by itself."""
 
-    ASB_ADAPTIVE = ("asb", True)
-    ASB_PERFECT = ("asb", False)
-    DCAL_ADAPTIVE = ("dcal", True)
-    DCAL_PERFECT = ("dcal", False)
-    PD = ("pd", False)
+    _ignore_ = ("_cases", "_law", "_adaptive")
+    _cases = vars()
+    for _law in ctl.LAW_CODES:
+        for _adaptive in ((True, False) if _law.has_estimate else (False,)):
+            _cases[_law.name + (("_ADAPTIVE" if _adaptive else "_PERFECT") if _law.has_estimate else "")] = (
+                _law.value, _adaptive)
 
     @property
     def label(self) -> str:
         law, adaptive = self.value
-        if law == "pd":
-            return "PD"
+        if not ctl.ControlLaw(law).has_estimate:
+            return law.upper()
         return f"{law.upper()} {'adaptive' if adaptive else 'perfect'}"
 
     @property

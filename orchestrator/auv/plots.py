@@ -66,6 +66,11 @@ def plot_mission(sig: dict, waypoints, out_dir, title: str = "") -> list[Path]:
         if th is not None:
             axs[2, 1].plot(t, th / (abs(th[0]) if th[0] else 1.0), label=f"theta{i}")
     axs[2, 1].set_ylabel("theta^ / theta^(0)")
+    return files + [_states(plt, fig, axs, out_dir, title)]
+
+
+def _states(plt, fig, axs, out_dir: Path, title: str) -> Path:
+    """states.png: the panels ``axs`` of ``fig`` with grids, legends, the time axis and ``title``."""
     for a in axs.flat:
         a.grid(True, alpha=0.3)
         if a.get_legend_handles_labels()[0]:
@@ -73,10 +78,9 @@ def plot_mission(sig: dict, waypoints, out_dir, title: str = "") -> list[Path]:
     for a in axs[-1]:
         a.set_xlabel("t [s]")
     fig.suptitle(title)
-    files.append(out_dir / "states.png")
-    fig.savefig(files[-1], dpi=110, bbox_inches="tight")
+    fig.savefig(out_dir / "states.png", dpi=110, bbox_inches="tight")
     plt.close(fig)
-    return files
+    return out_dir / "states.png"
 
 
 def plot_mission6(sig: dict, waypoints, out_dir, title: str = "") -> list[Path]:
@@ -84,9 +88,8 @@ def plot_mission6(sig: dict, waypoints, out_dir, title: str = "") -> list[Path]:
     plt = pyplot()
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    t = sig["t"]
+    t, deg = sig["t"], 180.0 / math.pi
     files = [_path(plt, sig, np.asarray(waypoints, dtype=float), out_dir, title)]
-    deg = 180.0 / math.pi
     fig, axs = plt.subplots(3, 2, figsize=(11, 8), sharex=True)
     panels = ((axs[0, 0], "z", "pos_d2", 1.0, "depth z [m]"), (axs[0, 1], "psi", "pos_d5", deg, "heading [deg]"),
               (axs[1, 0], "theta", "pos_d4", deg, "pitch [deg]"), (axs[1, 1], "phi", "pos_d3", deg, "roll [deg]"))
@@ -100,13 +103,4 @@ def plot_mission6(sig: dict, waypoints, out_dir, title: str = "") -> list[Path]:
     for n in ("tau_K", "tau_M", "tau_N"):
         axs[2, 1].plot(t, sig[n], label=n[4:])
     axs[2, 1].set_ylabel("moment [N m]")
-    for a in axs.flat:
-        a.grid(True, alpha=0.3)
-        a.legend(fontsize=7)
-    for a in axs[-1]:
-        a.set_xlabel("t [s]")
-    fig.suptitle(title)
-    files.append(out_dir / "states.png")
-    fig.savefig(files[-1], dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    return files
+    return files + [_states(plt, fig, axs, out_dir, title)]

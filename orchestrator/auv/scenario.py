@@ -234,7 +234,7 @@ def _vehicle(veh: dict, dof: int, kw: dict, problems: list) -> None:
 
 
 def _controller(con: dict, dof: int, kw: dict, problems: list) -> None:
-    ckw = {k: v for k, v in con.items() if k in _CONTROLLER_KEYS}
+    ckw = {k: tuple(v) if isinstance(v, list) else v for k, v in con.items() if k in _CONTROLLER_KEYS}
     if dof == 6:
         base = MISSION_CLASSES[6]().controller
         ckw = {"Lambda": base.Lambda, "K_D": base.K_D, **ckw}
