@@ -365,9 +365,8 @@ def _cmd_reproduce6(args) -> int:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="auv-cosim",
-        description="Co-simulation of an AUV's guidance, sensors, observer, controller and plant as FMUs (FMI 2.0 "
-                    "and 3.0), in 3 or 6 degrees of freedom, reproducing Fossen & Fjellstad's comparison of the "
-                    "ASB and DCAL adaptive controllers on the NPS AUV II.")
+        description="FMI 2.0 / 3.0 co-simulation testbed reproducing Fossen & Fjellstad's comparison of the ASB "
+                    "and DCAL adaptive controllers on the NPS AUV II (3 and 6 DOF).")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     m = sub.add_parser("mission", help="run the default way-point mission in-process (no FMI) and print the J indices",
                        description="Run the default way-point mission in-process (guidance -> controller -> plant "
@@ -394,10 +393,9 @@ def build_parser() -> argparse.ArgumentParser:
     m.set_defaults(func=_cmd_mission)
 
     b = sub.add_parser("build-fmus", help="build every FMU of fmus/, FMI 2.0 or 3.0 (only missing or stale ones)",
-                       description="Build the FMUs of fmus/ (plant, sensors, observer, guidance and controller of "
-                                   "both DOF sets, and the reference FMU) with pythonfmu (FMI 2.0) or pythonfmu3 "
-                                   "(FMI 3.0) and normalise them (validated, reproducible). Missing or stale FMUs "
-                                   "only, unless --force.")
+                       description="Build the FMUs of fmus/ (3-DOF and 6-DOF) with pythonfmu (FMI 2.0) or pythonfmu3 (FMI 3.0) "
+                                   "and normalise them (validated, reproducible). Missing or stale FMUs only, "
+                                   "unless --force.")
     b.add_argument("--out", metavar="DIR", help="output folder (default: $AUVCOSIM_FMU_DIR or ~/.cache/auv-cosim/fmus)")
     b.add_argument("--force", action="store_true", help="rebuild even if up to date")
     b.add_argument("--fmi", type=int, choices=tuple(STANDARDS), default=2,
@@ -443,7 +441,7 @@ def build_parser() -> argparse.ArgumentParser:
     for name, func, helptext in (("run", _cmd_run, "co-simulate a scenario through the FMUs of its DOF set"),
                                  ("export-ssp", _cmd_export, "write the AUV system of a scenario as an SSP 1.0 archive")):
         s = sub.add_parser(name, help=helptext, description=helptext + ". Without SCENARIO the documented default "
-                           "mission runs (see README).")
+                           "mission runs (docs/cosimulation.md).")
         s.add_argument("scenario", nargs="?", metavar="SCENARIO", help="scenario TOML file (default: the default mission)")
         if name == "export-ssp":
             s.add_argument("out", metavar="OUT.ssp", help="archive to write")

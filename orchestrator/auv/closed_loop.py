@@ -19,8 +19,8 @@ this timing (each discrete block computes its output from inputs sampled at the 
 step). Indices are taken over samples k = 1 .. N (800 samples for 400 s at 2 Hz), i.e. excluding
 the initial condition at t = 0.
 
-One driver (:func:`run_closed_loop`) runs both DOF sets: the observer, the step loop, the recording and
-the result are shared; what differs -- the plant, sensor, guidance and controller kernels of
+One driver (:func:`run_closed_loop`) runs both DOF sets: the observer (:class:`.observers.ObserverSetup`),
+the step loop, the recording and the result are shared; what differs -- the plant, sensor, guidance and controller kernels of
 ``models/`` and the columns they fill (:mod:`.layout`) -- is a small per-DOF class (:class:`_Planar`,
 :class:`_Spatial`).
 """
@@ -42,7 +42,7 @@ from auvcosim.models.npsauv6 import plant6_functions
 from auvcosim.models.plant import nu_dot, vehicle_rhs
 
 from .layout import layout_of
-from .mission import PAPER_CASES, MissionConfig, MissionResult, ObserverKind
+from .mission import PAPER_CASES, MissionConfig, MissionResult
 
 
 class _Planar:
@@ -128,26 +128,6 @@ class _Spatial:
 _KERNELS = {3: _Planar, 6: _Spatial}
 
 
-def _observer(cfg, kernel, v_hat0, x_hat0):
-    """The observer's initial state and its step ``(obs, pos, q, omega, a_m, h) -> obs_next`` for
-    ``cfg.observer``. The observer starts at the true initial velocity and position: with K10 = 0.001 I
-    an initial velocity error decays with a 1000 s time constant (poles -0.001, -0.999 1/s)."""
-    kind, gains, r_a, g = cfg.observer, cfg.observer_gains, kernel.r_a, kernel.g
-    if kind is ObserverKind.ACC_FILTER:
-        return (ob.acc_observer_initial_state(v_hat0, x_hat0),
-                lambda obs, pos, q, omega, a_m, h: ob.acc_observer_step(obs, pos, q, omega, h, gains))
-    if kind is ObserverKind.KALMAN:
-        step, extra, obs0 = ob.kalman_step, cfg.kalman, ob.kalman_initial_state(v_hat0, x_hat0, cfg.kalman)
-    else:
-        step, extra, obs0 = ob.observer_step, gains, ob.observer_initial_state(v_hat0, x_hat0)
-
-    def observe(obs, pos, q, omega, a_m, h):
-        a_c = ob.acceleration_correction(q, omega, (0.0, 0.0, 0.0), r_a, g)
-        return step(obs, pos, q, omega, a_m, a_c, h, extra)
-
-    return obs0, observe
-
-
 def run_closed_loop(cfg=MissionConfig()) -> MissionResult:
     """Run one mission in-process (a :class:`MissionConfig` or a :class:`Mission6Config`) and return all
     recorded signals (:meth:`.layout.Layout.signal_names`) and the indices."""
@@ -158,7 +138,10 @@ def run_closed_loop(cfg=MissionConfig()) -> MissionResult:
     theta = cfg.initial_theta()
     kernel = _KERNELS[cfg.dof](cfg, cfg.theta_bar_default(theta))
     acc, v_hat0, x_hat0 = kernel.start(x)
-    obs, observe = _observer(cfg, kernel, v_hat0, x_hat0)
+    # The observer starts at the true initial velocity and position: with K10 = 0.001 I an initial
+    # velocity error decays with a 1000 s time constant (poles -0.001, -0.999 1/s).
+    observer = ob.ObserverSetup(cfg.observer.method, cfg.observer_gains, cfg.kalman, kernel.r_a, kernel.g)
+    obs = observer.initial_state(v_hat0, x_hat0)
     names = lay.signal_names(theta.size)
     nx, nacc, nm, nd = x.size, acc.size, len(lay.measurements), len(lay.desired) + 2
     i_meas = 1 + nx + nacc
@@ -171,7 +154,7 @@ def run_closed_loop(cfg=MissionConfig()) -> MissionResult:
         t = k * h
         m, pos, q, omega, a_m = kernel.sense(x, acc, t)
         # observer: the estimate at t_k (from samples up to t_k-1), then the step with the sample at t_k
-        obs_next = observe(obs, pos, q, omega, a_m, h)
+        obs_next = observer.step(obs, pos, q, omega, a_m, h)
         theta_next, tau, des = kernel.control(x, m, obs, theta, h)
         row = rec[k]
         row[0] = t
