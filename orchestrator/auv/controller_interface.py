@@ -17,7 +17,7 @@ from pathlib import Path
 
 from auvcosim.orchestrator.cosim.master import check_system, read_interface
 
-from .auv_system import auv_system
+from .auv_system import auv_system, dof_problems
 from .layout import DOF_NAMES, PLANAR, SPATIAL, Layout
 from .mission import MISSION_CLASSES
 
@@ -108,6 +108,7 @@ def controller_problems(fmu, fmus: dict, label: str | None = None, layout: Layou
         problems.append(f"{who}: {str(fmu)!r} does not support co-simulation")
     name = layout.instance("controller")
     system = auv_system(MISSION_CLASSES[layout.dof](), fmus).replace_component(name, str(fmu), {})
+    problems += [f"{who}: {p}" for p in dof_problems(system, layout)]     # the other DOF set's controller
     interfaces = {c.name: read_interface(c.fmu)[1] for c in system.components if c.name != name}
     interfaces[name] = variables
     for p in check_system(system, interfaces):

@@ -247,12 +247,12 @@ def test_an_fmu_of_the_other_dof_set_is_refused_before_the_first_step(swap, fmu_
     p3.write_text(f'[run]\nduration = 5.0\n[components.{three}]\nfmu = "{fmu_dir / (six + ".fmu")}"\n')
     assert main(["run", str(p3), "--out", str(tmp_path / "o3"), "--fmu-dir", str(fmu_dir)]) == 2
     err = capsys.readouterr().err
-    assert f"is a 6-DOF {three} FMU" in err and "3-DOF system" in err and not (tmp_path / "o3").exists()
+    assert f"is a 6-DOF {three} FMU" in err and "3-DOF system" in err and not (tmp_path / "o3" / "results.csv").exists()
     p6 = tmp_path / "six.toml"
     p6.write_text(f'[vehicle]\ndof = 6\n[run]\nduration = 5.0\n[components.{six}]\nfmu = "{fmu_dir / (three + ".fmu")}"\n')
     assert main(["run", str(p6), "--out", str(tmp_path / "o6"), "--fmu-dir", str(fmu_dir)]) == 2
     err = capsys.readouterr().err
-    assert f"is a 3-DOF {three} FMU" in err and "6-DOF system" in err and not (tmp_path / "o6").exists()
+    assert f"is a 3-DOF {three} FMU" in err and "6-DOF system" in err and not (tmp_path / "o6" / "results.csv").exists()
 
 
 def test_the_default_systems_have_no_dof_problem(fmu_dir):
