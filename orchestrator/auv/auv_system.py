@@ -13,6 +13,7 @@ in-process loop (``closed_loop``), which the co-simulation reproduces bit for bi
 """
 from __future__ import annotations
 
+import functools
 import json
 import os
 import zipfile
@@ -207,14 +208,12 @@ def connections(use_observer: bool, layout: Layout = PLANAR) -> tuple:
 
 
 def auv_system(cfg, fmus: dict) -> System:
-    """The five-FMU :class:`System` for ``cfg``; ``fmus`` maps FMU name -> .fmu path. An FMU of the other
-    DOF set among them is refused (:func:`dof_problems`, a ConfigurationError)."""
+    """The five-FMU :class:`System` for ``cfg``; ``fmus`` maps FMU name -> .fmu path (the project's FMUs;
+    a system with FMUs of your own is checked by :func:`check_dof`, as the scenario runner does)."""
     lay = layout_of(cfg)
     params = component_parameters(cfg)
     comps = tuple(Component(name, str(fmus[name]), params[name]) for name in lay.fmus)
-    system = System(comps, lay.connections(cfg.use_observer), lay.fmus)
-    check_dof(system, lay)
-    return system
+    return System(comps, lay.connections(cfg.use_observer), lay.fmus)
 
 
 def _declared(fmu) -> set | None:
@@ -224,25 +223,28 @@ def _declared(fmu) -> set | None:
         return None
 
 
-def _role_variables(layout: Layout, name: str) -> set:
+@functools.lru_cache(maxsize=None)
+def _role_variables(layout: Layout, name: str) -> frozenset:
     """The variables of instance ``name`` that ``layout`` connects (with or without the observer)."""
     out = set()
     for c in layout.connections(False) + layout.connections(True):
         out.update(v for inst, v in (c.start, c.end) if inst == name)
-    return out
+    return frozenset(out)
 
 
-def dof_problems(system: System, layout: Layout) -> list[str]:
+def dof_problems(system: System, layout: Layout, names=None) -> list[str]:
     """Each component of ``system`` (a ``layout`` system) whose FMU belongs to another DOF set: it
     declares every variable that set connects to that role and this one does not (a 6-DOF plant's
     tau_Z, tau_K, tau_M in a 3-DOF system), or none of those this set alone connects while having all
     of the other set's (a 3-DOF plant in a 6-DOF system, which the master's connection check would
-    report as missing variables without saying why)."""
+    report as missing variables without saying why). ``names``: only these instances (default: all)."""
     problems = []
     for other in LAYOUTS.values():
         if other is layout:
             continue
         for role, name in zip(ROLES, layout.fmus):
+            if names is not None and name not in names:
+                continue
             try:
                 comp = system.component(name)
             except KeyError:
@@ -264,9 +266,9 @@ def dof_problems(system: System, layout: Layout) -> list[str]:
     return problems
 
 
-def check_dof(system: System, layout: Layout) -> None:
+def check_dof(system: System, layout: Layout, names=None) -> None:
     """Raise a ConfigurationError naming every FMU of the other DOF set in ``system`` (:func:`dof_problems`)."""
-    problems = dof_problems(system, layout)
+    problems = dof_problems(system, layout, names)
     if problems:
         raise ConfigurationError(problems, f"{layout.dof}-DOF system")
 

@@ -49,7 +49,7 @@ def scenario_system(sc: Scenario, fmus: dict) -> System:
                 params = {k: v for k, v in system.component(name).parameters.items()
                           if k in declared and declared[k].causality == "parameter"}
         system = system.replace_component(name, fmu, params)
-    check_dof(system, layout_of(sc.mission))
+    check_dof(system, layout_of(sc.mission), set(sc.components))
     _check_waypoint_capacity(sc, system)
     return system
 
