@@ -16,10 +16,15 @@
 - ``auv-cosim bench [--json]`` -- performance figures measured in one run (ratios, medians)
 - ``auv-cosim sweep SPEC [--scheduler tcp://...]`` -- Monte Carlo / grid studies on a pool or a Dask cluster
 - ``auv-cosim compare --controller NAME[=FMU] ...`` -- controllers side by side on one scenario (docs/your-controller.md)
+
+Each command imports what it runs when it runs (the modules below are numpy at most): ``auv-cosim --help``,
+``--version`` and a command refused for bad input import none of scipy, matplotlib, fmpy or dask
+(tests/test_cli_imports.py). Import a heavy module inside the command's function, after its input is checked.
 """
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import os
 import signal
@@ -28,38 +33,20 @@ import tempfile
 import threading
 from pathlib import Path
 
-from auvcosim.fmus.build import STANDARDS, BuildError, build_all, build_fmu, is_stale
-from auvcosim.models import sensors as sn
 from auvcosim.models.errors import ModelError, ParameterError
 from auvcosim.models.npsauv6 import SIXDOF_SET, Plant6
 from auvcosim.models.params import PARAMETER_SET_NAMES
-from auvcosim.orchestrator.auv.auv_system import default_fmu_dir, ensure_fmus
-from auvcosim.orchestrator.auv.closed_loop import run_closed_loop
-from auvcosim.orchestrator.auv.layout import DOF_CHOICES
-from auvcosim.orchestrator.auv.mission import ControllerCase, Mission6Config, MissionConfig, ObserverKind
-from auvcosim.orchestrator.auv.interop import build_scenario_fmus, export_fmu, format_rows, interop
-from auvcosim.orchestrator.auv.runner import run_scenario, scenario_experiment, scenario_system
-from auvcosim.orchestrator.auv.scenario import Scenario, load_scenario
-from auvcosim.orchestrator.auv.sweep import add_sweep_arguments, sweep_command
-from auvcosim.orchestrator.cosim import extraction
-from auvcosim.orchestrator.cosim.archive import check_archive
-from auvcosim.orchestrator.cosim.container import FMI_VERSIONS
 from auvcosim.orchestrator.cosim.errors import ArchiveError, ConfigurationError, CosimError
-from auvcosim.orchestrator.cosim.integrity import check_fmu_integrity
 from auvcosim.orchestrator.cosim.interrupt import stop_on_signals
-from auvcosim.orchestrator.cosim.master import Algorithm
 from auvcosim.orchestrator.cosim.output import OutputDir, check_target, publish_file
-from auvcosim.orchestrator.cosim.ssp import export_ssp, load_ssp
-from auvcosim.orchestrator.study.bench import add_bench_arguments, bench_command
-from auvcosim.orchestrator.study.compare import add_compare_arguments, compare_command
-from auvcosim.orchestrator.study.reproduce import ReproduceConfig, reproduce
-from auvcosim.orchestrator.study.reproduce6 import Reproduce6Config, reproduce6
 
 #: exit statuses: bad input (nothing ran) and a failed run; an interrupted run exits 128 + the signal
 EXIT_BAD_INPUT, EXIT_FAILED = 2, 1
 
 
 def _cmd_mission(args) -> int:
+    from auvcosim.orchestrator.auv.closed_loop import run_closed_loop
+
     if args.dof == 6:
         return _cmd_mission6(args)
     if args.parameter_set == SIXDOF_SET or args.plant is not None:
@@ -83,10 +70,15 @@ def _cmd_mission(args) -> int:
 
 
 def _cases(args) -> list:
+    from auvcosim.orchestrator.auv.mission import ControllerCase
+
     return list(ControllerCase) if args.case == "all" else [ControllerCase[args.case.upper()]]
 
 
-def _mission3_config(args, parameter_set: str) -> MissionConfig:
+def _mission3_config(args, parameter_set: str):
+    from auvcosim.models import sensors as sn
+    from auvcosim.orchestrator.auv.mission import MissionConfig
+
     noise = sn.SensorConfig(seed=args.seed) if args.noise else sn.NO_NOISE
     if args.position_noise and args.noise:
         noise = noise.with_values(bound_x=args.position_noise, bound_y=args.position_noise)
@@ -98,6 +90,9 @@ def _mission3_config(args, parameter_set: str) -> MissionConfig:
 def _cmd_mission6(args) -> int:
     """``mission --dof 6``: the 6-DOF mission of the item-1 set, or a 3-DOF set's planar mission through
     the 6-DOF code path (the same indices as ``--dof 3`` to rounding)."""
+    from auvcosim.orchestrator.auv.closed_loop import run_closed_loop
+    from auvcosim.orchestrator.auv.mission import Mission6Config
+
     name = args.parameter_set or SIXDOF_SET
     plant = Plant6.parse(args.plant or "appendix_a")
     if name == SIXDOF_SET:
@@ -150,16 +145,23 @@ def _progress(total_label: str):
 
 
 def _load(args):
+    from auvcosim.orchestrator.auv.scenario import Scenario, load_scenario
+
     return load_scenario(args.scenario) if args.scenario else Scenario()
 
 
 def _cmd_build(args) -> int:
+    from auvcosim.fmus.build import BuildError, build_all, build_fmu, is_stale
+    from auvcosim.orchestrator.auv.auv_system import default_fmu_dir, ensure_fmus
+    from auvcosim.orchestrator.auv.interop import build_scenario_fmus
+    from auvcosim.orchestrator.cosim import extraction
+
     if args.scenario:
         if not args.out:
             print("auv-cosim: error: build-fmus --scenario needs --out DIR (the default folder holds the default "
                   "build)", file=sys.stderr)
             return 2
-        sc = load_scenario(args.scenario)
+        sc = _load(args)
         paths = build_scenario_fmus(sc, args.out, force=args.force)
         skipped = sorted(sc.components)
         print(f"scenario {sc.name!r}: its parameters are the start values of these FMUs"
@@ -203,6 +205,8 @@ def _cmd_build(args) -> int:
 
 
 def _cmd_cache(args) -> int:
+    from auvcosim.orchestrator.cosim import extraction
+
     root = extraction.EXTRACTED.root()
     if args.action == "path":
         print(root)
@@ -223,6 +227,10 @@ def _cmd_cache(args) -> int:
 def _cmd_export(args) -> int:
     sc = _load(args)
     check_target(args.out, "file", option="OUT.ssp")
+    from auvcosim.orchestrator.auv.auv_system import ensure_fmus
+    from auvcosim.orchestrator.auv.runner import scenario_experiment, scenario_system
+    from auvcosim.orchestrator.cosim.ssp import export_ssp
+
     fmus = ensure_fmus(args.fmu_dir, fmi=args.fmi)
     system = scenario_system(sc, fmus)
     exp = scenario_experiment(sc, system)
@@ -233,7 +241,11 @@ def _cmd_export(args) -> int:
 
 def _cmd_export_fmu(args) -> int:
     sc = _load(args)
+    from auvcosim.orchestrator.auv.interop import export_fmu
+    from auvcosim.orchestrator.cosim.system import Algorithm
+
     alg = Algorithm.parse(args.algorithm) if args.algorithm else None
+
     build = export_fmu(sc, args.out, fmi_version=args.fmi, algorithm=alg, fmu_dir=args.fmu_dir)
     print(f"wrote {build.path}: scenario {sc.name!r}, FMI {args.fmi}, {(alg or sc.algorithm).value} "
           f"(fmu-manipulation-toolbox {build.toolbox_version})")
@@ -245,6 +257,8 @@ def _cmd_export_fmu(args) -> int:
 def _cmd_interop(args) -> int:
     sc = _load(args)
     out = args.out or "interop"
+    from auvcosim.orchestrator.auv.interop import format_rows, interop
+
     print(f"scenario {sc.name!r} in every importer installed ({args.duration or sc.mission.duration:g} s):")
     rows = interop(sc, out, duration=args.duration, fmu_dir=args.fmu_dir)
     print(format_rows(rows))
@@ -261,27 +275,36 @@ def _cmd_interop(args) -> int:
 def _cmd_run(args) -> int:
     from dataclasses import replace
 
+    from auvcosim.orchestrator.cosim.system import Algorithm
+
     sc = _load(args)
     if args.algorithm:
         sc = replace(sc, algorithm=Algorithm.parse(args.algorithm))
+    sc, placement = _engine(args, sc)
+    from auvcosim.orchestrator.auv.runner import run_scenario
+
     progress, close = _progress(f"{sc.name} ({sc.algorithm.value})")
     extra = {"realtime_factor": args.realtime} if args.realtime else {}
     try:
         with stop_on_signals():   # SIGINT / SIGTERM: the run stops at its next step and keeps its rows
             out = run_scenario(sc, args.out, args.fmu_dir, progress=progress, step_timeout=args.step_timeout,
-                               fmi=args.fmi, **extra)
+                               fmi=args.fmi, ecos=placement, **extra)
     finally:
         close()
     res = out.result
     steps = f"{len(res.time) - 1} steps" if len(res.time) else "no step"
+    engine = "" if placement is None else ", ecos: " + ", ".join(f"{b} {w}" for b, w in res.placement.items())
     print(f"scenario {sc.name!r}: {res.status}, {steps} of {sc.mission.step:g} s "
-          f"({sc.algorithm.value}) in {res.wall_time:.2f} s wall")
+          f"({sc.algorithm.value}{engine}) in {res.wall_time:.2f} s wall")
     if res.realtime is not None:
         rt = res.realtime
         print(f"real time x{rt.factor:g}: {rt.deadline_misses} deadline misses (max lateness {rt.max_lateness * 1e3:.2f} ms), "
               f"step time {rt.step_time_mean * 1e3:.2f} +- {rt.step_time_std * 1e3:.3f} ms (max {rt.step_time_max * 1e3:.2f} ms)")
     for k, v in out.indices.items():
         print(f"  {k} = {v:.6g}")
+    for link in res.links:
+        print(f"  link {link['link']}: {link['samples']} samples, {link['delayed']} delayed, {link['late']} late "
+              f"(jitter), {link['dropped']} dropped, {link['overtaken']} overtaken")
     if args.out:
         print(f"results in {args.out}/ ({', '.join(p.name for p in out.files)})")
     if res.status == "interrupted":
@@ -290,6 +313,71 @@ def _cmd_run(args) -> int:
     if res.status != "ok":
         print(f"auv-cosim: run stopped: {res.error}", file=sys.stderr)
         return 1
+    return 0
+
+
+def _engine(args, sc):
+    """``--engine ecos`` (Jacobi only), ``--isolate``, ``--remote``: the scenario and the Placement (None:
+    our master)."""
+    from dataclasses import replace
+
+    from auvcosim.orchestrator.cosim.proxyfmu import Placement
+    from auvcosim.orchestrator.cosim.system import Algorithm
+
+    if args.engine != "ecos":
+        if args.isolate or args.remote:
+            raise ConfigurationError("--isolate and --remote need --engine ecos", "run options")
+        return sc, None
+    if args.algorithm == "gauss-seidel":
+        raise ConfigurationError("--engine ecos runs Jacobi only (every block steps on the previous step's "
+                                 "outputs); drop --algorithm gauss-seidel", "run options")
+    if args.fmi != 2:
+        raise ConfigurationError("--engine ecos runs the FMI 2.0 builds (proxyfmu has no FMI 3.0)", "run options")
+    return replace(sc, algorithm=Algorithm.JACOBI), Placement.parse(args.isolate, args.remote)
+
+
+def _cmd_serve(args) -> int:
+    """``serve``: proxyfmu's booter on this machine, for ``run --engine ecos --remote BLOCK=HOST:PORT``."""
+    import shutil
+    import time
+
+    from auvcosim.orchestrator.cosim.interrupt import STOP
+    from auvcosim.orchestrator.cosim.proxyfmu import Booter, exposure
+
+    print(f"auv-cosim serve: {exposure(args.port)}", file=sys.stderr)
+    if not args.allow_remote:
+        print("auv-cosim serve: refusing to start without --allow-remote (limit the port to the simulator's "
+              "address with a firewall rule first: docs/hil.md)", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    out = OutputDir(args.out) if args.out else None     # checked and locked before the booter starts
+    with tempfile.TemporaryDirectory(prefix="auvcosim-serve-") as work, stop_on_signals():
+        if out is not None:
+            out.__enter__()
+        try:
+            booter = Booter(args.port, work).start()
+            print(f"serving proxyfmu's booter on 0.0.0.0:{args.port} (pid {booter.proc.pid}); blocks get ports "
+                  f"in 7000-9999; stop with Ctrl-C" + (f" (or after {args.duration:g} s)" if args.duration else ""),
+                  flush=True)
+            end = time.monotonic() + args.duration if args.duration else None
+            try:
+                while booter.alive() and STOP.signal is None and (end is None or time.monotonic() < end):
+                    time.sleep(0.1)
+            finally:
+                died, stopped_by = booter.proc.poll(), STOP.signal
+                booter.stop()
+            if out is not None:
+                staging = out.staging_folder()
+                for f in Path(work).rglob("*.txt"):
+                    shutil.copy2(f, staging / f.name)
+                shutil.copy2(Path(work) / "booter.log", staging / "booter.log")
+                out.commit()
+        finally:
+            if out is not None:
+                out.__exit__(None, None, None)
+    if died is not None:
+        print(f"auv-cosim serve: the booter exited by itself with status {died}", file=sys.stderr)
+        return EXIT_FAILED
+    print(f"stopped{' (' + stopped_by + ')' if stopped_by else ''}; no proxyfmu process left")
     return 0
 
 
@@ -302,6 +390,10 @@ def _signal_number(name) -> int:
 
 def _cmd_validate(args) -> int:
     import tempfile
+
+    from auvcosim.orchestrator.cosim.archive import check_archive
+    from auvcosim.orchestrator.cosim.integrity import check_fmu_integrity
+    from auvcosim.orchestrator.cosim.ssp import load_ssp
 
     path = Path(args.path)
     if path.suffix == ".ssp":
@@ -326,6 +418,8 @@ def _cmd_validate(args) -> int:
 def _cmd_reproduce(args) -> int:
     if args.dof == 6:
         return _cmd_reproduce6(args)
+    from auvcosim.orchestrator.study.reproduce import ReproduceConfig, reproduce
+
     cfg = ReproduceConfig(seeds=args.seeds, workers=args.workers)
     with OutputDir(args.out):      # checked and locked before anything runs
         progress, close = _progress("reproduce")
@@ -348,7 +442,9 @@ def _cmd_reproduce(args) -> int:
 
 
 def _cmd_reproduce6(args) -> int:
-    summary = reproduce6(args.out, Reproduce6Config(), args.fmu_dir)
+    from auvcosim.orchestrator.study import reproduce6 as r6
+
+    summary = r6.reproduce6(args.out, r6.Reproduce6Config(), args.fmu_dir)
     print(f"6-DOF study written to {args.out}/ in {summary['wall_time_s']:.1f} s ({summary['cosimulations']} co-simulations)")
     for title, key in (("Table 1 (no noise)", "table1"), ("Table 2 (noise)", "table2")):
         print(title)
@@ -362,11 +458,67 @@ def _cmd_reproduce6(args) -> int:
     return 0
 
 
+def _lazy(module: str, name: str):
+    """``module.name`` as a function that imports ``module`` when it is first called."""
+    def call(*args, **kwargs):
+        return getattr(importlib.import_module(module), name)(*args, **kwargs)
+
+    call.__name__ = call.__qualname__ = name
+    return call
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose arguments may be declared by another module, added when the parser is
+    first used (``deferred(parser)``): the top-level help and the other commands never import it."""
+
+    deferred = None
+
+    def _declare(self) -> None:
+        if self.deferred is not None:
+            declare, self.deferred = self.deferred, None
+            declare(self)
+
+    def parse_known_args(self, args=None, namespace=None):
+        self._declare()
+        return super().parse_known_args(args, namespace)
+
+    def format_help(self):
+        self._declare()
+        return super().format_help()
+
+    def format_usage(self):
+        self._declare()
+        return super().format_usage()
+
+
+class _Version(argparse.Action):
+    """``--version``: the installed distribution's version, looked up only when asked for."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS, help=None):
+        super().__init__(option_strings, dest=dest, default=default, nargs=0, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            text = version("auv-cosim")
+        except PackageNotFoundError:  # pragma: no cover -- a source tree without an install
+            text = "unknown (not installed)"
+        print(f"auv-cosim {text}")
+        parser.exit()
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    # the choices are the enums' (light modules: numpy at most)
+    from auvcosim.orchestrator.auv.layout import DOF_CHOICES
+    from auvcosim.orchestrator.auv.mission import ControllerCase, ObserverKind
+    from auvcosim.orchestrator.cosim.system import Algorithm
+
+    parser = _Parser(
         prog="auv-cosim",
         description="FMI 2.0 / 3.0 co-simulation testbed reproducing Fossen & Fjellstad's comparison of the ASB "
                     "and DCAL adaptive controllers on the NPS AUV II (3 and 6 DOF).")
+    parser.add_argument("--version", action=_Version, help="print the version and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     m = sub.add_parser("mission", help="run the default way-point mission in-process (no FMI) and print the J indices",
                        description="Run the default way-point mission in-process (guidance -> controller -> plant "
@@ -398,7 +550,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "unless --force.")
     b.add_argument("--out", metavar="DIR", help="output folder (default: $AUVCOSIM_FMU_DIR or ~/.cache/auv-cosim/fmus)")
     b.add_argument("--force", action="store_true", help="rebuild even if up to date")
-    b.add_argument("--fmi", type=int, choices=tuple(STANDARDS), default=2,
+    b.add_argument("--fmi", type=int, choices=(2, 3), default=2,
                    help="FMI version: 2 (pythonfmu, the default) or 3 (pythonfmu3; default folder: the fmi3/ "
                         "sub-folder of the FMU folder)")
     b.add_argument("--source", metavar="DIR", help="build the FMU folder DIR (a folder with a slave.py), or every "
@@ -416,7 +568,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "scenario's values. Without SCENARIO the default mission.")
     e.add_argument("scenario", nargs="?", metavar="SCENARIO", help="scenario TOML file (default: the default mission)")
     e.add_argument("out", metavar="OUT.fmu", help="FMU to write")
-    e.add_argument("--fmi", type=int, choices=FMI_VERSIONS, default=2, help="FMI version of the container's own interface "
+    e.add_argument("--fmi", type=int, choices=[2, 3], default=2, help="FMI version of the container's own interface "
                    "(the FMUs inside stay FMI 2.0; default 2)")
     e.add_argument("--algorithm", choices=[a.value for a in Algorithm], help="how the container steps the FMUs: "
                    "gauss-seidel (its sequential mode, causal order) or jacobi (its parallel mode); default: the "
@@ -454,11 +606,31 @@ def build_parser() -> argparse.ArgumentParser:
                                 "longer than S seconds (a hung FMU); partial results are kept")
             s.add_argument("--realtime", nargs="?", type=float, const=1.0, metavar="FACTOR",
                            help="pace steps to the wall clock (FACTOR x real time, default 1) and report deadline "
-                                "misses and step-time jitter")
+                                "misses and step-time jitter (also in indices.json)")
+            s.add_argument("--engine", choices=["auv-cosim", "ecos"], default="auv-cosim",
+                           help="auv-cosim: our master (default); ecos: the scenario's SSP in ecos (Jacobi), "
+                                "results equal to --algorithm jacobi (docs/hil.md)")
+            s.add_argument("--isolate", action="store_true",
+                           help="with --engine ecos: every block in its own proxyfmu process")
+            s.add_argument("--remote", action="append", default=[], metavar="BLOCK=HOST:PORT",
+                           help="with --engine ecos: run BLOCK on the booter at HOST:PORT (auv-cosim serve there); "
+                                "repeatable")
         s.add_argument("--fmu-dir", metavar="DIR", help="where the FMUs are built (default as for build-fmus)")
-        s.add_argument("--fmi", type=int, choices=tuple(STANDARDS), default=2,
+        s.add_argument("--fmi", type=int, choices=(2, 3), default=2,
                        help="run the FMI 2.0 (default) or the FMI 3.0 builds of the FMUs")
         s.set_defaults(func=func)
+
+    sv = sub.add_parser("serve", help="run proxyfmu's booter here, for run --engine ecos --remote on another machine",
+                        description="Start proxyfmu's booter (proxyfmu boot --port PORT) with the environment "
+                                    "pythonfmu FMUs need. It listens on every interface with no authentication: "
+                                    "anyone who reaches the port can run code on this machine; it refuses to start "
+                                    "without --allow-remote. Limit the port with a firewall rule (docs/hil.md).")
+    sv.add_argument("--port", type=int, required=True, help="the booter's TCP port (1..32767)")
+    sv.add_argument("--allow-remote", action="store_true",
+                    help="start although the port is open to anyone who can reach it (see the firewall rule)")
+    sv.add_argument("--duration", type=float, metavar="S", help="stop by itself after S seconds")
+    sv.add_argument("--out", metavar="DIR", help="keep the booter's and its blocks' logs in DIR at exit")
+    sv.set_defaults(func=_cmd_serve)
 
     r = sub.add_parser("reproduce", help="reproduce the paper's Tables 1-2 and figures through the FMUs",
                        description="Run the paper's four controller cases with and without noise for both parameter "
@@ -478,14 +650,14 @@ def build_parser() -> argparse.ArgumentParser:
                         description="Measure cosim_over_inprocess, master_over_libcosim, realtime_factor, the "
                                     "per-step breakdown, reproduce_seconds and sweep_efficiency on this machine, "
                                     "each the median of several repetitions, and print them beside their targets.")
-    add_bench_arguments(bn)
-    bn.set_defaults(func=bench_command)
+    bn.deferred = _lazy("auvcosim.orchestrator.study.bench", "add_bench_arguments")
+    bn.set_defaults(func=_lazy("auvcosim.orchestrator.study.bench", "bench_command"))
     sw = sub.add_parser("sweep", help="run a Monte Carlo over seeds and/or a parameter grid",
                         description="Run a sweep spec (TOML: a base scenario plus seeds and/or a [grid] of dotted "
                                     "keys) through the FMUs on a local process pool, or on a Dask distributed "
                                     "cluster with --scheduler; one CSV row per run.")
-    add_sweep_arguments(sw)
-    sw.set_defaults(func=sweep_command)
+    sw.deferred = _lazy("auvcosim.orchestrator.auv.sweep", "add_sweep_arguments")
+    sw.set_defaults(func=_lazy("auvcosim.orchestrator.auv.sweep", "sweep_command"))
     cp = sub.add_parser("compare", help="run controllers side by side on one scenario through the FMUs",
                         description="Run one scenario (default: the reproduction's) once per controller -- built-in "
                                     "cases or your controller FMUs (label=path.fmu) -- through the FMUs, optionally "
@@ -493,8 +665,8 @@ def build_parser() -> argparse.ArgumentParser:
                                     "controller), figures and compare.md. A controller FMU that does not fit the "
                                     "controller interface (docs/controller-interface.md) is refused before "
                                     "anything runs.")
-    add_compare_arguments(cp)
-    cp.set_defaults(func=compare_command)
+    cp.deferred = _lazy("auvcosim.orchestrator.study.compare", "add_compare_arguments")
+    cp.set_defaults(func=_lazy("auvcosim.orchestrator.study.compare", "compare_command"))
 
     c = sub.add_parser("cache", help="check or empty the cache of extracted FMUs",
                        description="The extracted FMUs shared by all runs of this user: 'verify' hashes every file "
