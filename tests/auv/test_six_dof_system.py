@@ -75,8 +75,9 @@ def test_the_example_is_the_6dof_study_mission():
     assert hl.plant is Plant6.HEALEY_LIENARD and hl.controller.law.value == "dcal" and hl.controller.adaptive
 
 
-@pytest.mark.parametrize("options", [[], ["--algorithm", "jacobi"], ["--step-timeout", "10"], ["--fmi", "3"]],
-                         ids=["gauss-seidel", "jacobi", "step-timeout", "fmi3"])
+@pytest.mark.parametrize("options", [[], ["--algorithm", "jacobi"], ["--step-timeout", "10"], ["--fmi", "3"],
+                                     ["--realtime", "1000"]],
+                         ids=["gauss-seidel", "jacobi", "step-timeout", "fmi3", "realtime"])
 def test_run_writes_depth_and_attitude_columns(options, fmu_dir, built_fmus3, tmp_path, capsys):
     """Every run form of the 6-DOF scenario: results.csv with the depth and attitude columns; Gauss-Seidel
     (FMI 2 or 3, watched or not) equals the in-process 6-DOF loop bit for bit, Jacobi does not."""
