@@ -16,6 +16,8 @@
 - ``auv-cosim bench [--json]`` -- performance figures measured in one run (ratios, medians)
 - ``auv-cosim sweep SPEC [--scheduler tcp://...]`` -- Monte Carlo / grid studies on a pool or a Dask cluster
 - ``auv-cosim compare --controller NAME[=FMU] ...`` -- controllers side by side on one scenario (docs/your-controller.md)
+- ``auv-cosim hil-study [--out DIR] [--full]`` -- the laws against controller -> plant delay, jitter and drops,
+  measured delay margins beside the linearised loop's (docs/hil-study.md)
 
 Each command imports what it runs when it runs (the modules below are numpy at most): ``auv-cosim --help``,
 ``--version`` and a command refused for bad input import none of scipy, matplotlib, fmpy or dask
@@ -281,6 +283,12 @@ def _cmd_run(args) -> int:
     if args.algorithm:
         sc = replace(sc, algorithm=Algorithm.parse(args.algorithm))
     sc, placement = _engine(args, sc)
+    formats = tuple(dict.fromkeys([f for f in args.format if f != "csv"] + (["html"] if args.html else [])))
+    if args.mcap:                     # checked before anything runs, like --out
+        from auvcosim.orchestrator.cosim.formats import require
+
+        require("mcap_ros2", "--mcap")
+        check_target(args.mcap, "file", option="--mcap")
     from auvcosim.orchestrator.auv.runner import run_scenario
 
     progress, close = _progress(f"{sc.name} ({sc.algorithm.value})")
@@ -288,10 +296,17 @@ def _cmd_run(args) -> int:
     try:
         with stop_on_signals():   # SIGINT / SIGTERM: the run stops at its next step and keeps its rows
             out = run_scenario(sc, args.out, args.fmu_dir, progress=progress, step_timeout=args.step_timeout,
-                               fmi=args.fmi, ecos=placement, **extra)
+                               fmi=args.fmi, ecos=placement, formats=formats, **extra)
     finally:
         close()
     res = out.result
+    if args.mcap and len(res.time):   # what was recorded, also of a run that failed
+        from auvcosim.orchestrator.auv.auv_system import signals_and_indices
+        from auvcosim.orchestrator.auv.exports import write_mcap
+
+        sig = signals_and_indices(res)[0]
+        publish_file(args.mcap, lambda tmp: write_mcap(sig, tmp), option="--mcap")
+        print(f"ROS 2 messages in {args.mcap} (MCAP)")
     steps = f"{len(res.time) - 1} steps" if len(res.time) else "no step"
     engine = "" if placement is None else ", ecos: " + ", ".join(f"{b} {w}" for b, w in res.placement.items())
     print(f"scenario {sc.name!r}: {res.status}, {steps} of {sc.mission.step:g} s "
@@ -444,7 +459,13 @@ def _cmd_reproduce(args) -> int:
 def _cmd_reproduce6(args) -> int:
     from auvcosim.orchestrator.study import reproduce6 as r6
 
-    summary = r6.reproduce6(args.out, r6.Reproduce6Config(), args.fmu_dir)
+    cfg = r6.Reproduce6Config(seeds=args.seeds, workers=args.workers)
+    with OutputDir(args.out):      # checked and locked before anything runs
+        progress, close = _progress("reproduce --dof 6")
+        try:
+            summary = r6.reproduce6(args.out, cfg, args.fmu_dir, progress=progress)
+        finally:
+            close()
     print(f"6-DOF study written to {args.out}/ in {summary['wall_time_s']:.1f} s ({summary['cosimulations']} co-simulations)")
     for title, key in (("Table 1 (no noise)", "table1"), ("Table 2 (noise)", "table2")):
         print(title)
@@ -601,6 +622,17 @@ def build_parser() -> argparse.ArgumentParser:
             s.add_argument("--algorithm", choices=[a.value for a in Algorithm], help="master algorithm (default: the "
                            "scenario's, gauss-seidel)")
             s.add_argument("--out", metavar="DIR", help="write results.csv, indices.json and plots into DIR")
+            s.add_argument("--format", action="append", default=[], choices=["csv", "mat"],
+                           help="also write the results in this format into DIR: mat = results.mat (MATLAB: "
+                                "one variable per signal, time, eta/nu/tau, the indices and the scenario as "
+                                "structs); csv (results.csv) is always written; repeatable")
+            s.add_argument("--html", action="store_true",
+                           help="also write results.html into DIR: every signal, interactive, offline (needs "
+                                "plotly: pip install 'auv-cosim[html]')")
+            s.add_argument("--mcap", metavar="FILE",
+                           help="write the run as ROS 2 messages (nav_msgs/Odometry, geometry_msgs/WrenchStamped, "
+                                "...) in the MCAP file FILE (needs mcap-ros2-support: pip install 'auv-cosim[ros2]'; "
+                                "docs/outputs.md)")
             s.add_argument("--step-timeout", type=float, metavar="S",
                            help="run the FMUs in a watched child process and stop the run when one FMI call takes "
                                 "longer than S seconds (a hung FMU); partial results are kept")
@@ -667,6 +699,14 @@ def build_parser() -> argparse.ArgumentParser:
                                     "anything runs.")
     cp.deferred = _lazy("auvcosim.orchestrator.study.compare", "add_compare_arguments")
     cp.set_defaults(func=_lazy("auvcosim.orchestrator.study.compare", "compare_command"))
+    hs = sub.add_parser("hil-study", help="what a delayed, jittery, lossy controller -> plant link does to the laws",
+                        description="Run ASB and DCAL (adaptive and perfect) and PD through the FMUs with the "
+                                    "controller -> plant link delayed by 0, 1, 2, ... steps, with jitter and with "
+                                    "drops, without and with noise, on a process pool; set the delay at which each "
+                                    "law loses the mission beside the delay margin of the linearised loop; write "
+                                    "hil.csv, margins.csv, figures and report.md (docs/hil-study.md).")
+    hs.deferred = _lazy("auvcosim.orchestrator.study.hil", "add_hil_arguments")
+    hs.set_defaults(func=_lazy("auvcosim.orchestrator.study.hil", "hil_command"))
 
     c = sub.add_parser("cache", help="check or empty the cache of extracted FMUs",
                        description="The extracted FMUs shared by all runs of this user: 'verify' hashes every file "

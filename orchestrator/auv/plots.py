@@ -10,7 +10,8 @@ from auvcosim.models.kinematics import wrap_angle
 
 
 def pyplot():
-    """matplotlib.pyplot on the Agg backend: the project's one matplotlib set-up (imported when called)."""
+    """``matplotlib.pyplot`` on the Agg backend: the project's one matplotlib set-up, imported when first
+    drawn (matplotlib is heavy and optional)."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)

@@ -25,8 +25,8 @@ from auvcosim.models.kinematics import wrap_angle
 from auvcosim.models.params import PAPER, PARAMETER_SET_NAMES, THETA_NAMES, parameter_set
 from auvcosim.orchestrator.auv.auv_system import auv_system, ensure_fmus, run_cosim
 from auvcosim.orchestrator.auv.layout import mission_indices
-from auvcosim.orchestrator.auv.mission import ControllerCase, MissionConfig
-from auvcosim.orchestrator.auv.plots import pyplot
+from auvcosim.orchestrator.auv.mission import ControllerCase, Mission6Config, MissionConfig
+from auvcosim.orchestrator.auv.plots import pyplot  # the project's one matplotlib set-up (Agg)
 from auvcosim.orchestrator.cosim.errors import ConfigurationError, DivergenceError
 from auvcosim.orchestrator.cosim.master import Component, Connection, CoSimulation, Experiment, System
 from auvcosim.orchestrator.cosim.pool import run_pool
@@ -56,7 +56,8 @@ UNITS = dict(zip(INDEX_NAMES, INDEX_UNITS))
 
 @dataclass(frozen=True)
 class Job:
-    """One co-simulation run: a label, the mission, divergence bounds ((inst, var, bound), ...).
+    """One co-simulation run: a label, the mission (a 3-DOF ``MissionConfig`` or a ``Mission6Config``, run
+    through its own FMUs), divergence bounds ((inst, var, bound), ...).
 
     ``parameter_set``, ``kind`` (``t1``, ``t2``, ``t1deg``, ``t2deg``, ``mc``, ``long``, ``t1mod``,
     ``t2mod``, ``obsloop``) and ``variant`` say what the job is; the label is made from them
@@ -66,7 +67,7 @@ class Job:
     to read while it draws figures -- a worker waited up to 0.3-1.5 s in sending one."""
 
     label: str
-    mission: MissionConfig
+    mission: MissionConfig | Mission6Config
     bounds: tuple = ()          # ((instance, variable, bound), ...)
     parameter_set: str = "paper"
     kind: str = ""
@@ -74,7 +75,7 @@ class Job:
     keep_signals: bool | tuple = True
 
     @classmethod
-    def of(cls, parameter_set: str, kind: str, variant: tuple, mission: MissionConfig, bounds: tuple = ()) -> "Job":
+    def of(cls, parameter_set: str, kind: str, variant: tuple, mission, bounds: tuple = ()) -> "Job":
         label = "/".join((parameter_set, kind) + tuple(str(v) for v in variant))
         return cls(label, mission, bounds, parameter_set, kind, tuple(variant))
 
@@ -92,7 +93,7 @@ class JobResult:
 
 
 def _run_job(job: Job, fmus: dict) -> JobResult:
-    res, raw = run_cosim(job.mission, fmus, bounds={(i, v): b for i, v, b in job.bounds})
+    res, raw = run_cosim(job.mission, fmus, bounds={(i, v): b for i, v, b in job.bounds})   # either DOF set
     err = raw.error
     stop = (err.instance, err.variable, err.bound) if isinstance(err, DivergenceError) else ()
     keep = job.keep_signals
@@ -229,16 +230,22 @@ class ReproduceConfig:
     drift_seeds: int = 8            # seeds of the in-process drift-rate measurement
 
     def __post_init__(self):
-        problems = []
-        for name, lo in (("seeds", 2), ("drift_seeds", 1)):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= MAX_SEEDS:
-                problems.append(f"{name} = {v!r} must be an integer in [{lo}, {MAX_SEEDS}]")
-        if self.workers is not None and (isinstance(self.workers, bool) or not isinstance(self.workers, int)
-                                         or self.workers < 1):
-            problems.append(f"workers = {self.workers!r} must be an integer >= 1 (or unset: the CPU count)")
-        if problems:
-            raise ConfigurationError(problems, "reproduction")
+        check_study_config(self, "reproduction")
+
+
+def check_study_config(cfg, owner: str) -> None:
+    """The checks both studies' configurations share: ``seeds`` in [2, MAX_SEEDS], ``drift_seeds`` in
+    [1, MAX_SEEDS], ``workers`` unset or >= 1; every problem at once (:class:`ConfigurationError`)."""
+    problems = []
+    for name, lo in (("seeds", 2), ("drift_seeds", 1)):
+        v = getattr(cfg, name)
+        if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= MAX_SEEDS:
+            problems.append(f"{name} = {v!r} must be an integer in [{lo}, {MAX_SEEDS}]")
+    if cfg.workers is not None and (isinstance(cfg.workers, bool) or not isinstance(cfg.workers, int)
+                                    or cfg.workers < 1):
+        problems.append(f"workers = {cfg.workers!r} must be an integer >= 1 (or unset: the CPU count)")
+    if problems:
+        raise ConfigurationError(problems, owner)
 
 
 def build_jobs(cfg: ReproduceConfig) -> list[Job]:
@@ -330,7 +337,8 @@ def measured_table(results: dict, prefix: str) -> dict:
 
 
 def write_table_csv(tab: dict, path: Path) -> None:
-    lines = ["index," + ",".join(COLUMNS)] + [f"{row}," + ",".join(tab[row]) for row in ROWS]
+    """CSV of a table {row: [cell per case]}: a header ``index,<COLUMNS>``, then a line a row."""
+    lines = ["index," + ",".join(COLUMNS)] + [f"{row}," + ",".join(cells) for row, cells in tab.items()]
     path.write_text("\n".join(lines) + "\n")
 
 
@@ -338,12 +346,14 @@ def _fmt(x) -> str:
     return "—" if x is None else (f"{x:.4g}" if isinstance(x, float) else str(x))
 
 
-def markdown_table(tab: dict, paper: dict | None) -> str:
+def markdown_table(tab: dict, paper: dict | None, units: dict = UNITS) -> str:
+    """Markdown of a table {row: [cell per case]}; with ``paper`` ({row: paper value per case}) each cell
+    is ours / the paper's = ratio. A row is labelled with its unit when ``units`` has one."""
     head = "| index | " + " | ".join(COLUMNS) + " |\n|---|" + "---|" * len(COLUMNS) + "\n"
     lines = []
-    for row in ROWS:
+    for row, ours_row in tab.items():
         cells = []
-        for j, ours in enumerate(tab[row]):
+        for j, ours in enumerate(ours_row):
             ref = paper[row][j] if paper else None
             if paper is None:
                 cells.append(ours)
@@ -353,7 +363,8 @@ def markdown_table(tab: dict, paper: dict | None) -> str:
                 cells.append(f"{ours} (paper {_fmt(ref)})")
             else:
                 cells.append(f"{float(ours):.4g} / {_fmt(ref)} = ×{float(ours) / ref:.3g}")
-        lines.append(f"| {row} [{UNITS[row]}] | " + " | ".join(cells) + " |")
+        label = f"{row} [{units[row]}]" if row in units else row
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
     return head + "\n".join(lines) + "\n"
 
 
@@ -365,19 +376,22 @@ def _is_num(s) -> bool:
         return False
 
 
-def monte_carlo_table(results: dict, seeds: int) -> tuple[dict, dict]:
-    """Mean and 95 % confidence half-width (Student t) of each index over the seeds; drifted runs
-    are counted and excluded."""
+def monte_carlo_table(results: dict, seeds: int, prefix: str = "paper/mc", rows=ROWS,
+                      is_drift=None) -> tuple[dict, dict]:
+    """Mean and 95 % confidence half-width (Student t) of each index over the seeds (the runs
+    ``{prefix}/{case}/{seed}``); drifted runs (``is_drift(result)``, default: stopped by the 3-DOF study's
+    "par. drift" bound) are counted and excluded, as are failed ones."""
     from scipy.stats import t as student
 
+    is_drift = is_drift or _is_drift
     mean, half = {}, {}
-    for row in ROWS:
+    for row in rows:
         mean[row], half[row] = [], []
         for case in CASES:
-            vals = [results[f"paper/mc/{case.name.lower()}/{s}"] for s in range(seeds)]
+            vals = [results[f"{prefix}/{case.name.lower()}/{s}"] for s in range(seeds)]
             ok = np.array([r.indices[row] for r in vals if r.status == "ok"])
-            n_drift = sum(_is_drift(r) for r in vals)
-            n_other = sum(r.status != "ok" and not _is_drift(r) for r in vals)
+            n_drift = sum(is_drift(r) for r in vals)
+            n_other = sum(r.status != "ok" and not is_drift(r) for r in vals)
             note = ", ".join(x for x in (f"{n_drift} drift" if n_drift else "", f"{n_other} failed" if n_other else "") if x)
             if len(ok) >= 2:
                 hw = student.ppf(0.975, len(ok) - 1) * ok.std(ddof=1) / math.sqrt(len(ok))

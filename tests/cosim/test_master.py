@@ -264,7 +264,7 @@ def test_cached_fmu_libraries_stay_loaded_and_the_process_exits_cleanly(built_fm
     code = (
         "import json, sys\n"
         "from auvcosim.orchestrator.auv.auv_system import auv_system\n"
-        "from auvcosim.orchestrator.auv.closed_loop import MissionConfig\n"
+        "from auvcosim.orchestrator.auv.mission import MissionConfig\n"
         "from auvcosim.orchestrator.cosim import fmi\n"
         "from auvcosim.orchestrator.cosim.master import CoSimulation, Experiment\n"
         "fmus = json.loads(sys.argv[1])\n"
