@@ -37,15 +37,20 @@ def _path(plt, sig, wp, out_dir: Path, title: str) -> Path:
     return out_dir / "path.png"
 
 
-def plot_mission(sig: dict, waypoints, out_dir, title: str = "") -> list[Path]:
-    """Path over the way-points, heading and rates, speeds, forces and parameter estimates."""
+def _start(sig: dict, waypoints, out_dir, title: str):
+    """pyplot, the folder (created), path.png drawn, and the 3 x 2 panels of states.png to fill."""
     plt = pyplot()
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    t = sig["t"]
-    files = [_path(plt, sig, np.asarray(waypoints, dtype=float), out_dir, title)]
-    deg = 180.0 / math.pi
+    path = _path(plt, sig, np.asarray(waypoints, dtype=float), out_dir, title)
     fig, axs = plt.subplots(3, 2, figsize=(11, 8), sharex=True)
+    return plt, out_dir, [path], fig, axs
+
+
+def plot_mission(sig: dict, waypoints, out_dir, title: str = "") -> list[Path]:
+    """Path over the way-points, heading and rates, speeds, forces and parameter estimates."""
+    plt, out_dir, files, fig, axs = _start(sig, waypoints, out_dir, title)
+    t, deg = sig["t"], 180.0 / math.pi
     axs[0, 0].plot(t, sig["psi_d"] * deg, label="psi_d")
     axs[0, 0].plot(t, np.unwrap(sig["psi"]) * deg, "--", label="psi")
     axs[0, 0].set_ylabel("heading [deg]")
@@ -86,12 +91,8 @@ def _states(plt, fig, axs, out_dir: Path, title: str) -> Path:
 
 def plot_mission6(sig: dict, waypoints, out_dir, title: str = "") -> list[Path]:
     """A 6-DOF mission: the path over the way-points, depth and attitude against their references, tau."""
-    plt = pyplot()
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    plt, out_dir, files, fig, axs = _start(sig, waypoints, out_dir, title)
     t, deg = sig["t"], 180.0 / math.pi
-    files = [_path(plt, sig, np.asarray(waypoints, dtype=float), out_dir, title)]
-    fig, axs = plt.subplots(3, 2, figsize=(11, 8), sharex=True)
     panels = ((axs[0, 0], "z", "pos_d2", 1.0, "depth z [m]"), (axs[0, 1], "psi", "pos_d5", deg, "heading [deg]"),
               (axs[1, 0], "theta", "pos_d4", deg, "pitch [deg]"), (axs[1, 1], "phi", "pos_d3", deg, "roll [deg]"))
     for ax, name, ref, scale, label in panels:
