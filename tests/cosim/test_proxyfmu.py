@@ -366,3 +366,22 @@ def test_a_hang_in_an_isolated_fmu_is_stopped_after_the_step_timeout(built_fmus,
                                "timeout of 2 s")
     _same(res, clean, rows=10)
     assert _ours_before(before) == []
+
+
+def test_the_6dof_system_isolated_and_remote_equals_our_jacobi_master(built_fmus, tmp_path):
+    """docs/examples/dive_and_steer.toml (the 6-DOF blocks) over 5 s: controller6 isolated, then on a
+    loopback booter, bit for bit our Jacobi master."""
+    sc = replace(load_scenario(ROOT / "docs" / "examples" / "dive_and_steer.toml"), bounds={},
+                 algorithm=Algorithm.JACOBI)
+    sc = replace(sc, mission=replace(sc.mission, duration=5.0))
+    system = scenario_system(sc, built_fmus)
+    exp = scenario_experiment(sc, system)
+    ours = CoSimulation(system).run(exp)
+    assert ours.status == "ok" and "controller6" in [c.name for c in system.components]
+    before = _proxyfmu_processes()
+    _same(run_ecos(system, exp, Placement(isolate=frozenset({"controller6", "plant6"})), parameter_set=sc.name), ours)
+    port = _free_port()
+    with Booter(port, tmp_path / "boot"):
+        _same(run_ecos(system, exp, Placement.parse(False, [f"controller6=127.0.0.1:{port}"]),
+                       parameter_set=sc.name), ours)
+    assert _ours_before(before) == []
