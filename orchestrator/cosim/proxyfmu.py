@@ -29,6 +29,9 @@ back within ``step_timeout`` (a hung FMU, a stopped process, a lost network) is 
 :class:`BlockTimeout`: the child is killed with its group; the block is the one whose socket the
 stepping thread waits on (read from ``/proc``). ecos's own FMI status checks are absent: a discard or
 an error from an FMU is not seen by ecos (our master stops on it); non-finite recorded values are.
+
+The child's working folder (the SSP, ``ecos.log``, proxyfmu's ``logs/``) is removed after the run; with
+the environment variable ``AUVCOSIM_KEEP_ECOS_DIR`` set it is kept, for debugging.
 """
 from __future__ import annotations
 
