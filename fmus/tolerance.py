@@ -26,7 +26,8 @@ the sixth digit). Measured: an initial surge or sway speed moved by one ulp chan
 every 400 s mission of Tables 1 and 2 (both parameter sets, Gamma in rad and degree units, with and
 without noise, adaptive and perfect-model) by at most 1.7e-13 relative (the perfect-model cases, whose
 J_r and J_psi are tiny), the adaptive and noisy ones by at most 7e-15, the 2000 s drift and
-modification runs' J and final theta^ by at most 3.2e-15; the drift stop falls on the same step. A
+modification runs' J and final theta^ by at most 3.2e-15, the 6-DOF Table 1/2 missions (one ulp of u_c)
+by at most 8e-15; the drift stop falls on the same step. A
 last-bit difference does not grow: 1e-9 leaves a factor of several thousand.
 """
 from __future__ import annotations

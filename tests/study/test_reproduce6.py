@@ -100,3 +100,26 @@ def test_the_6dof_jobs_share_seed_0_with_table_2_and_run_on_the_pool_as_serially
         assert res.indices.keys() == pooled[label].indices.keys() and res.indices, label
         assert all(res.indices[k] == pytest.approx(pooled[label].indices[k], rel=1e-12, abs=0.0)
                    for k in res.indices), label
+
+
+def test_committed_6dof_table1_holds_on_this_machine():
+    """docs/reproduction6/results.json was written on another machine: Table 1's four 400 s missions, run
+    here in-process (the 6-DOF co-simulation equals it bit for bit, tests/auv/test_cosim6.py), print the
+    committed cells or are within RESULTS_RTOL of them (fmus/tolerance.py; one ulp of u_c moves these
+    indices by at most 8e-15 relative)."""
+    from pathlib import Path
+
+    from auvcosim.fmus.tolerance import RESULTS_RTOL, printed_within
+    from auvcosim.orchestrator.auv.closed_loop6 import run_closed_loop6
+    from auvcosim.orchestrator.study.reproduce import CASES
+    from auvcosim.orchestrator.study.reproduce6 import Reproduce6Config, build_jobs6
+
+    committed = json.loads((Path(__file__).resolve().parents[2] / "docs" / "reproduction6" / "results.json")
+                           .read_text())["tables"]["table1"]
+    jobs = {j.label: j for j in build_jobs6(Reproduce6Config(seeds=2))}
+    bad = []
+    for i, case in enumerate(CASES):
+        J = run_closed_loop6(jobs[f"6dof/t1/{case.name.lower()}"].mission).indices
+        bad += [f"{row} {case.name}: {J[row]!r} vs {cells[i]}" for row, cells in committed.items()
+                if not printed_within(J[row], cells[i])]
+    assert bad == [], f"beyond {RESULTS_RTOL}: {bad}"
