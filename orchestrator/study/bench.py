@@ -61,10 +61,10 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from auvcosim.orchestrator.auv.auv_system import SIGNAL_MAP, auv_system, ensure_fmus, run_cosim
-from auvcosim.orchestrator.auv.auv_system6 import run_cosim6
-from auvcosim.orchestrator.auv.closed_loop import SIGNALS, MissionConfig, run_closed_loop
-from auvcosim.orchestrator.auv.closed_loop6 import Mission6Config, run_closed_loop6
+from auvcosim.orchestrator.auv.auv_system import auv_system, ensure_fmus, run_cosim
+from auvcosim.orchestrator.auv.layout import SIGNALS, SIGNAL_MAP
+from auvcosim.orchestrator.auv.closed_loop import run_closed_loop
+from auvcosim.orchestrator.auv.mission import Mission6Config, MissionConfig
 from auvcosim.orchestrator.auv.sweep import Engine, parse_sweep, run_sweep
 from auvcosim.orchestrator.cosim.foreign import run_libcosim
 from auvcosim.orchestrator.cosim.master import Algorithm, CoSimulation, Experiment, reuse_extractions
@@ -131,14 +131,14 @@ def bench_cosim(cfg, fmus, repeats: int) -> dict:
 def bench_cosim6(duration: float, fmus, repeats: int) -> dict:
     """cosim_over_inprocess_6dof and realtime_factor_6dof on the 6-DOF diving mission (ASB adaptive)."""
     cfg = Mission6Config(duration=duration)
-    run_closed_loop6(cfg)
-    run_cosim6(cfg, fmus)                    # warm-up
+    run_closed_loop(cfg)
+    run_cosim(cfg, fmus)                    # warm-up
     cos, inp, ratios = [], [], []
     for _ in range(repeats):
-        a, (_, raw) = _timed(run_cosim6, cfg, fmus)
+        a, (_, raw) = _timed(run_cosim, cfg, fmus)
         if raw.status != "ok":
             raise RuntimeError(f"6-DOF benchmark mission failed: {raw.error}")
-        b, _ = _timed(run_closed_loop6, cfg)
+        b, _ = _timed(run_closed_loop, cfg)
         cos.append(a)
         inp.append(b)
         ratios.append(a / b)
@@ -167,7 +167,7 @@ def bench_step_breakdown(cfg, fmus, repeats: int) -> dict:
 # (``P.slave``): names it imported, or ``module.function`` of a models module it imported as a module.
 MODEL_CALLS = {
     "plant": ("integrate_step", "nu_dot"),
-    "sensors": ("sensor_step_with",),
+    "sensors": ("AuvSensors._measure",),        # sensor_step_with, held by the slave class (blocks.KeptGenerators)
     "observer": ("ob.acceleration_correction", "ob.observer_step", "ob.kalman_step", "ob.acc_observer_step"),
     "guidance": ("gd.guidance_sample", "gd.guidance_propagate"),
     "controller": ("ctl.controller_step",),
@@ -202,10 +202,12 @@ def bench_model_time(cfg, fmus, repeats: int) -> dict:
 
     def patched_run(c):
         accs = {key: [0.0, 0] for key in targets}
-        saved = [(obj, attr, getattr(obj, attr)) for obj, attr in targets.values()]
+        saved = [(obj, attr, inspect.getattr_static(obj, attr)) for obj, attr in targets.values()]
         try:
             for key, (obj, attr) in targets.items():
-                setattr(obj, attr, timed(getattr(obj, attr), accs[key]))
+                wrapper = timed(getattr(obj, attr), accs[key])
+                static = isinstance(inspect.getattr_static(obj, attr), staticmethod)
+                setattr(obj, attr, staticmethod(wrapper) if static else wrapper)
             _, raw = run_cosim(c, fmus, profile=True)
         finally:
             for obj, attr, fn in saved:
@@ -441,7 +443,7 @@ WORKER_TASK_MODULE = "auvcosim.orchestrator.auv.sweep"
 _FIRST_RUN = """
 import sys, time
 from auvcosim.orchestrator.auv.auv_system import run_cosim
-from auvcosim.orchestrator.auv.closed_loop import MissionConfig
+from auvcosim.orchestrator.auv.mission import MissionConfig
 from auvcosim.orchestrator.cosim.master import reuse_extractions
 fmus = {k: v for k, v in (a.split("=", 1) for a in sys.argv[1:])}
 times = []

@@ -33,8 +33,9 @@ import numpy as np
 
 from auvcosim.models import sensors as sn
 from auvcosim.models.indices import INDEX_NAMES
-from auvcosim.orchestrator.auv.auv_system import SIGNAL_MAP, auv_system, ensure_fmus, signals_and_indices
-from auvcosim.orchestrator.auv.closed_loop import INDEX_SIGNALS, ControllerCase, MissionConfig
+from auvcosim.orchestrator.auv.auv_system import auv_system, ensure_fmus, signals_and_indices
+from auvcosim.orchestrator.auv.layout import INDEX_SIGNALS, SIGNAL_MAP
+from auvcosim.orchestrator.auv.mission import ControllerCase, MissionConfig
 from auvcosim.orchestrator.auv.plots import pyplot  # the project's one matplotlib set-up (Agg)
 from auvcosim.orchestrator.cosim.errors import ConfigurationError, Interrupted
 from auvcosim.orchestrator.cosim.interrupt import STOP, stop_on_signals

@@ -24,9 +24,8 @@ from auvcosim.models.indices import INDEX_NAMES, INDEX_UNITS
 from auvcosim.models.kinematics import wrap_angle
 from auvcosim.models.params import PAPER, PARAMETER_SET_NAMES, THETA_NAMES, parameter_set
 from auvcosim.orchestrator.auv.auv_system import auv_system, ensure_fmus, run_cosim
-from auvcosim.orchestrator.auv.auv_system6 import run_cosim6
-from auvcosim.orchestrator.auv.closed_loop import ControllerCase, MissionConfig, mission_indices
-from auvcosim.orchestrator.auv.closed_loop6 import Mission6Config
+from auvcosim.orchestrator.auv.layout import mission_indices
+from auvcosim.orchestrator.auv.mission import ControllerCase, Mission6Config, MissionConfig
 from auvcosim.orchestrator.auv.plots import pyplot  # the project's one matplotlib set-up (Agg)
 from auvcosim.orchestrator.cosim.errors import ConfigurationError, DivergenceError
 from auvcosim.orchestrator.cosim.master import Component, Connection, CoSimulation, Experiment, System
@@ -94,8 +93,7 @@ class JobResult:
 
 
 def _run_job(job: Job, fmus: dict) -> JobResult:
-    run = run_cosim6 if isinstance(job.mission, Mission6Config) else run_cosim
-    res, raw = run(job.mission, fmus, bounds={(i, v): b for i, v, b in job.bounds})
+    res, raw = run_cosim(job.mission, fmus, bounds={(i, v): b for i, v, b in job.bounds})   # either DOF set
     err = raw.error
     stop = (err.instance, err.variable, err.bound) if isinstance(err, DivergenceError) else ()
     keep = job.keep_signals

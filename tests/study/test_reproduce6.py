@@ -10,7 +10,7 @@ import pytest
 
 from auvcosim.models import sensors as sn
 from auvcosim.models import sensors6 as s6
-from auvcosim.orchestrator.auv.closed_loop6 import Mission6Config
+from auvcosim.orchestrator.auv.mission import Mission6Config
 from auvcosim.orchestrator.cli import main
 from auvcosim.orchestrator.study.drift6 import cruise_mission6, measure_drift_rate6, predicted_drift_rate6
 from auvcosim.orchestrator.study.reproduce6 import degree_gamma
@@ -100,6 +100,16 @@ def test_the_6dof_jobs_share_seed_0_with_table_2_and_run_on_the_pool_as_serially
         assert res.indices.keys() == pooled[label].indices.keys() and res.indices, label
         assert all(res.indices[k] == pytest.approx(pooled[label].indices[k], rel=1e-12, abs=0.0)
                    for k in res.indices), label
+
+
+@pytest.mark.parametrize("bad, field", [({"seeds": 1}, "seeds"), ({"workers": 0}, "workers"),
+                                        ({"drift_seeds": True}, "drift_seeds")])
+def test_the_6dof_study_refuses_bad_seeds_and_workers_naming_them(bad, field):
+    from auvcosim.orchestrator.cosim.errors import ConfigurationError
+    from auvcosim.orchestrator.study import reproduce6 as r6
+
+    with pytest.raises(ConfigurationError, match=rf"{field} = .* must be an integer"):
+        r6.Reproduce6Config(**bad)
 
 
 def test_committed_6dof_table1_holds_on_this_machine():
