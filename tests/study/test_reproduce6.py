@@ -120,7 +120,7 @@ def test_committed_6dof_table1_holds_on_this_machine():
     from pathlib import Path
 
     from auvcosim.fmus.tolerance import RESULTS_RTOL, printed_within
-    from auvcosim.orchestrator.auv.closed_loop6 import run_closed_loop6
+    from auvcosim.orchestrator.auv.closed_loop import run_closed_loop
     from auvcosim.orchestrator.study.reproduce import CASES
     from auvcosim.orchestrator.study.reproduce6 import Reproduce6Config, build_jobs6
 
@@ -129,7 +129,7 @@ def test_committed_6dof_table1_holds_on_this_machine():
     jobs = {j.label: j for j in build_jobs6(Reproduce6Config(seeds=2))}
     bad = []
     for i, case in enumerate(CASES):
-        J = run_closed_loop6(jobs[f"6dof/t1/{case.name.lower()}"].mission).indices
+        J = run_closed_loop(jobs[f"6dof/t1/{case.name.lower()}"].mission).indices
         bad += [f"{row} {case.name}: {J[row]!r} vs {cells[i]}" for row, cells in committed.items()
                 if not printed_within(J[row], cells[i])]
     assert bad == [], f"beyond {RESULTS_RTOL}: {bad}"
