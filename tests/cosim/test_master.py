@@ -8,8 +8,10 @@ import numpy as np
 import pytest
 
 from auvcosim.models import sensors as sn
-from auvcosim.orchestrator.auv.auv_system import SIGNAL_MAP, auv_system, run_cosim
-from auvcosim.orchestrator.auv.closed_loop import SIGNALS, ControllerCase, MissionConfig, run_closed_loop
+from auvcosim.orchestrator.auv.auv_system import auv_system, run_cosim
+from auvcosim.orchestrator.auv.layout import SIGNALS, SIGNAL_MAP
+from auvcosim.orchestrator.auv.closed_loop import run_closed_loop
+from auvcosim.orchestrator.auv.mission import ControllerCase, MissionConfig
 from auvcosim.orchestrator.cosim.errors import ConfigurationError
 from auvcosim.orchestrator.cosim.master import (Algorithm, Component, Connection, CoSimulation, Experiment, System,
                                           causal_order)
@@ -262,7 +264,7 @@ def test_cached_fmu_libraries_stay_loaded_and_the_process_exits_cleanly(built_fm
     code = (
         "import json, sys\n"
         "from auvcosim.orchestrator.auv.auv_system import auv_system\n"
-        "from auvcosim.orchestrator.auv.closed_loop import MissionConfig\n"
+        "from auvcosim.orchestrator.auv.mission import MissionConfig\n"
         "from auvcosim.orchestrator.cosim import fmi\n"
         "from auvcosim.orchestrator.cosim.master import CoSimulation, Experiment\n"
         "fmus = json.loads(sys.argv[1])\n"
