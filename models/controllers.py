@@ -169,7 +169,7 @@ def modification_gain(cfg, s) -> float | None:
     Raises :class:`ParameterError` when a modification acts without ``theta_bar``."""
     if cfg.modification is Modification.NONE or not cfg.mod_gain > 0.0:
         return None
-    if cfg._arrays["theta_bar"] is None:
+    if cfg.array("theta_bar") is None:
         raise ParameterError("theta_bar must be given when a modification is active", "controller")
     if cfg.modification is Modification.SIGMA:
         return cfg.mod_gain

@@ -137,9 +137,10 @@ def schedule(jobs) -> list[list[Job]]:
 
 
 def run_jobs(jobs, fmu_dir, workers: int | None = None, progress=None, on_result=None) -> dict:
-    """Run ``jobs`` through the FMUs; returns {label: JobResult} in ``jobs``' order (identical to a
-    serial run: every job is deterministic given its mission, so jobs with an equal mission and bounds
-    share one run, see :func:`schedule`). With more than one worker they run on the core's process pool
+    """Run ``jobs`` through the FMUs; returns {label: JobResult} in ``jobs``' order (the signals identical
+    to a serial run's: every job is deterministic given its mission, so jobs with an equal mission and
+    bounds share one run, see :func:`schedule`; the indices, numpy sums over them, may differ in the last
+    bit between processes -- measured on 6-DOF runs, ~1e-16 relative). With more than one worker they run on the core's process pool
     (``cosim.pool.run_pool``: each worker extracts the FMUs once, a worker that dies is replaced and only
     the job it was running is reported, as ``worker-died``). ``on_result(JobResult)`` is called for each
     job as its run completes (from the thread that called run_jobs)."""
@@ -346,9 +347,11 @@ def _fmt(x) -> str:
     return "—" if x is None else (f"{x:.4g}" if isinstance(x, float) else str(x))
 
 
-def markdown_table(tab: dict, paper: dict | None, units: dict = UNITS) -> str:
+def markdown_table(tab: dict, paper: dict | None, units: dict | None = None) -> str:
     """Markdown of a table {row: [cell per case]}; with ``paper`` ({row: paper value per case}) each cell
-    is ours / the paper's = ratio. A row is labelled with its unit when ``units`` has one."""
+    is ours / the paper's = ratio. A row is labelled with its unit when ``units`` (default: the 3-DOF
+    indices' :data:`UNITS`) has one."""
+    units = UNITS if units is None else units
     head = "| index | " + " | ".join(COLUMNS) + " |\n|---|" + "---|" * len(COLUMNS) + "\n"
     lines = []
     for row, ours_row in tab.items():
