@@ -2,12 +2,13 @@
 
 - ``auv-cosim build-fmus [--fmi 2|3] [--out DIR] [--force] [--source DIR] [--scenario FILE]`` -- build every
   FMU of fmus/ (or your FMU folder) into DIR (missing/stale only), FMI 2.0 (default) or 3.0; with a scenario,
-  the five 3-DOF FMUs with its parameters as their start values
+  the five FMUs of its DOF set with its parameters as their start values
 - ``auv-cosim export-ssp [SCENARIO] OUT.ssp [--fmi 2|3]`` -- the AUV system as an SSP 1.0 archive
 - ``auv-cosim export-fmu [SCENARIO] OUT.fmu [--fmi 2|3] [--algorithm ...]`` -- the closed loop as one FMU
 - ``auv-cosim interop [SCENARIO] [--out DIR] [--duration S]`` -- the scenario in every importer installed
 - ``auv-cosim run [SCENARIO] [--algorithm gauss-seidel|jacobi] [--out DIR]`` -- co-simulate through
-  the FMUs; writes DIR/results.csv, DIR/indices.json and plots
+  the FMUs of the scenario's DOF set (3 or 6, ``[vehicle] dof``); writes DIR/results.csv, DIR/indices.json
+  and plots
 - ``auv-cosim validate PATH`` -- check an FMU or an SSP archive
 - ``auv-cosim mission [--dof 3|6]`` -- the same mission in-process (no FMI), the four controller cases;
   ``--dof 6`` runs the 6-DOF code path (the diving mission, or the planar one of a 3-DOF set)
@@ -71,14 +72,14 @@ def _cmd_mission(args) -> int:
 
 
 def _cases(args) -> list:
-    from auvcosim.orchestrator.auv.closed_loop import ControllerCase
+    from auvcosim.orchestrator.auv.mission import ControllerCase
 
     return list(ControllerCase) if args.case == "all" else [ControllerCase[args.case.upper()]]
 
 
 def _mission3_config(args, parameter_set: str):
     from auvcosim.models import sensors as sn
-    from auvcosim.orchestrator.auv.closed_loop import MissionConfig
+    from auvcosim.orchestrator.auv.mission import MissionConfig
 
     noise = sn.SensorConfig(seed=args.seed) if args.noise else sn.NO_NOISE
     if args.position_noise and args.noise:
@@ -91,7 +92,8 @@ def _mission3_config(args, parameter_set: str):
 def _cmd_mission6(args) -> int:
     """``mission --dof 6``: the 6-DOF mission of the item-1 set, or a 3-DOF set's planar mission through
     the 6-DOF code path (the same indices as ``--dof 3`` to rounding)."""
-    from auvcosim.orchestrator.auv.closed_loop6 import Mission6Config, run_closed_loop6
+    from auvcosim.orchestrator.auv.closed_loop import run_closed_loop
+    from auvcosim.orchestrator.auv.mission import Mission6Config
 
     name = args.parameter_set or SIXDOF_SET
     plant = Plant6.parse(args.plant or "appendix_a")
@@ -114,7 +116,7 @@ def _cmd_mission6(args) -> int:
           f"{'J_z m^2':>12}{'J_phi deg^2':>13}{'J_theta deg^2':>15}{'wall s':>8}")
     rows = {}
     for case in _cases(args):
-        res = run_closed_loop6(base.with_case(case))
+        res = run_closed_loop(base.with_case(case))
         J = res.indices
         rows[case.name.lower()] = dict(J, wall_time_s=res.wall_time)
         print(f"{case.label:<16}{J['J_uv']:>14.4e}{J['J_r']:>15.4e}{J['J_psi']:>13.4e}{J['J_tau']:>12.4e}"
@@ -302,7 +304,7 @@ def _cmd_run(args) -> int:
         from auvcosim.orchestrator.auv.auv_system import signals_and_indices
         from auvcosim.orchestrator.auv.exports import write_mcap
 
-        sig = signals_and_indices(res)[0]
+        sig = signals_and_indices(res, sc.mission)[0]
         publish_file(args.mcap, lambda tmp: write_mcap(sig, tmp), option="--mcap")
         print(f"ROS 2 messages in {args.mcap} (MCAP)")
     steps = f"{len(res.time) - 1} steps" if len(res.time) else "no step"
@@ -528,6 +530,11 @@ class _Version(argparse.Action):
 
 
 def build_parser() -> argparse.ArgumentParser:
+    # the choices are the enums' (light modules: numpy at most)
+    from auvcosim.orchestrator.auv.layout import DOF_CHOICES
+    from auvcosim.orchestrator.auv.mission import ControllerCase, ObserverKind
+    from auvcosim.orchestrator.cosim.system import Algorithm
+
     parser = _Parser(
         prog="auv-cosim",
         description="FMI 2.0 / 3.0 co-simulation testbed reproducing Fossen & Fjellstad's comparison of the ASB "
@@ -538,10 +545,9 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Run the default way-point mission in-process (guidance -> controller -> plant "
                                    "at 2 Hz, no FMI) for the paper's controller cases and print J_uv, J_r, J_psi, "
                                    "J_tau (800 samples for the default 400 s).")
-    m.add_argument("--case", default="all", choices=["all", "asb_adaptive", "asb_perfect", "dcal_adaptive",
-                                                     "dcal_perfect", "pd"],
+    m.add_argument("--case", default="all", choices=["all"] + [c.key for c in ControllerCase],
                    help="controller case (default: all: the paper's four and the PD baseline)")
-    m.add_argument("--dof", type=int, default=3, choices=[3, 6],
+    m.add_argument("--dof", type=int, default=3, choices=DOF_CHOICES,
                    help="3: the planar loop (default); 6: the 6-DOF code path -- the diving mission of the 6-DOF "
                         "NPS AUV II, or with a 3-DOF --parameter-set its planar mission")
     m.add_argument("--parameter-set", default=None, choices=list(PARAMETER_SET_NAMES) + [SIXDOF_SET],
@@ -551,7 +557,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "Healey & Lienard equations (the true vehicle)")
     m.add_argument("--noise", action="store_true", help="add the measurement noise (51)-(54)")
     m.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
-    m.add_argument("--observer", default="none", choices=["none", "nonlinear", "kalman", "acc-filter"],
+    m.add_argument("--observer", default="none", choices=["none"] + [k.value for k in ObserverKind],
                    help="estimate u, v with an observer from positions and accelerations (default: measured u, v)")
     m.add_argument("--position-noise", type=float, default=0.0, metavar="M",
                    help="with --noise: bound of the position noise in m (the observer study uses 1.0)")
@@ -570,8 +576,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "sub-folder of the FMU folder)")
     b.add_argument("--source", metavar="DIR", help="build the FMU folder DIR (a folder with a slave.py), or every "
                    "FMU folder under DIR, instead of the project's (see docs/your-controller.md)")
-    b.add_argument("--scenario", metavar="FILE", help="build the FMUs with this scenario's parameters as their start "
-                   "values (in modelDescription.xml and in the FMUs' own defaults), so a host that sets no "
+    b.add_argument("--scenario", metavar="FILE", help="build the five FMUs of this scenario's DOF set with its "
+                   "parameters as their start values (in modelDescription.xml and in the FMUs' own defaults), so a host that sets no "
                    "parameters runs the scenario; needs --out")
     b.set_defaults(func=_cmd_build)
 
@@ -584,8 +590,8 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("scenario", nargs="?", metavar="SCENARIO", help="scenario TOML file (default: the default mission)")
     e.add_argument("out", metavar="OUT.fmu", help="FMU to write")
     e.add_argument("--fmi", type=int, choices=[2, 3], default=2, help="FMI version of the container's own interface "
-                   "(the five FMUs inside stay FMI 2.0; default 2)")
-    e.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], help="how the container steps the FMUs: "
+                   "(the FMUs inside stay FMI 2.0; default 2)")
+    e.add_argument("--algorithm", choices=[a.value for a in Algorithm], help="how the container steps the FMUs: "
                    "gauss-seidel (its sequential mode, causal order) or jacobi (its parallel mode); default: the "
                    "scenario's")
     e.add_argument("--fmu-dir", metavar="DIR", help="where the FMUs are built (default as for build-fmus)")
@@ -605,7 +611,7 @@ def build_parser() -> argparse.ArgumentParser:
     io.add_argument("--fmu-dir", metavar="DIR", help="where the FMUs are built (default as for build-fmus)")
     io.set_defaults(func=_cmd_interop)
 
-    for name, func, helptext in (("run", _cmd_run, "co-simulate a scenario through the five FMUs"),
+    for name, func, helptext in (("run", _cmd_run, "co-simulate a scenario through the FMUs of its DOF set"),
                                  ("export-ssp", _cmd_export, "write the AUV system of a scenario as an SSP 1.0 archive")):
         s = sub.add_parser(name, help=helptext, description=helptext + ". Without SCENARIO the documented default "
                            "mission runs (docs/cosimulation.md).")
@@ -613,7 +619,7 @@ def build_parser() -> argparse.ArgumentParser:
         if name == "export-ssp":
             s.add_argument("out", metavar="OUT.ssp", help="archive to write")
         else:
-            s.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], help="master algorithm (default: the "
+            s.add_argument("--algorithm", choices=[a.value for a in Algorithm], help="master algorithm (default: the "
                            "scenario's, gauss-seidel)")
             s.add_argument("--out", metavar="DIR", help="write results.csv, indices.json and plots into DIR")
             s.add_argument("--format", action="append", default=[], choices=["csv", "mat"],
@@ -661,10 +667,10 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("reproduce", help="reproduce the paper's Tables 1-2 and figures through the FMUs",
                        description="Run the paper's four controller cases with and without noise for both parameter "
                                    "sets, the drift study, the modifications, the observer study and a Monte Carlo over "
-                                   "noise seeds through the five FMUs, and write table1.csv, table2.csv, the figures "
+                                   "noise seeds through the FMUs, and write table1.csv, table2.csv, the figures "
                                    "and report.md into DIR.")
     r.add_argument("--out", default="reproduction", metavar="DIR", help="output folder (default: ./reproduction)")
-    r.add_argument("--dof", type=int, default=3, choices=[3, 6],
+    r.add_argument("--dof", type=int, default=3, choices=DOF_CHOICES,
                    help="3: the paper's planar study (default); 6: the 6-DOF study of the diving NPS AUV II "
                         "(tables, robustness, drift, figures, report)")
     r.add_argument("--seeds", type=int, default=20, help="noise seeds of the Monte Carlo table (default 20)")

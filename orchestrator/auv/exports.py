@@ -15,7 +15,8 @@ world frame ``map`` is ENU, the body frame ``base_link`` is FLU. From the projec
     T = [[0, 1, 0], [1, 0, 0], [0, 0, -1]],   F = diag(1, -1, -1),
     body vectors v_FLU = F v_FRD: (u, -v, -w), (p, -q, -r), forces (X, -Y, -Z), moments (K, -M, -N)
 
-(so a heading psi from north, clockwise, is the ENU yaw pi/2 - psi about z-up). Topics:
+(so a heading psi from north, clockwise, is the ENU yaw pi/2 - psi about z-up). Topics (a 6-DOF run's
+/auv/odometry carries z, phi, theta, w, p, q too; its other topics the planar channels):
 
 =========================  ==========================  ===============================================
 ``/auv/odometry``          nav_msgs/Odometry           true pose and body velocity (plant)
@@ -149,6 +150,8 @@ ODOMETRY_TOPICS = {  # topic -> (x, y, psi, u, v, r) short signal names; None: n
     "/auv/observer/odometry": ("x_hat", "y_hat", None, "u_hat", "v_hat", None),
 }
 WORLD_FRAME, BODY_FRAME = "map", "base_link"
+#: the true state's further channels of a 6-DOF run, used on /auv/odometry when recorded
+SIXDOF_TRUTH = ("z", "phi", "theta", "w", "p", "q")
 
 
 def _stamp(t: float) -> tuple[dict, int]:
@@ -156,15 +159,16 @@ def _stamp(t: float) -> tuple[dict, int]:
     return {"sec": ns // 1_000_000_000, "nanosec": ns % 1_000_000_000}, ns
 
 
-def _odometry(stamp, x, y, psi, u, v, r, unknown_position: bool) -> dict:
-    position, q = pose_enu_flu(x, y, 0.0, 0.0, 0.0, psi)
+def _odometry(stamp, x, y, psi, u, v, r, unknown_position: bool, z=0.0, phi=0.0, theta=0.0, w=0.0, p=0.0,
+              q_rate=0.0) -> dict:
+    position, q = pose_enu_flu(x, y, z, phi, theta, psi)
     cov = [0.0] * 36
     if unknown_position:
         cov[0] = -1.0
     return {"header": {"stamp": stamp, "frame_id": WORLD_FRAME}, "child_frame_id": BODY_FRAME,
             "pose": {"pose": {"position": dict(zip("xyz", position)), "orientation": dict(zip("xyzw", q))},
                      "covariance": cov},
-            "twist": {"twist": {"linear": dict(zip("xyz", flu(u, v, 0.0))), "angular": dict(zip("xyz", flu(0.0, 0.0, r)))},
+            "twist": {"twist": {"linear": dict(zip("xyz", flu(u, v, w))), "angular": dict(zip("xyz", flu(p, q_rate, r)))},
                       "covariance": [0.0] * 36}}
 
 
@@ -190,10 +194,13 @@ def write_mcap(sig: dict, path) -> Path:
         tau = all(n in sig for n in ("tau_X", "tau_Y", "tau_N"))
         thetas = [n for n in (f"theta_hat{i}" for i in range(1, 65)) if n in sig]
         value = lambda name, k: 0.0 if name is None else float(sig[name][k])  # noqa: E731
+        six = all(n in sig for n in SIXDOF_TRUTH)      # a 6-DOF run: the true state in full
         for k, tk in enumerate(t):
             stamp, ns = _stamp(float(tk))
             for topic, names in odometry.items():
-                msg = _odometry(stamp, *(value(n, k) for n in names), unknown_position=names[0] is None)
+                extra = ({key: value(n, k) for key, n in zip(("z", "phi", "theta", "w", "p", "q_rate"), SIXDOF_TRUTH)}
+                         if six and topic == "/auv/odometry" else {})
+                msg = _odometry(stamp, *(value(n, k) for n in names), unknown_position=names[0] is None, **extra)
                 writer.write_message(topic, schema("nav_msgs/Odometry"), msg, log_time=ns, publish_time=ns, sequence=k)
             if tau:
                 msg = {"header": {"stamp": stamp, "frame_id": BODY_FRAME},
