@@ -252,3 +252,27 @@ def test_compare_as_mat_and_html(built_fmus, tmp_path):
     by_name = {t["name"]: t for t in traces}
     assert np.array_equal(_array(by_name["pd: plant.x"]["y"]), pd.x)
     assert np.array_equal(_array(by_name["dcal_adaptive: plant.x"]["x"]), mat["signals"].dcal_adaptive.t)
+
+
+def test_mcap_of_a_6dof_state(tmp_path):
+    """A 6-DOF run's true state goes in full into /auv/odometry: attitude and body rates in ENU/FLU."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    from auvcosim.orchestrator.auv.exports import write_mcap
+
+    rng = np.random.default_rng(3)
+    names = ("x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r")
+    sig = {"t": np.arange(4) * 0.5, **{n: rng.normal(size=4) for n in names}}
+    write_mcap(sig, tmp_path / "six.mcap")
+    with open(tmp_path / "six.mcap", "rb") as fh:
+        msgs = [m for _, c, _, m in make_reader(fh, decoder_factories=[DecoderFactory()]).iter_decoded_messages()]
+    assert len(msgs) == 4
+    for k, m in enumerate(msgs):
+        pos, q = pose_enu_flu(*(sig[n][k] for n in names[:6]))
+        o = m.pose.pose
+        assert (o.position.x, o.position.y, o.position.z) == pos
+        assert (o.orientation.x, o.orientation.y, o.orientation.z, o.orientation.w) == q
+        tw = m.twist.twist
+        assert (tw.linear.x, tw.linear.y, tw.linear.z) == flu(sig["u"][k], sig["v"][k], sig["w"][k])
+        assert (tw.angular.x, tw.angular.y, tw.angular.z) == flu(sig["p"][k], sig["q"][k], sig["r"][k])
