@@ -42,28 +42,57 @@ from auvcosim.orchestrator.cosim import extraction
 from auvcosim.orchestrator.cosim.archive import check_archive
 from auvcosim.orchestrator.cosim.errors import ArchiveError, ConfigurationError, CosimError
 from auvcosim.orchestrator.cosim.integrity import check_fmu_integrity
-from auvcosim.orchestrator.cosim.interrupt import stop_on_signals
+from auvcosim.orchestrator.cosim import limits
+from auvcosim.orchestrator.cosim.interrupt import STOP, exit_status, stop_on_signals
 from auvcosim.orchestrator.cosim.master import Algorithm
-from auvcosim.orchestrator.cosim.output import OutputDir, check_target, publish_file
+from auvcosim.orchestrator.cosim.output import OutputDir, OutputFile, check_target
 from auvcosim.orchestrator.cosim.ssp import export_ssp, load_ssp
 from auvcosim.orchestrator.study.bench import add_bench_arguments, bench_command
 from auvcosim.orchestrator.study.compare import add_compare_arguments, compare_command
-from auvcosim.orchestrator.study.reproduce import ReproduceConfig, reproduce
+from auvcosim.orchestrator.study.reproduce import MAX_SEEDS, ReproduceConfig, reproduce
 from auvcosim.orchestrator.study.reproduce6 import Reproduce6Config, reproduce6
 
 #: exit statuses: bad input (nothing ran) and a failed run; an interrupted run exits 128 + the signal
 EXIT_BAD_INPUT, EXIT_FAILED = 2, 1
 
 
+def _needs_noise(args) -> None:
+    """--seed and --position-noise act on the noise: without --noise they are refused (as compare refuses
+    --seeds without --noise), not silently ignored."""
+    given = [f"--{name.replace('_', '-')}" for name in ("seed", "position_noise") if getattr(args, name, None) is not None]
+    if given and not args.noise:
+        raise ConfigurationError(f"{' and '.join(given)} {'need' if len(given) > 1 else 'needs'} --noise (without it "
+                                 "there is no measurement noise to seed or bound)", "mission options")
+
+
+def _json_target(args):
+    """--json FILE, checked (and locked) before the mission runs; None without --json."""
+    return OutputFile(args.json, option="--json") if args.json is not None else None
+
+
+def _write_json(target, rows) -> None:
+    if target is not None:
+        target.publish(lambda tmp: tmp.write_text(json.dumps(rows, indent=2)))
+
+
 def _cmd_mission(args) -> int:
+    _needs_noise(args)
+    target = _json_target(args)
+    if target is None:
+        return _cmd_mission_to(args, None)
+    with target:
+        return _cmd_mission_to(args, target)
+
+
+def _cmd_mission_to(args, target) -> int:
     if args.dof == 6:
-        return _cmd_mission6(args)
+        return _cmd_mission6(args, target)
     if args.parameter_set == SIXDOF_SET or args.plant is not None:
         raise ParameterError(f"--parameter-set {SIXDOF_SET} and --plant need --dof 6", "mission options")
     base = _mission3_config(args, args.parameter_set or "paper")
     cases = _cases(args)
     rows = {}
-    print(f"in-process mission: parameter set {base.parameter_set!r}, noise {'on (seed %d)' % args.seed if args.noise else 'off'}, "
+    print(f"in-process mission: parameter set {base.parameter_set!r}, noise {'on (seed %d)' % (args.seed or 0) if args.noise else 'off'}, "
           f"observer {base.observer.value if base.use_observer else 'not used'}, {base.duration:g} s at {1 / base.step:g} Hz, {base.n_steps} samples")
     print(f"{'case':<16}{'J_uv (m/s)^2':>14}{'J_r (deg/s)^2':>15}{'J_psi deg^2':>13}{'J_tau 1e6':>12}{'wall s':>8}")
     for case in cases:
@@ -72,9 +101,7 @@ def _cmd_mission(args) -> int:
         rows[case.name.lower()] = dict(J, wall_time_s=res.wall_time)
         print(f"{case.label:<16}{J['J_uv']:>14.4e}{J['J_r']:>15.4e}{J['J_psi']:>13.4e}{J['J_tau']:>12.4e}"
               f"{res.wall_time:>8.2f}")
-    if args.json:
-        with open(args.json, "w") as fh:
-            json.dump(rows, fh, indent=2)
+    _write_json(target, rows)
     return 0
 
 
@@ -83,7 +110,7 @@ def _cases(args) -> list:
 
 
 def _mission3_config(args, parameter_set: str) -> MissionConfig:
-    noise = sn.SensorConfig(seed=args.seed) if args.noise else sn.NO_NOISE
+    noise = sn.SensorConfig(seed=args.seed or 0) if args.noise else sn.NO_NOISE
     if args.position_noise and args.noise:
         noise = noise.with_values(bound_x=args.position_noise, bound_y=args.position_noise)
     return MissionConfig(parameter_set=parameter_set, sensors=noise, duration=args.duration,
@@ -91,7 +118,7 @@ def _mission3_config(args, parameter_set: str) -> MissionConfig:
                          use_observer=args.observer != "none")
 
 
-def _cmd_mission6(args) -> int:
+def _cmd_mission6(args, target=None) -> int:
     """``mission --dof 6``: the 6-DOF mission of the item-1 set, or a 3-DOF set's planar mission through
     the 6-DOF code path (the same indices as ``--dof 3`` to rounding)."""
     name = args.parameter_set or SIXDOF_SET
@@ -108,7 +135,7 @@ def _cmd_mission6(args) -> int:
             raise ParameterError(f"--plant {plant.value} needs --parameter-set {SIXDOF_SET}", "mission options")
         base = Mission6Config.from_3dof(_mission3_config(args, name))
         what = f"planar mission of parameter set {name!r} through the 6-DOF code path"
-    print(f"in-process {what}, noise {'on (seed %d)' % args.seed if args.noise else 'off'}, observer "
+    print(f"in-process {what}, noise {'on (seed %d)' % (args.seed or 0) if args.noise else 'off'}, observer "
           f"{base.observer.value if base.use_observer else 'not used'}, {base.duration:g} s at {1 / base.step:g} Hz, "
           f"{base.n_steps} samples")
     print(f"{'case':<16}{'J_uv (m/s)^2':>14}{'J_r (deg/s)^2':>15}{'J_psi deg^2':>13}{'J_tau 1e6':>12}"
@@ -120,9 +147,7 @@ def _cmd_mission6(args) -> int:
         rows[case.name.lower()] = dict(J, wall_time_s=res.wall_time)
         print(f"{case.label:<16}{J['J_uv']:>14.4e}{J['J_r']:>15.4e}{J['J_psi']:>13.4e}{J['J_tau']:>12.4e}"
               f"{J['J_z']:>12.4e}{J['J_phi']:>13.4e}{J['J_theta']:>15.4e}{res.wall_time:>8.2f}")
-    if args.json:
-        with open(args.json, "w") as fh:
-            json.dump(rows, fh, indent=2)
+    _write_json(target, rows)
     return 0
 
 
@@ -149,14 +174,41 @@ def _load(args):
     return load_scenario(args.scenario) if args.scenario else Scenario()
 
 
+def check_waypoints_fit(sc) -> None:
+    """A scenario built into the guidance FMU may have at most its MAX_WAYPOINTS way-points (checked
+    before anything is built, as the run checks it against a built FMU's n_waypoints maximum)."""
+    from auvcosim.fmus.guidance.slave import MAX_WAYPOINTS   # the FMU's own limit (one home)
+
+    n = len(sc.mission.waypoints)
+    if n > MAX_WAYPOINTS and "guidance" not in sc.components:
+        raise ConfigurationError(f"[guidance] waypoints has {n} way-points; the guidance FMU holds at most "
+                                 f"{MAX_WAYPOINTS} (its n_waypoints maximum)", "scenario")
+
+
 def _cmd_build(args) -> int:
+    if args.out is not None:
+        check_target(args.out, "dir", inputs=(args.scenario, args.source))
     if args.scenario:
+        problems = []
         if not args.out:
-            print("auv-cosim: error: build-fmus --scenario needs --out DIR (the default folder holds the default "
-                  "build)", file=sys.stderr)
-            return 2
+            problems.append("build-fmus --scenario needs --out DIR (the default folder holds the default build)")
+        elif Path(args.out).resolve() == Path(default_fmu_dir()).resolve():
+            problems.append(f"--out {args.out!r} is the default FMU folder ({default_fmu_dir()}): the FMUs every "
+                            "plain run and compare use; give --scenario builds their own folder")
+        if args.fmi != 2:
+            problems.append("--scenario builds the five FMI 2.0 FMUs; --fmi 3 is not available with it")
+        if args.source:
+            problems.append("--scenario builds the project's five FMUs with the scenario's start values; "
+                            "--source cannot be combined with it")
+        if problems:
+            raise ConfigurationError(problems, "build-fmus")
         sc = load_scenario(args.scenario)
-        paths = build_scenario_fmus(sc, args.out, force=args.force)
+        check_waypoints_fit(sc)
+        try:
+            paths = build_scenario_fmus(sc, args.out, force=args.force)
+        except BuildError as exc:
+            print(f"auv-cosim build-fmus: {exc}", file=sys.stderr)
+            return 2
         skipped = sorted(sc.components)
         print(f"scenario {sc.name!r}: its parameters are the start values of these FMUs"
               + (f" (not built: {', '.join(skipped)}, swapped for the scenario's own FMUs)" if skipped else ""))
@@ -178,6 +230,10 @@ def _cmd_build(args) -> int:
                 paths = build_all(out, src, force=args.force, fmi=args.fmi)
         except BuildError as exc:
             print(f"auv-cosim build-fmus: {exc}", file=sys.stderr)
+            return 2
+        except SyntaxError as exc:     # the slave module does not compile: bad input, like an import error
+            print(f"auv-cosim build-fmus: {exc.filename or args.source}: line {exc.lineno}: {exc.msg} (the FMU's "
+                  "Python source does not compile; nothing was built)", file=sys.stderr)
             return 2
         if not paths:
             print(f"auv-cosim build-fmus: no FMU folder (a folder with a slave.py) in {args.source!r}", file=sys.stderr)
@@ -216,22 +272,36 @@ def _cmd_cache(args) -> int:
     return 1 if bad else 0
 
 
+def _file_target(args, suffix: str, option: str) -> OutputFile:
+    """OUT of export-ssp / export-fmu: it must end in ``suffix`` (``export-fmu mine.toml`` -- OUT forgotten --
+    must not replace the scenario by an archive), may not be the scenario, and is checked and locked
+    before anything is built."""
+    if args.out and not Path(args.out).is_dir() and Path(args.out).suffix.lower() != suffix:
+        hint = (" (the one argument given is taken as OUT: give SCENARIO and OUT)" if args.scenario is None else "")
+        raise ConfigurationError(f"{option} {args.out!r} must be a {suffix} file{hint}", "output")
+    return OutputFile(args.out, option=option, inputs=(args.scenario,))
+
+
 def _cmd_export(args) -> int:
-    sc = _load(args)
-    check_target(args.out, "file", option="OUT.ssp")
-    fmus = ensure_fmus(args.fmu_dir, fmi=args.fmi)
-    system = scenario_system(sc, fmus)
-    exp = scenario_experiment(sc, system)
-    path = publish_file(args.out, lambda tmp: export_ssp(system, exp, tmp, name=sc.name), option="OUT.ssp")
+    with _file_target(args, ".ssp", "OUT.ssp") as target:
+        sc = _load(args)
+        fmus = ensure_fmus(args.fmu_dir, fmi=args.fmi)
+        system = scenario_system(sc, fmus)
+        exp = scenario_experiment(sc, system)
+        path = target.publish(lambda tmp: export_ssp(system, exp, tmp, name=sc.name))
     print(f"wrote {path} (parameter set {sc.name!r} on every component)")
     return 0
 
 
 def _cmd_export_fmu(args) -> int:
-    sc = _load(args)
-    alg = Algorithm.parse(args.algorithm) if args.algorithm else None
-    build = export_fmu(sc, args.out, fmi_version=args.fmi, algorithm=alg, fmu_dir=args.fmu_dir)
-    print(f"wrote {build.path}: scenario {sc.name!r}, FMI {args.fmi}, {(alg or sc.algorithm).value} "
+    with _file_target(args, ".fmu", "OUT.fmu") as target:
+        sc = _load(args)
+        alg = Algorithm.parse(args.algorithm) if args.algorithm else None
+        builds = []
+        target.publish(lambda tmp: builds.append(export_fmu(sc, tmp, fmi_version=args.fmi, algorithm=alg,
+                                                            fmu_dir=args.fmu_dir)))
+    build = builds[0]
+    print(f"wrote {target.path}: scenario {sc.name!r}, FMI {args.fmi}, {(alg or sc.algorithm).value} "
           f"(fmu-manipulation-toolbox {build.toolbox_version})")
     for w in build.warnings:
         print(f"  toolbox: {w}")
@@ -239,12 +309,19 @@ def _cmd_export_fmu(args) -> int:
 
 
 def _cmd_interop(args) -> int:
-    sc = _load(args)
     out = args.out or "interop"
-    print(f"scenario {sc.name!r} in every importer installed ({args.duration or sc.mission.duration:g} s):")
-    rows = interop(sc, out, duration=args.duration, fmu_dir=args.fmu_dir)
+    with OutputDir(out, inputs=(args.scenario,)), stop_on_signals():   # checked and locked first
+        sc = _load(args)
+        print(f"scenario {sc.name!r} in every importer installed ({args.duration or sc.mission.duration:g} s):")
+        rows = interop(sc, out, duration=args.duration, fmu_dir=args.fmu_dir)
+        stopped = STOP.signal
     print(format_rows(rows))
     print(f"written: {out}/interop.csv")
+    if stopped:
+        left = [r.importer for r in rows if r.status == "not run"]
+        print(f"auv-cosim interop: interrupted by {stopped}: {len(rows) - len(left)} importers done (in "
+              f"interop.csv), not run: {', '.join(left)}", file=sys.stderr)
+        return exit_status(stopped)
     bad = [r.importer for r in rows if r.status == "failed"
            or (r.max_rel_diff is not None and not r.max_rel_diff <= args.tolerance)]
     if bad:
@@ -261,7 +338,7 @@ def _cmd_run(args) -> int:
     if args.algorithm:
         sc = replace(sc, algorithm=Algorithm.parse(args.algorithm))
     progress, close = _progress(f"{sc.name} ({sc.algorithm.value})")
-    extra = {"realtime_factor": args.realtime} if args.realtime else {}
+    extra = {"realtime_factor": args.realtime} if args.realtime is not None else {}
     try:
         with stop_on_signals():   # SIGINT / SIGTERM: the run stops at its next step and keeps its rows
             out = run_scenario(sc, args.out, args.fmu_dir, progress=progress, step_timeout=args.step_timeout,
@@ -282,18 +359,11 @@ def _cmd_run(args) -> int:
         print(f"results in {args.out}/ ({', '.join(p.name for p in out.files)})")
     if res.status == "interrupted":
         print(f"auv-cosim: {res.error}", file=sys.stderr)
-        return 128 + _signal_number(getattr(res, "stopped_by", None))
+        return exit_status(getattr(res, "stopped_by", None))
     if res.status != "ok":
         print(f"auv-cosim: run stopped: {res.error}", file=sys.stderr)
         return 1
     return 0
-
-
-def _signal_number(name) -> int:
-    try:
-        return int(signal.Signals[name]) if name else int(signal.SIGINT)
-    except KeyError:
-        return int(signal.SIGINT)
 
 
 def _cmd_validate(args) -> int:
@@ -322,13 +392,16 @@ def _cmd_validate(args) -> int:
 def _cmd_reproduce(args) -> int:
     if args.dof == 6:
         return _cmd_reproduce6(args)
-    cfg = ReproduceConfig(seeds=args.seeds, workers=args.workers)
-    with OutputDir(args.out):      # checked and locked before anything runs
+    cfg = ReproduceConfig(seeds=20 if args.seeds is None else args.seeds, workers=args.workers,
+                          step_timeout=args.step_timeout)
+    with OutputDir(args.out), stop_on_signals():      # checked and locked before anything runs
         progress, close = _progress("reproduce")
         try:
             summary = reproduce(args.out, cfg, args.fmu_dir, progress=progress)
         finally:
             close()
+    if summary.get("interrupted"):
+        return _study_interrupted(args.out, summary)
     t1, t2 = summary["tables"]["paper/t1"], summary["tables"]["paper/t2deg"]
     print(f"reproduction written to {args.out}/ in {summary['wall_time_s']:.1f} s ({summary['jobs']} co-simulations)")
     print(f"{'':8}{'ASB adapt.':>12}{'ASB perf.':>12}{'DCAL adapt.':>12}{'DCAL perf.':>12}")
@@ -343,8 +416,24 @@ def _cmd_reproduce(args) -> int:
     return 0
 
 
+def _study_interrupted(out, summary: dict) -> int:
+    """A study stopped by a signal: say what was kept and what was not done; 128 + the signal."""
+    left = summary["not_done"]
+    print(f"auv-cosim reproduce: interrupted by {summary['interrupted']} after {summary['wall_time_s']:.1f} s: "
+          f"what finished is in {out}/{summary['files'][0]} (marked interrupted), {len(left)} runs not done "
+          f"(listed in {out}/{summary['files'][1]})", file=sys.stderr)
+    return exit_status(summary["interrupted"])
+
+
 def _cmd_reproduce6(args) -> int:
-    summary = reproduce6(args.out, Reproduce6Config(), args.fmu_dir)
+    given = [f"--{n}" for n in ("seeds", "workers") if getattr(args, n) is not None]
+    if given:
+        raise ConfigurationError(f"{', '.join(given)}: the 6-DOF study (--dof 6) has no Monte Carlo table and runs "
+                                 "in this process; these options apply to --dof 3", "reproduce")
+    with OutputDir(args.out), stop_on_signals():      # checked and locked before anything runs
+        summary = reproduce6(args.out, Reproduce6Config(step_timeout=args.step_timeout), args.fmu_dir)
+    if summary.get("interrupted"):
+        return _study_interrupted(args.out, summary)
     print(f"6-DOF study written to {args.out}/ in {summary['wall_time_s']:.1f} s ({summary['cosimulations']} co-simulations)")
     for title, key in (("Table 1 (no noise)", "table1"), ("Table 2 (noise)", "table2")):
         print(title)
@@ -380,12 +469,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --dof 6 and the 6-DOF set: integrate the Appendix-A model (default) or the full "
                         "Healey & Lienard equations (the true vehicle)")
     m.add_argument("--noise", action="store_true", help="add the measurement noise (51)-(54)")
-    m.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
+    m.add_argument("--seed", type=limits.count(0, 2**32 - 1), default=None, help="with --noise: noise seed (default 0)")
     m.add_argument("--observer", default="none", choices=["none", "nonlinear", "kalman", "acc-filter"],
                    help="estimate u, v with an observer from positions and accelerations (default: measured u, v)")
-    m.add_argument("--position-noise", type=float, default=0.0, metavar="M",
+    m.add_argument("--position-noise", type=limits.number(0.0, low_open=False), default=None, metavar="M",
                    help="with --noise: bound of the position noise in m (the observer study uses 1.0)")
-    m.add_argument("--duration", type=float, default=400.0, help="mission length in s (default 400)")
+    m.add_argument("--duration", type=limits.number(0.0), default=400.0, help="mission length in s (default 400)")
     m.add_argument("--json", metavar="FILE", help="also write the indices to FILE as JSON")
     m.set_defaults(func=_cmd_mission)
 
@@ -430,8 +519,9 @@ def build_parser() -> argparse.ArgumentParser:
                                     "one fails or differs by more than --tolerance.")
     io.add_argument("scenario", nargs="?", metavar="SCENARIO", help="scenario TOML file (default: the default mission)")
     io.add_argument("--out", metavar="DIR", help="output folder (default: ./interop)")
-    io.add_argument("--duration", type=float, metavar="S", help="simulated time (default: the scenario's)")
-    io.add_argument("--tolerance", type=float, default=1e-9, help="largest relative difference accepted (default 1e-9)")
+    io.add_argument("--duration", type=limits.number(0.0), metavar="S", help="simulated time (default: the scenario's)")
+    io.add_argument("--tolerance", type=limits.number(0.0, low_open=False), default=1e-9,
+                    help="largest relative difference accepted (default 1e-9)")
     io.add_argument("--fmu-dir", metavar="DIR", help="where the FMUs are built (default as for build-fmus)")
     io.set_defaults(func=_cmd_interop)
 
@@ -446,10 +536,10 @@ def build_parser() -> argparse.ArgumentParser:
             s.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], help="master algorithm (default: the "
                            "scenario's, gauss-seidel)")
             s.add_argument("--out", metavar="DIR", help="write results.csv, indices.json and plots into DIR")
-            s.add_argument("--step-timeout", type=float, metavar="S",
+            s.add_argument("--step-timeout", type=limits.step_timeout, metavar="S",
                            help="run the FMUs in a watched child process and stop the run when one FMI call takes "
                                 "longer than S seconds (a hung FMU); partial results are kept")
-            s.add_argument("--realtime", nargs="?", type=float, const=1.0, metavar="FACTOR",
+            s.add_argument("--realtime", nargs="?", type=limits.number(0.0), const=1.0, metavar="FACTOR",
                            help="pace steps to the wall clock (FACTOR x real time, default 1) and report deadline "
                                 "misses and step-time jitter")
         s.add_argument("--fmu-dir", metavar="DIR", help="where the FMUs are built (default as for build-fmus)")
@@ -466,8 +556,11 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--dof", type=int, default=3, choices=[3, 6],
                    help="3: the paper's planar study (default); 6: the 6-DOF study of the diving NPS AUV II "
                         "(tables, robustness, drift, figures, report)")
-    r.add_argument("--seeds", type=int, default=20, help="noise seeds of the Monte Carlo table (default 20)")
-    r.add_argument("--workers", type=int, default=None, help="worker processes (default: CPU count)")
+    r.add_argument("--seeds", type=limits.count(2, MAX_SEEDS), default=None,
+                   help="noise seeds of the Monte Carlo table (default 20; --dof 3 only)")
+    r.add_argument("--workers", type=limits.workers, default=None,
+                   help="worker processes (default: CPU count; --dof 3 only)")
+    limits.add_step_timeout(r)
     r.add_argument("--fmu-dir", metavar="DIR", help="where the FMUs are built (default as for build-fmus)")
     r.set_defaults(func=_cmd_reproduce)
 
@@ -517,18 +610,64 @@ def _terminated(signum, frame):
     raise _Terminated()
 
 
+class _PipeSafe:
+    """stdout for a command: when the reader goes away (``auv-cosim ... | head -1``) the rest of the output
+    is dropped (the stream is pointed at /dev/null) and the command goes on: its files are written, its
+    exit status is its own. Without this a print raises BrokenPipeError in the middle of the work."""
+
+    def __init__(self, stream):
+        self._stream = stream
+        self.broken = False
+
+    def write(self, text):
+        if not self.broken:
+            try:
+                return self._stream.write(text)
+            except BrokenPipeError:
+                self._drop()
+        return len(text)
+
+    def flush(self):
+        if not self.broken:
+            try:
+                self._stream.flush()
+            except BrokenPipeError:
+                self._drop()
+
+    def _drop(self) -> None:
+        self.broken = True
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, self._stream.fileno())
+            os.close(devnull)
+        except (OSError, ValueError, AttributeError):
+            pass
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+
 def main(argv=None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:       # argparse: a bad option (its message printed) is bad input: 2; --help exits 0
+        if exc.code in (0, None):
+            raise
+        return EXIT_BAD_INPUT
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
     previous = None
     if threading.current_thread() is threading.main_thread() and signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
         previous = signal.signal(signal.SIGTERM, _terminated)
+    stdout = sys.stdout
+    sys.stdout = _PipeSafe(stdout)
+    STOP.last = None
     try:
         return _dispatch(args)
     finally:
+        sys.stdout = stdout
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
 
@@ -553,6 +692,10 @@ def _dispatch(args) -> int:
         print(f"auv-cosim: error:{where} {exc.strerror or exc}", file=sys.stderr)
         return EXIT_FAILED
     except Exception as exc:  # noqa: BLE001 -- the contract is one message, never a traceback
+        if STOP.last is not None or STOP.signal is not None:   # a half-done step after a signal: the interruption
+            name = STOP.signal or STOP.last
+            print(f"auv-cosim: interrupted ({name})", file=sys.stderr)
+            return exit_status(name)
         import traceback
 
         log = Path(tempfile.gettempdir()) / f"auv-cosim-error-{os.getpid()}.txt"

@@ -36,6 +36,7 @@ from auvcosim.orchestrator.cosim.master import (
     RunStatus,
     System,
 )
+from auvcosim.orchestrator.cosim.watchdog import run_watched
 
 from .closed_loop import INDEX_SIGNALS, SIGNALS, MissionConfig, MissionResult, mission_indices
 
@@ -181,13 +182,16 @@ def signals_and_indices(res: CosimResult) -> tuple[dict, dict]:
 
 
 def run_cosim(cfg: MissionConfig, fmus: dict | None = None, algorithm=Algorithm.GAUSS_SEIDEL,
-              progress=None, **experiment) -> tuple[MissionResult, object]:
+              progress=None, step_timeout: float | None = None, **experiment) -> tuple[MissionResult, object]:
     """Run ``cfg`` through the five FMUs. Returns (MissionResult with the in-process signal names,
     the raw :class:`CosimResult`). ``experiment`` passes extra Experiment fields (bounds, ...)."""
     fmus = fmus or ensure_fmus()
     system = auv_system(cfg, fmus)
     record = tuple(SIGNAL_MAP[n] for n in SIGNALS[1:])
     exp = Experiment(stop_time=cfg.duration, step_size=cfg.step, algorithm=algorithm, record=record, **experiment)
-    raw = CoSimulation(system).run(exp, progress=progress)
+    if step_timeout is not None:      # a hung FMU costs only this run (status 'timeout', named)
+        raw = run_watched(system, exp, step_timeout, progress=progress)
+    else:
+        raw = CoSimulation(system).run(exp, progress=progress)
     sig, indices = signals_and_indices(raw)
     return MissionResult(cfg, sig, indices, raw.wall_time), raw

@@ -20,6 +20,7 @@ from auvcosim.models.control6 import DESIRED6_NAMES
 from auvcosim.models.integration import METHOD_CODES
 from auvcosim.models.npsauv6 import SIXDOF_PARAMETER_SETS, Plant6
 from auvcosim.orchestrator.cosim.master import Algorithm, Component, Connection, CoSimulation, Experiment, System
+from auvcosim.orchestrator.cosim.watchdog import run_watched
 
 from .auv_system import ensure_fmus
 from .closed_loop6 import Mission6Config, Mission6Result, mission6_indices, signal_names
@@ -136,7 +137,7 @@ def signal_map6(n_theta: int) -> dict:
 
 
 def run_cosim6(cfg: Mission6Config, fmus: dict | None = None, algorithm=Algorithm.GAUSS_SEIDEL,
-               progress=None, **experiment) -> tuple[Mission6Result, object]:
+               progress=None, step_timeout: float | None = None, **experiment) -> tuple[Mission6Result, object]:
     """Run ``cfg`` through the five 6-DOF FMUs. Returns (Mission6Result with the in-process signal
     names, the raw :class:`CosimResult`)."""
     fmus = fmus or ensure_fmus()
@@ -145,7 +146,10 @@ def run_cosim6(cfg: Mission6Config, fmus: dict | None = None, algorithm=Algorith
     smap = signal_map6(cfg.structure.size)
     record = tuple(smap[n] for n in names)
     exp = Experiment(stop_time=cfg.duration, step_size=cfg.step, algorithm=algorithm, record=record, **experiment)
-    raw = CoSimulation(system).run(exp, progress=progress)
+    if step_timeout is not None:      # a hung FMU costs only this run (status 'timeout', named)
+        raw = run_watched(system, exp, step_timeout, progress=progress)
+    else:
+        raw = CoSimulation(system).run(exp, progress=progress)
     sig = {"t": raw.time}
     for name, (inst, var) in zip(names, record):
         sig[name] = raw[f"{inst}.{var}"]

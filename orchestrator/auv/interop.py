@@ -12,7 +12,10 @@
 """
 from __future__ import annotations
 
+import contextlib
 import csv
+import os
+import shutil
 import tempfile
 import time
 from dataclasses import dataclass, replace
@@ -23,6 +26,7 @@ import numpy as np
 from auvcosim.orchestrator.cosim import hosts
 from auvcosim.orchestrator.cosim.container import ContainerBuild, ContainerSpec, build_container
 from auvcosim.orchestrator.cosim.foreign import fmpy_ssp_semantics, run_fmpy_ssp, run_libcosim
+from auvcosim.orchestrator.cosim.interrupt import STOP
 from auvcosim.orchestrator.cosim.master import Algorithm, CoSimulation, read_interface
 from auvcosim.orchestrator.cosim.ssp import export_ssp, load_ssp
 
@@ -139,6 +143,25 @@ def max_rel_diff(ref: dict, theirs: dict, keys) -> float:
     return worst
 
 
+@contextlib.contextmanager
+def private_tmpdir(prefix: str = "auvcosim-interop-"):
+    """``$TMPDIR`` of the native importers (ecos leaves ``ecos_ssp_<uuid>/`` folders there, and the
+    C host's children inherit it) pointed at a private folder for the block, removed at its end. Python's
+    own ``tempfile`` keeps its folder (it read ``$TMPDIR`` once): the FMU extraction cache is unchanged."""
+    tempfile.gettempdir()                      # fixed before $TMPDIR changes
+    folder = tempfile.mkdtemp(prefix=prefix)
+    old = os.environ.get("TMPDIR")
+    os.environ["TMPDIR"] = folder
+    try:
+        yield Path(folder)
+    finally:
+        if old is None:
+            os.environ.pop("TMPDIR", None)
+        else:
+            os.environ["TMPDIR"] = old
+        shutil.rmtree(folder, ignore_errors=True)
+
+
 def interop(sc: Scenario, out_dir, duration: float | None = None, fmu_dir=None, progress=print) -> list[InteropRow]:
     """Run ``sc`` in every importer installed; write ``out_dir/interop.csv``; return the rows.
 
@@ -148,12 +171,20 @@ def interop(sc: Scenario, out_dir, duration: float | None = None, fmu_dir=None, 
     the scenario are not applied (the other hosts have none)."""
     if duration is not None:
         sc = replace(sc, mission=replace(sc.mission, duration=float(duration)))
-    matrix = _Matrix(replace(sc, bounds={}, record=None), Path(out_dir), fmu_dir, progress)
-    if matrix.our_masters():
-        matrix.ssp_hosts()
-        matrix.one_fmu_hosts()
+    with private_tmpdir():
+        matrix = _Matrix(replace(sc, bounds={}, record=None), Path(out_dir), fmu_dir, progress)
+        if matrix.our_masters():
+            matrix.ssp_hosts()
+            matrix.one_fmu_hosts()
+        elif STOP.signal is not None:
+            matrix.rows.append(InteropRow("(the SSP and one-FMU importers)", "", "", "", status=NOT_RUN,
+                                          note=f"interrupted by {STOP.signal}"))
     _write(matrix.out, matrix.rows)
     return matrix.rows
+
+
+#: the status of an importer not run because a signal stopped the matrix
+NOT_RUN = "not run"
 
 
 class _Matrix:
@@ -165,17 +196,27 @@ class _Matrix:
         self.fmus = ensure_fmus(fmu_dir)
         self.system = scenario_system(sc, self.fmus)
         self.h, self.stop = sc.mission.step, sc.mission.duration
-        self.signals = [SIGNAL_MAP[n] for n in SIGNALS[1:]]
+        # the mission signals the system's FMUs have: a swapped-in FMU (a controller of your own) may lack
+        # some (theta_hat[i]); those are neither recorded nor compared
+        declared = {c.name: read_interface(c.fmu)[1] for c in self.system.components}
+        self.signals = [(i, v) for i, v in (SIGNAL_MAP[n] for n in SIGNALS[1:]) if v in declared.get(i, {})]
+        if len(self.signals) < len(SIGNALS) - 1:
+            self.sc = sc = replace(sc, record=tuple(self.signals))
         self.full = [(f"{i}.{v}",) * 2 for i, v in self.signals]        # (reference key, host key)
-        self.types = {f"{i}.{v}": read_interface(self.fmus[i])[1][v].type for i, v in self.signals}
+        self.types = {f"{i}.{v}": declared[i][v].type for i, v in self.signals}
         self.rows: list[InteropRow] = []
         self.refs: dict = {}                                            # Algorithm -> our run's signals
         self.c_host = None
 
     def row(self, row: InteropRow, run, reference, keys) -> None:
         """Run ``run()``, compare its signals ``keys`` with ``reference`` (a dict, a function giving one,
-        or None: not compared), append the row."""
+        or None: not compared), append the row. After a signal (the stop flag) nothing more runs: the row
+        says ``not run``, and a run the signal stopped is not a result."""
         t0 = time.perf_counter()
+        if STOP.signal is not None:
+            row.status, row.note = NOT_RUN, f"interrupted by {STOP.signal}"
+            self.rows.append(row)
+            return
         try:
             res = run()
             row.wall_s = time.perf_counter() - t0
@@ -188,6 +229,8 @@ class _Matrix:
             row.status, row.note = "skipped", f"install: {exc.install}"
         except Exception as exc:  # noqa: BLE001 -- a failing importer is a row of the matrix, not a crash
             row.status, row.note = "failed", f"{type(exc).__name__}: {exc}"[:300]
+        if STOP.signal is not None:
+            row.status, row.note, row.max_rel_diff = NOT_RUN, f"interrupted by {STOP.signal} while it ran", None
         self.rows.append(row)
         if self.progress:
             diff = f", max rel. diff {row.max_rel_diff:.3g}" if row.max_rel_diff is not None else ""
@@ -246,14 +289,16 @@ class _Matrix:
                                             note=f"install: {hosts.INSTALL['fmu_manipulation_toolbox']}"))
             return
         sc, stop, h = self.sc, self.stop, self.h
-        keys = [(f"{i}.{v}", k) for k, (i, v) in CONTAINER_OUTPUTS.items()]
-        types = {k: self.types[f"{i}.{v}"] for k, (i, v) in CONTAINER_OUTPUTS.items()}
+        outputs = {k: (i, v) for k, (i, v) in CONTAINER_OUTPUTS.items() if f"{i}.{v}" in self.types}
+        keys = [(f"{i}.{v}", k) for k, (i, v) in outputs.items()]
+        types = {k: self.types[f"{i}.{v}"] for k, (i, v) in outputs.items()}
         fmpy_version = f"{hosts.host_version('fmpy')}; fmu-manipulation-toolbox {toolbox}"
         for alg in (Algorithm.GAUSS_SEIDEL, Algorithm.JACOBI):
             fmu = self.out / f"closed_loop_{alg.value}.fmu"
-            export_fmu(replace(sc, algorithm=alg), fmu, fmu_dir=self.fmu_dir)
+            if STOP.signal is None:
+                export_fmu(replace(sc, algorithm=alg), fmu, fmu_dir=self.fmu_dir)
             label, ref, rname = _container_semantics(alg), self.refs[alg], f"auv-cosim {alg.value}"
-            names = list(CONTAINER_OUTPUTS)
+            names = list(outputs)
             self.row(InteropRow(f"one FMU ({alg.value}) in fmpy", fmpy_version, label, rname),
                      lambda: hosts.run_fmu_fmpy(fmu, stop, h), ref, keys)
             self.row(InteropRow(f"one FMU ({alg.value}) in libcosim", hosts.host_version("libcosimpy") or "", label,
@@ -266,10 +311,10 @@ class _Matrix:
         # an FMI 3.0 container of the same five FMI 2.0 FMUs (the toolbox cannot expose their Booleans there)
         alg = sc.algorithm
         fmu3 = self.out / f"closed_loop_{alg.value}_fmi3.fmu"
-        build3 = export_fmu(sc, fmu3, fmi_version=3, fmu_dir=self.fmu_dir)
-        dropped = sorted(k for k in CONTAINER_OUTPUTS if any(f"'{k}'" in w for w in build3.warnings))
+        warnings = export_fmu(sc, fmu3, fmi_version=3, fmu_dir=self.fmu_dir).warnings if STOP.signal is None else ()
+        dropped = sorted(k for k in outputs if any(f"'{k}'" in w for w in warnings))
         note = "FMI 3.0 container" + (f"; not exposed (Boolean): {', '.join(dropped)}" if dropped else "")
-        names3 = [k for k in CONTAINER_OUTPUTS if k not in dropped]
+        names3 = [k for k in outputs if k not in dropped]
         label, ref, rname = _container_semantics(alg), self.refs[alg], f"auv-cosim {alg.value}"
         self.row(InteropRow(f"one FMU FMI 3 ({alg.value}) in fmpy", fmpy_version, label, rname, note=note),
                  lambda: hosts.run_fmu_fmpy(fmu3, stop, h), ref, keys)

@@ -47,10 +47,12 @@ from pathlib import Path
 from typing import Sequence
 
 from auvcosim.models.indices import INDEX_NAMES
+from auvcosim.orchestrator.cosim import limits
 from auvcosim.orchestrator.cosim.errors import ConfigurationError, OutputError
-from auvcosim.orchestrator.cosim.master import CoSimulation
-from auvcosim.orchestrator.cosim.output import check_target, publish_file
-from auvcosim.orchestrator.cosim.pool import run_pool
+from auvcosim.orchestrator.cosim.interrupt import exit_status, stop_on_signals
+from auvcosim.orchestrator.cosim.output import OutputFile, check_target, publish_file
+from auvcosim.orchestrator.cosim.pool import ranges, run_batch
+from auvcosim.orchestrator.cosim.watchdog import run_maybe_watched
 
 from .auv_system import ensure_fmus, signals_and_indices
 from .runner import scenario_experiment, scenario_system
@@ -60,6 +62,8 @@ SWEEP_KEYS = ("base", "seeds", "n_seeds", "seed_start", "grid")
 #: most runs one sweep may have (grid points x seeds), checked before any run is built
 MAX_RUNS = 100_000
 STATUS_COLUMNS = ("status", "error")
+#: the status of a run not done when a signal stopped the sweep
+INTERRUPTED = "interrupted"
 
 
 class Engine(enum.Enum):
@@ -130,8 +134,9 @@ def _merge(base: dict, over: dict) -> dict:
     return out
 
 
-def parse_sweep(data: dict, base_dir: Path | None = None) -> SweepSpec:
-    """Validate a sweep table (parsed TOML); raise ConfigurationError listing every problem."""
+def parse_sweep(data: dict, base_dir: Path | None = None, source: Path | None = None) -> SweepSpec:
+    """Validate a sweep table (parsed TOML; ``source``: the file it was read from); raise
+    ConfigurationError listing every problem."""
     problems = []
     data = dict(data)
     sweep = {k: data.pop(k) for k in SWEEP_KEYS if k in data}
@@ -141,7 +146,10 @@ def parse_sweep(data: dict, base_dir: Path | None = None) -> SweepSpec:
             path = base_dir / path
         if path is None or not path.is_file():
             problems.append(f"base = {sweep['base']!r} is not an existing scenario file")
-        else:
+        elif source is not None and Path(source).is_file() and os.path.samefile(path, source):
+            problems.append(f"base = {sweep['base']!r} names this sweep file itself; base must be a scenario file")
+            path = None
+        if path is not None and path.is_file() and not problems:
             try:
                 data = _merge(tomllib.loads(path.read_text()), data)
             except tomllib.TOMLDecodeError as exc:
@@ -210,7 +218,7 @@ def load_sweep(path) -> SweepSpec:
     """Read and validate a TOML sweep file."""
     path = Path(path)
     data = read_toml(path, "sweep")
-    spec = parse_sweep(data, base_dir=path.parent)
+    spec = parse_sweep(data, base_dir=path.parent, source=path)
     if "name" not in data:
         spec = SweepSpec(path.stem, spec.base, spec.grid, spec.seeds, spec.base_dir)
     return spec
@@ -227,6 +235,7 @@ class _Task:
     base_dir: str | None
     fmus: dict                      # FMU name -> path (built by the parent)
     exit_code: int | None = None    # test hook: the worker calls os._exit(exit_code) instead of running
+    step_timeout: float | None = None   # s: the run watched (a hung FMU costs only this run)
 
 
 _RUN_LOCK = threading.Lock()        # one co-simulation at a time per process (Dask worker threads)
@@ -253,7 +262,7 @@ def run_task(task: _Task) -> dict:
         sc = parse_scenario(task.scenario, Path(task.base_dir) if task.base_dir else None)
         with _RUN_LOCK:
             system = scenario_system(sc, _locate_fmus(task.fmus))
-            res = CoSimulation(system).run(scenario_experiment(sc, system))
+            res = run_maybe_watched(system, scenario_experiment(sc, system), task.step_timeout)
         row["status"] = res.status
         row["error"] = "" if res.error is None else _one_line(res.error)
         row.update(signals_and_indices(res)[1])
@@ -270,16 +279,6 @@ def _one_line(err) -> str:
 # --------------------------------------------------------------------------------------------
 # Engines
 # --------------------------------------------------------------------------------------------
-
-def _serial(tasks, on_row):
-    for task in tasks:
-        on_row(run_task(task))
-
-
-def _pool(tasks, on_row, workers: int, start_method: str = "spawn"):
-    """The sweep's tasks on the core's process pool (:func:`.cosim.pool.run_pool`)."""
-    run_pool(tasks, on_row, workers, run_task, _died, start_method)
-
 
 def _died(task: _Task, proc) -> dict:
     code = proc.exitcode
@@ -338,10 +337,15 @@ class SweepResult:
     wall_time: float = 0.0
     engine: str = ""
     workers: int = 0
+    stopped_by: str | None = None   # the signal that interrupted the sweep; its rows not done say so
 
     @property
     def failed(self) -> list:
-        return [r for r in self.rows if r["status"] != "ok"]
+        return [r for r in self.rows if r["status"] not in ("ok", INTERRUPTED)]
+
+    @property
+    def not_done(self) -> list:
+        return [r["index"] for r in self.rows if r["status"] == INTERRUPTED]
 
     def to_csv(self) -> str:
         buf = io.StringIO()
@@ -369,13 +373,17 @@ def _cell(v) -> str:
 
 def run_sweep(spec: SweepSpec, engine=Engine.POOL, workers: int | None = None, scheduler=None,
               fmu_dir=None, progress: bool | None = None, start_method: str = "spawn",
-              _exit_on: Sequence[int] = ()) -> SweepResult:
+              _exit_on: Sequence[int] = (), step_timeout: float | None = None) -> SweepResult:
     """Run every run of ``spec`` and collect the table.
 
     engine : Engine or its value; ``scheduler`` (a ``tcp://`` address or a distributed.Client)
              implies Engine.DASK.  workers : pool size (default: the CPU count, at most the runs).
     progress : a tqdm bar on stderr (default: when stderr is a terminal).
     _exit_on : test hook, indices of runs whose worker calls ``os._exit(3)`` instead of running.
+    step_timeout : s, each run watched (:func:`.cosim.watchdog.run_maybe_watched`).
+
+    A signal (serial and pool engines, :func:`.cosim.pool.run_batch`) stops the sweep within a second or
+    two: the runs not done get status ``interrupted`` and ``stopped_by`` names the signal.
     """
 
     engine = Engine(engine) if not isinstance(engine, Engine) else engine
@@ -396,7 +404,8 @@ def run_sweep(spec: SweepSpec, engine=Engine.POOL, workers: int | None = None, s
             rows[run.index] = {"index": run.index, "status": "invalid", "error": msg}
             problems.append(f"run {run.index} {run.params}: {msg}")
             continue
-        tasks.append(_Task(run.index, run.scenario, base_dir, fmus, 3 if run.index in set(_exit_on) else None))
+        tasks.append(_Task(run.index, run.scenario, base_dir, fmus, 3 if run.index in set(_exit_on) else None,
+                           step_timeout))
     if runs and not tasks:
         raise ConfigurationError(problems, "sweep")
     bar = _progress_bar(len(runs), progress, spec.name)
@@ -412,12 +421,13 @@ def run_sweep(spec: SweepSpec, engine=Engine.POOL, workers: int | None = None, s
 
     t0 = time.perf_counter()
     n_workers = 1
+    stopped_by = None
     try:
         if engine is Engine.SERIAL or not tasks:
-            _serial(tasks, on_row)
+            stopped_by = run_batch(tasks, run_task, _died, 1, on_row).stopped_by
         elif engine is Engine.POOL:
             n_workers = max(1, min(workers or os.cpu_count() or 1, len(tasks)))
-            _pool(tasks, on_row, n_workers, start_method)
+            stopped_by = run_batch(tasks, run_task, _died, n_workers, on_row, start_method).stopped_by
         else:
             if scheduler is None:
                 raise ConfigurationError("the dask engine needs a scheduler address (--scheduler tcp://...)", "sweep")
@@ -427,11 +437,13 @@ def run_sweep(spec: SweepSpec, engine=Engine.POOL, workers: int | None = None, s
         if bar is not None:
             bar.close()
     table = []
+    missing = ({"status": INTERRUPTED, "error": f"not done: the sweep was interrupted by {stopped_by}"}
+               if stopped_by else {"status": "failed", "error": "no result"})
     for run in runs:
-        row = dict(rows.get(run.index, {"index": run.index, "status": "failed", "error": "no result"}))
+        row = dict(rows.get(run.index, dict(missing, index=run.index)))
         row.update(run.params)
         table.append(row)
-    return SweepResult(spec, columns, table, time.perf_counter() - t0, engine.value, n_workers)
+    return SweepResult(spec, columns, table, time.perf_counter() - t0, engine.value, n_workers, stopped_by)
 
 
 def _progress_bar(total: int, progress: bool | None, name: str):
@@ -454,11 +466,12 @@ def add_sweep_arguments(parser) -> None:
     """The options of ``auv-cosim sweep`` on an argparse (sub)parser."""
     parser.add_argument("spec", help="sweep TOML file (a scenario plus seeds / n_seeds and [grid])")
     parser.add_argument("--out", default=None, help="write the table as CSV here (default: print it)")
-    parser.add_argument("--workers", type=int, default=None, help="local worker processes (default: CPU count)")
+    parser.add_argument("--workers", type=limits.workers, default=None, help="local worker processes (default: CPU count)")
     parser.add_argument("--scheduler", default=None, help="run on this dask.distributed scheduler (tcp://host:port)")
     parser.add_argument("--serial", action="store_true", help="run in this process, one run after the other")
     parser.add_argument("--fmu-dir", default=None, help="where the FMUs are built (default: the cache)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    limits.add_step_timeout(parser)
 
 
 def sweep_main(argv=None) -> int:
@@ -472,27 +485,53 @@ def sweep_main(argv=None) -> int:
 
 def sweep_command(args) -> int:
     """Run the sweep described by parsed ``args`` (see :func:`add_sweep_arguments`)."""
+    import contextlib
+
     try:
-        spec = load_sweep(args.spec)
-        if args.out:
-            check_target(args.out, "file")
-        engine = Engine.SERIAL if args.serial else Engine.POOL
-        res = run_sweep(spec, engine=engine, workers=args.workers, scheduler=args.scheduler,
-                        fmu_dir=args.fmu_dir, progress=False if args.no_progress else None)
+        with contextlib.ExitStack() as stack:
+            out = (stack.enter_context(OutputFile(args.out, inputs=(args.spec,))) if args.out else None)
+            spec = load_sweep(args.spec)
+            if out is not None and spec.base_dir is not None:
+                base = spec_base_path(args.spec)
+                if base is not None:     # the output may not be the base scenario either
+                    check_target(args.out, "file", inputs=(base,))
+            engine = Engine.SERIAL if args.serial else Engine.POOL
+            with stop_on_signals():
+                res = run_sweep(spec, engine=engine, workers=args.workers, scheduler=args.scheduler,
+                                fmu_dir=args.fmu_dir, progress=False if args.no_progress else None,
+                                step_timeout=getattr(args, "step_timeout", None))
+            if out is not None:
+                try:
+                    out.publish(lambda tmp: tmp.write_text(res.to_csv()))
+                except OutputError as exc:
+                    sys.stdout.write(res.to_csv())
+                    print(f"auv-cosim sweep: {exc} (the table is printed above)", file=sys.stderr)
+                    return 1
     except ConfigurationError as exc:
         print(f"auv-cosim sweep: {exc}", file=sys.stderr)
         return 2
     if args.out:
-        try:
-            res.write_csv(args.out)
-        except OutputError as exc:
-            sys.stdout.write(res.to_csv())
-            print(f"auv-cosim sweep: {exc} (the table is printed above)", file=sys.stderr)
-            return 1
         print(f"{len(res.rows)} runs ({len(res.failed)} not ok) in {res.wall_time:.1f} s -> {args.out}")
     else:
         sys.stdout.write(res.to_csv())
     for r in res.failed:
         params = {c: r[c] for c in spec.columns if c in r}
         print(f"run {r['index']} {params}: {r['status']}: {r['error']}", file=sys.stderr)
+    if res.stopped_by:
+        print(f"auv-cosim sweep: interrupted by {res.stopped_by}: {len(res.rows) - len(res.not_done)} runs done, "
+              f"{len(res.not_done)} not done (status {INTERRUPTED} in the table): runs {ranges(res.not_done)}",
+              file=sys.stderr)
+        return exit_status(res.stopped_by)
     return 0 if not res.failed else 1
+
+
+def spec_base_path(spec_path) -> Path | None:
+    """The ``base`` scenario file a sweep file names (None: none or unreadable)."""
+    try:
+        base = read_toml(Path(spec_path), "sweep").get("base")
+    except ConfigurationError:
+        return None
+    if not isinstance(base, str):
+        return None
+    path = Path(base)
+    return path if path.is_absolute() else Path(spec_path).parent / path

@@ -26,11 +26,12 @@ class StopFlag:
     """``signal``: the name of the signal that asked the run to stop ('SIGINT', 'SIGTERM'), or None.
     The step loop reads this attribute once per step (tens of nanoseconds)."""
 
-    __slots__ = ("signal", "depth")
+    __slots__ = ("signal", "depth", "last")
 
     def __init__(self):
         self.signal: str | None = None
         self.depth = 0
+        self.last: str | None = None    # the signal that stopped the last outermost scope (None: none)
 
 
 #: the process's one stop flag
@@ -68,7 +69,7 @@ def stop_on_signals():
     outer = STOP.depth == 0
     previous = {}
     if outer:
-        STOP.signal = None
+        STOP.signal = STOP.last = None
         for sig in STOP_SIGNALS:
             old = signal.getsignal(sig)
             if old is signal.SIG_IGN or old is None:
@@ -83,4 +84,13 @@ def stop_on_signals():
         for sig, old in previous.items():
             signal.signal(sig, old)
         if outer:
+            STOP.last = STOP.signal
             STOP.signal = None   # the interrupted run has reported it; later runs start afresh
+
+
+def exit_status(signal_name: str | None) -> int:
+    """The exit status of a command stopped by ``signal_name``: 128 + its number (130 SIGINT, 143 SIGTERM)."""
+    try:
+        return 128 + int(signal.Signals[signal_name]) if signal_name else 128 + int(signal.SIGINT)
+    except KeyError:
+        return 128 + int(signal.SIGINT)

@@ -11,7 +11,14 @@
   quota, an I/O error) removes the staging folder and leaves the previous results untouched: an
   :class:`OutputError` says which file could not be written and why.
 
-Each file is replaced atomically; with the lock, two runs into one folder cannot interleave.
+* :class:`OutputFile` -- the same for one file (``sweep --out x.csv``, ``export-ssp``, ``export-fmu``,
+  ``mission --json``): checked first, locked (``.<name>.auv-cosim.lock`` beside it, removed at the end),
+  written under a staged name and renamed into place by :meth:`OutputFile.publish`.
+
+Each file is replaced atomically; with the lock, two runs into one folder cannot interleave. Every
+file published here gets the mode the umask gives (0644 under umask 022), however it was staged, and
+no message ever names a staged (temporary) path. The checks refuse an output that is one of the
+command's input files (``export-ssp mine.toml`` with OUT forgotten must not replace the scenario).
 """
 from __future__ import annotations
 
@@ -41,12 +48,54 @@ def _existing_parent(path: Path) -> Path:
     return p
 
 
-def check_target(path, kind: str = "dir", need_bytes: int = 0, option: str = "--out") -> Path:
+def umask_mode(executable: bool = False) -> int:
+    """The mode a new file gets under the process's umask (0o644 under umask 022)."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return (0o777 if executable else 0o666) & ~mask
+
+
+def _can_create_in(folder: Path) -> str | None:
+    """None if a file can be created in ``folder`` (tried: a read-only mount, /proc or /sys, and a
+    read-only folder for root all pass ``os.access``), else the reason."""
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".auv-cosim-probe-", dir=folder)
+    except OSError as exc:
+        return exc.strerror or str(exc)
+    os.close(fd)
+    try:
+        os.unlink(probe)
+    except OSError:
+        pass
+    return None
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        return a.exists() and b.exists() and os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+def check_target(path, kind: str = "dir", need_bytes: int = 0, option: str = "--out", inputs=()) -> Path:
     """Check that ``path`` can take the results (``kind`` 'dir': a folder, 'file': a file) before a run.
 
-    Raises ConfigurationError naming the option, the path and the reason."""
+    ``inputs``: the command's input files (a scenario, a sweep file, an FMU); the output may not be one
+    of them, nor contain one (a folder output). Raises ConfigurationError naming the option, the path
+    and the reason."""
+    if path is None or str(path).strip() == "":
+        raise ConfigurationError(f"{option} is empty: give the {'folder' if kind == 'dir' else 'file'} to write",
+                                 "output")
     path = Path(path)
     problems = []
+    for src in inputs:
+        if src is None or str(src) == "":
+            continue
+        if _same_file(path, Path(src)) or Path(os.path.abspath(path)) == Path(os.path.abspath(src)):
+            problems.append(f"{option} {str(path)!r} is the input file {str(src)!r}: it would be overwritten "
+                            "(give the output as its own argument)")
+    if problems:
+        raise ConfigurationError(problems, "output")
     if kind == "dir" and path.exists() and not path.is_dir():
         problems.append(f"{option} {str(path)!r} is an existing file, not a folder")
     elif kind == "file" and path.is_dir():
@@ -60,6 +109,10 @@ def check_target(path, kind: str = "dir", need_bytes: int = 0, option: str = "--
             problems.append(f"{option} {str(path)!r}: {str(base)!r} is not writable")
         elif kind == "file" and path.exists() and not os.access(path, os.W_OK):
             problems.append(f"{option} {str(path)!r} exists and is not writable")
+        elif kind == "file" and path.exists() and not path.is_file():
+            problems.append(f"{option} {str(path)!r} exists and is not a regular file")
+        elif (why := _can_create_in(base)) is not None:
+            problems.append(f"{option} {str(path)!r}: {str(base)!r} is not writable ({why})")
         elif need_bytes:
             free = _free_bytes(base)
             if free is not None and free < need_bytes:
@@ -77,8 +130,8 @@ class OutputDir:
     Leaving the block without commit (an exception, an interrupt before the write) discards what was
     staged; the folder's previous files stay as they were."""
 
-    def __init__(self, path, need_bytes: int = 0, option: str = "--out"):
-        self.path = check_target(path, "dir", need_bytes, option)
+    def __init__(self, path, need_bytes: int = 0, option: str = "--out", inputs=()):
+        self.path = check_target(path, "dir", need_bytes, option, inputs)
         self.option = option
         self._lock_fd = None
         self._staging: Path | None = None
@@ -179,22 +232,73 @@ class OutputDir:
 
 
 def publish_file(path, produce, option: str = "--out") -> Path:
-    """Write one file atomically: ``produce(tmp_path)`` writes a staged copy next to ``path`` (same
-    file system, same suffix), which is flushed and renamed onto ``path``. On failure the previous
-    ``path`` is unchanged and OutputError names the reason."""
+    """Write one file atomically: ``produce(tmp_path)`` writes a staged copy under the file's own name in
+    a private hidden folder next to ``path`` (same file system; a builder that names its content after
+    the file, as the FMU Container does, sees the final name), which is flushed, given the umask's mode
+    and renamed onto ``path``. On failure the previous ``path`` is unchanged and OutputError names the
+    reason (and ``path``, never the staged name)."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp" + path.suffix, dir=path.parent)
-    os.close(fd)
+    folder = None
     try:
-        produce(Path(tmp))
+        path.parent.mkdir(parents=True, exist_ok=True)
+        folder = Path(tempfile.mkdtemp(prefix=".auv-cosim-staging-", dir=path.parent))
+        tmp = folder / path.name
+        produce(tmp)
         with open(tmp, "rb+") as fh:
             os.fsync(fh.fileno())
+        os.chmod(tmp, umask_mode())           # a result is a plain file of this user, whatever made it
         os.replace(tmp, path)
     except OSError as exc:
-        raise OutputError(f"could not write {str(path)!r}: {exc.strerror or exc}; "
+        raise OutputError(f"could not write {str(path)!r}: {exc.strerror or type(exc).__name__}; "
                           f"the previous {path.name} (if any) is unchanged") from None
     finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+        if folder is not None:
+            shutil.rmtree(folder, ignore_errors=True)
     return path
+
+
+class OutputFile:
+    """Exclusive use of one output file, checked before any work (see :func:`check_target`):
+    ``with OutputFile(path, inputs=(scenario,)) as out: ...; out.publish(produce)``. The lock is
+    ``.<name>.auv-cosim.lock`` beside the file (a second command writing the same file is refused at
+    once); it is removed when the block ends."""
+
+    def __init__(self, path, option: str = "--out", inputs=(), need_bytes: int = 0):
+        self.path = check_target(path, "file", need_bytes, option, inputs)
+        self.option = option
+        self._lock_fd = None
+        self._lock_path = self.path.parent / f".{self.path.name}.auv-cosim.lock"
+
+    def __enter__(self) -> "OutputFile":
+        import fcntl
+
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            fd = os.open(self._lock_path, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as exc:
+            raise ConfigurationError(f"{self.option} {str(self.path)!r}: {exc.strerror}", "output") from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            holder = os.pread(fd, 32, 0).decode("ascii", "replace").strip() or "?"
+            os.close(fd)
+            raise ConfigurationError(f"{self.option} {str(self.path)!r} is being written by another auv-cosim "
+                                     f"command (pid {holder}); wait for it or choose another file", "output") from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        self._lock_fd = fd
+        return self
+
+    def publish(self, produce) -> Path:
+        """``produce(tmp)`` writes the file; it is renamed onto the path (see :func:`publish_file`)."""
+        return publish_file(self.path, produce, self.option)
+
+    def __exit__(self, exc_type, exc, tb):
+        if self._lock_fd is not None:
+            try:
+                os.unlink(self._lock_path)     # while held: a waiting command then creates its own
+            except OSError:
+                pass
+            os.close(self._lock_fd)
+            self._lock_fd = None
+        return False

@@ -1,4 +1,21 @@
-"""A process pool for co-simulation tasks that survives a worker dying (a crash in native FMU code)."""
+"""A process pool for co-simulation tasks that survives a worker dying (a crash in native FMU code),
+and the one interruption rule of every command that runs many co-simulations.
+
+:func:`run_batch` is what a command calls (``compare``, ``sweep``, ``reproduce``, ``interop``, the
+HIL study): the tasks run here (one worker) or on :func:`run_pool`, and
+
+* a SIGINT / SIGTERM is never turned into a failure: in this process the signal only sets the stop
+  flag (:func:`.interrupt.stop_on_signals`, which the caller holds), the run in progress stops at its
+  next step boundary; a worker (which gets a terminal's Ctrl-C too) has the same flag handler, so a
+  signal never raises inside an FMU's code there either;
+* the batch stops within a second or two: no new task is started, the workers are asked to stop and
+  those that do not exit within :data:`STOP_GRACE` seconds (a hung FMU) are killed;
+* the :class:`Batch` holds the rows that finished, the tasks not done, and the signal's name, so the
+  command writes a partial table marked "interrupted" and exits 128 + the signal;
+* no process is left behind: workers die with this process even when it is killed by SIGKILL
+  (``prctl(PR_SET_PDEATHSIG, SIGKILL)``), and with them multiprocessing's resource tracker (it exits
+  when the last process holding its pipe is gone).
+"""
 from __future__ import annotations
 
 import atexit
@@ -6,26 +23,70 @@ import collections
 import contextlib
 import multiprocessing
 import os
+import signal
 import sys
 import threading
+import time
 import types
+from dataclasses import dataclass, field
 from multiprocessing.connection import wait
 from typing import Callable
 
 from .extraction import reuse_extractions
 from .hygiene import fmu_paths_last
+from .interrupt import STOP, STOP_SIGNALS, install_stop_handlers, stop_on_signals
+
+#: s -- how long interrupted workers may take to finish their step and exit before they are killed
+STOP_GRACE = 1.0
+#: s -- how often the pool looks at the stop flag while it waits for results
+_POLL = 0.1
 
 
-def _worker_main(conn, run) -> None:
-    """A pool worker: receive tasks, send ``run(task)``, until it receives None. It runs nothing but
-    co-simulations, so it extracts each FMU once (:func:`.extraction.reuse_extractions`)."""
+def die_with_parent(parent_pid: int | None = None) -> None:
+    """Linux: the kernel sends SIGKILL to this process when its parent dies, even by SIGKILL. If the
+    parent is already gone (it died before this ran), exit at once."""
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL))   # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        return
+    if parent_pid is not None and os.getppid() != parent_pid:
+        os._exit(1)
+
+
+@contextlib.contextmanager
+def signals_blocked():
+    """SIGINT and SIGTERM blocked in this thread while a child starts: the child inherits the mask
+    (through fork and exec), so a Ctrl-C cannot kill it while it imports; it installs its flag handlers
+    and then unblocks them (a signal that came meanwhile is then delivered to its handler)."""
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def _worker_main(conn, run, parent_pid=None) -> None:
+    """A pool worker: receive tasks, send ``run(task)``, until it receives None, its pipe closes or a
+    stop signal came. It runs nothing but co-simulations, so it extracts each FMU once
+    (:func:`.extraction.reuse_extractions`)."""
+    install_stop_handlers(force=True)      # a signal sets the flag: the run stops at its next step
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
+    die_with_parent(parent_pid)
     fmu_paths_last()
-    with reuse_extractions():
-        while True:
-            task = conn.recv()
-            if task is None:
+    with stop_on_signals(), reuse_extractions():   # one scope for the worker's life: the flag stays set
+        while STOP.signal is None:
+            try:
+                task = conn.recv()
+            except (EOFError, OSError):
                 break
-            conn.send(run(task))
+            if task is None or STOP.signal is not None:
+                break
+            try:
+                conn.send(run(task))
+            except (BrokenPipeError, OSError):
+                break
     # Done: leave without the interpreter's teardown (unloading numpy, scipy, fmpy and the FMUs'
     # modules took ~0.1 s of CPU per worker, paid at the end of every pool). The exit functions
     # registered in this process (e.g. removing a private extraction folder) still run; the worker
@@ -67,7 +128,7 @@ def _without_main_script(run: Callable, start_method: str):
 
 
 def run_pool(tasks, on_row: Callable, workers: int, run: Callable, died: Callable,
-             start_method: str = "spawn") -> None:
+             start_method: str = "spawn") -> list:
     """A small process pool that survives its workers: each worker runs one task at a time, so a worker
     that dies is charged exactly with the task it was doing, and a fresh worker takes its place.
 
@@ -78,7 +139,10 @@ def run_pool(tasks, on_row: Callable, workers: int, run: Callable, died: Callabl
 
     ``run(task)`` (a module-level function: ``spawn`` imports it) must not raise; ``died(task, process)``
     makes the result reported for a task whose worker died. Both results go to ``on_row`` as they
-    arrive. The sweep (``auv/sweep.py``) and the reproduction (``study/reproduce.py``) use it."""
+    arrive. The sweep (``auv/sweep.py``) and the reproduction (``study/reproduce.py``) use it.
+
+    When the stop flag is set (a signal, see :func:`run_batch`), no further task is handed out, the
+    workers are stopped (``STOP_GRACE``) and the tasks not done are returned (else ``[]``)."""
     ctx = multiprocessing.get_context(start_method)
     queue = collections.deque(tasks)
     live = {}  # conn -> (process, deque of the tasks sent to it, the one it is running first)
@@ -86,8 +150,8 @@ def run_pool(tasks, on_row: Callable, workers: int, run: Callable, died: Callabl
     def start():
         fmu_paths_last()          # the child starts with this process's sys.path: FMU folders last
         parent, child = ctx.Pipe()
-        proc = ctx.Process(target=_worker_main, args=(child, run), daemon=True)
-        with _without_main_script(run, start_method):
+        proc = ctx.Process(target=_worker_main, args=(child, run, os.getpid()), daemon=True)
+        with _without_main_script(run, start_method), signals_blocked():
             proc.start()
         child.close()
         live[parent] = (proc, collections.deque())
@@ -117,6 +181,7 @@ def run_pool(tasks, on_row: Callable, workers: int, run: Callable, died: Callabl
             feed(start())
         on_row(died(task, proc))
 
+    not_done: list = []
     for _ in range(min(workers, len(queue))):
         start()
     try:
@@ -124,7 +189,11 @@ def run_pool(tasks, on_row: Callable, workers: int, run: Callable, died: Callabl
             if conn in live:
                 feed(conn)
         while any(sent for _, sent in live.values()):
-            ready = wait(list(live) + [p.sentinel for p, _ in live.values()])
+            if STOP.signal is not None:
+                break
+            ready = wait(list(live) + [p.sentinel for p, _ in live.values()], timeout=_POLL)
+            if STOP.signal is not None:
+                break
             for conn in list(live):
                 if conn not in live:
                     continue
@@ -153,15 +222,93 @@ def run_pool(tasks, on_row: Callable, workers: int, run: Callable, died: Callabl
                     feed(conn)
                 for row in rows:          # on_row's own errors are not a worker's death
                     on_row(row)
+        if STOP.signal is not None:
+            not_done = [t for _, sent in live.values() for t in sent] + list(queue)
+            queue.clear()
     finally:
+        stopping = STOP.signal is not None or sys.exc_info()[0] is not None
         for conn, (proc, _) in live.items():
+            if stopping:                  # the run in progress stops at its next step, then the worker exits
+                try:
+                    os.kill(proc.pid, signal.SIGTERM)
+                except OSError:
+                    pass
+                conn.close()
+                continue
             try:
                 conn.send(None)
             except (BrokenPipeError, OSError):
                 pass
+        deadline = time.monotonic() + (STOP_GRACE if stopping else 10.0)
         for conn, (proc, _) in live.items():
-            proc.join(timeout=10)
+            proc.join(timeout=max(0.0, deadline - time.monotonic()))
             if proc.is_alive():
-                proc.terminate()
+                proc.kill()               # a hung FMU: it cannot stop by itself
                 proc.join()
-            conn.close()
+            if not stopping:
+                conn.close()
+    return not_done
+
+
+@dataclass
+class Batch:
+    """What :func:`run_batch` did: ``rows`` in the order they finished, the ``not_done`` tasks (in task
+    order) and ``stopped_by``, the signal's name when a signal stopped the batch (else None)."""
+
+    rows: list = field(default_factory=list)
+    not_done: list = field(default_factory=list)
+    stopped_by: str | None = None
+
+    @property
+    def interrupted(self) -> bool:
+        return self.stopped_by is not None
+
+
+def run_batch(tasks, run: Callable, died: Callable, workers: int = 1, on_row: Callable | None = None,
+              start_method: str = "spawn", index=None) -> Batch:
+    """Run ``tasks`` under the interruption rule (see the module docstring): here one after the other
+    when ``workers <= 1``, else on :func:`run_pool`. ``run`` and ``died`` as for :func:`run_pool`;
+    ``on_row(row)`` as results arrive. The caller holds :func:`.interrupt.stop_on_signals` (the command
+    line does it for every command), so a signal only sets the flag read here.
+
+    A task that was running when the signal came is counted as not done (its run stopped early).
+    ``index(task)`` orders ``not_done`` (default: the tasks' order)."""
+    tasks = list(tasks)
+    batch = Batch()
+
+    def arrived(row) -> None:
+        batch.rows.append(row)
+        if on_row is not None:
+            on_row(row)
+
+    with stop_on_signals():
+        if workers <= 1:
+            for k, task in enumerate(tasks):
+                if STOP.signal is not None:
+                    batch.not_done = tasks[k:]
+                    break
+                row = run(task)
+                if STOP.signal is not None:       # it stopped at a step boundary: not a result
+                    batch.not_done = tasks[k:]
+                    break
+                arrived(row)
+        else:
+            batch.not_done = run_pool(tasks, arrived, workers, run, died, start_method)
+        batch.stopped_by = STOP.signal
+    if batch.stopped_by is not None:
+        order = {id(t): k for k, t in enumerate(tasks)}
+        batch.not_done.sort(key=index or (lambda t: order.get(id(t), 0)))
+    return batch
+
+
+def ranges(indices) -> str:
+    """[0, 1, 2, 5, 7, 8] -> '0-2, 5, 7-8' (how a command lists the runs not done)."""
+    indices = sorted(indices)
+    out, k = [], 0
+    while k < len(indices):
+        j = k
+        while j + 1 < len(indices) and indices[j + 1] == indices[j] + 1:
+            j += 1
+        out.append(str(indices[k]) if j == k else f"{indices[k]}-{indices[j]}")
+        k = j + 1
+    return ", ".join(out)

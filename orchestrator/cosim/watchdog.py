@@ -326,6 +326,8 @@ def run_watched(system: System, exp: Experiment, config: WatchdogConfig | float,
             res.error = SimulationError(f"the co-simulation process died (exit code {proc.exitcode}) at "
                                         f"t = {shared[_TIME]:g} s", instance=_instance_name(system, shared),
                                         time=shared[_TIME])
+    if final is None:      # rows streamed before a kill, a timeout or a stop: the wall time until then
+        res.wall_time = time.monotonic() - t_start
     res.child_pid = proc.pid
     res.child_exitcode = proc.exitcode
     return res
@@ -393,3 +395,12 @@ def _partial(names: list, rows: dict, exp: Experiment) -> CosimResult:
     values = np.array([rows[k] for k in range(n)], dtype=float).reshape(n, len(names))
     times = exp.start_time + exp.step_size * np.arange(n)
     return CosimResult(list(names), times, values)
+
+
+def run_maybe_watched(system: System, exp: Experiment, step_timeout: float | None = None) -> CosimResult:
+    """One co-simulation: in this process, or under the watchdog when ``step_timeout`` (s) is given (a
+    hung FMU then costs only this run, ``status = 'timeout'``, named). What every command that runs
+    many co-simulations calls for each of them (``--step-timeout``)."""
+    if step_timeout is None:
+        return CoSimulation(system).run(exp)
+    return run_watched(system, exp, step_timeout)

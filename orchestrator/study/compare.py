@@ -22,6 +22,7 @@ that dies costs only the run it was doing (status ``worker-died``).
 """
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import math
@@ -43,11 +44,15 @@ from auvcosim.orchestrator.auv.controller_interface import INTERFACE_DOC, contro
 from auvcosim.orchestrator.auv.plots import _plt  # the project's one matplotlib set-up (Agg)
 from auvcosim.orchestrator.auv.runner import scenario_system
 from auvcosim.orchestrator.auv.scenario import Scenario, load_scenario
+from auvcosim.orchestrator.cosim import limits
 from auvcosim.orchestrator.cosim.errors import ConfigurationError
-from auvcosim.orchestrator.cosim.master import CoSimulation, Experiment
-from auvcosim.orchestrator.cosim.pool import run_pool
+from auvcosim.orchestrator.cosim.interrupt import exit_status, stop_on_signals
+from auvcosim.orchestrator.cosim.master import Experiment
+from auvcosim.orchestrator.cosim.output import OutputDir
+from auvcosim.orchestrator.cosim.pool import ranges, run_batch
+from auvcosim.orchestrator.cosim.watchdog import run_maybe_watched
 
-from .reproduce import CASES, PAPER_TABLE1, PAPER_TABLE2, paper_scenario
+from .reproduce import CASES, MAX_SEEDS, PAPER_TABLE1, PAPER_TABLE2, paper_scenario
 
 #: Built-in controllers by command-line name.
 BUILTIN = {case.name.lower(): case for case in ControllerCase}
@@ -90,6 +95,7 @@ class CompareConfig:
     seeds: int = 1                    # noise seeds 0 .. seeds-1 (needs noise when > 1)
     duration: float | None = None     # override the scenario's duration [s]
     workers: int | None = None        # pool size (default: CPU count, at most the runs)
+    step_timeout: float | None = None  # s: each run watched, a hung FMU stops only its run
 
     def __post_init__(self):
         problems = []
@@ -101,12 +107,15 @@ class CompareConfig:
         twice = sorted({x for x in labels if labels.count(x) > 1})
         if twice:
             problems.append(f"controller labels {twice} are given more than once")
-        if not (isinstance(self.seeds, int) and self.seeds >= 1):
-            problems.append(f"seeds = {self.seeds!r} must be an integer >= 1")
+        if isinstance(self.seeds, bool) or not (isinstance(self.seeds, int) and 1 <= self.seeds <= MAX_SEEDS):
+            problems.append(f"seeds = {self.seeds!r} must be an integer in [1, {MAX_SEEDS}]")
         elif self.seeds > 1 and not self.noise and not self._scenario_noise():
             problems.append(f"seeds = {self.seeds} without noise: every seed would give the same run (add --noise)")
-        if self.duration is not None and not (self.duration > 0):
-            problems.append(f"duration = {self.duration!r} s must be > 0")
+        if self.duration is not None and not (math.isfinite(self.duration) and self.duration > 0):
+            problems.append(f"duration = {self.duration!r} s must be a finite number > 0")
+        if self.workers is not None and (isinstance(self.workers, bool) or not isinstance(self.workers, int)
+                                         or not 1 <= self.workers <= limits.MAX_WORKERS):
+            problems.append(f"workers = {self.workers!r} must be an integer in [1, {limits.MAX_WORKERS}]")
         if self.scenario is not None and "controller" in self.scenario.components:
             problems.append("the scenario swaps the controller ([components.controller]); compare chooses the "
                             "controllers itself")
@@ -143,15 +152,29 @@ class CompareTask:
     system: object = field(repr=False)      # master.System
     experiment: object = field(repr=False)  # master.Experiment
     keep_signals: bool = False
+    step_timeout: float | None = None
+
+
+def error_line(err) -> str:
+    """One line for a table: the error's first line and, for an FMU call failure, the FMU's own last log
+    line (what ``run`` prints), e.g. ``FMU 'controller' fmi2DoStep ... | FMU log: theta_hat left ...``."""
+    if err is None:
+        return ""
+    lines = str(err).strip().splitlines()
+    text = lines[0] if lines else type(err).__name__
+    log = [str(x).strip() for x in (getattr(err, "log", None) or ()) if str(x).strip()]
+    if log and log[-1] not in text:
+        text += f" | FMU log: {log[-1]}"
+    return text
 
 
 def run_compare_task(task: CompareTask) -> dict:
     """Run one task (in a pool worker or here); never raises. {index, label, seed, status, error, J..., signals}."""
     row = {"index": task.index, "label": task.label, "seed": task.seed, "status": "failed", "error": ""}
     try:
-        res = CoSimulation(task.system).run(task.experiment)
+        res = run_maybe_watched(task.system, task.experiment, task.step_timeout)
         row["status"] = res.status
-        row["error"] = "" if res.error is None else str(res.error).strip().splitlines()[0]
+        row["error"] = error_line(res.error)
         sig = {"t": np.asarray(res.time)}
         for name in RECORDED:
             sig[name] = np.asarray(res["{}.{}".format(*SIGNAL_MAP[name])])
@@ -173,7 +196,10 @@ def build_tasks(cfg: CompareConfig, fmus: dict) -> list[CompareTask]:
     """The runs of ``cfg``, controllers outermost, seeds innermost; refuses misfitting FMUs first."""
     problems = []
     for spec in cfg.controllers:
-        if spec.fmu is not None:
+        if spec.fmu is not None and Path(spec.fmu).is_dir():
+            problems.append(f"--controller {spec.label}={spec.fmu}: {spec.fmu!r} is a folder, not an FMU file "
+                            "(build it with auv-cosim build-fmus --source, then give the .fmu)")
+        elif spec.fmu is not None:
             problems += controller_problems(spec.fmu, fmus, spec.label)
     if problems:
         raise ConfigurationError(problems + [f"the controller interface is described in {INTERFACE_DOC}"],
@@ -197,7 +223,8 @@ def build_tasks(cfg: CompareConfig, fmus: dict) -> list[CompareTask]:
             rec = record + tuple(k for k in bounds if k not in record)
             exp = Experiment(stop_time=mission.duration, step_size=mission.step, algorithm=sc.algorithm,
                              record=rec, bounds=bounds, logging_on=True)
-            tasks.append(CompareTask(len(tasks), spec.label, seed, system, exp, keep_signals=j == 0))
+            tasks.append(CompareTask(len(tasks), spec.label, seed, system, exp, keep_signals=j == 0,
+                                     step_timeout=cfg.step_timeout))
     return tasks
 
 
@@ -210,6 +237,8 @@ class CompareResult:
     table: dict
     files: list = field(default_factory=list)
     wall_time: float = 0.0
+    stopped_by: str | None = None     # the signal that interrupted the comparison
+    not_done: list = field(default_factory=list)   # (label, seed) of the runs not done then
 
     @property
     def failed(self) -> list:
@@ -291,6 +320,10 @@ def markdown(result: CompareResult, scenario_name: str, paper: dict | None) -> s
         lines.append(f"| {name} [{unit}] | " + " | ".join(cells) + extra + " |")
     if cfg.seeds > 1:
         lines += ["", f"Mean ± 95 % confidence half-width (Student t) over {cfg.seeds} seeds."]
+    if result.stopped_by:
+        lines[2:2] = [f"**Interrupted** by {result.stopped_by}: {len(result.rows)} of "
+                      f"{len(result.rows) + len(result.not_done)} runs finished; the table holds those only. "
+                      "Not done: " + not_done_text(result.not_done) + ".", ""]
     bad = result.failed
     if bad:
         lines += ["", "Runs that did not finish:", ""]
@@ -328,37 +361,53 @@ def figures(rows: list, labels: list, out: Path) -> list[Path]:
     return files
 
 
-def compare(cfg: CompareConfig, out_dir=None, fmu_dir=None, progress=None) -> CompareResult:
-    """Run the comparison; with ``out_dir`` write compare.csv, compare.md and the figures there."""
+def compare(cfg: CompareConfig, out_dir=None, fmu_dir=None, progress=None, inputs=()) -> CompareResult:
+    """Run the comparison; with ``out_dir`` write compare.csv, compare.md and the figures there (checked
+    and locked before anything runs; ``inputs``: files the output may not be). Interrupted (a signal,
+    see :func:`.cosim.pool.run_batch`): the runs that finished are written, marked, the others listed."""
     t0 = time.perf_counter()
-    fmus = {k: str(v) for k, v in ensure_fmus(fmu_dir).items()}   # built here, once: workers only load
-    tasks = build_tasks(cfg, fmus)
-    rows = {}
+    inputs = tuple(inputs) + tuple(s.fmu for s in cfg.controllers if s.fmu is not None)
+    with contextlib.ExitStack() as stack:
+        out = OutputDir(out_dir, inputs=inputs) if out_dir is not None else None     # checked first
+        fmus = {k: str(v) for k, v in ensure_fmus(fmu_dir).items()}   # built here, once: workers only load
+        tasks = build_tasks(cfg, fmus)       # a misfitting controller FMU is refused before the folder exists
+        if out is not None:
+            stack.enter_context(out)         # locked before the first run
+        rows = {}
 
-    def on_row(row):
-        rows[row["index"]] = row
-        if progress:
-            progress(len(rows), len(tasks))
+        def on_row(row):
+            rows[row["index"]] = row
+            if progress:
+                progress(len(rows), len(tasks))
 
-    workers = max(1, min(cfg.workers or os.cpu_count() or 1, len(tasks)))
-    if workers == 1:
-        for task in tasks:
-            on_row(run_compare_task(task))
-    else:
-        run_pool(tasks, on_row, workers, run=run_compare_task, died=_task_died)
-    ordered = [rows[t.index] for t in tasks]
-    labels = [s.label for s in cfg.controllers]
-    result = CompareResult(cfg, ordered, summarise(ordered, labels))
-    if out_dir is not None:
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "compare.csv").write_text(table_csv(result.table, labels, cfg.seeds))
-        result.files = [out / "compare.csv"] + figures(ordered, labels, out)
-        sc = cfg.base_scenario()
-        (out / "compare.md").write_text(markdown(result, sc.name, _paper_reference(cfg)))
-        result.files.append(out / "compare.md")
+        workers = max(1, min(cfg.workers or os.cpu_count() or 1, len(tasks)))
+        batch = run_batch(tasks, run_compare_task, _task_died, workers, on_row)
+        ordered = [rows[t.index] for t in tasks if t.index in rows]
+        labels = [s.label for s in cfg.controllers]
+        result = CompareResult(cfg, ordered, summarise(ordered, labels), stopped_by=batch.stopped_by,
+                               not_done=[(t.label, t.seed) for t in batch.not_done])
+        if out is not None:
+            folder = out.staging_folder()
+            mark = ""
+            if result.stopped_by:
+                mark = (f"# interrupted by {result.stopped_by}: {len(ordered)} of {len(tasks)} runs finished; not "
+                        f"done: {not_done_text(result.not_done)}\n")
+            (folder / "compare.csv").write_text(mark + table_csv(result.table, labels, cfg.seeds))
+            figures(ordered, labels, folder)
+            sc = cfg.base_scenario()
+            (folder / "compare.md").write_text(markdown(result, sc.name, _paper_reference(cfg)))
+            result.files = out.commit()
     result.wall_time = time.perf_counter() - t0
     return result
+
+
+def not_done_text(not_done: list) -> str:
+    """[(label, seed), ...] -> 'pd seeds 6-39; dcal_adaptive seeds 0-39' (seed None: the one run)."""
+    by: dict = {}
+    for label, seed in not_done:
+        by.setdefault(label, []).append(seed)
+    return "; ".join(label if seeds == [None] else f"{label} seeds {ranges(s for s in seeds if s is not None)}"
+                     for label, seeds in by.items())
 
 
 def _paper_reference(cfg: CompareConfig) -> dict | None:
@@ -382,13 +431,15 @@ def add_compare_arguments(parser) -> None:
                              f"(the interface: {INTERFACE_DOC}); repeat for each controller")
     parser.add_argument("--scenario", metavar="FILE", help="scenario TOML file (default: the reproduction's)")
     parser.add_argument("--noise", action="store_true", help="switch the measurement noise (51)-(54) on")
-    parser.add_argument("--seeds", type=int, default=1, metavar="N",
-                        help="with --noise: run seeds 0..N-1 and report mean and 95 %% confidence half-width")
-    parser.add_argument("--duration", type=float, metavar="S", help="override the scenario's duration (s)")
+    parser.add_argument("--seeds", type=limits.count(1, MAX_SEEDS), default=1, metavar="N",
+                        help=f"with --noise: run seeds 0..N-1 and report mean and 95 %% confidence half-width "
+                             f"(at most {MAX_SEEDS})")
+    parser.add_argument("--duration", type=limits.number(0.0), metavar="S", help="override the scenario's duration (s)")
     parser.add_argument("--out", default="compare", metavar="DIR",
                         help="write compare.csv, compare.md and the figures here (default: ./compare)")
-    parser.add_argument("--workers", type=int, default=None, help="worker processes (default: CPU count)")
+    parser.add_argument("--workers", type=limits.workers, default=None, help="worker processes (default: CPU count)")
     parser.add_argument("--fmu-dir", metavar="DIR", help="where the five FMUs are built (default as for build-fmus)")
+    limits.add_step_timeout(parser)
 
 
 def compare_command(args) -> int:
@@ -396,8 +447,9 @@ def compare_command(args) -> int:
     try:
         scenario = load_scenario(args.scenario) if args.scenario else None
         cfg = CompareConfig(tuple(args.controller), scenario, noise=args.noise, seeds=args.seeds,
-                            duration=args.duration, workers=args.workers)
-        res = compare(cfg, args.out, args.fmu_dir)
+                            duration=args.duration, workers=args.workers, step_timeout=args.step_timeout)
+        with stop_on_signals():
+            res = compare(cfg, args.out, args.fmu_dir, inputs=(args.scenario,))
     except ConfigurationError as exc:
         print(f"auv-cosim compare: {exc}", file=sys.stderr)
         return 2
@@ -417,4 +469,8 @@ def compare_command(args) -> int:
           "compare_errors.png, compare_tau.png")
     for r in res.failed:
         print(f"{r['label']} (seed {r['seed']}): {r['status']}: {r['error']}", file=sys.stderr)
+    if res.stopped_by:
+        print(f"auv-cosim compare: interrupted by {res.stopped_by}: {len(res.rows)} runs written (marked "
+              f"interrupted), {len(res.not_done)} not done: {not_done_text(res.not_done)}", file=sys.stderr)
+        return exit_status(res.stopped_by)
     return 0 if not res.failed else 1

@@ -8,6 +8,8 @@ seeds and long horizons.
 from __future__ import annotations
 
 import concurrent.futures as cf
+import csv
+import io
 import json
 import math
 import os
@@ -27,8 +29,9 @@ from auvcosim.orchestrator.auv.auv_system import auv_system, ensure_fmus, run_co
 from auvcosim.orchestrator.auv.closed_loop import ControllerCase, MissionConfig, mission_indices
 from auvcosim.orchestrator.auv.plots import _plt  # the project's one matplotlib set-up (Agg)
 from auvcosim.orchestrator.cosim.errors import ConfigurationError, DivergenceError
+from auvcosim.orchestrator.cosim.interrupt import STOP
 from auvcosim.orchestrator.cosim.master import Component, Connection, CoSimulation, Experiment, System
-from auvcosim.orchestrator.cosim.pool import run_pool
+from auvcosim.orchestrator.cosim.pool import run_batch
 
 from . import drift
 
@@ -71,6 +74,7 @@ class Job:
     kind: str = ""
     variant: tuple = ()
     keep_signals: bool | tuple = True
+    step_timeout: float | None = None   # s: the run watched (a hung FMU costs only this job)
 
     @classmethod
     def of(cls, parameter_set: str, kind: str, variant: tuple, mission: MissionConfig, bounds: tuple = ()) -> "Job":
@@ -91,7 +95,8 @@ class JobResult:
 
 
 def _run_job(job: Job, fmus: dict) -> JobResult:
-    res, raw = run_cosim(job.mission, fmus, bounds={(i, v): b for i, v, b in job.bounds})
+    res, raw = run_cosim(job.mission, fmus, bounds={(i, v): b for i, v, b in job.bounds},
+                         step_timeout=job.step_timeout)
     err = raw.error
     stop = (err.instance, err.variable, err.bound) if isinstance(err, DivergenceError) else ()
     keep = job.keep_signals
@@ -140,7 +145,10 @@ def run_jobs(jobs, fmu_dir, workers: int | None = None, progress=None, on_result
     share one run, see :func:`schedule`). With more than one worker they run on the core's process pool
     (``cosim.pool.run_pool``: each worker extracts the FMUs once, a worker that dies is replaced and only
     the job it was running is reported, as ``worker-died``). ``on_result(JobResult)`` is called for each
-    job as its run completes (from the thread that called run_jobs)."""
+    job as its run completes (from the thread that called run_jobs).
+
+    Under the interruption rule (:func:`.cosim.pool.run_batch`): after a signal the jobs not done are
+    missing from the returned dict (the caller compares with ``jobs``)."""
 
     runs = schedule(jobs)
     workers = workers or min(len(runs), os.cpu_count() or 1)
@@ -160,12 +168,8 @@ def run_jobs(jobs, fmu_dir, workers: int | None = None, progress=None, on_result
             progress(len(out), len(jobs))
 
     tasks = [(replace(g[0], keep_signals=_kept([j.keep_signals for j in g])), fmus) for g in runs]
-    if workers <= 1:
-        for task in tasks:
-            on_run(_run_job_task(task))
-    else:
-        run_pool(tasks, on_run, workers, run=_run_job_task, died=_job_died)
-    return {job.label: out[job.label] for job in jobs}
+    run_batch(tasks, _run_job_task, _job_died, workers, on_run)
+    return {job.label: out[job.label] for job in jobs if job.label in out}
 
 
 # --------------------------------------------------------------------------------------------
@@ -226,6 +230,7 @@ class ReproduceConfig:
     long_horizon: float = 2000.0    # the drift / modification runs
     duration: float | None = None   # cap every mission (smoke tests); None: the paper's 400 s
     drift_seeds: int = 8            # seeds of the in-process drift-rate measurement
+    step_timeout: float | None = None   # s: every co-simulation watched (--step-timeout)
 
     def __post_init__(self):
         problems = []
@@ -277,6 +282,8 @@ def build_jobs(cfg: ReproduceConfig) -> list[Job]:
                                _case(replace(base, sensors=pos_noise), case)))
     if cfg.duration is not None:
         jobs = [replace(j, mission=replace(j.mission, duration=min(j.mission.duration, cfg.duration))) for j in jobs]
+    if cfg.step_timeout is not None:
+        jobs = [replace(j, step_timeout=cfg.step_timeout) for j in jobs]
     # the signals are read by the figures, the measured-state Table 2 and the final theta^ of the extra runs
     # (of the long runs only t, theta^3 and theta^6: fig_modifications and the final values)
     return [replace(j, keep_signals=LONG_SIGNALS if j.kind == "long" else
@@ -664,10 +671,17 @@ def reproduce(out_dir, cfg: ReproduceConfig = ReproduceConfig(), fmu_dir=None, p
                 arrived.notify_all()
 
         pending.add_done_callback(when_done)
-        obs = observer_study(fmus, duration=cfg.duration or 400.0)
-        drift_rows = drift_analysis(cfg.drift_seeds, cfg.duration)
-        _figures(results, obs, out, ready)
+        try:   # a signal stops the co-simulations here too (the flag); what they return is not a result
+            obs = observer_study(fmus, duration=cfg.duration or 400.0)
+            drift_rows = drift_analysis(cfg.drift_seeds, cfg.duration) if STOP.signal is None else []
+            if STOP.signal is None:
+                _figures(results, obs, out, ready)
+        except Exception:  # noqa: BLE001 -- after a signal, a half-run study is the interruption, not a bug
+            if STOP.signal is None:
+                raise
         results = pending.result()
+    if STOP.signal is not None:
+        return write_interrupted(out, jobs, results, STOP.signal, time.perf_counter() - t0)
     summary = {"wall_time_s": None, "jobs": len(jobs), "tables": {}, "observer": {}, "drift": drift_rows,
                "long_horizon": cfg.long_horizon if cfg.duration is None else min(cfg.long_horizon, cfg.duration)}
     for ps in cfg.parameter_sets:
@@ -697,6 +711,30 @@ def reproduce(out_dir, cfg: ReproduceConfig = ReproduceConfig(), fmu_dir=None, p
     (out / "results.json").write_text(json.dumps(summary, indent=2, default=float))
     (out / "report.md").write_text(render_report(summary, cfg, {j.label: j for j in jobs}))
     return summary
+
+
+def write_interrupted(out: Path, jobs: list, results: dict, signal_name: str, wall: float) -> dict:
+    """An interrupted reproduction: ``interrupted.csv`` (one row per job: its status and indices, the jobs
+    not done marked ``not done``) and ``interrupted.md`` (why, what is missing). The tables, figures and
+    report of a complete reproduction are not written (they would mix finished and missing runs)."""
+    not_done = [j.label for j in jobs if j.label not in results]
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["job", "status", *INDEX_NAMES, "error"])
+    for j in jobs:
+        r = results.get(j.label)
+        if r is None:
+            w.writerow([j.label, "not done", *([""] * len(INDEX_NAMES)), f"interrupted by {signal_name}"])
+        else:
+            w.writerow([j.label, r.status, *[repr(r.indices[k]) if k in r.indices else "" for k in INDEX_NAMES],
+                        r.error.splitlines()[0] if r.error else ""])
+    (out / "interrupted.csv").write_text(buf.getvalue())
+    (out / "interrupted.md").write_text(
+        f"# Reproduction interrupted by {signal_name}\n\n{len(jobs) - len(not_done)} of {len(jobs)} co-simulations "
+        f"finished in {wall:.1f} s; interrupted.csv has their status and indices. Tables, figures and the report "
+        "are written by a complete run only.\n\nNot done:\n\n" + "".join(f"- {k}\n" for k in not_done))
+    return {"interrupted": signal_name, "jobs": len(jobs), "not_done": not_done, "wall_time_s": wall,
+            "files": ["interrupted.csv", "interrupted.md"]}
 
 
 #: the runs the figures draw (their jobs keep their signals)

@@ -32,6 +32,7 @@ from auvcosim.orchestrator.auv.closed_loop import ControllerCase
 from auvcosim.orchestrator.auv.closed_loop6 import (DIVE_WAYPOINTS, MISSION6_K_D, MISSION6_LAMBDA, Mission6Config,
                                                     Mission6Result)
 from auvcosim.orchestrator.auv.plots import _plt
+from auvcosim.orchestrator.cosim.interrupt import STOP
 
 from .drift6 import cruise_mission6, measure_drift_rate6, predicted_drift_rate6
 
@@ -52,6 +53,7 @@ class Reproduce6Config:
     drift_seeds: int = 4
     drift_duration: float = 200.0
     drift_settle: float = 300.0     # noise-free run to the cruise equilibrium of the prediction [s]
+    step_timeout: float | None = None   # s: every co-simulation watched (--step-timeout)
 
 
 def degree_gamma(base: Mission6Config, gamma: float = 100.0) -> np.ndarray:
@@ -209,20 +211,61 @@ def reproduce6(out_dir, cfg: Reproduce6Config = Reproduce6Config(), fmu_dir=None
     base = Mission6Config(duration=cfg.duration)
     runs = 0
     failures = []
+    done = []        # (label, status, indices, error) of every co-simulation that finished
 
-    def cosim(m: Mission6Config) -> Mission6Result:
+    def cosim(m: Mission6Config, label: str = "") -> Mission6Result:
         nonlocal runs
+        if STOP.signal is not None:
+            raise _Stopped()
         runs += 1
-        res, raw = run_cosim6(m, fmus, bounds=drift_bounds(m))
+        res, raw = run_cosim6(m, fmus, bounds=drift_bounds(m), step_timeout=cfg.step_timeout)
+        if STOP.signal is not None:     # it stopped at a step boundary: not a result
+            raise _Stopped()
+        done.append((label, raw.status, res.indices, str(raw.error or "")))
         if raw.status != "ok" and not drifting(res):
             failures.append(f"{raw.status}: {raw.error}")
         return res
 
+    try:
+        return _reproduce6(out, cfg, base, noise, cosim, lambda: runs, failures, t0)
+    except _Stopped:
+        return write_partial6(out, done, STOP.signal, time.perf_counter() - t0)
+
+
+class _Stopped(Exception):
+    """A signal asked the study to stop (the co-simulation in progress stopped at a step boundary)."""
+
+
+def write_partial6(out: Path, done: list, signal_name: str, wall: float) -> dict:
+    """An interrupted 6-DOF study: interrupted.csv (the co-simulations that finished) and interrupted.md."""
+    lines = ["run,status," + ",".join(INDEX6_NAMES) + ",error"]
+    for label, status, indices, error in done:
+        first = error.splitlines()[0].replace(",", ";") if error else ""
+        lines.append(f"{label},{status}," + ",".join(repr(indices[k]) if k in indices else "" for k in INDEX6_NAMES)
+                     + f",{first}")
+    (out / "interrupted.csv").write_text("\n".join(lines) + "\n")
+    (out / "interrupted.md").write_text(
+        f"# 6-DOF study interrupted by {signal_name}\n\n{len(done)} co-simulations finished in {wall:.1f} s "
+        "(interrupted.csv). Not done: every later run of the study -- "
+        f"{', '.join(PLANNED6[len(done):]) or 'the drift-rate measurement'}; then the drift-rate measurement, "
+        "tables, figures and report (written by a complete run only).\n")
+    return {"interrupted": signal_name, "cosimulations": len(done), "not_done": list(PLANNED6[len(done):]),
+            "wall_time_s": wall, "files": ["interrupted.csv", "interrupted.md"]}
+
+
+_GROUPS6 = (("t1", "appendix_a", False), ("t2", "appendix_a", True), ("hl_t1", "healey_lienard", False),
+            ("hl_t2", "healey_lienard", True))
+_VARIANTS6 = (("ASB, Gamma deg", "asb", "none", 0.0), ("DCAL, Gamma deg", "dcal", "none", 0.0),
+              ("ASB, Gamma deg, sigma", "asb", "sigma", SIGMA_GAIN), ("ASB, Gamma deg, e1", "asb", "e1", E1_GAIN))
+#: the co-simulations of the study, in the order they run (what an interrupted study lists as not done)
+PLANNED6 = tuple(f"{key}/{c.name.lower()}" for key, _, _ in _GROUPS6 for c in CASES) + tuple(v[0] for v in _VARIANTS6)
+
+
+def _reproduce6(out: Path, cfg: Reproduce6Config, base, noise, cosim, runs, failures, t0) -> dict:
     groups = {}
-    for key, plant, sens in (("t1", "appendix_a", s6.Sensor6Config()), ("t2", "appendix_a", noise),
-                             ("hl_t1", "healey_lienard", s6.Sensor6Config()), ("hl_t2", "healey_lienard", noise)):
-        m = replace(base, plant=plant, sensors=sens)
-        groups[key] = {c: cosim(m.with_case(c)) for c in CASES}
+    for key, plant, noisy in _GROUPS6:
+        m = replace(base, plant=plant, sensors=noise if noisy else s6.Sensor6Config())
+        groups[key] = {c: cosim(m.with_case(c), f"{key}/{c.name.lower()}") for c in CASES}
     tables = {
         "table1": write_table(out / "table1.csv", groups["t1"]),
         "table2": write_table(out / "table2.csv", groups["t2"], drift_row=True),
@@ -231,11 +274,9 @@ def reproduce6(out_dir, cfg: Reproduce6Config = Reproduce6Config(), fmu_dir=None
     }
     gam = degree_gamma(base)
     variants = {}
-    for label, law, mod, gain in (("ASB, Gamma deg", "asb", "none", 0.0), ("DCAL, Gamma deg", "dcal", "none", 0.0),
-                                  ("ASB, Gamma deg, sigma", "asb", "sigma", SIGMA_GAIN),
-                                  ("ASB, Gamma deg, e1", "asb", "e1", E1_GAIN)):
+    for label, law, mod, gain in _VARIANTS6:
         ctrl = replace(base.controller, law=law, adaptive=True, Gamma=gam, modification=mod, mod_gain=gain)
-        variants[label] = cosim(replace(base, sensors=noise, controller=ctrl))
+        variants[label] = cosim(replace(base, sensors=noise, controller=ctrl), label)
     lines = ["variant," + ",".join(INDEX6_NAMES) + ",drifting parameters,stopped at t [s],"
              + ",".join(f"final {w} / true" for w in WATCHED)]
     for label, res in variants.items():
@@ -250,6 +291,8 @@ def reproduce6(out_dir, cfg: Reproduce6Config = Reproduce6Config(), fmu_dir=None
     for law in ("asb", "dcal"):
         ctrl = replace(base.controller, law=law, adaptive=True, Gamma=gam)
         cm = cruise_mission6(replace(base, sensors=noise, controller=ctrl), duration=cfg.drift_duration)
+        if STOP.signal is not None:
+            raise _Stopped()
         pred = predicted_drift_rate6(cm, settle=cfg.drift_settle)
         meas = measure_drift_rate6(cm, seeds=range(cfg.drift_seeds), settle=min(40.0, 0.5 * cfg.drift_duration))
         th = cm.true_theta()
@@ -262,6 +305,8 @@ def reproduce6(out_dir, cfg: Reproduce6Config = Reproduce6Config(), fmu_dir=None
         + "".join(f"{r['law']},{r['parameter']},{r['theta']:.6g},{r['predicted']:.6g},{r['direct']:.6g},"
                   f"{r['induced']:.6g},{r['measured']:.6g},{r['std_error']:.3g}\n" for r in rate_rows))
 
+    if STOP.signal is not None:
+        raise _Stopped()
     figures = _figures(groups["t1"], groups["t2"], out)
     figures.append(_estimates_figure({"ASB adaptive, noise, Gamma deg": variants["ASB, Gamma deg"],
                                       "DCAL adaptive, noise, Gamma deg": variants["DCAL, Gamma deg"]}, out))
@@ -271,7 +316,7 @@ def reproduce6(out_dir, cfg: Reproduce6Config = Reproduce6Config(), fmu_dir=None
                              final_ratio=final_ratios(v)) for k, v in variants.items()},
         "drift_rates": rate_rows,
         "figures": figures,
-        "cosimulations": runs,
+        "cosimulations": runs(),
         "wall_time_s": time.perf_counter() - t0,
         "failed": failures,
     }

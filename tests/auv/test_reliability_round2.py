@@ -495,9 +495,9 @@ def test_a_sweep_beyond_the_run_limit_is_refused_at_once(tmp_path, capsys):
 
 
 def test_reproduce_and_sweep_options_out_of_range_give_one_message(tmp_path, capsys):
-    for argv, needle in ((["reproduce", "--seeds", "100000000"], "seeds = 100000000 must be an integer in [2, 10000]"),
-                         (["reproduce", "--seeds", "-1"], "seeds = -1 must be"),
-                         (["reproduce", "--workers", "0"], "workers = 0 must be an integer >= 1")):
+    for argv, needle in ((["reproduce", "--seeds", "100000000"], "--seeds: 100000000 must be an integer in [2, 10000]"),
+                         (["reproduce", "--seeds", "-1"], "--seeds: -1 must be"),
+                         (["reproduce", "--workers", "0"], "--workers: 0 must be an integer in [1, 256]")):
         t0 = time.perf_counter()
         assert main(argv + ["--out", str(tmp_path / "r")]) == 2
         err = capsys.readouterr().err
