@@ -58,7 +58,7 @@ from pythonfmu3.builder import FmuBuilder as Fmu3Builder
 from . import core as host_core
 from .core import START_OVERRIDES, InterfaceError, Var, with_starts
 from .normalize import Experiment, normalize_fmu, normalize_fmu3
-from .record import BUILD_RECORD, GUID_NAMESPACE
+from .record import BUILD_RECORD, GUID_NAMESPACE, slave_module_name
 
 __all__ = ["BuildError", "FmuConfig", "Standard", "STANDARDS", "BUILD_RECORD", "GUID_NAMESPACE", "FMUS_ROOT",
            "discover", "read_config", "source_hash", "build_fmu", "read_build_record", "is_stale", "build_all",
@@ -361,8 +361,7 @@ def rewrite_imports(source: str, mapping: dict[str, str], filename: str = "<sour
 # -- building -----------------------------------------------------------------------------------------
 
 def _module_names(cfg: FmuConfig, digest: str) -> tuple[str, str]:
-    safe = re.sub(r"\W", "_", cfg.name.lower())
-    slave_module = f"fmu_{safe}_{digest[:12]}"
+    slave_module = slave_module_name(cfg.name, digest)
     return slave_module, slave_module + "_lib"
 
 

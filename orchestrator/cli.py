@@ -32,7 +32,7 @@ from auvcosim.models import sensors as sn
 from auvcosim.models.errors import ModelError, ParameterError
 from auvcosim.models.params import PARAMETER_SET_NAMES
 from auvcosim.orchestrator.auv.auv_system import default_fmu_dir, ensure_fmus
-from auvcosim.orchestrator.auv.closed_loop import ControllerCase, MissionConfig, run_closed_loop
+from auvcosim.orchestrator.auv.closed_loop import MAX_DURATION, ControllerCase, MissionConfig, run_closed_loop
 from auvcosim.orchestrator.auv.closed_loop6 import SIXDOF_SET, Mission6Config, Plant6, run_closed_loop6
 from auvcosim.orchestrator.auv.interop import build_scenario_fmus, export_fmu, format_rows, interop
 from auvcosim.orchestrator.auv.runner import run_scenario, scenario_experiment, scenario_system
@@ -474,7 +474,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="estimate u, v with an observer from positions and accelerations (default: measured u, v)")
     m.add_argument("--position-noise", type=limits.number(0.0, low_open=False), default=None, metavar="M",
                    help="with --noise: bound of the position noise in m (the observer study uses 1.0)")
-    m.add_argument("--duration", type=limits.number(0.0), default=400.0, help="mission length in s (default 400)")
+    m.add_argument("--duration", type=limits.number(0.0, MAX_DURATION), default=400.0, help="mission length in s (default 400)")
     m.add_argument("--json", metavar="FILE", help="also write the indices to FILE as JSON")
     m.set_defaults(func=_cmd_mission)
 
@@ -519,7 +519,7 @@ def build_parser() -> argparse.ArgumentParser:
                                     "one fails or differs by more than --tolerance.")
     io.add_argument("scenario", nargs="?", metavar="SCENARIO", help="scenario TOML file (default: the default mission)")
     io.add_argument("--out", metavar="DIR", help="output folder (default: ./interop)")
-    io.add_argument("--duration", type=limits.number(0.0), metavar="S", help="simulated time (default: the scenario's)")
+    io.add_argument("--duration", type=limits.number(0.0, MAX_DURATION), metavar="S", help="simulated time (default: the scenario's)")
     io.add_argument("--tolerance", type=limits.number(0.0, low_open=False), default=1e-9,
                     help="largest relative difference accepted (default 1e-9)")
     io.add_argument("--fmu-dir", metavar="DIR", help="where the FMUs are built (default as for build-fmus)")

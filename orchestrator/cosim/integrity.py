@@ -71,16 +71,19 @@ class _Tree:
 
 
 _GUID_RULE: list = [None]   # the uuid namespace of the builder that writes build records (see register_guid_namespace)
+_MODULE_RULE: list = [None]  # the builder's slave-module name of (fmu, source hash), or None (see there)
 
 
-def register_guid_namespace(namespace: uuid.UUID | None) -> None:
+def register_guid_namespace(namespace: uuid.UUID | None, slave_module=None) -> None:
     """Tell the core how the builder of the build records derives a GUID: ``uuid5(namespace, "<fmu>:<hash>")``.
 
     The builder lives above the core (``auvcosim.fmus.build``), so the core does not import it: the floor that
     uses those FMUs registers the namespace (``auvcosim.orchestrator.auv`` does on import). Without one, a build
     record's GUID is still compared with the modelDescription's, but not recomputed from its source hash.
+    ``slave_module(fmu, digest)``: the builder's name of the slave module (default ``fmu_<fmu>_<hash12>``).
     """
     _GUID_RULE[0] = namespace
+    _MODULE_RULE[0] = slave_module
 
 
 def _guid_namespace():
@@ -181,7 +184,7 @@ def _check_record(label: str, tree: _Tree, guid: str, mi: str, slave_module: str
     if rec["model_identifier"] != mi:
         problems.append(f"{label}: modelIdentifier {mi!r} does not match the build record's "
                         f"{rec['model_identifier']!r}")
-    want_module = f"fmu_{name}_{digest[:12]}"
+    want_module = (_MODULE_RULE[0] or (lambda fmu, h: f"fmu_{fmu}_{h[:12]}"))(name, digest)
     if rec["slave_module"] != want_module:
         problems.append(f"{label}: the build record's slave module {rec['slave_module']!r} is not the module of its "
                         f"source hash ({want_module!r})")

@@ -47,9 +47,10 @@ from pathlib import Path
 
 from auvcosim.orchestrator.auv.auv_system import SIGNAL_MAP, auv_system, ensure_fmus, run_cosim
 from auvcosim.orchestrator.auv.auv_system6 import run_cosim6
-from auvcosim.orchestrator.auv.closed_loop import SIGNALS, MissionConfig, run_closed_loop
+from auvcosim.orchestrator.auv.closed_loop import MAX_DURATION, SIGNALS, MissionConfig, run_closed_loop
 from auvcosim.orchestrator.auv.closed_loop6 import Mission6Config, run_closed_loop6
 from auvcosim.orchestrator.auv.sweep import Engine, parse_sweep, run_sweep
+from auvcosim.orchestrator.cosim import limits
 from auvcosim.orchestrator.cosim.foreign import run_libcosim
 from auvcosim.orchestrator.cosim.master import Algorithm, CoSimulation, Experiment, reuse_extractions
 from auvcosim.orchestrator.cosim.ssp import export_ssp, load_ssp
@@ -697,10 +698,12 @@ def format_table(res: dict) -> str:
 def add_bench_arguments(parser) -> None:
     """The options of ``auv-cosim bench`` on an argparse (sub)parser."""
     parser.add_argument("--json", action="store_true", help="print the figures as JSON instead of a table")
-    parser.add_argument("--repeats", type=int, default=5, help="repetitions per figure (median), default 5")
-    parser.add_argument("--duration", type=float, default=400.0, help="mission length [s], default 400")
-    parser.add_argument("--sweep-runs", type=int, default=40, help="runs of the sweep figure, default 40")
-    parser.add_argument("--sweep-duration", type=float, default=400.0, help="mission length of the sweep runs [s]")
+    parser.add_argument("--repeats", type=limits.count(1, 1000), default=5, help="repetitions per figure (median), default 5")
+    parser.add_argument("--duration", type=limits.number(0.0, MAX_DURATION), default=400.0,
+                        help="mission length [s], default 400")
+    parser.add_argument("--sweep-runs", type=limits.count(1, 100_000), default=40, help="runs of the sweep figure, default 40")
+    parser.add_argument("--sweep-duration", type=limits.number(0.0, MAX_DURATION), default=400.0,
+                        help="mission length of the sweep runs [s]")
     parser.add_argument("--no-libcosim", action="store_true", help="skip master_over_libcosim")
     parser.add_argument("--no-sweep", action="store_true", help="skip sweep_efficiency")
     parser.add_argument("--no-reproduce", action="store_true", help="skip reproduce_seconds")
@@ -708,8 +711,8 @@ def add_bench_arguments(parser) -> None:
     parser.add_argument("--scaling", action="store_true",
                         help="also measure how cost grows: missions of 400/4000/40000 s in fresh processes, and "
                              "a 1000-run sweep on a local Dask cluster of 2 workers (minutes)")
-    parser.add_argument("--scaling-runs", type=int, default=1000, help="runs of the scaling sweep, default 1000")
-    parser.add_argument("--scaling-workers", type=int, default=2, help="Dask workers of the scaling sweep, default 2")
+    parser.add_argument("--scaling-runs", type=limits.count(1, 100_000), default=1000, help="runs of the scaling sweep, default 1000")
+    parser.add_argument("--scaling-workers", type=limits.workers, default=2, help="Dask workers of the scaling sweep, default 2")
 
 
 def bench_command(args) -> int:

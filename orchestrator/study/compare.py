@@ -39,7 +39,7 @@ from scipy.stats import t as student
 from auvcosim.models.indices import INDEX_NAMES, INDEX_UNITS
 from auvcosim.models.kinematics import wrap_angle
 from auvcosim.orchestrator.auv.auv_system import SIGNAL_MAP, ensure_fmus
-from auvcosim.orchestrator.auv.closed_loop import INDEX_SIGNALS, ControllerCase, mission_indices
+from auvcosim.orchestrator.auv.closed_loop import INDEX_SIGNALS, MAX_DURATION, ControllerCase, mission_indices
 from auvcosim.orchestrator.auv.controller_interface import INTERFACE_DOC, controller_problems
 from auvcosim.orchestrator.auv.plots import _plt  # the project's one matplotlib set-up (Agg)
 from auvcosim.orchestrator.auv.runner import scenario_system
@@ -434,7 +434,7 @@ def add_compare_arguments(parser) -> None:
     parser.add_argument("--seeds", type=limits.count(1, MAX_SEEDS), default=1, metavar="N",
                         help=f"with --noise: run seeds 0..N-1 and report mean and 95 %% confidence half-width "
                              f"(at most {MAX_SEEDS})")
-    parser.add_argument("--duration", type=limits.number(0.0), metavar="S", help="override the scenario's duration (s)")
+    parser.add_argument("--duration", type=limits.number(0.0, MAX_DURATION), metavar="S", help="override the scenario's duration (s)")
     parser.add_argument("--out", default="compare", metavar="DIR",
                         help="write compare.csv, compare.md and the figures here (default: ./compare)")
     parser.add_argument("--workers", type=limits.workers, default=None, help="worker processes (default: CPU count)")

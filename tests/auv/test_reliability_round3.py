@@ -1,0 +1,479 @@
+"""Reliability, round 3 (issue 25): one output and interruption policy for every command; each numbered
+defect of the issue as a test (``test_dNN_...``, NN its number).
+
+Cells that can be checked in-process go through ``main(argv)``; what needs a real signal, a real pipe
+or a killed parent runs the command line in a subprocess with a private ``$TMPDIR`` (so that nothing
+of it can hide in the shared temporary folder). The command-by-command matrix is in
+``tests/test_command_matrix.py``.
+"""
+from __future__ import annotations
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from auvcosim.orchestrator.cli import main
+from auvcosim.orchestrator.cosim.output import OutputDir
+
+HERE = Path(__file__).resolve().parent
+PLAIN = HERE / "plain_controller"
+SHORT = "[run]\nduration = 5.0\n"
+#: 20 s of noisy DCAL, the probe's scenario
+NOISY = "[run]\nduration = 20.0\n[controller]\nlaw = \"dcal\"\n[noise]\nenabled = true\n"
+
+
+def _write(path: Path, text: str) -> Path:
+    path.write_text(text)
+    return path
+
+
+@pytest.fixture(scope="module")
+def fmu_dir(built_fmus):
+    return Path(built_fmus["plant"]).parent
+
+
+@pytest.fixture(scope="module")
+def plain(tmp_path_factory):
+    """{'plain_pd': fmu, 'plain_hang': fmu}: controllers of the controller interface not built by us."""
+    from pythonfmu.builder import FmuBuilder
+
+    out = tmp_path_factory.mktemp("plain3")
+    return {n: Path(FmuBuilder.build_FMU(PLAIN / f"{n}.py", dest=out)) for n in ("plain_pd", "plain_hang")}
+
+
+@pytest.fixture
+def env_fmus(fmu_dir, monkeypatch):
+    monkeypatch.setenv("AUVCOSIM_FMU_DIR", str(fmu_dir))
+    return fmu_dir
+
+
+def _env(fmu_dir: Path, tmpdir: Path) -> dict:
+    tmpdir.mkdir(parents=True, exist_ok=True)
+    return dict(os.environ, AUVCOSIM_FMU_DIR=str(fmu_dir), PYTHONDONTWRITEBYTECODE="1", TMPDIR=str(tmpdir))
+
+
+def _one_error(capsys, *needles) -> str:
+    err = capsys.readouterr().err
+    for n in needles:
+        assert n in err, err
+    return err
+
+
+# =============================================================================================
+# 1. an output never replaces an input
+# =============================================================================================
+
+def test_d01_output_never_overwrites_the_input(env_fmus, tmp_path, capsys):
+    mine = _write(tmp_path / "mine.toml", SHORT)
+    sweep = _write(tmp_path / "sw2.toml", "seeds = [1, 2]\n" + SHORT)
+    before = {p: p.read_bytes() for p in (mine, sweep)}
+    for argv, needle in ((["export-fmu", mine], "must be a .fmu file (the one argument given is taken as OUT"),
+                         (["export-ssp", mine], "must be a .ssp file (the one argument given is taken as OUT"),
+                         (["export-ssp", mine, mine], "must be a .ssp file"),
+                         (["export-fmu", mine, mine], "must be a .fmu file"),
+                         (["sweep", sweep, "--out", sweep], "is the input file")):
+        assert main([str(a) for a in argv]) == 2
+        _one_error(capsys, needle)
+    ssp = tmp_path / "same.ssp"
+    ssp.write_bytes(b"scenario?")
+    assert main(["export-ssp", str(ssp), str(ssp)]) == 2      # the suffix fits: the input rule refuses it
+    _one_error(capsys, "is the input file")
+    assert {p: p.read_bytes() for p in (mine, sweep)} == before and ssp.read_bytes() == b"scenario?"
+
+
+# =============================================================================================
+# 2. every count has a limit
+# =============================================================================================
+
+def test_d02_compare_seeds_have_a_limit(tmp_path, capsys):
+    t0 = time.perf_counter()
+    assert main(["compare", "--controller", "pd", "--noise", "--seeds", "1000000000", "--duration", "10",
+                 "--out", str(tmp_path / "c")]) == 2
+    _one_error(capsys, "--seeds: 1000000000 must be an integer in [1, 10000]")
+    assert time.perf_counter() - t0 < 2.0 and not (tmp_path / "c").exists()
+
+
+# =============================================================================================
+# 3, 4, 8. signals: never an FMU failure, a partial table, 130/143, nothing left (subprocesses)
+# =============================================================================================
+
+def _ours(tmpdir: Path) -> list:
+    """Live (not zombie) processes started for a command run with TMPDIR=tmpdir."""
+    mine = f"TMPDIR={tmpdir}".encode()
+    found = []
+    for env in Path("/proc").glob("[0-9]*/environ"):
+        try:
+            if mine in env.read_bytes().split(b"\0"):
+                state = (env.parent / "stat").read_text().rsplit(")", 1)[1].split()[0]
+                if state != "Z":
+                    found.append(int(env.parent.name))
+        except (OSError, IndexError):
+            continue
+    return found
+
+
+def _leftovers(tmpdir: Path) -> list:
+    """What a command left in its $TMPDIR besides the shared FMU extraction cache."""
+    return sorted(p.name for p in tmpdir.iterdir() if not p.name.startswith("auvcosim-fmu-cache-"))
+
+
+def signal_command(argv, fmu_dir, tmp: Path, sig, delay: float, group: bool = True):
+    """Start ``auv-cosim argv`` in its own session, send ``sig`` after ``delay`` s (to the whole process
+    group, as a terminal's Ctrl-C does, when ``group``), return (rc, stdout, stderr, seconds to exit)."""
+    tmpdir = tmp / "tmpdir"
+    proc = subprocess.Popen([sys.executable, "-m", "auvcosim.orchestrator.cli", *map(str, argv)], cwd=tmp,
+                            env=_env(fmu_dir, tmpdir), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    time.sleep(delay)
+    sent = time.monotonic()
+    try:
+        (os.killpg if group else os.kill)(proc.pid, sig)
+    except ProcessLookupError:
+        pass
+    out, err = proc.communicate(timeout=120)
+    waited = time.monotonic() - sent
+    deadline = time.monotonic() + 3.0
+    while _ours(tmpdir) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    return proc.returncode, out, err, waited, tmpdir
+
+
+def assert_clean_interrupt(rc, out, err, waited, tmpdir, sig, grace=4.0):
+    assert rc == 128 + sig, (rc, err[-2000:])
+    for bad in ("Traceback", "KeyboardInterrupt", "fatal", "internal error"):
+        assert bad not in err, err[-2000:]
+    assert waited < grace, waited
+    assert not _ours(tmpdir), "processes left"
+    assert not [x for x in _leftovers(tmpdir) if x.startswith(("ecos_", "tmp", "auvcosim-watch", "pymp"))], \
+        _leftovers(tmpdir)
+
+
+def test_d03_a_signal_stops_sweep_serial_without_an_fmu_failure(fmu_dir, tmp_path):
+    """Before: SIGINT at 5 s of a 200-run serial sweep -> all runs finished, run 33 'FMU ... fatal', rc 1."""
+    spec = _write(tmp_path / "sw.toml", "n_seeds = 200\n" + NOISY)
+    res = signal_command(["sweep", spec, "--serial", "--out", tmp_path / "t.csv", "--no-progress"], fmu_dir, tmp_path,
+                         signal.SIGINT, 5.0)
+    assert_clean_interrupt(*res, signal.SIGINT)
+    rows = list(csv.DictReader(open(tmp_path / "t.csv")))
+    status = [r["status"] for r in rows]
+    assert len(rows) == 200 and "interrupted" in status and set(status) <= {"ok", "interrupted"}
+    done = status.index("interrupted")
+    assert done > 0 and set(status[done:]) == {"interrupted"}      # done in order, then the ones not done
+    assert "not done" in res[2] and "interrupted by SIGINT" in res[2]
+
+
+@pytest.mark.parametrize("dof", ["3", "6"])
+def test_d03_a_signal_stops_reproduce_and_keeps_what_finished(fmu_dir, tmp_path, dof):
+    """Before: --dof 6, SIGINT at 4 s -> "FMU 'observer6' ... fatal ... KeyboardInterrupt()", every run
+    finished, report.md published with a 'failed' column, rc 1; --dof 3 --seeds 2: "internal error ...
+    KeyboardInterrupt()" 22 s later."""
+    argv = ["reproduce", "--dof", dof, "--out", tmp_path / "r"] + (["--seeds", "2"] if dof == "3" else [])
+    res = signal_command(argv, fmu_dir, tmp_path, signal.SIGINT, 6.0 if dof == "3" else 4.0)
+    assert_clean_interrupt(*res, signal.SIGINT)
+    out = tmp_path / "r"
+    assert not (out / "report.md").exists()
+    if (out / "interrupted.md").exists():                       # stopped in the runs (else: while importing)
+        assert "interrupted by SIGINT" in (out / "interrupted.md").read_text()
+        assert (out / "interrupted.csv").read_text().startswith(("job,status", "run,status"))
+
+
+def test_d04_interop_on_ctrl_c_writes_the_importers_done(fmu_dir, tmp_path):
+    """Before: a segfault (rc 139) in 2 of ~17 tries, a row 'failed: Failed to instantiate model', rc 0 four
+    seconds later; never interop.csv."""
+    scen = _write(tmp_path / "s.toml", "[run]\nduration = 60.0\n")
+    res = signal_command(["interop", scen, "--out", tmp_path / "io"], fmu_dir, tmp_path, signal.SIGINT, 6.0)
+    assert_clean_interrupt(*res, signal.SIGINT, grace=8.0)   # a foreign importer finishes its run first
+    rows = list(csv.DictReader(open(tmp_path / "io" / "interop.csv")))
+    assert rows and rows[-1]["status"] == "not run" and "interrupted by SIGINT" in rows[-1]["note"]
+    assert "failed" not in {r["status"] for r in rows}
+
+
+def test_d05_interop_leaves_nothing_in_tmpdir(env_fmus, tmp_path, monkeypatch, capsys):
+    """Before: every run left $TMPDIR/ecos_ssp_<uuid>/ (1.7 MB)."""
+    import tempfile
+
+    tmp = tmp_path / "t"
+    tmp.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp))
+    monkeypatch.setenv("TMPDIR", str(tmp))
+    assert main(["interop", "--out", str(tmp_path / "io"), "--duration", "2"]) in (0, 1)
+    assert os.environ["TMPDIR"] == str(tmp)
+    assert _leftovers(tmp) == [], _leftovers(tmp)
+    rows = list(csv.DictReader(open(tmp_path / "io" / "interop.csv")))
+    assert len(rows) >= 10 and rows[0]["status"] == "ok"
+
+
+def test_d08_kill_9_of_the_parent_takes_the_hung_workers_with_it(fmu_dir, plain, tmp_path):
+    """Before: after kill -9 of compare, the hung worker and the resource tracker stayed alive."""
+    tmpdir = tmp_path / "tmpdir"
+    proc = subprocess.Popen([sys.executable, "-m", "auvcosim.orchestrator.cli", "compare", "--controller", "pd",
+                             "--controller", f"hang={plain['plain_hang']}", "--duration", "20", "--workers", "2",
+                             "--out", str(tmp_path / "c")], env=_env(fmu_dir, tmpdir),
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    def hung() -> bool:       # a worker has loaded the hanging controller (it sleeps from t = 2 s)
+        for pid in _ours(tmpdir):
+            try:
+                if "PlainHang" in Path(f"/proc/{pid}/maps").read_text():
+                    return True
+            except OSError:
+                continue
+        return False
+
+    deadline = time.monotonic() + 90
+    while not hung() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    time.sleep(1.0)
+    assert hung() and len(_ours(tmpdir)) >= 3           # parent, resource tracker, workers
+    proc.kill()
+    proc.wait()
+    deadline = time.monotonic() + 5
+    while _ours(tmpdir) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not _ours(tmpdir)
+
+
+def test_d08_a_hanging_fmu_costs_only_its_run_in_compare_and_sweep(env_fmus, plain, tmp_path, capsys):
+    """Before: compare and sweep had no --step-timeout and froze on a hung FMU."""
+    rc = main(["compare", "--controller", "pd", "--controller", f"hang={plain['plain_hang']}", "--duration", "10",
+               "--workers", "1", "--step-timeout", "2", "--out", str(tmp_path / "c")])
+    err = capsys.readouterr().err
+    assert rc == 1 and "hang (seed None): timeout" in err and "did not return within the step timeout of 2 s" in err
+    assert "pd" in (tmp_path / "c" / "compare.csv").read_text()
+    spec = _write(tmp_path / "sw.toml", f'[grid]\n"run.duration" = [10.0]\n[components.controller]\n'
+                                        f'fmu = "{plain["plain_hang"]}"\n')
+    assert main(["sweep", str(spec), "--serial", "--step-timeout", "2", "--out", str(tmp_path / "s.csv")]) == 1
+    rows = list(csv.DictReader(open(tmp_path / "s.csv")))
+    assert rows[0]["status"] == "timeout" and "'controller'" in rows[0]["error"]
+
+
+# =============================================================================================
+# 6, 7. reproduce --dof 6 and compare: arguments checked, output checked and locked
+# =============================================================================================
+
+def test_d06_reproduce_dof6_checks_its_arguments_and_output(tmp_path, capsys):
+    afile = _write(tmp_path / "afile", "keep")
+    for argv, needle in ((["--seeds", "0"], "--seeds: 0 must be"), (["--seeds", "-1"], "--seeds: -1 must be"),
+                         (["--seeds", "100000"], "--seeds: 100000 must be"), (["--workers", "0"], "--workers: 0"),
+                         (["--workers", "-3"], "--workers: -3"), (["--seeds", "5"], "apply to --dof 3"),
+                         (["--out", str(afile)], "is an existing file")):
+        t0 = time.perf_counter()
+        assert main(["reproduce", "--dof", "6", "--out", str(tmp_path / "r"), *argv]) == 2
+        _one_error(capsys, needle)
+        assert time.perf_counter() - t0 < 2.0
+    assert not (tmp_path / "r").exists() and afile.read_text() == "keep"
+    with OutputDir(tmp_path / "busy"):
+        assert main(["reproduce", "--dof", "6", "--out", str(tmp_path / "busy")]) == 2
+    _one_error(capsys, f"in use by another auv-cosim run (pid {os.getpid()})")
+
+
+def test_d07_compare_out_is_checked_and_locked(env_fmus, tmp_path, capsys):
+    afile = _write(tmp_path / "afile", "keep")
+    for out, needle in ((afile, "is an existing file"), ("/proc/cx", "is not writable")):
+        assert main(["compare", "--controller", "pd", "--duration", "5", "--out", str(out)]) == 2
+        _one_error(capsys, needle)
+    with OutputDir(tmp_path / "busy"):
+        assert main(["compare", "--controller", "pd", "--duration", "5", "--out", str(tmp_path / "busy")]) == 2
+    _one_error(capsys, "in use by another auv-cosim run")
+    assert afile.read_text() == "keep" and not (tmp_path / "busy" / "compare.csv").exists()
+
+
+# =============================================================================================
+# 9-13. build-fmus and validate
+# =============================================================================================
+
+def test_d09_a_scenario_build_is_refused_in_the_default_fmu_folder(env_fmus, tmp_path, capsys):
+    scen = _write(tmp_path / "s.toml", SHORT)
+    assert main(["build-fmus", "--scenario", str(scen), "--out", str(env_fmus)]) == 2
+    _one_error(capsys, "is the default FMU folder")
+
+
+def test_d10_scenario_builds_refuse_fmi3_and_source(env_fmus, tmp_path, capsys):
+    scen = _write(tmp_path / "s.toml", SHORT)
+    assert main(["build-fmus", "--scenario", str(scen), "--out", str(tmp_path / "b"), "--fmi", "3",
+                 "--source", str(PLAIN)]) == 2
+    _one_error(capsys, "--fmi 3 is not available with it", "--source cannot be combined with it")
+    assert not (tmp_path / "b").exists()
+
+
+def test_d11_a_scenario_with_33_waypoints_is_refused_before_building(env_fmus, tmp_path, capsys):
+    pts = ", ".join(f"[{10.0 * k}, 0.0]" for k in range(33))
+    scen = _write(tmp_path / "s.toml", f"[guidance]\nwaypoints = [{pts}]\n")
+    assert main(["build-fmus", "--scenario", str(scen), "--out", str(tmp_path / "b")]) == 2
+    err = _one_error(capsys, "33 way-points", "at most 32")
+    assert "internal error" not in err and not list((tmp_path / "b").glob("*.fmu"))
+
+
+def test_d12_a_source_that_does_not_compile_is_bad_input(tmp_path, capsys):
+    src = tmp_path / "broken"
+    src.mkdir()
+    _write(src / "slave.py", (PLAIN / "plain_pd.py").read_text() + "\ndef oops(:\n")
+    assert main(["build-fmus", "--source", str(src), "--out", str(tmp_path / "b")]) == 2
+    err = _one_error(capsys, "does not compile")
+    assert "internal error" not in err
+
+
+def test_d13_an_fmu_built_from_an_oddly_named_folder_validates(tmp_path, capsys):
+    """Before: "the build record's slave module 'fmu_ünï____…' is not the module of its source hash" (the
+    builder sanitised the name, the check did not: one rule now, fmus/record.py:slave_module_name)."""
+    import shutil
+
+    from auvcosim.fmus.build import FMUS_ROOT
+
+    src = tmp_path / "ünï %#"
+    shutil.copytree(FMUS_ROOT / "guidance", src, ignore=shutil.ignore_patterns("*.csv", "__pycache__"))
+    assert main(["build-fmus", "--source", str(src), "--out", str(tmp_path / "b")]) == 0
+    fmu = next((tmp_path / "b").glob("*.fmu"))
+    capsys.readouterr()
+    assert main(["validate", str(fmu)]) == 0, capsys.readouterr().err
+
+
+# =============================================================================================
+# 14. interop with a controller of one's own
+# =============================================================================================
+
+def test_d14_interop_with_a_foreign_controller_asks_only_for_its_signals(env_fmus, plain, tmp_path, capsys):
+    """Before: 7 importers 'failed' with KeyError: 'theta_hat[1]'."""
+    scen = _write(tmp_path / "s.toml", f'[run]\nduration = 2.0\n[components.controller]\nfmu = "{plain["plain_pd"]}"\n')
+    main(["interop", str(scen), "--out", str(tmp_path / "io")])
+    rows = list(csv.DictReader(open(tmp_path / "io" / "interop.csv")))
+    assert not [r for r in rows if "theta_hat" in r["note"]], rows
+    assert rows[0]["status"] == "ok" and rows[1]["status"] == "ok"
+
+
+# =============================================================================================
+# 15, 16. modes and bad output paths
+# =============================================================================================
+
+def test_d15_published_files_get_the_umask_mode(env_fmus, tmp_path, capsys):
+    old = os.umask(0o022)
+    try:
+        spec = _write(tmp_path / "sw.toml", "seeds = [1]\n" + SHORT)
+        assert main(["sweep", str(spec), "--serial", "--out", str(tmp_path / "x.csv")]) == 0
+        assert main(["export-ssp", str(tmp_path / "x.ssp")]) == 0
+    finally:
+        os.umask(old)
+    for name in ("x.csv", "x.ssp"):
+        assert (tmp_path / name).stat().st_mode & 0o777 == 0o644, name
+
+
+def test_d16_bad_output_paths_are_refused_before_any_work_and_name_no_temporary(env_fmus, tmp_path, capsys):
+    afile = _write(tmp_path / "afile", "keep")
+    scen = _write(tmp_path / "s.toml", SHORT)
+    spec = _write(tmp_path / "sw.toml", "seeds = [1, 2]\n" + SHORT)
+    cases = ((["mission", "--duration", "10", "--json", "/proc/x.json"], "is not writable"),
+             (["sweep", spec, "--out", "/proc/x.csv"], "is not writable"),
+             (["export-ssp", scen, "/proc/x.ssp"], "is not writable"),
+             (["export-fmu", scen, "/proc/x.fmu"], "is not writable"),
+             (["build-fmus", "--out", afile], "is an existing file"),
+             (["interop", "--out", afile], "is an existing file"),
+             (["export-fmu", scen, ""], "is empty"))
+    for argv, needle in cases:
+        t0 = time.perf_counter()
+        assert main([str(a) for a in argv]) == 2, argv
+        captured = capsys.readouterr()
+        assert needle in captured.err and ".tmp" not in captured.err and captured.err.count("\n") == 1, captured.err
+        assert "in-process mission" not in captured.out and time.perf_counter() - t0 < 2.0
+    assert afile.read_text() == "keep"
+
+
+# =============================================================================================
+# 17-19. options checked up front; pipes
+# =============================================================================================
+
+def test_d17_interop_tolerance_is_checked_up_front(tmp_path, capsys):
+    for value in ("-1", "nan", "inf"):
+        t0 = time.perf_counter()
+        assert main(["interop", "--tolerance", value, "--out", str(tmp_path / "io")]) == 2
+        _one_error(capsys, f"--tolerance: {value} must be a finite number")
+        assert time.perf_counter() - t0 < 2.0 and not (tmp_path / "io").exists()
+
+
+def test_d18_a_pipe_closed_by_head_is_not_an_error(fmu_dir, tmp_path):
+    """Before: ``mission --duration 10 | head -1`` -> "error: Broken pipe", rc 1."""
+    cmd = f"{sys.executable} -m auvcosim.orchestrator.cli mission --duration 10 | head -1; echo rc=${{PIPESTATUS[0]}}"
+    res = subprocess.run(["bash", "-c", cmd], capture_output=True, text=True, env=_env(fmu_dir, tmp_path / "t"),
+                         timeout=120)
+    assert res.stdout.startswith("in-process mission") and "rc=0" in res.stdout, res
+    assert "Broken pipe" not in res.stderr and "Traceback" not in res.stderr, res.stderr
+
+
+class _ClosedPipe:
+    """A stdout whose reader has gone (every write raises BrokenPipeError, as after ``| head -1``)."""
+
+    def write(self, text):
+        raise BrokenPipeError(32, "Broken pipe")
+
+    def flush(self):
+        raise BrokenPipeError(32, "Broken pipe")
+
+    def fileno(self):
+        raise OSError("no file descriptor")
+
+
+def test_d18_interop_and_sweep_finish_their_work_when_stdout_is_closed(env_fmus, tmp_path, monkeypatch, capsys):
+    """Before: ``interop ... | head -1`` aborted the whole run with an empty --out."""
+    spec = _write(tmp_path / "sw.toml", "seeds = [1, 2]\n" + SHORT)
+    monkeypatch.setattr(sys, "stdout", _ClosedPipe())
+    assert main(["sweep", str(spec), "--serial"]) == 0        # the table goes to stdout: dropped, rc 0
+    assert main(["interop", "--out", str(tmp_path / "io"), "--duration", "2"]) in (0, 1)
+    rows = list(csv.DictReader(open(tmp_path / "io" / "interop.csv")))
+    assert len(rows) >= 10 and "Broken pipe" not in capsys.readouterr().err
+
+
+def test_d19_realtime_factor_must_be_finite_and_positive(tmp_path, capsys):
+    for value in ("0", "inf", "nan", "-2"):
+        assert main(["run", "--realtime", value, "--out", str(tmp_path / "r")]) == 2
+        _one_error(capsys, f"--realtime: {value} must be a finite number in (0, inf)")
+
+
+# =============================================================================================
+# 20. the minor ones
+# =============================================================================================
+
+def test_d20_seed_and_position_noise_need_noise(capsys):
+    for argv in (["--seed", "3"], ["--position-noise", "1.0"], ["--seed", "0", "--position-noise", "0"]):
+        assert main(["mission", "--duration", "5", *argv]) == 2
+        _one_error(capsys, "need", "--noise")
+
+
+def test_d20_a_step_timeout_reports_the_wall_time_it_took(env_fmus, plain, tmp_path, capsys):
+    import json
+
+    scen = _write(tmp_path / "s.toml", f'[run]\nduration = 10.0\n[components.controller]\nfmu = "{plain["plain_hang"]}"\n')
+    assert main(["run", str(scen), "--step-timeout", "1.5", "--out", str(tmp_path / "r")]) == 1
+    meta = json.loads((tmp_path / "r" / "indices.json").read_text())
+    assert meta["status"] == "timeout" and meta["wall_time_s"] >= 1.5
+
+
+def test_d20_compare_error_lines_keep_the_fmus_log_line():
+    from auvcosim.orchestrator.cosim.errors import FMUCallError
+    from auvcosim.orchestrator.study.compare import error_line
+
+    err = FMUCallError("controller", "fmi2DoStep", 3, 12.5, log=["[error] theta_hat[3] = nan: the update diverged"])
+    line = error_line(err)
+    assert "fmi2DoStep" in line and "FMU log: [error] theta_hat[3] = nan" in line and "\n" not in line
+
+
+def test_d20_the_smaller_messages(env_fmus, tmp_path, capsys):
+    ctl = tmp_path / "ctl"
+    ctl.mkdir()
+    assert main(["compare", "--controller", f"c={ctl}", "--duration", "5", "--out", str(tmp_path / "c")]) == 2
+    _one_error(capsys, "is a folder, not an FMU file")
+    adir = tmp_path / "adir.fmu"
+    adir.mkdir()
+    assert main(["export-fmu", str(_write(tmp_path / "s.toml", SHORT)), str(adir)]) == 2
+    _one_error(capsys, "is a folder")
+    assert not list(adir.iterdir())
+    assert main(["interop", "--duration", "0", "--out", str(tmp_path / "io")]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == "" and "--duration: 0 must be" in captured.err
+    spec = _write(tmp_path / "self.toml", 'base = "self.toml"\nseeds = [1]\n')
+    assert main(["sweep", str(spec)]) == 2
+    err = _one_error(capsys, "names this sweep file itself")
+    assert "unknown top-level key" not in err
