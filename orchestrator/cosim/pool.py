@@ -57,13 +57,21 @@ def die_with_parent(parent_pid: int | None = None) -> None:
 
 @contextlib.contextmanager
 def signals_blocked():
-    """SIGINT and SIGTERM blocked in this thread while a child starts: the child inherits the mask
-    (through fork and exec), so a Ctrl-C cannot kill it while it imports; it installs its flag handlers
-    and then unblocks them (a signal that came meanwhile is then delivered to its handler)."""
+    """While a child starts, SIGINT and SIGTERM cannot kill it as it imports: blocked in this thread (a
+    child started from another thread inherits the mask through fork and exec) and, in the main thread
+    (where the mask does not reach the spawned child here), also ignored -- inherited through exec, and
+    Python then leaves SIGINT ignored at start-up. The child installs its flag handlers and unblocks
+    them. A signal meant for this process meanwhile stays pending (blocked) and reaches its restored
+    handler when the block ends."""
     old = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+    handlers = {}
+    if threading.current_thread() is threading.main_thread():
+        handlers = {sig: signal.signal(sig, signal.SIG_IGN) for sig in STOP_SIGNALS}
     try:
         yield
     finally:
+        for sig, handler in handlers.items():
+            signal.signal(sig, handler if handler is not None else signal.SIG_DFL)
         signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
