@@ -15,10 +15,15 @@
 - ``auv-cosim bench [--json]`` -- performance figures measured in one run (ratios, medians)
 - ``auv-cosim sweep SPEC [--scheduler tcp://...]`` -- Monte Carlo / grid studies on a pool or a Dask cluster
 - ``auv-cosim compare --controller NAME[=FMU] ...`` -- controllers side by side on one scenario (docs/your-controller.md)
+
+Each command imports what it runs when it runs (the modules below are numpy at most): ``auv-cosim --help``,
+``--version`` and a command refused for bad input import none of scipy, matplotlib, fmpy or dask
+(tests/test_cli_imports.py). Import a heavy module inside the command's function, after its input is checked.
 """
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import os
 import signal
@@ -27,30 +32,13 @@ import tempfile
 import threading
 from pathlib import Path
 
-from auvcosim.fmus.build import BuildError, build_all, build_fmu, is_stale
-from auvcosim.models import sensors as sn
 from auvcosim.models.errors import ModelError, ParameterError
+from auvcosim.models.npsauv6 import SIXDOF_SET, Plant6
 from auvcosim.models.params import PARAMETER_SET_NAMES
-from auvcosim.orchestrator.auv.auv_system import default_fmu_dir, ensure_fmus
-from auvcosim.orchestrator.auv.closed_loop import MAX_DURATION, ControllerCase, MissionConfig, run_closed_loop
-from auvcosim.orchestrator.auv.closed_loop6 import SIXDOF_SET, Mission6Config, Plant6, run_closed_loop6
-from auvcosim.orchestrator.auv.interop import build_scenario_fmus, export_fmu, format_rows, interop
-from auvcosim.orchestrator.auv.runner import run_scenario, scenario_experiment, scenario_system
-from auvcosim.orchestrator.auv.scenario import Scenario, load_scenario
-from auvcosim.orchestrator.auv.sweep import add_sweep_arguments, sweep_command
-from auvcosim.orchestrator.cosim import extraction
-from auvcosim.orchestrator.cosim.archive import check_archive
 from auvcosim.orchestrator.cosim.errors import ArchiveError, ConfigurationError, CosimError
-from auvcosim.orchestrator.cosim.integrity import check_fmu_integrity
 from auvcosim.orchestrator.cosim import limits
 from auvcosim.orchestrator.cosim.interrupt import STOP, exit_status, stop_on_signals
-from auvcosim.orchestrator.cosim.master import Algorithm
 from auvcosim.orchestrator.cosim.output import OutputDir, OutputFile, check_target
-from auvcosim.orchestrator.cosim.ssp import export_ssp, load_ssp
-from auvcosim.orchestrator.study.bench import add_bench_arguments, bench_command
-from auvcosim.orchestrator.study.compare import add_compare_arguments, compare_command
-from auvcosim.orchestrator.study.reproduce import MAX_SEEDS, ReproduceConfig, reproduce
-from auvcosim.orchestrator.study.reproduce6 import Reproduce6Config, reproduce6
 
 #: exit statuses: bad input (nothing ran) and a failed run; an interrupted run exits 128 + the signal
 EXIT_BAD_INPUT, EXIT_FAILED = 2, 1
@@ -59,15 +47,11 @@ EXIT_BAD_INPUT, EXIT_FAILED = 2, 1
 def _needs_noise(args) -> None:
     """--seed and --position-noise act on the noise: without --noise they are refused (as compare refuses
     --seeds without --noise), not silently ignored."""
-    given = [f"--{name.replace('_', '-')}" for name in ("seed", "position_noise") if getattr(args, name, None) is not None]
+    given = [f"--{name.replace('_', '-')}" for name in ("seed", "position_noise")
+             if getattr(args, name, None) is not None]
     if given and not args.noise:
         raise ConfigurationError(f"{' and '.join(given)} {'need' if len(given) > 1 else 'needs'} --noise (without it "
                                  "there is no measurement noise to seed or bound)", "mission options")
-
-
-def _json_target(args):
-    """--json FILE, checked (and locked) before the mission runs; None without --json."""
-    return OutputFile(args.json, option="--json") if args.json is not None else None
 
 
 def _write_json(target, rows) -> None:
@@ -77,14 +61,15 @@ def _write_json(target, rows) -> None:
 
 def _cmd_mission(args) -> int:
     _needs_noise(args)
-    target = _json_target(args)
-    if target is None:
+    if args.json is None:
         return _cmd_mission_to(args, None)
-    with target:
+    with OutputFile(args.json, option="--json") as target:      # checked and locked before the mission
         return _cmd_mission_to(args, target)
 
 
 def _cmd_mission_to(args, target) -> int:
+    from auvcosim.orchestrator.auv.closed_loop import run_closed_loop
+
     if args.dof == 6:
         return _cmd_mission6(args, target)
     if args.parameter_set == SIXDOF_SET or args.plant is not None:
@@ -106,10 +91,15 @@ def _cmd_mission_to(args, target) -> int:
 
 
 def _cases(args) -> list:
+    from auvcosim.orchestrator.auv.closed_loop import ControllerCase
+
     return list(ControllerCase) if args.case == "all" else [ControllerCase[args.case.upper()]]
 
 
-def _mission3_config(args, parameter_set: str) -> MissionConfig:
+def _mission3_config(args, parameter_set: str):
+    from auvcosim.models import sensors as sn
+    from auvcosim.orchestrator.auv.closed_loop import MissionConfig
+
     noise = sn.SensorConfig(seed=args.seed or 0) if args.noise else sn.NO_NOISE
     if args.position_noise and args.noise:
         noise = noise.with_values(bound_x=args.position_noise, bound_y=args.position_noise)
@@ -121,6 +111,8 @@ def _mission3_config(args, parameter_set: str) -> MissionConfig:
 def _cmd_mission6(args, target=None) -> int:
     """``mission --dof 6``: the 6-DOF mission of the item-1 set, or a 3-DOF set's planar mission through
     the 6-DOF code path (the same indices as ``--dof 3`` to rounding)."""
+    from auvcosim.orchestrator.auv.closed_loop6 import Mission6Config, run_closed_loop6
+
     name = args.parameter_set or SIXDOF_SET
     plant = Plant6.parse(args.plant or "appendix_a")
     if name == SIXDOF_SET:
@@ -171,12 +163,14 @@ def _progress(total_label: str):
 
 
 def _load(args):
+    from auvcosim.orchestrator.auv.scenario import Scenario, load_scenario
+
     return load_scenario(args.scenario) if args.scenario else Scenario()
 
 
 def check_waypoints_fit(sc) -> None:
     """A scenario built into the guidance FMU may have at most its MAX_WAYPOINTS way-points (checked
-    before anything is built, as the run checks it against a built FMU's n_waypoints maximum)."""
+    before anything is built, as a run checks it against a built FMU's n_waypoints maximum)."""
     from auvcosim.fmus.guidance.slave import MAX_WAYPOINTS   # the FMU's own limit (one home)
 
     n = len(sc.mission.waypoints)
@@ -186,6 +180,8 @@ def check_waypoints_fit(sc) -> None:
 
 
 def _cmd_build(args) -> int:
+    from auvcosim.orchestrator.auv.auv_system import default_fmu_dir
+
     if args.out is not None:
         check_target(args.out, "dir", inputs=(args.scenario, args.source))
     if args.scenario:
@@ -202,8 +198,14 @@ def _cmd_build(args) -> int:
                             "--source cannot be combined with it")
         if problems:
             raise ConfigurationError(problems, "build-fmus")
-        sc = load_scenario(args.scenario)
+        sc = _load(args)
         check_waypoints_fit(sc)
+    from auvcosim.fmus.build import BuildError, build_all, build_fmu, is_stale
+    from auvcosim.orchestrator.auv.auv_system import ensure_fmus
+    from auvcosim.orchestrator.auv.interop import build_scenario_fmus
+    from auvcosim.orchestrator.cosim import extraction
+
+    if args.scenario:
         try:
             paths = build_scenario_fmus(sc, args.out, force=args.force)
         except BuildError as exc:
@@ -255,6 +257,8 @@ def _cmd_build(args) -> int:
 
 
 def _cmd_cache(args) -> int:
+    from auvcosim.orchestrator.cosim import extraction
+
     root = extraction.EXTRACTED.root()
     if args.action == "path":
         print(root)
@@ -285,6 +289,10 @@ def _file_target(args, suffix: str, option: str) -> OutputFile:
 def _cmd_export(args) -> int:
     with _file_target(args, ".ssp", "OUT.ssp") as target:
         sc = _load(args)
+        from auvcosim.orchestrator.auv.auv_system import ensure_fmus
+        from auvcosim.orchestrator.auv.runner import scenario_experiment, scenario_system
+        from auvcosim.orchestrator.cosim.ssp import export_ssp
+
         fmus = ensure_fmus(args.fmu_dir, fmi=args.fmi)
         system = scenario_system(sc, fmus)
         exp = scenario_experiment(sc, system)
@@ -296,8 +304,11 @@ def _cmd_export(args) -> int:
 def _cmd_export_fmu(args) -> int:
     with _file_target(args, ".fmu", "OUT.fmu") as target:
         sc = _load(args)
+        from auvcosim.orchestrator.auv.interop import export_fmu
+        from auvcosim.orchestrator.cosim.system import Algorithm
+
         alg = Algorithm.parse(args.algorithm) if args.algorithm else None
-        builds = []
+        builds = []       # the FMU is built under its own name in a staging folder, then moved into place
         target.publish(lambda tmp: builds.append(export_fmu(sc, tmp, fmi_version=args.fmi, algorithm=alg,
                                                             fmu_dir=args.fmu_dir)))
     build = builds[0]
@@ -310,8 +321,11 @@ def _cmd_export_fmu(args) -> int:
 
 def _cmd_interop(args) -> int:
     out = args.out or "interop"
-    with OutputDir(out, inputs=(args.scenario,)), stop_on_signals():   # checked and locked first
-        sc = _load(args)
+    target = OutputDir(out, inputs=(args.scenario,))      # checked before anything runs
+    sc = _load(args)
+    from auvcosim.orchestrator.auv.interop import format_rows, interop
+
+    with target, stop_on_signals():                        # locked while it runs; a signal stops it cleanly
         print(f"scenario {sc.name!r} in every importer installed ({args.duration or sc.mission.duration:g} s):")
         rows = interop(sc, out, duration=args.duration, fmu_dir=args.fmu_dir)
         stopped = STOP.signal
@@ -334,9 +348,13 @@ def _cmd_interop(args) -> int:
 def _cmd_run(args) -> int:
     from dataclasses import replace
 
+    from auvcosim.orchestrator.cosim.system import Algorithm
+
     sc = _load(args)
     if args.algorithm:
         sc = replace(sc, algorithm=Algorithm.parse(args.algorithm))
+    from auvcosim.orchestrator.auv.runner import run_scenario
+
     progress, close = _progress(f"{sc.name} ({sc.algorithm.value})")
     extra = {"realtime_factor": args.realtime} if args.realtime is not None else {}
     try:
@@ -355,6 +373,9 @@ def _cmd_run(args) -> int:
               f"step time {rt.step_time_mean * 1e3:.2f} +- {rt.step_time_std * 1e3:.3f} ms (max {rt.step_time_max * 1e3:.2f} ms)")
     for k, v in out.indices.items():
         print(f"  {k} = {v:.6g}")
+    for link in res.links:
+        print(f"  link {link['link']}: {link['samples']} samples, {link['delayed']} delayed, {link['late']} late "
+              f"(jitter), {link['dropped']} dropped, {link['overtaken']} overtaken")
     if args.out:
         print(f"results in {args.out}/ ({', '.join(p.name for p in out.files)})")
     if res.status == "interrupted":
@@ -368,6 +389,10 @@ def _cmd_run(args) -> int:
 
 def _cmd_validate(args) -> int:
     import tempfile
+
+    from auvcosim.orchestrator.cosim.archive import check_archive
+    from auvcosim.orchestrator.cosim.integrity import check_fmu_integrity
+    from auvcosim.orchestrator.cosim.ssp import load_ssp
 
     path = Path(args.path)
     if path.suffix == ".ssp":
@@ -392,9 +417,12 @@ def _cmd_validate(args) -> int:
 def _cmd_reproduce(args) -> int:
     if args.dof == 6:
         return _cmd_reproduce6(args)
+    target = OutputDir(args.out)       # checked before anything runs (or is imported)
+    from auvcosim.orchestrator.study.reproduce import ReproduceConfig, reproduce
+
     cfg = ReproduceConfig(seeds=20 if args.seeds is None else args.seeds, workers=args.workers,
                           step_timeout=args.step_timeout)
-    with OutputDir(args.out), stop_on_signals():      # checked and locked before anything runs
+    with target, stop_on_signals():    # locked while it runs; a signal stops it cleanly
         progress, close = _progress("reproduce")
         try:
             summary = reproduce(args.out, cfg, args.fmu_dir, progress=progress)
@@ -430,8 +458,11 @@ def _cmd_reproduce6(args) -> int:
     if given:
         raise ConfigurationError(f"{', '.join(given)}: the 6-DOF study (--dof 6) has no Monte Carlo table and runs "
                                  "in this process; these options apply to --dof 3", "reproduce")
-    with OutputDir(args.out), stop_on_signals():      # checked and locked before anything runs
-        summary = reproduce6(args.out, Reproduce6Config(step_timeout=args.step_timeout), args.fmu_dir)
+    target = OutputDir(args.out)       # checked before anything runs
+    from auvcosim.orchestrator.study import reproduce6 as r6
+
+    with target, stop_on_signals():    # locked while it runs; a signal stops it cleanly
+        summary = r6.reproduce6(args.out, r6.Reproduce6Config(step_timeout=args.step_timeout), args.fmu_dir)
     if summary.get("interrupted"):
         return _study_interrupted(args.out, summary)
     print(f"6-DOF study written to {args.out}/ in {summary['wall_time_s']:.1f} s ({summary['cosimulations']} co-simulations)")
@@ -447,11 +478,62 @@ def _cmd_reproduce6(args) -> int:
     return 0
 
 
+def _lazy(module: str, name: str):
+    """``module.name`` as a function that imports ``module`` when it is first called."""
+    def call(*args, **kwargs):
+        return getattr(importlib.import_module(module), name)(*args, **kwargs)
+
+    call.__name__ = call.__qualname__ = name
+    return call
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose arguments may be declared by another module, added when the parser is
+    first used (``deferred(parser)``): the top-level help and the other commands never import it."""
+
+    deferred = None
+
+    def _declare(self) -> None:
+        if self.deferred is not None:
+            declare, self.deferred = self.deferred, None
+            declare(self)
+
+    def parse_known_args(self, args=None, namespace=None):
+        self._declare()
+        return super().parse_known_args(args, namespace)
+
+    def format_help(self):
+        self._declare()
+        return super().format_help()
+
+    def format_usage(self):
+        self._declare()
+        return super().format_usage()
+
+
+class _Version(argparse.Action):
+    """``--version``: the installed distribution's version, looked up only when asked for."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS, help=None):
+        super().__init__(option_strings, dest=dest, default=default, nargs=0, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            text = version("auv-cosim")
+        except PackageNotFoundError:  # pragma: no cover -- a source tree without an install
+            text = "unknown (not installed)"
+        print(f"auv-cosim {text}")
+        parser.exit()
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="auv-cosim",
-        description="FMI 2.0 co-simulation testbed reproducing Fossen & Fjellstad's comparison of the ASB and "
-                    "DCAL adaptive controllers on the NPS AUV II.")
+        description="FMI 2.0 / 3.0 co-simulation testbed reproducing Fossen & Fjellstad's comparison of the ASB "
+                    "and DCAL adaptive controllers on the NPS AUV II (3 and 6 DOF).")
+    parser.add_argument("--version", action=_Version, help="print the version and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     m = sub.add_parser("mission", help="run the default way-point mission in-process (no FMI) and print the J indices",
                        description="Run the default way-point mission in-process (guidance -> controller -> plant "
@@ -474,12 +556,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="estimate u, v with an observer from positions and accelerations (default: measured u, v)")
     m.add_argument("--position-noise", type=limits.number(0.0, low_open=False), default=None, metavar="M",
                    help="with --noise: bound of the position noise in m (the observer study uses 1.0)")
-    m.add_argument("--duration", type=limits.number(0.0, MAX_DURATION), default=400.0, help="mission length in s (default 400)")
+    m.add_argument("--duration", type=limits.duration, default=400.0, help="mission length in s (default 400)")
     m.add_argument("--json", metavar="FILE", help="also write the indices to FILE as JSON")
     m.set_defaults(func=_cmd_mission)
 
     b = sub.add_parser("build-fmus", help="build every FMU of fmus/, FMI 2.0 or 3.0 (only missing or stale ones)",
-                       description="Build plant, sensors, observer, guidance and controller FMUs with pythonfmu (FMI 2.0) or pythonfmu3 (FMI 3.0) "
+                       description="Build the FMUs of fmus/ (3-DOF and 6-DOF) with pythonfmu (FMI 2.0) or pythonfmu3 (FMI 3.0) "
                                    "and normalise them (validated, reproducible). Missing or stale FMUs only, "
                                    "unless --force.")
     b.add_argument("--out", metavar="DIR", help="output folder (default: $AUVCOSIM_FMU_DIR or ~/.cache/auv-cosim/fmus)")
@@ -488,7 +570,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="FMI version: 2 (pythonfmu, the default) or 3 (pythonfmu3; default folder: the fmi3/ "
                         "sub-folder of the FMU folder)")
     b.add_argument("--source", metavar="DIR", help="build the FMU folder DIR (a folder with a slave.py), or every "
-                   "FMU folder under DIR, instead of the project's five (see docs/your-controller.md)")
+                   "FMU folder under DIR, instead of the project's (see docs/your-controller.md)")
     b.add_argument("--scenario", metavar="FILE", help="build the FMUs with this scenario's parameters as their start "
                    "values (in modelDescription.xml and in the FMUs' own defaults), so a host that sets no "
                    "parameters runs the scenario; needs --out")
@@ -519,7 +601,7 @@ def build_parser() -> argparse.ArgumentParser:
                                     "one fails or differs by more than --tolerance.")
     io.add_argument("scenario", nargs="?", metavar="SCENARIO", help="scenario TOML file (default: the default mission)")
     io.add_argument("--out", metavar="DIR", help="output folder (default: ./interop)")
-    io.add_argument("--duration", type=limits.number(0.0, MAX_DURATION), metavar="S", help="simulated time (default: the scenario's)")
+    io.add_argument("--duration", type=limits.duration, metavar="S", help="simulated time (default: the scenario's)")
     io.add_argument("--tolerance", type=limits.number(0.0, low_open=False), default=1e-9,
                     help="largest relative difference accepted (default 1e-9)")
     io.add_argument("--fmu-dir", metavar="DIR", help="where the FMUs are built (default as for build-fmus)")
@@ -528,7 +610,7 @@ def build_parser() -> argparse.ArgumentParser:
     for name, func, helptext in (("run", _cmd_run, "co-simulate a scenario through the five FMUs"),
                                  ("export-ssp", _cmd_export, "write the AUV system of a scenario as an SSP 1.0 archive")):
         s = sub.add_parser(name, help=helptext, description=helptext + ". Without SCENARIO the documented default "
-                           "mission runs (see README).")
+                           "mission runs (docs/cosimulation.md).")
         s.add_argument("scenario", nargs="?", metavar="SCENARIO", help="scenario TOML file (default: the default mission)")
         if name == "export-ssp":
             s.add_argument("out", metavar="OUT.ssp", help="archive to write")
@@ -556,7 +638,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--dof", type=int, default=3, choices=[3, 6],
                    help="3: the paper's planar study (default); 6: the 6-DOF study of the diving NPS AUV II "
                         "(tables, robustness, drift, figures, report)")
-    r.add_argument("--seeds", type=limits.count(2, MAX_SEEDS), default=None,
+    r.add_argument("--seeds", type=limits.count(2, limits.MAX_SEEDS), default=None,
                    help="noise seeds of the Monte Carlo table (default 20; --dof 3 only)")
     r.add_argument("--workers", type=limits.workers, default=None,
                    help="worker processes (default: CPU count; --dof 3 only)")
@@ -568,14 +650,14 @@ def build_parser() -> argparse.ArgumentParser:
                         description="Measure cosim_over_inprocess, master_over_libcosim, realtime_factor, the "
                                     "per-step breakdown, reproduce_seconds and sweep_efficiency on this machine, "
                                     "each the median of several repetitions, and print them beside their targets.")
-    add_bench_arguments(bn)
-    bn.set_defaults(func=bench_command)
+    bn.deferred = _lazy("auvcosim.orchestrator.study.bench", "add_bench_arguments")
+    bn.set_defaults(func=_lazy("auvcosim.orchestrator.study.bench", "bench_command"))
     sw = sub.add_parser("sweep", help="run a Monte Carlo over seeds and/or a parameter grid",
                         description="Run a sweep spec (TOML: a base scenario plus seeds and/or a [grid] of dotted "
                                     "keys) through the FMUs on a local process pool, or on a Dask distributed "
                                     "cluster with --scheduler; one CSV row per run.")
-    add_sweep_arguments(sw)
-    sw.set_defaults(func=sweep_command)
+    sw.deferred = _lazy("auvcosim.orchestrator.auv.sweep", "add_sweep_arguments")
+    sw.set_defaults(func=_lazy("auvcosim.orchestrator.auv.sweep", "sweep_command"))
     cp = sub.add_parser("compare", help="run controllers side by side on one scenario through the FMUs",
                         description="Run one scenario (default: the reproduction's) once per controller -- built-in "
                                     "cases or your controller FMUs (label=path.fmu) -- through the FMUs, optionally "
@@ -583,8 +665,8 @@ def build_parser() -> argparse.ArgumentParser:
                                     "controller), figures and compare.md. A controller FMU that does not fit the "
                                     "controller interface (docs/controller-interface.md) is refused before "
                                     "anything runs.")
-    add_compare_arguments(cp)
-    cp.set_defaults(func=compare_command)
+    cp.deferred = _lazy("auvcosim.orchestrator.study.compare", "add_compare_arguments")
+    cp.set_defaults(func=_lazy("auvcosim.orchestrator.study.compare", "compare_command"))
 
     c = sub.add_parser("cache", help="check or empty the cache of extracted FMUs",
                        description="The extracted FMUs shared by all runs of this user: 'verify' hashes every file "
@@ -651,7 +733,7 @@ def main(argv=None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
-    except SystemExit as exc:       # argparse: a bad option (its message printed) is bad input: 2; --help exits 0
+    except SystemExit as exc:       # a bad option (argparse printed why) is bad input: 2; --help exits 0
         if exc.code in (0, None):
             raise
         return EXIT_BAD_INPUT
@@ -661,8 +743,7 @@ def main(argv=None) -> int:
     previous = None
     if threading.current_thread() is threading.main_thread() and signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
         previous = signal.signal(signal.SIGTERM, _terminated)
-    stdout = sys.stdout
-    sys.stdout = _PipeSafe(stdout)
+    stdout, sys.stdout = sys.stdout, _PipeSafe(sys.stdout)
     STOP.last = None
     try:
         return _dispatch(args)

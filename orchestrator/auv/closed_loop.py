@@ -35,6 +35,7 @@ from auvcosim.models.indices import performance_indices
 from auvcosim.models.integration import IntegratorConfig, integrate_step
 from auvcosim.models.params import NPSAUVParameters, parameter_set
 from auvcosim.models.plant import nu_dot, vehicle_rhs
+from auvcosim.orchestrator.cosim import limits
 
 #: Default way-points [m] (x north, y east): a 5-leg loop whose LOS angle crosses +-pi on the
 #: fourth leg, so the no-2-pi-jump handling is exercised by every default mission.
@@ -88,7 +89,7 @@ PAPER_CASES = (ControllerCase.ASB_ADAPTIVE, ControllerCase.ASB_PERFECT, Controll
 #: Limits of one mission (checked before anything runs). A simulated second costs the plant 20
 #: internal RK4 steps, so MAX_DURATION bounds the work whatever the communication step; MAX_STEPS
 #: bounds the rows every recorder holds in memory (2e6 rows x 42 signals x 8 bytes = 0.67 GB).
-MAX_DURATION = 1.0e6   # [s] (11.6 simulated days)
+MAX_DURATION = limits.MAX_DURATION   # [s] (1e6: 11.6 simulated days; the command line's limit too)
 MAX_STEPS = 2_000_000  # communication steps per run
 
 
@@ -210,31 +211,17 @@ def run_closed_loop(cfg: MissionConfig = MissionConfig()) -> MissionResult:
         from dataclasses import replace as _replace
 
         ctrl = _replace(ctrl, theta_bar=tuple(theta))
-    obs_kind = cfg.observer
+    observer = ob.ObserverSetup(cfg.observer.method, cfg.observer_gains, cfg.kalman, cfg.sensors.r_a, cfg.sensors.g)
     # The observer starts at the true initial velocity and position: with K10 = 0.001 I an initial
     # velocity error decays with a 1000 s time constant (poles -0.001, -0.999 1/s).
-    v_hat0, x_hat0 = (x[3], x[4], 0.0), (x[0], x[1], 0.0)
-    if obs_kind is ObserverKind.KALMAN:
-        obs = ob.kalman_initial_state(v_hat0, x_hat0, cfg.kalman)
-    elif obs_kind is ObserverKind.ACC_FILTER:
-        obs = ob.acc_observer_initial_state(v_hat0, x_hat0)
-    else:
-        obs = ob.observer_initial_state(v_hat0, x_hat0)
-    r_a, g = cfg.sensors.r_a, cfg.sensors.g
+    obs = observer.initial_state((x[3], x[4], 0.0), (x[0], x[1], 0.0))
     rec = np.empty((n + 1, len(SIGNALS)))
     for k in range(n + 1):
         t = k * h
         sens, meas = sn.sensor_step_with(sens, sn.truth_vector(x, acc), t, cfg.sensors, rng)
         # observer: the estimate at t_k (from samples up to t_k-1), then the step with the sample at t_k
         u_c, v_c = (obs[0], obs[1]) if cfg.use_observer else (meas[3], meas[4])
-        q, omega, pos = (0.0, 0.0, meas[2]), (0.0, 0.0, meas[5]), (meas[0], meas[1], 0.0)
-        if obs_kind is ObserverKind.ACC_FILTER:
-            obs_next = ob.acc_observer_step(obs, pos, q, omega, h, cfg.observer_gains)
-        else:
-            a_c = ob.acceleration_correction(q, omega, (0.0, 0.0, 0.0), r_a, g)
-            args = (obs, pos, q, omega, meas[6:9], a_c, h)
-            obs_next = (ob.kalman_step(*args, cfg.kalman) if obs_kind is ObserverKind.KALMAN
-                        else ob.observer_step(*args, cfg.observer_gains))
+        obs_next = observer.step(obs, (meas[0], meas[1], 0.0), (0.0, 0.0, meas[2]), (0.0, 0.0, meas[5]), meas[6:9], h)
         if guid is None:
             guid = gd.initial_guidance_state(gp, x[2], x[3], x[4], meas[0], meas[1])
         guid, des = gd.guidance_step(guid, meas[0], meas[1], h, gp)

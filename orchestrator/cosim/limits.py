@@ -10,6 +10,10 @@ import math
 
 #: most worker processes a command may start
 MAX_WORKERS = 256
+#: most noise seeds of one Monte Carlo (reproduce, compare)
+MAX_SEEDS = 10_000
+#: longest simulated time a command line and a mission accept [s] (auv/closed_loop.MAX_DURATION)
+MAX_DURATION = 1.0e6
 #: most seconds of wall time one FMI call may be given by --step-timeout (a day)
 MAX_STEP_TIMEOUT = 86_400.0
 
@@ -54,6 +58,8 @@ def number(low: float, high: float = math.inf, low_open: bool = True, high_open:
 workers = count(1, MAX_WORKERS)
 #: --step-timeout S
 step_timeout = number(0.0, MAX_STEP_TIMEOUT)
+#: --duration S
+duration = number(0.0, MAX_DURATION)
 
 
 def add_step_timeout(parser) -> None:

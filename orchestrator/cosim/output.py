@@ -136,11 +136,13 @@ class OutputDir:
         self._lock_fd = None
         self._staging: Path | None = None
         self._staged: list = []
+        self._created = False      # this block made the folder: removed again if it stays empty
 
     def __enter__(self) -> "OutputDir":
         import fcntl
 
         try:
+            self._created = not self.path.exists()
             self.path.mkdir(parents=True, exist_ok=True)
             fd = os.open(self.path / LOCK_NAME, os.O_RDWR | os.O_CREAT, 0o644)
         except OSError as exc:
@@ -216,6 +218,12 @@ class OutputDir:
     def __exit__(self, exc_type, exc, tb):
         self._discard()
         if self._lock_fd is not None:
+            if self._created and [p.name for p in self.path.iterdir()] == [LOCK_NAME]:
+                try:                      # refused or stopped before it wrote anything: leave no folder
+                    os.unlink(self.path / LOCK_NAME)
+                    self.path.rmdir()
+                except OSError:
+                    pass
             os.close(self._lock_fd)       # releases the flock
             self._lock_fd = None
         return False

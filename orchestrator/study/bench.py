@@ -47,7 +47,7 @@ from pathlib import Path
 
 from auvcosim.orchestrator.auv.auv_system import SIGNAL_MAP, auv_system, ensure_fmus, run_cosim
 from auvcosim.orchestrator.auv.auv_system6 import run_cosim6
-from auvcosim.orchestrator.auv.closed_loop import MAX_DURATION, SIGNALS, MissionConfig, run_closed_loop
+from auvcosim.orchestrator.auv.closed_loop import SIGNALS, MissionConfig, run_closed_loop
 from auvcosim.orchestrator.auv.closed_loop6 import Mission6Config, run_closed_loop6
 from auvcosim.orchestrator.auv.sweep import Engine, parse_sweep, run_sweep
 from auvcosim.orchestrator.cosim import limits
@@ -699,10 +699,10 @@ def add_bench_arguments(parser) -> None:
     """The options of ``auv-cosim bench`` on an argparse (sub)parser."""
     parser.add_argument("--json", action="store_true", help="print the figures as JSON instead of a table")
     parser.add_argument("--repeats", type=limits.count(1, 1000), default=5, help="repetitions per figure (median), default 5")
-    parser.add_argument("--duration", type=limits.number(0.0, MAX_DURATION), default=400.0,
+    parser.add_argument("--duration", type=limits.duration, default=400.0,
                         help="mission length [s], default 400")
     parser.add_argument("--sweep-runs", type=limits.count(1, 100_000), default=40, help="runs of the sweep figure, default 40")
-    parser.add_argument("--sweep-duration", type=limits.number(0.0, MAX_DURATION), default=400.0,
+    parser.add_argument("--sweep-duration", type=limits.duration, default=400.0,
                         help="mission length of the sweep runs [s]")
     parser.add_argument("--no-libcosim", action="store_true", help="skip master_over_libcosim")
     parser.add_argument("--no-sweep", action="store_true", help="skip sweep_efficiency")

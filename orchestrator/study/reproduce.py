@@ -28,6 +28,7 @@ from auvcosim.models.params import PAPER, PARAMETER_SET_NAMES, THETA_NAMES, para
 from auvcosim.orchestrator.auv.auv_system import auv_system, ensure_fmus, run_cosim
 from auvcosim.orchestrator.auv.closed_loop import ControllerCase, MissionConfig, mission_indices
 from auvcosim.orchestrator.auv.plots import _plt  # the project's one matplotlib set-up (Agg)
+from auvcosim.orchestrator.cosim import limits
 from auvcosim.orchestrator.cosim.errors import ConfigurationError, DivergenceError
 from auvcosim.orchestrator.cosim.interrupt import STOP
 from auvcosim.orchestrator.cosim.master import Component, Connection, CoSimulation, Experiment, System
@@ -219,7 +220,7 @@ def _case(mission: MissionConfig, case: ControllerCase, gamma=None) -> MissionCo
 
 
 #: most noise seeds of the Monte Carlo table (each is four 400 s co-simulations per parameter set)
-MAX_SEEDS = 10_000
+MAX_SEEDS = limits.MAX_SEEDS
 
 
 @dataclass(frozen=True)
