@@ -22,23 +22,33 @@ Each command imports what it runs when it runs (the modules below are numpy at m
 """
 from __future__ import annotations
 
-import argparse
-import importlib
-import json
-import os
 import signal
 import sys
-import tempfile
-import threading
-from pathlib import Path
 
-from auvcosim.models.errors import ModelError, ParameterError
-from auvcosim.models.npsauv6 import SIXDOF_SET, Plant6
-from auvcosim.models.params import PARAMETER_SET_NAMES
-from auvcosim.orchestrator.cosim.errors import ArchiveError, ConfigurationError, CosimError
-from auvcosim.orchestrator.cosim import limits
-from auvcosim.orchestrator.cosim.interrupt import STOP, exit_status, stop_on_signals
-from auvcosim.orchestrator.cosim.output import OutputDir, OutputFile, check_target
+
+def _loading_interrupted(signum, frame):
+    raise SystemExit(128 + signum)       # a Ctrl-C while the command line loads: 130, no traceback
+
+
+if (sys.argv and sys.argv[0].endswith(("auv-cosim", "cli.py"))
+        and signal.getsignal(signal.SIGINT) is signal.default_int_handler):
+    signal.signal(signal.SIGINT, _loading_interrupted)      # (main() puts Python's handler back)
+
+import argparse  # noqa: E402 -- after the handler: these imports are what a Ctrl-C may interrupt
+import importlib  # noqa: E402
+import json  # noqa: E402
+import os  # noqa: E402
+import tempfile  # noqa: E402
+import threading  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+from auvcosim.models.errors import ModelError, ParameterError  # noqa: E402
+from auvcosim.models.npsauv6 import SIXDOF_SET, Plant6  # noqa: E402
+from auvcosim.models.params import PARAMETER_SET_NAMES  # noqa: E402
+from auvcosim.orchestrator.cosim import limits  # noqa: E402
+from auvcosim.orchestrator.cosim.errors import ArchiveError, ConfigurationError, CosimError  # noqa: E402
+from auvcosim.orchestrator.cosim.interrupt import STOP, exit_status, stop_on_signals  # noqa: E402
+from auvcosim.orchestrator.cosim.output import OutputDir, OutputFile, check_target  # noqa: E402
 
 #: exit statuses: bad input (nothing ran) and a failed run; an interrupted run exits 128 + the signal
 EXIT_BAD_INPUT, EXIT_FAILED = 2, 1
@@ -730,6 +740,8 @@ class _PipeSafe:
 
 
 def main(argv=None) -> int:
+    if signal.getsignal(signal.SIGINT) is _loading_interrupted:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
