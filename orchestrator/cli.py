@@ -564,7 +564,8 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--seed", type=limits.count(0, 2**32 - 1), default=None, help="with --noise: noise seed (default 0)")
     m.add_argument("--observer", default="none", choices=["none", "nonlinear", "kalman", "acc-filter"],
                    help="estimate u, v with an observer from positions and accelerations (default: measured u, v)")
-    m.add_argument("--position-noise", type=limits.number(0.0, low_open=False), default=None, metavar="M",
+    m.add_argument("--position-noise", type=limits.number(0.0, limits.MAX_NOISE_BOUND, low_open=False), default=None,
+                   metavar="M",
                    help="with --noise: bound of the position noise in m (the observer study uses 1.0)")
     m.add_argument("--duration", type=limits.duration, default=400.0, help="mission length in s (default 400)")
     m.add_argument("--json", metavar="FILE", help="also write the indices to FILE as JSON")
@@ -612,7 +613,7 @@ def build_parser() -> argparse.ArgumentParser:
     io.add_argument("scenario", nargs="?", metavar="SCENARIO", help="scenario TOML file (default: the default mission)")
     io.add_argument("--out", metavar="DIR", help="output folder (default: ./interop)")
     io.add_argument("--duration", type=limits.duration, metavar="S", help="simulated time (default: the scenario's)")
-    io.add_argument("--tolerance", type=limits.number(0.0, low_open=False), default=1e-9,
+    io.add_argument("--tolerance", type=limits.number(0.0, 1.0, low_open=False), default=1e-9,
                     help="largest relative difference accepted (default 1e-9)")
     io.add_argument("--fmu-dir", metavar="DIR", help="where the FMUs are built (default as for build-fmus)")
     io.set_defaults(func=_cmd_interop)
@@ -631,7 +632,8 @@ def build_parser() -> argparse.ArgumentParser:
             s.add_argument("--step-timeout", type=limits.step_timeout, metavar="S",
                            help="run the FMUs in a watched child process and stop the run when one FMI call takes "
                                 "longer than S seconds (a hung FMU); partial results are kept")
-            s.add_argument("--realtime", nargs="?", type=limits.number(0.0), const=1.0, metavar="FACTOR",
+            s.add_argument("--realtime", nargs="?", type=limits.number(0.0, limits.MAX_REALTIME), const=1.0,
+                           metavar="FACTOR",
                            help="pace steps to the wall clock (FACTOR x real time, default 1) and report deadline "
                                 "misses and step-time jitter")
         s.add_argument("--fmu-dir", metavar="DIR", help="where the FMUs are built (default as for build-fmus)")

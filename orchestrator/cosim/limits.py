@@ -12,6 +12,10 @@ import math
 MAX_WORKERS = 256
 #: most noise seeds of one Monte Carlo (reproduce, compare)
 MAX_SEEDS = 10_000
+#: largest real-time factor (--realtime: pace steps to FACTOR x the wall clock; beyond, no pacing is felt)
+MAX_REALTIME = 1.0e6
+#: largest position-noise bound [m] (--position-noise; the observer study uses 1 m)
+MAX_NOISE_BOUND = 1.0e3
 #: longest simulated time a command line and a mission accept [s] (auv/closed_loop.MAX_DURATION)
 MAX_DURATION = 1.0e6
 #: most seconds of wall time one FMI call may be given by --step-timeout (a day)

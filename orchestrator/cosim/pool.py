@@ -21,6 +21,7 @@ from __future__ import annotations
 import atexit
 import collections
 import contextlib
+import importlib
 import multiprocessing
 import os
 import signal
@@ -78,10 +79,19 @@ def signals_blocked():
 def _worker_main(conn, run, parent_pid=None) -> None:
     """A pool worker: receive tasks, send ``run(task)``, until it receives None, its pipe closes or a
     stop signal came. It runs nothing but co-simulations, so it extracts each FMU once
-    (:func:`.extraction.reuse_extractions`)."""
+    (:func:`.extraction.reuse_extractions`).
+
+    ``run`` comes as ``"module:function"`` and is imported only after the signal handlers are in place:
+    unpickling the function itself would import its module (the study, scipy, matplotlib: seconds
+    under load) before this code runs, a window in which a Ctrl-C killed the worker with a traceback."""
     install_stop_handlers(force=True)      # a signal sets the flag: the run stops at its next step
     signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
     die_with_parent(parent_pid)
+    if isinstance(run, str):
+        module, _, name = run.partition(":")
+        run = importlib.import_module(module)
+        for part in name.split("."):
+            run = getattr(run, part)
     fmu_paths_last()
     with stop_on_signals(), reuse_extractions():   # one scope for the worker's life: the flag stays set
         while STOP.signal is None:
@@ -153,12 +163,15 @@ def run_pool(tasks, on_row: Callable, workers: int, run: Callable, died: Callabl
     workers are stopped (``STOP_GRACE``) and the tasks not done are returned (else ``[]``)."""
     ctx = multiprocessing.get_context(start_method)
     queue = collections.deque(tasks)
+    qualname = getattr(run, "__qualname__", "")
+    by_name = (f"{run.__module__}:{qualname}" if getattr(run, "__module__", "__main__") != "__main__"
+               and qualname and "<" not in qualname else run)
     live = {}  # conn -> (process, deque of the tasks sent to it, the one it is running first)
 
     def start():
         fmu_paths_last()          # the child starts with this process's sys.path: FMU folders last
         parent, child = ctx.Pipe()
-        proc = ctx.Process(target=_worker_main, args=(child, run, os.getpid()), daemon=True)
+        proc = ctx.Process(target=_worker_main, args=(child, by_name, os.getpid()), daemon=True)
         with _without_main_script(run, start_method), signals_blocked():
             proc.start()
         child.close()
