@@ -15,6 +15,8 @@
 - ``auv-cosim bench [--json]`` -- performance figures measured in one run (ratios, medians)
 - ``auv-cosim sweep SPEC [--scheduler tcp://...]`` -- Monte Carlo / grid studies on a pool or a Dask cluster
 - ``auv-cosim compare --controller NAME[=FMU] ...`` -- controllers side by side on one scenario (docs/your-controller.md)
+- ``auv-cosim hil-study [--out DIR] [--full]`` -- the laws against controller -> plant delay, jitter and drops,
+  measured delay margins beside the linearised loop's (docs/hil-study.md)
 
 Each command imports what it runs when it runs (the modules below are numpy at most): ``auv-cosim --help``,
 ``--version`` and a command refused for bad input import none of scipy, matplotlib, fmpy or dask
@@ -363,6 +365,7 @@ def _cmd_run(args) -> int:
     sc = _load(args)
     if args.algorithm:
         sc = replace(sc, algorithm=Algorithm.parse(args.algorithm))
+    sc, placement = _engine(args, sc)
     from auvcosim.orchestrator.auv.runner import run_scenario
 
     progress, close = _progress(f"{sc.name} ({sc.algorithm.value})")
@@ -370,13 +373,14 @@ def _cmd_run(args) -> int:
     try:
         with stop_on_signals():   # SIGINT / SIGTERM: the run stops at its next step and keeps its rows
             out = run_scenario(sc, args.out, args.fmu_dir, progress=progress, step_timeout=args.step_timeout,
-                               fmi=args.fmi, **extra)
+                               fmi=args.fmi, ecos=placement, **extra)
     finally:
         close()
     res = out.result
     steps = f"{len(res.time) - 1} steps" if len(res.time) else "no step"
+    engine = "" if placement is None else ", ecos: " + ", ".join(f"{b} {w}" for b, w in res.placement.items())
     print(f"scenario {sc.name!r}: {res.status}, {steps} of {sc.mission.step:g} s "
-          f"({sc.algorithm.value}) in {res.wall_time:.2f} s wall")
+          f"({sc.algorithm.value}{engine}) in {res.wall_time:.2f} s wall")
     if res.realtime is not None:
         rt = res.realtime
         print(f"real time x{rt.factor:g}: {rt.deadline_misses} deadline misses (max lateness {rt.max_lateness * 1e3:.2f} ms), "
@@ -394,6 +398,71 @@ def _cmd_run(args) -> int:
     if res.status != "ok":
         print(f"auv-cosim: run stopped: {res.error}", file=sys.stderr)
         return 1
+    return 0
+
+
+def _engine(args, sc):
+    """``--engine ecos`` (Jacobi only), ``--isolate``, ``--remote``: the scenario and the Placement (None:
+    our master)."""
+    from dataclasses import replace
+
+    from auvcosim.orchestrator.cosim.proxyfmu import Placement
+    from auvcosim.orchestrator.cosim.system import Algorithm
+
+    if args.engine != "ecos":
+        if args.isolate or args.remote:
+            raise ConfigurationError("--isolate and --remote need --engine ecos", "run options")
+        return sc, None
+    if args.algorithm == "gauss-seidel":
+        raise ConfigurationError("--engine ecos runs Jacobi only (every block steps on the previous step's "
+                                 "outputs); drop --algorithm gauss-seidel", "run options")
+    if args.fmi != 2:
+        raise ConfigurationError("--engine ecos runs the FMI 2.0 builds (proxyfmu has no FMI 3.0)", "run options")
+    return replace(sc, algorithm=Algorithm.JACOBI), Placement.parse(args.isolate, args.remote)
+
+
+def _cmd_serve(args) -> int:
+    """``serve``: proxyfmu's booter on this machine, for ``run --engine ecos --remote BLOCK=HOST:PORT``."""
+    import shutil
+    import time
+
+    from auvcosim.orchestrator.cosim.interrupt import STOP
+    from auvcosim.orchestrator.cosim.proxyfmu import Booter, exposure
+
+    print(f"auv-cosim serve: {exposure(args.port)}", file=sys.stderr)
+    if not args.allow_remote:
+        print("auv-cosim serve: refusing to start without --allow-remote (limit the port to the simulator's "
+              "address with a firewall rule first: docs/hil.md)", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    out = OutputDir(args.out) if args.out else None     # checked and locked before the booter starts
+    with tempfile.TemporaryDirectory(prefix="auvcosim-serve-") as work, stop_on_signals():
+        if out is not None:
+            out.__enter__()
+        try:
+            booter = Booter(args.port, work).start()
+            print(f"serving proxyfmu's booter on 0.0.0.0:{args.port} (pid {booter.proc.pid}); blocks get ports "
+                  f"in 7000-9999; stop with Ctrl-C" + (f" (or after {args.duration:g} s)" if args.duration else ""),
+                  flush=True)
+            end = time.monotonic() + args.duration if args.duration else None
+            try:
+                while booter.alive() and STOP.signal is None and (end is None or time.monotonic() < end):
+                    time.sleep(0.1)
+            finally:
+                died, stopped_by = booter.proc.poll(), STOP.signal
+                booter.stop()
+            if out is not None:
+                staging = out.staging_folder()
+                for f in Path(work).rglob("*.txt"):
+                    shutil.copy2(f, staging / f.name)
+                shutil.copy2(Path(work) / "booter.log", staging / "booter.log")
+                out.commit()
+        finally:
+            if out is not None:
+                out.__exit__(None, None, None)
+    if died is not None:
+        print(f"auv-cosim serve: the booter exited by itself with status {died}", file=sys.stderr)
+        return EXIT_FAILED
+    print(f"stopped{' (' + stopped_by + ')' if stopped_by else ''}; no proxyfmu process left")
     return 0
 
 
@@ -464,15 +533,17 @@ def _study_interrupted(out, summary: dict) -> int:
 
 
 def _cmd_reproduce6(args) -> int:
-    given = [f"--{n}" for n in ("seeds", "workers") if getattr(args, n) is not None]
-    if given:
-        raise ConfigurationError(f"{', '.join(given)}: the 6-DOF study (--dof 6) has no Monte Carlo table and runs "
-                                 "in this process; these options apply to --dof 3", "reproduce")
     target = OutputDir(args.out)       # checked before anything runs
     from auvcosim.orchestrator.study import reproduce6 as r6
 
+    cfg = r6.Reproduce6Config(seeds=20 if args.seeds is None else args.seeds, workers=args.workers,
+                              step_timeout=args.step_timeout)
     with target, stop_on_signals():    # locked while it runs; a signal stops it cleanly
-        summary = r6.reproduce6(args.out, r6.Reproduce6Config(step_timeout=args.step_timeout), args.fmu_dir)
+        progress, close = _progress("reproduce --dof 6")
+        try:
+            summary = r6.reproduce6(args.out, cfg, args.fmu_dir, progress=progress)
+        finally:
+            close()
     if summary.get("interrupted"):
         return _study_interrupted(args.out, summary)
     print(f"6-DOF study written to {args.out}/ in {summary['wall_time_s']:.1f} s ({summary['cosimulations']} co-simulations)")
@@ -635,11 +706,31 @@ def build_parser() -> argparse.ArgumentParser:
             s.add_argument("--realtime", nargs="?", type=limits.number(0.0, limits.MAX_REALTIME), const=1.0,
                            metavar="FACTOR",
                            help="pace steps to the wall clock (FACTOR x real time, default 1) and report deadline "
-                                "misses and step-time jitter")
+                                "misses and step-time jitter (also in indices.json)")
+            s.add_argument("--engine", choices=["auv-cosim", "ecos"], default="auv-cosim",
+                           help="auv-cosim: our master (default); ecos: the scenario's SSP in ecos (Jacobi), "
+                                "results equal to --algorithm jacobi (docs/hil.md)")
+            s.add_argument("--isolate", action="store_true",
+                           help="with --engine ecos: every block in its own proxyfmu process")
+            s.add_argument("--remote", action="append", default=[], metavar="BLOCK=HOST:PORT",
+                           help="with --engine ecos: run BLOCK on the booter at HOST:PORT (auv-cosim serve there); "
+                                "repeatable")
         s.add_argument("--fmu-dir", metavar="DIR", help="where the FMUs are built (default as for build-fmus)")
         s.add_argument("--fmi", type=int, choices=(2, 3), default=2,
                        help="run the FMI 2.0 (default) or the FMI 3.0 builds of the FMUs")
         s.set_defaults(func=func)
+
+    sv = sub.add_parser("serve", help="run proxyfmu's booter here, for run --engine ecos --remote on another machine",
+                        description="Start proxyfmu's booter (proxyfmu boot --port PORT) with the environment "
+                                    "pythonfmu FMUs need. It listens on every interface with no authentication: "
+                                    "anyone who reaches the port can run code on this machine; it refuses to start "
+                                    "without --allow-remote. Limit the port with a firewall rule (docs/hil.md).")
+    sv.add_argument("--port", type=int, required=True, help="the booter's TCP port (1..32767)")
+    sv.add_argument("--allow-remote", action="store_true",
+                    help="start although the port is open to anyone who can reach it (see the firewall rule)")
+    sv.add_argument("--duration", type=float, metavar="S", help="stop by itself after S seconds")
+    sv.add_argument("--out", metavar="DIR", help="keep the booter's and its blocks' logs in DIR at exit")
+    sv.set_defaults(func=_cmd_serve)
 
     r = sub.add_parser("reproduce", help="reproduce the paper's Tables 1-2 and figures through the FMUs",
                        description="Run the paper's four controller cases with and without noise for both parameter "
@@ -651,9 +742,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="3: the paper's planar study (default); 6: the 6-DOF study of the diving NPS AUV II "
                         "(tables, robustness, drift, figures, report)")
     r.add_argument("--seeds", type=limits.count(2, limits.MAX_SEEDS), default=None,
-                   help="noise seeds of the Monte Carlo table (default 20; --dof 3 only)")
+                   help="noise seeds of the Monte Carlo table (default 20)")
     r.add_argument("--workers", type=limits.workers, default=None,
-                   help="worker processes (default: CPU count; --dof 3 only)")
+                   help="worker processes (default: CPU count)")
     limits.add_step_timeout(r)
     r.add_argument("--fmu-dir", metavar="DIR", help="where the FMUs are built (default as for build-fmus)")
     r.set_defaults(func=_cmd_reproduce)
@@ -679,6 +770,14 @@ def build_parser() -> argparse.ArgumentParser:
                                     "anything runs.")
     cp.deferred = _lazy("auvcosim.orchestrator.study.compare", "add_compare_arguments")
     cp.set_defaults(func=_lazy("auvcosim.orchestrator.study.compare", "compare_command"))
+    hs = sub.add_parser("hil-study", help="what a delayed, jittery, lossy controller -> plant link does to the laws",
+                        description="Run ASB and DCAL (adaptive and perfect) and PD through the FMUs with the "
+                                    "controller -> plant link delayed by 0, 1, 2, ... steps, with jitter and with "
+                                    "drops, without and with noise, on a process pool; set the delay at which each "
+                                    "law loses the mission beside the delay margin of the linearised loop; write "
+                                    "hil.csv, margins.csv, figures and report.md (docs/hil-study.md).")
+    hs.deferred = _lazy("auvcosim.orchestrator.study.hil", "add_hil_arguments")
+    hs.set_defaults(func=_lazy("auvcosim.orchestrator.study.hil", "hil_command"))
 
     c = sub.add_parser("cache", help="check or empty the cache of extracted FMUs",
                        description="The extracted FMUs shared by all runs of this user: 'verify' hashes every file "
