@@ -725,10 +725,10 @@ def build_parser() -> argparse.ArgumentParser:
                                     "pythonfmu FMUs need. It listens on every interface with no authentication: "
                                     "anyone who reaches the port can run code on this machine; it refuses to start "
                                     "without --allow-remote. Limit the port with a firewall rule (docs/hil.md).")
-    sv.add_argument("--port", type=int, required=True, help="the booter's TCP port (1..32767)")
+    sv.add_argument("--port", type=limits.count(1, 32767), required=True, help="the booter's TCP port (1..32767)")
     sv.add_argument("--allow-remote", action="store_true",
                     help="start although the port is open to anyone who can reach it (see the firewall rule)")
-    sv.add_argument("--duration", type=float, metavar="S", help="stop by itself after S seconds")
+    sv.add_argument("--duration", type=limits.duration, metavar="S", help="stop by itself after S seconds")
     sv.add_argument("--out", metavar="DIR", help="keep the booter's and its blocks' logs in DIR at exit")
     sv.set_defaults(func=_cmd_serve)
 

@@ -37,10 +37,10 @@ from auvcosim.orchestrator.auv.auv_system import SIGNAL_MAP, auv_system, ensure_
 from auvcosim.orchestrator.auv.closed_loop import INDEX_SIGNALS, ControllerCase, MissionConfig
 from auvcosim.orchestrator.auv.plots import pyplot  # the project's one matplotlib set-up (Agg)
 from auvcosim.orchestrator.cosim.errors import ConfigurationError, Interrupted
-from auvcosim.orchestrator.cosim.interrupt import STOP, stop_on_signals
+from auvcosim.orchestrator.cosim import limits
 from auvcosim.orchestrator.cosim.master import CoSimulation, Experiment, LinkEffect
 from auvcosim.orchestrator.cosim.output import OutputDir
-from auvcosim.orchestrator.cosim.pool import run_pool
+from auvcosim.orchestrator.cosim.pool import run_batch
 
 from . import hil_margins as hm
 from .reproduce import paper_scenario
@@ -421,20 +421,16 @@ def _study(cfg: HilConfig, out: OutputDir | None, fmu_dir, progress) -> HilResul
     fmus = {k: str(v) for k, v in ensure_fmus(fmu_dir).items()}   # built here, once: workers only load
     tasks = build_tasks(cfg, fmus, delays)
     got = {}
-    with stop_on_signals():
-        def on_row(row):
-            got[row["index"]] = row
-            if progress:
-                progress(len(got), len(tasks))
-            if STOP.signal is not None:          # stop after the run that just ended (the pool stops its workers)
-                raise Interrupted(STOP.signal, 0.0, len(got))
 
-        workers = max(1, min(cfg.workers or os.cpu_count() or 1, len(tasks)))
-        if workers == 1:
-            for task in tasks:
-                on_row(run_hil_task(task))
-        else:
-            run_pool(tasks, on_row, workers, run=run_hil_task, died=_task_died)
+    def on_row(row):
+        got[row["index"]] = row
+        if progress:
+            progress(len(got), len(tasks))
+
+    workers = max(1, min(cfg.workers or os.cpu_count() or 1, len(tasks)))
+    batch = run_batch(tasks, run_hil_task, _task_died, workers, on_row)   # the commands' interruption rule
+    if batch.stopped_by is not None:
+        raise Interrupted(batch.stopped_by, 0.0, len(got))
     rows = [got[t.index] for t in tasks]
     mark_lost(rows)
     measured = {(c.name.lower(), n): measured_failing_delay(rows, c.name.lower(), n)
@@ -460,8 +456,9 @@ def add_hil_arguments(parser) -> None:
                         help="write hil.csv, margins.csv, the figures and report.md here (default: ./hil-study)")
     parser.add_argument("--full", action="store_true",
                         help="the full grid: 400 s missions, delays 0..10, five jitter probabilities and drop rates")
-    parser.add_argument("--duration", type=float, metavar="S", help="mission length (default 200 s; --full 400 s)")
-    parser.add_argument("--workers", type=int, default=None, help="worker processes (default: CPU count)")
+    parser.add_argument("--duration", type=limits.duration, metavar="S",
+                        help="mission length (default 200 s; --full 400 s)")
+    parser.add_argument("--workers", type=limits.workers, default=None, help="worker processes (default: CPU count)")
     parser.add_argument("--fmu-dir", metavar="DIR", help="where the five FMUs are built (default as for build-fmus)")
 
 

@@ -86,6 +86,11 @@ MATRIX = {
                                                            "--scenario", "{scenario}"),
                    pipe="not run: a process pool; the same stdout wrapper"),
     "cache": Row(None, None, None, ("cache", "path")),
+    "serve": Row(("--out", "dir"), None, None, ("serve", "--port", "7999", "--allow-remote"),
+                 pipe="not run: a server", note="checks --allow-remote and --out before the booter starts"),
+    "hil-study": Row(("--out", "dir"), None, "many", ("hil-study", "--duration", "5"),
+                     pipe="not run: a grid of runs; the same stdout wrapper",
+                     note="interrupted: nothing published (its contract), 130 / 143"),
     "validate": Row(None, "POS", None, ("validate", "{fmu}")),
 }
 
@@ -94,7 +99,9 @@ ACCEPTED = {("mission", "--seed"): {"0"}, ("mission", "--position-noise"): {"0"}
 VALUES = ("0", "-1", "nan", "inf", "1e300")
 #: commands that run co-simulations but have no --step-timeout, and why (shown in the docs)
 NO_STEP_TIMEOUT = {"interop": "foreign importers (libcosim, ecos, fmpy, the C host) run in this process",
-                   "bench": "it measures the runs' time"}
+                   "bench": "it measures the runs' time",
+                   "hil-study": "not wired yet: its runs call CoSimulation with link effects directly "
+                                "(cosim.watchdog.run_maybe_watched is the one call to use)"}
 #: (command, signal): the signal cells run here (their SIGINT twins for sweep --serial, reproduce and interop
 #: are in tests/auv/test_reliability_round3.py)
 SIGNAL_CELLS = {

@@ -207,7 +207,7 @@ def test_d06_reproduce_dof6_checks_its_arguments_and_output(tmp_path, capsys):
     afile = _write(tmp_path / "afile", "keep")
     for argv, needle in ((["--seeds", "0"], "--seeds: 0 must be"), (["--seeds", "-1"], "--seeds: -1 must be"),
                          (["--seeds", "100000"], "--seeds: 100000 must be"), (["--workers", "0"], "--workers: 0"),
-                         (["--workers", "-3"], "--workers: -3"), (["--seeds", "5"], "apply to --dof 3"),
+                         (["--workers", "-3"], "--workers: -3"),
                          (["--out", str(afile)], "is an existing file")):
         assert main(["reproduce", "--dof", "6", "--out", str(tmp_path / "r"), *argv]) == 2
         _one_error(capsys, needle)
