@@ -429,12 +429,12 @@ def _cmd_serve(args) -> int:
     from auvcosim.orchestrator.cosim.interrupt import STOP
     from auvcosim.orchestrator.cosim.proxyfmu import Booter, exposure
 
+    out = OutputDir(args.out) if args.out else None     # checked (and later locked) before anything else
     print(f"auv-cosim serve: {exposure(args.port)}", file=sys.stderr)
     if not args.allow_remote:
         print("auv-cosim serve: refusing to start without --allow-remote (limit the port to the simulator's "
               "address with a firewall rule first: docs/hil.md)", file=sys.stderr)
         return EXIT_BAD_INPUT
-    out = OutputDir(args.out) if args.out else None     # checked and locked before the booter starts
     with tempfile.TemporaryDirectory(prefix="auvcosim-serve-") as work, stop_on_signals():
         if out is not None:
             out.__enter__()

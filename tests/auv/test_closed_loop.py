@@ -71,7 +71,7 @@ def test_cli_mission_prints_indices(capsys, tmp_path):
 
 def test_cli_bad_input_is_a_clear_error(capsys):
     assert main(["mission", "--noise", "--seed", "-1"]) == 2
-    assert "seed = -1" in capsys.readouterr().err
+    assert "--seed: -1 must be an integer" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("kind", ["nonlinear", "kalman"])  # acc-filter (25): see issue note, diverges in the loop
