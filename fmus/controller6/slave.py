@@ -15,8 +15,7 @@ from operator import attrgetter
 
 import numpy as np
 
-from auvcosim.fmus.interface import (Causality, InterfaceSlave, Var, Variability, VarType, array_vars,
-                                     real_params)
+from auvcosim.fmus.interface import Causality, InterfaceSlave, Var, Variability, VarType, array_vars
 import auvcosim.fmus.blocks as blocks
 from auvcosim.models import control6 as c6
 from auvcosim.models import controllers as ctl
@@ -55,24 +54,13 @@ INTERFACE = (
                 description="diagonal of Lambda (acts on position-controlled rows), paper 0.1 I"),
     *array_vars("K_D", [5000.0] * 6, _P, _FIXED, units=_GAIN_UNITS, labels=_DOF, min=1e-9, max=1e12,
                 description="diagonal of K_D, paper 5000 I"),
-    Var("dcal_paper_gains", _P, _FIXED, VarType.Boolean, True,
-        description="DCAL: true -> K_p = Lambda K_D, K_d = K_D (33)-(34); false -> the K_p, K_d below"),
-    *array_vars("K_p", [500.0] * 6, _P, _FIXED, labels=_DOF, min=0.0, max=1e12,
-                description="DCAL position gain diagonal (used when dcal_paper_gains is false)"),
-    *array_vars("K_d", [5000.0] * 6, _P, _FIXED, labels=_DOF, min=1e-9, max=1e12,
-                description="DCAL velocity gain diagonal (used when dcal_paper_gains is false)"),
-    *array_vars("K_f", [0.0] * 6, _P, _FIXED, labels=_DOF, min=0.0, max=1e12,
-                description="DCAL nonlinear gain diagonal K_f, (35): 0"),
+    *blocks.dcal_gain_vars(6, _DOF),
     *array_vars("Gamma", [100.0] * MAX_THETA, _P, _FIXED, labels=_THETA_LABELS, min=0.0, max=1e15,
                 description="diagonal of Gamma (SI units of theta), paper 100 I; first n_theta used"),
     *array_vars("theta0", _THETA0, _P, _FIXED, labels=_THETA_LABELS,
                 description="initial estimate theta^(0), first n_theta used (default: the npsauv_6dof theta)"),
-    Var("modification", _P, _FIXED, VarType.Integer, 0, min=0, max=len(ctl.MODIFICATION_CODES) - 1,
-        description="robust modification: 0 none, 1 sigma, 2 e1 (Narendra & Annaswamy 1987)"),
-    *real_params([("mod_gain", 0.0, "", "gain of the sigma- or e1-modification", 0.0, 1e9)]),
-    Var("theta_bar_is_theta0", _P, _FIXED, VarType.Boolean, True,
-        description="the modification pulls towards theta0 (true) or towards theta_bar (false)"),
-    *array_vars("theta_bar", _THETA0, _P, _FIXED, labels=_THETA_LABELS, description="prior estimate of the modification"),
+    *blocks.modification_vars("robust modification: 0 none, 1 sigma, 2 e1 (Narendra & Annaswamy 1987)", _THETA0,
+                              labels=_THETA_LABELS),
     *(Var(n, _I, _CONT, VarType.Real, 0.0, unit=u,
           description=f"desired {_WORD[n.split('_')[0]]} of the {n.split('_')[-1]} coordinate (guidance)")
       for n, u in zip(DESIRED_INPUTS, _POS_UNITS + _RATE_UNITS + _ACC_UNITS)),
@@ -101,17 +89,8 @@ class AuvController6(blocks.HeldInputsController, InterfaceSlave):
         self._S = RegressorStructure.of(self._p)
         n = self._S.size
         self.n_theta = n
-        kw = {}
-        if not self.dcal_paper_gains:
-            kw.update(K_p=tuple(self.K_p), K_d=tuple(self.K_d))
-        mod = ctl.modification_of_code(self.modification)
-        tbar = None
-        if mod is not ctl.Modification.NONE:
-            tbar = tuple(self.theta0[:n]) if self.theta_bar_is_theta0 else tuple(self.theta_bar[:n])
-        self._cfg = c6.Controller6Config(law=ctl.law_of_code(self.law), adaptive=bool(self.adaptive),
-                                         position=tuple(bool(getattr(self, f"position_{d}")) for d in _DOF), Lambda=tuple(self.Lambda),
-                                         K_D=tuple(self.K_D), K_f=tuple(self.K_f), Gamma=np.array(self.Gamma[:n]),
-                                         modification=mod, mod_gain=self.mod_gain, theta_bar=tbar, **kw)
+        self._cfg = c6.Controller6Config(position=tuple(bool(getattr(self, f"position_{d}")) for d in _DOF),
+                                         Gamma=np.array(self.Gamma[:n]), **blocks.law_options(self, n))
 
     def _call(self, theta, held, h):
         return c6.controller6_step(theta, held[:18], held[18:24], held[24:30], h, self._cfg, self._p, self._S)

@@ -31,6 +31,7 @@ import re
 import sys
 import time
 from dataclasses import dataclass, field, replace
+from types import SimpleNamespace
 from pathlib import Path
 
 import numpy as np
@@ -46,6 +47,7 @@ from auvcosim.orchestrator.auv.runner import scenario_system
 from auvcosim.orchestrator.auv.scenario import Scenario, load_scenario
 from auvcosim.orchestrator.cosim import limits
 from auvcosim.orchestrator.cosim.errors import ConfigurationError
+from auvcosim.orchestrator.cosim.formats import require, write_html, write_table_mat
 from auvcosim.orchestrator.cosim.interrupt import exit_status, stop_on_signals
 from auvcosim.orchestrator.cosim.master import Experiment
 from auvcosim.orchestrator.cosim.output import OutputDir
@@ -361,10 +363,18 @@ def figures(rows: list, labels: list, out: Path) -> list[Path]:
     return files
 
 
-def compare(cfg: CompareConfig, out_dir=None, fmu_dir=None, progress=None, inputs=()) -> CompareResult:
+def compare(cfg: CompareConfig, out_dir=None, fmu_dir=None, progress=None, inputs=(),
+            formats: tuple = ()) -> CompareResult:
     """Run the comparison; with ``out_dir`` write compare.csv, compare.md and the figures there (checked
-    and locked before anything runs; ``inputs``: files the output may not be). Interrupted (a signal,
-    see :func:`.cosim.pool.run_batch`): the runs that finished are written, marked, the others listed."""
+    and locked before anything runs; ``inputs``: files the output may not be), and for each of
+    ``formats``: ``"mat"`` compare.mat (MATLAB: the table and each controller's signals of its first
+    seed), ``"html"`` compare.html (those signals, interactive, offline; needs plotly). Interrupted (a
+    signal, see :func:`.cosim.pool.run_batch`): the runs that finished are written, marked, the others
+    listed."""
+    if formats and out_dir is None:
+        raise ConfigurationError(f"the {', '.join(formats)} results need an output folder (--out DIR)", "output")
+    if "html" in formats:
+        require("plotly", "--html")
     t0 = time.perf_counter()
     inputs = tuple(inputs) + tuple(s.fmu for s in cfg.controllers if s.fmu is not None)
     with contextlib.ExitStack() as stack:
@@ -396,6 +406,17 @@ def compare(cfg: CompareConfig, out_dir=None, fmu_dir=None, progress=None, input
             figures(ordered, labels, folder)
             sc = cfg.base_scenario()
             (folder / "compare.md").write_text(markdown(result, sc.name, _paper_reference(cfg)))
+            runs = {r["label"]: r["signals"] for r in ordered if "signals" in r}
+            if "mat" in formats:
+                table = {name: {label: cell[0] for label, cell in cells.items()}
+                         for name, cells in result.table.items()}
+                half = {name: {label: cell[1] for label, cell in cells.items()} for name, cells in result.table.items()}
+                write_table_mat((), [], folder / "compare.mat", {
+                    "controllers": labels, "indices": table, "indices_half_width": half, "seeds": cfg.seeds,
+                    "signals": runs, "scenario": {"name": sc.name, "mission": sc.mission}})
+            if "html" in formats:
+                write_html({label: _as_result(sig) for label, sig in runs.items()}, folder / "compare.html",
+                           f"{sc.name}: {', '.join(labels)}")
             result.files = out.commit()
     result.wall_time = time.perf_counter() - t0
     return result
@@ -408,6 +429,13 @@ def not_done_text(not_done: list) -> str:
         by.setdefault(label, []).append(seed)
     return "; ".join(label if seeds == [None] else f"{label} seeds {ranges(s for s in seeds if s is not None)}"
                      for label, seeds in by.items())
+
+
+def _as_result(sig: dict) -> SimpleNamespace:
+    """A controller's kept signals (short names, "t" first) in a result's form: names, time, values."""
+    names = [n for n in sig if n != "t"]
+    return SimpleNamespace(names=["{}.{}".format(*SIGNAL_MAP[n]) for n in names], time=sig["t"],
+                           values=np.column_stack([sig[n] for n in names]))
 
 
 def _paper_reference(cfg: CompareConfig) -> dict | None:
@@ -440,6 +468,11 @@ def add_compare_arguments(parser) -> None:
     parser.add_argument("--workers", type=limits.workers, default=None, help="worker processes (default: CPU count)")
     parser.add_argument("--fmu-dir", metavar="DIR", help="where the five FMUs are built (default as for build-fmus)")
     limits.add_step_timeout(parser)
+    parser.add_argument("--format", action="append", default=[], choices=["csv", "mat"],
+                        help="mat: also write compare.mat (MATLAB: the table, each controller's signals, the "
+                             "scenario); csv is always written")
+    parser.add_argument("--html", action="store_true",
+                        help="also write compare.html: each controller's signals, interactive, offline (plotly)")
 
 
 def compare_command(args) -> int:
@@ -448,8 +481,9 @@ def compare_command(args) -> int:
         scenario = load_scenario(args.scenario) if args.scenario else None
         cfg = CompareConfig(tuple(args.controller), scenario, noise=args.noise, seeds=args.seeds,
                             duration=args.duration, workers=args.workers, step_timeout=args.step_timeout)
+        formats = tuple(dict.fromkeys([f for f in args.format if f != "csv"] + (["html"] if args.html else [])))
         with stop_on_signals():
-            res = compare(cfg, args.out, args.fmu_dir, inputs=(args.scenario,))
+            res = compare(cfg, args.out, args.fmu_dir, inputs=(args.scenario,), formats=formats)
     except ConfigurationError as exc:
         print(f"auv-cosim compare: {exc}", file=sys.stderr)
         return 2
