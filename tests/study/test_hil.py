@@ -12,7 +12,7 @@ import pytest
 from auvcosim.models import controllers as ctl
 from auvcosim.models.params import PAPER
 from auvcosim.orchestrator.auv.auv_system import run_cosim
-from auvcosim.orchestrator.auv.closed_loop import ControllerCase
+from auvcosim.orchestrator.auv.mission import ControllerCase
 from auvcosim.orchestrator.cosim.errors import ConfigurationError, Interrupted
 from auvcosim.orchestrator.cosim.interrupt import request_stop
 from auvcosim.orchestrator.study import hil_margins as hm
