@@ -37,6 +37,7 @@ from auvcosim.orchestrator.cosim.master import (
     System,
     read_interface,
 )
+from auvcosim.orchestrator.cosim.watchdog import run_watched
 
 from .layout import CHANNELS, DOF_NAMES, LAYOUTS, PLANAR, ROLES, Layout, layout_of
 from .mission import MissionResult
@@ -293,13 +294,16 @@ def signals_and_indices(res: CosimResult, cfg=None) -> tuple[dict, dict]:
 
 
 def run_cosim(cfg, fmus: dict | None = None, algorithm=Algorithm.GAUSS_SEIDEL,
-              progress=None, **experiment) -> tuple[MissionResult, object]:
+              progress=None, step_timeout: float | None = None, **experiment) -> tuple[MissionResult, object]:
     """Run ``cfg`` (either DOF set) through its five FMUs. Returns (MissionResult with the in-process
     signal names, the raw :class:`CosimResult`). ``experiment`` passes extra Experiment fields (bounds, ...)."""
     fmus = fmus or ensure_fmus()
     system = auv_system(cfg, fmus)
     record = layout_of(cfg).record(cfg.n_theta)
     exp = Experiment(stop_time=cfg.duration, step_size=cfg.step, algorithm=algorithm, record=record, **experiment)
-    raw = CoSimulation(system).run(exp, progress=progress)
+    if step_timeout is not None:      # a hung FMU costs only this run (status 'timeout', named)
+        raw = run_watched(system, exp, step_timeout, progress=progress)
+    else:
+        raw = CoSimulation(system).run(exp, progress=progress)
     sig, indices = signals_and_indices(raw, cfg)
     return MissionResult(cfg, sig, indices, raw.wall_time), raw

@@ -44,6 +44,7 @@ from auvcosim.models.params import NPSAUVParameters, parameter_set
 from auvcosim.models.regressor6 import RegressorStructure
 from auvcosim.models.sixdof import STATE_NAMES as STATE6_NAMES
 from auvcosim.models.sixdof import SixDOFParameters, sixdof_from_nps
+from auvcosim.orchestrator.cosim import limits
 
 #: Default way-points [m] (x north, y east): a 5-leg loop whose LOS angle crosses +-pi on the
 #: fourth leg, so the no-2-pi-jump handling is exercised by every default mission.
@@ -125,7 +126,7 @@ PAPER_CASES = (ControllerCase.ASB_ADAPTIVE, ControllerCase.ASB_PERFECT, Controll
 #: Limits of one mission (checked before anything runs). A simulated second costs the plant 20
 #: internal RK4 steps, so MAX_DURATION bounds the work whatever the communication step; MAX_STEPS
 #: bounds the rows every recorder holds in memory (2e6 rows x 42 signals x 8 bytes = 0.67 GB).
-MAX_DURATION = 1.0e6   # [s] (11.6 simulated days)
+MAX_DURATION = limits.MAX_DURATION   # [s] (1e6: 11.6 simulated days; the command line's limit too)
 MAX_STEPS = 2_000_000  # communication steps per run
 
 

@@ -35,10 +35,11 @@ from auvcosim.orchestrator.auv.auv_system import ensure_fmus
 from auvcosim.orchestrator.auv.mission import (DIVE_WAYPOINTS, MISSION6_K_D, MISSION6_LAMBDA, ControllerCase,
                                                Mission6Config, MissionResult)
 from auvcosim.orchestrator.auv.plots import pyplot
+from auvcosim.orchestrator.cosim.interrupt import STOP
 
 from .drift6 import cruise_mission6, measure_drift_rate6, predicted_drift_rate6
 from .reproduce import (CASES, COLUMNS, Job, JobResult, check_study_config, markdown_table, monte_carlo_table,
-                        run_jobs, schedule, write_table_csv)
+                        run_jobs, schedule, write_interrupted, write_table_csv)
 DEG2 = (180.0 / math.pi) ** 2
 #: sigma and e1 gains of the modification runs: the 3-DOF study's (the leak is Gamma x gain: with the
 #: degree-unit Gamma 3.3e5 the sigma leak is 0.33 1/s, stable under the 0.5 s forward-Euler update)
@@ -55,6 +56,7 @@ class Reproduce6Config:
     drift_settle: float = 300.0     # noise-free run to the cruise equilibrium of the prediction [s]
     seeds: int = 20                 # noise seeds (seed, seed + 1, ...) of Table 2's means and 95 % intervals
     workers: int | None = None      # process pool size (default: CPU count)
+    step_timeout: float | None = None   # s: every co-simulation watched (--step-timeout)
 
     def __post_init__(self):
         check_study_config(self, "6-DOF reproduction")
@@ -256,12 +258,16 @@ def reproduce6(out_dir, cfg: Reproduce6Config = Reproduce6Config(), fmu_dir=None
     noise = _noise(cfg.seed)
     base = Mission6Config(duration=cfg.duration)
     jobs = build_jobs6(cfg)
+    if cfg.step_timeout is not None:
+        jobs = [replace(j, step_timeout=cfg.step_timeout) for j in jobs]
     with cf.ThreadPoolExecutor(max_workers=1) as side:
         # the pool's worker processes run the co-simulations; meanwhile this process runs the in-process
         # drift-rate analysis (the two cores are shared, as in the 3-DOF study)
         pending = side.submit(run_jobs, jobs, fmus["plant6"].parent, cfg.workers, progress)
-        rate_rows = _drift_rates(base, noise, cfg)
+        rate_rows = _drift_rates(base, noise, cfg) if STOP.signal is None else []
         done = pending.result()
+    if STOP.signal is not None:    # a signal (cosim.pool.run_batch): what finished, marked; no tables
+        return write_interrupted(out, jobs, done, STOP.signal, time.perf_counter() - t0, INDEX6_NAMES)
     failures = []
     results = {}
     for job in jobs:
