@@ -373,7 +373,7 @@ def _cmd_run(args) -> int:
         from auvcosim.orchestrator.cosim.formats import require
 
         require("mcap_ros2", "--mcap")
-        check_target(args.mcap, "file", option="--mcap")
+        check_target(args.mcap, "file", option="--mcap", inputs=(args.scenario,))
     from auvcosim.orchestrator.auv.runner import run_scenario
 
     progress, close = _progress(f"{sc.name} ({sc.algorithm.value})")
@@ -390,7 +390,8 @@ def _cmd_run(args) -> int:
         from auvcosim.orchestrator.auv.exports import write_mcap
 
         sig = signals_and_indices(res, sc.mission)[0]
-        publish_file(args.mcap, lambda tmp: write_mcap(sig, tmp), option="--mcap")
+        with OutputFile(args.mcap, option="--mcap", inputs=(args.scenario,)) as target:   # locked while written
+            target.publish(lambda tmp: write_mcap(sig, tmp))
         print(f"ROS 2 messages in {args.mcap} (MCAP)")
     steps = f"{len(res.time) - 1} steps" if len(res.time) else "no step"
     engine = "" if placement is None else ", ecos: " + ", ".join(f"{b} {w}" for b, w in res.placement.items())
