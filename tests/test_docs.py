@@ -36,3 +36,21 @@ def test_no_history_in_the_user_docs():
     for page in PAGES:
         text = page.read_text()
         assert not re.search(r"\bround [0-9]\b|\bissue [0-9]+\b", text, re.I), page.name
+
+
+def test_the_readme_python_runs(built_fmus, monkeypatch):
+    """The README's Python snippets run as printed (the in-process loop, then a scenario through the FMUs),
+    and give what their comments say: the J indices and the recorded signals."""
+    import re
+
+    readme = (ROOT / "README.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", readme, flags=re.S)
+    assert len(blocks) == 2, "the README shows the in-process loop and the scenario through the FMUs"
+    monkeypatch.setenv("AUVCOSIM_FMU_DIR", str(next(iter(built_fmus.values())).parent))
+    monkeypatch.chdir(ROOT)
+    scope: dict = {}
+    exec(compile(blocks[0], "README.md (in-process)", "exec"), scope)
+    assert set(scope["res"].indices) == {"J_uv", "J_r", "J_psi", "J_tau"}
+    assert len(scope["res"]["psi_d"]) == 801          # 400 s sampled at 2 Hz, t_0 included
+    exec(compile(blocks[1], "README.md (through the FMUs)", "exec"), scope)
+    assert scope["result"].result.status == "ok"
