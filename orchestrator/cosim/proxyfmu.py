@@ -597,7 +597,8 @@ def run_ecos(system: System, exp: Experiment, placement: Placement | None = None
                             stopped_at = msg[1]
                         else:
                             final = msg
-                        continue
+                        # no `continue`: rows can arrive faster than the poll's 20 ms, and the stop request
+                        # and the timeouts below must still be looked at after every message
                 except (EOFError, OSError):
                     break
                 if not proc.is_alive() and not recv.poll(0):
