@@ -53,7 +53,7 @@ from auvcosim.orchestrator.cosim import limits
 from auvcosim.orchestrator.cosim.errors import ConfigurationError, OutputError
 from auvcosim.orchestrator.cosim.interrupt import exit_status, stop_on_signals
 from auvcosim.orchestrator.cosim.output import OutputFile, check_target, publish_file
-from auvcosim.orchestrator.cosim.pool import ranges, run_batch
+from auvcosim.orchestrator.cosim.pool import ranges, run_batch, worker_count
 from auvcosim.orchestrator.cosim.watchdog import run_maybe_watched
 
 from .auv_system import ensure_fmus, signals_and_indices
@@ -439,7 +439,7 @@ def run_sweep(spec: SweepSpec, engine=Engine.POOL, workers: int | None = None, s
         if engine is Engine.SERIAL or not tasks:
             stopped_by = run_batch(tasks, run_task, _died, 1, on_row).stopped_by
         elif engine is Engine.POOL:
-            n_workers = max(1, min(workers or os.cpu_count() or 1, len(tasks)))
+            n_workers = worker_count(workers, len(tasks))
             stopped_by = run_batch(tasks, run_task, _died, n_workers, on_row, start_method).stopped_by
         else:
             if scheduler is None:

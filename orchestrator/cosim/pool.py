@@ -285,6 +285,11 @@ class Batch:
         return self.stopped_by is not None
 
 
+def worker_count(requested: int | None, n_tasks: int) -> int:
+    """Workers for ``n_tasks`` tasks: ``requested`` (default: one per CPU), never more than the tasks, at least 1."""
+    return max(1, min(requested or os.cpu_count() or 1, n_tasks))
+
+
 def run_batch(tasks, run: Callable, died: Callable, workers: int = 1, on_row: Callable | None = None,
               start_method: str = "spawn", index=None) -> Batch:
     """Run ``tasks`` under the interruption rule (see the module docstring): here one after the other

@@ -26,7 +26,6 @@ import contextlib
 import csv
 import io
 import math
-import os
 import re
 import sys
 import time
@@ -53,7 +52,7 @@ from auvcosim.orchestrator.cosim.formats import require, write_html, write_table
 from auvcosim.orchestrator.cosim.interrupt import exit_status, stop_on_signals
 from auvcosim.orchestrator.cosim.master import Experiment, RunStatus
 from auvcosim.orchestrator.cosim.output import OutputDir
-from auvcosim.orchestrator.cosim.pool import ranges, run_batch
+from auvcosim.orchestrator.cosim.pool import ranges, run_batch, worker_count
 from auvcosim.orchestrator.cosim.watchdog import run_maybe_watched
 
 from .reproduce import CASES, MAX_SEEDS, PAPER_TABLE1, PAPER_TABLE2, paper_scenario
@@ -433,7 +432,7 @@ def compare(cfg: CompareConfig, out_dir=None, fmu_dir=None, progress=None, input
             if progress:
                 progress(len(rows), len(tasks))
 
-        workers = max(1, min(cfg.workers or os.cpu_count() or 1, len(tasks)))
+        workers = worker_count(cfg.workers, len(tasks))
         batch = run_batch(tasks, run_compare_task, _task_died, workers, on_row)
         ordered = [rows[t.index] for t in tasks if t.index in rows]
         labels = [s.label for s in cfg.controllers]

@@ -24,12 +24,10 @@ from __future__ import annotations
 import csv
 import io
 import math
-import os
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-import numpy as np
 
 from auvcosim.models import sensors as sn
 from auvcosim.models.indices import INDEX_NAMES
@@ -41,7 +39,7 @@ from auvcosim.orchestrator.cosim.errors import ConfigurationError, Interrupted
 from auvcosim.orchestrator.cosim import limits
 from auvcosim.orchestrator.cosim.master import CoSimulation, Experiment, LinkEffect
 from auvcosim.orchestrator.cosim.output import OutputDir
-from auvcosim.orchestrator.cosim.pool import run_batch
+from auvcosim.orchestrator.cosim.pool import run_batch, worker_count
 
 from . import hil_margins as hm
 from .reproduce import paper_scenario
@@ -428,7 +426,7 @@ def _study(cfg: HilConfig, out: OutputDir | None, fmu_dir, progress) -> HilResul
         if progress:
             progress(len(got), len(tasks))
 
-    workers = max(1, min(cfg.workers or os.cpu_count() or 1, len(tasks)))
+    workers = worker_count(cfg.workers, len(tasks))
     batch = run_batch(tasks, run_hil_task, _task_died, workers, on_row)   # the commands' interruption rule
     if batch.stopped_by is not None:
         raise Interrupted(batch.stopped_by, 0.0, len(got))
