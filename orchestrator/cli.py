@@ -341,7 +341,7 @@ def _cmd_interop(args) -> int:
 
     with target, stop_on_signals():                        # locked while it runs; a signal stops it cleanly
         print(f"scenario {sc.name!r} in every importer installed ({args.duration or sc.mission.duration:g} s):")
-        rows = interop(sc, out, duration=args.duration, fmu_dir=args.fmu_dir)
+        rows = interop(sc, out, duration=args.duration, fmu_dir=args.fmu_dir, step_timeout=args.step_timeout)
         stopped = STOP.signal
     print(format_rows(rows))
     print(f"written: {out}/interop.csv")
@@ -350,7 +350,7 @@ def _cmd_interop(args) -> int:
         print(f"auv-cosim interop: interrupted by {stopped}: {len(rows) - len(left)} importers done (in "
               f"interop.csv), not run: {', '.join(left)}", file=sys.stderr)
         return exit_status(stopped)
-    bad = [r.importer for r in rows if r.status == "failed"
+    bad = [r.importer for r in rows if r.status in ("failed", "timeout")
            or (r.max_rel_diff is not None and not r.max_rel_diff <= args.tolerance)]
     if bad:
         print(f"auv-cosim: {len(bad)} importer(s) failed or differ by more than {args.tolerance:g}: {bad}",
@@ -712,6 +712,7 @@ def build_parser() -> argparse.ArgumentParser:
     io.add_argument("--tolerance", type=limits.number(0.0, 1.0, low_open=False), default=1e-9,
                     help="largest relative difference accepted (default 1e-9)")
     io.add_argument("--fmu-dir", metavar="DIR", help="where the FMUs are built (default as for build-fmus)")
+    limits.add_step_timeout(io)
     io.set_defaults(func=_cmd_interop)
 
     for name, func, helptext in (("run", _cmd_run, "co-simulate a scenario through the FMUs of its DOF set"),

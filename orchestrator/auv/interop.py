@@ -9,6 +9,12 @@
   libcosim, ecos and fmpy.ssp on the exported SSP, and the one-FMU form in fmpy, libcosim, ecos and
   the plain C host; each compared with the reference run of matching semantics (one row each of
   ``interop.csv``).
+
+Every foreign importer runs in a child process of its own (:func:`.pool.run_isolated`): its engine is
+native code this process cannot stop at a step boundary, so a Ctrl-C never lands inside it (the child is
+killed, the row says "not run"), a crash in it costs only its row, and with ``step_timeout`` a hung FMU
+costs only its row too (status "timeout"). Our own masters run here, under the watchdog when
+``step_timeout`` is given (:func:`.watchdog.run_maybe_watched`).
 """
 from __future__ import annotations
 
@@ -27,8 +33,11 @@ from auvcosim.orchestrator.cosim import hosts
 from auvcosim.orchestrator.cosim.container import ContainerBuild, ContainerSpec, build_container
 from auvcosim.orchestrator.cosim.foreign import fmpy_ssp_semantics, run_fmpy_ssp, run_libcosim
 from auvcosim.orchestrator.cosim.interrupt import STOP
-from auvcosim.orchestrator.cosim.master import Algorithm, CoSimulation, RunStatus, read_interface
+from auvcosim.orchestrator.cosim.master import Algorithm, RunStatus, read_interface
+from auvcosim.orchestrator.cosim.output import private_folder
+from auvcosim.orchestrator.cosim.pool import run_isolated
 from auvcosim.orchestrator.cosim.ssp import export_ssp, load_ssp
+from auvcosim.orchestrator.cosim.watchdog import run_maybe_watched
 
 from .auv_system import component_parameters, ensure_fmus
 from .closed_loop import run_closed_loop
@@ -126,7 +135,7 @@ class InteropRow:
     steps: int | None = None
     max_rel_diff: float | None = None      # max over signals and steps of |a - b| / max(|a|, 1)
     wall_s: float | None = None
-    status: str = "ok"                     # ok | skipped | failed
+    status: str = "ok"                     # ok | skipped | failed | timeout | not run
     note: str = ""
 
     FIELDS = ("importer", "version", "semantics", "steps", "max_rel_diff", "reference", "wall_s", "status", "note")
@@ -160,11 +169,12 @@ def max_rel_diff(ref: dict, theirs: dict, keys) -> float:
 def private_tmpdir(prefix: str = "auvcosim-interop-"):
     """``$TMPDIR`` of the native importers (ecos leaves ``ecos_ssp_<uuid>/`` folders there, and the
     C host's children inherit it) pointed at a private folder for the block, removed at its end. Python's
-    own ``tempfile`` keeps its folder (it read ``$TMPDIR`` once): the FMU extraction cache is unchanged."""
-    tempfile.gettempdir()                      # fixed before $TMPDIR changes
-    folder = tempfile.mkdtemp(prefix=prefix)
+    own ``tempfile`` keeps its folder (it read ``$TMPDIR`` once): the FMU extraction cache is unchanged.
+    The folder is ``<prefix><pid>-<random>``: the private folders of runs killed by SIGKILL are removed
+    here, by the next run (:func:`.output.private_folder`)."""
+    folder = private_folder(tempfile.gettempdir(), prefix)   # (fixed before $TMPDIR changes)
     old = os.environ.get("TMPDIR")
-    os.environ["TMPDIR"] = folder
+    os.environ["TMPDIR"] = str(folder)
     try:
         yield Path(folder)
     finally:
@@ -175,8 +185,10 @@ def private_tmpdir(prefix: str = "auvcosim-interop-"):
         shutil.rmtree(folder, ignore_errors=True)
 
 
-def interop(sc: Scenario, out_dir, duration: float | None = None, fmu_dir=None, progress=print) -> list[InteropRow]:
+def interop(sc: Scenario, out_dir, duration: float | None = None, fmu_dir=None, progress=print,
+            step_timeout: float | None = None) -> list[InteropRow]:
     """Run ``sc`` in every importer installed; write ``out_dir/interop.csv``; return the rows.
+    ``step_timeout`` (s): a hung FMU costs only its row (see the module docstring).
 
     References: our Gauss-Seidel master is compared with the in-process loop (its bit-for-bit twin),
     every Jacobi host with our Jacobi master, the one-FMU forms with our master of their algorithm,
@@ -184,8 +196,8 @@ def interop(sc: Scenario, out_dir, duration: float | None = None, fmu_dir=None, 
     the scenario are not applied (the other hosts have none)."""
     if duration is not None:
         sc = replace(sc, mission=replace(sc.mission, duration=float(duration)))
-    with private_tmpdir():
-        matrix = _Matrix(replace(sc, bounds={}, record=None), Path(out_dir), fmu_dir, progress)
+    with private_tmpdir() as tmp:
+        matrix = _Matrix(replace(sc, bounds={}, record=None), Path(out_dir), fmu_dir, progress, step_timeout, tmp)
         if matrix.our_masters():
             matrix.ssp_hosts()
             matrix.one_fmu_hosts()
@@ -203,8 +215,9 @@ NOT_RUN = "not run"
 class _Matrix:
     """The runs of :func:`interop`: one method per group of importers, one :meth:`row` per importer."""
 
-    def __init__(self, sc: Scenario, out: Path, fmu_dir, progress):
+    def __init__(self, sc: Scenario, out: Path, fmu_dir, progress, step_timeout=None, tmp=None):
         self.sc, self.out, self.fmu_dir, self.progress = sc, out, fmu_dir, progress
+        self.step_timeout, self.tmp = step_timeout, Path(tmp) if tmp is not None else None
         out.mkdir(parents=True, exist_ok=True)
         self.fmus = ensure_fmus(fmu_dir)
         self.system = scenario_system(sc, self.fmus)
@@ -226,9 +239,23 @@ class _Matrix:
         self.refs: dict = {}                                            # Algorithm -> our run's signals
         self.c_host = None
 
-    def row(self, row: InteropRow, run, reference, keys) -> None:
-        """Run ``run()``, compare its signals ``keys`` with ``reference`` (a dict, a function giving one,
-        or None: not compared), append the row. After a signal (the stop flag) nothing more runs: the row
+    def isolated(self, run):
+        """``run()`` in a child process (:func:`.pool.run_isolated`, its own folder in the private
+        ``$TMPDIR``, removed after it); its value, or its exception. A timeout is :class:`_Timeout`."""
+        folder = Path(tempfile.mkdtemp(prefix="row-", dir=self.tmp)) if self.tmp is not None else None
+        try:
+            done = run_isolated(run, step_timeout=self.step_timeout, steps=_steps(self.stop, self.h), tmpdir=folder)
+        finally:
+            if folder is not None:
+                shutil.rmtree(folder, ignore_errors=True)
+        if done.status == "timeout":
+            raise _Timeout(done.note)
+        return done.result()
+
+    def row(self, row: InteropRow, run, reference, keys, isolated: bool = True) -> None:
+        """Run ``run()`` (another tool's engine: in a child process, :meth:`isolated`), compare its
+        signals ``keys`` with ``reference`` (a dict, a function giving one -- also run isolated --, or
+        None: not compared), append the row. After a signal (the stop flag) nothing more runs: the row
         says ``not run``, and a run the signal stopped is not a result."""
         t0 = time.perf_counter()
         if STOP.signal is not None:
@@ -236,15 +263,17 @@ class _Matrix:
             self.rows.append(row)
             return
         try:
-            res = run()
+            res = self.isolated(run) if isolated else run()
             row.wall_s = time.perf_counter() - t0
             # rows t_0 .. t_n; fmpy.ssp has no row at t_0
             row.steps = len(res["time"]) - (row.semantics != FMPY_SSP)
-            reference = reference() if callable(reference) else reference
+            reference = self.isolated(reference) if callable(reference) else reference
             if reference is not None:
                 row.max_rel_diff = max_rel_diff(reference, res, keys)
         except hosts.HostMissing as exc:
             row.status, row.note = "skipped", f"install: {exc.install}"
+        except _Timeout as exc:
+            row.status, row.note, row.wall_s = "timeout", str(exc)[:300], time.perf_counter() - t0
         except Exception as exc:  # noqa: BLE001 -- a failing importer is a row of the matrix, not a crash
             row.status, row.note = "failed", f"{type(exc).__name__}: {exc}"[:300]
         if STOP.signal is not None:
@@ -255,7 +284,10 @@ class _Matrix:
             self.progress(f"  {row.importer}: {row.status}{diff}")
 
     def _ours(self, algorithm: Algorithm) -> dict:
-        res = CoSimulation(self.system).run(replace(scenario_experiment(self.sc, self.system), algorithm=algorithm))
+        res = run_maybe_watched(self.system, replace(scenario_experiment(self.sc, self.system), algorithm=algorithm),
+                                self.step_timeout)
+        if res.status == "timeout":          # the watchdog stopped a hung FMU (it names it)
+            raise _Timeout(f"our {algorithm.value} run: {res.error}")
         if res.status != RunStatus.OK:
             raise RuntimeError(f"our {algorithm.value} run: {res.status}: {res.error}")
         self.refs[algorithm] = res.as_dict()
@@ -271,9 +303,9 @@ class _Matrix:
             inproc = {f"{i}.{v}": mission[n] for n, (i, v) in zip(self.names, self.signals)}
             ref = "in-process loop"
         self.row(InteropRow("auv-cosim gauss-seidel", version, GS, ref),
-                 lambda: self._ours(Algorithm.GAUSS_SEIDEL), inproc, self.full)
+                 lambda: self._ours(Algorithm.GAUSS_SEIDEL), inproc, self.full, isolated=False)
         self.row(InteropRow("auv-cosim jacobi", version, JAC, "(reference)"),
-                 lambda: self._ours(Algorithm.JACOBI), None, ())
+                 lambda: self._ours(Algorithm.JACOBI), None, (), isolated=False)
         return len(self.refs) == 2
 
     def ssp_hosts(self) -> None:
@@ -346,6 +378,14 @@ class _Matrix:
         if self.c_host is None:
             self.c_host = hosts.compile_c_host(self.out)
         return self.c_host
+
+
+class _Timeout(Exception):
+    """A row's run made no progress within the step timeout (a hung FMU): the row's status is "timeout"."""
+
+
+def _steps(stop: float, h: float) -> int:
+    return max(1, int(round(stop / h)))
 
 
 def _container_semantics(alg: Algorithm) -> str:

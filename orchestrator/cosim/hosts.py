@@ -220,6 +220,12 @@ def compile_c_host(dest_dir, fmi: int = 2) -> Path:
     return exe
 
 
+def _die_with_parent() -> None:
+    from .pool import die_with_parent
+
+    die_with_parent()
+
+
 def run_fmu_c(fmu_path, variables, stop_time: float, step_size: float, exe=None) -> dict:
     """Run one co-simulation FMU (no inputs, Real outputs ``variables``) in the plain C host."""
     import fmpy
@@ -236,7 +242,9 @@ def run_fmu_c(fmu_path, variables, stop_time: float, step_size: float, exe=None)
         n = _steps(stop_time, step_size)
         args = [str(exe), "run", str(lib), (unzip / "resources").as_uri(), md.guid, str(n), repr(float(step_size)),
                 *[str(vrs[v]) for v in wanted]]
-        proc = subprocess.run(args, env=c_host_env(), capture_output=True, text=True, timeout=600)
+        # it dies with the process that runs it, even one killed by SIGKILL (interop runs it in a child)
+        proc = subprocess.run(args, env=c_host_env(), capture_output=True, text=True, timeout=600,
+                              preexec_fn=_die_with_parent)
     if proc.returncode != 0:
         raise CosimError(f"the C host exited with status {proc.returncode}:\n{proc.stderr[-2000:]}")
     rows = [line.split() for line in proc.stdout.splitlines() if line.startswith("row ")]

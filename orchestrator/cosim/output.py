@@ -19,6 +19,11 @@ Each file is replaced atomically; with the lock, two runs into one folder cannot
 file published here gets the mode the umask gives (0644 under umask 022), however it was staged, and
 no message ever names a staged (temporary) path. The checks refuse an output that is one of the
 command's input files (``export-ssp mine.toml`` with OUT forgotten must not replace the scenario).
+
+A run killed by SIGKILL cannot remove its staging folder: every private folder is named
+``<prefix><pid>-<random>`` (:func:`private_folder`) and the next run that makes one beside it removes
+those of processes no longer alive (:func:`remove_stale`); ``interop`` does the same with its private
+``$TMPDIR``.
 """
 from __future__ import annotations
 
@@ -31,6 +36,53 @@ from pathlib import Path
 from .errors import ConfigurationError, OutputError
 
 LOCK_NAME = ".auv-cosim.lock"
+#: the name of a staging folder begins so, then the pid of its run
+STAGING_PREFIX = ".auv-cosim-staging-"
+
+
+def _alive(pid: int) -> bool:
+    """Is ``pid`` a live process (a zombie is not: this machine's pid 1 may never reap it)?"""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    try:
+        return open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()[0] != "Z"
+    except (OSError, IndexError):
+        return True
+
+
+def remove_stale(folder, prefix: str) -> list[Path]:
+    """Remove what runs that are no longer alive left in ``folder`` under ``prefix<pid>-...`` (they were
+    killed by SIGKILL, or the machine went down); returns what was removed. Entries of live processes,
+    and names without a pid, are left alone."""
+    removed = []
+    try:
+        entries = list(Path(folder).glob(prefix + "*"))
+    except OSError:
+        return removed
+    for entry in entries:
+        pid = entry.name[len(prefix):].split("-", 1)[0]
+        if not pid.isdigit() or int(pid) == os.getpid() or _alive(int(pid)):
+            continue
+        if entry.is_dir() and not entry.is_symlink():
+            shutil.rmtree(entry, ignore_errors=True)
+        else:
+            try:
+                entry.unlink()
+            except OSError:
+                continue
+        removed.append(entry)
+    return removed
+
+
+def private_folder(folder, prefix: str) -> Path:
+    """A new private folder ``folder/<prefix><pid>-<random>``, after removing the stale ones of dead runs
+    (:func:`remove_stale`)."""
+    remove_stale(folder, prefix)
+    return Path(tempfile.mkdtemp(prefix=f"{prefix}{os.getpid()}-", dir=folder))
 
 
 def _free_bytes(folder: Path) -> int | None:
@@ -171,7 +223,7 @@ class OutputDir:
         :meth:`commit` under its name."""
         if self._staging is None:
             try:
-                self._staging = Path(tempfile.mkdtemp(prefix=".auv-cosim-staging-", dir=self.path))
+                self._staging = private_folder(self.path, STAGING_PREFIX)
             except OSError as exc:
                 raise OutputError(f"could not write into {str(self.path)!r}: {exc.strerror}") from None
         return self._staging
@@ -249,7 +301,7 @@ def publish_file(path, produce, option: str = "--out") -> Path:
     folder = None
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        folder = Path(tempfile.mkdtemp(prefix=".auv-cosim-staging-", dir=path.parent))
+        folder = private_folder(path.parent, STAGING_PREFIX)
         tmp = folder / path.name
         produce(tmp)
         with open(tmp, "rb+") as fh:

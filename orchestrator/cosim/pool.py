@@ -327,6 +327,165 @@ def run_batch(tasks, run: Callable, died: Callable, workers: int = 1, on_row: Ca
     return batch
 
 
+@dataclass
+class Isolated:
+    """What :func:`run_isolated` gives back. ``status``: 'ok' (``value`` is the function's result),
+    'error' (``error``: the exception it raised, re-raised by :meth:`result`), 'timeout' (no progress
+    within the step timeout: it was killed), 'interrupted' (a signal: it was killed) or 'died' (it ended
+    without an answer: a crash in native code; ``exitcode`` < 0 is the signal that ended it)."""
+
+    status: str
+    value: object = None
+    error: BaseException | None = None
+    exitcode: int | None = None
+    wall_s: float = 0.0
+    note: str = ""
+
+    def result(self):
+        """The value, or the function's own exception, or a :class:`~.errors.CosimError` saying what ended it."""
+        from .errors import CosimError
+
+        if self.status == "ok":
+            return self.value
+        if self.status == "error" and self.error is not None:
+            raise self.error
+        raise CosimError(self.note)
+
+
+def _cpu_seconds(pid: int) -> float | None:
+    """CPU time (user + system, s) used so far by ``pid`` and every process below it; None once it is gone."""
+    tick = os.sysconf("SC_CLK_TCK")
+    total, todo, seen = 0.0, [pid], set()
+    while todo:
+        p = todo.pop()
+        if p in seen:
+            continue
+        seen.add(p)
+        try:
+            fields = open(f"/proc/{p}/stat").read().rsplit(")", 1)[1].split()
+            total += (int(fields[11]) + int(fields[12])) / tick          # utime, stime
+            for task in os.listdir(f"/proc/{p}/task"):
+                todo += [int(c) for c in open(f"/proc/{p}/task/{task}/children").read().split()]
+        except (OSError, IndexError, ValueError):
+            if p == pid:
+                return None
+    return total
+
+
+def _isolated_main(conn, func, parent_pid: int, tmpdir) -> None:
+    """The child of :func:`run_isolated`: its own process group (a terminal's Ctrl-C reaches the parent
+    only, which decides), dies with the parent, temporary files under ``tmpdir``; it sends
+    ("ok", value) or ("error", exception) and leaves without the interpreter's teardown (the native
+    libraries it loaded are never unloaded: their exit-time destructors do not run)."""
+    try:
+        os.setpgid(0, 0)
+    except OSError:
+        pass
+    for sig in STOP_SIGNALS:
+        signal.signal(sig, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
+    die_with_parent(parent_pid)
+    if tmpdir is not None:
+        import tempfile
+
+        os.environ["TMPDIR"] = tempfile.tempdir = str(tmpdir)
+    try:
+        message = ("ok", func())
+    except BaseException as exc:  # noqa: BLE001 -- the parent reports it
+        message = ("error", exc)
+    try:
+        conn.send(message)
+    except Exception:  # noqa: BLE001 -- an unpicklable value or exception: its text
+        try:
+            conn.send(("error", RuntimeError(f"{type(message[1]).__name__}: {message[1]}"[:2000])))
+        except Exception:  # noqa: BLE001
+            pass
+    conn.close()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (AttributeError, OSError, ValueError):
+            pass
+    os._exit(0)
+
+
+def _kill_group(proc) -> None:
+    for kill in (os.killpg, os.kill):
+        try:
+            kill(proc.pid, signal.SIGKILL)
+        except OSError:
+            pass
+    proc.join()
+
+
+def run_isolated(func: Callable, step_timeout: float | None = None, steps: int = 1, tmpdir=None) -> Isolated:
+    """``func()`` in a forked child process, under the interruption rule (the module docstring): code this
+    process cannot stop at a step boundary -- another tool's engine in native code (libcosim, ecos, an
+    FMU importer) -- runs there, so a signal never lands inside it, a crash in it costs only its answer,
+    and a hang costs only its ``step_timeout``.
+
+    * a stop signal (the flag, see :func:`.interrupt.stop_on_signals`): the child and every process it
+      started (its process group) are killed at once; status 'interrupted';
+    * ``step_timeout`` (s): the child is killed when its process tree has used no CPU for that long (an
+      FMU that hangs blocked: asleep, waiting, deadlocked), and in any case after ``step_timeout *
+      steps`` s (every one of its ``steps`` communication steps may take that long); status 'timeout';
+    * ``tmpdir``: the child's ``$TMPDIR`` and ``tempfile`` folder (the caller removes it).
+
+    ``func`` is not pickled (fork): a closure is fine; its value and exceptions are (else their text)."""
+    ctx = multiprocessing.get_context("fork")
+    parent, child = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=_isolated_main, args=(child, func, os.getpid(), tmpdir), daemon=True)
+    t0 = time.monotonic()
+    with signals_blocked():
+        proc.start()
+    try:
+        os.setpgid(proc.pid, proc.pid)    # also from here: killpg works from the first moment
+    except OSError:
+        pass
+    child.close()
+    cpu, progress = 0.0, t0
+    try:
+        while True:
+            ready = wait([parent, proc.sentinel], timeout=_POLL)
+            now = time.monotonic()
+            if parent in ready:
+                try:
+                    kind, value = parent.recv()
+                except (EOFError, OSError):
+                    kind, value = None, None
+                if kind is not None:
+                    proc.join()
+                    wall = time.monotonic() - t0
+                    if kind == "ok":
+                        return Isolated("ok", value=value, wall_s=wall)
+                    return Isolated("error", error=value, wall_s=wall, note=f"{type(value).__name__}: {value}")
+            if STOP.signal is not None:
+                _kill_group(proc)
+                return Isolated("interrupted", wall_s=now - t0, note=f"interrupted by {STOP.signal}")
+            if parent in ready or (proc.sentinel in ready and not parent.poll()):
+                proc.join()
+                code = proc.exitcode
+                how = f"signal {signal.Signals(-code).name}" if code is not None and code < 0 else f"status {code}"
+                return Isolated("died", exitcode=code, wall_s=now - t0,
+                                note=f"its process ended without an answer ({how}; a crash in native code?)")
+            if step_timeout is not None:
+                used = _cpu_seconds(proc.pid)
+                if used is not None and used > cpu:
+                    cpu, progress = used, now
+                idle, total = now - progress, now - t0
+                if idle > step_timeout or total > step_timeout * max(steps, 1):
+                    _kill_group(proc)
+                    why = (f"no progress (no CPU used) for {idle:.1f} s" if idle > step_timeout else
+                           f"still running after {total:.1f} s = {max(steps, 1)} steps x the step timeout")
+                    return Isolated("timeout", wall_s=total,
+                                    note=f"{why}, more than the step timeout of {step_timeout:g} s (a hung FMU?); "
+                                         "it was stopped")
+    finally:
+        parent.close()
+        if proc.is_alive():               # an exception here (none expected): nothing may outlive us
+            _kill_group(proc)
+
+
 def ranges(indices) -> str:
     """[0, 1, 2, 5, 7, 8] -> '0-2, 5, 7-8' (how a command lists the runs not done)."""
     indices = sorted(indices)
