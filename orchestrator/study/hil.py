@@ -16,8 +16,11 @@ does not compensate, tests/auv/test_pd_baseline.py -- so for PD only the loss of
 Written into DIR (checked and locked before anything runs, staged and published together,
 :class:`~auvcosim.orchestrator.cosim.output.OutputDir`): ``hil.csv`` (one row per run), ``margins.csv``
 (measured and predicted per law), ``fig_delay.png``, ``fig_jitter_drop.png`` and ``report.md``. A SIGINT or
-SIGTERM stops the study at its next finished run, publishes nothing, and the command exits 128 + the
-signal (as ``run`` does).
+SIGTERM stops the study within a second or two (the commands' one interruption rule,
+:func:`~auvcosim.orchestrator.cosim.pool.run_batch`): only ``hil.csv`` is published, with the runs that
+finished and a first line ``# interrupted by SIGTERM: k of n runs finished; not done: runs ...``; the command
+exits 128 + the signal. ``--step-timeout S``: each run under the watchdog, a hung FMU costs only its run
+(status ``timeout``, the FMU named).
 """
 from __future__ import annotations
 
@@ -37,9 +40,10 @@ from auvcosim.orchestrator.auv.mission import ControllerCase, MissionConfig
 from auvcosim.orchestrator.auv.plots import pyplot  # the project's one matplotlib set-up (Agg)
 from auvcosim.orchestrator.cosim.errors import ConfigurationError, Interrupted
 from auvcosim.orchestrator.cosim import limits
-from auvcosim.orchestrator.cosim.master import CoSimulation, Experiment, LinkEffect
+from auvcosim.orchestrator.cosim.master import Experiment, LinkEffect
 from auvcosim.orchestrator.cosim.output import OutputDir
-from auvcosim.orchestrator.cosim.pool import run_batch, worker_count
+from auvcosim.orchestrator.cosim.pool import ranges, run_batch, worker_count
+from auvcosim.orchestrator.cosim.watchdog import run_maybe_watched
 
 from . import hil_margins as hm
 from .reproduce import paper_scenario
@@ -68,6 +72,7 @@ class HilConfig:
     cases: tuple = tuple(ControllerCase)
     seed: int = 0                       # the link's random stream
     workers: int | None = None
+    step_timeout: float | None = None   # s: each run under the watchdog (a hung FMU costs only its run)
 
     def __post_init__(self):
         problems = []
@@ -95,6 +100,10 @@ class HilConfig:
         if self.workers is not None and (isinstance(self.workers, bool) or not isinstance(self.workers, int)
                                          or self.workers < 1):
             problems.append(f"workers = {self.workers!r} must be an integer >= 1")
+        if self.step_timeout is not None and (isinstance(self.step_timeout, bool)
+                                              or not isinstance(self.step_timeout, (int, float))
+                                              or not 0 < self.step_timeout <= limits.MAX_STEP_TIMEOUT):
+            problems.append(f"step_timeout = {self.step_timeout!r} s must be in (0, {limits.MAX_STEP_TIMEOUT:g}]")
         if problems:
             raise ConfigurationError(problems, "hil-study")
 
@@ -134,6 +143,7 @@ class HilTask:
     effect: LinkEffect
     system: object = field(repr=False)
     experiment: object = field(repr=False)
+    step_timeout: float | None = None
 
 
 def build_tasks(cfg: HilConfig, fmus: dict, delays) -> list[HilTask]:
@@ -151,7 +161,7 @@ def build_tasks(cfg: HilConfig, fmus: dict, delays) -> list[HilTask]:
                              logging_on=True)
             for kind, effect in grid:
                 system = plain if effect.is_null else plain.with_link(*LINK, effect)
-                tasks.append(HilTask(len(tasks), case, noise, kind, effect, system, exp))
+                tasks.append(HilTask(len(tasks), case, noise, kind, effect, system, exp, cfg.step_timeout))
     return tasks
 
 
@@ -159,7 +169,7 @@ def run_hil_task(task: HilTask) -> dict:
     """Run one task (in a pool worker or here); never raises."""
     row = _row(task)
     try:
-        res = CoSimulation(task.system).run(task.experiment)
+        res = run_maybe_watched(task.system, task.experiment, task.step_timeout)
         row["status"] = str(res.status)
         row["error"] = "" if res.error is None else str(res.error).strip().splitlines()[0]
         row["wall_time_s"] = res.wall_time
@@ -403,7 +413,7 @@ def report(res: HilResult) -> str:
 def hil_study(cfg: HilConfig, out_dir=None, fmu_dir=None, progress=None) -> HilResult:
     """Run the study; with ``out_dir`` write hil.csv, margins.csv, the figures and report.md there (the folder
     checked and locked before anything runs, the files published together at the end). A SIGINT or SIGTERM
-    raises :class:`Interrupted` after the run in progress, with nothing published."""
+    stops it (module docstring): the partial hil.csv is published, then :class:`Interrupted` is raised."""
     if out_dir is None:
         return _study(cfg, None, fmu_dir, progress)
     with OutputDir(out_dir) as out:      # checked and locked before any work
@@ -429,7 +439,13 @@ def _study(cfg: HilConfig, out: OutputDir | None, fmu_dir, progress) -> HilResul
     workers = worker_count(cfg.workers, len(tasks))
     batch = run_batch(tasks, run_hil_task, _task_died, workers, on_row)   # the commands' interruption rule
     if batch.stopped_by is not None:
-        raise Interrupted(batch.stopped_by, 0.0, len(got))
+        done = [got[t.index] for t in tasks if t.index in got]
+        if out is not None:
+            mark = (f"# interrupted by {batch.stopped_by}: {len(done)} of {len(tasks)} runs finished; not done: "
+                    f"runs {ranges(t.index for t in batch.not_done)}\n")
+            out.write("hil.csv", lambda p: p.write_text(mark + rows_csv(done)))
+            out.commit()
+        raise Interrupted(batch.stopped_by, 0.0, len(done))
     rows = [got[t.index] for t in tasks]
     mark_lost(rows)
     measured = {(c.name.lower(), n): measured_failing_delay(rows, c.name.lower(), n)
@@ -459,22 +475,24 @@ def add_hil_arguments(parser) -> None:
                         help="mission length (default 200 s; --full 400 s)")
     parser.add_argument("--workers", type=limits.workers, default=None, help="worker processes (default: CPU count)")
     parser.add_argument("--fmu-dir", metavar="DIR", help="where the five FMUs are built (default as for build-fmus)")
+    limits.add_step_timeout(parser)
 
 
 def hil_command(args) -> int:
     """``auv-cosim hil-study``: 0 when every run ran (a diverged run is a finding), 1 if some failed, 2 on
-    bad input, 128 + the signal when interrupted (nothing is published then)."""
+    bad input, 128 + the signal when interrupted (then only the partial hil.csv is published)."""
     import signal
     import sys
 
-    extra = {"workers": args.workers}
+    extra = {"workers": args.workers, "step_timeout": args.step_timeout}
     if args.duration is not None:
         extra["duration"] = args.duration
     cfg = HilConfig.full(**extra) if args.full else HilConfig(**extra)
     try:
         res = hil_study(cfg, args.out, args.fmu_dir)
     except Interrupted as exc:
-        print(f"auv-cosim hil-study: {exc.signal}: stopped; nothing written into {args.out}", file=sys.stderr)
+        print(f"auv-cosim hil-study: interrupted by {exc.signal}: {exc.steps} runs finished, written (marked "
+              f"interrupted) into {args.out}/hil.csv; no figures, margins or report", file=sys.stderr)
         return 128 + int(getattr(signal, exc.signal, signal.SIGINT))
     print(f"{len(res.rows)} runs in {res.wall_time:.1f} s -> {args.out}/ (hil.csv, margins.csv, fig_delay.png, "
           "fig_jitter_drop.png, report.md)")

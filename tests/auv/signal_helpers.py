@@ -16,12 +16,13 @@ def cli_env(fmu_dir: Path, tmpdir: Path) -> dict:
 
 
 def live_processes(tmpdir: Path) -> list:
-    """Live (not zombie) processes started for a command run with TMPDIR=tmpdir."""
-    mine = f"TMPDIR={tmpdir}".encode()
+    """Live (not zombie) processes started for a command run with TMPDIR=tmpdir (or a folder in it: what
+    a child given a private $TMPDIR inside the command's starts, e.g. interop's C host)."""
+    mine, inside = f"TMPDIR={tmpdir}".encode(), f"TMPDIR={tmpdir}/".encode()
     found = []
     for env in Path("/proc").glob("[0-9]*/environ"):
         try:
-            if mine in env.read_bytes().split(b"\0"):
+            if any(v == mine or v.startswith(inside) for v in env.read_bytes().split(b"\0")):
                 state = (env.parent / "stat").read_text().rsplit(")", 1)[1].split()[0]
                 if state != "Z":
                     found.append(int(env.parent.name))

@@ -98,10 +98,7 @@ MATRIX = {
 ACCEPTED = {("mission", "--seed"): {"0"}, ("mission", "--position-noise"): {"0"}, ("interop", "--tolerance"): {"0"}}
 VALUES = ("0", "-1", "nan", "inf", "1e300")
 #: commands that run co-simulations but have no --step-timeout, and why (shown in the docs)
-NO_STEP_TIMEOUT = {"interop": "foreign importers (libcosim, ecos, fmpy, the C host) run in this process",
-                   "bench": "it measures the runs' time",
-                   "hil-study": "not wired yet: its runs call CoSimulation with link effects directly "
-                                "(cosim.watchdog.run_maybe_watched is the one call to use)"}
+NO_STEP_TIMEOUT = {"bench": "it measures the runs' time"}
 #: (command, signal): the signal cells run here (their SIGINT twins for sweep --serial, reproduce and interop
 #: are in tests/auv/test_reliability_round3.py)
 SIGNAL_CELLS = {

@@ -127,12 +127,10 @@ def test_d03_a_signal_stops_reproduce_and_keeps_what_finished(fmu_dir, tmp_path,
         assert (out / "interrupted.csv").read_text().startswith(("job,status", "run,status"))
 
 
-@pytest.mark.xfail(strict=False, reason="NOT FIXED in every try: the interop process itself died by SIGSEGV "
-                   "(rc -11, nothing on stderr) once after the last merge; the cause (a native importer and the "
-                   "signal) is not found (about 1 in 10 tries, measured on a loaded 2-core machine)")
 def test_d04_interop_on_ctrl_c_writes_the_importers_done(fmu_dir, tmp_path):
     """Before: a segfault (rc 139) in 2 of ~17 tries, a row 'failed: Failed to instantiate model', rc 0 four
-    seconds later; never interop.csv."""
+    seconds later; never interop.csv. Now every foreign importer runs in a child of its own
+    (pool.run_isolated): the signal reaches this process only, which kills the child."""
     scen = _write(tmp_path / "s.toml", "[run]\nduration = 60.0\n")
     res = signal_command(["interop", scen, "--out", tmp_path / "io"], fmu_dir, tmp_path, signal.SIGINT, 1.0)
     assert_clean_interrupt(*res, signal.SIGINT, grace=8.0)   # a foreign importer finishes its run first
@@ -157,6 +155,142 @@ def test_d05_interop_leaves_nothing_in_tmpdir(env_fmus, tmp_path, monkeypatch, c
     assert leftovers(tmp) == [], leftovers(tmp)
     rows = list(csv.DictReader(open(tmp_path / "io" / "interop.csv")))
     assert len(rows) >= 10 and rows[0]["status"] == "ok"
+
+
+def test_d05_a_hung_importer_costs_only_its_row_and_leaves_nothing(env_fmus, tmp_path, monkeypatch, capsys):
+    """interop --step-timeout: an importer whose run hangs (here ecos, made to start a process and sleep) is
+    killed with what it started when it used no CPU for the step timeout; its row says 'timeout', the
+    others run; nothing is left in $TMPDIR and no process."""
+    import tempfile
+
+    from auvcosim.orchestrator.cosim import hosts
+
+    tmp = tmp_path / "t"
+    tmp.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp))
+    monkeypatch.setenv("TMPDIR", str(tmp))
+    pid_file = tmp_path / "sleeper.pid"
+
+    def hang(*args, **kwargs):
+        sleeper = subprocess.Popen(["sleep", "3600"])
+        pid_file.write_text(str(sleeper.pid))
+        time.sleep(3600)
+
+    monkeypatch.setattr(hosts, "run_ecos_ssp", hang)
+    t0 = time.monotonic()
+    assert main(["interop", "--out", str(tmp_path / "io"), "--duration", "2", "--step-timeout", "2"]) == 1
+    rows = {r["importer"]: r for r in csv.DictReader(open(tmp_path / "io" / "interop.csv"))}
+    assert rows["ecos (SSP)"]["status"] == "timeout", rows["ecos (SSP)"]
+    assert "step timeout of 2 s" in rows["ecos (SSP)"]["note"]
+    assert float(rows["ecos (SSP)"]["wall_s"]) < 30 and time.monotonic() - t0 < 300
+    assert {r["status"] for k, r in rows.items() if k != "ecos (SSP)"} <= {"ok", "skipped"}, rows
+    assert "ecos (SSP)" in capsys.readouterr().err
+    sleeper = int(pid_file.read_text())
+    assert not Path(f"/proc/{sleeper}").exists() or "Z" in Path(f"/proc/{sleeper}/stat").read_text().split()[2]
+    assert leftovers(tmp) == [], leftovers(tmp)
+
+
+def test_run_isolated_gives_the_value_the_error_a_crash_or_the_interruption():
+    """The child of pool.run_isolated: a value and an exception come back; a segfault in native code costs
+    only the answer; a stop request kills the child and what it started at once."""
+    import ctypes
+    import threading
+
+    from auvcosim.orchestrator.cosim import interrupt
+    from auvcosim.orchestrator.cosim.pool import run_isolated
+
+    assert run_isolated(lambda: {"x": [1.0, 2.0]}).result() == {"x": [1.0, 2.0]}
+    with pytest.raises(KeyError, match="theta"):
+        run_isolated(lambda: {}["theta"]).result()
+    crash = run_isolated(lambda: ctypes.string_at(0))
+    assert crash.status == "died" and crash.exitcode == -signal.SIGSEGV and "SIGSEGV" in crash.note
+    pids = []
+
+    def start_and_wait():
+        sleeper = subprocess.Popen(["sleep", "3600"])
+        os.write(w, f"{sleeper.pid}\n".encode())
+        sleeper.wait()
+
+    r, w = os.pipe()
+    with interrupt.stop_on_signals():
+        threading.Timer(1.0, interrupt.request_stop, ("SIGINT",)).start()
+        t0 = time.monotonic()
+        stopped = run_isolated(start_and_wait)
+        waited = time.monotonic() - t0
+    pids = [int(x) for x in os.read(r, 100).split()]
+    os.close(r), os.close(w)
+    assert stopped.status == "interrupted" and "SIGINT" in stopped.note and waited < 3.0
+    assert pids and not Path(f"/proc/{pids[0]}").exists() or "Z" in Path(f"/proc/{pids[0]}/stat").read_text()
+
+
+def test_stale_private_folders_of_dead_runs_are_removed_by_the_next_run(tmp_path):
+    """A run killed by SIGKILL leaves its staging folder: the next output into the same place removes the
+    folders of processes no longer alive, and only those."""
+    from auvcosim.orchestrator.cosim.output import STAGING_PREFIX, OutputDir, publish_file
+
+    dead = subprocess.Popen(["true"])
+    dead.wait()
+    for where in (tmp_path / "out", tmp_path):
+        where.mkdir(exist_ok=True)
+        (where / f"{STAGING_PREFIX}{dead.pid}-abc").mkdir()
+        (where / f"{STAGING_PREFIX}{dead.pid}-abc" / "results.csv").write_text("half")
+        (where / f"{STAGING_PREFIX}{os.getppid()}-live").mkdir()       # a live process's: kept
+        (where / f"{STAGING_PREFIX}nopid").mkdir()                       # not ours to judge: kept
+    with OutputDir(tmp_path / "out") as out:
+        out.write("a.txt", lambda p: p.write_text("a"))
+        out.commit()
+    publish_file(tmp_path / "b.txt", lambda p: p.write_text("b"))
+    for where in (tmp_path / "out", tmp_path):
+        names = sorted(p.name for p in where.iterdir() if p.name.startswith(STAGING_PREFIX))
+        assert names == [f"{STAGING_PREFIX}{os.getppid()}-live", f"{STAGING_PREFIX}nopid"], names
+    assert (tmp_path / "out" / "a.txt").read_text() == "a" and (tmp_path / "b.txt").read_text() == "b"
+
+
+def test_d05_kill_9_of_interop_leaves_no_process_and_the_next_run_removes_its_folder(fmu_dir, tmp_path, monkeypatch):
+    """After kill -9 of interop while a foreign importer runs in its child: the child (and the C host) die
+    with it; its private $TMPDIR stays (nobody could remove it) until the next interop starts."""
+    import tempfile
+
+    from auvcosim.orchestrator.auv.interop import private_tmpdir
+
+    scen = _write(tmp_path / "s.toml", "[run]\nduration = 60.0\n")
+    tmpdir = tmp_path / "tmpdir"
+    proc = subprocess.Popen([sys.executable, "-m", "auvcosim.orchestrator.cli", "interop", str(scen), "--out",
+                             str(tmp_path / "io")], env=cli_env(fmu_dir, tmpdir), stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True)
+
+    def importer_running() -> bool:          # a foreign importer's child has made its folder
+        return any(tmpdir.glob(f"auvcosim-interop-{proc.pid}-*/row-*"))
+
+    deadline = time.monotonic() + 120
+    while not importer_running() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert importer_running() and len(live_processes(tmpdir)) >= 2      # interop and its importer's child
+    proc.kill()
+    proc.wait()
+    deadline = time.monotonic() + 5
+    while live_processes(tmpdir) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not live_processes(tmpdir)
+    assert [p.name for p in tmpdir.glob("auvcosim-interop-*")], "the dead run's folder should still be there"
+    monkeypatch.setattr(tempfile, "tempdir", str(tmpdir))
+    with private_tmpdir() as mine:            # what the next interop does first
+        assert [p for p in tmpdir.glob("auvcosim-interop-*")] == [mine]
+    assert leftovers(tmpdir) == [], leftovers(tmpdir)
+
+
+def test_hil_study_on_sigterm_writes_the_runs_done_marked_interrupted(fmu_dir, tmp_path):
+    """hil-study under the one interruption rule: SIGTERM while runs are under way -> 143 within seconds,
+    hil.csv with the runs that finished and the '# interrupted' line, no report, nothing left."""
+    out = tmp_path / "hil"
+    out.mkdir()
+    (out / "report.md").write_text("previous")
+    res = signal_command(["hil-study", "--out", out, "--duration", "30", "--workers", "2"], fmu_dir, tmp_path,
+                         signal.SIGTERM, 1.0)
+    assert_clean_interrupt(*res, signal.SIGTERM)
+    mark = (out / "hil.csv").read_text().splitlines()[0]
+    assert mark.startswith("# interrupted by SIGTERM: ") and "runs finished; not done: runs " in mark, mark
+    assert (out / "report.md").read_text() == "previous"
 
 
 def test_d08_kill_9_of_the_parent_takes_the_hung_workers_with_it(fmu_dir, plain, tmp_path):

@@ -1,6 +1,6 @@
 """The HIL study: the delay-margin computation on cases with a known answer, the linearisation against the
 models, and a tiny study through the FMUs (zero delay reproduces the plain run, J grows with delay, the
-output policy and the interruption rule)."""
+output policy and the interruption rule; a real SIGTERM: tests/auv/test_reliability_round3.py)."""
 from __future__ import annotations
 
 import csv
@@ -109,7 +109,8 @@ def test_a_tiny_study_through_the_fmus(built_fmus, tmp_path):
         res.predicted[ControllerCase.ASB_PERFECT]["yaw"].delay_steps, rel=1e-6)
 
 
-def test_the_study_refuses_a_bad_output_before_running_and_an_interrupt_publishes_nothing(built_fmus, tmp_path):
+def test_the_study_refuses_a_bad_output_before_running_and_an_interrupt_publishes_the_partial_table(built_fmus,
+                                                                                                  tmp_path):
     afile = tmp_path / "a_file"
     afile.write_text("x")
     with pytest.raises(ConfigurationError, match="is an existing file"):
@@ -120,33 +121,26 @@ def test_the_study_refuses_a_bad_output_before_running_and_an_interrupt_publishe
     cfg = HilConfig(**dict(TINY, workers=1, duration=5.0))
     with pytest.raises(Interrupted):
         hil_study(cfg, out, built_fmus["plant"].parent, progress=lambda k, n: request_stop("SIGTERM"))
-    assert (out / "hil.csv").read_text() == "previous" and not (out / "report.md").exists()
+    mark, *table = (out / "hil.csv").read_text().splitlines()
+    n = 2 * (3 + 1 + 1)
+    assert mark == f"# interrupted by SIGTERM: 1 of {n} runs finished; not done: runs 1-{n - 1}"
+    rows = list(csv.DictReader(table))
+    assert len(rows) == 1 and (rows[0]["case"], rows[0]["kind"], rows[0]["delay_steps"], rows[0]["status"]) == (
+        "asb_perfect", "delay", "0", "ok")                             # the first task, the one that finished
+    assert not (out / "report.md").exists() and not (out / "margins.csv").exists()
 
 
-def test_sigterm_stops_the_command_with_128_plus_the_signal_and_publishes_nothing(built_fmus, tmp_path):
-    import signal
-    import subprocess
-    import sys
-    import time
+def test_a_watched_run_with_a_link_is_the_plain_run(built_fmus):
+    """--step-timeout: the run goes through the watchdog's child, link effect and all, with the same result."""
+    from auvcosim.orchestrator.study.hil import build_tasks
 
-    out = tmp_path / "hil"
-    out.mkdir()
-    (out / "report.md").write_text("previous")
-    proc = subprocess.Popen([sys.executable, "-c", "import sys; from auvcosim.orchestrator.cli import main; "
-                             "sys.exit(main(sys.argv[1:]))", "hil-study", "--out", str(out), "--duration", "30",
-                             "--fmu-dir", str(built_fmus["plant"].parent)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        deadline = time.monotonic() + 120
-        while not (out / ".auv-cosim.lock").exists() and proc.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.1)
-        time.sleep(3.0)
-        proc.send_signal(signal.SIGTERM)
-        _, err = proc.communicate(timeout=120)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    assert proc.returncode == 128 + signal.SIGTERM, err
-    assert "SIGTERM" in err
-    assert (out / "report.md").read_text() == "previous" and not (out / "hil.csv").exists()
+    fmus = {k: str(v) for k, v in built_fmus.items()}
+    plain = build_tasks(HilConfig(**dict(TINY, duration=10.0)), fmus, (1,))[0]
+    watched = build_tasks(HilConfig(**dict(TINY, duration=10.0, step_timeout=60.0)), fmus, (1,))[0]
+    assert watched.step_timeout == 60.0 and plain.effect.delay_steps == 1
+    from auvcosim.orchestrator.study.hil import run_hil_task
+
+    a, b = run_hil_task(plain), run_hil_task(watched)
+    assert a["status"] == b["status"] == "ok"
+    keep = ("J_psi", "t_end", "samples_dropped", "stale_steps")
+    assert {k: a[k] for k in keep} == {k: b[k] for k in keep}
