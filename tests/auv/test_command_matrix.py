@@ -76,7 +76,7 @@ MATRIX = {
                       note="OUT must end in .ssp"),
     "interop": Row(("--out", "dir"), "POS", "many", ("interop", "{scenario}", "--duration", "2"),
                    pipe="tests/auv/test_reliability_round3.py::test_d18_interop_and_sweep_finish_their_work_when_stdout_is_closed",
-                   note="no --step-timeout: the foreign importers run in this process (a gap)"),
+                   note="each foreign importer in a child of its own: a signal kills it, a hang costs its row"),
     "run": Row(("--out", "dir"), "POS", "one", ("run", "{scenario}")),
     "reproduce": Row(("--out", "dir"), None, "many", ("reproduce",), pipe="not run: 17 s; the same stdout wrapper"),
     "bench": Row(None, None, None, ("bench",), pipe="not run: minutes of measurements; the same stdout wrapper",
@@ -90,7 +90,7 @@ MATRIX = {
                  pipe="not run: a server", note="checks --allow-remote and --out before the booter starts"),
     "hil-study": Row(("--out", "dir"), None, "many", ("hil-study", "--duration", "5"),
                      pipe="not run: a grid of runs; the same stdout wrapper",
-                     note="interrupted: nothing published (its contract), 130 / 143"),
+                     note="interrupted: hil.csv of the runs done (marked), no figures or report"),
     "validate": Row(None, "POS", None, ("validate", "{fmu}")),
 }
 
