@@ -216,37 +216,37 @@ def test_build_fmus_force_and_cache_clean_repair_the_cache(fmu_dir, tmp_path, mo
 LONG = '[run]\nduration = 40000.0\nrecord = ["plant.x", "plant.y"]\n'
 
 
-def _stepping(pid: int) -> bool:
-    """The process or one of its children has loaded the controller FMU, the last one instantiated:
-    the stepping starts right after (the shared library is in its memory map)."""
-    pids = [pid]
-    try:
-        pids += [int(c) for c in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
-    except OSError:
-        pass
-    for p in pids:
-        try:
-            if "AuvController.so" in Path(f"/proc/{p}/maps").read_text():
-                return True
-        except OSError:
-            continue
-    return False
+#: ``auv-cosim`` with one change: its progress callback (a terminal's bar) marks the file argv[1] once the
+#: run has made its first step -- how a test knows the stepping is under way whatever the machine's load
+_MARKS_FIRST_STEP = (
+    "import pathlib, sys\n"
+    "from auvcosim.orchestrator import cli\n"
+    "mark = pathlib.Path(sys.argv.pop(1))\n"
+    "def _progress(label):\n"
+    "    def progress(k, n):\n"
+    "        if k >= 1 and not mark.exists():\n"
+    "            mark.touch()\n"
+    "    return progress, lambda: None\n"
+    "cli._progress = _progress\n"
+    "sys.exit(cli.main(sys.argv[1:]))\n")
 
 
 def _signal_run(fmu_dir, tmp_path, sig, delay, extra=(), tag="") -> tuple:
-    """Start a long run, wait until its FMUs are loaded, then ``delay`` s more (initialisation, and the
-    watched child's first rows), and send ``sig``."""
+    """Start a long run, wait until it has made its first step (a row is recorded), then ``delay`` s
+    more, and send ``sig``."""
     tmpdir = tmp_path / f"tmp{tag}"
     out = tmp_path / f"out{tag}"
+    mark = tmp_path / f"stepped{tag}"
     scen = tmp_path / "long.toml"
     if not scen.exists():
         _write(scen, LONG)
-    proc = subprocess.Popen([sys.executable, "-m", "auvcosim.orchestrator.cli", "run", str(scen), "--out", str(out),
+    proc = subprocess.Popen([sys.executable, "-c", _MARKS_FIRST_STEP, str(mark), "run", str(scen), "--out", str(out),
                              *extra], env=_env(fmu_dir, tmpdir), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     t0 = time.monotonic()
-    while not _stepping(proc.pid) and proc.poll() is None and time.monotonic() - t0 < 60:
+    while not mark.exists() and proc.poll() is None and time.monotonic() - t0 < 120:
         time.sleep(0.02)
+    assert mark.exists(), "the run made no step"
     time.sleep(delay)
     sent = time.monotonic()
     proc.send_signal(sig)

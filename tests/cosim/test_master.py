@@ -227,12 +227,15 @@ def test_bounds_that_cannot_be_checked_are_configuration_errors(built_fmus):
     assert "plant.u" not in text
 
 
-def test_fmus_are_extracted_once_per_process_by_default_and_per_run_on_request(built_fmus):
+def test_fmus_are_extracted_once_per_process_by_default_and_per_run_on_request(built_fmus, tmp_path, monkeypatch):
     import tempfile
     from pathlib import Path
 
     from auvcosim.orchestrator.cosim import extraction, master
 
+    # this test's own temporary folder: other runs on the machine make auvcosim-* folders in the shared one
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    monkeypatch.setenv("TMPDIR", str(tmp_path))
     system = auv_system(MissionConfig(duration=1.0), built_fmus)
     exp = Experiment(stop_time=1.0, record=(("plant", "x"),))
     first = CoSimulation(system).run(exp)

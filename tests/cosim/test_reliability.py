@@ -279,7 +279,18 @@ def _watch_dirs():
     return set(Path(tempfile.gettempdir()).glob("auvcosim-watch-*"))
 
 
-def test_hang_is_killed_after_the_step_timeout_and_partial_results_are_kept(built_fmus, fault_fmu):
+@pytest.fixture
+def private_tmpdir(tmp_path, monkeypatch):
+    """This test's own temporary folder ($TMPDIR and tempfile's): other runs on the machine make
+    auvcosim-* folders in the shared one meanwhile."""
+    folder = tmp_path / "tmpdir"
+    folder.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(folder))
+    monkeypatch.setenv("TMPDIR", str(folder))
+    return folder
+
+
+def test_hang_is_killed_after_the_step_timeout_and_partial_results_are_kept(built_fmus, fault_fmu, private_tmpdir):
     clean = CoSimulation(_with_fault(built_fmus, fault_fmu, 0)).run(EXP)
     assert clean.status == "ok"
     before = _watch_dirs()
@@ -471,11 +482,14 @@ def sandbox(tmp_path):
     return box
 
 
-def test_crafted_fmu_with_dotdot_entries_through_cosimulation(built_fmus, sandbox):
+def test_crafted_fmu_with_dotdot_entries_through_cosimulation(built_fmus, sandbox, private_tmpdir):
     bad = _rezip(built_fmus["sensors"], sandbox / "evil.fmu",
                  add={"../../evil.txt": b"pwned", "resources/../../../evil2.txt": b"pwned"})
     before = _tree(sandbox)
-    tmp_before = set(Path(tempfile.gettempdir()).glob("auvcosim-*"))
+    def run_folders():                       # (the shared extraction cache is made on first use: not counted)
+        return {p for p in Path(tempfile.gettempdir()).glob("auvcosim-*") if "fmu-cache" not in p.name}
+
+    tmp_before = run_folders()
     system = auv_system(MissionConfig(duration=2.0), built_fmus).replace_component("sensors", str(bad))
     with pytest.raises(ArchiveError, match=r"contains '\.\.'"):
         CoSimulation(system).run(Experiment(stop_time=1.0))
@@ -485,7 +499,7 @@ def test_crafted_fmu_with_dotdot_entries_through_cosimulation(built_fmus, sandbo
     assert not list(sandbox.parent.parent.rglob("evil*.txt"))
     for p in (sandbox.parent / "evil.txt", sandbox.parent.parent / "evil.txt", sandbox.parent / "evil2.txt"):
         assert not p.exists()
-    assert set(Path(tempfile.gettempdir()).glob("auvcosim-*")) == tmp_before   # the temporary folder was removed
+    assert run_folders() == tmp_before                                  # the temporary folder was removed
 
 
 def test_ssp_with_a_symlink_entry_through_load_ssp(short_ssp, sandbox):
