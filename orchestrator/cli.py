@@ -19,9 +19,11 @@
 - ``auv-cosim hil-study [--out DIR] [--full]`` -- the laws against controller -> plant delay, jitter and drops,
   measured delay margins beside the linearised loop's (docs/hil-study.md)
 
-Each command imports what it runs when it runs (the modules below are numpy at most): ``auv-cosim --help``,
-``--version`` and a command refused for bad input import none of scipy, matplotlib, fmpy or dask
-(tests/test_cli_imports.py). Import a heavy module inside the command's function, after its input is checked.
+Each command imports what it runs when it runs: ``auv-cosim --help`` and ``--version`` declare no command's
+options and import no numpy; a command declares its options when it is parsed (``_commands``), and one refused
+for bad input imports none of scipy, matplotlib, fmpy or dask (a scenario file that is not there: not even
+numpy; tests/test_cli_imports.py). Import a heavy module inside the command's function, after its input is
+checked.
 """
 from __future__ import annotations
 
@@ -38,6 +40,7 @@ if (sys.argv and sys.argv[0].endswith(("auv-cosim", "cli.py"))
     signal.signal(signal.SIGINT, _loading_interrupted)      # (main() puts Python's handler back)
 
 import argparse  # noqa: E402 -- after the handler: these imports are what a Ctrl-C may interrupt
+import functools  # noqa: E402
 import importlib  # noqa: E402
 import json  # noqa: E402
 import os  # noqa: E402
@@ -46,8 +49,6 @@ import threading  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 from auvcosim.models.errors import ModelError, ParameterError  # noqa: E402
-from auvcosim.models.npsauv6 import SIXDOF_SET, Plant6  # noqa: E402
-from auvcosim.models.params import PARAMETER_SET_NAMES  # noqa: E402
 from auvcosim.orchestrator.cosim import limits  # noqa: E402
 from auvcosim.orchestrator.cosim.errors import ArchiveError, ConfigurationError, CosimError  # noqa: E402
 from auvcosim.orchestrator.cosim.interrupt import STOP, exit_status, stop_on_signals  # noqa: E402
@@ -81,6 +82,7 @@ def _cmd_mission(args) -> int:
 
 
 def _cmd_mission_to(args, target) -> int:
+    from auvcosim.models.npsauv6 import SIXDOF_SET
     from auvcosim.orchestrator.auv.closed_loop import run_closed_loop
 
     if args.dof == 6:
@@ -124,6 +126,7 @@ def _mission3_config(args, parameter_set: str):
 def _cmd_mission6(args, target=None) -> int:
     """``mission --dof 6``: the 6-DOF mission of the item-1 set, or a 3-DOF set's planar mission through
     the 6-DOF code path (the same indices as ``--dof 3`` to rounding)."""
+    from auvcosim.models.npsauv6 import SIXDOF_SET, Plant6
     from auvcosim.orchestrator.auv.closed_loop import run_closed_loop
     from auvcosim.orchestrator.auv.mission import Mission6Config
 
@@ -177,9 +180,12 @@ def _progress(total_label: str):
 
 
 def _load(args):
-    from auvcosim.orchestrator.auv.scenario import Scenario, load_scenario
+    from auvcosim.orchestrator.cosim.tomlfile import read_toml
 
-    return load_scenario(args.scenario) if args.scenario else Scenario()
+    data = read_toml(args.scenario, "scenario") if args.scenario else None   # a missing file: refused before
+    from auvcosim.orchestrator.auv.scenario import Scenario, load_scenario   # the models load
+
+    return load_scenario(args.scenario, data) if args.scenario else Scenario()
 
 
 def check_waypoints_fit(sc) -> None:
@@ -614,221 +620,269 @@ class _Parser(argparse.ArgumentParser):
 
 
 class _Version(argparse.Action):
-    """``--version``: the installed distribution's version, looked up only when asked for."""
+    """``--version``: the distribution's version (``auvcosim.orchestrator.__version__``, which pyproject.toml
+    reads: no metadata scan, which costs 0.1 s)."""
 
     def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS, help=None):
         super().__init__(option_strings, dest=dest, default=default, nargs=0, help=help)
 
     def __call__(self, parser, namespace, values, option_string=None):
-        from importlib.metadata import PackageNotFoundError, version
+        from auvcosim.orchestrator import __version__
 
-        try:
-            text = version("auv-cosim")
-        except PackageNotFoundError:  # pragma: no cover -- a source tree without an install
-            text = "unknown (not installed)"
-        print(f"auv-cosim {text}")
+        print(f"auv-cosim {__version__}")
         parser.exit()
 
 
-def build_parser() -> argparse.ArgumentParser:
-    # the choices are the enums' (light modules: numpy at most)
+def _mission_arguments(p) -> None:
+    from auvcosim.models.npsauv6 import SIXDOF_SET, Plant6
+    from auvcosim.models.params import PARAMETER_SET_NAMES
     from auvcosim.orchestrator.auv.layout import DOF_CHOICES
     from auvcosim.orchestrator.auv.mission import ControllerCase, ObserverKind
+
+    p.add_argument("--case", default="all", choices=["all"] + [c.key for c in ControllerCase],
+                   help="controller case (default: all: the paper's four and the PD baseline)")
+    p.add_argument("--dof", type=int, default=3, choices=DOF_CHOICES,
+                   help="3: the planar loop (default); 6: the 6-DOF code path -- the diving mission of the 6-DOF "
+                        "NPS AUV II, or with a 3-DOF --parameter-set its planar mission")
+    p.add_argument("--parameter-set", default=None, choices=list(PARAMETER_SET_NAMES) + [SIXDOF_SET],
+                   help=f"vehicle parameter set (default: paper; with --dof 6: {SIXDOF_SET}, the 6-DOF NPS AUV II)")
+    p.add_argument("--plant", default=None, choices=[p.value for p in Plant6],
+                   help="with --dof 6 and the 6-DOF set: integrate the Appendix-A model (default) or the full "
+                        "Healey & Lienard equations (the true vehicle)")
+    p.add_argument("--noise", action="store_true", help="add the measurement noise (51)-(54)")
+    p.add_argument("--seed", type=limits.count(0, 2**32 - 1), default=None, help="with --noise: noise seed (default 0)")
+    p.add_argument("--observer", default="none", choices=["none"] + [k.value for k in ObserverKind],
+                   help="estimate u, v with an observer from positions and accelerations (default: measured u, v)")
+    p.add_argument("--position-noise", type=limits.number(0.0, limits.MAX_NOISE_BOUND, low_open=False), default=None,
+                   metavar="M",
+                   help="with --noise: bound of the position noise in m (the observer study uses 1.0)")
+    p.add_argument("--duration", type=limits.duration, default=400.0, help="mission length in s (default 400)")
+    p.add_argument("--json", metavar="FILE", help="also write the indices to FILE as JSON")
+
+
+def _build_arguments(p) -> None:
+    p.add_argument("--out", metavar="DIR", help="output folder (default: $AUVCOSIM_FMU_DIR or ~/.cache/auv-cosim/fmus)")
+    p.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    p.add_argument("--fmi", type=int, choices=limits.FMI_VERSIONS, default=2,
+                   help="FMI version: 2 (pythonfmu, the default) or 3 (pythonfmu3; default folder: the fmi3/ "
+                        "sub-folder of the FMU folder)")
+    p.add_argument("--source", metavar="DIR", help="build the FMU folder DIR (a folder with a slave.py), or every "
+                   "FMU folder under DIR, instead of the project's (see docs/your-controller.md)")
+    p.add_argument("--scenario", metavar="FILE", help="build the five FMUs of this scenario's DOF set with its "
+                   "parameters as their start values (in modelDescription.xml and in the FMUs' own defaults), so a host that sets no "
+                   "parameters runs the scenario; needs --out")
+
+
+def _export_fmu_arguments(p) -> None:
     from auvcosim.orchestrator.cosim.system import Algorithm
 
+    p.add_argument("scenario", nargs="?", metavar="SCENARIO", help="scenario TOML file (default: the default mission)")
+    p.add_argument("out", metavar="OUT.fmu", help="FMU to write")
+    p.add_argument("--fmi", type=int, choices=limits.FMI_VERSIONS, default=2, help="FMI version of the container's own interface "
+                   "(the FMUs inside stay FMI 2.0; default 2)")
+    p.add_argument("--algorithm", choices=[a.value for a in Algorithm], help="how the container steps the FMUs: "
+                   "gauss-seidel (its sequential mode, causal order) or jacobi (its parallel mode); default: the "
+                   "scenario's")
+    p.add_argument("--fmu-dir", metavar="DIR", help="where the FMUs are built (default as for build-fmus)")
+
+
+def _interop_arguments(p) -> None:
+    p.add_argument("scenario", nargs="?", metavar="SCENARIO", help="scenario TOML file (default: the default mission)")
+    p.add_argument("--out", metavar="DIR", help="output folder (default: ./interop)")
+    p.add_argument("--duration", type=limits.duration, metavar="S", help="simulated time (default: the scenario's)")
+    p.add_argument("--tolerance", type=limits.number(0.0, 1.0, low_open=False), default=1e-9,
+                    help="largest relative difference accepted (default 1e-9)")
+    p.add_argument("--fmu-dir", metavar="DIR", help="where the FMUs are built (default as for build-fmus)")
+
+
+
+def _scenario_arguments(p, export: bool) -> None:
+    """``run`` (export False) and ``export-ssp`` (True): a scenario and how its system runs or is written."""
+    from auvcosim.orchestrator.cosim.system import Algorithm
+
+    p.add_argument("scenario", nargs="?", metavar="SCENARIO", help="scenario TOML file (default: the default mission)")
+    if export:
+        p.add_argument("out", metavar="OUT.ssp", help="archive to write")
+    else:
+        p.add_argument("--algorithm", choices=[a.value for a in Algorithm], help="master algorithm (default: the "
+                       "scenario's, gauss-seidel)")
+        p.add_argument("--out", metavar="DIR", help="write results.csv, indices.json and plots into DIR")
+        p.add_argument("--format", action="append", default=[], choices=["csv", "mat"],
+                       help="also write the results in this format into DIR: mat = results.mat (MATLAB: "
+                            "one variable per signal, time, eta/nu/tau, the indices and the scenario as "
+                            "structs); csv (results.csv) is always written; repeatable")
+        p.add_argument("--html", action="store_true",
+                       help="also write results.html into DIR: every signal, interactive, offline (needs "
+                            "plotly: pip install 'auv-cosim[html]')")
+        p.add_argument("--mcap", metavar="FILE",
+                       help="write the run as ROS 2 messages (nav_msgs/Odometry, geometry_msgs/WrenchStamped, "
+                            "...) in the MCAP file FILE (needs mcap-ros2-support: pip install 'auv-cosim[ros2]'; "
+                            "docs/outputs.md)")
+        p.add_argument("--step-timeout", type=limits.step_timeout, metavar="S",
+                       help="run the FMUs in a watched child process and stop the run when one FMI call takes "
+                            "longer than S seconds (a hung FMU); partial results are kept")
+        p.add_argument("--realtime", nargs="?", type=limits.number(0.0, limits.MAX_REALTIME), const=1.0,
+                       metavar="FACTOR",
+                       help="pace steps to the wall clock (FACTOR x real time, default 1) and report deadline "
+                            "misses and step-time jitter (also in indices.json)")
+        p.add_argument("--engine", choices=["auv-cosim", "ecos"], default="auv-cosim",
+                       help="auv-cosim: our master (default); ecos: the scenario's SSP in ecos (Jacobi), "
+                            "results equal to --algorithm jacobi (docs/hil.md)")
+        p.add_argument("--isolate", action="store_true",
+                       help="with --engine ecos: every block in its own proxyfmu process")
+        p.add_argument("--remote", action="append", default=[], metavar="BLOCK=HOST:PORT",
+                       help="with --engine ecos: run BLOCK on the booter at HOST:PORT (auv-cosim serve there); "
+                            "repeatable")
+    p.add_argument("--fmu-dir", metavar="DIR", help="where the FMUs are built (default as for build-fmus)")
+    p.add_argument("--fmi", type=int, choices=limits.FMI_VERSIONS, default=2,
+                   help="run the FMI 2.0 (default) or the FMI 3.0 builds of the FMUs")
+
+
+def _serve_arguments(p) -> None:
+    p.add_argument("--port", type=limits.count(1, 32767), required=True, help="the booter's TCP port (1..32767)")
+    p.add_argument("--allow-remote", action="store_true",
+                    help="start although the port is open to anyone who can reach it (see the firewall rule)")
+    p.add_argument("--duration", type=limits.duration, metavar="S", help="stop by itself after S seconds")
+    p.add_argument("--out", metavar="DIR", help="keep the booter's and its blocks' logs in DIR at exit")
+
+
+def _reproduce_arguments(p) -> None:
+    from auvcosim.orchestrator.auv.layout import DOF_CHOICES
+
+    p.add_argument("--out", default="reproduction", metavar="DIR", help="output folder (default: ./reproduction)")
+    p.add_argument("--dof", type=int, default=3, choices=DOF_CHOICES,
+                   help="3: the paper's planar study (default); 6: the 6-DOF study of the diving NPS AUV II "
+                        "(tables, robustness, drift, figures, report)")
+    p.add_argument("--seeds", type=limits.count(2, limits.MAX_SEEDS), default=None,
+                   help="noise seeds of the Monte Carlo table (default 20)")
+    p.add_argument("--workers", type=limits.workers, default=None,
+                   help="worker processes (default: CPU count)")
+    limits.add_step_timeout(p)
+    p.add_argument("--fmu-dir", metavar="DIR", help="where the FMUs are built (default as for build-fmus)")
+
+
+def _cache_arguments(p) -> None:
+    p.add_argument("action", choices=["verify", "clean", "path"])
+
+
+def _validate_arguments(p) -> None:
+    p.add_argument("path", metavar="PATH")
+
+
+
+
+
+def _commands():
+    """Every command: its name, one-line help, description, the function that declares its arguments (called
+    when the command is parsed or its help is asked for: ``auv-cosim --help`` declares none of them, so it
+    imports no numpy) and the function that runs it."""
+    return (
+    ('mission',
+     'run the default way-point mission in-process (no FMI) and print the J indices',
+     "Run the default way-point mission in-process (guidance -> controller -> plant at 2 Hz, no FMI) for the paper's "
+     'controller cases and print J_uv, J_r, J_psi, J_tau (800 samples for the default 400 s).',
+     _mission_arguments, _cmd_mission),
+    ('build-fmus',
+     'build every FMU of fmus/, FMI 2.0 or 3.0 (only missing or stale ones)',
+     'Build the FMUs of fmus/ (3-DOF and 6-DOF) with pythonfmu (FMI 2.0) or pythonfmu3 (FMI 3.0) and normalise them '
+     '(validated, reproducible). Missing or stale FMUs only, unless --force.',
+     _build_arguments, _cmd_build),
+    ('export-fmu',
+     'the closed loop of a scenario as one FMU (FMU Container)',
+     "Export the scenario's system as an SSP archive and pack it into one co-simulation FMU with "
+     "fmu-manipulation-toolbox's FMU Container: outputs the mission signals (true state, measurements, desired "
+     "states, tau, theta^, observer estimates), exposes the parameters worth tuning, starts from the scenario's "
+     'values. Without SCENARIO the default mission.',
+     _export_fmu_arguments, _cmd_export_fmu),
+    ('interop',
+     'run a scenario in every co-simulation importer installed and compare',
+     'Run one scenario in our Gauss-Seidel and Jacobi masters, libcosim, ecos and fmpy.ssp (the exported SSP), and '
+     'the closed loop as one FMU in fmpy, libcosim, ecos and a plain C host; compare each with the reference run of '
+     'matching semantics; write DIR/interop.csv and print it. An importer that is not installed is listed as skipped '
+     'with its install command. Exit status 1 if one fails or differs by more than --tolerance.',
+     _interop_arguments, _cmd_interop),
+    ('run',
+     'co-simulate a scenario through the FMUs of its DOF set',
+     'co-simulate a scenario through the FMUs of its DOF set. Without SCENARIO the documented default mission runs '
+     '(docs/cosimulation.md).',
+     functools.partial(_scenario_arguments, export=False), _cmd_run),
+    ('export-ssp',
+     'write the AUV system of a scenario as an SSP 1.0 archive',
+     'write the AUV system of a scenario as an SSP 1.0 archive. Without SCENARIO the documented default mission runs '
+     '(docs/cosimulation.md).',
+     functools.partial(_scenario_arguments, export=True), _cmd_export),
+    ('serve',
+     "run proxyfmu's booter here, for run --engine ecos --remote on another machine",
+     "Start proxyfmu's booter (proxyfmu boot --port PORT) with the environment pythonfmu FMUs need. It listens on "
+     'every interface with no authentication: anyone who reaches the port can run code on this machine; it refuses to'
+     ' start without --allow-remote. Limit the port with a firewall rule (docs/hil.md).',
+     _serve_arguments, _cmd_serve),
+    ('reproduce',
+     "reproduce the paper's Tables 1-2 and figures through the FMUs",
+     "Run the paper's four controller cases with and without noise for both parameter sets, the drift study, the "
+     'modifications, the observer study and a Monte Carlo over noise seeds through the FMUs, and write table1.csv, '
+     'table2.csv, the figures and report.md into DIR.',
+     _reproduce_arguments, _cmd_reproduce),
+    ('bench',
+     'measure the performance figures (one run, medians, ratios)',
+     'Measure cosim_over_inprocess, master_over_libcosim, realtime_factor, the per-step breakdown, reproduce_seconds '
+     'and sweep_efficiency on this machine, each the median of several repetitions, and print them beside their '
+     'targets.',
+     _lazy("auvcosim.orchestrator.study.bench", "add_bench_arguments"), _lazy("auvcosim.orchestrator.study.bench", "bench_command")),
+    ('sweep',
+     'run a Monte Carlo over seeds and/or a parameter grid',
+     'Run a sweep spec (TOML: a base scenario plus seeds and/or a [grid] of dotted keys) through the FMUs on a local '
+     'process pool, or on a Dask distributed cluster with --scheduler; one CSV row per run.',
+     _lazy("auvcosim.orchestrator.auv.sweep", "add_sweep_arguments"), _lazy("auvcosim.orchestrator.auv.sweep", "sweep_command")),
+    ('compare',
+     'run controllers side by side on one scenario through the FMUs',
+     "Run one scenario (default: the reproduction's) once per controller -- built-in cases or your controller FMUs "
+     '(label=path.fmu) -- through the FMUs, optionally over noise seeds, and write compare.csv (J_uv, J_r, J_psi, '
+     'J_tau per controller), figures and compare.md. A controller FMU that does not fit the controller interface '
+     '(docs/controller-interface.md) is refused before anything runs.',
+     _lazy("auvcosim.orchestrator.study.compare", "add_compare_arguments"), _lazy("auvcosim.orchestrator.study.compare", "compare_command")),
+    ('hil-study',
+     'what a delayed, jittery, lossy controller -> plant link does to the laws',
+     'Run ASB and DCAL (adaptive and perfect) and PD through the FMUs with the controller -> plant link delayed by 0,'
+     ' 1, 2, ... steps, with jitter and with drops, without and with noise, on a process pool; set the delay at which'
+     ' each law loses the mission beside the delay margin of the linearised loop; write hil.csv, margins.csv, figures'
+     ' and report.md (docs/hil-study.md).',
+     _lazy("auvcosim.orchestrator.study.hil", "add_hil_arguments"), _lazy("auvcosim.orchestrator.study.hil", "hil_command")),
+    ('cache',
+     'check or empty the cache of extracted FMUs',
+     "The extracted FMUs shared by all runs of this user: 'verify' hashes every file of every entry against the "
+     "record made at extraction (exit 1 if one differs), 'clean' removes them all (they are extracted again when "
+     "needed), 'path' prints the cache folder.",
+     _cache_arguments, _cmd_cache),
+    ('validate',
+     'check an FMU (.fmu) or an SSP archive (.ssp)',
+     "Validate an FMU with fmpy's checks, or an SSP archive against the SSP schema and its components' interfaces. "
+     'Exit status 0 when valid.',
+     _validate_arguments, _cmd_validate),
+    )
+
+
+def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="auv-cosim",
         description="FMI 2.0 / 3.0 co-simulation testbed reproducing Fossen & Fjellstad's comparison of the ASB "
                     "and DCAL adaptive controllers on the NPS AUV II (3 and 6 DOF).")
     parser.add_argument("--version", action=_Version, help="print the version and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    m = sub.add_parser("mission", help="run the default way-point mission in-process (no FMI) and print the J indices",
-                       description="Run the default way-point mission in-process (guidance -> controller -> plant "
-                                   "at 2 Hz, no FMI) for the paper's controller cases and print J_uv, J_r, J_psi, "
-                                   "J_tau (800 samples for the default 400 s).")
-    m.add_argument("--case", default="all", choices=["all"] + [c.key for c in ControllerCase],
-                   help="controller case (default: all: the paper's four and the PD baseline)")
-    m.add_argument("--dof", type=int, default=3, choices=DOF_CHOICES,
-                   help="3: the planar loop (default); 6: the 6-DOF code path -- the diving mission of the 6-DOF "
-                        "NPS AUV II, or with a 3-DOF --parameter-set its planar mission")
-    m.add_argument("--parameter-set", default=None, choices=list(PARAMETER_SET_NAMES) + [SIXDOF_SET],
-                   help=f"vehicle parameter set (default: paper; with --dof 6: {SIXDOF_SET}, the 6-DOF NPS AUV II)")
-    m.add_argument("--plant", default=None, choices=[p.value for p in Plant6],
-                   help="with --dof 6 and the 6-DOF set: integrate the Appendix-A model (default) or the full "
-                        "Healey & Lienard equations (the true vehicle)")
-    m.add_argument("--noise", action="store_true", help="add the measurement noise (51)-(54)")
-    m.add_argument("--seed", type=limits.count(0, 2**32 - 1), default=None, help="with --noise: noise seed (default 0)")
-    m.add_argument("--observer", default="none", choices=["none"] + [k.value for k in ObserverKind],
-                   help="estimate u, v with an observer from positions and accelerations (default: measured u, v)")
-    m.add_argument("--position-noise", type=limits.number(0.0, limits.MAX_NOISE_BOUND, low_open=False), default=None,
-                   metavar="M",
-                   help="with --noise: bound of the position noise in m (the observer study uses 1.0)")
-    m.add_argument("--duration", type=limits.duration, default=400.0, help="mission length in s (default 400)")
-    m.add_argument("--json", metavar="FILE", help="also write the indices to FILE as JSON")
-    m.set_defaults(func=_cmd_mission)
-
-    b = sub.add_parser("build-fmus", help="build every FMU of fmus/, FMI 2.0 or 3.0 (only missing or stale ones)",
-                       description="Build the FMUs of fmus/ (3-DOF and 6-DOF) with pythonfmu (FMI 2.0) or pythonfmu3 (FMI 3.0) "
-                                   "and normalise them (validated, reproducible). Missing or stale FMUs only, "
-                                   "unless --force.")
-    b.add_argument("--out", metavar="DIR", help="output folder (default: $AUVCOSIM_FMU_DIR or ~/.cache/auv-cosim/fmus)")
-    b.add_argument("--force", action="store_true", help="rebuild even if up to date")
-    b.add_argument("--fmi", type=int, choices=(2, 3), default=2,
-                   help="FMI version: 2 (pythonfmu, the default) or 3 (pythonfmu3; default folder: the fmi3/ "
-                        "sub-folder of the FMU folder)")
-    b.add_argument("--source", metavar="DIR", help="build the FMU folder DIR (a folder with a slave.py), or every "
-                   "FMU folder under DIR, instead of the project's (see docs/your-controller.md)")
-    b.add_argument("--scenario", metavar="FILE", help="build the five FMUs of this scenario's DOF set with its "
-                   "parameters as their start values (in modelDescription.xml and in the FMUs' own defaults), so a host that sets no "
-                   "parameters runs the scenario; needs --out")
-    b.set_defaults(func=_cmd_build)
-
-    e = sub.add_parser("export-fmu", help="the closed loop of a scenario as one FMU (FMU Container)",
-                       description="Export the scenario's system as an SSP archive and pack it into one "
-                                   "co-simulation FMU with fmu-manipulation-toolbox's FMU Container: outputs the "
-                                   "mission signals (true state, measurements, desired states, tau, theta^, "
-                                   "observer estimates), exposes the parameters worth tuning, starts from the "
-                                   "scenario's values. Without SCENARIO the default mission.")
-    e.add_argument("scenario", nargs="?", metavar="SCENARIO", help="scenario TOML file (default: the default mission)")
-    e.add_argument("out", metavar="OUT.fmu", help="FMU to write")
-    e.add_argument("--fmi", type=int, choices=[2, 3], default=2, help="FMI version of the container's own interface "
-                   "(the FMUs inside stay FMI 2.0; default 2)")
-    e.add_argument("--algorithm", choices=[a.value for a in Algorithm], help="how the container steps the FMUs: "
-                   "gauss-seidel (its sequential mode, causal order) or jacobi (its parallel mode); default: the "
-                   "scenario's")
-    e.add_argument("--fmu-dir", metavar="DIR", help="where the FMUs are built (default as for build-fmus)")
-    e.set_defaults(func=_cmd_export_fmu)
-
-    io = sub.add_parser("interop", help="run a scenario in every co-simulation importer installed and compare",
-                        description="Run one scenario in our Gauss-Seidel and Jacobi masters, libcosim, ecos and "
-                                    "fmpy.ssp (the exported SSP), and the closed loop as one FMU in fmpy, libcosim, "
-                                    "ecos and a plain C host; compare each with the reference run of matching "
-                                    "semantics; write DIR/interop.csv and print it. An importer that is not "
-                                    "installed is listed as skipped with its install command. Exit status 1 if "
-                                    "one fails or differs by more than --tolerance.")
-    io.add_argument("scenario", nargs="?", metavar="SCENARIO", help="scenario TOML file (default: the default mission)")
-    io.add_argument("--out", metavar="DIR", help="output folder (default: ./interop)")
-    io.add_argument("--duration", type=limits.duration, metavar="S", help="simulated time (default: the scenario's)")
-    io.add_argument("--tolerance", type=limits.number(0.0, 1.0, low_open=False), default=1e-9,
-                    help="largest relative difference accepted (default 1e-9)")
-    io.add_argument("--fmu-dir", metavar="DIR", help="where the FMUs are built (default as for build-fmus)")
-    io.set_defaults(func=_cmd_interop)
-
-    for name, func, helptext in (("run", _cmd_run, "co-simulate a scenario through the FMUs of its DOF set"),
-                                 ("export-ssp", _cmd_export, "write the AUV system of a scenario as an SSP 1.0 archive")):
-        s = sub.add_parser(name, help=helptext, description=helptext + ". Without SCENARIO the documented default "
-                           "mission runs (docs/cosimulation.md).")
-        s.add_argument("scenario", nargs="?", metavar="SCENARIO", help="scenario TOML file (default: the default mission)")
-        if name == "export-ssp":
-            s.add_argument("out", metavar="OUT.ssp", help="archive to write")
-        else:
-            s.add_argument("--algorithm", choices=[a.value for a in Algorithm], help="master algorithm (default: the "
-                           "scenario's, gauss-seidel)")
-            s.add_argument("--out", metavar="DIR", help="write results.csv, indices.json and plots into DIR")
-            s.add_argument("--format", action="append", default=[], choices=["csv", "mat"],
-                           help="also write the results in this format into DIR: mat = results.mat (MATLAB: "
-                                "one variable per signal, time, eta/nu/tau, the indices and the scenario as "
-                                "structs); csv (results.csv) is always written; repeatable")
-            s.add_argument("--html", action="store_true",
-                           help="also write results.html into DIR: every signal, interactive, offline (needs "
-                                "plotly: pip install 'auv-cosim[html]')")
-            s.add_argument("--mcap", metavar="FILE",
-                           help="write the run as ROS 2 messages (nav_msgs/Odometry, geometry_msgs/WrenchStamped, "
-                                "...) in the MCAP file FILE (needs mcap-ros2-support: pip install 'auv-cosim[ros2]'; "
-                                "docs/outputs.md)")
-            s.add_argument("--step-timeout", type=limits.step_timeout, metavar="S",
-                           help="run the FMUs in a watched child process and stop the run when one FMI call takes "
-                                "longer than S seconds (a hung FMU); partial results are kept")
-            s.add_argument("--realtime", nargs="?", type=limits.number(0.0, limits.MAX_REALTIME), const=1.0,
-                           metavar="FACTOR",
-                           help="pace steps to the wall clock (FACTOR x real time, default 1) and report deadline "
-                                "misses and step-time jitter (also in indices.json)")
-            s.add_argument("--engine", choices=["auv-cosim", "ecos"], default="auv-cosim",
-                           help="auv-cosim: our master (default); ecos: the scenario's SSP in ecos (Jacobi), "
-                                "results equal to --algorithm jacobi (docs/hil.md)")
-            s.add_argument("--isolate", action="store_true",
-                           help="with --engine ecos: every block in its own proxyfmu process")
-            s.add_argument("--remote", action="append", default=[], metavar="BLOCK=HOST:PORT",
-                           help="with --engine ecos: run BLOCK on the booter at HOST:PORT (auv-cosim serve there); "
-                                "repeatable")
-        s.add_argument("--fmu-dir", metavar="DIR", help="where the FMUs are built (default as for build-fmus)")
-        s.add_argument("--fmi", type=int, choices=(2, 3), default=2,
-                       help="run the FMI 2.0 (default) or the FMI 3.0 builds of the FMUs")
-        s.set_defaults(func=func)
-
-    sv = sub.add_parser("serve", help="run proxyfmu's booter here, for run --engine ecos --remote on another machine",
-                        description="Start proxyfmu's booter (proxyfmu boot --port PORT) with the environment "
-                                    "pythonfmu FMUs need. It listens on every interface with no authentication: "
-                                    "anyone who reaches the port can run code on this machine; it refuses to start "
-                                    "without --allow-remote. Limit the port with a firewall rule (docs/hil.md).")
-    sv.add_argument("--port", type=limits.count(1, 32767), required=True, help="the booter's TCP port (1..32767)")
-    sv.add_argument("--allow-remote", action="store_true",
-                    help="start although the port is open to anyone who can reach it (see the firewall rule)")
-    sv.add_argument("--duration", type=limits.duration, metavar="S", help="stop by itself after S seconds")
-    sv.add_argument("--out", metavar="DIR", help="keep the booter's and its blocks' logs in DIR at exit")
-    sv.set_defaults(func=_cmd_serve)
-
-    r = sub.add_parser("reproduce", help="reproduce the paper's Tables 1-2 and figures through the FMUs",
-                       description="Run the paper's four controller cases with and without noise for both parameter "
-                                   "sets, the drift study, the modifications, the observer study and a Monte Carlo over "
-                                   "noise seeds through the FMUs, and write table1.csv, table2.csv, the figures "
-                                   "and report.md into DIR.")
-    r.add_argument("--out", default="reproduction", metavar="DIR", help="output folder (default: ./reproduction)")
-    r.add_argument("--dof", type=int, default=3, choices=DOF_CHOICES,
-                   help="3: the paper's planar study (default); 6: the 6-DOF study of the diving NPS AUV II "
-                        "(tables, robustness, drift, figures, report)")
-    r.add_argument("--seeds", type=limits.count(2, limits.MAX_SEEDS), default=None,
-                   help="noise seeds of the Monte Carlo table (default 20)")
-    r.add_argument("--workers", type=limits.workers, default=None,
-                   help="worker processes (default: CPU count)")
-    limits.add_step_timeout(r)
-    r.add_argument("--fmu-dir", metavar="DIR", help="where the FMUs are built (default as for build-fmus)")
-    r.set_defaults(func=_cmd_reproduce)
-
-    bn = sub.add_parser("bench", help="measure the performance figures (one run, medians, ratios)",
-                        description="Measure cosim_over_inprocess, master_over_libcosim, realtime_factor, the "
-                                    "per-step breakdown, reproduce_seconds and sweep_efficiency on this machine, "
-                                    "each the median of several repetitions, and print them beside their targets.")
-    bn.deferred = _lazy("auvcosim.orchestrator.study.bench", "add_bench_arguments")
-    bn.set_defaults(func=_lazy("auvcosim.orchestrator.study.bench", "bench_command"))
-    sw = sub.add_parser("sweep", help="run a Monte Carlo over seeds and/or a parameter grid",
-                        description="Run a sweep spec (TOML: a base scenario plus seeds and/or a [grid] of dotted "
-                                    "keys) through the FMUs on a local process pool, or on a Dask distributed "
-                                    "cluster with --scheduler; one CSV row per run.")
-    sw.deferred = _lazy("auvcosim.orchestrator.auv.sweep", "add_sweep_arguments")
-    sw.set_defaults(func=_lazy("auvcosim.orchestrator.auv.sweep", "sweep_command"))
-    cp = sub.add_parser("compare", help="run controllers side by side on one scenario through the FMUs",
-                        description="Run one scenario (default: the reproduction's) once per controller -- built-in "
-                                    "cases or your controller FMUs (label=path.fmu) -- through the FMUs, optionally "
-                                    "over noise seeds, and write compare.csv (J_uv, J_r, J_psi, J_tau per "
-                                    "controller), figures and compare.md. A controller FMU that does not fit the "
-                                    "controller interface (docs/controller-interface.md) is refused before "
-                                    "anything runs.")
-    cp.deferred = _lazy("auvcosim.orchestrator.study.compare", "add_compare_arguments")
-    cp.set_defaults(func=_lazy("auvcosim.orchestrator.study.compare", "compare_command"))
-    hs = sub.add_parser("hil-study", help="what a delayed, jittery, lossy controller -> plant link does to the laws",
-                        description="Run ASB and DCAL (adaptive and perfect) and PD through the FMUs with the "
-                                    "controller -> plant link delayed by 0, 1, 2, ... steps, with jitter and with "
-                                    "drops, without and with noise, on a process pool; set the delay at which each "
-                                    "law loses the mission beside the delay margin of the linearised loop; write "
-                                    "hil.csv, margins.csv, figures and report.md (docs/hil-study.md).")
-    hs.deferred = _lazy("auvcosim.orchestrator.study.hil", "add_hil_arguments")
-    hs.set_defaults(func=_lazy("auvcosim.orchestrator.study.hil", "hil_command"))
-
-    c = sub.add_parser("cache", help="check or empty the cache of extracted FMUs",
-                       description="The extracted FMUs shared by all runs of this user: 'verify' hashes every file "
-                                   "of every entry against the record made at extraction (exit 1 if one differs), "
-                                   "'clean' removes them all (they are extracted again when needed), 'path' prints "
-                                   "the cache folder.")
-    c.add_argument("action", choices=["verify", "clean", "path"])
-    c.set_defaults(func=_cmd_cache)
-
-    v = sub.add_parser("validate", help="check an FMU (.fmu) or an SSP archive (.ssp)",
-                       description="Validate an FMU with fmpy's checks, or an SSP archive against the SSP schema and "
-                                   "its components' interfaces. Exit status 0 when valid.")
-    v.add_argument("path", metavar="PATH")
-    v.set_defaults(func=_cmd_validate)
+    for name, helptext, description, declare, func in _commands():
+        command = sub.add_parser(name, help=helptext, description=description)
+        command.deferred = declare
+        command.set_defaults(func=func)
     return parser
+
+
+def command_parsers(parser: argparse.ArgumentParser | None = None) -> dict:
+    """Every command's parser by name, its arguments declared (for what reads the options: docs, tests)."""
+    parser = parser or build_parser()
+    commands = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices
+    for command in commands.values():
+        command._declare()
+    return dict(commands)
 
 
 class _Terminated(BaseException):

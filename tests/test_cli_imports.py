@@ -19,7 +19,7 @@ try:
 except SystemExit as exc:
     rc = exc.code
 heavy = sorted({m.split('.')[0] for m in sys.modules} & set(%r))
-print(json.dumps({"rc": rc, "heavy": heavy}), file=sys.__stderr__)
+print(json.dumps({"rc": rc, "heavy": heavy, "numpy": "numpy" in sys.modules}), file=sys.__stderr__)
 """ % (HEAVY,)
 
 
@@ -41,6 +41,20 @@ def test_no_heavy_import(argv, rc, tmp_path):
     report, proc = _run(*argv, cwd=tmp_path)
     assert report["rc"] == rc, proc.stderr
     assert report["heavy"] == [], f"auv-cosim {' '.join(argv)} imported {report['heavy']}"
+
+
+@pytest.mark.parametrize("argv,rc", [
+    (("--help",), 0),
+    (("--version",), 0),
+    (("run", "no-such-scenario.toml"), 2),
+    (("export-ssp", "no-such-scenario.toml", "out.ssp"), 2),
+])
+def test_the_front_door_imports_no_numpy(argv, rc, tmp_path):
+    """The top-level help and version declare no command's options, and a scenario file that is not there
+    is refused before the models load: none of these imports numpy (~0.15 s of a 0.3 s budget)."""
+    report, proc = _run(*argv, cwd=tmp_path)
+    assert report["rc"] == rc, proc.stderr
+    assert report["numpy"] is False, f"auv-cosim {' '.join(argv)} imported numpy"
 
 
 def test_a_scenario_with_faults_is_refused_without_heavy_imports(tmp_path):

@@ -74,7 +74,6 @@ values are all reported at once, each under its section.
 from __future__ import annotations
 
 import math
-import sys
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -85,14 +84,10 @@ from auvcosim.models import sensors6 as s6
 from auvcosim.models.errors import ParameterError
 from auvcosim.orchestrator.cosim.errors import ConfigurationError
 from auvcosim.orchestrator.cosim.system import Algorithm, LinkEffect, System
+from auvcosim.orchestrator.cosim.tomlfile import read_toml
 
 from .layout import DOF_CHOICES, LAYOUTS
 from .mission import MISSION_CLASSES, MissionConfig
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 _NUM = (int, float)
 # section -> key -> accepted Python types (a tuple) or "list" for lists of numbers
@@ -485,27 +480,10 @@ def apply_links(system: System, links) -> System:
     return system
 
 
-def read_toml(path, what: str) -> dict:
-    """The parsed TOML file ``path``; a missing file or a syntax error is a ConfigurationError about ``what``."""
+def load_scenario(path, data: dict | None = None) -> Scenario:
+    """Read and validate a TOML scenario file (``data``: its contents, if already read with ``read_toml``)."""
     path = Path(path)
-    if path.is_dir():
-        raise ConfigurationError(f"{what} file {str(path)!r} is a directory, not a TOML file", what)
-    if not path.is_file():
-        raise ConfigurationError(f"{what} file {str(path)!r} does not exist", what)
-    try:
-        return tomllib.loads(path.read_bytes().decode("utf-8"))
-    except UnicodeDecodeError as exc:
-        raise ConfigurationError(f"{path.name} is not UTF-8 text (TOML files are UTF-8): byte "
-                                 f"0x{exc.object[exc.start]:02x} at offset {exc.start}", what) from None
-    except OSError as exc:
-        raise ConfigurationError(f"cannot read {what} file {str(path)!r}: {exc.strerror}", what) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigurationError(f"{path.name} is not valid TOML: {exc}", what) from None
-
-
-def load_scenario(path) -> Scenario:
-    """Read and validate a TOML scenario file."""
-    path = Path(path)
-    data = read_toml(path, "scenario")
+    if data is None:
+        data = read_toml(path, "scenario")
     sc = parse_scenario(data, base_dir=path.parent)
     return sc if "name" in data else replace(sc, name=path.stem)

@@ -54,12 +54,13 @@ from auvcosim.orchestrator.cosim.errors import ConfigurationError, OutputError
 from auvcosim.orchestrator.cosim.interrupt import exit_status, stop_on_signals
 from auvcosim.orchestrator.cosim.output import OutputFile, check_target, publish_file
 from auvcosim.orchestrator.cosim.pool import ranges, run_batch, worker_count
+from auvcosim.orchestrator.cosim.tomlfile import read_toml, tomllib
 from auvcosim.orchestrator.cosim.watchdog import run_maybe_watched
 
 from .auv_system import ensure_fmus, signals_and_indices
 from .layout import layout_of
 from .runner import scenario_experiment, scenario_system
-from .scenario import parse_scenario, read_toml, tomllib
+from .scenario import parse_scenario
 
 SWEEP_KEYS = ("base", "seeds", "n_seeds", "seed_start", "grid")
 #: most runs one sweep may have (grid points x seeds), checked before any run is built

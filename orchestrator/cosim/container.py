@@ -39,9 +39,9 @@ from typing import Mapping
 from xml.etree import ElementTree as ET
 
 from .errors import ConfigurationError
+from .limits import FMI_VERSIONS
 from .master import Algorithm, System, read_interface
 
-FMI_VERSIONS = (2, 3)
 INSTALL_HINT = "pip install fmu-manipulation-toolbox"
 
 

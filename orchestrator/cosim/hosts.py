@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import CosimError
+from .limits import FMI_VERSIONS
 
 C_HOST_SOURCE = Path(__file__).resolve().parent / "chost" / "fmi_host.c"   # FMI 2.0 and 3.0 (-DFMI_VERSION)
 INSTALL = {
@@ -203,8 +204,8 @@ def c_host_env() -> dict:
 def compile_c_host(dest_dir, fmi: int = 2) -> Path:
     """Compile :data:`C_HOST_SOURCE` for FMI ``fmi`` (2 or 3) with gcc against fmpy's FMI headers; returns the
     program (``fmi2_host`` or ``fmi3_host`` in ``dest_dir``; its modes ``run`` and ``cycles``: see the source)."""
-    if fmi not in (2, 3):
-        raise ValueError(f"fmi = {fmi!r} is not one of [2, 3]")
+    if fmi not in FMI_VERSIONS:
+        raise ValueError(f"fmi = {fmi!r} is not one of {list(FMI_VERSIONS)}")
     if shutil.which("gcc") is None:
         raise HostMissing("gcc", INSTALL["gcc"])
     if libpython() is None:

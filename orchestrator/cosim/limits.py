@@ -8,6 +8,8 @@ from __future__ import annotations
 import argparse
 import math
 
+#: the FMI versions the commands build, run and export (--fmi)
+FMI_VERSIONS = (2, 3)
 #: most worker processes a command may start
 MAX_WORKERS = 256
 #: most noise seeds of one Monte Carlo (reproduce, compare)

@@ -9,9 +9,10 @@ import enum
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Mapping, Sequence
+from typing import TYPE_CHECKING, Mapping, Sequence
 
-import numpy as np
+if TYPE_CHECKING:      # annotations only: the command line reads Algorithm without loading numpy
+    import numpy as np
 
 from .errors import ConfigurationError, SimulationError
 

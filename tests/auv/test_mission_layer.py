@@ -15,9 +15,11 @@ from auvcosim.models.sixdof import HORIZONTAL_STATE_INDICES, INPUT_NAMES
 from auvcosim.orchestrator.auv import layout as lay
 from auvcosim.orchestrator.auv.closed_loop import run_closed_loop
 from auvcosim.orchestrator.auv.mission import ControllerCase, Mission6Config, MissionConfig, ObserverKind
-from auvcosim.orchestrator.auv.scenario import load_scenario, read_toml
-from auvcosim.orchestrator.cli import build_parser, main
+from auvcosim.orchestrator.auv.scenario import load_scenario
+from auvcosim.orchestrator.cosim.tomlfile import read_toml
+from auvcosim.orchestrator.cli import build_parser, command_parsers, main
 from auvcosim.orchestrator.cosim.errors import ConfigurationError
+from auvcosim.orchestrator.cosim.limits import FMI_VERSIONS
 from auvcosim.orchestrator.cosim.master import Algorithm
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -83,7 +85,7 @@ def test_facts_are_written_once_in_orchestrator():
 
 def test_cli_choices_are_the_enums():
     parser = build_parser()
-    sub = next(a for a in parser._actions if a.dest == "command").choices
+    sub = command_parsers(parser)
     opts = {name: {a.dest: a.choices for a in p._actions} for name, p in sub.items()}
     assert opts["mission"]["case"] == ["all"] + [c.key for c in ControllerCase]
     assert opts["mission"]["observer"] == ["none"] + [k.value for k in ObserverKind]
@@ -91,6 +93,8 @@ def test_cli_choices_are_the_enums():
     assert tuple(opts["mission"]["dof"]) == tuple(opts["reproduce"]["dof"]) == lay.DOF_CHOICES
     for verb in ("run", "export-fmu"):
         assert opts[verb]["algorithm"] == [a.value for a in Algorithm]
+    for verb in ("run", "export-ssp", "export-fmu", "build-fmus"):
+        assert opts[verb]["fmi"] == FMI_VERSIONS, verb
     assert "FMI 2.0 co-simulation testbed" not in parser.description
     assert all("the five FMUs" not in (p.description or "") for p in sub.values())
 

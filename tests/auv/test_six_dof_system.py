@@ -16,7 +16,8 @@ from auvcosim.orchestrator.auv.closed_loop import run_closed_loop
 from auvcosim.orchestrator.auv.layout import PLANAR, SPATIAL, layout_of
 from auvcosim.orchestrator.auv.mission import ControllerCase, Mission6Config, MissionConfig
 from auvcosim.orchestrator.auv.runner import scenario_experiment, scenario_system
-from auvcosim.orchestrator.auv.scenario import load_scenario, parse_scenario, tomllib
+from auvcosim.orchestrator.auv.scenario import load_scenario, parse_scenario
+from auvcosim.orchestrator.cosim.tomlfile import tomllib
 from auvcosim.orchestrator.cli import main
 from auvcosim.orchestrator.cosim import hosts
 from auvcosim.orchestrator.cosim.errors import ConfigurationError
