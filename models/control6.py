@@ -54,11 +54,11 @@ controlled and u, v velocity controlled, at phi = +-90 deg): outside |theta| < T
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
-from .controllers import ControlLaw, Modification, check_law_gains, modification_gain, unknown_law
+from .controllers import ControlLaw, LawGains, Modification, check_law_gains, modification_gain, unknown_law
 from .errors import ModelError, ParameterError, check_range
 from .kinematics import J1, skew, wrap_angle
 from .regressor6 import RegressorStructure, regressor6, regressor6_times, regressor6_transpose_times
@@ -148,26 +148,15 @@ def transform_dot(eta, nu, position=MISSION_COORDINATES) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class Controller6Config:
+class Controller6Config(LawGains):
     """Gains and options of the 6-DOF ASB/DCAL laws. Diagonal matrices are given by their diagonals
     (a scalar broadcasts); defaults are the paper's tuning, written there for 6 DOF: Lambda = 0.1 I,
     K_D = 5000 I (units per row: N s/m for x/y/z or u/v/w rows, N m s for attitude rows), K_p = Lambda
     K_D, K_d = K_D, K_f = 0, Gamma = 100 I (SI units of theta; a scalar or one entry per parameter).
-    ``position`` selects the controlled coordinates (module docstring)."""
+    ``position`` selects the controlled coordinates (module docstring); the other fields are those of
+    :class:`~.controllers.LawGains`."""
 
-    law: ControlLaw = ControlLaw.ASB
-    adaptive: bool = True
     position: tuple = MISSION_COORDINATES
-    Lambda: object = 0.1
-    K_D: object = 5000.0
-    K_p: object = None
-    K_d: object = None
-    K_f: object = 0.0
-    Gamma: object = 100.0
-    modification: Modification = Modification.NONE
-    mod_gain: float = 0.0
-    theta_bar: object = None
-    _arrays: dict = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
         problems: list[str] = []
@@ -194,9 +183,7 @@ class Controller6Config:
         object.__setattr__(self, "_arrays", dict(a, Lambda=a["Lambda"] * mask, K_p=a["K_p"] * mask,
                                                  Gamma=gam, theta_bar=tbar, mask=mask))
 
-    def array(self, name: str):
-        """The validated gain ``name`` (diagonals with Lambda, K_p zero on velocity rows)."""
-        return self._arrays[name]
+    # array(name): the validated gains, Lambda and K_p zero on velocity rows (the mask of ``position``)
 
     def gamma(self, n: int) -> np.ndarray:
         """Gamma as an (n,) array for a theta of n parameters; ParameterError on a length mismatch."""

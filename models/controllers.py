@@ -51,7 +51,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import ParameterError, check_range
+from .errors import ParameterError, check_range, parse_enum
 from .kinematics import wrap_angle
 from .regressor import regressor
 
@@ -75,7 +75,7 @@ class ControlLaw(enum.Enum):
 
     @classmethod
     def parse(cls, value) -> "ControlLaw":
-        return _parse_enum(cls, value, "law")
+        return parse_enum(cls, value, "law")
 
 
 class Modification(enum.Enum):
@@ -85,21 +85,12 @@ class Modification(enum.Enum):
 
     @classmethod
     def parse(cls, value) -> "Modification":
-        return _parse_enum(cls, value, "modification")
+        return parse_enum(cls, value, "modification")
 
 
 #: Integer codes (index) of the laws and modifications: the controller FMU's ``law`` and ``modification``.
 LAW_CODES = (ControlLaw.ASB, ControlLaw.DCAL, ControlLaw.PD)
 MODIFICATION_CODES = (Modification.NONE, Modification.SIGMA, Modification.E1)
-
-
-def _parse_enum(cls, value, name):
-    if isinstance(value, cls):
-        return value
-    try:
-        return cls(str(value).lower())
-    except ValueError:
-        raise ParameterError(f"{name} = {value!r} is not one of {[m.value for m in cls]}") from None
 
 
 def law_of_code(code) -> ControlLaw:
@@ -180,30 +171,41 @@ def modification_gain(cfg, s) -> float | None:
 
 
 @dataclass(frozen=True)
-class ControllerConfig:
-    """Gains and options of the ASB/DCAL/PD controllers. Matrices are diagonal; give their diagonals
-    (a scalar broadcasts). Defaults are the paper's tuning (32)-(35), Gamma = 100 I. The PD law uses
-    Lambda and K_D only.
+class LawGains:
+    """The fields both controller configurations (3 DOF :class:`ControllerConfig`, 6 DOF
+    ``control6.Controller6Config``) share, with the paper's tuning (32)-(35) as defaults; each
+    subclass checks them (:func:`check_law_gains`) and keeps the validated arrays for :meth:`array`."""
+
+    law: ControlLaw = ControlLaw.ASB
+    adaptive: bool = True
+    Lambda: object = 0.1      # [1/s]
+    K_D: object = 5000.0      # ASB K_d; DCAL defaults K_p = Lambda K_D, K_d = K_D
+    K_p: object = None        # DCAL general form of section 4.2 (None -> the paper's (33))
+    K_d: object = None        # (None -> (34))
+    K_f: object = 0.0         # (35)
+    Gamma: object = 100.0     # adaptation gains, SI units of theta
+    modification: Modification = Modification.NONE
+    mod_gain: float = 0.0
+    theta_bar: object = None  # the modification's prior estimate
+    _arrays: dict = field(init=False, repr=False, compare=False)
+
+    def array(self, name: str) -> np.ndarray:
+        """The validated gain ``name`` as a read-only ndarray (diagonals by their diagonal)."""
+        return self._arrays[name]
+
+
+@dataclass(frozen=True)
+class ControllerConfig(LawGains):
+    """Gains and options of the ASB/DCAL/PD controllers (fields: :class:`LawGains`). Matrices are diagonal;
+    give their diagonals (a scalar broadcasts). Defaults are the paper's tuning (32)-(35), Gamma = 100 I.
+    The PD law uses Lambda and K_D only.
 
     Lambda  : (3,) [1/s]  -- only the yaw entry (lambda) acts, surge/sway are velocity controlled
     K_D     : (3,) [N s/m, N s/m, N m s]  ASB K_d; DCAL defaults K_p = Lambda K_D, K_d = K_D
     K_p, K_d, K_f : (3,) DCAL general form of section 4.2 (None -> the paper's (33)-(35))
     Gamma   : (8,) adaptation gains, SI units of theta
-    theta0  : (8,) initial estimate theta^(0) (None -> must be passed to initial_state)
+    theta_bar : (8,) the modification's prior (None: no modification may act)
     """
-
-    law: ControlLaw = ControlLaw.ASB
-    adaptive: bool = True
-    Lambda: object = 0.1
-    K_D: object = 5000.0
-    K_p: object = None
-    K_d: object = None
-    K_f: object = 0.0
-    Gamma: object = 100.0
-    modification: Modification = Modification.NONE
-    mod_gain: float = 0.0
-    theta_bar: object = None
-    _arrays: dict = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
         problems: list[str] = []
@@ -213,10 +215,6 @@ class ControllerConfig:
         if problems:
             raise ParameterError(problems, "controller configuration")
         object.__setattr__(self, "_arrays", dict(a, Gamma=gam, theta_bar=tbar))
-
-    def array(self, name: str) -> np.ndarray:
-        """The validated diagonal of gain ``name`` as a read-only ndarray."""
-        return self._arrays[name]
 
 
 def initial_state(theta0) -> np.ndarray:

@@ -73,6 +73,17 @@ def check_range(name: str, value: float, problems: list[str], *, lo: float | Non
     return True
 
 
+def parse_enum(cls, value, name: str):
+    """The member of the string-valued enum ``cls`` that ``value`` is (a member, or its value in any case);
+    :class:`ParameterError` naming ``name``, the value and the allowed values otherwise."""
+    if isinstance(value, cls):
+        return value
+    try:
+        return cls(str(value).lower())
+    except ValueError:
+        raise ParameterError(f"{name} = {value!r} is not one of {[m.value for m in cls]}") from None
+
+
 def raise_if(problems: Iterable[str], owner: str = "") -> None:
     """Raise :class:`ParameterError` listing all ``problems`` if there are any."""
     problems = list(problems)

@@ -13,7 +13,7 @@ from typing import Callable
 
 import numpy as np
 
-from .errors import ParameterError, check_range
+from .errors import ParameterError, check_range, parse_enum
 
 RHS = Callable[[float, np.ndarray, np.ndarray, object], np.ndarray]
 
@@ -27,13 +27,7 @@ class IntegrationMethod(enum.Enum):
 
     @classmethod
     def parse(cls, value) -> "IntegrationMethod":
-        if isinstance(value, cls):
-            return value
-        try:
-            return cls(str(value).lower())
-        except ValueError:
-            raise ParameterError(f"integration method = {value!r} is not one of "
-                                 f"{[m.value for m in cls]}") from None
+        return parse_enum(cls, value, "integration method")
 
 
 #: Integer codes (index) of the methods: the plant FMU's ``integration_method``.

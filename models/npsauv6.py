@@ -56,7 +56,7 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 from . import floatmath
-from .errors import ParameterError, check_range
+from .errors import ParameterError, check_range, parse_enum
 from .params import PARAMETER_SET_NAMES, PARAMETER_SETS
 from .sixdof import (SixDOFParameters, rows_times, added_mass_from_sname, coriolis_force_floats, coriolis_matrix,
                      kinematics_floats, restoring, restoring_floats, rk4_floats, sixdof_from_nps, sixdof_nu_dot,
@@ -434,12 +434,7 @@ class Plant6(enum.Enum):
 
     @classmethod
     def parse(cls, value) -> "Plant6":
-        if isinstance(value, cls):
-            return value
-        try:
-            return cls(str(value).lower())
-        except ValueError:
-            raise ParameterError(f"plant = {value!r} is not one of {[m.value for m in cls]}") from None
+        return parse_enum(cls, value, "plant")
 
 
 def plant6_functions(plant: Plant6, parameter_set_name: str):

@@ -411,13 +411,19 @@ def true_output(truth, cfg: SensorConfig) -> np.ndarray:
     return np.concatenate((tr[0:6], acc))
 
 
+def stack_truth(x, nu_dot, n_dof: int) -> np.ndarray:
+    """The truth input of an ``n_dof``-DOF sensor block: the vehicle state [eta, nu], shape (2 n_dof,), then
+    nu', shape (n_dof,); ValueError naming both shapes otherwise."""
+    x = np.asarray(x, dtype=float).reshape(-1)
+    nu_dot = np.asarray(nu_dot, dtype=float).reshape(-1)
+    if x.shape != (2 * n_dof,) or nu_dot.shape != (n_dof,):
+        raise ValueError(f"x shape {x.shape} / nu_dot shape {nu_dot.shape}, expected ({2 * n_dof},) / ({n_dof},)")
+    return np.concatenate((x, nu_dot))
+
+
 def truth_vector(x_plant, nu_dot) -> np.ndarray:
     """Assemble the truth input from the plant state [x, y, psi, u, v, r] and nu_dot [u', v', r']."""
-    x_plant = np.asarray(x_plant, dtype=float).reshape(-1)
-    nu_dot = np.asarray(nu_dot, dtype=float).reshape(-1)
-    if x_plant.shape != (6,) or nu_dot.shape != (3,):
-        raise ValueError(f"x_plant shape {x_plant.shape} / nu_dot shape {nu_dot.shape}, expected (6,) / (3,)")
-    return np.concatenate((x_plant, nu_dot))
+    return stack_truth(x_plant, nu_dot, 3)
 
 
 # --------------------------------------------------------------------------------------------

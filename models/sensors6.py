@@ -182,11 +182,7 @@ def sensor6_step_with(state, truth, t: float, cfg: Sensor6Config, rng_a, rng_b) 
 
 def truth6_vector(x, nu_dot) -> np.ndarray:
     """Truth (18,) from the 6-DOF state [eta, nu] (12,) and nu' (6,)."""
-    x = np.asarray(x, dtype=float).reshape(-1)
-    nd = np.asarray(nu_dot, dtype=float).reshape(-1)
-    if x.shape != (12,) or nd.shape != (6,):
-        raise ValueError(f"x shape {x.shape} / nu_dot shape {nd.shape}, expected (12,) / (6,)")
-    return np.concatenate((x, nd))
+    return sn.stack_truth(x, nu_dot, 6)
 
 
 def held_measurement6(state) -> np.ndarray:

@@ -37,7 +37,7 @@ from auvcosim.models import guidance6 as g6
 from auvcosim.models import observers as ob
 from auvcosim.models import sensors as sn
 from auvcosim.models import sensors6 as s6
-from auvcosim.models.errors import ParameterError, check_range
+from auvcosim.models.errors import ParameterError, check_range, parse_enum
 from auvcosim.models.integration import IntegratorConfig
 from auvcosim.models.npsauv6 import SIXDOF_SET, Plant6, plant6_functions, sixdof_parameter_set
 from auvcosim.models.params import NPSAUVParameters, parameter_set
@@ -84,12 +84,7 @@ class ObserverKind(enum.Enum):
 
     @classmethod
     def parse(cls, value) -> "ObserverKind":
-        if isinstance(value, cls):
-            return value
-        try:
-            return cls(str(value).lower())
-        except ValueError:
-            raise ParameterError(f"observer = {value!r} is not one of {[m.value for m in cls]}") from None
+        return parse_enum(cls, value, "observer")
 
 
 class ControllerCase(enum.Enum):
