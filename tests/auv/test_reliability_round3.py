@@ -202,7 +202,9 @@ def test_run_isolated_gives_the_value_the_error_a_crash_or_the_interruption():
     assert run_isolated(lambda: {"x": [1.0, 2.0]}).result() == {"x": [1.0, 2.0]}
     with pytest.raises(KeyError, match="theta"):
         run_isolated(lambda: {}["theta"]).result()
-    crash = run_isolated(lambda: ctypes.string_at(0))
+    import faulthandler
+
+    crash = run_isolated(lambda: (faulthandler.disable(), ctypes.string_at(0)))    # (no dump on the test's stderr)
     assert crash.status == "died" and crash.exitcode == -signal.SIGSEGV and "SIGSEGV" in crash.note
     pids = []
 
