@@ -284,6 +284,12 @@ class Batch:
     def interrupted(self) -> bool:
         return self.stopped_by is not None
 
+    def mark(self, n_tasks: int, not_done: str) -> str:
+        """The first line of an interrupted command's partial table: '# interrupted by SIGTERM: 6 of 80 runs
+        finished; not done: <not_done>' (``not_done``: the command's own wording of the runs not done)."""
+        return f"# interrupted by {self.stopped_by}: {n_tasks - len(self.not_done)} of {n_tasks} runs finished; " \
+               f"not done: {not_done}\n"
+
 
 def worker_count(requested: int | None, n_tasks: int) -> int:
     """Workers for ``n_tasks`` tasks: ``requested`` (default: one per CPU), never more than the tasks, at least 1."""

@@ -441,8 +441,7 @@ def _study(cfg: HilConfig, out: OutputDir | None, fmu_dir, progress) -> HilResul
     if batch.stopped_by is not None:
         done = [got[t.index] for t in tasks if t.index in got]
         if out is not None:
-            mark = (f"# interrupted by {batch.stopped_by}: {len(done)} of {len(tasks)} runs finished; not done: "
-                    f"runs {ranges(t.index for t in batch.not_done)}\n")
+            mark = batch.mark(len(tasks), f"runs {ranges(t.index for t in batch.not_done)}")
             out.write("hil.csv", lambda p: p.write_text(mark + rows_csv(done)))
             out.commit()
         raise Interrupted(batch.stopped_by, 0.0, len(done))
