@@ -41,6 +41,7 @@ from auvcosim.orchestrator.auv.plots import pyplot  # the project's one matplotl
 from auvcosim.orchestrator.cosim.errors import ConfigurationError, Interrupted
 from auvcosim.orchestrator.cosim import limits
 from auvcosim.orchestrator.cosim.master import Experiment, LinkEffect
+from auvcosim.orchestrator.cosim.interrupt import stop_on_signals
 from auvcosim.orchestrator.cosim.output import OutputDir
 from auvcosim.orchestrator.cosim.pool import ranges, run_batch, worker_count
 from auvcosim.orchestrator.cosim.watchdog import run_maybe_watched
@@ -414,10 +415,11 @@ def hil_study(cfg: HilConfig, out_dir=None, fmu_dir=None, progress=None) -> HilR
     """Run the study; with ``out_dir`` write hil.csv, margins.csv, the figures and report.md there (the folder
     checked and locked before anything runs, the files published together at the end). A SIGINT or SIGTERM
     stops it (module docstring): the partial hil.csv is published, then :class:`Interrupted` is raised."""
-    if out_dir is None:
-        return _study(cfg, None, fmu_dir, progress)
-    with OutputDir(out_dir) as out:      # checked and locked before any work
-        return _study(cfg, out, fmu_dir, progress)
+    with stop_on_signals():              # from here a signal only sets the flag: the study stops at run_batch
+        if out_dir is None:
+            return _study(cfg, None, fmu_dir, progress)
+        with OutputDir(out_dir) as out:  # checked and locked before any work
+            return _study(cfg, out, fmu_dir, progress)
 
 
 def _study(cfg: HilConfig, out: OutputDir | None, fmu_dir, progress) -> HilResult:
