@@ -4,14 +4,18 @@ A slave imports this module as ``import auvcosim.fmus.blocks as blocks`` and lis
 ``embed`` in its ``fmu.toml``; the build copies it into the FMU's private package (``P.blocks``), so two FMUs in
 one process each run their own copy (no module name is shared, see ``fmus/build.py``).
 """
+import math
+
 import numpy as np
 
 from auvcosim.fmus.interface import Causality, LazyArray, Var, Variability, VarType, array_vars, real_params
 from auvcosim.models import controllers as ctl
 from auvcosim.models import observers as ob
 from auvcosim.models import sensors as sn
+from auvcosim.models import sensors6 as s6
 
-__all__ = ["LEVER_ARM_AND_GRAVITY", "OBSERVER_PARAMETERS", "SENSOR_SWITCHES", "SEED", "SAMPLING", "dcal_gain_vars",
+__all__ = ["LEVER_ARM_AND_GRAVITY", "OBSERVER_PARAMETERS", "PLANAR_NOISE_BOUNDS", "SENSOR_SWITCHES", "sensor_config",
+           "sensor6_config", "SEED", "SAMPLING", "dcal_gain_vars",
            "modification_vars", "law_options", "observer_setup", "SetUpFromParameters", "HeldInputsController", "kept_generators_state", "KeptGenerators"]
 
 _P, _FIXED = Causality.parameter, Variability.fixed
@@ -50,6 +54,20 @@ OBSERVER_PARAMETERS = (
 )
 
 #: the sensor FMUs' noise switches: all noise, then each channel of the planar set
+_DEFAULT_SENSORS = sn.SensorConfig()
+#: the noise bounds of the nine planar channels (both sensor FMUs, in the order of ``sn.NOISE_CHANNELS``)
+PLANAR_NOISE_BOUNDS = real_params([
+    ("bound_x", 0.0, "m", "position noise bound |eta_x| (observer study: 1.0)", 0.0, 1e3),
+    ("bound_y", 0.0, "m", "position noise bound |eta_y| (observer study: 1.0)", 0.0, 1e3),
+    ("bound_psi", _DEFAULT_SENSORS.bound_psi, "rad", "heading noise bound |eta_psi|, (50)/(54): 1 deg", 0.0, math.pi),
+    ("bound_u", _DEFAULT_SENSORS.bound_u, "m/s", "surge velocity noise bound |eta_u|, (51)", 0.0, 100.0),
+    ("bound_v", _DEFAULT_SENSORS.bound_v, "m/s", "sway velocity noise bound |eta_v|, (52)", 0.0, 100.0),
+    ("bound_r", _DEFAULT_SENSORS.bound_r, "rad/s", "yaw rate noise bound |eta_r|, (53): 0.1 deg/s", 0.0, 10.0),
+    ("bound_ax", 0.0, "m/s2", "accelerometer noise bound, x", 0.0, 1e3),
+    ("bound_ay", 0.0, "m/s2", "accelerometer noise bound, y", 0.0, 1e3),
+    ("bound_az", 0.0, "m/s2", "accelerometer noise bound, z", 0.0, 1e3),
+])
+assert tuple(v.name for v in PLANAR_NOISE_BOUNDS) == tuple(f"bound_{c}" for c in sn.NOISE_CHANNELS)
 SENSOR_SWITCHES = (
     Var("noise_enabled", _P, _FIXED, VarType.Boolean, True, description="master switch of all noise"),
     *(Var(f"enable_{c}", _P, _FIXED, VarType.Boolean, True, description=f"noise on channel {c}")
@@ -59,6 +77,41 @@ SEED = Var("seed", _P, _FIXED, VarType.Integer, 0, min=0, max=2 ** 31 - 1, descr
 #: the sample period, r_a and g of the sensor FMUs
 SAMPLING = (*real_params([("sample_period", 0.5, "s", "sample period T_s (2 Hz in the paper)", 1e-6, 1e6)]),
             *LEVER_ARM_AND_GRAVITY)
+
+
+#: the guidance FMUs' commanded speeds, their reference models and pre-filters (36)-(41) with their start
+LOS_SPEEDS = real_params([
+    ("u_c", 1.0, "m/s", "commanded surge speed", -20.0, 20.0),
+    ("v_c", 0.0, "m/s", "commanded sway speed", -20.0, 20.0),
+])
+REFERENCE_FILTERS = real_params([
+    ("zeta", 1.0, "", "reference-model relative damping (36)", 1e-6, 100.0),
+    ("w_n", 0.1, "rad/s", "reference-model natural frequency (36)", 1e-6, 100.0),
+    ("T", 10.0, "s", "reference-model time constant (37)-(38)", 1e-6, 1e6),
+    ("T_f", 10.0, "s", "pre-filter time constant (39)-(41)", 1e-6, 1e6),
+    ("psi0", 0.0, "rad", "initial heading of the filters (the vehicle's)", None, None),
+    ("u0", 0.0, "m/s", "initial surge speed of the filters (the vehicle's)", -20.0, 20.0),
+    ("v0", 0.0, "m/s", "initial sway speed of the filters (the vehicle's)", -20.0, 20.0),
+])
+#: the measured position the LOS guidance (42)-(43) samples, and its way-point outputs
+LOS_POSITION = (
+    Var("x_m", Causality.input, Variability.continuous, VarType.Real, 0.0, unit="m", description="measured north position"),
+    Var("y_m", Causality.input, Variability.continuous, VarType.Real, 0.0, unit="m", description="measured east position"),
+)
+LOS_WAYPOINT_OUTPUTS = (
+    Var("wp_index", Causality.output, Variability.discrete, VarType.Integer, 0, depends_on=("x_m", "y_m"),
+        description="active way-point (0-based); n_waypoints once the last one is accepted"),
+    Var("finished", Causality.output, Variability.discrete, VarType.Boolean, False, depends_on=("x_m", "y_m"),
+        description="true once the last way-point is accepted (the heading command is then held)"),
+    Var("psi_c", Causality.output, Variability.continuous, VarType.Real, 0.0, unit="rad", depends_on=("x_m", "y_m"),
+        description="LOS commanded heading (42), wrapped to [-pi, pi]"),
+)
+
+
+def waypoints(slave, axes: str) -> tuple:
+    """The first ``n_waypoints`` way-points of a guidance FMU as float tuples of its ``wp_<axis>`` arrays."""
+    n = slave.n_waypoints
+    return tuple(tuple(float(c) for c in point) for point in zip(*(getattr(slave, f"wp_{a}")[:n] for a in axes)))
 
 
 def dcal_gain_vars(n: int, labels) -> tuple:
@@ -184,7 +237,22 @@ class HeldInputsController:
         vars(self).pop("_next", None)
 
 
-# -- sensors: the state kept with its noise generators --------------------------------------------------------
+# -- sensors: the configuration of the parameters, the state kept with its noise generators -----------------
+
+def sensor_config(get) -> sn.SensorConfig:
+    """The planar sensor configuration of a sensor FMU's parameters, each read as ``get(name)`` (a slave's
+    attribute, a reference set's value): bounds, switches, seed, sample period, r_a and g."""
+    kw = {f"bound_{c}": get(f"bound_{c}") for c in sn.NOISE_CHANNELS}
+    kw.update({f"enable_{c}": get(f"enable_{c}") for c in sn.NOISE_CHANNELS})
+    return sn.SensorConfig(noise_enabled=get("noise_enabled"), seed=get("seed"), sample_period=get("sample_period"),
+                           r_a=(get("r_a_x"), get("r_a_y"), get("r_a_z")), g=get("g"), **kw)
+
+
+def sensor6_config(get) -> s6.Sensor6Config:
+    """The 6-DOF sensor configuration of the sensors6 FMU's parameters (read as in :func:`sensor_config`)."""
+    return s6.Sensor6Config(planar=sensor_config(get), enable_added=bool(get("enable_added")),
+                            **{f"bound_{c}": get(f"bound_{c}") for c in s6.ADDED_CHANNELS})
+
 
 def kept_generators_state(*words: slice) -> LazyArray:
     """The ``state`` descriptor of a sensor FMU that keeps (state, generator, ...) between reads: reading it

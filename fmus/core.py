@@ -63,7 +63,15 @@ __all__ = [
     "output_dependencies", "start_values", "StartValues", "interface_table", "FmiVariable", "SlaveCore", "array_vars",
     "real_params", "make_accessors", "is_computed", "START_OVERRIDES", "with_starts", "read_start_overrides",
     "InterfacePlan", "make_plan", "interface_plan", "DeferredRegistry", "fast_getter", "LazyArray", "attrsetter",
+    "ADAPTER_EXPORTS", "with_typed_callbacks",
 ]
+#: The names of this module that each standard's adapter (fmi2.py, fmi3.py) offers beside its own, so that
+#: a slave imports everything from ``interface``.
+ADAPTER_EXPORTS = (
+    "Causality", "Variability", "Initial", "VarType", "Var", "InterfaceError", "Binding", "binding",
+    "check_interface", "check_value", "default_initial", "has_start", "output_dependencies", "interface_table",
+    "array_vars", "real_params", "LazyArray", "attrsetter",
+)
 
 
 class Causality(Enum):
@@ -642,6 +650,33 @@ def fast_getter(kind: VarType, blank: Any) -> Callable:
                 return self._get_values(kind, vrs, blank)
         return self._fast_get(kind, vrs, blank)   # first use of this list, or the checked path
     return get
+
+
+_BLANK = {VarType.Real: math.nan, VarType.Integer: 0, VarType.Boolean: False, VarType.String: ""}
+
+
+def _checked_setter(kind: VarType) -> Callable:
+    def set_values(self, vrs, values):
+        self._set_values(kind, vrs, values)
+    return set_values
+
+
+def _checked_getter(kind: VarType) -> Callable:
+    def get_values(self, vrs):
+        return self._get_values(kind, vrs, _BLANK[kind])
+    return get_values
+
+
+def with_typed_callbacks(cls):
+    """Class decorator of a standard's slave class: the set and get callback of each type, named after the
+    class's ``TYPE_NAMES`` (``set_real``, ``get_float64`` ...). Real values are set through the compiled
+    setters (:meth:`SlaveCore._set_real_values`), the other types through the checked path; every get but
+    String's is a :func:`fast_getter`, answering a variable it cannot read with NaN, 0, False."""
+    for kind, name in cls.TYPE_NAMES.items():
+        n = name.lower()
+        setattr(cls, f"set_{n}", SlaveCore._set_real_values if kind is VarType.Real else _checked_setter(kind))
+        setattr(cls, f"get_{n}", _checked_getter(kind) if kind is VarType.String else fast_getter(kind, _BLANK[kind]))
+    return cls
 
 
 @dataclass(frozen=True)

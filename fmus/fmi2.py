@@ -18,24 +18,18 @@ pythonfmu and core.py.
 from __future__ import annotations
 
 import functools
-import math
 
 from pythonfmu import Boolean, Integer, Real, String
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Variability
 from pythonfmu.enums import Fmi2Status as Status
 from pythonfmu.fmi2slave import Fmi2Slave
 
-from auvcosim.fmus.core import (Binding, Causality, DeferredRegistry, FmiVariable, Initial, InterfaceError,
+from auvcosim.fmus.core import (ADAPTER_EXPORTS, with_typed_callbacks, Binding, Causality, DeferredRegistry, FmiVariable, Initial, InterfaceError,
                                 LazyArray, SlaveCore, Var, Variability, VarType, array_vars, attrsetter, binding,
-                                check_interface, check_value, default_initial, fast_getter, has_start, interface_table,
+                                check_interface, check_value, default_initial, has_start, interface_table,
                                 output_dependencies, real_params)
 
-__all__ = [
-    "STANDARD", "Causality", "Variability", "Initial", "Status", "VarType", "Var", "InterfaceError",
-    "Binding", "binding", "check_interface", "check_value", "default_initial", "has_start",
-    "output_dependencies", "interface_table", "InterfaceSlave", "array_vars", "real_params",
-    "PYTHONFMU_EXIT_FIX", "LazyArray", "attrsetter",
-]
+__all__ = ["STANDARD", "Status", "InterfaceSlave", "PYTHONFMU_EXIT_FIX", *ADAPTER_EXPORTS]
 
 STANDARD = 2
 
@@ -78,6 +72,7 @@ PYTHONFMU_EXIT_FIX = _reset_pythonfmu_guard_at_exit()
 _PY_TYPES = {VarType.Real: Real, VarType.Integer: Integer, VarType.Boolean: Boolean, VarType.String: String}
 
 
+@with_typed_callbacks
 class InterfaceSlave(SlaveCore, Fmi2Slave):
     """Base class of every project FMU built for FMI 2.0 (see :class:`core.SlaveCore`)."""
 
@@ -126,23 +121,7 @@ class InterfaceSlave(SlaveCore, Fmi2Slave):
 
     # -- the FMI 2 callbacks ----------------------------------------------------------------------------
     do_step = SlaveCore._do_step          # (bound directly: no extra call per step)
-    set_real = SlaveCore._set_real_values
-
-    def set_integer(self, vrs, values):
-        self._set_values(VarType.Integer, vrs, values)
-
-    def set_boolean(self, vrs, values):
-        self._set_values(VarType.Boolean, vrs, values)
-
-    def set_string(self, vrs, values):
-        self._set_values(VarType.String, vrs, values)
-
-    get_real = fast_getter(VarType.Real, math.nan)
-    get_integer = fast_getter(VarType.Integer, 0)
-    get_boolean = fast_getter(VarType.Boolean, False)
-
-    def get_string(self, vrs):
-        return self._get_values(VarType.String, vrs, "")
+    # set_real, set_integer ... get_string: core.with_typed_callbacks
 
 
 _BASE_GETTERS = {VarType.Real: Fmi2Slave.get_real, VarType.Integer: Fmi2Slave.get_integer,

@@ -32,7 +32,6 @@ pythonfmu3 and core.py.
 from __future__ import annotations
 
 import functools
-import math
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any, Mapping, Sequence
@@ -42,17 +41,13 @@ from pythonfmu3.enums import Fmi3Causality, Fmi3Initial, Fmi3Variability
 from pythonfmu3.enums import Fmi3Status as Status
 from pythonfmu3.fmi3slave import Fmi3Slave, Fmi3StepResult
 
-from auvcosim.fmus.core import (Binding, Causality, DeferredRegistry, FmiVariable, Initial, InterfaceError,
+from auvcosim.fmus.core import (ADAPTER_EXPORTS, with_typed_callbacks, Binding, Causality, DeferredRegistry, FmiVariable, Initial, InterfaceError,
                                 LazyArray, SlaveCore, Var, Variability, VarType, array_vars, attrsetter, binding,
-                                check_interface, check_value, default_initial, fast_getter, has_start, interface_table,
+                                check_interface, check_value, default_initial, has_start, interface_table,
                                 output_dependencies, real_params)
 
-__all__ = [
-    "STANDARD", "TIME", "TIME_VR", "TYPE_NAMES", "Causality", "Variability", "Initial", "Status", "VarType",
-    "Var", "InterfaceError", "Binding", "binding", "check_interface", "check_value", "default_initial",
-    "has_start", "output_dependencies", "interface_table", "InterfaceSlave", "array_vars", "real_params",
-    "fmi3_layout", "fix_exit_of", "LazyArray", "attrsetter",
-]
+__all__ = ["STANDARD", "TIME", "TIME_VR", "TYPE_NAMES", "Status", "InterfaceSlave", "fmi3_layout", "fix_exit_of",
+           *ADAPTER_EXPORTS]
 
 STANDARD = 3
 TIME = "time"          # the independent variable
@@ -159,6 +154,7 @@ def fix_exit_of(resources: str | None) -> bool:
 _PY_TYPES = {VarType.Real: Float64, VarType.Integer: Int32, VarType.Boolean: Boolean, VarType.String: String}
 
 
+@with_typed_callbacks
 class InterfaceSlave(SlaveCore, Fmi3Slave):
     """Base class of every project FMU built for FMI 3.0 (see :class:`core.SlaveCore`)."""
 
@@ -230,23 +226,7 @@ class InterfaceSlave(SlaveCore, Fmi3Slave):
             return _OK
         return _DISCARD if result is False else result
 
-    set_float64 = SlaveCore._set_real_values
-
-    def set_int32(self, vrs, values):
-        self._set_values(VarType.Integer, vrs, values)
-
-    def set_boolean(self, vrs, values):
-        self._set_values(VarType.Boolean, vrs, values)
-
-    def set_string(self, vrs, values):
-        self._set_values(VarType.String, vrs, values)
-
-    get_float64 = fast_getter(VarType.Real, math.nan)
-    get_int32 = fast_getter(VarType.Integer, 0)
-    get_boolean = fast_getter(VarType.Boolean, False)
-
-    def get_string(self, vrs):
-        return self._get_values(VarType.String, vrs, "")
+    # set_float64, set_int32 ... get_string: core.with_typed_callbacks
 
     def _no_variables_of(self, call: str, vrs, blank) -> list:
         msg = f"{call}({list(vrs)}): this FMU has no variables of that type"

@@ -9,12 +9,7 @@ from auvcosim.fmus.fmi2 import (PYTHONFMU_EXIT_FIX, STANDARD, Binding, Causality
                                 InterfaceSlave, LazyArray, Status, Var, Variability, VarType, array_vars, attrsetter, binding,
                                 check_interface, check_value, default_initial, has_start, interface_table,
                                 output_dependencies, real_params)
-from auvcosim.fmus.core import START_OVERRIDES, read_start_overrides, with_starts
+from auvcosim.fmus.core import ADAPTER_EXPORTS, START_OVERRIDES, read_start_overrides, with_starts
 
-__all__ = [
-    "STANDARD", "Causality", "Variability", "Initial", "Status", "VarType", "Var", "InterfaceError",
-    "Binding", "binding", "check_interface", "check_value", "default_initial", "has_start",
-    "output_dependencies", "interface_table", "InterfaceSlave", "array_vars", "real_params",
-    "PYTHONFMU_EXIT_FIX", "START_OVERRIDES", "with_starts", "read_start_overrides", "LazyArray",
-    "attrsetter",
-]
+__all__ = ["STANDARD", "Status", "InterfaceSlave", "PYTHONFMU_EXIT_FIX", "START_OVERRIDES", "with_starts",
+           "read_start_overrides", *ADAPTER_EXPORTS]

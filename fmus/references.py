@@ -65,6 +65,7 @@ from auvcosim.models.kinematics import wrap_angle
 from auvcosim.models.params import PARAMETER_SET_NAMES, parameter_set
 from auvcosim.models.plant import nu_dot, vehicle_rhs
 
+from . import blocks
 from .interface import Causality, Var, VarType, interface_table
 from .tolerance import REFERENCE_RTOL, Deviation, deviation
 
@@ -392,26 +393,27 @@ def _plant(p, times, rows):
     return result
 
 
-_CHANNELS = ("x", "y", "psi", "u", "v", "r", "ax", "ay", "az")
+def sampled_block(cfg, times, rows, initial_state, step, inputs, outputs) -> list[dict]:
+    """The outputs of a sample-and-hold block (the 3- or 6-DOF sensors) run alone: ``state =
+    initial_state(cfg)``, sampled by ``step(state, u, t, cfg) -> (state, y)`` at t_0 with the first input row,
+    then at each step's end with the row of the step's start; ``u`` is the row's ``inputs``, ``y`` named
+    ``outputs``."""
+    def values(row):
+        return np.array([row[n] for n in inputs])
+
+    state = initial_state(cfg)
+    state, y = step(state, values(rows[0]), times[0], cfg)   # sample at t_0
+    result = [dict(zip(outputs, y))]
+    for k in range(len(times) - 1):
+        h = times[k + 1] - times[k]
+        state, y = step(state, values(rows[k]), times[k] + h, cfg)  # sample at the step's end
+        result.append(dict(zip(outputs, y)))
+    return result
 
 
 def _sensors(p, times, rows):
-    kw = {f"bound_{c}": p[f"bound_{c}"] for c in _CHANNELS}
-    kw.update({f"enable_{c}": p[f"enable_{c}"] for c in _CHANNELS})
-    cfg = sn.SensorConfig(noise_enabled=p["noise_enabled"], seed=p["seed"], sample_period=p["sample_period"],
-                          r_a=(p["r_a_x"], p["r_a_y"], p["r_a_z"]), g=p["g"], **kw)
-
-    def truth(row):
-        return np.array([row[n] for n in sn.TRUTH_NAMES])
-
-    state = sn.sensor_initial_state(cfg)
-    state, meas = sn.sensor_step(state, truth(rows[0]), times[0], cfg)   # sample at t_0
-    result = [dict(zip(sn.MEASUREMENT_NAMES, meas))]
-    for k in range(len(times) - 1):
-        h = times[k + 1] - times[k]
-        state, meas = sn.sensor_step(state, truth(rows[k]), times[k] + h, cfg)  # sample at the step's end
-        result.append(dict(zip(sn.MEASUREMENT_NAMES, meas)))
-    return result
+    return sampled_block(blocks.sensor_config(p.__getitem__), times, rows, sn.sensor_initial_state, sn.sensor_step,
+                         sn.TRUTH_NAMES, sn.MEASUREMENT_NAMES)
 
 
 _OBSERVER_INPUTS = ("x_m", "y_m", "psi_m", "r_m", "ax_m", "ay_m", "az_m")

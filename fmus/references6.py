@@ -32,9 +32,10 @@ from auvcosim.models.npsauv6 import NPSAUV_6DOF, SIXDOF_PARAMETER_SETS, Plant6, 
 from auvcosim.models.regressor6 import RegressorStructure
 from auvcosim.models.sixdof import sixdof_nu_dot, sixdof_rhs
 
+from . import blocks
 from .interface import Causality
 from .references import (ReferenceExperiment, ReferenceSet, Registry, Table, check_registry, load_interface,
-                         piecewise_constant, registry_files, registry_inputs, registry_outputs, run_command,
+                         piecewise_constant, registry_files, sampled_block, registry_inputs, registry_outputs, run_command,
                          waypoint_track, write_registry)
 
 FMU6_FOLDERS = ("plant6", "sensors6", "observer6", "guidance6", "controller6")
@@ -45,9 +46,9 @@ EXPERIMENTS6 = {f: ReferenceExperiment(0.0, 60.0) for f in FMU6_FOLDERS}
 _METHODS = METHOD_CODES
 _LAWS = ctl.LAW_CODES
 _MODIFICATIONS = ctl.MODIFICATION_CODES
-_DOF = ("surge", "sway", "heave", "roll", "pitch", "yaw")
+_DOF = c6.DOF_NAMES
 #: The desired values' FMU variables (guidance6 outputs, controller6 inputs), DESIRED6_NAMES order.
-_DESIRED = tuple(f"{v}_{k}" for v in ("pos_d", "rate_d", "acc_d") for k in _DOF)
+_DESIRED = c6.DESIRED6_VARIABLES
 
 
 @dataclass(frozen=True)
@@ -192,27 +193,9 @@ def _plant(p, times, rows):
     return result
 
 
-_CH = ("x", "y", "psi", "u", "v", "r", "ax", "ay", "az")
-_ADDED = ("z", "phi", "theta", "w", "p", "q")
-
-
 def _sensors(p, times, rows):
-    kw = {f"bound_{c}": p[f"bound_{c}"] for c in _CH}
-    kw.update({f"enable_{c}": p[f"enable_{c}"] for c in _CH})
-    planar = sn.SensorConfig(noise_enabled=p["noise_enabled"], seed=p["seed"], sample_period=p["sample_period"],
-                             r_a=(p["r_a_x"], p["r_a_y"], p["r_a_z"]), g=p["g"], **kw)
-    cfg = s6.Sensor6Config(planar=planar, enable_added=p["enable_added"], **{f"bound_{c}": p[f"bound_{c}"] for c in _ADDED})
-
-    def truth(row):
-        return np.array([row[n] for n in s6.TRUTH6_NAMES])
-
-    st = s6.sensor6_initial_state(cfg)
-    st, m = s6.sensor6_step(st, truth(rows[0]), times[0], cfg)
-    result = [dict(zip(s6.MEASUREMENT6_NAMES, m))]
-    for k in range(len(times) - 1):
-        st, m = s6.sensor6_step(st, truth(rows[k]), times[k] + (times[k + 1] - times[k]), cfg)
-        result.append(dict(zip(s6.MEASUREMENT6_NAMES, m)))
-    return result
+    return sampled_block(blocks.sensor6_config(p.__getitem__), times, rows, s6.sensor6_initial_state,
+                         s6.sensor6_step, s6.TRUTH6_NAMES, s6.MEASUREMENT6_NAMES)
 
 
 def _observer(p, times, rows):

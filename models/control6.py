@@ -58,11 +58,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .controllers import ControlLaw, LawGains, Modification, check_law_gains, modification_gain, unknown_law
+from .controllers import ControlLaw, LawGains, check_law_gains, modification_gain, unknown_law
 from .errors import ModelError, ParameterError, check_range
 from .kinematics import J1, skew, wrap_angle
 from .regressor6 import RegressorStructure, regressor6, regressor6_times, regressor6_transpose_times
-from .sixdof import SixDOFParameters, restoring, restoring_floats
+from .sixdof import DOF_NAMES, STATE_UNITS, SixDOFParameters, restoring, restoring_floats
 
 #: Pitch limit [rad] beyond which T(eta) with an Euler-angle row is refused (|theta| < 89 deg).
 THETA_LIMIT = math.radians(89.0)
@@ -77,6 +77,9 @@ ALL_POSITIONS = (True,) * 6
 #: Desired-input layout (18): pos_d (6), rate_d (6), acc_d (6), DOF order x/u, y/v, z/w, phi/p, theta/q, psi/r.
 DESIRED6_NAMES = (tuple(f"pos_d{k}" for k in range(6)) + tuple(f"rate_d{k}" for k in range(6))
                   + tuple(f"acc_d{k}" for k in range(6)))
+#: The same 18 values as FMU variables (guidance6's outputs, controller6's inputs) and their units.
+DESIRED6_VARIABLES = tuple(f"{v}_{k}" for v in ("pos_d", "rate_d", "acc_d") for k in DOF_NAMES)
+DESIRED6_UNITS = STATE_UNITS + ("m/s2", "m/s2", "m/s2", "rad/s2", "rad/s2", "rad/s2")   # pose, rate, acceleration
 
 
 class SingularTransformError(ModelError, ValueError):

@@ -43,6 +43,8 @@ TRUTH6_NAMES = ("x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "
 TRUTH6_UNITS = ("m", "m", "m", "rad", "rad", "rad", "m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s",
                 "m/s2", "m/s2", "m/s2", "rad/s2", "rad/s2", "rad/s2")
 ADDED_NAMES = ("z_m", "phi_m", "theta_m", "w_m", "p_m", "q_m")
+#: the noise channels the 6-DOF block adds to the planar ones (its bound_<c> parameters)
+ADDED_CHANNELS = tuple(n[:-2] for n in ADDED_NAMES)
 ADDED_UNITS = ("m", "rad", "rad", "m/s", "rad/s", "rad/s")
 MEASUREMENT6_NAMES = sn.MEASUREMENT_NAMES + ADDED_NAMES
 MEASUREMENT6_UNITS = sn.MEASUREMENT_UNITS + ADDED_UNITS

@@ -61,6 +61,8 @@ STATE_NAMES = ("x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r
 STATE_UNITS = ("m", "m", "m", "rad", "rad", "rad", "m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s")
 #: Layout of the 6-DOF generalised force tau.
 INPUT_NAMES = ("X", "Y", "Z", "K", "M", "N")
+#: The six degrees of freedom, in the order of the state and input rows (the 6-DOF FMUs' per-DOF suffixes)
+DOF_NAMES = ("surge", "sway", "heave", "roll", "pitch", "yaw")
 INPUT_UNITS = ("N", "N", "N", "N*m", "N*m", "N*m")
 #: Indices of [x, y, psi, u, v, r] (the 3-DOF state of :mod:`.plant`) inside the 6-DOF state.
 HORIZONTAL_STATE_INDICES = (0, 1, 5, 6, 7, 11)

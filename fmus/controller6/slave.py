@@ -26,13 +26,10 @@ _STRUCTURE0 = RegressorStructure.of(NPSAUV_6DOF)
 MAX_THETA = _STRUCTURE0.size
 _P, _I, _O = Causality.parameter, Causality.input, Causality.output
 _FIXED, _CONT = Variability.fixed, Variability.continuous
-_DOF = ("surge", "sway", "heave", "roll", "pitch", "yaw")
-_POS_UNITS = ("m", "m", "m", "rad", "rad", "rad")
-_RATE_UNITS = ("m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s")
-_ACC_UNITS = ("m/s2", "m/s2", "m/s2", "rad/s2", "rad/s2", "rad/s2")
+_DOF = c6.DOF_NAMES
 MEASURED_NAMES = ("x_m", "y_m", "z_m", "phi_m", "theta_m", "psi_m", "u_m", "v_m", "w_m", "p_m", "q_m", "r_m")
 #: The 18 desired inputs (scalars), in the order of ``models.control6.DESIRED6_NAMES``.
-DESIRED_INPUTS = tuple(f"{v}_{k}" for v in ("pos_d", "rate_d", "acc_d") for k in _DOF)
+DESIRED_INPUTS = c6.DESIRED6_VARIABLES
 _WORD = {"pos": "pose", "rate": "rate", "acc": "acceleration"}
 _INPUTS = DESIRED_INPUTS + MEASURED_NAMES
 _GET_INPUTS = attrgetter(*_INPUTS)
@@ -63,9 +60,9 @@ INTERFACE = (
                               labels=_THETA_LABELS),
     *(Var(n, _I, _CONT, VarType.Real, 0.0, unit=u,
           description=f"desired {_WORD[n.split('_')[0]]} of the {n.split('_')[-1]} coordinate (guidance)")
-      for n, u in zip(DESIRED_INPUTS, _POS_UNITS + _RATE_UNITS + _ACC_UNITS)),
+      for n, u in zip(DESIRED_INPUTS, c6.DESIRED6_UNITS)),
     *(Var(n, _I, _CONT, VarType.Real, 0.0, unit=u, description=f"measured or estimated {n[:-2]}")
-      for n, u in zip(MEASURED_NAMES, _POS_UNITS + _RATE_UNITS)),
+      for n, u in zip(MEASURED_NAMES, c6.DESIRED6_UNITS[:12])),
     *(Var(f"tau_{n}", _O, _CONT, VarType.Real, 0.0, unit=u, depends_on=_INPUTS, description=f"generalised force {n}")
       for n, u in zip("XYZKMN", ("N", "N", "N", "N.m", "N.m", "N.m"))),
     Var("n_theta", _O, Variability.discrete, VarType.Integer, MAX_THETA, depends_on=(),

@@ -34,28 +34,13 @@ INTERFACE = (
                 units="m", description="way-point north coordinate x_k"),
     *array_vars("wp_y", [p[1] for p in _DEFAULT_WP] + [0.0] * (MAX_WAYPOINTS - len(_DEFAULT_WP)), _P, _FIXED,
                 units="m", description="way-point east coordinate y_k"),
-    *real_params([
-        ("u_c", 1.0, "m/s", "commanded surge speed", -20.0, 20.0),
-        ("v_c", 0.0, "m/s", "commanded sway speed", -20.0, 20.0),
-        ("rho0", 10.0, "m", "radius of the circle of acceptance (43)", 1e-6, 1e6),
-        ("zeta", 1.0, "", "reference-model relative damping (36)", 1e-6, 100.0),
-        ("w_n", 0.1, "rad/s", "reference-model natural frequency (36)", 1e-6, 100.0),
-        ("T", 10.0, "s", "reference-model time constant (37)-(38)", 1e-6, 1e6),
-        ("T_f", 10.0, "s", "pre-filter time constant (39)-(41)", 1e-6, 1e6),
-        ("psi0", 0.0, "rad", "initial heading of the filters (the vehicle's)", None, None),
-        ("u0", 0.0, "m/s", "initial surge speed of the filters (the vehicle's)", -20.0, 20.0),
-        ("v0", 0.0, "m/s", "initial sway speed of the filters (the vehicle's)", -20.0, 20.0),
-    ]),
-    Var("x_m", _I, _CONT, VarType.Real, 0.0, unit="m", description="measured north position"),
-    Var("y_m", _I, _CONT, VarType.Real, 0.0, unit="m", description="measured east position"),
+    *blocks.LOS_SPEEDS,
+    *real_params([("rho0", 10.0, "m", "radius of the circle of acceptance (43)", 1e-6, 1e6)]),
+    *blocks.REFERENCE_FILTERS,
+    *blocks.LOS_POSITION,
     *(Var(n, _O, _CONT, VarType.Real, 0.0, unit=u, depends_on=(), description=f"desired {n[:-2]} (36)-(38)")
       for n, u in zip(_REFERENCE, _REF_UNITS)),
-    Var("wp_index", _O, Variability.discrete, VarType.Integer, 0, depends_on=("x_m", "y_m"),
-        description="active way-point (0-based); n_waypoints once the last one is accepted"),
-    Var("finished", _O, Variability.discrete, VarType.Boolean, False, depends_on=("x_m", "y_m"),
-        description="true once the last way-point is accepted (the heading command is then held)"),
-    Var("psi_c", _O, _CONT, VarType.Real, 0.0, unit="rad", depends_on=("x_m", "y_m"),
-        description="LOS commanded heading (42), wrapped to [-pi, pi]"),
+    *blocks.LOS_WAYPOINT_OUTPUTS,
     *array_vars("z", [0.0] * gd.N_GUIDANCE_STATES, Causality.local, _CONT, units=gd.GUIDANCE_STATE_UNITS,
                 labels=gd.GUIDANCE_STATE_NAMES, description="guidance state, propagated to the next point"),
     *array_vars("out", [0.0] * len(_REFERENCE), Causality.local, _CONT, units=_REF_UNITS, labels=_REFERENCE,
@@ -70,10 +55,8 @@ class AuvGuidance(blocks.SetUpFromParameters, InterfaceSlave):
     MODEL_NAME = "AuvGuidance"
 
     def _setup(self):
-        n = self.n_waypoints
-        wps = tuple((float(x), float(y)) for x, y in zip(self.wp_x[:n], self.wp_y[:n]))
-        self._params = gd.GuidanceParameters(waypoints=wps, u_c=self.u_c, v_c=self.v_c, rho0=self.rho0,
-                                             zeta=self.zeta, w_n=self.w_n, T=self.T, T_f=self.T_f)
+        self._params = gd.GuidanceParameters(waypoints=blocks.waypoints(self, "xy"), u_c=self.u_c, v_c=self.v_c,
+                                             rho0=self.rho0, zeta=self.zeta, w_n=self.w_n, T=self.T, T_f=self.T_f)
 
     out = LazyArray(lambda ref: np.array(ref, dtype=float))   # kept as the tuple of outputs, between reads
     _params = None   # the way-points and filter constants (_setup), None until set up

@@ -17,6 +17,7 @@ import numpy as np
 from auvcosim.fmus.interface import (Causality, InterfaceSlave, Var, Variability, VarType, array_vars, attrsetter,
                                      real_params)
 import auvcosim.fmus.blocks as blocks
+from auvcosim.models import control6 as c6
 from auvcosim.models import guidance as gd
 from auvcosim.models import guidance6 as g6
 
@@ -24,12 +25,9 @@ MAX_WAYPOINTS = 32
 _P, _I, _O = Causality.parameter, Causality.input, Causality.output
 _FIXED, _CONT = Variability.fixed, Variability.continuous
 _DEFAULT_WP = ((0.0, 0.0, 0.0), (70.0, 0.0, 10.0), (140.0, 50.0, 20.0), (210.0, 0.0, 10.0), (280.0, 0.0, 5.0))
-_DOF = ("surge", "sway", "heave", "roll", "pitch", "yaw")
-_POS_UNITS = ("m", "m", "m", "rad", "rad", "rad")
-_RATE_UNITS = ("m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s")
-_ACC_UNITS = ("m/s2", "m/s2", "m/s2", "rad/s2", "rad/s2", "rad/s2")
+_DOF = c6.DOF_NAMES
 #: The 18 desired values, scalar outputs in the order of ``models.control6.DESIRED6_NAMES``.
-DESIRED_OUTPUTS = tuple(f"{v}_{k}" for v in ("pos_d", "rate_d", "acc_d") for k in _DOF)
+DESIRED_OUTPUTS = c6.DESIRED6_VARIABLES
 _SET_DESIRED = attrsetter(*DESIRED_OUTPUTS)
 
 
@@ -44,35 +42,24 @@ INTERFACE = (
     *array_vars("wp_x", _pad(p[0] for p in _DEFAULT_WP), _P, _FIXED, units="m", description="way-point north x_k"),
     *array_vars("wp_y", _pad(p[1] for p in _DEFAULT_WP), _P, _FIXED, units="m", description="way-point east y_k"),
     *array_vars("wp_z", _pad(p[2] for p in _DEFAULT_WP), _P, _FIXED, units="m", description="way-point depth z_k"),
+    *blocks.LOS_SPEEDS,
     *real_params([
-        ("u_c", 1.0, "m/s", "commanded surge speed", -20.0, 20.0),
-        ("v_c", 0.0, "m/s", "commanded sway speed", -20.0, 20.0),
         ("rho0", 10.0, "m", "radius of the circle of acceptance (43), horizontal distance", 1e-6, 1e6),
         ("theta_max", math.radians(15.0), "rad", "largest commanded pitch |theta_c| (0: level)", 0.0, math.pi / 3),
-        ("zeta", 1.0, "", "reference-model relative damping (36)", 1e-6, 100.0),
-        ("w_n", 0.1, "rad/s", "reference-model natural frequency (36)", 1e-6, 100.0),
-        ("T", 10.0, "s", "reference-model time constant (37)-(38)", 1e-6, 1e6),
-        ("T_f", 10.0, "s", "pre-filter time constant (39)-(41)", 1e-6, 1e6),
-        ("psi0", 0.0, "rad", "initial heading of the filters (the vehicle's)", None, None),
-        ("u0", 0.0, "m/s", "initial surge speed of the filters (the vehicle's)", -20.0, 20.0),
-        ("v0", 0.0, "m/s", "initial sway speed of the filters (the vehicle's)", -20.0, 20.0),
+    ]),
+    *blocks.REFERENCE_FILTERS,
+    *real_params([
         ("z0", 0.0, "m", "initial depth of the filters (the vehicle's)", None, None),
         ("theta0", 0.0, "rad", "initial pitch of the filters (the vehicle's)", -1.5, 1.5),
     ]),
-    Var("x_m", _I, _CONT, VarType.Real, 0.0, unit="m", description="measured north position"),
-    Var("y_m", _I, _CONT, VarType.Real, 0.0, unit="m", description="measured east position"),
+    *blocks.LOS_POSITION,
     *(Var(n, _O, _CONT, VarType.Real, 0.0, unit=u, depends_on=(), description=d)
-      for n, u, d in zip(DESIRED_OUTPUTS, _POS_UNITS + _RATE_UNITS + _ACC_UNITS,
+      for n, u, d in zip(DESIRED_OUTPUTS, c6.DESIRED6_UNITS,
                          [f"desired pose, {k} (0, 0, z_d, 0, theta_d, psi_d)" for k in _DOF]
                          + [f"desired rate, {k} (u_d, v_d, z_d', 0, theta_d', psi_d')" for k in _DOF]
                          + [f"derivative of the desired rate, {k}" for k in _DOF])),
-    Var("wp_index", _O, Variability.discrete, VarType.Integer, 0, depends_on=("x_m", "y_m"),
-        description="active way-point (0-based); n_waypoints once the last one is accepted"),
-    Var("finished", _O, Variability.discrete, VarType.Boolean, False, depends_on=("x_m", "y_m"),
-        description="true once the last way-point is accepted"),
-    Var("psi_c", _O, _CONT, VarType.Real, 0.0, unit="rad", depends_on=("x_m", "y_m"),
-        description="LOS commanded heading (42), wrapped to [-pi, pi]"),
-    *array_vars("out", [0.0] * 18, Causality.local, _CONT, units=_POS_UNITS + _RATE_UNITS + _ACC_UNITS,
+    *blocks.LOS_WAYPOINT_OUTPUTS,
+    *array_vars("out", [0.0] * 18, Causality.local, _CONT, units=c6.DESIRED6_UNITS,
                 labels=DESIRED_OUTPUTS, description="desired values at the last communication point"),
     *array_vars("z", [0.0] * g6.N_GUIDANCE6_STATES, Causality.local, _CONT,
                 units=gd.GUIDANCE_STATE_UNITS + g6.VERTICAL_STATE_UNITS, labels=g6.GUIDANCE6_STATE_NAMES,
@@ -87,9 +74,7 @@ class AuvGuidance6(blocks.SetUpFromParameters, InterfaceSlave):
     MODEL_NAME = "AuvGuidance6"
 
     def _setup(self):
-        n = self.n_waypoints
-        wps = tuple((float(x), float(y), float(z)) for x, y, z in zip(self.wp_x[:n], self.wp_y[:n], self.wp_z[:n]))
-        self._params = g6.Guidance6Parameters(waypoints=wps, u_c=self.u_c, v_c=self.v_c, rho0=self.rho0,
+        self._params = g6.Guidance6Parameters(waypoints=blocks.waypoints(self, "xyz"), u_c=self.u_c, v_c=self.v_c, rho0=self.rho0,
                                               theta_max=self.theta_max, zeta=self.zeta, w_n=self.w_n, T=self.T,
                                               T_f=self.T_f)
 

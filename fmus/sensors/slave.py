@@ -12,37 +12,25 @@ save/restore continues the noise sequence bit for bit. Between two reads of the 
 the generator itself and writes its words into ``state`` only when ``state`` is read (a get of
 ``state[i]``, getFMUstate), not at every sample.
 """
-import math
+import functools
 from operator import attrgetter
 
 from auvcosim.fmus.interface import (Causality, InterfaceSlave, Var, Variability, VarType, array_vars,
-                                     attrsetter, real_params)
+                                     attrsetter)
 import auvcosim.fmus.blocks as blocks
-from auvcosim.models.sensors import (MEASUREMENT_NAMES, MEASUREMENT_UNITS, NOISE_CHANNELS, RNG_WORD_NAMES, STATE_NAMES, STATE_SIZE,
+from auvcosim.models.sensors import (MEASUREMENT_NAMES, MEASUREMENT_UNITS, RNG_WORD_NAMES, STATE_NAMES, STATE_SIZE,
                                      TRUTH_NAMES, TRUTH_UNITS, SensorConfig,
                                      sensor_initial_state, sensor_step_with)
 
 _P, _I, _O = Causality.parameter, Causality.input, Causality.output
 _FIXED, _CONT = Variability.fixed, Variability.continuous
-_CHANNELS = NOISE_CHANNELS
-_DEFAULT = SensorConfig()
 
 _GET_TRUTH = attrgetter(*TRUTH_NAMES)
 _SET_MEASUREMENTS = attrsetter(*MEASUREMENT_NAMES)
 _WORDS = slice(STATE_SIZE - len(RNG_WORD_NAMES), STATE_SIZE)   # the generator words in the state vector
 
 INTERFACE = (
-    *real_params([
-        ("bound_x", 0.0, "m", "position noise bound |eta_x| (observer study: 1.0)", 0.0, 1e3),
-        ("bound_y", 0.0, "m", "position noise bound |eta_y| (observer study: 1.0)", 0.0, 1e3),
-        ("bound_psi", _DEFAULT.bound_psi, "rad", "heading noise bound |eta_psi|, (50)/(54): 1 deg", 0.0, math.pi),
-        ("bound_u", _DEFAULT.bound_u, "m/s", "surge velocity noise bound |eta_u|, (51)", 0.0, 100.0),
-        ("bound_v", _DEFAULT.bound_v, "m/s", "sway velocity noise bound |eta_v|, (52)", 0.0, 100.0),
-        ("bound_r", _DEFAULT.bound_r, "rad/s", "yaw rate noise bound |eta_r|, (53): 0.1 deg/s", 0.0, 10.0),
-        ("bound_ax", 0.0, "m/s2", "accelerometer noise bound, x", 0.0, 1e3),
-        ("bound_ay", 0.0, "m/s2", "accelerometer noise bound, y", 0.0, 1e3),
-        ("bound_az", 0.0, "m/s2", "accelerometer noise bound, z", 0.0, 1e3),
-    ]),
+    *blocks.PLANAR_NOISE_BOUNDS,
     *blocks.SENSOR_SWITCHES,
     blocks.SEED,
     *blocks.SAMPLING,
@@ -71,9 +59,5 @@ class AuvSensors(blocks.KeptGenerators, InterfaceSlave):
     def _config(self) -> SensorConfig:
         cfg = getattr(self, "_cfg", None)
         if cfg is None:
-            kw = {f"bound_{c}": getattr(self, f"bound_{c}") for c in _CHANNELS}
-            kw.update({f"enable_{c}": getattr(self, f"enable_{c}") for c in _CHANNELS})
-            cfg = SensorConfig(noise_enabled=self.noise_enabled, seed=self.seed, sample_period=self.sample_period,
-                               r_a=(self.r_a_x, self.r_a_y, self.r_a_z), g=self.g, **kw)
-            self._cfg = cfg
+            cfg = self._cfg = blocks.sensor_config(functools.partial(getattr, self))
         return cfg

@@ -11,6 +11,7 @@ they never change the planar channels' draws. Both generators' states are declar
 (``state[17..36]``): FMU state save/restore continues the noise bit for bit. Between two reads of the
 state the block keeps the generators themselves and writes their words into ``state`` only when it is read.
 """
+import functools
 import math
 from operator import attrgetter
 
@@ -22,9 +23,6 @@ from auvcosim.models import sensors6 as s6
 
 _P, _I, _O = Causality.parameter, Causality.input, Causality.output
 _FIXED, _CONT = Variability.fixed, Variability.continuous
-_CHANNELS = sn.NOISE_CHANNELS
-_ADDED = ("z", "phi", "theta", "w", "p", "q")
-_DEFAULT = sn.SensorConfig()
 _DEFAULT6 = s6.Sensor6Config()
 _GET_TRUTH = attrgetter(*s6.TRUTH6_NAMES)
 _SET_MEASUREMENTS = attrsetter(*s6.MEASUREMENT6_NAMES)
@@ -33,16 +31,8 @@ _WORDS_A = slice(s6.STATE6_SIZE - 2 * _N_WORDS, s6.STATE6_SIZE - _N_WORDS)   # t
 _WORDS_B = slice(s6.STATE6_SIZE - _N_WORDS, s6.STATE6_SIZE)
 
 INTERFACE = (
+    *blocks.PLANAR_NOISE_BOUNDS,
     *real_params([
-        ("bound_x", 0.0, "m", "position noise bound |eta_x|", 0.0, 1e3),
-        ("bound_y", 0.0, "m", "position noise bound |eta_y|", 0.0, 1e3),
-        ("bound_psi", _DEFAULT.bound_psi, "rad", "heading noise bound |eta_psi|, (50): 1 deg", 0.0, math.pi),
-        ("bound_u", _DEFAULT.bound_u, "m/s", "surge velocity noise bound |eta_u|, (51)", 0.0, 100.0),
-        ("bound_v", _DEFAULT.bound_v, "m/s", "sway velocity noise bound |eta_v|, (52)", 0.0, 100.0),
-        ("bound_r", _DEFAULT.bound_r, "rad/s", "yaw rate noise bound |eta_r|: 0.1 deg/s", 0.0, 10.0),
-        ("bound_ax", 0.0, "m/s2", "accelerometer noise bound, x", 0.0, 1e3),
-        ("bound_ay", 0.0, "m/s2", "accelerometer noise bound, y", 0.0, 1e3),
-        ("bound_az", 0.0, "m/s2", "accelerometer noise bound, z", 0.0, 1e3),
         ("bound_z", _DEFAULT6.bound_z, "m", "depth noise bound (chosen: 0.1 m)", 0.0, 1e3),
         ("bound_phi", _DEFAULT6.bound_phi, "rad", "roll noise bound (chosen: 0.5 deg)", 0.0, math.pi),
         ("bound_theta", _DEFAULT6.bound_theta, "rad", "pitch noise bound (chosen: 0.5 deg)", 0.0, math.pi),
@@ -80,11 +70,5 @@ class AuvSensors6(blocks.KeptGenerators, InterfaceSlave):
     def _config(self) -> s6.Sensor6Config:
         cfg = getattr(self, "_cfg", None)
         if cfg is None:
-            kw = {f"bound_{c}": getattr(self, f"bound_{c}") for c in _CHANNELS}
-            kw.update({f"enable_{c}": getattr(self, f"enable_{c}") for c in _CHANNELS})
-            planar = sn.SensorConfig(noise_enabled=self.noise_enabled, seed=self.seed, sample_period=self.sample_period,
-                                     r_a=(self.r_a_x, self.r_a_y, self.r_a_z), g=self.g, **kw)
-            cfg = s6.Sensor6Config(planar=planar, enable_added=bool(self.enable_added),
-                                   **{f"bound_{c}": getattr(self, f"bound_{c}") for c in _ADDED})
-            self._cfg = cfg
+            cfg = self._cfg = blocks.sensor6_config(functools.partial(getattr, self))
         return cfg

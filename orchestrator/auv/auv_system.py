@@ -23,6 +23,7 @@ import numpy as np
 
 from auvcosim.fmus.record import BUILD_RECORD
 from auvcosim.models import controllers as ctl
+from auvcosim.models import sensors6 as s6
 from auvcosim.models.integration import METHOD_CODES
 from auvcosim.models.npsauv6 import SIXDOF_PARAMETER_SETS, Plant6
 from auvcosim.models.params import PARAMETER_SET_NAMES
@@ -166,7 +167,7 @@ def _parameters6(cfg) -> dict:
              **_integrator(cfg.integrator), **{f"{n}0": float(v) for n, v in zip(lay.state_names, x0)}}
     sp, sc = cfg.sensors.planar, cfg.sensors
     sensors = _sensor_parameters(sp)
-    sensors.update({f"bound_{c}": getattr(sc, f"bound_{c}") for c in ADDED_CHANNELS})
+    sensors.update({f"bound_{c}": getattr(sc, f"bound_{c}") for c in s6.ADDED_CHANNELS})
     sensors["enable_added"] = bool(sc.enable_added)
     observer = _observer_parameters(cfg, sp.r_a, sp.g, (x0[6], x0[7], x0[8]), (x0[0], x0[1], x0[2]))
     gp = cfg.guidance()
@@ -193,8 +194,6 @@ def _parameters6(cfg) -> dict:
     return dict(zip(lay.fmus, (plant, sensors, observer, guidance, controller)))
 
 
-#: The 6-DOF sensor block's added channels (bound_z .. bound_q).
-ADDED_CHANNELS = ("z", "phi", "theta", "w", "p", "q")
 _PARAMETERS = {3: _parameters3, 6: _parameters6}
 
 

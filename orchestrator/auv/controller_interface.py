@@ -15,6 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from auvcosim.models import control6 as c6
 from auvcosim.orchestrator.cosim.master import check_system, read_interface
 
 from .auv_system import auv_system, dof_problems
@@ -56,9 +57,6 @@ INPUT_NAMES = tuple(p.name for p in CONTROLLER_PORTS if p.causality == "input")
 OUTPUT_NAMES = tuple(p.name for p in CONTROLLER_PORTS if p.causality == "output")
 
 _COORD = ("x", "y", "z", "φ", "θ", "ψ")
-_POSE_UNITS = ("m", "m", "m", "rad", "rad", "rad")
-_RATE_UNITS = ("m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s")
-_ACC_UNITS = ("m/s2", "m/s2", "m/s2", "rad/s2", "rad/s2", "rad/s2")
 _FORCE_UNITS = ("N", "N", "N", "N.m", "N.m", "N.m")
 _G, _S, _O = (SPATIAL.instance(r) for r in ("guidance", "sensors", "observer"))
 _VELOCITY = dict(SPATIAL.velocities)
@@ -69,11 +67,11 @@ _MEASURED6 = SPATIAL.controller_measured[:6] + tuple(_VELOCITY) + SPATIAL.contro
 #: the six generalised forces.
 CONTROLLER6_PORTS = (
     *(Port(v, "input", u, f"{_G}.{v}", f"desired {what} of the {dof} coordinate")
-      for k, (what, units) in enumerate((("pose", _POSE_UNITS), ("rate", _RATE_UNITS), ("acceleration", _ACC_UNITS)))
-      for (_, v), dof, u in zip(SPATIAL.desired[6 * k:6 * k + 6], DOF_NAMES, units)),
+      for k, what in enumerate(("pose", "rate", "acceleration"))
+      for (_, v), dof, u in zip(SPATIAL.desired[6 * k:6 * k + 6], DOF_NAMES, c6.DESIRED6_UNITS[6 * k:6 * k + 6])),
     *(Port(n, "input", u, f"{_S}.{n}" + (f" or {_O}.{_VELOCITY[n]}" if n in _VELOCITY else ""),
            f"measured {'(or observed) ' if n in _VELOCITY else ''}{n[:-2]}")
-      for n, u in zip(_MEASURED6, _POSE_UNITS + _RATE_UNITS)),
+      for n, u in zip(_MEASURED6, c6.DESIRED6_UNITS[:12])),
     *(Port(n, "output", u, f"{SPATIAL.instance('plant')}.{n}",
            f"generalised force {n[4:]}, held by the plant until the next communication point")
       for n, u in zip(SPATIAL.tau, _FORCE_UNITS)),

@@ -28,6 +28,7 @@ from auvcosim.models import sensors as sn
 from auvcosim.models import sensors6 as s6
 from auvcosim.models.indices import INDEX_NAMES, performance_indices
 from auvcosim.models.indices6 import INDEX6_NAMES, performance_indices6
+from auvcosim.models import sixdof
 from auvcosim.models.sixdof import INPUT_NAMES as FORCE_NAMES
 from auvcosim.orchestrator.cosim.system import Connection
 
@@ -35,11 +36,10 @@ from .mission import STATE_NAMES
 
 #: The roles of the five FMUs, in the Gauss-Seidel order.
 ROLES = ("plant", "sensors", "observer", "guidance", "controller")
-#: The sensor channels of the 3-DOF block, in the order of :class:`auvcosim.models.sensors.Channel`
-#: (their bound_* / enable_* parameters).
-CHANNELS = tuple(c.name.lower() for c in sn.Channel)
+#: The sensor channels of the 3-DOF block (their bound_* / enable_* parameters): models.sensors' NOISE_CHANNELS.
+CHANNELS = sn.NOISE_CHANNELS
 #: The six degrees of freedom (the 6-DOF FMUs' per-DOF variable suffixes).
-DOF_NAMES = ("surge", "sway", "heave", "roll", "pitch", "yaw")
+DOF_NAMES = sixdof.DOF_NAMES
 #: The guidance's way-point status outputs, recorded after the desired states.
 GUIDANCE_STATUS = ("wp_index", "finished")
 
@@ -138,7 +138,7 @@ PLANAR = Layout(
     state_names=STATE_NAMES[3])
 
 #: The FMU variables of the 18 desired values (guidance6 outputs = controller6 inputs), DESIRED6_NAMES order.
-DESIRED6_VARIABLES = tuple(f"{v}_{k}" for v in ("pos_d", "rate_d", "acc_d") for k in DOF_NAMES)
+DESIRED6_VARIABLES = c6.DESIRED6_VARIABLES
 
 #: The 6-DOF system: plant6, sensors6, observer6, guidance6, controller6.
 SPATIAL = Layout(
