@@ -268,6 +268,20 @@ def _readonly(a: np.ndarray) -> np.ndarray:
     return a
 
 
+def _checked_matrices(cfg, shapes: dict, problems: list[str]) -> dict:
+    """The matrix fields of ``cfg`` named in ``shapes`` ({name: (n, definite)}) checked by :func:`_matrix`:
+    {name: nested n x n tuple, or None with the problem appended}."""
+    return {name: _matrix(name, getattr(cfg, name), n, problems, definite=d) for name, (n, d) in shapes.items()}
+
+
+def _keep_matrices(cfg, matrices: dict) -> None:
+    """Each checked matrix set on the frozen ``cfg`` as its nested tuple, and as the read-only array
+    ``<name>_m`` (not a field: neither compared nor shown)."""
+    for name, val in matrices.items():
+        object.__setattr__(cfg, name, val)
+        object.__setattr__(cfg, name + "_m", _readonly(val))
+
+
 @dataclass(frozen=True)
 class ObserverGains:
     """Gains of the nonlinear observers, eqs. (20) and (25). Frozen and validated.
@@ -281,16 +295,12 @@ class ObserverGains:
     K20: object = 1.0    # K2 = K20 [1/s], SPD, eq. (20); paper's observer study 1.0 I
     T: float = 10.0      # low-pass time constant of (25) [s], > 0; not given in the paper (chosen)
     K00: object = 0.1    # K0 = K00 / T, K00 [1/s^2], K0 [1/s^3], SPD, eq. (25); not in the paper (chosen)
-    K10_m: np.ndarray = field(init=False, repr=False, compare=False)
-    K20_m: np.ndarray = field(init=False, repr=False, compare=False)
-    K00_m: np.ndarray = field(init=False, repr=False, compare=False)
-    K0_m: np.ndarray = field(init=False, repr=False, compare=False)
+    _MATRICES = {"K10": (3, "pd"), "K20": (3, "pd"), "K00": (3, "pd")}
 
     def __post_init__(self):
         problems: list[str] = []
-        k10 = _matrix("K10", self.K10, 3, problems, definite="pd")
-        k20 = _matrix("K20", self.K20, 3, problems, definite="pd")
-        k00 = _matrix("K00", self.K00, 3, problems, definite="pd")
+        mats = _checked_matrices(self, self._MATRICES, problems)
+        k10, k20, k00 = mats["K10"], mats["K20"], mats["K00"]
         t_ok = True
         try:
             T = float(self.T)
@@ -308,13 +318,8 @@ class ObserverGains:
                     "K00 < K20 (K10 T + K20 + 1/T))")
         if problems:
             raise ParameterError(problems, "observer gains")
-        object.__setattr__(self, "K10", k10)
-        object.__setattr__(self, "K20", k20)
-        object.__setattr__(self, "K00", k00)
+        _keep_matrices(self, mats)
         object.__setattr__(self, "T", T)
-        object.__setattr__(self, "K10_m", _readonly(k10))
-        object.__setattr__(self, "K20_m", _readonly(k20))
-        object.__setattr__(self, "K00_m", _readonly(k00))
         object.__setattr__(self, "K0_m", _readonly(np.array(k00) / T))
 
 
@@ -332,26 +337,21 @@ class KalmanConfig:
          (The continuous (15)'s spectral density corresponds to ``R h``.) Default 1/3 m^2, the
          variance of noise uniform on [-1, 1] m (sec. 3.4).
     P0 : initial covariance of [v_hat; x_hat], symmetric PSD (scalar, 6-vector, 6x6).
-    None of these are given in the paper; the defaults are choices.
+    None of these are given in the paper; the defaults are choices. Stored as nested tuples; the arrays are
+    ``Q_m``, ``R_m``, ``P0_m`` (read-only).
     """
 
     Q: object = (1e-4, 1e-4, 1e-4, 1e-4, 1e-4, 1e-4)
     R: object = 1.0 / 3.0
     P0: object = (1.0, 1.0, 1.0, 1.0, 1.0, 1.0)
-    Q_m: np.ndarray = field(init=False, repr=False, compare=False)
-    R_m: np.ndarray = field(init=False, repr=False, compare=False)
-    P0_m: np.ndarray = field(init=False, repr=False, compare=False)
+    _MATRICES = {"Q": (6, "psd"), "R": (3, "pd"), "P0": (6, "psd")}
 
     def __post_init__(self):
         problems: list[str] = []
-        q = _matrix("Q", self.Q, 6, problems, definite="psd")
-        r = _matrix("R", self.R, 3, problems, definite="pd")
-        p0 = _matrix("P0", self.P0, 6, problems, definite="psd")
+        mats = _checked_matrices(self, self._MATRICES, problems)
         if problems:
             raise ParameterError(problems, "Kalman filter configuration")
-        for name, val in (("Q", q), ("R", r), ("P0", p0)):
-            object.__setattr__(self, name, val)
-            object.__setattr__(self, name + "_m", _readonly(val))
+        _keep_matrices(self, mats)
 
 
 # --------------------------------------------------------------------------------------------
@@ -431,12 +431,14 @@ def _roots(k1: float, k2: float, h: float):
     """Eigenvalues (l1, l2) of [[0, -k1], [1, -k2]], or None when too close for the divided difference
     (the criterion of :func:`_axis_roots`)."""
     disc = k2 * k2 - 4.0 * k1
-    if disc > 0.0:
+    if disc > 0.0:                       # real: the larger root first, the small one as k1 / l1
         l1 = complex(-(k2 + math.sqrt(disc)) / 2.0)
         l2 = k1 / l1
     else:
         w = math.sqrt(-disc) / 2.0
         l1, l2 = complex(-k2 / 2.0, w), complex(-k2 / 2.0, -w)
+    # close eigenvalues: their divided difference loses digits, and k2^2 - 4 k1 itself cancels
+    # (relative separation below 1e-3); the exponential handles those
     if abs(l1 - l2) * h < 1e-3 or abs(l1 - l2) < 1e-3 * max(abs(l1), abs(l2)):
         return None
     return l1, l2
@@ -514,22 +516,8 @@ def _axis_roots(gains: ObserverGains, h: float):
     k10, k20 = gains.K10_m, gains.K20_m
     if np.count_nonzero(k10 - np.diag(np.diag(k10))) or np.count_nonzero(k20 - np.diag(np.diag(k20))):
         return None
-    roots = []
-    for i in (0, 1):
-        k1, k2 = float(k10[i, i]), float(k20[i, i])
-        disc = k2 * k2 - 4.0 * k1
-        if disc > 0.0:                       # real: the larger root first, the small one as k1 / l1
-            l1 = complex(-(k2 + math.sqrt(disc)) / 2.0)
-            l2 = k1 / l1
-        else:
-            w = math.sqrt(-disc) / 2.0
-            l1, l2 = complex(-k2 / 2.0, w), complex(-k2 / 2.0, -w)
-        # close eigenvalues: their divided difference loses digits, and k2^2 - 4 k1 itself cancels
-        # (relative separation below 1e-3); the exponential handles those
-        if abs(l1 - l2) * h < 1e-3 or abs(l1 - l2) < 1e-3 * max(abs(l1), abs(l2)):
-            return None
-        roots.append((l1, l2))
-    return tuple(roots)
+    roots = tuple(_roots(float(k10[i, i]), float(k20[i, i]), h) for i in (0, 1))
+    return None if None in roots else roots
 
 
 def _planar_forcing_closed(gains: ObserverGains, h: float, r: float) -> tuple | None:

@@ -71,16 +71,19 @@ MISSION6_CONTROLLER = c6.Controller6Config(Lambda=MISSION6_LAMBDA, K_D=MISSION6_
 
 
 class ObserverKind(enum.Enum):
-    """The observer block's method (the block always runs; ``use_observer`` decides whether the
-    controller uses its u^, v^ (and w^) or the measured ones). Values are the observer FMUs' ``method``."""
+    """The observer block's method by the name a scenario file and the command line use, made from
+    :class:`auvcosim.models.observers.ObserverMethod` (NONLINEAR "nonlinear", KALMAN "kalman", ACC_FILTER
+    "acc-filter"): the block always runs; ``use_observer`` decides whether the controller uses its u^, v^
+    (and w^) or the measured ones. ``method`` is the observer FMUs' integer ``method``."""
 
-    NONLINEAR = "nonlinear"    # observer (10)-(11) with gains (20), from positions and accelerations
-    KALMAN = "kalman"          # Kalman-filter observer (12)-(17)
-    ACC_FILTER = "acc-filter"  # observer (10)-(11) with the acceleration filter (25), no accelerometer
+    _ignore_ = ("_kinds", "_method")
+    _kinds = vars()
+    for _method in ob.ObserverMethod:
+        _kinds[_method.name] = _method.label
 
     @property
     def method(self) -> int:
-        return list(ObserverKind).index(self)
+        return int(ob.ObserverMethod.parse(self.value))
 
     @classmethod
     def parse(cls, value) -> "ObserverKind":
