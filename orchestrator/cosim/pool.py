@@ -291,10 +291,10 @@ def worker_count(requested: int | None, n_tasks: int) -> int:
 
 
 def run_batch(tasks, run: Callable, died: Callable, workers: int = 1, on_row: Callable | None = None,
-              start_method: str = "spawn", index=None) -> Batch:
+              start_method: str = "spawn", index=None, progress: Callable | None = None) -> Batch:
     """Run ``tasks`` under the interruption rule (see the module docstring): here one after the other
     when ``workers <= 1``, else on :func:`run_pool`. ``run`` and ``died`` as for :func:`run_pool`;
-    ``on_row(row)`` as results arrive. The caller holds :func:`.interrupt.stop_on_signals` (the command
+    ``on_row(row)`` as results arrive, then ``progress(rows so far, tasks)``. The caller holds :func:`.interrupt.stop_on_signals` (the command
     line does it for every command), so a signal only sets the flag read here.
 
     A task that was running when the signal came is counted as not done (its run stopped early).
@@ -306,6 +306,8 @@ def run_batch(tasks, run: Callable, died: Callable, workers: int = 1, on_row: Ca
         batch.rows.append(row)
         if on_row is not None:
             on_row(row)
+        if progress is not None:
+            progress(len(batch.rows), len(tasks))
 
     with stop_on_signals():
         if workers <= 1:

@@ -111,38 +111,35 @@ def _timed(fn, *args, **kwargs) -> tuple[float, object]:
     return time.perf_counter() - t, out
 
 
-def bench_cosim(cfg, fmus, repeats: int) -> dict:
-    """cosim_over_inprocess, realtime_factor and their raw times."""
-
+def _cosim_and_inprocess(cfg, fmus, repeats: int, what: str) -> tuple[list, list, list]:
+    """The co-simulation and in-process wall times of ``repeats`` runs of mission ``cfg`` (3 or 6 DOF), each
+    pair timed back to back after one warm-up of both, and their ratios; RuntimeError naming ``what`` when a
+    co-simulation fails."""
     run_closed_loop(cfg)
     run_cosim(cfg, fmus)                     # warm-up: imports, FMU extraction, first loads
     cos, inp, ratios = [], [], []
     for _ in range(repeats):
         a, (_, raw) = _timed(run_cosim, cfg, fmus)
         if raw.status != "ok":
-            raise RuntimeError(f"benchmark mission failed: {raw.error}")
+            raise RuntimeError(f"{what} failed: {raw.error}")
         b, _ = _timed(run_closed_loop, cfg)
         cos.append(a)
         inp.append(b)
         ratios.append(a / b)
+    return cos, inp, ratios
+
+
+def bench_cosim(cfg, fmus, repeats: int) -> dict:
+    """cosim_over_inprocess, realtime_factor and their raw times."""
+    cos, inp, ratios = _cosim_and_inprocess(cfg, fmus, repeats, "benchmark mission")
     return {"cosim_over_inprocess": _median(ratios), "realtime_factor": cfg.duration / _median(cos),
             "cosim_s": _median(cos), "inprocess_s": _median(inp), "cosim_all_s": cos, "inprocess_all_s": inp}
 
 
 def bench_cosim6(duration: float, fmus, repeats: int) -> dict:
     """cosim_over_inprocess_6dof and realtime_factor_6dof on the 6-DOF diving mission (ASB adaptive)."""
-    cfg = Mission6Config(duration=duration)
-    run_closed_loop(cfg)
-    run_cosim(cfg, fmus)                    # warm-up
-    cos, inp, ratios = [], [], []
-    for _ in range(repeats):
-        a, (_, raw) = _timed(run_cosim, cfg, fmus)
-        if raw.status != "ok":
-            raise RuntimeError(f"6-DOF benchmark mission failed: {raw.error}")
-        b, _ = _timed(run_closed_loop, cfg)
-        cos.append(a)
-        inp.append(b)
-        ratios.append(a / b)
+    cos, inp, ratios = _cosim_and_inprocess(Mission6Config(duration=duration), fmus, repeats,
+                                            "6-DOF benchmark mission")
     return {"cosim_over_inprocess_6dof": _median(ratios), "realtime_factor_6dof": duration / _median(cos),
             "cosim_6dof_s": _median(cos), "inprocess_6dof_s": _median(inp)}
 

@@ -425,15 +425,9 @@ def compare(cfg: CompareConfig, out_dir=None, fmu_dir=None, progress=None, input
         tasks = build_tasks(cfg, fmus)       # a misfitting controller FMU is refused before the folder exists
         if out is not None:
             stack.enter_context(out)         # locked before the first run
-        rows = {}
-
-        def on_row(row):
-            rows[row["index"]] = row
-            if progress:
-                progress(len(rows), len(tasks))
-
-        workers = worker_count(cfg.workers, len(tasks))
-        batch = run_batch(tasks, run_compare_task, _task_died, workers, on_row)
+        batch = run_batch(tasks, run_compare_task, _task_died, worker_count(cfg.workers, len(tasks)),
+                          progress=progress)
+        rows = {row["index"]: row for row in batch.rows}
         ordered = [rows[t.index] for t in tasks if t.index in rows]
         labels = [s.label for s in cfg.controllers]
         result = CompareResult(cfg, ordered, summarise(ordered, labels, cfg.layout.index_names), stopped_by=batch.stopped_by,

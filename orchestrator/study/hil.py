@@ -419,15 +419,9 @@ def _study(cfg: HilConfig, out: OutputDir | None, fmu_dir, progress) -> HilResul
         delays = tuple(range(0, min(max(worst, 0) + 3, MAX_DELAY + 1)))
     fmus = {k: str(v) for k, v in ensure_fmus(fmu_dir).items()}   # built here, once: workers only load
     tasks = build_tasks(cfg, fmus, delays)
-    got = {}
-
-    def on_row(row):
-        got[row["index"]] = row
-        if progress:
-            progress(len(got), len(tasks))
-
-    workers = worker_count(cfg.workers, len(tasks))
-    batch = run_batch(tasks, run_hil_task, _task_died, workers, on_row)   # the commands' interruption rule
+    batch = run_batch(tasks, run_hil_task, _task_died, worker_count(cfg.workers, len(tasks)),
+                      progress=progress)   # the commands' interruption rule
+    got = {row["index"]: row for row in batch.rows}
     if batch.stopped_by is not None:
         raise Interrupted(batch.stopped_by, 0.0, len(got))
     rows = [got[t.index] for t in tasks]
