@@ -20,6 +20,7 @@ import pytest
 from fmpy.fmi2 import FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Error
 
 from auvcosim.orchestrator.cosim.hosts import HostMissing, c_host_env, compile_c_host
+from fmu_helpers import NamedAccess
 
 
 @functools.lru_cache(maxsize=None)
@@ -28,7 +29,7 @@ def model_description(path: str):
     return fmpy.read_model_description(path)
 
 
-class Instance:
+class Instance(NamedAccess):
     """An fmpy FMU2Slave instantiated with loggingOn and a logger that records (status, message).
 
     ``initialize=True`` runs setupExperiment(start_time), enterInitializationMode, sets ``start`` (name ->
@@ -59,31 +60,9 @@ class Instance:
     def _log(self, env, instance, status, category, message):
         self.messages.append((status, message.decode().replace("%%", "%")))
 
-    def set(self, **values):
-        """Set variables by name (``inst.set(**{"K10[1]": 0.1})`` for structured names)."""
-        for name, value in values.items():
-            v = self.variables[name]
-            if v.type == "Boolean":
-                self.fmu.setBoolean([v.valueReference], [bool(value)])
-            elif v.type == "Integer":
-                self.fmu.setInteger([v.valueReference], [int(value)])
-            else:
-                self.fmu.setReal([v.valueReference], [float(value)])
-
-    def get(self, *names) -> list:
-        out = []
-        for name in names:
-            v = self.variables[name]
-            getter = {"Boolean": self.fmu.getBoolean, "Integer": self.fmu.getInteger}.get(v.type, self.fmu.getReal)
-            out.append(getter([v.valueReference])[0])
-        return out
-
-    def step(self, h: float = 0.5):
-        self.fmu.doStep(currentCommunicationPoint=self.t, communicationStepSize=h)
-        self.t += h
-
-    def errors(self) -> list[str]:
-        return [m for s, m in self.messages if s == fmi2Error]
+    CALLS = {"Boolean": ("setBoolean", "getBoolean", bool), "Integer": ("setInteger", "getInteger", int)}
+    REAL_CALLS = ("setReal", "getReal", float)
+    ERROR = fmi2Error
 
     def free(self):
         if not self.freed:
@@ -114,19 +93,29 @@ def fmu_dirs(built_fmus, tmp_path_factory) -> dict[str, Path]:
     return {name: Path(fmpy.extract(str(path), unzipdir=str(root / name))) for name, path in built_fmus.items()}
 
 
+@pytest.fixture(scope="session")
+def fmu3_dirs(built_fmus3, tmp_path_factory) -> dict[str, Path]:
+    """{folder name: extracted directory} of the FMI 3.0 builds."""
+    root = tmp_path_factory.mktemp("fmus3_extracted")
+    return {name: Path(fmpy.extract(str(path), unzipdir=str(root / name))) for name, path in built_fmus3.items()}
+
+
 class CHost:
     """The compiled C host: ``run(unzip_dir, vr_in, value, vr_out, steps, h)`` starts it on an FMU
     (two instantiate/step/free cycles in one process) and returns the Popen; ``values(proc)`` waits,
     checks exit status 0 and the two output lines, and returns the two printed output values."""
 
-    def __init__(self, exe: Path):
+    def __init__(self, exe: Path, fmi: int = 2):
         self.exe = exe
+        self.fmi = fmi
         self.env = c_host_env()   # libpython preloaded (pythonfmu #202), this Python's home and site-packages
 
     def run(self, unzip_dir: Path, vr_in: int, value: float, vr_out: int, steps: int, h: float = 0.5):
         md = model_description(str(unzip_dir))
-        lib = Path(unzip_dir) / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"
-        args = [str(self.exe), "cycles", str(lib), Path(unzip_dir, "resources").as_uri(), md.guid,
+        platform, resources = (("linux64", Path(unzip_dir, "resources").as_uri()) if self.fmi == 2 else
+                               ("x86_64-linux", str(Path(unzip_dir, "resources")) + "/"))
+        lib = Path(unzip_dir) / "binaries" / platform / f"{md.coSimulation.modelIdentifier}.so"
+        args = [str(self.exe), "cycles", str(lib), resources, md.guid,
                 str(vr_in), repr(float(value)), str(vr_out), str(steps), repr(float(h))]
         return subprocess.Popen(args, env=self.env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
@@ -141,7 +130,7 @@ class CHost:
 
 def _compiled_host(fmi: int, tmp_path_factory) -> CHost:
     try:
-        return CHost(compile_c_host(tmp_path_factory.mktemp("chost"), fmi))
+        return CHost(compile_c_host(tmp_path_factory.mktemp("chost"), fmi), fmi)
     except HostMissing as exc:
         pytest.skip(str(exc))
 
@@ -153,5 +142,5 @@ def c_host(tmp_path_factory) -> CHost:
 
 @pytest.fixture(scope="session")
 def c_host3(tmp_path_factory) -> CHost:
-    """The FMI 3.0 host (``run`` is FMI 2 specific: start it with its own arguments, see test_fmi3.py)."""
+    """The FMI 3.0 host."""
     return _compiled_host(3, tmp_path_factory)

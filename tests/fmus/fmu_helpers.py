@@ -3,7 +3,7 @@
 
 Imported by the shared module test_all_fmus.py and by the per-FMU modules ``test_<folder>_fmu.py`` (pytest puts
 this folder on ``sys.path``; the name is unique under tests/). Fixtures (``fmu_dirs``, ``fmi_instance``,
-``c_host``) are in conftest.py.
+``c_host``) are in conftest.py; the C host's cases and checks (:func:`start_c_host`) are here.
 
 The reference results (auvcosim.fmus.references; ``<Model>_in.csv``, ``<Model>[_<variant>]_ref.csv``,
 ``<Model>_ref.opt`` in each FMU folder) are computed from the pure models/ functions by emulating how
@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import functools
 
+import fmpy
 import numpy as np
 import pytest
 
@@ -145,3 +146,75 @@ def check_state_restore(fmu_dirs, fmi_instance, ref):
     fresh.fmu.freeFMUstate(restored)
     assert_bits_equal(run(fresh, ref, mid, n), second, f"{ref.name} deserialized into a fresh instance")
     assert fresh.errors() == [] and inst.errors() == []
+
+
+# -- the plain C host ---------------------------------------------------------------------------------------
+
+#: folder: (input, value, output, steps) -- the C host sets the input, steps and prints the output
+C_HOST_CASES = {
+    "plant": ("tau_X", 400.0, "u", 6),
+    "sensors": ("u", 1.5, "u_m", 6),
+    "observer": ("x_m", 10.0, "x_hat", 6),
+    "guidance": ("y_m", 30.0, "psi_d", 6),
+    "controller": ("u_d", 1.0, "tau_X", 6),
+    "plant6": ("tau_Z", 400.0, "w", 6),
+    "sensors6": ("w", 1.5, "w_m", 6),
+    "observer6": ("z_m", 10.0, "z_hat", 6),
+    "guidance6": ("y_m", 30.0, "pos_d_yaw", 6),
+    "controller6": ("rate_d_surge", 1.0, "tau_X", 6),
+}
+
+
+def start_c_host(host, dirs, folders) -> dict:
+    """The C host ``host`` (conftest's CHost) started on the FMUs of ``folders`` at once, each process
+    instantiating, stepping and freeing its FMU twice (C_HOST_CASES); {folder: process}."""
+    procs = {}
+    for folder in folders:
+        inp, value, out, steps = C_HOST_CASES[folder]
+        var = {v.name: v for v in fmpy.read_model_description(str(dirs[folder])).modelVariables}
+        procs[folder] = host.run(dirs[folder], var[inp].valueReference, value, var[out].valueReference, steps)
+    return procs
+
+
+def check_c_host_run(host, procs, dirs, folder) -> None:
+    """The process of ``folder`` exited cleanly and printed, in both cycles, fmpy's output of the same run."""
+    inp, value, out, steps = C_HOST_CASES[folder]
+    values = host.values(procs[folder])
+    ref = fmpy.simulate_fmu(str(dirs[folder]), start_values={inp: value}, stop_time=0.5 * steps,
+                            output_interval=0.5)[out][-1]
+    assert ref != 0.0, folder  # the chosen input reaches the output
+    assert values == [ref, ref], folder
+
+
+# -- an fmpy slave driven by variable names ------------------------------------------------------------------
+
+class NamedAccess:
+    """``set``/``get`` by variable name, ``step`` and the logged ``errors`` of an fmpy slave ``self.fmu`` with
+    ``self.variables`` (name -> model variable), ``self.messages`` ((status, text)) and the time ``self.t``. A
+    subclass names its standard's calls: ``CALLS`` {type name: (set call, get call, conversion of a value set
+    or None)}, ``REAL_CALLS`` those of the remaining (real) type, ``ERROR`` its error status."""
+
+    CALLS: dict = {}
+    REAL_CALLS: tuple = ()
+    ERROR: int = 3
+
+    def set(self, **values):
+        """Set variables by name (``inst.set(**{"K10[1]": 0.1})`` for structured names)."""
+        for name, value in values.items():
+            v = self.variables[name]
+            setter, _, convert = self.CALLS.get(v.type, self.REAL_CALLS)
+            getattr(self.fmu, setter)([v.valueReference], [value if convert is None else convert(value)])
+
+    def get(self, *names) -> list:
+        out = []
+        for name in names:
+            v = self.variables[name]
+            out.extend(getattr(self.fmu, self.CALLS.get(v.type, self.REAL_CALLS)[1])([v.valueReference]))
+        return out
+
+    def step(self, h: float = 0.5):
+        self.fmu.doStep(currentCommunicationPoint=self.t, communicationStepSize=h)
+        self.t += h
+
+    def errors(self) -> list[str]:
+        return [m for s, m in self.messages if s == self.ERROR]

@@ -28,8 +28,8 @@ from fmpy.validation import validate_fmu
 from auvcosim.fmus import references as refs
 from auvcosim.fmus.build import build_fmu, discover, is_stale
 from auvcosim.fmus.interface import Causality, VarType, check_value, interface_table
-from fmu_helpers import (DEFAULT, FOLDERS, SETS, assert_bits_equal, assert_close_to_scale, committed, expected,
-                         folder_file, inputs, output_names, outputs, row, run, set_id, start)
+from fmu_helpers import (DEFAULT, FOLDERS, SETS, assert_bits_equal, assert_close_to_scale, check_c_host_run, committed,
+                         expected, folder_file, inputs, output_names, outputs, row, run, set_id, start, start_c_host)
 
 HERE = Path(__file__).parent
 REFERENCE_FMU = "reference"   # the observer study's heading profile: an FMU folder without reference sets
@@ -45,20 +45,27 @@ def test_every_fmu_has_its_own_test_module():
 
 # -- the build ----------------------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("folder", ALL_FMUS)
-def test_validate_fmu_finds_no_problem(built_fmus, folder):
-    assert validate_fmu(str(built_fmus[folder])) == []
+_BUILDS = {2: "built_fmus", 3: "built_fmus3"}   # the session's build of each standard (tests/conftest.py)
 
 
-def test_rebuild_in_another_process_is_byte_identical(built_fmus, tmp_path):
-    code = "import sys; from auvcosim.fmus.build import build_all; build_all(sys.argv[1], force=True)"
+@pytest.mark.parametrize("fmi, folder", [(2, f) for f in ALL_FMUS] + [(3, f) for f in sorted(p.name for p in discover())],
+                         ids=lambda v: f"fmi{v}" if isinstance(v, int) else v)
+def test_validate_fmu_finds_no_problem(request, fmi, folder):
+    assert validate_fmu(str(request.getfixturevalue(_BUILDS[fmi])[folder])) == []
+
+
+@pytest.mark.parametrize("fmi", sorted(_BUILDS))
+def test_rebuild_in_another_process_is_byte_identical(request, fmi, tmp_path):
+    built = request.getfixturevalue(_BUILDS[fmi])
+    code = f"import sys; from auvcosim.fmus.build import build_all; build_all(sys.argv[1], force=True, fmi={fmi})"
     subprocess.run([sys.executable, "-c", code, str(tmp_path)], check=True, capture_output=True, timeout=300)
     again = sorted(tmp_path.glob("*.fmu"))
-    assert sorted(p.stem for p in again) == sorted(f.name for f in discover())   # the five + the reference FMU
+    assert sorted(p.stem for p in again) == sorted(f.name for f in discover())   # every folder, the reference FMU
     assert set(FOLDERS) <= {p.stem for p in again}
     for path in again:
-        assert path.read_bytes() == built_fmus[path.stem].read_bytes(), path.stem
-        assert not is_stale(refs.FMUS_ROOT / path.stem, path)
+        assert path.read_bytes() == built[path.stem].read_bytes(), path.stem
+        assert not is_stale(refs.FMUS_ROOT / path.stem, path, fmi=fmi)
+        assert is_stale(refs.FMUS_ROOT / path.stem, path, fmi=5 - fmi)   # the other standard's hash differs
 
 
 def test_build_in_a_process_that_already_runs_the_fmu(fmu_dirs, fmi_instance, built_fmus, tmp_path):
@@ -166,33 +173,19 @@ def test_all_reference_sets_side_by_side_in_one_process(fmu_dirs, fmi_instance):
         assert_bits_equal(got[ref.name], expected(ref).values[:, 1:], f"{ref.name} side by side")
 
 
-_C_HOST_CASES = {  # folder: (input, value, output, steps)
-    "plant": ("tau_X", 400.0, "u", 6),
-    "sensors": ("u", 1.5, "u_m", 6),
-    "observer": ("x_m", 10.0, "x_hat", 6),
-    "guidance": ("y_m", 30.0, "psi_d", 6),
-    "controller": ("u_d", 1.0, "tau_X", 6),
-}
-
-
-@pytest.fixture(scope="module")
-def c_host_runs(c_host, fmu_dirs):
-    """The C host started on all five FMUs at once (each process: instantiate, step, free, twice)."""
-    procs = {}
-    for folder, (inp, value, out, steps) in _C_HOST_CASES.items():
-        var = {v.name: v for v in fmpy.read_model_description(str(fmu_dirs[folder])).modelVariables}
-        procs[folder] = c_host.run(fmu_dirs[folder], var[inp].valueReference, value, var[out].valueReference, steps)
-    return procs
+@pytest.fixture(scope="module", params=(2, 3), ids=("fmi2", "fmi3"))
+def c_host_runs(request):
+    """(host, extracted FMUs, processes): the plain C host of one standard started on its builds of the five
+    FMUs at once (each process: instantiate, step, free, twice)."""
+    names = {2: ("c_host", "fmu_dirs"), 3: ("c_host3", "fmu3_dirs")}[request.param]
+    host, dirs = (request.getfixturevalue(n) for n in names)
+    return host, dirs, start_c_host(host, dirs, FOLDERS)
 
 
 @pytest.mark.parametrize("folder", FOLDERS)
-def test_c_host_runs_each_fmu_twice_and_exits_cleanly(c_host, c_host_runs, fmu_dirs, folder):
-    inp, value, out, steps = _C_HOST_CASES[folder]
-    values = c_host.values(c_host_runs[folder])
-    ref = fmpy.simulate_fmu(str(fmu_dirs[folder]), start_values={inp: value}, stop_time=0.5 * steps,
-                            output_interval=0.5)[out][-1]
-    assert ref != 0.0  # the chosen input reaches the output
-    assert values == [ref, ref]
+def test_c_host_runs_each_fmu_twice_and_exits_cleanly(c_host_runs, folder):
+    host, dirs, procs = c_host_runs
+    check_c_host_run(host, procs, dirs, folder)
 
 
 # -- bad values -------------------------------------------------------------------------------------------

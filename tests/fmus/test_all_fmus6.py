@@ -14,6 +14,7 @@ from fmpy.validation import validate_fmu
 
 from auvcosim.fmus import references6 as refs6
 from auvcosim.fmus.references import FMUS_ROOT, Table
+from fmu_helpers import check_c_host_run, start_c_host
 
 
 FOLDERS6 = ("plant6", "sensors6", "observer6", "guidance6", "controller6")
@@ -40,26 +41,12 @@ def test_readme_interface_table_is_the_declaration(folder):
     assert block == "\n" + interface_table(load_interface(folder))
 
 
-_C_HOST_CASES6 = {  # folder: (input, value, output, steps)
-    "plant6": ("tau_Z", 400.0, "w", 6),
-    "sensors6": ("w", 1.5, "w_m", 6),
-    "observer6": ("z_m", 10.0, "z_hat", 6),
-    "guidance6": ("y_m", 30.0, "pos_d_yaw", 6),
-    "controller6": ("rate_d_surge", 1.0, "tau_X", 6),
-}
 
 
 def test_c_host_runs_each_6dof_fmu_twice_and_exits_cleanly(c_host, fmu_dirs):
-    procs = {}
-    for folder, (inp, value, out, steps) in _C_HOST_CASES6.items():
-        var = {v.name: v for v in fmpy.read_model_description(str(fmu_dirs[folder])).modelVariables}
-        procs[folder] = c_host.run(fmu_dirs[folder], var[inp].valueReference, value, var[out].valueReference, steps)
-    for folder, (inp, value, out, steps) in _C_HOST_CASES6.items():
-        values = c_host.values(procs[folder])
-        ref = fmpy.simulate_fmu(str(fmu_dirs[folder]), start_values={inp: value}, stop_time=0.5 * steps,
-                                output_interval=0.5)[out][-1]
-        assert ref != 0.0, folder
-        assert values == [ref, ref], folder
+    procs = start_c_host(c_host, fmu_dirs, FOLDERS6)
+    for folder in FOLDERS6:
+        check_c_host_run(c_host, procs, fmu_dirs, folder)
 
 
 # -- cross-check references (fmus/references6.py) -----------------------------------------------------------

@@ -24,24 +24,18 @@ import pytest
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import FMU3Slave, fmi3Error, fmi3LogMessageCallback
 from fmpy.util import read_csv, read_ref_opt_file
-from fmpy.validation import validate_fmu
 
 from auvcosim.fmus import references as refs
 from auvcosim.fmus import references6 as refs6
-from auvcosim.fmus.build import discover, is_stale, read_build_record
+from auvcosim.fmus.build import discover, read_build_record
 from auvcosim.fmus.core import Causality, VarType
 from auvcosim.fmus.fmi3 import TIME, TIME_VR, fmi3_layout
 from auvcosim.fmus.tolerance import REFERENCE_RTOL, deviation
+from fmu_helpers import NamedAccess
 
 FOLDERS = refs.FMU_FOLDERS
 ALL_FOLDERS = tuple(sorted(f.name for f in discover()))        # 3-DOF, 6-DOF and the reference FMU
 SETS = refs.REFERENCE_SETS + refs6.REFERENCE_SETS6
-
-
-@pytest.fixture(scope="session")
-def fmu3_dirs(built_fmus3, tmp_path_factory) -> dict[str, Path]:
-    root = tmp_path_factory.mktemp("fmus3_extracted")
-    return {name: Path(fmpy.extract(str(path), unzipdir=str(root / name))) for name, path in built_fmus3.items()}
 
 
 @functools.lru_cache(maxsize=None)
@@ -49,8 +43,12 @@ def md(path: str):
     return fmpy.read_model_description(path)
 
 
-class Instance3:
+class Instance3(NamedAccess):
     """An fmpy FMU3Slave with a logger that records (status, message); ``initialize`` as in fmpy."""
+
+    CALLS = {"Boolean": ("setBoolean", "getBoolean", None), "Int32": ("setInt32", "getInt32", None)}
+    REAL_CALLS = ("setFloat64", "getFloat64", None)
+    ERROR = fmi3Error
 
     def __init__(self, unzip_dir: Path, name: str = "inst", *, initialize: bool = True, **start):
         d = md(str(unzip_dir))
@@ -69,27 +67,6 @@ class Instance3:
     def _log(self, env, status, category, message):
         self.messages.append((status, message.decode()))
 
-    def set(self, **values):
-        for name, value in values.items():
-            v = self.variables[name]
-            setter = {"Boolean": self.fmu.setBoolean, "Int32": self.fmu.setInt32}.get(v.type, self.fmu.setFloat64)
-            setter([v.valueReference], [value])
-
-    def get(self, *names) -> list:
-        out = []
-        for name in names:
-            v = self.variables[name]
-            getter = {"Boolean": self.fmu.getBoolean, "Int32": self.fmu.getInt32}.get(v.type, self.fmu.getFloat64)
-            out.extend(getter([v.valueReference]))
-        return out
-
-    def step(self, h: float = 0.5):
-        self.fmu.doStep(currentCommunicationPoint=self.t, communicationStepSize=h)
-        self.t += h
-
-    def errors(self) -> list[str]:
-        return [m for s, m in self.messages if s == fmi3Error]
-
     def free(self):
         self.fmu.terminate()
         self.fmu.freeInstance()
@@ -105,20 +82,7 @@ def test_every_folder_is_built_for_fmi3(built_fmus3):
     assert sorted(built_fmus3) == sorted(f.name for f in discover())
 
 
-@pytest.mark.parametrize("folder", ALL_FOLDERS)
-def test_validate_fmu_finds_no_problem(built_fmus3, folder):
-    assert validate_fmu(str(built_fmus3[folder])) == []
-
-
-def test_rebuild_in_another_process_is_byte_identical(built_fmus3, tmp_path):
-    code = "import sys; from auvcosim.fmus.build import build_all; build_all(sys.argv[1], force=True, fmi=3)"
-    subprocess.run([sys.executable, "-c", code, str(tmp_path)], check=True, capture_output=True, timeout=300)
-    again = sorted(tmp_path.glob("*.fmu"))
-    assert sorted(p.stem for p in again) == sorted(built_fmus3)
-    for path in again:
-        assert path.read_bytes() == built_fmus3[path.stem].read_bytes(), path.stem
-        assert not is_stale(refs.FMUS_ROOT / path.stem, path, fmi=3)
-        assert is_stale(refs.FMUS_ROOT / path.stem, path, fmi=2)   # the other standard's hash differs
+# validated and rebuilt byte for byte in another process: test_all_fmus.py, for both standards
 
 
 def test_one_slave_source_serves_both_standards(built_fmus, built_fmus3):
@@ -205,6 +169,16 @@ def test_fmpy_simulate_fmu_reproduces_the_reference_bit_for_bit(fmu3_dirs, ref):
 
 # -- FMU state --------------------------------------------------------------------------------------------
 
+def _ramp_steps(inst, outs, n: int) -> list:
+    """``n`` steps with x = t, u = 0.1 t set before each: the outputs ``outs`` after each."""
+    got = []
+    for _ in range(n):
+        inst.set(x=inst.t, u=0.1 * inst.t)
+        inst.step()
+        got.append(inst.get(*outs))
+    return got
+
+
 def test_fmu_state_and_its_serialisation_continue_bit_for_bit_noise_included(fmu3_dirs):
     """The noisy sensors (the PCG64 words are part of the state): save after 5 steps, run 5 more, restore,
     run them again; then serialise, deserialise into a fresh default instance: the same 5 steps."""
@@ -214,18 +188,10 @@ def test_fmu_state_and_its_serialisation_continue_bit_for_bit_noise_included(fmu
     for _ in range(5):
         a.step()
     state = a.fmu.getFMUState()
-    first = []
-    for _ in range(5):
-        a.set(x=a.t, u=0.1 * a.t)
-        a.step()
-        first.append(a.get(*outs))
+    first = _ramp_steps(a, outs, 5)
     a.fmu.setFMUState(state)
     a.t = 2.5
-    again = []
-    for _ in range(5):
-        a.set(x=a.t, u=0.1 * a.t)
-        a.step()
-        again.append(a.get(*outs))
+    again = _ramp_steps(a, outs, 5)
     assert np.array(again).tobytes() == np.array(first).tobytes()
     assert len({tuple(r) for r in first}) == 5   # the noise moves
     blob = a.fmu.serializeFMUState(state)
@@ -236,11 +202,7 @@ def test_fmu_state_and_its_serialisation_continue_bit_for_bit_noise_included(fmu
     b.fmu.freeFMUState(restored)
     b.t = 2.5
     assert b.get(TIME) == [2.5]
-    fresh = []
-    for _ in range(5):
-        b.set(x=b.t, u=0.1 * b.t)
-        b.step()
-        fresh.append(b.get(*outs))
+    fresh = _ramp_steps(b, outs, 5)
     assert np.array(fresh).tobytes() == np.array(first).tobytes()
     a.free()
     b.free()
@@ -280,41 +242,7 @@ def test_a_first_step_not_from_the_assumed_start_time_is_refused(fmu3_dirs):
     inst.free()
 
 
-# -- a plain C host ---------------------------------------------------------------------------------------
-
-_C_HOST_CASES = {  # folder: (input, value, output, steps)
-    "plant": ("tau_X", 400.0, "u", 6),
-    "sensors": ("u", 1.5, "u_m", 6),
-    "observer": ("x_m", 10.0, "x_hat", 6),
-    "guidance": ("y_m", 30.0, "psi_d", 6),
-    "controller": ("u_d", 1.0, "tau_X", 6),
-}
-
-
-@pytest.fixture(scope="module")
-def c_host3_runs(c_host3, fmu3_dirs):
-    """The FMI 3 C host started on all five FMUs at once (each process: instantiate, step, free, twice)."""
-    procs = {}
-    for folder, (inp, value, out, steps) in _C_HOST_CASES.items():
-        d = fmu3_dirs[folder]
-        var = {v.name: v for v in md(str(d)).modelVariables}
-        lib = d / "binaries" / "x86_64-linux" / f"{md(str(d)).coSimulation.modelIdentifier}.so"
-        args = [str(c_host3.exe), "cycles", str(lib), str(d / "resources") + "/", md(str(d)).guid,
-                str(var[inp].valueReference), repr(value), str(var[out].valueReference), str(steps), "0.5"]
-        procs[folder] = subprocess.Popen(args, env=c_host3.env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                         text=True)
-    return procs
-
-
-@pytest.mark.parametrize("folder", FOLDERS)
-def test_c_host_runs_each_fmu_twice_and_exits_cleanly(c_host3, c_host3_runs, fmu3_dirs, folder):
-    inp, value, out, steps = _C_HOST_CASES[folder]
-    values = c_host3.values(c_host3_runs[folder])
-    ref = fmpy.simulate_fmu(str(fmu3_dirs[folder]), start_values={inp: value}, stop_time=0.5 * steps,
-                            output_interval=0.5)[out][-1]
-    assert ref != 0.0  # the chosen input reaches the output
-    assert values == [ref, ref]
-
+# the plain C host on the FMI 3.0 builds: test_all_fmus.py, for both standards
 
 def test_an_exception_in_step_is_an_error_status_not_an_exception():
     """In-process, no build: the FMI 3 adapter turns an exception of the model into fmi3Error (sticky),

@@ -333,22 +333,25 @@ def test_fmus_embedding_modules_of_the_same_name_do_not_collide(demo_fmu, demo_d
         del sys.modules["demo_helpers"]
 
 
+def _steps(inst, n: int) -> list:
+    """The demo outputs after each of ``n`` steps."""
+    out = []
+    for _ in range(n):
+        inst.step()
+        out.append(demo_outputs(inst))
+    return out
+
+
 def test_fmu_state_round_trip_reproduces_outputs(demo_dir, fmi_instance):
     inst = fmi_instance(demo_dir, u=1.0, K=0.7)
     for _ in range(3):
         inst.step()
     state = inst.fmu.getFMUstate()
     t_saved = inst.t
-    first = []
-    for _ in range(3):
-        inst.step()
-        first.append(demo_outputs(inst))
+    first = _steps(inst, 3)
     inst.fmu.setFMUstate(state)
     inst.t = t_saved
-    again = []
-    for _ in range(3):
-        inst.step()
-        again.append(demo_outputs(inst))
+    again = _steps(inst, 3)
     assert again == first  # bit for bit, including the Integer step counter and the state vector
     blob = inst.fmu.serializeFMUstate(state)
     inst.fmu.freeFMUstate(state)
@@ -357,10 +360,7 @@ def test_fmu_state_round_trip_reproduces_outputs(demo_dir, fmi_instance):
     fresh.fmu.setFMUstate(restored)
     fresh.fmu.freeFMUstate(restored)
     fresh.t = t_saved
-    replay = []
-    for _ in range(3):
-        fresh.step()
-        replay.append(demo_outputs(fresh))
+    replay = _steps(fresh, 3)
     assert replay == first
     inst.free()
     fresh.free()

@@ -12,15 +12,9 @@ from auvcosim.models.integration import integrate_step
 from auvcosim.models.params import HEALEY_LIENARD, PAPER
 from auvcosim.models.plant import nu_dot, vehicle_rhs
 from auvcosim.models.regressor import regressor
+from controller_points import random_point
 
 rng = np.random.default_rng(7)
-
-
-def _random_point():
-    desired = (rng.uniform(-3, 3), rng.normal(0, 0.05), rng.normal(0, 0.01), rng.uniform(0.5, 2),
-               rng.normal(0, 0.05), rng.normal(0, 0.2), rng.normal(0, 0.05))
-    measured = (rng.uniform(-3, 3), rng.uniform(0.5, 2), rng.normal(0, 0.3), rng.normal(0, 0.05))
-    return desired, measured
 
 
 @pytest.mark.parametrize("p", [PAPER, HEALEY_LIENARD], ids=lambda p: p.name)
@@ -29,7 +23,7 @@ def test_asb_perfect_model_gives_closed_loop_error_equation(p):
     cfg = ControllerConfig(law=ControlLaw.ASB, adaptive=False)
     lam = 0.1
     for _ in range(200):
-        desired, measured = _random_point()
+        desired, measured = random_point(rng)
         psi_d, r_d, rdot_d, u_d, udot_d, v_d, vdot_d = desired
         _, tau, s = controller_step(p.theta, desired, measured, 0.5, cfg)
         nu = np.array(measured[1:])
@@ -44,7 +38,7 @@ def test_dcal_paper_tuning_equals_eq_47():
     """K_p = Lambda K_D, K_d = K_D, K_f = 0 reduce the general DCAL to tau = Y_d theta^ - K_D s (47)."""
     cfg = ControllerConfig(law="dcal")
     for _ in range(200):
-        desired, measured = _random_point()
+        desired, measured = random_point(rng)
         th = rng.uniform(0, 1e4, size=8)
         _, tau, s = controller_step(th, desired, measured, 0.5, cfg)
         psi_d, r_d, rdot_d, u_d, udot_d, v_d, vdot_d = desired
@@ -54,7 +48,7 @@ def test_dcal_paper_tuning_equals_eq_47():
 
 def test_dcal_regressor_sees_desired_states_only():
     cfg = ControllerConfig(law="dcal")
-    desired, measured = _random_point()
+    desired, measured = random_point(rng)
     th = PAPER.theta
     _, _, s1 = controller_step(th, desired, measured, 0.5, cfg)
     measured2 = (measured[0], measured[1] + 0.3, measured[2] - 0.2, measured[3])
@@ -68,7 +62,7 @@ def test_dcal_regressor_sees_desired_states_only():
 def test_update_law_is_minus_gamma_Y_transpose_s(law):
     gam = rng.uniform(1, 100, size=8)
     cfg = ControllerConfig(law=law, Gamma=gam)
-    desired, measured = _random_point()
+    desired, measured = random_point(rng)
     th = rng.uniform(0, 1e4, size=8)
     th_next, tau, s = controller_step(th, desired, measured, 0.5, cfg)
     psi_d, r_d, rdot_d, u_d, udot_d, v_d, vdot_d = desired

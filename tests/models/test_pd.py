@@ -9,15 +9,9 @@ from auvcosim.models.controllers import ControlLaw, ControllerConfig, controller
 from auvcosim.models.kinematics import wrap_angle
 from auvcosim.models.params import PAPER
 from auvcosim.models.plant import nu_dot
+from controller_points import random_point
 
 rng = np.random.default_rng(16)
-
-
-def _random_point():
-    desired = (rng.uniform(-3, 3), rng.normal(0, 0.05), rng.normal(0, 0.01), rng.uniform(0.5, 2),
-               rng.normal(0, 0.05), rng.normal(0, 0.2), rng.normal(0, 0.05))
-    measured = (rng.uniform(-3, 3), rng.uniform(0.5, 2), rng.normal(0, 0.3), rng.normal(0, 0.05))
-    return desired, measured
 
 
 @pytest.mark.parametrize("K_D", [5000.0, (1000.0, 2000.0, 7000.0)], ids=["paper", "per-axis"])
@@ -26,7 +20,7 @@ def test_pd_is_minus_kd_times_s(K_D):
     cfg = ControllerConfig(law="pd", K_D=K_D, Lambda=0.1)
     kd = np.broadcast_to(np.asarray(K_D, dtype=float), (3,))
     for _ in range(200):
-        desired, measured = _random_point()
+        desired, measured = random_point(rng)
         psi_d, r_d, _, u_d, _, v_d, _ = desired
         psi, u, v, r = measured
         theta = rng.uniform(-1e4, 1e4, size=8)
@@ -39,7 +33,7 @@ def test_pd_is_minus_kd_times_s(K_D):
 
 def test_pd_has_no_feedforward_and_ignores_adaptation_settings():
     """The desired accelerations and theta^ do not enter; 'adaptive' and Gamma change nothing."""
-    desired, measured = _random_point()
+    desired, measured = random_point(rng)
     ref = controller_step(PAPER.theta, desired, measured, 0.5, ControllerConfig(law="pd"))
     other_acc = list(desired)
     other_acc[2], other_acc[4], other_acc[6] = 1.0, -2.0, 3.0       # rdot_d, udot_d, vdot_d
