@@ -1,4 +1,6 @@
 """Shared fixtures: the five FMUs are built once per test session."""
+from pathlib import Path
+
 import pytest
 
 
@@ -17,3 +19,9 @@ def built_fmus3(tmp_path_factory):
     from auvcosim.fmus.build import build_all
 
     return {p.stem: p for p in build_all(tmp_path_factory.mktemp("fmus3") / "fmi3", fmi=3)}
+
+
+@pytest.fixture(scope="session")
+def fmu_dir(built_fmus) -> Path:
+    """The folder of ``built_fmus`` (what ``AUVCOSIM_FMU_DIR`` or ``--fmu-dir`` name for a command)."""
+    return Path(built_fmus["plant"]).parent

@@ -29,32 +29,10 @@ import pytest
 
 from auvcosim.orchestrator.cli import main
 from auvcosim.orchestrator.cosim.master import reuse_extractions
+from file_helpers import rezip, write
 
 SHORT = "[run]\nduration = 5.0\n"
 ODD = "odd ü%#x"          # every kind of character that broke instantiation, and a space
-
-
-def _write(path: Path, text: str) -> Path:
-    path.write_text(text)
-    return path
-
-
-def _rezip(src: Path, dst: Path, edit=None, drop=(), rename=None) -> Path:
-    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
-        for info in zin.infolist():
-            if info.filename in drop:
-                continue
-            data = zin.read(info)
-            if edit is not None:
-                data = edit(info.filename, data)
-            name = rename(info.filename) if rename is not None else info.filename
-            zout.writestr(name, data)
-    return dst
-
-
-@pytest.fixture(scope="module")
-def fmu_dir(built_fmus):
-    return Path(built_fmus["plant"]).parent
 
 
 def _env(fmu_dir: Path, tmpdir: Path | None = None) -> dict:
@@ -83,8 +61,8 @@ def test_unusual_characters_in_the_fmu_name_and_in_tmpdir(fmu_dir, tmp_path):
     the plain run (it used to end in SIGSEGV inside fmi2Instantiate, exit 139, no message)."""
     odd_fmu = tmp_path / f"ctrl {ODD}.fmu"
     shutil.copy(fmu_dir / "controller.fmu", odd_fmu)
-    plain = _write(tmp_path / "plain.toml", SHORT)
-    swap = _write(tmp_path / "swap.toml", SHORT + f'[components.controller]\nfmu = "{odd_fmu.name}"\n')
+    plain = write(tmp_path / "plain.toml", SHORT)
+    swap = write(tmp_path / "swap.toml", SHORT + f'[components.controller]\nfmu = "{odd_fmu.name}"\n')
     ref = _cli(["run", plain, "--out", tmp_path / "ref"], _env(fmu_dir))
     assert ref.returncode == 0, ref.stderr
     odd_tmp = tmp_path / f"tmp {ODD}"
@@ -117,7 +95,7 @@ except ConfigurationError as exc:
 def test_an_explicit_work_folder_with_unusual_characters(fmu_dir, tmp_path):
     """Extraction into a folder the user names: pythonfmu FMUs get the resource URI in the form
     pythonfmu 0.7.0 decodes; a '%20' in the path (which it would turn into a space) is refused."""
-    script = _write(tmp_path / "run.py", _WORKDIR_RUN % {"fmu_dir": fmu_dir})
+    script = write(tmp_path / "run.py", _WORKDIR_RUN % {"fmu_dir": fmu_dir})
     proc = subprocess.run([sys.executable, str(script), str(tmp_path / f"work {ODD}")], env=_env(fmu_dir),
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, (proc.returncode, proc.stderr)
@@ -158,7 +136,7 @@ def _indices(out: Path) -> dict:
 def test_a_damaged_cache_entry_is_extracted_again(fmu_dir, tmp_path, damage):
     tmpdir = tmp_path / "tmp"
     env = _env(fmu_dir, tmpdir)
-    scen = _write(tmp_path / "s.toml", "[run]\nduration = 20.0\n")
+    scen = write(tmp_path / "s.toml", "[run]\nduration = 20.0\n")
     first = _cli(["run", scen, "--out", tmp_path / "a"], env)
     assert first.returncode == 0, first.stderr
     stem = "plant" if damage != "syntax error in the slave" else "controller"
@@ -240,7 +218,7 @@ def _signal_run(fmu_dir, tmp_path, sig, delay, extra=(), tag="") -> tuple:
     out = tmp_path / f"out{tag}"
     scen = tmp_path / "long.toml"
     if not scen.exists():
-        _write(scen, LONG)
+        write(scen, LONG)
     proc = subprocess.Popen([sys.executable, "-m", "auvcosim.orchestrator.cli", "run", str(scen), "--out", str(out),
                              *extra], env=_env(fmu_dir, tmpdir), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
@@ -327,14 +305,14 @@ def test_a_stop_request_ends_the_step_loop_at_a_boundary(built_fmus):
 
 def test_out_is_checked_before_the_run(fmu_dir, tmp_path, capsys, monkeypatch):
     monkeypatch.setenv("AUVCOSIM_FMU_DIR", str(fmu_dir))
-    scen = _write(tmp_path / "s.toml", SHORT)
-    afile = _write(tmp_path / "afile", "keep")
+    scen = write(tmp_path / "s.toml", SHORT)
+    afile = write(tmp_path / "afile", "keep")
     t0 = time.perf_counter()
     assert main(["run", str(scen), "--out", str(afile)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "is an existing file" in err and time.perf_counter() - t0 < 1.0
     assert afile.read_text() == "keep"
-    assert main(["sweep", str(_write(tmp_path / "sw.toml", "seeds = [1]\n" + SHORT)), "--out", str(tmp_path)]) == 2
+    assert main(["sweep", str(write(tmp_path / "sw.toml", "seeds = [1]\n" + SHORT)), "--out", str(tmp_path)]) == 2
     assert "is a folder" in capsys.readouterr().err
     assert main(["export-ssp", str(scen), str(tmp_path)]) == 2
     assert "is a folder" in capsys.readouterr().err
@@ -356,7 +334,7 @@ def _umount(path: Path) -> None:
 
 def test_a_read_only_out_is_refused_before_the_run(fmu_dir, tmp_path, capsys, monkeypatch):
     monkeypatch.setenv("AUVCOSIM_FMU_DIR", str(fmu_dir))
-    scen = _write(tmp_path / "s.toml", SHORT)
+    scen = write(tmp_path / "s.toml", SHORT)
     ro = tmp_path / "ro"
     mounted = _mount_tmpfs(ro, "1m", ro=True)
     if not mounted:
@@ -382,11 +360,11 @@ def test_a_full_disk_keeps_the_previous_result(fmu_dir, tmp_path, capsys, monkey
     mounted = _mount_tmpfs(small, "400k")
     out = small / "res"
     try:
-        assert main(["run", str(_write(tmp_path / "s.toml", SHORT)), "--out", str(out)]) == 0
+        assert main(["run", str(write(tmp_path / "s.toml", SHORT)), "--out", str(out)]) == 0
         before = {p.name: p.read_bytes() for p in out.iterdir() if not p.name.startswith(".")}
         capsys.readouterr()
         if mounted:
-            assert main(["run", str(_write(tmp_path / "l.toml", "[run]\nduration = 2000.0\n")), "--out", str(out)]) == 2
+            assert main(["run", str(write(tmp_path / "l.toml", "[run]\nduration = 2000.0\n")), "--out", str(out)]) == 2
             err = capsys.readouterr().err
             assert "MB free" in err and err.count("\n") == 1
         from auvcosim.orchestrator.cosim.master import CosimResult
@@ -400,7 +378,7 @@ def test_a_full_disk_keeps_the_previous_result(fmu_dir, tmp_path, capsys, monkey
             raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
 
         monkeypatch.setattr(CosimResult, "write_csv", full)
-        assert main(["run", str(_write(tmp_path / "m.toml", "[run]\nduration = 10.0\n")), "--out", str(out)]) == 1
+        assert main(["run", str(write(tmp_path / "m.toml", "[run]\nduration = 10.0\n")), "--out", str(out)]) == 1
         err = capsys.readouterr().err
         assert "No space left on device" in err and "unchanged" in err and "Traceback" not in err
         after = {p.name: p.read_bytes() for p in out.iterdir() if not p.name.startswith(".")}
@@ -417,7 +395,7 @@ def test_concurrent_runs_into_one_folder_do_not_interleave(fmu_dir, tmp_path):
     whole (before: both exit 0, and 1 try in 5 left rows of one and the tail of the other)."""
     env = _env(fmu_dir)
     out = tmp_path / "shared"
-    scen = {s: _write(tmp_path / f"seed{s}.toml", f'[run]\nduration = 3000.0\nrecord = ["plant.x", "plant.y"]\n'
+    scen = {s: write(tmp_path / f"seed{s}.toml", f'[run]\nduration = 3000.0\nrecord = ["plant.x", "plant.y"]\n'
                                                           f"[noise]\nenabled = true\nseed = {s}\n")
             for s in (1, 2)}
     refs = {}
@@ -443,7 +421,7 @@ def test_a_held_folder_is_refused_at_once(fmu_dir, tmp_path, capsys, monkeypatch
 
     monkeypatch.setenv("AUVCOSIM_FMU_DIR", str(fmu_dir))
     with OutputDir(tmp_path / "busy"):
-        assert main(["run", str(_write(tmp_path / "s.toml", SHORT)), "--out", str(tmp_path / "busy")]) == 2
+        assert main(["run", str(write(tmp_path / "s.toml", SHORT)), "--out", str(tmp_path / "busy")]) == 2
     err = capsys.readouterr().err
     assert f"in use by another auv-cosim run (pid {os.getpid()})" in err
     assert not (tmp_path / "busy" / "results.csv").exists()
@@ -464,7 +442,7 @@ LIMITS = {
 def test_durations_and_steps_beyond_the_limits_are_refused(tmp_path, capsys, case):
     text, needles = LIMITS[case]
     t0 = time.perf_counter()
-    assert main(["run", str(_write(tmp_path / "s.toml", text))]) == 2
+    assert main(["run", str(write(tmp_path / "s.toml", text))]) == 2
     err = capsys.readouterr().err
     assert time.perf_counter() - t0 < 2.0 and "Traceback" not in err
     for n in needles:
@@ -485,11 +463,11 @@ def test_the_recorder_refuses_more_rows_than_memory_holds(built_fmus):
 
 def test_a_sweep_beyond_the_run_limit_is_refused_at_once(tmp_path, capsys):
     t0 = time.perf_counter()
-    assert main(["sweep", str(_write(tmp_path / "sw.toml", "n_seeds = 100000000\n" + SHORT))]) == 2
+    assert main(["sweep", str(write(tmp_path / "sw.toml", "n_seeds = 100000000\n" + SHORT))]) == 2
     assert "n_seeds = 100000000 must be an integer in [1, 100000]" in capsys.readouterr().err
     spec = ("seeds = [0, 1, 2, 3]\n" + SHORT + "[grid]\n"
             f'"guidance.u_c" = {[1.0 + i / 100 for i in range(200)]}\n"guidance.rho0" = {[5.0 + i for i in range(200)]}\n')
-    assert main(["sweep", str(_write(tmp_path / "grid.toml", spec))]) == 2
+    assert main(["sweep", str(write(tmp_path / "grid.toml", spec))]) == 2
     assert "160000 runs (200 x 200 x 4 seeds), more than the limit of 100000" in capsys.readouterr().err
     assert time.perf_counter() - t0 < 3.0
 
@@ -514,12 +492,12 @@ def _bad_fmus(fmu_dir: Path, tmp: Path) -> dict:
     md = "modelDescription.xml"
     linux = "binaries/linux64/"
     return {
-        "no modelDescription.xml": (_rezip(src, tmp / "nomd.fmu", drop=(md,)), "has no modelDescription.xml"),
-        "malformed XML": (_rezip(src, tmp / "badxml.fmu", edit=lambda n, d: d[:200] if n == md else d),
+        "no modelDescription.xml": (rezip(src, tmp / "nomd.fmu", drop=(md,)), "has no modelDescription.xml"),
+        "malformed XML": (rezip(src, tmp / "badxml.fmu", edit=lambda n, d: d[:200] if n == md else d),
                           "modelDescription.xml cannot be read"),
-        "FMI 1.0": (_rezip(src, tmp / "fmi1.fmu", edit=lambda n, d: d.replace(b'fmiVersion="2.0"', b'fmiVersion="1.0"')
+        "FMI 1.0": (rezip(src, tmp / "fmi1.fmu", edit=lambda n, d: d.replace(b'fmiVersion="2.0"', b'fmiVersion="1.0"')
                            if n == md else d), "is an FMI 1.0 FMU"),
-        "no linux64 binary": (_rezip(src, tmp / "win.fmu", drop=[n for n in zipfile.ZipFile(src).namelist()
+        "no linux64 binary": (rezip(src, tmp / "win.fmu", drop=[n for n in zipfile.ZipFile(src).namelist()
                                                                  if n.startswith("binaries/win64")],
                                      rename=lambda n: n.replace(linux, "binaries/win64/").replace(".so", ".dll")),
                               "has no binary for this platform (linux64"),
@@ -567,7 +545,7 @@ def _waypoints(n: int) -> str:
 @pytest.mark.parametrize("n", [33, 10_000])
 def test_way_points_beyond_the_fmus_capacity_are_named_with_it(fmu_dir, tmp_path, capsys, monkeypatch, n):
     monkeypatch.setenv("AUVCOSIM_FMU_DIR", str(fmu_dir))
-    assert main(["run", str(_write(tmp_path / "wp.toml", SHORT + _waypoints(n)))]) == 2
+    assert main(["run", str(write(tmp_path / "wp.toml", SHORT + _waypoints(n)))]) == 2
     err = capsys.readouterr().err
     assert f"waypoints has {n} way-points" in err and "holds at most 32" in err
     assert err.count("\n") == 1                        # not a 19 936-line list
@@ -576,7 +554,7 @@ def test_way_points_beyond_the_fmus_capacity_are_named_with_it(fmu_dir, tmp_path
 def test_every_fault_of_a_scenario_in_one_round(tmp_path, capsys):
     text = ("vehicle = 3\n[run]\nduration = -1\n[guidance]\nrho0 = -1\n"
             "waypoints = [[0, 0]]\n[controller]\nlaw = 'foo'\n")
-    assert main(["run", str(_write(tmp_path / "s.toml", text))]) == 2
+    assert main(["run", str(write(tmp_path / "s.toml", text))]) == 2
     err = capsys.readouterr().err
     for needle in ("[vehicle] must be a table", "duration = -1.0 s", "rho0 = -1.0 m", "waypoints has 1 row",
                    "law = 'foo'"):
@@ -586,7 +564,7 @@ def test_every_fault_of_a_scenario_in_one_round(tmp_path, capsys):
 
 def test_a_directory_given_as_fmu(tmp_path, capsys):
     (tmp_path / "dir.fmu").mkdir()
-    assert main(["run", str(_write(tmp_path / "s.toml", SHORT + '[components.controller]\nfmu = "dir.fmu"\n'))]) == 2
+    assert main(["run", str(write(tmp_path / "s.toml", SHORT + '[components.controller]\nfmu = "dir.fmu"\n'))]) == 2
     assert "is a directory, not an .fmu file" in capsys.readouterr().err
 
 
@@ -595,7 +573,7 @@ def _broken_controller(fmu_dir: Path, dst: Path, tail: bytes) -> Path:
         top = name.startswith("resources/fmu_controller") and name.endswith(".py") and name.count("/") == 1
         return data + tail if top else data
 
-    return _rezip(fmu_dir / "controller.fmu", dst, edit=edit)
+    return rezip(fmu_dir / "controller.fmu", dst, edit=edit)
 
 
 def test_a_slave_module_that_does_not_compile_is_refused_before_instantiation(fmu_dir, tmp_path, capsys, monkeypatch):
@@ -604,8 +582,8 @@ def test_a_slave_module_that_does_not_compile_is_refused_before_instantiation(fm
     configuration error found before the call."""
     monkeypatch.setenv("AUVCOSIM_FMU_DIR", str(fmu_dir))
     bad = _broken_controller(fmu_dir, tmp_path / "syntax.fmu", b"\ndef broken(:\n")
-    assert main(["run", str(_write(tmp_path / "ok.toml", SHORT))]) == 0          # the good one is loaded now
-    assert main(["run", str(_write(tmp_path / "s.toml", SHORT + f'[components.controller]\nfmu = "{bad}"\n'))]) == 2
+    assert main(["run", str(write(tmp_path / "ok.toml", SHORT))]) == 0          # the good one is loaded now
+    assert main(["run", str(write(tmp_path / "s.toml", SHORT + f'[components.controller]\nfmu = "{bad}"\n'))]) == 2
     err = capsys.readouterr().err
     assert "does not compile (line" in err and "invalid syntax" in err
 
@@ -615,7 +593,7 @@ def test_a_run_that_fails_before_its_first_step_reports_what_it_wrote(fmu_dir, t
     the summary says so (it printed "-1 steps") and lists only the files written (it listed plots)."""
     bad = _broken_controller(fmu_dir, tmp_path / "boom.fmu", b"\nraise RuntimeError('boom at import')\n")
     out = tmp_path / "out"
-    run = _cli(["run", _write(tmp_path / "s.toml", SHORT + f'[components.controller]\nfmu = "{bad}"\n'), "--out", out],
+    run = _cli(["run", write(tmp_path / "s.toml", SHORT + f'[components.controller]\nfmu = "{bad}"\n'), "--out", out],
                _env(fmu_dir))
     assert run.returncode == 1, run.stderr
     assert "-1 steps" not in run.stdout and "no step" in run.stdout
@@ -628,6 +606,6 @@ def test_a_run_that_fails_before_its_first_step_reports_what_it_wrote(fmu_dir, t
 def test_a_sweep_over_the_seed_with_the_noise_off_is_refused(tmp_path, capsys):
     for text, needle in (("seeds = [1, 2]\n" + SHORT + "[noise]\nenabled = false\n", "enabled = false"),
                          (SHORT + '[grid]\n"noise.seed" = [1, 2]\n', "the noise is off")):
-        assert main(["sweep", str(_write(tmp_path / "sw.toml", text))]) == 2
+        assert main(["sweep", str(write(tmp_path / "sw.toml", text))]) == 2
         err = capsys.readouterr().err
         assert needle in err and "same result" in err

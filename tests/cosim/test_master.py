@@ -89,15 +89,6 @@ def test_configuration_problems_listed_together(built_fmus, tmp_path):
         Experiment(stop_time=1.0, step_size=0.0)
 
 
-@pytest.fixture(scope="module")
-def fault_fmu(tmp_path_factory):
-    from pythonfmu.builder import FmuBuilder
-    from pathlib import Path
-
-    here = Path(__file__).parent / "fault_fmu" / "slave.py"
-    return FmuBuilder.build_FMU(here, dest=tmp_path_factory.mktemp("fault"))
-
-
 def _with_fault(built_fmus, fault_fmu, fault, where):
     """The AUV system with the fault relay inserted on the controller -> plant (where='last') or
     plant -> sensors (where='first') connections."""

@@ -27,6 +27,7 @@ from auvcosim.orchestrator.cosim.errors import ConfigurationError, SimulationErr
 from auvcosim.orchestrator.cosim.master import Algorithm, CoSimulation, Component, Connection, Experiment, System
 from auvcosim.orchestrator.cosim.proxyfmu import (BlockLost, BlockTimeout, Booter, Placement, port_in_use,
                                                   proxied_ssp, proxyfmu_program, run_ecos)
+from fault_relay import fault_system
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLE = ROOT / "docs" / "examples" / "dcal_noise.toml"
@@ -306,41 +307,23 @@ def test_one_remote_process_killed_mid_run(mission, tmp_path):
     assert _ours_before(before) == []
 
 
-def _fault_system(built_fmus, fault_fmu, fault, hang_seconds=0.01):
-    """The AUV system with the fault relay between controller and plant (as in test_reliability)."""
-    base = auv_system(MissionConfig(duration=10.0), built_fmus)
-    names = [f"tau_{a}" for a in "XYN"]
-    conns = [c for c in base.connections if not (c.start[0] == "controller" and c.end[0] == "plant")]
-    conns += [Connection(("controller", n), ("fault", f"in{i}")) for i, n in enumerate(names, 1)]
-    conns += [Connection(("fault", f"out{i}"), ("plant", n)) for i, n in enumerate(names, 1)]
-    comp = Component("fault", str(fault_fmu), {"fault": fault, "fault_time": 5.0, "hang_seconds": hang_seconds})
-    return System(base.components + (comp,), tuple(conns), base.order + ("fault",))
-
-
-@pytest.fixture(scope="module")
-def fault_fmu(tmp_path_factory):
-    from pythonfmu.builder import FmuBuilder
-
-    return FmuBuilder.build_FMU(Path(__file__).parent / "fault_fmu" / "slave.py", dest=tmp_path_factory.mktemp("f"))
-
-
 EXP = Experiment(stop_time=10.0, algorithm=Algorithm.JACOBI,
                  record=(("plant", "x"), ("plant", "psi"), ("controller", "tau_N"), ("fault", "out3")))
 
 
 def test_a_crash_in_an_isolated_fmu_leaves_the_master_standing(built_fmus, fault_fmu):
-    clean = CoSimulation(_fault_system(built_fmus, fault_fmu, 0)).run(EXP)
+    clean = CoSimulation(fault_system(built_fmus, fault_fmu, 0)).run(EXP)
     # today, in-process, the crash takes the master with it: the process aborts and nothing is kept
     code = ("import sys, pickle; from auvcosim.orchestrator.cosim.master import CoSimulation; "
             "s, e = pickle.load(sys.stdin.buffer); CoSimulation(s).run(e); print('survived')")
     import pickle
 
-    proc = subprocess.run([sys.executable, "-c", code], input=pickle.dumps((_fault_system(built_fmus, fault_fmu, 5),
+    proc = subprocess.run([sys.executable, "-c", code], input=pickle.dumps((fault_system(built_fmus, fault_fmu, 5),
                                                                             EXP)), capture_output=True, timeout=120)
     assert proc.returncode == -signal.SIGABRT and b"survived" not in proc.stdout
     # isolated, the block's own process dies; the master names it and keeps the rows before it
     before = _proxyfmu_processes()
-    res = run_ecos(_fault_system(built_fmus, fault_fmu, 5), EXP, Placement(isolate=True))
+    res = run_ecos(fault_system(built_fmus, fault_fmu, 5), EXP, Placement(isolate=True))
     err = res.error
     assert res.status == "error" and isinstance(err, BlockLost) and (err.instance, err.host) == ("fault", "localhost")
     assert err.time == 4.5 and len(res.time) == 10
@@ -352,10 +335,10 @@ def test_a_crash_in_an_isolated_fmu_leaves_the_master_standing(built_fmus, fault
 
 
 def test_a_hang_in_an_isolated_fmu_is_stopped_after_the_step_timeout(built_fmus, fault_fmu):
-    clean = CoSimulation(_fault_system(built_fmus, fault_fmu, 0)).run(EXP)
+    clean = CoSimulation(fault_system(built_fmus, fault_fmu, 0)).run(EXP)
     before = _proxyfmu_processes()
     t0 = time.monotonic()
-    res = run_ecos(_fault_system(built_fmus, fault_fmu, 4, hang_seconds=600.0), EXP, Placement(isolate=True),
+    res = run_ecos(fault_system(built_fmus, fault_fmu, 4, hang_seconds=600.0), EXP, Placement(isolate=True),
                    step_timeout=2.0)
     assert time.monotonic() - t0 < 120
     err = res.error

@@ -28,26 +28,8 @@ from auvcosim.orchestrator.auv.runner import run_scenario
 from auvcosim.orchestrator.auv.scenario import parse_scenario
 from auvcosim.orchestrator.cosim.ssp import export_ssp, load_ssp
 from auvcosim.orchestrator.cosim.watchdog import WatchdogConfig, run_watched
-
-
-def _write(path: Path, text: str) -> Path:
-    path.write_text(text)
-    return path
-
-
-def _rezip(src: Path, dst: Path, edit=None, drop=(), add=None) -> Path:
-    """A copy of archive ``src`` with entries dropped, edited (``edit(name, bytes) -> bytes``) or added."""
-    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
-        for info in zin.infolist():
-            if info.filename in drop:
-                continue
-            data = zin.read(info)
-            if edit is not None:
-                data = edit(info.filename, data)
-            zout.writestr(info, data)
-        for name, data in (add or {}).items():
-            zout.writestr(name, data)
-    return dst
+from fault_relay import fault_system
+from file_helpers import rezip, write
 
 
 # =============================================================================================
@@ -69,7 +51,7 @@ BAD_SCENARIOS = {
 @pytest.mark.parametrize("case", sorted(BAD_SCENARIOS))
 def test_malformed_scenario_exits_nonzero_listing_every_problem(tmp_path, capsys, case):
     text, needles = BAD_SCENARIOS[case]
-    path = _write(tmp_path / "bad.toml", text)
+    path = write(tmp_path / "bad.toml", text)
     assert main(["run", str(path), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
     assert err.startswith("auv-cosim: error: invalid scenario")
@@ -86,7 +68,7 @@ def test_all_scenario_problems_at_once(tmp_path, capsys):
     with pytest.raises(ConfigurationError) as info:
         parse_scenario(tomllib.loads(text))
     assert len(info.value.problems) >= 8
-    assert main(["run", str(_write(tmp_path / "all.toml", text))]) == 2
+    assert main(["run", str(write(tmp_path / "all.toml", text))]) == 2
     err = capsys.readouterr().err
     assert f"{len(info.value.problems)} problems" in err
     assert main(["run", str(tmp_path / "missing.toml")]) == 2
@@ -128,7 +110,7 @@ SSD_FAULTS = {
 @pytest.mark.parametrize("case", sorted(SSD_FAULTS))
 def test_malformed_ssp_is_reported_and_validate_exits_nonzero(short_ssp, tmp_path, capsys, case):
     edits, drop, needle = SSD_FAULTS[case]
-    bad = _rezip(short_ssp, tmp_path / "bad.ssp", _ssd_edit(edits) if edits else None, drop)
+    bad = rezip(short_ssp, tmp_path / "bad.ssp", _ssd_edit(edits) if edits else None, drop)
     with pytest.raises(ConfigurationError) as info:
         load_ssp(bad, tmp_path / "x")
     assert any(needle in p for p in info.value.problems), info.value.problems
@@ -138,7 +120,7 @@ def test_malformed_ssp_is_reported_and_validate_exits_nonzero(short_ssp, tmp_pat
 
 def test_every_ssp_problem_in_one_message(short_ssp, tmp_path, capsys):
     edits = [e for e, _, _ in SSD_FAULTS.values() if e]
-    bad = _rezip(short_ssp, tmp_path / "bad.ssp", _ssd_edit(*edits), ("resources/observer.fmu",))
+    bad = rezip(short_ssp, tmp_path / "bad.ssp", _ssd_edit(*edits), ("resources/observer.fmu",))
     with pytest.raises(ConfigurationError) as info:
         load_ssp(bad, tmp_path / "x")
     text = str(info.value)
@@ -171,22 +153,22 @@ def _tampered(built_fmus, tmp_path) -> dict:
         controller_md = zf.read("modelDescription.xml")
     other = "0" * 8 + guid[8:]
     return {
-        "edited guid": (_rezip(plant, tmp_path / "guid.fmu", lambda n, d: d.replace(guid.encode(), other.encode())
+        "edited guid": (rezip(plant, tmp_path / "guid.fmu", lambda n, d: d.replace(guid.encode(), other.encode())
                                if n == "modelDescription.xml" else d),
                         [f"modelDescription guid {other!r} does not match the build record's guid {guid!r}"]),
         "other build's modelDescription": (
-            _rezip(plant, tmp_path / "swap.fmu", lambda n, d: controller_md if n == "modelDescription.xml" else d),
+            rezip(plant, tmp_path / "swap.fmu", lambda n, d: controller_md if n == "modelDescription.xml" else d),
             ["does not match the build record's guid", "modelIdentifier 'AuvController' does not match",
              "no binary binaries/linux64/AuvController.so"]),
         "edited build record": (
-            _rezip(plant, tmp_path / "record.fmu", lambda n, d: d.replace(guid.encode(), other.encode())
+            rezip(plant, tmp_path / "record.fmu", lambda n, d: d.replace(guid.encode(), other.encode())
                    if n.endswith("auvcosim_build.json") else d),
             ["does not match the build record's guid", "is not the guid of its source hash"]),
         "another module runs": (
-            _rezip(plant, tmp_path / "module.fmu", lambda n, d: b"fmu_plant_000000000000\n" if n.endswith("slavemodule.txt")
+            rezip(plant, tmp_path / "module.fmu", lambda n, d: b"fmu_plant_000000000000\n" if n.endswith("slavemodule.txt")
                    else d, add={"resources/fmu_plant_000000000000.py": b"raise SystemExit\n"}),
             ["names 'fmu_plant_000000000000', the build record " + repr(module)]),
-        "binary removed": (_rezip(plant, tmp_path / "nobin.fmu", drop=("binaries/linux64/AuvPlant.so",)),
+        "binary removed": (rezip(plant, tmp_path / "nobin.fmu", drop=("binaries/linux64/AuvPlant.so",)),
                            ["no binary binaries/linux64/AuvPlant.so"]),
     }
 
@@ -213,7 +195,7 @@ def test_validate_and_load_ssp_refuse_an_inconsistent_fmu(built_fmus, short_ssp,
     path, needles = _tampered(built_fmus, tmp_path)["edited guid"]
     assert main(["validate", str(path)]) != 0
     assert needles[0] in capsys.readouterr().err
-    bad_ssp = _rezip(short_ssp, tmp_path / "bad.ssp", lambda n, d: path.read_bytes() if n == "resources/plant.fmu" else d)
+    bad_ssp = rezip(short_ssp, tmp_path / "bad.ssp", lambda n, d: path.read_bytes() if n == "resources/plant.fmu" else d)
     with pytest.raises(ConfigurationError, match="does not match the build record"):
         load_ssp(bad_ssp, tmp_path / "x")
 
@@ -253,25 +235,6 @@ def test_asb_drift_stops_at_the_theta_bound_and_keeps_the_results(built_fmus, tm
 # 3. Faults inside FMUs, including a hang, through the watchdog
 # =============================================================================================
 
-@pytest.fixture(scope="module")
-def fault_fmu(tmp_path_factory):
-    from pythonfmu.builder import FmuBuilder
-
-    here = Path(__file__).parent / "fault_fmu" / "slave.py"
-    return FmuBuilder.build_FMU(here, dest=tmp_path_factory.mktemp("fault"))
-
-
-def _with_fault(built_fmus, fault_fmu, fault, hang_seconds=0.01):
-    """The AUV system with the fault relay between controller and plant (last in the order)."""
-    base = auv_system(MissionConfig(duration=10.0), built_fmus)
-    names = [f"tau_{a}" for a in "XYN"]
-    conns = [c for c in base.connections if not (c.start[0] == "controller" and c.end[0] == "plant")]
-    conns += [Connection(("controller", n), ("fault", f"in{i}")) for i, n in enumerate(names, 1)]
-    conns += [Connection(("fault", f"out{i}"), ("plant", n)) for i, n in enumerate(names, 1)]
-    comp = Component("fault", str(fault_fmu), {"fault": fault, "fault_time": 5.0, "hang_seconds": hang_seconds})
-    return System(base.components + (comp,), tuple(conns), base.order + ("fault",))
-
-
 EXP = Experiment(stop_time=10.0, record=(("plant", "x"), ("plant", "psi"), ("controller", "tau_N"), ("fault", "out3")))
 
 
@@ -280,11 +243,11 @@ def _watch_dirs():
 
 
 def test_hang_is_killed_after_the_step_timeout_and_partial_results_are_kept(built_fmus, fault_fmu):
-    clean = CoSimulation(_with_fault(built_fmus, fault_fmu, 0)).run(EXP)
+    clean = CoSimulation(fault_system(built_fmus, fault_fmu, 0)).run(EXP)
     assert clean.status == "ok"
     before = _watch_dirs()
     t0 = time.monotonic()
-    res = run_watched(_with_fault(built_fmus, fault_fmu, 4, hang_seconds=600.0), EXP,
+    res = run_watched(fault_system(built_fmus, fault_fmu, 4, hang_seconds=600.0), EXP,
                       WatchdogConfig(step_timeout=1.0))
     wall = time.monotonic() - t0
     assert res.status == "timeout"
@@ -314,7 +277,7 @@ def test_hang_is_killed_after_the_step_timeout_and_partial_results_are_kept(buil
     (3, "diverged", "= nan is not finite"),
 ], ids=["none", "discard", "exception", "nan"])
 def test_faults_through_the_watchdog_equal_the_in_process_run(built_fmus, fault_fmu, fault, status, needle):
-    system = _with_fault(built_fmus, fault_fmu, fault)
+    system = fault_system(built_fmus, fault_fmu, fault)
     ref = CoSimulation(system).run(EXP)
     res = run_watched(system, EXP, 5.0)
     assert ref.status == res.status == status
@@ -339,7 +302,7 @@ def test_watchdog_configuration_is_checked():
 
 def test_cli_runs_are_byte_identical(built_fmus, tmp_path, monkeypatch):
     monkeypatch.setenv("AUVCOSIM_FMU_DIR", str(built_fmus["plant"].parent))
-    scen = _write(tmp_path / "s.toml", '[controller]\nlaw = "asb"\n[noise]\nenabled = true\nseed = 5\n'
+    scen = write(tmp_path / "s.toml", '[controller]\nlaw = "asb"\n[noise]\nenabled = true\nseed = 5\n'
                                        'position = 1.0\n[observer]\nuse = true\nmethod = "kalman"\n[run]\nduration = 30\n')
     outs = []
     for i in range(2):
@@ -472,7 +435,7 @@ def sandbox(tmp_path):
 
 
 def test_crafted_fmu_with_dotdot_entries_through_cosimulation(built_fmus, sandbox):
-    bad = _rezip(built_fmus["sensors"], sandbox / "evil.fmu",
+    bad = rezip(built_fmus["sensors"], sandbox / "evil.fmu",
                  add={"../../evil.txt": b"pwned", "resources/../../../evil2.txt": b"pwned"})
     before = _tree(sandbox)
     tmp_before = set(Path(tempfile.gettempdir()).glob("auvcosim-*"))
@@ -530,7 +493,7 @@ def test_an_fmus_resources_folder_shadows_nothing_here_or_in_spawned_children(bu
 
     # start from a sys.path without FMU folders (other tests instantiate FMUs through fmpy directly)
     monkeypatch.setattr(sys, "path", [p for p in sys.path if not (Path(p) / "slavemodule.txt").is_file()])
-    assert CoSimulation(_with_fault(built_fmus, fault_fmu, 0)).run(EXP).status == "ok"
+    assert CoSimulation(fault_system(built_fmus, fault_fmu, 0)).run(EXP).status == "ok"
     is_fmu = [(Path(p) / "slavemodule.txt").is_file() for p in sys.path]
     assert any(is_fmu)                                       # pythonfmu left them on sys.path...
     assert is_fmu == sorted(is_fmu)                          # ...but behind every other entry
