@@ -76,7 +76,7 @@ MATRIX = {
                       note="OUT must end in .ssp"),
     "interop": Row(("--out", "dir"), "POS", "many", ("interop", "{scenario}", "--duration", "2"),
                    pipe="tests/auv/test_reliability_round3.py::test_d18_interop_and_sweep_finish_their_work_when_stdout_is_closed",
-                   note="no --step-timeout: the foreign importers run in this process (a gap)"),
+                   note="each foreign importer in a child of its own: a signal kills it, a hang costs its row"),
     "run": Row(("--out", "dir"), "POS", "one", ("run", "{scenario}")),
     "reproduce": Row(("--out", "dir"), None, "many", ("reproduce",), pipe="not run: 17 s; the same stdout wrapper"),
     "bench": Row(None, None, None, ("bench",), pipe="not run: minutes of measurements; the same stdout wrapper",
@@ -90,7 +90,7 @@ MATRIX = {
                  pipe="not run: a server", note="checks --allow-remote and --out before the booter starts"),
     "hil-study": Row(("--out", "dir"), None, "many", ("hil-study", "--duration", "5"),
                      pipe="not run: a grid of runs; the same stdout wrapper",
-                     note="interrupted: nothing published (its contract), 130 / 143"),
+                     note="interrupted: hil.csv of the runs done (marked), no figures or report"),
     "validate": Row(None, "POS", None, ("validate", "{fmu}")),
 }
 
@@ -98,10 +98,7 @@ MATRIX = {
 ACCEPTED = {("mission", "--seed"): {"0"}, ("mission", "--position-noise"): {"0"}, ("interop", "--tolerance"): {"0"}}
 VALUES = ("0", "-1", "nan", "inf", "1e300")
 #: commands that run co-simulations but have no --step-timeout, and why (shown in the docs)
-NO_STEP_TIMEOUT = {"interop": "foreign importers (libcosim, ecos, fmpy, the C host) run in this process",
-                   "bench": "it measures the runs' time",
-                   "hil-study": "not wired yet: its runs call CoSimulation with link effects directly "
-                                "(cosim.watchdog.run_maybe_watched is the one call to use)"}
+NO_STEP_TIMEOUT = {"bench": "it measures the runs' time"}
 #: (command, signal): the signal cells run here (their SIGINT twins for sweep --serial, reproduce and interop
 #: are in tests/auv/test_reliability_round3.py)
 SIGNAL_CELLS = {
