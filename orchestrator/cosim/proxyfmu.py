@@ -16,8 +16,9 @@ process's own port (the booter picks a free one in :data:`INSTANCE_PORTS`).
 * :func:`run_ecos` -- the run: the system exported as an SSP (:func:`.ssp.export_ssp`, one parameter
   set named ``parameter_set``), its component sources pointed at their placement, run in ecos in a
   child process (its own process group, so every ``proxyfmu`` process it starts goes with it) that
-  streams each recorded row to this process. Lockstep, ecos steps one communication step at a time;
-  with ``exp.realtime_factor`` through ecos's ``EcosSimulationRunner.set_real_time_factor``.
+  streams each recorded row to this process. ecos steps one communication step per call; with
+  ``exp.realtime_factor`` the child paces those calls against absolute deadlines (step k due at
+  ``start + k * step_size / factor``) and counts the steps that end after theirs.
 * :class:`Booter` -- the booter as a child process of ours (``auv-cosim serve``), stopped with its group.
 
 What ecos does not check, this module does. ecos ignores every FMI status and every failed transfer
@@ -386,88 +387,42 @@ def _child(conn, shared, ssp: str, workdir: str, env: dict, ids: list, types: li
     row(0)
     shared[_PHASE] = 1.0
     started = time.perf_counter()
-    stats = None
-    if realtime is None:
-        for k in range(1, n + 1):
-            if shared[_STOP_ASKED]:
-                conn.send(("stopped", k - 1))
-                break
-            shared[_TIME] = t0 + (k - 1) * h
-            shared[_START] = time.monotonic()
-            sim.step()
-            shared[_START] = 0.0
-            gone = lost()
-            if gone:
-                conn.send(("lost", gone, t0 + (k - 1) * h))
-                os._exit(0)          # ecos's terminate would talk to the lost block
-            if not row(k):
-                os._exit(0)
-    else:
-        stats = _run_paced(sim, row, shared, n, h, t0, float(realtime))
-        if stats is None:
+    # Lockstep, one step per call, paced by us when real time is asked for: step k is due at the absolute
+    # deadline started + k * h / realtime (ecos's own runner adds up the lengths of its loop passes, so its
+    # lateness grows step after step). As our master does: a step that ends after its deadline is a miss
+    # (the next one starts at once), one that ends before it sleeps until the deadline.
+    period = h / float(realtime) if realtime is not None else None
+    ends = [started]
+    misses, latest = 0, 0.0
+    for k in range(1, n + 1):
+        if shared[_STOP_ASKED]:
+            conn.send(("stopped", k - 1))
+            period = None                # an interrupted run reports no real-time figures
+            break
+        shared[_TIME] = t0 + (k - 1) * h
+        shared[_START] = time.monotonic()
+        sim.step()
+        shared[_START] = 0.0
+        gone = lost()
+        if gone:
+            conn.send(("lost", gone, t0 + (k - 1) * h))
+            os._exit(0)                  # ecos's terminate would talk to the lost block
+        if not row(k):
             os._exit(0)
-        if stats == "stopped":
-            stats = None
+        if period is not None:
+            now = time.perf_counter()
+            ends.append(now)
+            due = started + k * period
+            if now > due:
+                misses += 1
+                latest = max(latest, now - due)
+            else:
+                time.sleep(due - now)
+    stats = (misses, latest, ends) if period is not None else None
     stepped = time.perf_counter() - started
     sim.terminate()
     sim.free()
     conn.send(("done", stats, {"start_s": started - t_load, "step_s": stepped, "steps": n}))
-
-
-def _run_paced(sim, row, shared, n: int, h: float, t0: float, factor: float):
-    """Steps through ecos's runner at ``factor`` x real time; the rows are taken in its post-step
-    callback. Returns (deadline_misses, max_lateness, step times) or None when a block was lost."""
-    import threading
-
-    from ecospy.EcosSimulationRunner import EcosSimulationRunner
-    from ecospy.EcosSimulation import SimulationListener
-
-    done = threading.Event()
-    state = {"k": 0, "ok": True, "ends": [], "misses": 0, "late": 0.0}
-    wall0 = [0.0]
-
-    class Listener(SimulationListener):
-        def pre(self, info):
-            shared[_START] = time.monotonic()
-            shared[_TIME] = t0 + state["k"] * h
-
-        def post(self, info):
-            shared[_START] = 0.0
-            if done.is_set():
-                return
-            if shared[_STOP_ASKED]:
-                conn.send(("stopped", state["k"]))
-                state["stopped"] = True
-                done.set()
-                return
-            state["k"] += 1
-            k = state["k"]
-            now = time.perf_counter()
-            state["ends"].append(now)
-            late = now - (wall0[0] + k * h / factor)
-            if late > 0:
-                state["misses"] += 1
-                state["late"] = max(state["late"], late)
-            if not row(k):
-                state["ok"] = False
-                done.set()
-            elif k >= n:
-                done.set()
-
-    listener = Listener()
-    sim.add_listener("auv-cosim", listener)
-    runner = EcosSimulationRunner(sim)
-    runner.set_real_time_factor(factor)
-    wall0[0] = time.perf_counter()
-    runner.start()
-    done.wait()
-    runner.stop()
-    runner.free()
-    if not state["ok"]:
-        return None
-    if state.get("stopped"):
-        return "stopped"
-    return state["misses"], state["late"], [wall0[0]] + state["ends"][:n]
 
 
 # -- the parent -----------------------------------------------------------------------------------------

@@ -22,6 +22,7 @@ from auvcosim.orchestrator.auv.auv_system import auv_system
 from auvcosim.orchestrator.auv.mission import MissionConfig
 from auvcosim.orchestrator.auv.runner import scenario_experiment, scenario_system
 from auvcosim.orchestrator.auv.scenario import load_scenario
+from auvcosim.orchestrator.cli import main
 from auvcosim.orchestrator.cosim import hosts
 from auvcosim.orchestrator.cosim.errors import ConfigurationError, SimulationError
 from auvcosim.orchestrator.cosim.master import Algorithm, CoSimulation, Component, Connection, Experiment, System
@@ -134,7 +135,7 @@ def test_in_process_isolated_and_remote_blocks_equal_our_jacobi_master(mission, 
     assert _ours_before(before) == []
 
 
-def test_realtime_through_ecos_runner_equals_lockstep_and_reports_its_deadlines(mission):
+def test_realtime_pacing_equals_lockstep_and_reports_its_deadlines(mission):
     sc, system, exp, ours = mission
     short = replace(exp, stop_time=10.0, realtime_factor=20.0)      # 20 steps in 0.5 s of wall clock
     res = run_ecos(system, short, parameter_set=sc.name)
@@ -142,6 +143,10 @@ def test_realtime_through_ecos_runner_equals_lockstep_and_reports_its_deadlines(
     _same(res, ours, rows=21)
     rt = res.realtime
     assert rt.factor == 20.0 and rt.deadline_misses >= 0 and rt.step_time_mean > 0 and rt.step_time_max >= rt.step_time_mean
+    # paced against absolute deadlines: a step never ends before the deadline of the step before it
+    # (step k is due at start + k * 0.025 s), so the 20 step intervals add up to at least 19 periods
+    assert 20 * rt.step_time_mean >= 19 * 0.5 / 20.0
+    assert rt.deadline_misses == 0 or rt.max_lateness > 0
 
 
 def test_both_engines_record_the_realtime_figures_in_indices_json(mission, tmp_path, built_fmus):
@@ -189,22 +194,21 @@ def test_sources_point_at_their_placement(mission, tmp_path):
 
 # -- the booter: serve ------------------------------------------------------------------------------------
 
-def test_serve_refuses_without_allow_remote_and_states_the_exposure():
-    proc = subprocess.run(CLI + ["serve", "--port", "9"], capture_output=True, text=True, timeout=60)
-    assert proc.returncode == 2
-    assert "every network interface" in proc.stderr and "no authentication" in proc.stderr
-    assert "run it on this machine" in proc.stderr and "--allow-remote" in proc.stderr
+def test_serve_refuses_without_allow_remote_and_states_the_exposure(capsys):
+    assert main(["serve", "--port", "9"]) == 2           # the CLI's entry point, in this process
+    err = capsys.readouterr().err
+    assert "every network interface" in err and "no authentication" in err
+    assert "run it on this machine" in err and "--allow-remote" in err
 
 
-def test_serve_refuses_a_port_in_use():
+def test_serve_refuses_a_port_in_use(capsys):
     port = _free_port()
     with socket.socket() as s:
         s.bind(("127.0.0.1", port))
         s.listen()
         assert port_in_use(port)
-        proc = subprocess.run(CLI + ["serve", "--port", str(port), "--allow-remote", "--duration", "5"],
-                              capture_output=True, text=True, timeout=60)
-        assert proc.returncode == 2 and f"--port {port}: the port is in use on this machine" in proc.stderr
+        assert main(["serve", "--port", str(port), "--allow-remote", "--duration", "5"]) == 2
+        assert f"--port {port}: the port is in use on this machine" in capsys.readouterr().err
         with pytest.raises(ConfigurationError, match="in use"):
             Booter(port).start()
 
@@ -229,10 +233,9 @@ def test_cli_isolated_and_remote_results_equal_run_jacobi(tmp_path, built_fmus):
         assert serve.stdout.readline().startswith("serving proxyfmu's booter on 0.0.0.0:")
         runs = {"jacobi": ["--algorithm", "jacobi"], "isolate": ["--engine", "ecos", "--isolate"],
                 "remote": ["--engine", "ecos", "--remote", f"controller=127.0.0.1:{port}"]}
-        for name, extra in runs.items():
-            proc = subprocess.run(CLI + ["run", str(scen), "--out", str(tmp_path / name)] + extra, env=env,
-                                  capture_output=True, text=True, timeout=300)
-            assert proc.returncode == 0, proc.stderr
+        for name, extra in runs.items():      # the CLI's entry point in this process: no interpreter start-up
+            assert main(["run", str(scen), "--out", str(tmp_path / name), "--fmu-dir", str(env["AUVCOSIM_FMU_DIR"])]
+                        + extra) == 0, name
         ref = (tmp_path / "jacobi" / "results.csv").read_bytes()
         assert (tmp_path / "isolate" / "results.csv").read_bytes() == ref
         assert (tmp_path / "remote" / "results.csv").read_bytes() == ref
