@@ -12,8 +12,6 @@ data and the way fmpy drives an FMU are in fmu_helpers.py.
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 import zipfile
 from pathlib import Path
 
@@ -50,10 +48,8 @@ def test_validate_fmu_finds_no_problem(built_fmus, folder):
     assert validate_fmu(str(built_fmus[folder])) == []
 
 
-def test_rebuild_in_another_process_is_byte_identical(built_fmus, tmp_path):
-    code = "import sys; from auvcosim.fmus.build import build_all; build_all(sys.argv[1], force=True)"
-    subprocess.run([sys.executable, "-c", code, str(tmp_path)], check=True, capture_output=True, timeout=300)
-    again = sorted(tmp_path.glob("*.fmu"))
+def test_rebuild_in_another_process_is_byte_identical(built_fmus, rebuilt_fmus):
+    again = rebuilt_fmus             # build_all(force=True) in another process (tests/conftest.py)
     assert sorted(p.stem for p in again) == sorted(f.name for f in discover())   # the five + the reference FMU
     assert set(FOLDERS) <= {p.stem for p in again}
     for path in again:

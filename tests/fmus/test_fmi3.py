@@ -110,10 +110,8 @@ def test_validate_fmu_finds_no_problem(built_fmus3, folder):
     assert validate_fmu(str(built_fmus3[folder])) == []
 
 
-def test_rebuild_in_another_process_is_byte_identical(built_fmus3, tmp_path):
-    code = "import sys; from auvcosim.fmus.build import build_all; build_all(sys.argv[1], force=True, fmi=3)"
-    subprocess.run([sys.executable, "-c", code, str(tmp_path)], check=True, capture_output=True, timeout=300)
-    again = sorted(tmp_path.glob("*.fmu"))
+def test_rebuild_in_another_process_is_byte_identical(built_fmus3, rebuilt_fmus3):
+    again = rebuilt_fmus3            # build_all(force=True, fmi=3) in another process (tests/conftest.py)
     assert sorted(p.stem for p in again) == sorted(built_fmus3)
     for path in again:
         assert path.read_bytes() == built_fmus3[path.stem].read_bytes(), path.stem
