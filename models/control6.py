@@ -54,15 +54,15 @@ controlled and u, v velocity controlled, at phi = +-90 deg): outside |theta| < T
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
-from .controllers import ControlLaw, Modification, check_law_gains, modification_gain, unknown_law
+from .controllers import ControlLaw, LawGains, check_law_gains, modification_gain, unknown_law
 from .errors import ModelError, ParameterError, check_range
 from .kinematics import J1, skew, wrap_angle
 from .regressor6 import RegressorStructure, regressor6, regressor6_times, regressor6_transpose_times
-from .sixdof import SixDOFParameters, restoring, restoring_floats
+from .sixdof import DOF_NAMES, STATE_UNITS, SixDOFParameters, restoring, restoring_floats
 
 #: Pitch limit [rad] beyond which T(eta) with an Euler-angle row is refused (|theta| < 89 deg).
 THETA_LIMIT = math.radians(89.0)
@@ -77,6 +77,9 @@ ALL_POSITIONS = (True,) * 6
 #: Desired-input layout (18): pos_d (6), rate_d (6), acc_d (6), DOF order x/u, y/v, z/w, phi/p, theta/q, psi/r.
 DESIRED6_NAMES = (tuple(f"pos_d{k}" for k in range(6)) + tuple(f"rate_d{k}" for k in range(6))
                   + tuple(f"acc_d{k}" for k in range(6)))
+#: The same 18 values as FMU variables (guidance6's outputs, controller6's inputs) and their units.
+DESIRED6_VARIABLES = tuple(f"{v}_{k}" for v in ("pos_d", "rate_d", "acc_d") for k in DOF_NAMES)
+DESIRED6_UNITS = STATE_UNITS + ("m/s2", "m/s2", "m/s2", "rad/s2", "rad/s2", "rad/s2")   # pose, rate, acceleration
 
 
 class SingularTransformError(ModelError, ValueError):
@@ -148,26 +151,15 @@ def transform_dot(eta, nu, position=MISSION_COORDINATES) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class Controller6Config:
+class Controller6Config(LawGains):
     """Gains and options of the 6-DOF ASB/DCAL laws. Diagonal matrices are given by their diagonals
     (a scalar broadcasts); defaults are the paper's tuning, written there for 6 DOF: Lambda = 0.1 I,
     K_D = 5000 I (units per row: N s/m for x/y/z or u/v/w rows, N m s for attitude rows), K_p = Lambda
     K_D, K_d = K_D, K_f = 0, Gamma = 100 I (SI units of theta; a scalar or one entry per parameter).
-    ``position`` selects the controlled coordinates (module docstring)."""
+    ``position`` selects the controlled coordinates (module docstring); the other fields are those of
+    :class:`~.controllers.LawGains`."""
 
-    law: ControlLaw = ControlLaw.ASB
-    adaptive: bool = True
     position: tuple = MISSION_COORDINATES
-    Lambda: object = 0.1
-    K_D: object = 5000.0
-    K_p: object = None
-    K_d: object = None
-    K_f: object = 0.0
-    Gamma: object = 100.0
-    modification: Modification = Modification.NONE
-    mod_gain: float = 0.0
-    theta_bar: object = None
-    _arrays: dict = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
         problems: list[str] = []
@@ -194,9 +186,7 @@ class Controller6Config:
         object.__setattr__(self, "_arrays", dict(a, Lambda=a["Lambda"] * mask, K_p=a["K_p"] * mask,
                                                  Gamma=gam, theta_bar=tbar, mask=mask))
 
-    def array(self, name: str):
-        """The validated gain ``name`` (diagonals with Lambda, K_p zero on velocity rows)."""
-        return self._arrays[name]
+    # array(name): the validated gains, Lambda and K_p zero on velocity rows (the mask of ``position``)
 
     def gamma(self, n: int) -> np.ndarray:
         """Gamma as an (n,) array for a theta of n parameters; ParameterError on a length mismatch."""

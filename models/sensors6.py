@@ -43,6 +43,8 @@ TRUTH6_NAMES = ("x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "
 TRUTH6_UNITS = ("m", "m", "m", "rad", "rad", "rad", "m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s",
                 "m/s2", "m/s2", "m/s2", "rad/s2", "rad/s2", "rad/s2")
 ADDED_NAMES = ("z_m", "phi_m", "theta_m", "w_m", "p_m", "q_m")
+#: the noise channels the 6-DOF block adds to the planar ones (its bound_<c> parameters)
+ADDED_CHANNELS = tuple(n[:-2] for n in ADDED_NAMES)
 ADDED_UNITS = ("m", "rad", "rad", "m/s", "rad/s", "rad/s")
 MEASUREMENT6_NAMES = sn.MEASUREMENT_NAMES + ADDED_NAMES
 MEASUREMENT6_UNITS = sn.MEASUREMENT_UNITS + ADDED_UNITS
@@ -182,11 +184,7 @@ def sensor6_step_with(state, truth, t: float, cfg: Sensor6Config, rng_a, rng_b) 
 
 def truth6_vector(x, nu_dot) -> np.ndarray:
     """Truth (18,) from the 6-DOF state [eta, nu] (12,) and nu' (6,)."""
-    x = np.asarray(x, dtype=float).reshape(-1)
-    nd = np.asarray(nu_dot, dtype=float).reshape(-1)
-    if x.shape != (12,) or nd.shape != (6,):
-        raise ValueError(f"x shape {x.shape} / nu_dot shape {nd.shape}, expected (12,) / (6,)")
-    return np.concatenate((x, nd))
+    return sn.stack_truth(x, nu_dot, 6)
 
 
 def held_measurement6(state) -> np.ndarray:

@@ -1,9 +1,10 @@
 """Shared fixtures: the FMUs are built once per test session.
 
-``built_fmus`` / ``built_fmus3`` build every FMU folder in this process (FMI 2.0 / 3.0). ``rebuilt_fmus`` /
-``rebuilt_fmus3`` are the same builds made in another Python process (the tests that the bytes do not
-depend on the process compare the two). That other build is started when this process's own build of the
-same standard starts, if a test of the session asks for it, so the two run side by side on two cores.
+``built_fmus`` / ``built_fmus3`` build every FMU folder in this process (FMI 2.0 / 3.0).
+``rebuilt_in_another_process(fmi)`` is the same build made in another Python process (the test that the
+bytes do not depend on the process compares the two). That other build is started when this process's own
+build of the same standard starts, if a test of the session uses it, so the two run side by side on two
+cores.
 """
 import subprocess
 import sys
@@ -40,12 +41,11 @@ class OtherProcessBuild:
 @pytest.fixture(scope="session")
 def _other_process_builds(request, tmp_path_factory):
     """``start(fmi, needed)`` -> the :class:`OtherProcessBuild` of FMI ``fmi``, started on the first call;
-    with ``needed`` False only if a test of this session uses ``rebuilt_fmus`` (2) / ``rebuilt_fmus3`` (3)."""
-    names = {2: "rebuilt_fmus", 3: "rebuilt_fmus3"}
+    with ``needed`` False only if a test of this session uses ``rebuilt_in_another_process``."""
     builds = {}
 
     def start(fmi: int, needed: bool = True):
-        if fmi not in builds and (needed or any(names[fmi] in getattr(item, "fixturenames", ())
+        if fmi not in builds and (needed or any("rebuilt_in_another_process" in getattr(item, "fixturenames", ())
                                                 for item in request.session.items)):
             out = tmp_path_factory.mktemp(f"rebuilt_fmi{fmi}")
             builds[fmi] = OtherProcessBuild(out, fmi)
@@ -76,12 +76,13 @@ def built_fmus3(tmp_path_factory, _other_process_builds):
 
 
 @pytest.fixture(scope="session")
-def rebuilt_fmus(_other_process_builds) -> list:
-    """The FMI 2.0 FMUs of every FMU folder built (``force``) in another Python process (sorted paths)."""
-    return _other_process_builds(2).paths()
+def rebuilt_in_another_process(_other_process_builds):
+    """``rebuilt(fmi)`` -> the FMI ``fmi`` FMUs of every FMU folder built (``force``) in another Python
+    process (sorted paths)."""
+    return lambda fmi: _other_process_builds(fmi).paths()
 
 
 @pytest.fixture(scope="session")
-def rebuilt_fmus3(_other_process_builds) -> list:
-    """The FMI 3.0 FMUs of every FMU folder built (``force``) in another Python process (sorted paths)."""
-    return _other_process_builds(3).paths()
+def fmu_dir(built_fmus) -> Path:
+    """The folder of ``built_fmus`` (what ``AUVCOSIM_FMU_DIR`` or ``--fmu-dir`` name for a command)."""
+    return Path(built_fmus["plant"]).parent

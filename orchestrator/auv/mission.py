@@ -37,7 +37,7 @@ from auvcosim.models import guidance6 as g6
 from auvcosim.models import observers as ob
 from auvcosim.models import sensors as sn
 from auvcosim.models import sensors6 as s6
-from auvcosim.models.errors import ParameterError, check_range
+from auvcosim.models.errors import ParameterError, check_range, parse_enum
 from auvcosim.models.integration import IntegratorConfig
 from auvcosim.models.npsauv6 import SIXDOF_SET, Plant6, plant6_functions, sixdof_parameter_set
 from auvcosim.models.params import NPSAUVParameters, parameter_set
@@ -71,25 +71,23 @@ MISSION6_CONTROLLER = c6.Controller6Config(Lambda=MISSION6_LAMBDA, K_D=MISSION6_
 
 
 class ObserverKind(enum.Enum):
-    """The observer block's method (the block always runs; ``use_observer`` decides whether the
-    controller uses its u^, v^ (and w^) or the measured ones). Values are the observer FMUs' ``method``."""
+    """The observer block's method by the name a scenario file and the command line use, made from
+    :class:`auvcosim.models.observers.ObserverMethod` (NONLINEAR "nonlinear", KALMAN "kalman", ACC_FILTER
+    "acc-filter"): the block always runs; ``use_observer`` decides whether the controller uses its u^, v^
+    (and w^) or the measured ones. ``method`` is the observer FMUs' integer ``method``."""
 
-    NONLINEAR = "nonlinear"    # observer (10)-(11) with gains (20), from positions and accelerations
-    KALMAN = "kalman"          # Kalman-filter observer (12)-(17)
-    ACC_FILTER = "acc-filter"  # observer (10)-(11) with the acceleration filter (25), no accelerometer
+    _ignore_ = ("_kinds", "_method")
+    _kinds = vars()
+    for _method in ob.ObserverMethod:
+        _kinds[_method.name] = _method.label
 
     @property
     def method(self) -> int:
-        return list(ObserverKind).index(self)
+        return int(ob.ObserverMethod.parse(self.value))
 
     @classmethod
     def parse(cls, value) -> "ObserverKind":
-        if isinstance(value, cls):
-            return value
-        try:
-            return cls(str(value).lower())
-        except ValueError:
-            raise ParameterError(f"observer = {value!r} is not one of {[m.value for m in cls]}") from None
+        return parse_enum(cls, value, "observer")
 
 
 class ControllerCase(enum.Enum):

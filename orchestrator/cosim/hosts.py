@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import CosimError
+from .limits import FMI_VERSIONS
 
 C_HOST_SOURCE = Path(__file__).resolve().parent / "chost" / "fmi_host.c"   # FMI 2.0 and 3.0 (-DFMI_VERSION)
 INSTALL = {
@@ -203,8 +204,8 @@ def c_host_env() -> dict:
 def compile_c_host(dest_dir, fmi: int = 2) -> Path:
     """Compile :data:`C_HOST_SOURCE` for FMI ``fmi`` (2 or 3) with gcc against fmpy's FMI headers; returns the
     program (``fmi2_host`` or ``fmi3_host`` in ``dest_dir``; its modes ``run`` and ``cycles``: see the source)."""
-    if fmi not in (2, 3):
-        raise ValueError(f"fmi = {fmi!r} is not one of [2, 3]")
+    if fmi not in FMI_VERSIONS:
+        raise ValueError(f"fmi = {fmi!r} is not one of {list(FMI_VERSIONS)}")
     if shutil.which("gcc") is None:
         raise HostMissing("gcc", INSTALL["gcc"])
     if libpython() is None:
@@ -218,6 +219,12 @@ def compile_c_host(dest_dir, fmi: int = 2) -> Path:
     if proc.returncode != 0:
         raise CosimError(f"compiling the C host failed:\n{proc.stderr}")
     return exe
+
+
+def _die_with_parent() -> None:
+    from .pool import die_with_parent
+
+    die_with_parent()
 
 
 def run_fmu_c(fmu_path, variables, stop_time: float, step_size: float, exe=None) -> dict:
@@ -236,7 +243,9 @@ def run_fmu_c(fmu_path, variables, stop_time: float, step_size: float, exe=None)
         n = _steps(stop_time, step_size)
         args = [str(exe), "run", str(lib), (unzip / "resources").as_uri(), md.guid, str(n), repr(float(step_size)),
                 *[str(vrs[v]) for v in wanted]]
-        proc = subprocess.run(args, env=c_host_env(), capture_output=True, text=True, timeout=600)
+        # it dies with the process that runs it, even one killed by SIGKILL (interop runs it in a child)
+        proc = subprocess.run(args, env=c_host_env(), capture_output=True, text=True, timeout=600,
+                              preexec_fn=_die_with_parent)
     if proc.returncode != 0:
         raise CosimError(f"the C host exited with status {proc.returncode}:\n{proc.stderr[-2000:]}")
     rows = [line.split() for line in proc.stdout.splitlines() if line.startswith("row ")]

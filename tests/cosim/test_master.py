@@ -89,15 +89,6 @@ def test_configuration_problems_listed_together(built_fmus, tmp_path):
         Experiment(stop_time=1.0, step_size=0.0)
 
 
-@pytest.fixture(scope="module")
-def fault_fmu(tmp_path_factory):
-    from pythonfmu.builder import FmuBuilder
-    from pathlib import Path
-
-    here = Path(__file__).parent / "fault_fmu" / "slave.py"
-    return FmuBuilder.build_FMU(here, dest=tmp_path_factory.mktemp("fault"))
-
-
 def _with_fault(built_fmus, fault_fmu, fault, where):
     """The AUV system with the fault relay inserted on the controller -> plant (where='last') or
     plant -> sensors (where='first') connections."""
@@ -227,12 +218,15 @@ def test_bounds_that_cannot_be_checked_are_configuration_errors(built_fmus):
     assert "plant.u" not in text
 
 
-def test_fmus_are_extracted_once_per_process_by_default_and_per_run_on_request(built_fmus):
+def test_fmus_are_extracted_once_per_process_by_default_and_per_run_on_request(built_fmus, tmp_path, monkeypatch):
     import tempfile
     from pathlib import Path
 
     from auvcosim.orchestrator.cosim import extraction, master
 
+    # this test's own temporary folder: other runs on the machine make auvcosim-* folders in the shared one
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    monkeypatch.setenv("TMPDIR", str(tmp_path))
     system = auv_system(MissionConfig(duration=1.0), built_fmus)
     exp = Experiment(stop_time=1.0, record=(("plant", "x"),))
     first = CoSimulation(system).run(exp)
