@@ -7,7 +7,8 @@
   ``loggingOn`` and a logger that records every message -- freeing what the test left open;
 * ``c_host`` (session): the plain C host orchestrator/cosim/chost/fmi_host.c compiled once for FMI 2.0
   (its ``cycles`` mode), with the environment an embedded pythonfmu interpreter needs (skips without gcc or
-  a shared libpython); ``c_host3`` (session): the same source compiled for FMI 3.0.
+  a shared libpython); ``c_host3`` (session): the same source compiled for FMI 3.0;
+* test_cross_kernel.py's three processes are started with the first FMU test (they run beside the others).
 """
 from __future__ import annotations
 
@@ -69,6 +70,19 @@ class Instance(NamedAccess):
             self.freed = True
             self.fmu.terminate()
             self.fmu.freeInstance()
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _cross_kernel_settings_early(request):
+    """test_cross_kernel.py's three processes (the references under other BLAS kernels and SIMD settings)
+    start with the first FMU test of a session that runs it, so they compute beside the tests before it."""
+    module = next((item.module for item in request.session.items
+                   if item.name == "test_references_hold_under_other_blas_kernels_and_simd_dispatch"), None)
+    if module is not None and module.X86_64:
+        module.start_settings()
+    yield
+    if module is not None:
+        module.stop_settings()
 
 
 @pytest.fixture

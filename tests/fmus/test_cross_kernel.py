@@ -67,15 +67,38 @@ def _settings() -> dict[str, dict[str, str]]:
     return settings
 
 
-@pytest.mark.skipif(platform.machine().lower() not in ("x86_64", "amd64"), reason="OpenBLAS x86-64 kernels")
+X86_64 = platform.machine().lower() in ("x86_64", "amd64")
+
+#: name -> the Popen of each setting's program, started once per process by :func:`start_settings`
+_STARTED: dict = {}
+
+
+def start_settings() -> dict:
+    """Start each setting's program in its own process (once; later calls return the same processes).
+    tests/fmus/conftest.py calls it when the first FMU test starts, so the three processes run beside the
+    tests before this one; the test reads their results."""
+    if not _STARTED:
+        for name, overrides in _settings().items():
+            env = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_CORETYPE", "NPY_DISABLE_CPU_FEATURES")}
+            env.update(overrides, OPENBLAS_NUM_THREADS="1")   # one BLAS thread, as the project's hosts run
+            _STARTED[name] = subprocess.Popen([sys.executable, "-c", _PROGRAM], env=env, stdout=subprocess.PIPE,
+                                              stderr=subprocess.PIPE, text=True)
+    return _STARTED
+
+
+def stop_settings() -> None:
+    """Kill the processes of :func:`start_settings` that still run (a session that ended before the test)."""
+    for proc in _STARTED.values():
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+
+
+@pytest.mark.skipif(not X86_64, reason="OpenBLAS x86-64 kernels")
 def test_references_hold_under_other_blas_kernels_and_simd_dispatch(record_property):
     settings = _settings()
-    procs = {}
-    for name, overrides in settings.items():
-        env = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_CORETYPE", "NPY_DISABLE_CPU_FEATURES")}
-        env.update(overrides, OPENBLAS_NUM_THREADS="1")   # one BLAS thread, as the project's hosts run
-        procs[name] = subprocess.Popen([sys.executable, "-c", _PROGRAM], env=env, stdout=subprocess.PIPE,
-                                       stderr=subprocess.PIPE, text=True)
+    procs = start_settings()
+    assert procs.keys() == settings.keys()
     runs = {}
     for name, proc in procs.items():
         out, err = proc.communicate(timeout=300)
