@@ -20,6 +20,13 @@ def pyplot():
     return plt
 
 
+def plot_against(ax, t, solid, dashed, labels) -> None:
+    """Two signals over ``t`` on ``ax`` (a reference and what follows it, a truth and its estimate): ``solid``
+    drawn solid, then ``dashed`` dashed, labelled ``labels`` = (solid's, dashed's)."""
+    ax.plot(t, solid, label=labels[0])
+    ax.plot(t, dashed, "--", label=labels[1])
+
+
 def _path(plt, sig, wp, out_dir: Path, title: str) -> Path:
     """path.png: the track (x north up, y east right) over the way-points (their x, y)."""
     fig, ax = plt.subplots(figsize=(6, 6))
@@ -51,15 +58,12 @@ def plot_mission(sig: dict, waypoints, out_dir, title: str = "") -> list[Path]:
     """Path over the way-points, heading and rates, speeds, forces and parameter estimates."""
     plt, out_dir, files, fig, axs = _start(sig, waypoints, out_dir, title)
     t, deg = sig["t"], 180.0 / math.pi
-    axs[0, 0].plot(t, sig["psi_d"] * deg, label="psi_d")
-    axs[0, 0].plot(t, np.unwrap(sig["psi"]) * deg, "--", label="psi")
+    plot_against(axs[0, 0], t, sig["psi_d"] * deg, np.unwrap(sig["psi"]) * deg, ("psi_d", "psi"))
     axs[0, 0].set_ylabel("heading [deg]")
     axs[0, 1].plot(t, wrap_angle(sig["psi"] - sig["psi_d"]) * deg)
     axs[0, 1].set_ylabel("psi - psi_d [deg]")
-    axs[1, 0].plot(t, sig["u_d"], label="u_d")
-    axs[1, 0].plot(t, sig["u"], "--", label="u")
-    axs[1, 0].plot(t, sig["v_d"], label="v_d")
-    axs[1, 0].plot(t, sig["v"], "--", label="v")
+    plot_against(axs[1, 0], t, sig["u_d"], sig["u"], ("u_d", "u"))
+    plot_against(axs[1, 0], t, sig["v_d"], sig["v"], ("v_d", "v"))
     axs[1, 0].set_ylabel("speed [m/s]")
     axs[1, 1].plot(t, (sig["r"] - sig["r_d"]) * deg, label="r - r_d")
     axs[1, 1].set_ylabel("yaw rate error [deg/s]")
@@ -96,8 +100,8 @@ def plot_mission6(sig: dict, waypoints, out_dir, title: str = "") -> list[Path]:
     panels = ((axs[0, 0], "z", "pos_d2", 1.0, "depth z [m]"), (axs[0, 1], "psi", "pos_d5", deg, "heading [deg]"),
               (axs[1, 0], "theta", "pos_d4", deg, "pitch [deg]"), (axs[1, 1], "phi", "pos_d3", deg, "roll [deg]"))
     for ax, name, ref, scale, label in panels:
-        ax.plot(t, sig[ref] * scale, label=f"{name}_d")
-        ax.plot(t, (np.unwrap(sig[name]) if name == "psi" else sig[name]) * scale, "--", label=name)
+        plot_against(ax, t, sig[ref] * scale, (np.unwrap(sig[name]) if name == "psi" else sig[name]) * scale,
+                     (f"{name}_d", name))
         ax.set_ylabel(label)
     for n in ("tau_X", "tau_Y", "tau_Z"):
         axs[2, 0].plot(t, sig[n], label=n[4:])

@@ -28,7 +28,7 @@ from auvcosim.models.params import PAPER, PARAMETER_SET_NAMES, THETA_NAMES, para
 from auvcosim.orchestrator.auv.auv_system import auv_system, ensure_fmus, run_cosim
 from auvcosim.orchestrator.auv.layout import mission_indices
 from auvcosim.orchestrator.auv.mission import ControllerCase, Mission6Config, MissionConfig
-from auvcosim.orchestrator.auv.plots import pyplot  # the project's one matplotlib set-up (Agg)
+from auvcosim.orchestrator.auv.plots import plot_against, pyplot  # the project's one matplotlib set-up (Agg)
 from auvcosim.orchestrator.cosim import limits
 from auvcosim.orchestrator.cosim.errors import ConfigurationError, DivergenceError
 from auvcosim.orchestrator.cosim.interrupt import STOP
@@ -473,6 +473,18 @@ def observer_study(fmus: dict, settle: float = 50.0, duration: float = 400.0) ->
 _DEG = 180.0 / math.pi
 
 
+def _save(plt, fig, path: Path, title: str | None = None, legends=()) -> None:
+    """A grid and a legend on each axes of ``legends``, ``title`` over the figure, the PNG written to ``path``
+    (100 dpi) and the figure closed: how every figure of the study ends."""
+    for a in legends:
+        a.grid(alpha=0.3)
+        a.legend(fontsize=7)
+    if title is not None:
+        fig.suptitle(title)
+    fig.savefig(path, dpi=100, bbox_inches="tight")
+    plt.close(fig)
+
+
 def fig2(obs: dict, path: Path) -> None:
     plt = pyplot()
     sig = obs["nonlinear"]["signals"]
@@ -491,18 +503,12 @@ def fig2(obs: dict, path: Path) -> None:
     ax[1, 0].plot(sig["observer.y_hat"], sig["observer.x_hat"], "--", label="estimate")
     ax[1, 0].set_xlabel("y [m]")
     ax[1, 0].set_ylabel("x [m]")
-    ax[1, 1].plot(t, sig["plant.u"], label="u")
-    ax[1, 1].plot(t, sig["observer.u_hat"], "--", label="u^")
-    ax[1, 1].plot(t, sig["plant.v"], label="v")
-    ax[1, 1].plot(t, sig["observer.v_hat"], "--", label="v^")
+    plot_against(ax[1, 1], t, sig["plant.u"], sig["observer.u_hat"], ("u", "u^"))
+    plot_against(ax[1, 1], t, sig["plant.v"], sig["observer.v_hat"], ("v", "v^"))
     ax[1, 1].set_ylabel("velocity [m/s]")
-    for a in ax.flat:
-        a.grid(alpha=0.3)
-        a.legend(fontsize=7)
     ax[1, 1].set_xlabel("t [s]")
-    fig.suptitle("Fig. 2: nonlinear observer, K10 = 0.001 I, K20 = I, 2 Hz, ±1 m position noise, psi = 0.5 sin 0.03t")
-    fig.savefig(path, dpi=100, bbox_inches="tight")
-    plt.close(fig)
+    _save(plt, fig, path, "Fig. 2: nonlinear observer, K10 = 0.001 I, K20 = I, 2 Hz, ±1 m position noise, "
+          "psi = 0.5 sin 0.03t", ax.flat)
 
 
 def fig_theta(results: dict, labels: dict, path: Path, title: str, mark=(3, 6)) -> None:
@@ -525,9 +531,7 @@ def fig_theta(results: dict, labels: dict, path: Path, title: str, mark=(3, 6)) 
     axs[0, 0].legend(fontsize=7)
     axs[0, 0].set_ylabel("theta^ / theta")
     axs[1, 0].set_ylabel("theta^ / theta")
-    fig.suptitle(title)
-    fig.savefig(path, dpi=100, bbox_inches="tight")
-    plt.close(fig)
+    _save(plt, fig, path, title)
 
 
 def fig6(results: dict, path: Path) -> None:
@@ -555,9 +559,7 @@ def fig6(results: dict, path: Path) -> None:
     for x in ax[1]:
         x.legend(fontsize=7)
         x.set_xlabel("t [s]")
-    fig.suptitle("Fig. 6: desired states (top) and tracking errors of adaptive ASB and DCAL, no noise")
-    fig.savefig(path, dpi=100, bbox_inches="tight")
-    plt.close(fig)
+    _save(plt, fig, path, "Fig. 6: desired states (top) and tracking errors of adaptive ASB and DCAL, no noise")
 
 
 def fig8(results: dict, path: Path) -> None:
@@ -568,16 +570,12 @@ def fig8(results: dict, path: Path) -> None:
     for a, (act, des, scale, unit) in zip(ax.flat, (("psi", "psi_d", _DEG, "deg"), ("r", "r_d", _DEG, "deg/s"),
                                                     ("u", "u_d", 1.0, "m/s"), ("v", "v_d", 1.0, "m/s"))):
         val = np.unwrap(s[act]) if act == "psi" else s[act]
-        a.plot(t, val * scale, label=act)
-        a.plot(t, s[des] * scale, "--", label=des)
+        plot_against(a, t, val * scale, s[des] * scale, (act, des))
         if act != "psi":
             a.plot(t, s[act + "_m"] * scale, ",", color="grey", label=act + "_m")
         a.set_ylabel(f"{act} [{unit}]")
-        a.grid(alpha=0.3)
-        a.legend(fontsize=7)
-    fig.suptitle("Fig. 8: DCAL adaptive with noise (51)-(54): actual (solid) and desired (dashed) states")
-    fig.savefig(path, dpi=100, bbox_inches="tight")
-    plt.close(fig)
+    _save(plt, fig, path, "Fig. 8: DCAL adaptive with noise (51)-(54): actual (solid) and desired (dashed) states",
+          ax.flat)
 
 
 def fig_path(results: dict, path: Path) -> None:
@@ -592,11 +590,8 @@ def fig_path(results: dict, path: Path) -> None:
     ax.set_xlabel("y east [m]")
     ax.set_ylabel("x north [m]")
     ax.set_aspect("equal", adjustable="datalim")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
     ax.set_title("Vehicle path over the way-points")
-    fig.savefig(path, dpi=100, bbox_inches="tight")
-    plt.close(fig)
+    _save(plt, fig, path, None, [ax])
 
 
 def fig_modifications(results: dict, path: Path) -> None:
@@ -611,12 +606,8 @@ def fig_modifications(results: dict, path: Path) -> None:
     ax[0].set_ylabel("theta^3 / theta3")
     ax[1].set_ylabel("theta^6 / theta6")
     for a in ax:
-        a.grid(alpha=0.3)
         a.set_xlabel("t [s]")
-        a.legend(fontsize=7)
-    fig.suptitle("Drift with noise, yaw gains in degree units: none vs sigma- and e1-modification")
-    fig.savefig(path, dpi=100, bbox_inches="tight")
-    plt.close(fig)
+    _save(plt, fig, path, "Drift with noise, yaw gains in degree units: none vs sigma- and e1-modification", ax)
 
 
 # --------------------------------------------------------------------------------------------
