@@ -36,15 +36,21 @@ def leftovers(tmpdir: Path) -> list:
     return sorted(p.name for p in tmpdir.iterdir() if not p.name.startswith("auvcosim-fmu-cache-"))
 
 
-def stepping(tmpdir: Path) -> bool:
-    """A process of the command has loaded the controller FMU (the last one instantiated): runs are under way."""
+def loaded(tmpdir: Path, library: str) -> bool:
+    """A live process of the command run with TMPDIR=tmpdir has mapped a file whose path holds ``library``
+    (an FMU's model identifier: the FMU is loaded)."""
     for pid in live_processes(tmpdir):
         try:
-            if "AuvController" in Path(f"/proc/{pid}/maps").read_text():
+            if library in Path(f"/proc/{pid}/maps").read_text():
                 return True
         except OSError:
             continue
     return False
+
+
+def stepping(tmpdir: Path) -> bool:
+    """A process of the command has loaded the controller FMU (the last one instantiated): runs are under way."""
+    return loaded(tmpdir, "AuvController")
 
 
 def signal_command(argv, fmu_dir, tmp: Path, sig, delay: float, group: bool = True):

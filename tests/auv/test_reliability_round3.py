@@ -20,7 +20,7 @@ import pytest
 
 from auvcosim.orchestrator.cli import main
 from auvcosim.orchestrator.cosim.output import OutputDir
-from signal_helpers import assert_clean_interrupt, cli_env, leftovers, live_processes, signal_command
+from signal_helpers import assert_clean_interrupt, cli_env, leftovers, live_processes, loaded, signal_command
 
 HERE = Path(__file__).resolve().parent
 PLAIN = HERE / "plain_controller"
@@ -303,13 +303,7 @@ def test_d08_kill_9_of_the_parent_takes_the_hung_workers_with_it(fmu_dir, plain,
                              "--out", str(tmp_path / "c")], env=cli_env(fmu_dir, tmpdir),
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     def hung() -> bool:       # a worker has loaded the hanging controller (it sleeps from t = 2 s)
-        for pid in live_processes(tmpdir):
-            try:
-                if "PlainHang" in Path(f"/proc/{pid}/maps").read_text():
-                    return True
-            except OSError:
-                continue
-        return False
+        return loaded(tmpdir, "PlainHang")
 
     deadline = time.monotonic() + 90
     while not hung() and time.monotonic() < deadline:
