@@ -12,8 +12,6 @@ data and the way fmpy drives an FMU are in fmu_helpers.py.
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 import zipfile
 from pathlib import Path
 
@@ -55,11 +53,9 @@ def test_validate_fmu_finds_no_problem(request, fmi, folder):
 
 
 @pytest.mark.parametrize("fmi", sorted(_BUILDS))
-def test_rebuild_in_another_process_is_byte_identical(request, fmi, tmp_path):
+def test_rebuild_in_another_process_is_byte_identical(request, fmi, rebuilt_in_another_process):
     built = request.getfixturevalue(_BUILDS[fmi])
-    code = f"import sys; from auvcosim.fmus.build import build_all; build_all(sys.argv[1], force=True, fmi={fmi})"
-    subprocess.run([sys.executable, "-c", code, str(tmp_path)], check=True, capture_output=True, timeout=300)
-    again = sorted(tmp_path.glob("*.fmu"))
+    again = rebuilt_in_another_process(fmi)    # build_all(force=True, fmi=fmi) in another process (tests/conftest.py)
     assert sorted(p.stem for p in again) == sorted(f.name for f in discover())   # every folder, the reference FMU
     assert set(FOLDERS) <= {p.stem for p in again}
     for path in again:
