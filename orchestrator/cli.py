@@ -83,24 +83,39 @@ def _cmd_mission(args) -> int:
 
 def _cmd_mission_to(args, target) -> int:
     from auvcosim.models.npsauv6 import SIXDOF_SET
-    from auvcosim.orchestrator.auv.closed_loop import run_closed_loop
 
     if args.dof == 6:
         return _cmd_mission6(args, target)
     if args.parameter_set == SIXDOF_SET or args.plant is not None:
         raise ParameterError(f"--parameter-set {SIXDOF_SET} and --plant need --dof 6", "mission options")
     base = _mission3_config(args, args.parameter_set or "paper")
-    cases = _cases(args)
+    return _mission_table(args, base, f"mission: parameter set {base.parameter_set!r}", target)
+
+
+#: the J columns of ``mission``'s table: index -> (header, width)
+_J_COLUMNS = {"J_uv": ("J_uv (m/s)^2", 14), "J_r": ("J_r (deg/s)^2", 15), "J_psi": ("J_psi deg^2", 13),
+              "J_tau": ("J_tau 1e6", 12), "J_z": ("J_z m^2", 12), "J_phi": ("J_phi deg^2", 13),
+              "J_theta": ("J_theta deg^2", 15)}
+
+
+def _mission_table(args, base, what: str, target) -> int:
+    """Run ``base`` for each case of ``--case`` in-process and print its J indices (the columns of its DOF
+    layout), one row per case; the rows go to ``--json``."""
+    from auvcosim.orchestrator.auv.closed_loop import run_closed_loop
+    from auvcosim.orchestrator.auv.layout import layout_of
+
+    columns = layout_of(base).index_names
+    print(f"in-process {what}, noise {'on (seed %d)' % (args.seed or 0) if args.noise else 'off'}, observer "
+          f"{base.observer.value if base.use_observer else 'not used'}, {base.duration:g} s at {1 / base.step:g} Hz, "
+          f"{base.n_steps} samples")
+    print(f"{'case':<16}" + "".join(f"{_J_COLUMNS[j][0]:>{_J_COLUMNS[j][1]}}" for j in columns) + f"{'wall s':>8}")
     rows = {}
-    print(f"in-process mission: parameter set {base.parameter_set!r}, noise {'on (seed %d)' % (args.seed or 0) if args.noise else 'off'}, "
-          f"observer {base.observer.value if base.use_observer else 'not used'}, {base.duration:g} s at {1 / base.step:g} Hz, {base.n_steps} samples")
-    print(f"{'case':<16}{'J_uv (m/s)^2':>14}{'J_r (deg/s)^2':>15}{'J_psi deg^2':>13}{'J_tau 1e6':>12}{'wall s':>8}")
-    for case in cases:
+    for case in _cases(args):
         res = run_closed_loop(base.with_case(case))
         J = res.indices
         rows[case.name.lower()] = dict(J, wall_time_s=res.wall_time)
-        print(f"{case.label:<16}{J['J_uv']:>14.4e}{J['J_r']:>15.4e}{J['J_psi']:>13.4e}{J['J_tau']:>12.4e}"
-              f"{res.wall_time:>8.2f}")
+        print(f"{case.label:<16}" + "".join(f"{J[j]:>{_J_COLUMNS[j][1]}.4e}" for j in columns)
+              + f"{res.wall_time:>8.2f}")
     _write_json(target, rows)
     return 0
 
@@ -127,7 +142,6 @@ def _cmd_mission6(args, target=None) -> int:
     """``mission --dof 6``: the 6-DOF mission of the item-1 set, or a 3-DOF set's planar mission through
     the 6-DOF code path (the same indices as ``--dof 3`` to rounding)."""
     from auvcosim.models.npsauv6 import SIXDOF_SET, Plant6
-    from auvcosim.orchestrator.auv.closed_loop import run_closed_loop
     from auvcosim.orchestrator.auv.mission import Mission6Config
 
     name = args.parameter_set or SIXDOF_SET
@@ -144,20 +158,7 @@ def _cmd_mission6(args, target=None) -> int:
             raise ParameterError(f"--plant {plant.value} needs --parameter-set {SIXDOF_SET}", "mission options")
         base = Mission6Config.from_3dof(_mission3_config(args, name))
         what = f"planar mission of parameter set {name!r} through the 6-DOF code path"
-    print(f"in-process {what}, noise {'on (seed %d)' % (args.seed or 0) if args.noise else 'off'}, observer "
-          f"{base.observer.value if base.use_observer else 'not used'}, {base.duration:g} s at {1 / base.step:g} Hz, "
-          f"{base.n_steps} samples")
-    print(f"{'case':<16}{'J_uv (m/s)^2':>14}{'J_r (deg/s)^2':>15}{'J_psi deg^2':>13}{'J_tau 1e6':>12}"
-          f"{'J_z m^2':>12}{'J_phi deg^2':>13}{'J_theta deg^2':>15}{'wall s':>8}")
-    rows = {}
-    for case in _cases(args):
-        res = run_closed_loop(base.with_case(case))
-        J = res.indices
-        rows[case.name.lower()] = dict(J, wall_time_s=res.wall_time)
-        print(f"{case.label:<16}{J['J_uv']:>14.4e}{J['J_r']:>15.4e}{J['J_psi']:>13.4e}{J['J_tau']:>12.4e}"
-              f"{J['J_z']:>12.4e}{J['J_phi']:>13.4e}{J['J_theta']:>15.4e}{res.wall_time:>8.2f}")
-    _write_json(target, rows)
-    return 0
+    return _mission_table(args, base, what, target)
 
 
 def _progress(total_label: str):
