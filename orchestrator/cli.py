@@ -534,14 +534,21 @@ def _cmd_reproduce(args) -> int:
         return _study_interrupted(args.out, summary)
     t1, t2 = summary["tables"]["paper/t1"], summary["tables"]["paper/t2deg"]
     print(f"reproduction written to {args.out}/ in {summary['wall_time_s']:.1f} s ({summary['jobs']} co-simulations)")
-    print(f"{'':8}{'ASB adapt.':>12}{'ASB perf.':>12}{'DCAL adapt.':>12}{'DCAL perf.':>12}")
-    for title, tab in (("Table 1 (no noise)", t1), ("Table 2 (noise, yaw Gamma in degrees)", t2)):
+    return _print_tables(args.out, (("Table 1 (no noise)", t1), ("Table 2 (noise, yaw Gamma in degrees)", t2)), 8,
+                         sorted(summary["failed_jobs"]))
+
+
+def _print_tables(out, tables, label_width: int, failed) -> int:
+    """A study's Tables 1-2 after the run (both DOF sets): each title, the four cases' header and its rows;
+    where the report is; the failed runs (exit 1) if any."""
+    for title, rows in tables:
         print(title)
-        for row, cells in tab.items():
-            print(f"{row:<8}" + "".join(f"{c:>12.12}" for c in cells))
-    print(f"report: {args.out}/report.md")
-    if summary["failed_jobs"]:
-        print(f"auv-cosim: {len(summary['failed_jobs'])} runs failed: {sorted(summary['failed_jobs'])}", file=sys.stderr)
+        print(f"{'':{label_width}}{'ASB adapt.':>12}{'ASB perf.':>12}{'DCAL adapt.':>12}{'DCAL perf.':>12}")
+        for row, cells in rows.items():
+            print(f"{row:<{label_width}}" + "".join(f"{c:>12.12}" for c in cells))
+    print(f"report: {out}/report.md")
+    if failed:
+        print(f"auv-cosim: {len(failed)} runs failed: {failed}", file=sys.stderr)
         return 1
     return 0
 
@@ -570,16 +577,8 @@ def _cmd_reproduce6(args) -> int:
     if summary.get("interrupted"):
         return _study_interrupted(args.out, summary)
     print(f"6-DOF study written to {args.out}/ in {summary['wall_time_s']:.1f} s ({summary['cosimulations']} co-simulations)")
-    for title, key in (("Table 1 (no noise)", "table1"), ("Table 2 (noise)", "table2")):
-        print(title)
-        print(f"{'':21}{'ASB adapt.':>12}{'ASB perf.':>12}{'DCAL adapt.':>12}{'DCAL perf.':>12}")
-        for row, cells in summary["tables"][key].items():
-            print(f"{row:<21}" + "".join(f"{c:>12.12}" for c in cells))
-    print(f"report: {args.out}/report.md")
-    if summary["failed"]:
-        print(f"auv-cosim: {len(summary['failed'])} runs failed: {summary['failed']}", file=sys.stderr)
-        return 1
-    return 0
+    return _print_tables(args.out, (("Table 1 (no noise)", summary["tables"]["table1"]),
+                                    ("Table 2 (noise)", summary["tables"]["table2"])), 21, summary["failed"])
 
 
 def _lazy(module: str, name: str):

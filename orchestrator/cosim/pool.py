@@ -113,6 +113,12 @@ def _worker_main(conn, run, parent_pid=None) -> None:
     run_exit_functions = getattr(atexit, "_run_exitfuncs", None)
     if run_exit_functions is not None:
         run_exit_functions()
+    _leave_child()
+
+
+def _leave_child() -> None:
+    """The end of a child this module started: its output flushed, then ``os._exit(0)`` (no interpreter
+    teardown, no exit-time destructors of the native libraries it loaded)."""
     for stream in (sys.stdout, sys.stderr):
         try:
             stream.flush()
@@ -409,12 +415,7 @@ def _isolated_main(conn, func, parent_pid: int, tmpdir) -> None:
         except Exception:  # noqa: BLE001
             pass
     conn.close()
-    for stream in (sys.stdout, sys.stderr):
-        try:
-            stream.flush()
-        except (AttributeError, OSError, ValueError):
-            pass
-    os._exit(0)
+    _leave_child()
 
 
 def _kill_group(proc) -> None:

@@ -434,10 +434,7 @@ def compare(cfg: CompareConfig, out_dir=None, fmu_dir=None, progress=None, input
                                not_done=[(t.label, t.seed) for t in batch.not_done])
         if out is not None:
             folder = out.staging_folder()
-            mark = ""
-            if result.stopped_by:
-                mark = (f"# interrupted by {result.stopped_by}: {len(ordered)} of {len(tasks)} runs finished; not "
-                        f"done: {not_done_text(result.not_done)}\n")
+            mark = batch.mark(len(tasks), not_done_text(result.not_done)) if result.stopped_by else ""
             (folder / "compare.csv").write_text(mark + table_csv(result.table, labels, cfg.seeds))
             figures(ordered, labels, folder, cfg.layout.dof)
             sc = cfg.base_scenario()

@@ -1,5 +1,5 @@
-"""Running ``auv-cosim`` in a subprocess, signalling it and checking that it left nothing behind (shared by
-test_reliability_round3.py and test_command_matrix.py)."""
+"""Running ``auv-cosim`` in a subprocess, signalling it and checking that it left nothing behind, and a stdout
+whose reader has gone (shared by test_reliability_round3.py and test_command_matrix.py)."""
 from __future__ import annotations
 
 import os
@@ -29,6 +29,17 @@ def live_processes(tmpdir: Path) -> list:
         except (OSError, IndexError):
             continue
     return found
+
+
+def kill_and_wait_for_none_alive(proc, tmpdir: Path, within: float = 5.0) -> None:
+    """``kill -9`` the command ``proc`` (run with TMPDIR=tmpdir), then assert that every process it started
+    is gone within ``within`` seconds (its children die with it)."""
+    proc.kill()
+    proc.wait()
+    deadline = time.monotonic() + within
+    while live_processes(tmpdir) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not live_processes(tmpdir), live_processes(tmpdir)
 
 
 def leftovers(tmpdir: Path) -> list:
@@ -88,3 +99,14 @@ def assert_clean_interrupt(rc, out, err, waited, tmpdir, sig, grace=8.0):
         leftovers(tmpdir)
 
 
+class ClosedPipe:
+    """A stdout whose reader has gone (every write raises BrokenPipeError, as after ``| head -1``)."""
+
+    def write(self, text):
+        raise BrokenPipeError(32, "Broken pipe")
+
+    def flush(self):
+        raise BrokenPipeError(32, "Broken pipe")
+
+    def fileno(self):
+        raise OSError("no file descriptor")

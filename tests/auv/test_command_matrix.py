@@ -23,20 +23,19 @@ a folder of mode 0555. :func:`render_matrix` is the table in docs/reliability.md
 """
 from __future__ import annotations
 
-import math
 import os
 import random
 import shutil
 import signal
 import subprocess
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 
 from auvcosim.orchestrator.cli import build_parser, main
-from signal_helpers import assert_clean_interrupt, signal_command
+from signal_helpers import ClosedPipe, assert_clean_interrupt, signal_command
 
 ROOT = Path(__file__).resolve().parents[2]
 SHORT = "[run]\nduration = 5.0\n"
@@ -327,22 +326,12 @@ def test_accepted_values_are_flags_of_the_parser():
 # pipe closed by the reader (in-process: every write raises BrokenPipeError)
 # =============================================================================================
 
-class _ClosedPipe:
-    def write(self, text):
-        raise BrokenPipeError(32, "Broken pipe")
-
-    def flush(self):
-        raise BrokenPipeError(32, "Broken pipe")
-
-    def fileno(self):
-        raise OSError("no file descriptor")
-
 
 @pytest.mark.parametrize("name", sorted(n for n, r in MATRIX.items() if r.pipe == "run"))
 def test_a_closed_pipe(name, files, tmp_path, monkeypatch, capsys):
     row = MATRIX[name]
     argv = _argv(row, files, tmp_path / f"r{row.file_suffix}" if row.out else None)
-    monkeypatch.setattr(sys, "stdout", _ClosedPipe())
+    monkeypatch.setattr(sys, "stdout", ClosedPipe())
     assert main(argv) == 0, capsys.readouterr().err
     assert "Broken pipe" not in capsys.readouterr().err
     if name == "run":
@@ -368,7 +357,7 @@ def test_a_signal_at_a_random_time(cell, fmu_dir, tmp_path):
         res = signal_command(argv, fmu_dir, run, sig, rng.uniform(0.2, 2.0))
         assert_clean_interrupt(*res, sig, grace=8.0)
         err = res[2]
-        assert f"interrupted" in err
+        assert "interrupted" in err
         out = run / "out"
         if out.is_dir() and any(out.iterdir()):
             names = {p.name for p in out.iterdir()}

@@ -20,7 +20,8 @@ import pytest
 
 from auvcosim.orchestrator.cli import main
 from auvcosim.orchestrator.cosim.output import OutputDir
-from signal_helpers import assert_clean_interrupt, cli_env, leftovers, live_processes, loaded, signal_command
+from signal_helpers import (ClosedPipe, assert_clean_interrupt, cli_env, kill_and_wait_for_none_alive, leftovers,
+                            live_processes, loaded, signal_command)
 
 HERE = Path(__file__).resolve().parent
 PLAIN = HERE / "plain_controller"
@@ -268,12 +269,7 @@ def test_d05_kill_9_of_interop_leaves_no_process_and_the_next_run_removes_its_fo
     while not importer_running() and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.05)
     assert importer_running() and len(live_processes(tmpdir)) >= 2      # interop and its importer's child
-    proc.kill()
-    proc.wait()
-    deadline = time.monotonic() + 5
-    while live_processes(tmpdir) and time.monotonic() < deadline:
-        time.sleep(0.05)
-    assert not live_processes(tmpdir)
+    kill_and_wait_for_none_alive(proc, tmpdir)
     assert [p.name for p in tmpdir.glob("auvcosim-interop-*")], "the dead run's folder should still be there"
     monkeypatch.setattr(tempfile, "tempdir", str(tmpdir))
     with private_tmpdir() as mine:            # what the next interop does first
@@ -310,12 +306,7 @@ def test_d08_kill_9_of_the_parent_takes_the_hung_workers_with_it(fmu_dir, plain,
         time.sleep(0.1)
     time.sleep(1.0)
     assert hung() and len(live_processes(tmpdir)) >= 3           # parent, resource tracker, workers
-    proc.kill()
-    proc.wait()
-    deadline = time.monotonic() + 5
-    while live_processes(tmpdir) and time.monotonic() < deadline:
-        time.sleep(0.05)
-    assert not live_processes(tmpdir)
+    kill_and_wait_for_none_alive(proc, tmpdir)
 
 
 def test_d08_a_hanging_fmu_costs_only_its_run_in_compare_and_sweep(env_fmus, plain, tmp_path, capsys):
@@ -479,23 +470,11 @@ def test_d18_a_pipe_closed_by_head_is_not_an_error(fmu_dir, tmp_path):
     assert "Broken pipe" not in res.stderr and "Traceback" not in res.stderr, res.stderr
 
 
-class _ClosedPipe:
-    """A stdout whose reader has gone (every write raises BrokenPipeError, as after ``| head -1``)."""
-
-    def write(self, text):
-        raise BrokenPipeError(32, "Broken pipe")
-
-    def flush(self):
-        raise BrokenPipeError(32, "Broken pipe")
-
-    def fileno(self):
-        raise OSError("no file descriptor")
-
 
 def test_d18_interop_and_sweep_finish_their_work_when_stdout_is_closed(env_fmus, tmp_path, monkeypatch, capsys):
     """Before: ``interop ... | head -1`` aborted the whole run with an empty --out."""
     spec = _write(tmp_path / "sw.toml", "seeds = [1, 2]\n" + SHORT)
-    monkeypatch.setattr(sys, "stdout", _ClosedPipe())
+    monkeypatch.setattr(sys, "stdout", ClosedPipe())
     assert main(["sweep", str(spec), "--serial"]) == 0        # the table goes to stdout: dropped, rc 0
     assert main(["interop", "--out", str(tmp_path / "io"), "--duration", "2"]) in (0, 1)
     rows = list(csv.DictReader(open(tmp_path / "io" / "interop.csv")))
