@@ -229,7 +229,10 @@ def test_cli_isolated_and_remote_results_equal_run_jacobi(tmp_path, built_fmus):
     before = _proxyfmu_processes()
     serve = subprocess.Popen(CLI + ["serve", "--port", str(port), "--allow-remote", "--duration", "120", "--out",
                                     str(tmp_path / "serve")], env=env,
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+                             # Ctrl-C as in a terminal, also when this suite runs with SIGINT ignored (started in
+                             # the background by a non-interactive shell: serve would then rightly ignore it)
+                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         assert serve.stdout.readline().startswith("serving proxyfmu's booter on 0.0.0.0:")
         runs = {"jacobi": ["--algorithm", "jacobi"], "isolate": ["--engine", "ecos", "--isolate"],
