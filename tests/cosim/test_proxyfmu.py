@@ -237,10 +237,9 @@ def test_cli_isolated_and_remote_results_equal_run_jacobi(tmp_path, built_fmus):
         assert serve.stdout.readline().startswith("serving proxyfmu's booter on 0.0.0.0:")
         runs = {"jacobi": ["--algorithm", "jacobi"], "isolate": ["--engine", "ecos", "--isolate"],
                 "remote": ["--engine", "ecos", "--remote", f"controller=127.0.0.1:{port}"]}
-        for name, extra in runs.items():      # the command line as a user runs it (its own process)
-            proc = subprocess.run(CLI + ["run", str(scen), "--out", str(tmp_path / name)] + extra, env=env,
-                                  capture_output=True, text=True, timeout=300)
-            assert proc.returncode == 0, proc.stderr
+        for name, extra in runs.items():      # the CLI's entry point in this process: no interpreter start-up
+            assert main(["run", str(scen), "--out", str(tmp_path / name), "--fmu-dir", str(env["AUVCOSIM_FMU_DIR"])]
+                        + extra) == 0, name
         ref = (tmp_path / "jacobi" / "results.csv").read_bytes()
         assert (tmp_path / "isolate" / "results.csv").read_bytes() == ref
         assert (tmp_path / "remote" / "results.csv").read_bytes() == ref
