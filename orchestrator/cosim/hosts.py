@@ -30,6 +30,7 @@ import numpy as np
 
 from .errors import CosimError
 from .limits import FMI_VERSIONS
+from .pool import die_with_parent
 
 C_HOST_SOURCE = Path(__file__).resolve().parent / "chost" / "fmi_host.c"   # FMI 2.0 and 3.0 (-DFMI_VERSION)
 INSTALL = {
@@ -221,12 +222,6 @@ def compile_c_host(dest_dir, fmi: int = 2) -> Path:
     return exe
 
 
-def _die_with_parent() -> None:
-    from .pool import die_with_parent
-
-    die_with_parent()
-
-
 def run_fmu_c(fmu_path, variables, stop_time: float, step_size: float, exe=None) -> dict:
     """Run one co-simulation FMU (no inputs, Real outputs ``variables``) in the plain C host."""
     import fmpy
@@ -245,7 +240,7 @@ def run_fmu_c(fmu_path, variables, stop_time: float, step_size: float, exe=None)
                 *[str(vrs[v]) for v in wanted]]
         # it dies with the process that runs it, even one killed by SIGKILL (interop runs it in a child)
         proc = subprocess.run(args, env=c_host_env(), capture_output=True, text=True, timeout=600,
-                              preexec_fn=_die_with_parent)
+                              preexec_fn=die_with_parent)
     if proc.returncode != 0:
         raise CosimError(f"the C host exited with status {proc.returncode}:\n{proc.stderr[-2000:]}")
     rows = [line.split() for line in proc.stdout.splitlines() if line.startswith("row ")]

@@ -40,8 +40,9 @@ LOCK_NAME = ".auv-cosim.lock"
 STAGING_PREFIX = ".auv-cosim-staging-"
 
 
-def _alive(pid: int) -> bool:
-    """Is ``pid`` a live process (a zombie is not: this machine's pid 1 may never reap it)?"""
+def process_alive(pid: int) -> bool:
+    """Is ``pid`` a live process (a zombie is not: this machine's pid 1 may never reap it)? One that cannot be
+    looked at (another user's) counts as alive."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -65,7 +66,7 @@ def remove_stale(folder, prefix: str) -> list[Path]:
         return removed
     for entry in entries:
         pid = entry.name[len(prefix):].split("-", 1)[0]
-        if not pid.isdigit() or int(pid) == os.getpid() or _alive(int(pid)):
+        if not pid.isdigit() or int(pid) == os.getpid() or process_alive(int(pid)):
             continue
         if entry.is_dir() and not entry.is_symlink():
             shutil.rmtree(entry, ignore_errors=True)

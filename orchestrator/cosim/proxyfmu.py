@@ -59,6 +59,8 @@ from .errors import ConfigurationError, CosimError, Interrupted, SimulationError
 from .fmu_paths import safe_temp_root
 from .hosts import HostMissing, c_host_env, require
 from .interrupt import STOP, stop_on_signals
+from .output import process_alive
+from .pool import die_with_parent
 from .system import CosimResult, Experiment, RealtimeStats, RunStatus, System, recorded_variables
 
 #: the ports a booter gives its proxyfmu processes (proxyfmu's tool/proxyfmu.cpp: 7000-9999)
@@ -320,13 +322,6 @@ def _isolated_pids(isolated: list) -> dict:
     return out
 
 
-def _alive(pid: int) -> bool:
-    try:
-        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
-    except (OSError, IndexError):
-        return False
-
-
 def _child(conn, shared, ssp: str, workdir: str, env: dict, ids: list, types: list, n: int, h: float,
            t0: float, parameter_set, isolated: list, remote: list, realtime) -> None:
     """The ecos run (module level: ``spawn`` imports it). Messages: ('row', k, values), ('blocks',
@@ -336,12 +331,7 @@ def _child(conn, shared, ssp: str, workdir: str, env: dict, ids: list, types: li
     except OSError:
         pass
     signal.signal(signal.SIGINT, signal.SIG_IGN)     # the parent handles signals and kills this group
-    try:
-        import ctypes
-
-        ctypes.CDLL(None).prctl(1, int(signal.SIGKILL))   # PR_SET_PDEATHSIG: die with the parent
-    except (OSError, AttributeError):
-        pass
+    die_with_parent()
     log = os.open(os.path.join(workdir, "ecos.log"), os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
     os.dup2(log, 1)                  # ecos and `proxyfmu -v` print on stdout
     os.dup2(log, 2)
@@ -371,7 +361,7 @@ def _child(conn, shared, ssp: str, workdir: str, env: dict, ids: list, types: li
 
     def lost():
         gone = [sockets[fd] for fd, ev in poller.poll(0) if ev & _LOST_EVENTS] if sockets else []
-        return gone + [b for b, pid in pids.items() if not _alive(pid)]
+        return gone + [b for b, pid in pids.items() if not process_alive(pid)]
 
     def row(k) -> bool:
         values = [float(get(i)) for get, i in plan]

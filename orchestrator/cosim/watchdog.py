@@ -55,6 +55,7 @@ from .hygiene import fmu_paths_last
 from .interface import check_system, read_interface
 from .interrupt import STOP, STOP_SIGNALS, install_stop_handlers, stop_on_signals
 from .master import CoSimulation
+from .pool import die_with_parent
 from .system import CosimResult, Experiment, RunStatus, System, recorded_variables
 
 # layout of the shared array written by the child
@@ -150,7 +151,7 @@ def _record_plan(system: System, exp: Experiment):
 def _child_main(conn, shared, system: System, exp: Experiment, workdir: str) -> None:
     """Entry point of the child process (module level: ``spawn`` imports it)."""
     install_stop_handlers(force=True)   # started with SIGINT/SIGTERM ignored: from here they stop the run
-    _die_with_parent()
+    die_with_parent()                   # the kernel kills it if the watching process dies
     fmu_paths_last()
     index = {c.name: float(i) for i, c in enumerate(system.components)}
     slaves: dict = {}
@@ -353,16 +354,6 @@ def _signals_ignored():
     finally:
         for sig, handler in old.items():
             signal.signal(sig, handler)
-
-
-def _die_with_parent() -> None:
-    """Linux: the kernel kills this child if the watching process dies (even by SIGKILL)."""
-    try:
-        import ctypes
-
-        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL))   # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
 
 
 def _instance_name(system: System, shared) -> str | None:
