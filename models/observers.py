@@ -102,6 +102,7 @@ from operator import mul as _mul
 
 import numpy as np
 
+from . import floatmath
 from .errors import ParameterError
 from .kinematics import J1, skew
 from .sensors import gravity_g1
@@ -111,9 +112,11 @@ _scipy_expm = None
 
 
 def load_expm():
-    """:func:`scipy.linalg.expm`, imported on first use: importing scipy.linalg takes ~0.2 s, which a process
-    that never discretises an observer (a command line refusing bad input) should not pay. An
-    :class:`ObserverSetup` loads it when it is made (initialisation), so no step waits for the import."""
+    """:func:`scipy.linalg.expm`, imported on first use: importing scipy.linalg takes ~0.2-0.3 s, which a
+    process that never needs it should not pay. Only the per-step discretisations need it (the Kalman
+    filter's, and the 3-D forcing when its closed form does not apply); the constant matrices are
+    :func:`.floatmath.expm`'s. An :class:`ObserverSetup` whose steps may need it loads it when it is made
+    (initialisation), so no step waits for the import (:meth:`ObserverSetup.needs_scipy`)."""
     global _scipy_expm
     if _scipy_expm is None:
         from scipy.linalg import expm as scipy_expm
@@ -414,8 +417,15 @@ def _observer_constants(gains: ObserverGains, h: float):
     big[:6, :6] = A
     big[:6, 6:9] = Bm
     big[:6, 9:12] = Ba
-    F = expm(big * h)
+    F = _constant_expm(big * h)
     return _readonly(F[:6, :6]), _readonly(F[:6, 6:9]), _readonly(F[:6, 9:12])
+
+
+def _constant_expm(a: np.ndarray) -> np.ndarray:
+    """The exponential of a set-up's constant matrix (once per gains and step) on Python floats
+    (:func:`.floatmath.expm`, ~4 ms for 12x12): the same bits on every CPU, and no scipy.linalg import
+    for the observers whose steps need no other exponential."""
+    return np.array(floatmath.expm(a))
 
 
 @functools.lru_cache(maxsize=4096)
@@ -564,7 +574,7 @@ def _acc_observer_constants(gains: ObserverGains, h: float):
     big = np.zeros((12, 12))
     big[:9, :9] = A
     big[:9, 9:12] = Bm
-    F = expm(big * h)
+    F = _constant_expm(big * h)
     return _readonly(F[:9, :9]), _readonly(F[:9, 9:12])
 
 
@@ -839,7 +849,6 @@ class ObserverSetup:
     g: float = G_DEFAULT
 
     def __post_init__(self):
-        load_expm()          # every method's step discretises exactly: import it now, not in the first step
         problems: list[str] = []
         try:
             object.__setattr__(self, "method", ObserverMethod.parse(self.method))
@@ -855,6 +864,23 @@ class ObserverSetup:
             problems.append(str(exc))
         if problems:
             raise ParameterError(problems, "observer")
+        if self.needs_scipy():
+            load_expm()      # this method's steps discretise with scipy: import it now, not in the first step
+
+    def needs_scipy(self) -> bool:
+        """Whether a step may call :func:`scipy.linalg.expm`: the Kalman filter's (per-step A_k), and the
+        nonlinear observer's when the forcing's closed form does not apply
+        (non-diagonal gains, or an axis with (nearly) repeated eigenvalues, :func:`_roots` at h = 1 s; for
+        a shorter step the criterion is stricter, and a step that falls back imports it then). The
+        acceleration filter's and the planar observer's matrices are all constant."""
+        if self.method is ObserverMethod.KALMAN:
+            return True
+        if self.method is ObserverMethod.ACC_FILTER:
+            return False
+        k10, k20 = self.gains.K10_m, self.gains.K20_m
+        if np.count_nonzero(k10 - np.diag(np.diag(k10))) or np.count_nonzero(k20 - np.diag(np.diag(k20))):
+            return True
+        return any(_roots(float(k10[i, i]), float(k20[i, i]), 1.0) is None for i in range(3))
 
     @property
     def n_state(self) -> int:

@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 
-from auvcosim.models.observers import load_expm
 from auvcosim.orchestrator.cosim.errors import ConfigurationError, OutputError
 from auvcosim.orchestrator.cosim.formats import require, write_html, write_mat
 from auvcosim.orchestrator.cosim.master import CosimResult, CoSimulation, Experiment, System, read_interface
@@ -145,12 +144,10 @@ def run_scenario(sc: Scenario, out_dir=None, fmu_dir=None, progress=None, plots:
     if "html" in formats:
         require("plotly", "--html")
     if out_dir is None:
-        load_expm()       # the observer FMU's exact discretisation: imported before the FMUs load, as the CLI did
         system = scenario_system(sc, ensure_fmus(fmu_dir, fmi=fmi))
         res = _simulate(system, scenario_experiment(sc, system, **experiment), progress, step_timeout, ecos, sc.name)
         return RunOutput(res, signals_and_indices(res, sc.mission)[1], [])
     with OutputDir(out_dir, need_bytes=csv_bytes_estimate(scenario_experiment(sc, **experiment))) as out:
-        load_expm()       # (as above: no FMU's initialisation or first step waits for scipy.linalg's import)
         system = scenario_system(sc, ensure_fmus(fmu_dir, fmi=fmi))
         exp = scenario_experiment(sc, system, **experiment)
         res = _simulate(system, exp, progress, step_timeout, ecos, sc.name)
