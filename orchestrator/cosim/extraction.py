@@ -27,6 +27,8 @@ from .fmu_paths import safe_name, safe_temp_root
 _COMPLETE = ".auvcosim-extracted"     # marker written last into a complete extraction (holds the digest)
 _MANIFEST = ".auvcosim-manifest"      # the record of its files, written just before the marker
 CACHE_MAX_AGE_S = 7 * 24 * 3600         # an extraction no run has used for this long is removed
+SWEEP_INTERVAL_S = 600.0                # the cache is swept by at most one process in this time
+_SWEPT = ".auvcosim-swept"              # its modification time: the last sweep's start
 
 
 class _ExtractedFMUs:
@@ -98,7 +100,7 @@ class _ExtractedFMUs:
             parent = self.root()
             if not self._swept:
                 self._swept = True
-                _sweep_cache(parent)
+                _sweep_cache_due(parent)
             folder = parent / f"{safe_name(src.stem)}-{digest[:24]}"
             if not _verified(folder, digest):
                 self._extract(src, digest, parent, folder)
@@ -228,6 +230,9 @@ def clean_cache(root: Path | None = None) -> tuple[int, int]:
     root = EXTRACTED.root() if root is None else root
     count = size = 0
     for child in root.iterdir():
+        if child.name == _SWEPT:                 # the sweep's time stamp, not an extraction
+            child.unlink(missing_ok=True)
+            continue
         size += sum(f.stat().st_size for f in child.rglob("*") if f.is_file() and not f.is_symlink())
         _remove(child, root)
         count += 1
@@ -259,6 +264,23 @@ def _remove(folder: Path, root: Path) -> None:
     except OSError:
         pass
     shutil.rmtree(aside, ignore_errors=True)
+
+
+def _sweep_cache_due(parent: Path) -> None:
+    """:func:`_sweep_cache`, unless a process began one less than :data:`SWEEP_INTERVAL_S` ago: a pool's
+    workers and the commands run one after another do not each look at every folder of the cache (a
+    cache of ~1000 folders cost each new process ~20 ms)."""
+    stamp = parent / _SWEPT
+    try:
+        if time.time() - stamp.stat().st_mtime < SWEEP_INTERVAL_S:
+            return
+    except OSError:
+        pass
+    try:
+        stamp.touch()
+    except OSError:
+        pass
+    _sweep_cache(parent)
 
 
 def _sweep_cache(parent: Path) -> None:

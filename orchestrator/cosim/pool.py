@@ -21,6 +21,7 @@ from __future__ import annotations
 import atexit
 import collections
 import contextlib
+import gc
 import importlib
 import multiprocessing
 import os
@@ -83,7 +84,12 @@ def _worker_main(conn, run, parent_pid=None) -> None:
 
     ``run`` comes as ``"module:function"`` and is imported only after the signal handlers are in place:
     unpickling the function itself would import its module (the study, scipy, matplotlib: seconds
-    under load) before this code runs, a window in which a Ctrl-C killed the worker with a traceback."""
+    under load) before this code runs, a window in which a Ctrl-C killed the worker with a traceback.
+
+    The cyclic garbage collector is off until the first task is done: the imports and the first run's
+    FMU loading make ~100 collections that find nothing to free (~40 ms of a worker's start-up); then the
+    objects made so far are frozen out of its sight (:func:`gc.freeze`) and it runs as usual."""
+    gc.disable()
     install_stop_handlers(force=True)      # a signal sets the flag: the run stops at its next step
     signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
     die_with_parent(parent_pid)
@@ -94,6 +100,7 @@ def _worker_main(conn, run, parent_pid=None) -> None:
             run = getattr(run, part)
     fmu_paths_last()
     with stop_on_signals(), reuse_extractions():   # one scope for the worker's life: the flag stays set
+        first = True
         while STOP.signal is None:
             try:
                 task = conn.recv()
@@ -105,6 +112,10 @@ def _worker_main(conn, run, parent_pid=None) -> None:
                 conn.send(run(task))
             except (BrokenPipeError, OSError):
                 break
+            if first:
+                first = False
+                gc.freeze()
+                gc.enable()
     # Done: leave without the interpreter's teardown (unloading numpy, scipy, fmpy and the FMUs'
     # modules took ~0.1 s of CPU per worker, paid at the end of every pool). The exit functions
     # registered in this process (e.g. removing a private extraction folder) still run; the worker

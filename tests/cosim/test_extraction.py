@@ -54,7 +54,8 @@ def test_concurrent_processes_share_one_extraction(tmp_path, built_fmus, monkeyp
     assert len(folders) == 1
     folder = Path(folders.pop())
     assert (folder / "modelDescription.xml").is_file()
-    assert [p.name for p in folder.parent.iterdir()] == [folder.name]     # no partial copies left
+    left = [p.name for p in folder.parent.iterdir() if p.name != extraction._SWEPT]   # (the sweep's stamp)
+    assert left == [folder.name]     # no partial copies left
 
 
 def test_a_damaged_folder_is_extracted_again(cache, built_fmus):
@@ -82,6 +83,21 @@ def test_the_sweep_removes_unused_extractions_partials_and_dead_process_folders(
     extraction._sweep_cache(root)
     assert not old.exists() and not partial.exists() and not dead.exists()
     assert recent.exists() and alive.exists()
+
+
+def test_the_cache_is_swept_by_one_process_per_interval(cache, built_fmus):
+    root = cache.root()
+    cache.folder(built_fmus["plant"])                  # this process swept: the stamp is fresh
+    assert (root / extraction._SWEPT).is_file()
+    partial = root / ".y.partial-abc"
+    partial.mkdir()
+    os.utime(partial, (time.time() - 7200, time.time() - 7200))
+    extraction._ExtractedFMUs().folder(built_fmus["plant"])   # another process within the interval
+    assert partial.exists()
+    old = time.time() - extraction.SWEEP_INTERVAL_S - 1
+    os.utime(root / extraction._SWEPT, (old, old))
+    extraction._ExtractedFMUs().folder(built_fmus["plant"])   # the interval is over: it sweeps
+    assert not partial.exists() and (root / extraction._SWEPT).stat().st_mtime > old + 1
 
 
 def test_an_extraction_named_like_a_process_folder_is_kept(cache, built_fmus, tmp_path):
