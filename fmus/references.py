@@ -65,7 +65,7 @@ from auvcosim.models.kinematics import wrap_angle
 from auvcosim.models.params import PARAMETER_SET_NAMES, parameter_set
 from auvcosim.models.plant import nu_dot, vehicle_rhs
 
-from . import blocks
+from .blocks import sensing
 from .interface import Causality, Var, VarType, interface_table
 from .tolerance import REFERENCE_RTOL, Deviation, deviation
 
@@ -412,7 +412,7 @@ def sampled_block(cfg, times, rows, initial_state, step, inputs, outputs) -> lis
 
 
 def _sensors(p, times, rows):
-    return sampled_block(blocks.sensor_config(p.__getitem__), times, rows, sn.sensor_initial_state, sn.sensor_step,
+    return sampled_block(sensing.sensor_config(p.__getitem__), times, rows, sn.sensor_initial_state, sn.sensor_step,
                          sn.TRUTH_NAMES, sn.MEASUREMENT_NAMES)
 
 

@@ -32,7 +32,7 @@ from auvcosim.models.npsauv6 import NPSAUV_6DOF, SIXDOF_PARAMETER_SETS, Plant6, 
 from auvcosim.models.regressor6 import RegressorStructure
 from auvcosim.models.sixdof import sixdof_nu_dot, sixdof_rhs
 
-from . import blocks
+from .blocks import sensing
 from .interface import Causality
 from .references import (ReferenceExperiment, ReferenceSet, Registry, Table, check_registry, load_interface,
                          piecewise_constant, registry_files, sampled_block, registry_inputs, registry_outputs, run_command,
@@ -194,7 +194,7 @@ def _plant(p, times, rows):
 
 
 def _sensors(p, times, rows):
-    return sampled_block(blocks.sensor6_config(p.__getitem__), times, rows, s6.sensor6_initial_state,
+    return sampled_block(sensing.sensor6_config(p.__getitem__), times, rows, s6.sensor6_initial_state,
                          s6.sensor6_step, s6.TRUTH6_NAMES, s6.MEASUREMENT6_NAMES)
 
 

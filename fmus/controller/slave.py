@@ -13,7 +13,7 @@ bit-identical. theta_hat[i] outputs the estimate used for the current tau.
 from operator import attrgetter
 
 from auvcosim.fmus.interface import Causality, InterfaceSlave, Var, Variability, VarType, array_vars
-import auvcosim.fmus.blocks as blocks
+from auvcosim.fmus.blocks import control
 from auvcosim.models import controllers as ctl
 from auvcosim.models.params import PAPER, THETA_NAMES, THETA_UNITS
 
@@ -35,12 +35,12 @@ INTERFACE = (
                 description="diagonal of Lambda (only yaw acts), paper 0.1 I"),
     *array_vars("K_D", [5000.0] * 3, _P, _FIXED, units=("N.s/m", "N.s/m", "N.m.s"), labels=_DOF, min=1e-9, max=1e12,
                 description="diagonal of K_D, (32)/(34), paper 5000 I"),
-    *blocks.dcal_gain_vars(3, _DOF),
+    *control.dcal_gain_vars(3, _DOF),
     *array_vars("Gamma", [100.0] * 8, _P, _FIXED, labels=THETA_NAMES, min=0.0, max=1e15,
                 description="diagonal of the adaptation gain Gamma (SI units of theta), paper 100 I"),
     *array_vars("theta0", [float(t) for t in PAPER.theta], _P, _FIXED, units=THETA_UNITS, labels=THETA_NAMES,
                 description="initial estimate theta^(0) (default: the paper's true theta)"),
-    *blocks.modification_vars("robust modification of the update law: 0 none, 1 sigma, 2 e1 (Narendra & Annaswamy 1987)",
+    *control.modification_vars("robust modification of the update law: 0 none, 1 sigma, 2 e1 (Narendra & Annaswamy 1987)",
                               [float(t) for t in PAPER.theta], units=THETA_UNITS, labels=THETA_NAMES),
     *(Var(n, _I, _CONT, VarType.Real, 0.0, unit=u, description=f"desired {n[:-2]} from guidance")
       for n, u in zip(ctl.DESIRED_NAMES, _DES_UNITS)),
@@ -58,14 +58,14 @@ INTERFACE = (
 )
 
 
-class AuvController(blocks.HeldInputsController, InterfaceSlave):
+class AuvController(control.HeldInputsController, InterfaceSlave):
     """ASB / DCAL / PD controller (see module docstring)."""
 
     INTERFACE = INTERFACE
     MODEL_NAME = "AuvController"
 
     def _setup(self):
-        self._cfg = ctl.ControllerConfig(Gamma=tuple(self.Gamma), **blocks.law_options(self))
+        self._cfg = ctl.ControllerConfig(Gamma=tuple(self.Gamma), **control.law_options(self))
 
     def _call(self, theta, inputs, h):
         return ctl.controller_step(theta, inputs[:7], inputs[7:], h, self._cfg)
@@ -76,7 +76,7 @@ class AuvController(blocks.HeldInputsController, InterfaceSlave):
     def _sample(self, theta):
         """Sample the inputs and output tau and s computed with the estimate ``theta`` (an array of
         this block's own: it becomes ``theta_hat``); keep the estimate for the next point
-        (:class:`~auvcosim.fmus.blocks.HeldInputsController`)."""
+        (:class:`~auvcosim.fmus.control.HeldInputsController`)."""
         inputs = _GET_INPUTS(self)    # plain floats: the checks of the set path made them so
         h = self._h_last
         theta_next, tau, s = ctl.controller_step(theta, inputs[:7], inputs[7:], h, self._cfg)

@@ -16,7 +16,7 @@ from operator import attrgetter
 import numpy as np
 
 from auvcosim.fmus.interface import Causality, InterfaceSlave, Var, Variability, VarType, array_vars
-import auvcosim.fmus.blocks as blocks
+from auvcosim.fmus.blocks import control
 from auvcosim.models import control6 as c6
 from auvcosim.models import controllers as ctl
 from auvcosim.models.npsauv6 import NPSAUV_6DOF, SIXDOF_PARAMETER_SETS, sixdof_parameter_set
@@ -51,12 +51,12 @@ INTERFACE = (
                 description="diagonal of Lambda (acts on position-controlled rows), paper 0.1 I"),
     *array_vars("K_D", [5000.0] * 6, _P, _FIXED, units=_GAIN_UNITS, labels=_DOF, min=1e-9, max=1e12,
                 description="diagonal of K_D, paper 5000 I"),
-    *blocks.dcal_gain_vars(6, _DOF),
+    *control.dcal_gain_vars(6, _DOF),
     *array_vars("Gamma", [100.0] * MAX_THETA, _P, _FIXED, labels=_THETA_LABELS, min=0.0, max=1e15,
                 description="diagonal of Gamma (SI units of theta), paper 100 I; first n_theta used"),
     *array_vars("theta0", _THETA0, _P, _FIXED, labels=_THETA_LABELS,
                 description="initial estimate theta^(0), first n_theta used (default: the npsauv_6dof theta)"),
-    *blocks.modification_vars("robust modification: 0 none, 1 sigma, 2 e1 (Narendra & Annaswamy 1987)", _THETA0,
+    *control.modification_vars("robust modification: 0 none, 1 sigma, 2 e1 (Narendra & Annaswamy 1987)", _THETA0,
                               labels=_THETA_LABELS),
     *(Var(n, _I, _CONT, VarType.Real, 0.0, unit=u,
           description=f"desired {_WORD[n.split('_')[0]]} of the {n.split('_')[-1]} coordinate (guidance)")
@@ -75,7 +75,7 @@ INTERFACE = (
 )
 
 
-class AuvController6(blocks.HeldInputsController, InterfaceSlave):
+class AuvController6(control.HeldInputsController, InterfaceSlave):
     """6-DOF ASB / DCAL controller (see module docstring)."""
 
     INTERFACE = INTERFACE
@@ -87,7 +87,7 @@ class AuvController6(blocks.HeldInputsController, InterfaceSlave):
         n = self._S.size
         self.n_theta = n
         self._cfg = c6.Controller6Config(position=tuple(bool(getattr(self, f"position_{d}")) for d in _DOF),
-                                         Gamma=np.array(self.Gamma[:n]), **blocks.law_options(self, n))
+                                         Gamma=np.array(self.Gamma[:n]), **control.law_options(self, n))
 
     def _call(self, theta, held, h):
         return c6.controller6_step(theta, held[:18], held[18:24], held[24:30], h, self._cfg, self._p, self._S)
@@ -95,7 +95,7 @@ class AuvController6(blocks.HeldInputsController, InterfaceSlave):
     def _sample(self, theta):
         """Sample the inputs, output tau and s computed with the estimate ``theta`` and keep the estimate
         for the next point (a cache valid while ``theta_hat`` -- read-only -- and ``held`` are the very
-        objects it was computed from, :class:`~auvcosim.fmus.blocks.HeldInputsController`)."""
+        objects it was computed from, :class:`~auvcosim.fmus.control.HeldInputsController`)."""
         inputs = _GET_INPUTS(self)    # plain floats: the checks of the set path made them so
         h = self._h_last
         theta_next, tau, s = self._call(theta, inputs, h)

@@ -17,7 +17,7 @@ import numpy as np
 
 from auvcosim.fmus.interface import (Causality, InterfaceSlave, LazyArray, Var, Variability, VarType, array_vars,
                                      real_params)
-import auvcosim.fmus.blocks as blocks
+from auvcosim.fmus.blocks import observing
 from auvcosim.models import observers as ob
 
 _P, _I, _O = Causality.parameter, Causality.input, Causality.output
@@ -28,7 +28,7 @@ INPUT_UNITS = ("m", "m", "rad", "rad/s", "m/s2", "m/s2", "m/s2")
 N_STATE = len(ob.KALMAN_STATE_NAMES)   # the largest of the three layouts
 
 INTERFACE = (
-    *blocks.OBSERVER_PARAMETERS,
+    *observing.OBSERVER_PARAMETERS,
     *real_params([
         ("u_hat0", 0.0, "m/s", "initial surge velocity estimate", -20.0, 20.0),
         ("v_hat0", 0.0, "m/s", "initial sway velocity estimate", -20.0, 20.0),
@@ -75,7 +75,7 @@ class AuvObserver(InterfaceSlave):
         self.u_hat, self.v_hat, _, self.x_hat, self.y_hat = used.tolist()[:5]
 
     def _setup(self):
-        self._setup_ = blocks.observer_setup(self)
+        self._setup_ = observing.observer_setup(self)
 
     def _sample_inputs(self):
         self._y_held_src, self._y_held_arr = _GET_INPUTS(self), None

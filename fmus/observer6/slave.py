@@ -13,7 +13,7 @@ import numpy as np
 
 from auvcosim.fmus.interface import (Causality, InterfaceSlave, Var, Variability, VarType, array_vars, attrsetter,
                                      real_params)
-import auvcosim.fmus.blocks as blocks
+from auvcosim.fmus.blocks import observing
 from auvcosim.models import observers as ob
 
 _P, _I, _O = Causality.parameter, Causality.input, Causality.output
@@ -25,7 +25,7 @@ N_STATE = len(ob.KALMAN_STATE_NAMES)
 _XYZ = ("x", "y", "z")
 
 INTERFACE = (
-    *blocks.OBSERVER_PARAMETERS,
+    *observing.OBSERVER_PARAMETERS,
     *real_params([
         ("u_hat0", 0.0, "m/s", "initial surge velocity estimate", -20.0, 20.0),
         ("v_hat0", 0.0, "m/s", "initial sway velocity estimate", -20.0, 20.0),
@@ -57,7 +57,7 @@ class AuvObserver6(InterfaceSlave):
     _setup_ = None   # the observer's ob.ObserverSetup (_setup), None until set up
 
     def _setup(self):
-        self._setup_ = blocks.observer_setup(self)
+        self._setup_ = observing.observer_setup(self)
 
     def _sample_inputs(self):
         self.y_held = np.array(_GET_INPUTS(self))

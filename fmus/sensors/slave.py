@@ -17,7 +17,7 @@ from operator import attrgetter
 
 from auvcosim.fmus.interface import (Causality, InterfaceSlave, Var, Variability, VarType, array_vars,
                                      attrsetter)
-import auvcosim.fmus.blocks as blocks
+from auvcosim.fmus.blocks import sensing
 from auvcosim.models.sensors import (MEASUREMENT_NAMES, MEASUREMENT_UNITS, RNG_WORD_NAMES, STATE_NAMES, STATE_SIZE,
                                      TRUTH_NAMES, TRUTH_UNITS, SensorConfig,
                                      sensor_initial_state, sensor_step_with)
@@ -30,10 +30,10 @@ _SET_MEASUREMENTS = attrsetter(*MEASUREMENT_NAMES)
 _WORDS = slice(STATE_SIZE - len(RNG_WORD_NAMES), STATE_SIZE)   # the generator words in the state vector
 
 INTERFACE = (
-    *blocks.PLANAR_NOISE_BOUNDS,
-    *blocks.SENSOR_SWITCHES,
-    blocks.SEED,
-    *blocks.SAMPLING,
+    *sensing.PLANAR_NOISE_BOUNDS,
+    *sensing.SENSOR_SWITCHES,
+    sensing.SEED,
+    *sensing.SAMPLING,
     *(Var(n, _I, _CONT, VarType.Real, 0.0, unit=u, description=f"true {n}")
       for n, u in zip(TRUTH_NAMES, TRUTH_UNITS)),
     *(Var(n, _O, _CONT, VarType.Real, 0.0, unit=u, depends_on=None, description=f"measured {n[:-2]} (held sample)")
@@ -43,14 +43,14 @@ INTERFACE = (
 )
 
 
-class AuvSensors(blocks.KeptGenerators, InterfaceSlave):
+class AuvSensors(sensing.KeptGenerators, InterfaceSlave):
     """Noise + sample-and-hold sensor block (see module docstring)."""
 
     INTERFACE = INTERFACE
     MODEL_NAME = "AuvSensors"
-    # Between reads the block keeps (state, generator), see blocks.KeptGenerators
+    # Between reads the block keeps (state, generator), see sensing.KeptGenerators
     WORDS = (_WORDS,)
-    state = blocks.kept_generators_state(*WORDS)
+    state = sensing.kept_generators_state(*WORDS)
     _get_truth = staticmethod(_GET_TRUTH)
     _set_measurements = staticmethod(_SET_MEASUREMENTS)
     _initial_state = staticmethod(sensor_initial_state)
@@ -59,5 +59,5 @@ class AuvSensors(blocks.KeptGenerators, InterfaceSlave):
     def _config(self) -> SensorConfig:
         cfg = getattr(self, "_cfg", None)
         if cfg is None:
-            cfg = self._cfg = blocks.sensor_config(functools.partial(getattr, self))
+            cfg = self._cfg = sensing.sensor_config(functools.partial(getattr, self))
         return cfg

@@ -17,7 +17,7 @@ from operator import attrgetter
 
 from auvcosim.fmus.interface import (Causality, InterfaceSlave, Var, Variability, VarType, array_vars,
                                      attrsetter, real_params)
-import auvcosim.fmus.blocks as blocks
+from auvcosim.fmus.blocks import sensing
 from auvcosim.models import sensors as sn
 from auvcosim.models import sensors6 as s6
 
@@ -31,7 +31,7 @@ _WORDS_A = slice(s6.STATE6_SIZE - 2 * _N_WORDS, s6.STATE6_SIZE - _N_WORDS)   # t
 _WORDS_B = slice(s6.STATE6_SIZE - _N_WORDS, s6.STATE6_SIZE)
 
 INTERFACE = (
-    *blocks.PLANAR_NOISE_BOUNDS,
+    *sensing.PLANAR_NOISE_BOUNDS,
     *real_params([
         ("bound_z", _DEFAULT6.bound_z, "m", "depth noise bound (chosen: 0.1 m)", 0.0, 1e3),
         ("bound_phi", _DEFAULT6.bound_phi, "rad", "roll noise bound (chosen: 0.5 deg)", 0.0, math.pi),
@@ -40,11 +40,11 @@ INTERFACE = (
         ("bound_p", _DEFAULT6.bound_p, "rad/s", "roll rate noise bound (chosen: 0.1 deg/s)", 0.0, 10.0),
         ("bound_q", _DEFAULT6.bound_q, "rad/s", "pitch rate noise bound (chosen: 0.1 deg/s)", 0.0, 10.0),
     ]),
-    *blocks.SENSOR_SWITCHES,
+    *sensing.SENSOR_SWITCHES,
     Var("enable_added", _P, _FIXED, VarType.Boolean, True,
         description="noise on the added channels z, phi, theta, w, p, q"),
-    blocks.SEED,
-    *blocks.SAMPLING,
+    sensing.SEED,
+    *sensing.SAMPLING,
     *(Var(n, _I, _CONT, VarType.Real, 0.0, unit=u, description=f"true {n}")
       for n, u in zip(s6.TRUTH6_NAMES, s6.TRUTH6_UNITS)),
     *(Var(n, _O, _CONT, VarType.Real, 0.0, unit=u, depends_on=None, description=f"measured {n[:-2]} (held sample)")
@@ -54,14 +54,14 @@ INTERFACE = (
 )
 
 
-class AuvSensors6(blocks.KeptGenerators, InterfaceSlave):
+class AuvSensors6(sensing.KeptGenerators, InterfaceSlave):
     """6-DOF noise + sample-and-hold sensor block (see module docstring)."""
 
     INTERFACE = INTERFACE
     MODEL_NAME = "AuvSensors6"
-    # Between reads the block keeps (state, generator a, generator b), see blocks.KeptGenerators
+    # Between reads the block keeps (state, generator a, generator b), see sensing.KeptGenerators
     WORDS = (_WORDS_A, _WORDS_B)
-    state = blocks.kept_generators_state(*WORDS)
+    state = sensing.kept_generators_state(*WORDS)
     _get_truth = staticmethod(_GET_TRUTH)
     _set_measurements = staticmethod(_SET_MEASUREMENTS)
     _initial_state = staticmethod(s6.sensor6_initial_state)
@@ -70,5 +70,5 @@ class AuvSensors6(blocks.KeptGenerators, InterfaceSlave):
     def _config(self) -> s6.Sensor6Config:
         cfg = getattr(self, "_cfg", None)
         if cfg is None:
-            cfg = self._cfg = blocks.sensor6_config(functools.partial(getattr, self))
+            cfg = self._cfg = sensing.sensor6_config(functools.partial(getattr, self))
         return cfg

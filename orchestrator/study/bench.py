@@ -165,7 +165,7 @@ def bench_step_breakdown(cfg, fmus, repeats: int) -> dict:
 # (``P.slave``): names it imported, or ``module.function`` of a models module it imported as a module.
 MODEL_CALLS = {
     "plant": ("integrate_step", "nu_dot"),
-    "sensors": ("AuvSensors._measure",),        # sensor_step_with, held by the slave class (blocks.KeptGenerators)
+    "sensors": ("AuvSensors._measure",),        # sensor_step_with, held by the slave class (blocks.sensing.KeptGenerators)
     "observer": ("ob.acceleration_correction", "ob.observer_step", "ob.kalman_step", "ob.acc_observer_step"),
     "guidance": ("gd.guidance_sample", "gd.guidance_propagate"),
     "controller": ("ctl.controller_step",),

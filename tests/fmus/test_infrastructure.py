@@ -526,3 +526,41 @@ def test_an_integer_bound_that_is_not_a_float_is_checked_exactly():
     assert s.u == 0.0 and "u" in s._problems
     s.set_real([0], [float(2 ** 52)])
     assert s.u == float(2 ** 52) and not s._problems
+
+
+_MODELS_LOADED = """
+import json, sys
+from auvcosim.orchestrator.auv.auv_system import run_cosim
+from auvcosim.orchestrator.auv.mission import MissionConfig
+fmus = json.loads(sys.argv[1])
+run_cosim(MissionConfig(duration=1.0), fmus)
+loaded = {}
+for name in sys.modules:
+    head, _, rest = name.partition("_lib.models.")
+    if rest and head.startswith("fmu_"):
+        loaded.setdefault(head.split("_")[1], []).append(rest)
+print(json.dumps(loaded))
+"""
+
+
+def test_each_fmu_loads_only_the_models_its_block_runs(built_fmus):
+    """The shared slave pieces (fmus/blocks) are split by kind of block: a fresh process running the five
+    3-DOF FMUs loads, in each FMU's private package, only the models that FMU uses."""
+    import json
+    import subprocess
+
+    paths = {k: str(v) for k, v in built_fmus.items()}
+    proc = subprocess.run([sys.executable, "-c", _MODELS_LOADED, json.dumps(paths)], capture_output=True,
+                          text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    loaded = {k: set(v) for k, v in json.loads(proc.stdout.strip().splitlines()[-1]).items()}
+    assert set(loaded) == {"plant", "sensors", "observer", "guidance", "controller"}
+    not_used = {"plant": {"observers", "controllers", "sensors", "guidance"},
+                "sensors": {"observers", "controllers", "guidance"},
+                "observer": {"controllers", "guidance"},
+                "guidance": {"observers", "controllers", "sensors", "sensors6"},
+                "controller": {"observers", "sensors", "sensors6", "guidance"}}
+    for fmu, models in not_used.items():
+        assert not loaded[fmu] & models, (fmu, sorted(loaded[fmu]))
+    assert "observers" in loaded["observer"] and "controllers" in loaded["controller"]
+    assert "guidance" in loaded["guidance"] and "sensors" in loaded["sensors"]
