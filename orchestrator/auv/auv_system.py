@@ -288,8 +288,23 @@ def signals_and_indices(res: CosimResult, cfg=None) -> tuple[dict, dict]:
         key = "{}.{}".format(*smap[name])
         if key in res.names:
             sig[name] = res[key]
-    complete = all(n in sig for n in lay.index_signals) and res.status == RunStatus.OK and len(res.time) > 1
-    return sig, (lay.indices(sig) if complete else {})
+    return sig, indices_of(sig, res.status, cfg)
+
+
+def index_columns(cfg=None) -> dict:
+    """{signal: 'instance.variable'} of the recorded columns the indices of ``cfg`` (as in
+    :func:`signals_and_indices`) are computed from: what a sweep's run sends back (``sweep_task``)."""
+    lay = layout_of(cfg) if cfg is not None else PLANAR
+    smap = lay.signal_map(cfg.n_theta if cfg is not None else len(ctl.STATE_NAMES))
+    return {n: "{}.{}".format(*smap[n]) for n in lay.index_signals}
+
+
+def indices_of(sig: dict, status, cfg=None) -> dict:
+    """The indices of signals ``sig`` (in-process names, ``"t"`` first) of a run that ended with ``status``:
+    ``{}`` unless it ended ``ok`` with every signal of the indices and more than one row."""
+    lay = layout_of(cfg) if cfg is not None else PLANAR
+    complete = all(n in sig for n in lay.index_signals) and status == RunStatus.OK and len(sig["t"]) > 1
+    return lay.indices(sig) if complete else {}
 
 
 def run_cosim(cfg, fmus: dict | None = None, algorithm=Algorithm.GAUSS_SEIDEL,

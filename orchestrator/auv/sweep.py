@@ -55,12 +55,12 @@ from auvcosim.orchestrator.cosim.interrupt import exit_status, stop_on_signals
 from auvcosim.orchestrator.cosim.output import OutputFile, check_target, publish_file
 from auvcosim.orchestrator.cosim.pool import ranges, run_batch, worker_count
 from auvcosim.orchestrator.cosim.tomlfile import read_toml, tomllib
-from auvcosim.orchestrator.cosim.watchdog import run_maybe_watched
 
-from .auv_system import ensure_fmus, signals_and_indices
+from .auv_system import ensure_fmus, index_columns, indices_of
 from .layout import layout_of
 from .runner import scenario_experiment, scenario_system
 from .scenario import parse_scenario
+from .sweep_task import SweepTask, one_line, run_task
 
 SWEEP_KEYS = ("base", "seeds", "n_seeds", "seed_start", "grid")
 #: most runs one sweep may have (grid points x seeds), checked before any run is built
@@ -239,59 +239,24 @@ def load_sweep(path) -> SweepSpec:
 # One run (in whichever process)
 # --------------------------------------------------------------------------------------------
 
-@dataclass(frozen=True)
-class _Task:
-    index: int
-    scenario: dict
-    base_dir: str | None
-    fmus: dict                      # FMU name -> path (built by the parent)
-    exit_code: int | None = None    # test hook: the worker calls os._exit(exit_code) instead of running
-    step_timeout: float | None = None   # s: the run watched (a hung FMU costs only this run)
-
-
-_RUN_LOCK = threading.Lock()        # one co-simulation at a time per process (Dask worker threads)
-_WORKER_FMUS: dict = {}
-
-
-def _locate_fmus(fmus: dict) -> dict:
-    """The parent's FMUs if this process sees them, else a private build (e.g. a remote Dask worker)."""
-    if all(Path(p).is_file() for p in fmus.values()):
-        return fmus
-    if not _WORKER_FMUS:
-        import tempfile
-
-        _WORKER_FMUS.update(ensure_fmus(Path(tempfile.gettempdir()) / f"auvcosim-worker-fmus-{os.getpid()}"))
-    return _WORKER_FMUS
-
-
-def run_task(task: _Task) -> dict:
-    """Run one sweep task; never raises. Returns {index, status, error, <indices>}."""
-    if task.exit_code is not None:
-        os._exit(task.exit_code)
-    row = {"index": task.index, "status": "failed", "error": ""}
-    try:
-        sc = parse_scenario(task.scenario, Path(task.base_dir) if task.base_dir else None)
-        with _RUN_LOCK:
-            system = scenario_system(sc, _locate_fmus(task.fmus))
-            res = run_maybe_watched(system, scenario_experiment(sc, system), task.step_timeout)
-        row["status"] = res.status
-        row["error"] = "" if res.error is None else _one_line(res.error)
-        row.update(signals_and_indices(res, sc.mission)[1])
-    except Exception as exc:  # noqa: BLE001 -- a failing run is a row of the table, not the end of the sweep
-        row["status"], row["error"] = "failed", _one_line(f"{type(exc).__name__}: {exc}")
+def _row(result: dict, missions: dict) -> dict:
+    """A table row from what a run sent back (:func:`.sweep_task.run_task`; a worker's death, a Dask
+    failure): its status, error and indices, which are computed here from the signals it recorded."""
+    row = {k: result[k] for k in ("index", "status", "error")}
+    sig = result.get("signals")
+    if sig is not None:
+        try:
+            row.update(indices_of(sig, result["status"], missions[result["index"]]))
+        except Exception as exc:  # noqa: BLE001 -- as a failure inside the run: a row, not the end of the sweep
+            row["status"], row["error"] = "failed", one_line(f"{type(exc).__name__}: {exc}")
     return row
-
-
-def _one_line(err) -> str:
-    """The first line of an error: its message (FMU log lines are left to a single run's report)."""
-    return str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
 
 
 # --------------------------------------------------------------------------------------------
 # Engines
 # --------------------------------------------------------------------------------------------
 
-def _died(task: _Task, proc) -> dict:
+def _died(task: SweepTask, proc) -> dict:
     code = proc.exitcode
     return {"index": task.index, "status": "worker-died",
             "error": f"the worker process died while running this run (exit code {code})"}
@@ -312,7 +277,7 @@ def _dask(tasks, on_row, scheduler):
         except Exception as exc:  # noqa: BLE001 -- KilledWorker, a cancelled future, a lost scheduler
             if type(exc).__name__ == "KilledWorker":
                 return None
-            return {"index": task.index, "status": "failed", "error": _one_line(f"{type(exc).__name__}: {exc}")}
+            return {"index": task.index, "status": "failed", "error": one_line(f"{type(exc).__name__}: {exc}")}
 
     try:
         futures = {client.submit(run_task, t, pure=False, key=f"{prefix}-{t.index}"): t for t in tasks}
@@ -406,7 +371,7 @@ def run_sweep(spec: SweepSpec, engine=Engine.POOL, workers: int | None = None, s
     tasks = []
     problems = []
     fmus = {k: str(v) for k, v in ensure_fmus(fmu_dir).items()}   # built once, here
-    base_dir = str(spec.base_dir) if spec.base_dir is not None else None
+    missions = {}
     for run in runs:
         try:
             sc = parse_scenario(run.scenario, spec.base_dir)
@@ -417,9 +382,16 @@ def run_sweep(spec: SweepSpec, engine=Engine.POOL, workers: int | None = None, s
             continue
         names = layout_of(sc.mission).index_names      # a grid over [vehicle] dof: the 6-DOF columns
         index_names = names if len(names) > len(index_names) else index_names
-        tasks.append(_Task(run.index, run.scenario, base_dir, fmus, 3 if run.index in set(_exit_on) else None,
-                           step_timeout))
-    if runs and not tasks:
+        try:     # each run's system is built here, once: a worker needs only the co-simulation core
+            system = scenario_system(sc, fmus)
+            task = SweepTask(run.index, system, scenario_experiment(sc, system), index_columns(sc.mission), fmus,
+                             3 if run.index in set(_exit_on) else None, step_timeout)
+        except Exception as exc:  # noqa: BLE001 -- a run whose system cannot be made fails alone, as before
+            rows[run.index] = {"index": run.index, "status": "failed", "error": one_line(f"{type(exc).__name__}: {exc}")}
+            continue
+        missions[run.index] = sc.mission
+        tasks.append(task)
+    if runs and not tasks and problems:
         raise ConfigurationError(problems, "sweep")
     columns = ("index",) + spec.columns + index_names + STATUS_COLUMNS
     bar = _progress_bar(len(runs), progress, spec.name)
@@ -427,7 +399,8 @@ def run_sweep(spec: SweepSpec, engine=Engine.POOL, workers: int | None = None, s
         bar.update(len(rows))
     lock = threading.Lock()
 
-    def on_row(row):
+    def on_row(result):
+        row = _row(result, missions)
         with lock:
             rows[row["index"]] = row
             if bar is not None:

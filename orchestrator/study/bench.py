@@ -437,7 +437,7 @@ def bench_sweep(fmu_dir, runs: int, duration: float, repeats: int) -> dict:
 
 
 #: what a pool or Dask worker imports before its first task: the module of the sweep's task function
-WORKER_TASK_MODULE = "auvcosim.orchestrator.auv.sweep"
+WORKER_TASK_MODULE = "auvcosim.orchestrator.auv.sweep_task"
 _FIRST_RUN = """
 import sys, time
 from auvcosim.orchestrator.auv.auv_system import run_cosim

@@ -166,3 +166,40 @@ def test_a_grid_over_a_link_key_sets_that_link(tmp_path):
     assert parse_scenario(runs[0].scenario).links == ()
     (link,) = parse_scenario(runs[1].scenario).links
     assert (link.source, link.destination, link.effect.delay_steps) == (("controller",), ("plant",), 2)
+
+
+_WORKER = """
+import pickle, sys
+import auvcosim.orchestrator.cosim.pool                      # what a pool worker imports first
+from auvcosim.orchestrator.auv.sweep_task import run_task   # ... and the task's module
+out = run_task(pickle.loads(sys.stdin.buffer.read()))
+loaded = sorted(m for m in sys.modules if m.startswith(("auvcosim.models", "auvcosim.orchestrator.auv.mission",
+                "auvcosim.orchestrator.auv.scenario", "auvcosim.orchestrator.study", "scipy", "matplotlib", "dask")))
+sys.stdout.buffer.write(pickle.dumps((out["status"], sorted(out.get("signals", {})), loaded)))
+"""
+
+
+def test_a_worker_runs_its_task_without_the_mission_layer_or_the_models(built_fmus):
+    """A sweep builds each run's system itself; the process that runs it (a pool or Dask worker) imports the
+    co-simulation core, not the mission layer, the models, scipy or matplotlib, and sends back the index
+    signals, from which the sweep computes the indices."""
+    import pickle
+    import subprocess
+    import sys
+
+    from auvcosim.orchestrator.auv.auv_system import index_columns
+    from auvcosim.orchestrator.auv.runner import scenario_experiment, scenario_system
+    from auvcosim.orchestrator.auv.scenario import parse_scenario
+    from auvcosim.orchestrator.auv.sweep_task import SweepTask
+
+    sc = parse_scenario({"name": "w", "run": {"duration": 5.0}, "noise": {"enabled": True, "seed": 3}})
+    system = scenario_system(sc, {k: str(v) for k, v in built_fmus.items()})
+    task = SweepTask(0, system, scenario_experiment(sc, system), index_columns(sc.mission),
+                     {k: str(v) for k, v in built_fmus.items()})
+    proc = subprocess.run([sys.executable, "-c", _WORKER], input=pickle.dumps(task), capture_output=True,
+                          timeout=300)
+    assert proc.returncode == 0, proc.stderr.decode()[-2000:]
+    status, signals, loaded = pickle.loads(proc.stdout)
+    assert status == "ok"
+    assert signals == sorted(["t", *index_columns(sc.mission)])
+    assert loaded == []
