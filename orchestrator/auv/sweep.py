@@ -314,6 +314,7 @@ class SweepResult:
     engine: str = ""
     workers: int = 0
     stopped_by: str | None = None   # the signal that interrupted the sweep; its rows not done say so
+    run_seconds: dict = field(default_factory=dict)   # index -> the run's own wall time (not in the table)
 
     @property
     def failed(self) -> list:
@@ -399,10 +400,14 @@ def run_sweep(spec: SweepSpec, engine=Engine.POOL, workers: int | None = None, s
         bar.update(len(rows))
     lock = threading.Lock()
 
+    run_seconds = {}
+
     def on_row(result):
         row = _row(result, missions)
         with lock:
             rows[row["index"]] = row
+            if result.get("wall_s") is not None:
+                run_seconds[row["index"]] = result["wall_s"]
             if bar is not None:
                 bar.update(1)
 
@@ -430,7 +435,8 @@ def run_sweep(spec: SweepSpec, engine=Engine.POOL, workers: int | None = None, s
         row = dict(rows.get(run.index, dict(missing, index=run.index)))
         row.update(run.params)
         table.append(row)
-    return SweepResult(spec, columns, table, time.perf_counter() - t0, engine.value, n_workers, stopped_by)
+    return SweepResult(spec, columns, table, time.perf_counter() - t0, engine.value, n_workers, stopped_by,
+                       run_seconds)
 
 
 def _progress_bar(total: int, progress: bool | None, name: str):

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import threading
+import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -52,14 +53,17 @@ def _local_system(task: SweepTask) -> System:
 
 
 def run_task(task: SweepTask) -> dict:
-    """Run one task; never raises. Returns {index, status, error, signals}: ``signals`` holds ``t`` and the
-    task's columns that were recorded (absent when the run could not start)."""
+    """Run one task; never raises. Returns {index, status, error, signals, wall_s}: ``signals`` holds ``t``
+    and the task's columns that were recorded (absent when the run could not start); ``wall_s`` the run's
+    wall time here (the bench's measure of how runs side by side slow each other)."""
     if task.exit_code is not None:
         os._exit(task.exit_code)
     out = {"index": task.index, "status": "failed", "error": ""}
     try:
         with _RUN_LOCK:
+            t0 = time.perf_counter()
             res = run_maybe_watched(_local_system(task), task.experiment, task.step_timeout)
+            out["wall_s"] = time.perf_counter() - t0
         out["status"] = res.status
         out["error"] = "" if res.error is None else one_line(res.error)
         recorded = set(res.names)

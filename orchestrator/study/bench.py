@@ -20,6 +20,9 @@ One call of :func:`run_benchmarks` measures, each figure the median of ``repeats
 ``master_over_libcosim``   our master in Jacobi mode / libcosim, both from the same exported SSP file
                            to the same recorded variables (load + run, alternately timed).
 ``sweep_efficiency``       speed-up of a ``sweep_runs``-run seed sweep from 1 to 2 local workers, / 2.
+                           Beside it, what it is made of: one run's median wall time alone and with two
+                           side by side (``sweep_side_by_side``, their ratio: 1 on two independent cores),
+                           and ``sweep_overhead_s``, the 2-worker sweep's time beyond runs/2 such runs.
 ``cli_startup_s``          wall time of ``auv-cosim --help`` in a fresh interpreter (what every command pays
                            before it does anything).
 ``worker_startup_s``       wall time of a fresh interpreter importing what a pool or Dask worker imports
@@ -423,7 +426,7 @@ def bench_sweep(fmu_dir, runs: int, duration: float, repeats: int) -> dict:
     """sweep_efficiency: a ``runs``-seed sweep of ``duration``-second noisy missions, 1 and 2 workers."""
 
     spec = parse_sweep({"name": "bench", "n_seeds": runs, "run": {"duration": duration}})
-    one, two, eff = [], [], []
+    one, two, eff, run1, run2, overhead = [], [], [], [], [], []
     for _ in range(repeats):
         r1 = run_sweep(spec, engine=Engine.POOL, workers=1, fmu_dir=fmu_dir, progress=False)
         r2 = run_sweep(spec, engine=Engine.POOL, workers=2, fmu_dir=fmu_dir, progress=False)
@@ -432,8 +435,14 @@ def bench_sweep(fmu_dir, runs: int, duration: float, repeats: int) -> dict:
         one.append(r1.wall_time)
         two.append(r2.wall_time)
         eff.append(r1.wall_time / r2.wall_time / 2.0)
+        run1.append(_median(list(r1.run_seconds.values())))
+        run2.append(_median(list(r2.run_seconds.values())))
+        overhead.append(r2.wall_time - runs / 2.0 * run2[-1])
     return {"sweep_efficiency": _median(eff), "sweep_1_worker_s": _median(one), "sweep_2_workers_s": _median(two),
-            "sweep_runs": runs, "sweep_mission_s": duration}
+            "sweep_runs": runs, "sweep_mission_s": duration, "sweep_efficiencies": eff,
+            "sweep_run_1_worker_s": _median(run1), "sweep_run_2_workers_s": _median(run2),
+            "sweep_side_by_side": _median([b / a for a, b in zip(run1, run2)]),
+            "sweep_overhead_s": _median(overhead)}
 
 
 #: what a pool or Dask worker imports before its first task: the module of the sweep's task function
@@ -749,7 +758,11 @@ def format_table(res: dict) -> str:
                      f"+{res['worker_first_run_s']:.3f} s over a later one")
     if res.get("sweep_1_worker_s") is not None:
         lines.append(f"sweep of {res['sweep_runs']} x {res['sweep_mission_s']:g} s: 1 worker "
-                     f"{res['sweep_1_worker_s']:.2f} s, 2 workers {res['sweep_2_workers_s']:.2f} s")
+                     f"{res['sweep_1_worker_s']:.2f} s, 2 workers {res['sweep_2_workers_s']:.2f} s "
+                     f"(efficiency per repeat {', '.join(f'{e:.3f}' for e in res['sweep_efficiencies'])})")
+        lines.append(f"  one run: {res['sweep_run_1_worker_s']:.3f} s alone, {res['sweep_run_2_workers_s']:.3f} s "
+                     f"with two side by side (x{res['sweep_side_by_side']:.3f}); the 2-worker sweep's time beyond "
+                     f"its runs (start-up, first runs, the last run alone): {res['sweep_overhead_s']:.3f} s")
     su = res.get("setup")
     if su:
         n = su["n_fmus"]
