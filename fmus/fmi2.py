@@ -65,10 +65,6 @@ def _reset_pythonfmu_guard_at_exit() -> bool:
 
 PYTHONFMU_EXIT_FIX = _reset_pythonfmu_guard_at_exit()
 
-
-
-PYTHONFMU_EXIT_FIX = _reset_pythonfmu_guard_at_exit()
-
 _PY_TYPES = {VarType.Real: Real, VarType.Integer: Integer, VarType.Boolean: Boolean, VarType.String: String}
 
 

@@ -54,6 +54,8 @@ def _cycles(conn, fmus: dict, cycles: int, steps: int) -> None:
     import fmpy
     from fmpy.fmi2 import FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
 
+    from auvcosim.orchestrator.cosim.fmi import keep_loaded
+
     try:
         messages = []
 
@@ -73,6 +75,11 @@ def _cycles(conn, fmus: dict, cycles: int, steps: int) -> None:
             md = fmpy.read_model_description(unzip)
             slaves.append(FMU2Slave(guid=md.guid, unzipDirectory=unzip,
                                     modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name))
+            # the five libraries stay loaded until exit, as the master keeps those of the extraction cache:
+            # with pythonfmu 0.7.0 that needs the master's exit fix for each (fmi.keep_loaded), else its
+            # interpreter guard is released twice at exit and the child may abort ("corrupted double-linked
+            # list", seen once in a full suite; the FMU-side fix covers the first library only)
+            keep_loaded(slaves[-1])
         samples, t0 = [], time.perf_counter()
         path0 = len(sys.path)
         for i in range(cycles + 1):
