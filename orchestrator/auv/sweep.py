@@ -28,8 +28,10 @@ A run that fails (an FMU error, a divergence, an exception) gives a row with its
 a worker process that dies takes only its current run with it (status ``worker-died``): the pool
 starts a new worker and the others' results are kept.
 
-The FMUs are built (or found up to date) once in the parent, and the workers get the paths: a
-Dask worker that cannot see that folder builds its own copy in a private folder.
+The FMUs are built (or found up to date) once in the parent, and so is every run's system and experiment;
+a worker gets them (:mod:`.sweep_task`) and sends back the run's status and the signals of its indices,
+which the parent computes: a worker imports the co-simulation core, not the mission layer or the models. A
+Dask worker that cannot see the FMU folder builds its own copy in a private folder.
 """
 from __future__ import annotations
 
