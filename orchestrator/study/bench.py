@@ -706,7 +706,7 @@ def _run_benchmarks(fmus, fmu_dir, cfg, repeats, sweep_runs, sweep_duration, swe
         out["notes"].append("master_over_libcosim skipped on request")
     out["sweep_efficiency"] = None
     if sweep:
-        out.update(bench_sweep(fmu_dir, sweep_runs, sweep_duration, sweep_repeats or min(repeats, 3)))
+        out.update(bench_sweep(fmu_dir, sweep_runs, sweep_duration, sweep_repeats or repeats))   # each repeat alone ranged 0.82-1.04 on the 2-core VM
     else:
         out["notes"].append("sweep_efficiency skipped on request")
     return out
