@@ -22,7 +22,9 @@ One call of :func:`run_benchmarks` measures, each figure the median of ``repeats
 ``sweep_efficiency``       speed-up of a ``sweep_runs``-run seed sweep from 1 to 2 local workers, / 2.
                            Beside it, what it is made of: one run's median wall time alone and with two
                            side by side (``sweep_side_by_side``, their ratio: 1 on two independent cores),
-                           and ``sweep_overhead_s``, the 2-worker sweep's time beyond runs/2 such runs.
+                           and ``sweep_overhead_s``, the 2-worker sweep's time beyond half the sum of its
+                           runs' own times (the workers' start-up before their first run, the last run
+                           alone; the first runs' extra is inside the runs, see ``worker_first_run_s``).
 ``cli_startup_s``          wall time of ``auv-cosim --help`` in a fresh interpreter (what every command pays
                            before it does anything).
 ``worker_startup_s``       wall time of a fresh interpreter importing what a pool or Dask worker imports
@@ -437,7 +439,7 @@ def bench_sweep(fmu_dir, runs: int, duration: float, repeats: int) -> dict:
         eff.append(r1.wall_time / r2.wall_time / 2.0)
         run1.append(_median(list(r1.run_seconds.values())))
         run2.append(_median(list(r2.run_seconds.values())))
-        overhead.append(r2.wall_time - runs / 2.0 * run2[-1])
+        overhead.append(r2.wall_time - sum(r2.run_seconds.values()) / 2.0)
     return {"sweep_efficiency": _median(eff), "sweep_1_worker_s": _median(one), "sweep_2_workers_s": _median(two),
             "sweep_runs": runs, "sweep_mission_s": duration, "sweep_efficiencies": eff,
             "sweep_run_1_worker_s": _median(run1), "sweep_run_2_workers_s": _median(run2),
@@ -762,7 +764,7 @@ def format_table(res: dict) -> str:
                      f"(efficiency per repeat {', '.join(f'{e:.3f}' for e in res['sweep_efficiencies'])})")
         lines.append(f"  one run: {res['sweep_run_1_worker_s']:.3f} s alone, {res['sweep_run_2_workers_s']:.3f} s "
                      f"with two side by side (x{res['sweep_side_by_side']:.3f}); the 2-worker sweep's time beyond "
-                     f"its runs (start-up, first runs, the last run alone): {res['sweep_overhead_s']:.3f} s")
+                     f"half its runs' (start-up, the last run alone): {res['sweep_overhead_s']:.3f} s")
     su = res.get("setup")
     if su:
         n = su["n_fmus"]
