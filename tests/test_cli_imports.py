@@ -84,3 +84,16 @@ def test_deferred_arguments_are_declared_for_their_command_and_its_help(capsys):
     with pytest.raises(SystemExit):
         build_parser().parse_args(["sweep", "--help"])
     assert "--workers" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("module", ["auvcosim.orchestrator.auv.sweep_task", "auvcosim.orchestrator.study.compare",
+                                    "auvcosim.orchestrator.study.hil", "auvcosim.orchestrator.study.reproduce"])
+def test_a_pool_workers_task_module_imports_no_scipy_or_matplotlib(module):
+    """What every spawned worker of sweep, compare, hil-study and reproduce imports before its first run: the
+    statistics (scipy.stats), the analyses (scipy.linalg, scipy.optimize) and the plots stay in the parent."""
+    code = (f"import sys, json; import {module}; "
+            "print(json.dumps(sorted({m.split('.')[0] for m in sys.modules} & {'scipy', 'matplotlib', 'dask', "
+            "'distributed'})))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout.strip().splitlines()[-1]) == [], f"{module} imported them"

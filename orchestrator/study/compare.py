@@ -34,7 +34,6 @@ from types import SimpleNamespace
 from pathlib import Path
 
 import numpy as np
-from scipy.stats import t as student
 
 from auvcosim.models.indices import INDEX_NAMES
 from auvcosim.models.indices6 import INDEX6_NAMES, INDEX6_UNITS
@@ -279,6 +278,8 @@ class CompareResult:
 def summarise(rows: list, labels: list, names: tuple = INDEX_NAMES) -> dict:
     """{index: {label: (mean, 95 % half-width or None, note)}} over the finished runs of each controller;
     ``note`` counts the runs that did not finish (mean NaN when none did)."""
+    from scipy.stats import t as student   # here: the comparison's workers need no scipy.stats (~0.3 s)
+
     table = {}
     for name in names:
         table[name] = {}

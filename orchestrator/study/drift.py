@@ -70,7 +70,6 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy.linalg import solve_discrete_lyapunov
 
 from auvcosim.models import controllers as ctl
 from auvcosim.models import sensors as sn
@@ -218,6 +217,8 @@ def predict_noise_drift(step, rate, z0, Sigma, what: str, skip_silent: bool = Fa
     rho = max(abs(np.linalg.eigvals(A)))
     if not rho < 1.0:
         raise ValueError(f"{what} is unstable (spectral radius {rho:.4f})")
+    from scipy.linalg import solve_discrete_lyapunov   # here: the reproduction's workers need no scipy
+
     P = solve_discrete_lyapunov(A, B @ Sigma @ B.T)
     w0 = np.concatenate([z0, zero])
     h2 = 1e-3

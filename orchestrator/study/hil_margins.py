@@ -31,8 +31,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import expm
-from scipy.optimize import brentq
 
 from auvcosim.models import controllers as ctl
 from auvcosim.models.plant import vehicle_rhs
@@ -74,6 +72,8 @@ def zoh(A, B, h: float) -> tuple[np.ndarray, np.ndarray]:
     n, m = B.shape
     M = np.zeros((n + m, n + m))
     M[:n, :n], M[:n, n:] = A, B
+    from scipy.linalg import expm   # here: a HIL study's workers import this module but run no analysis
+
     E = expm(M * h)
     return E[:n, :n], E[:n, n:]
 
@@ -141,6 +141,8 @@ def open_loop(loop: LinearLoop, channel: int):
 def loop_margin(loop: LinearLoop, channel: int, points: int = 4000) -> Margin:
     """The most critical crossover of ``channel``'s loop (the smallest delay margin over all gain
     crossovers in 0 < omega h < pi)."""
+    from scipy.optimize import brentq
+
     L = open_loop(loop, channel)
     h = loop.h
     theta = np.geomspace(1e-5, math.pi, points)
