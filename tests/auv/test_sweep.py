@@ -1,6 +1,7 @@
 """Sweeps: the same table whatever the engine and the number of workers; failures and dead workers
 are reported by their parameters and the other runs are kept."""
 import math
+from pathlib import Path
 
 import pytest
 
@@ -203,3 +204,35 @@ def test_a_worker_runs_its_task_without_the_mission_layer_or_the_models(built_fm
     assert status == "ok"
     assert signals == sorted(["t", *index_columns(sc.mission)])
     assert loaded == []
+
+
+def test_a_worker_that_cannot_see_the_fmus_runs_its_own_build(built_fmus, tmp_path, monkeypatch):
+    """A remote Dask worker does not see the sweep's FMU folder: the task's project FMUs are replaced by the
+    worker's private build (here a copy, standing in for ensure_fmus) and the run gives the same signals."""
+    import shutil
+
+    import numpy as np
+
+    from auvcosim.orchestrator.auv import auv_system, sweep_task
+    from auvcosim.orchestrator.auv.runner import scenario_experiment, scenario_system
+    from auvcosim.orchestrator.auv.scenario import parse_scenario
+
+    sc = parse_scenario({"name": "w", "run": {"duration": 3.0}, "noise": {"enabled": True, "seed": 5}})
+    here = {k: str(v) for k, v in built_fmus.items()}
+    system = scenario_system(sc, here)
+    columns = auv_system.index_columns(sc.mission)
+    seen = sweep_task.run_task(sweep_task.SweepTask(0, system, scenario_experiment(sc, system), columns, here))
+    gone = {k: str(tmp_path / "elsewhere" / Path(v).name) for k, v in here.items()}   # the sweep's paths there
+    remote = scenario_system(sc, here)
+    remote = type(remote)(tuple(type(c)(c.name, gone[next(k for k, v in here.items() if v == str(c.fmu))],
+                                        c.parameters) for c in remote.components), remote.connections, remote.order)
+    private = tmp_path / "private"
+    private.mkdir()
+    copies = {k: shutil.copy(v, private / Path(v).name) for k, v in here.items()}
+    monkeypatch.setattr(auv_system, "ensure_fmus", lambda fmu_dir=None, **kw: copies)
+    monkeypatch.setattr(sweep_task, "_WORKER_FMUS", {})
+    out = sweep_task.run_task(sweep_task.SweepTask(1, remote, scenario_experiment(sc, system), columns, gone))
+    assert out["status"] == "ok", out["error"]
+    assert sorted(out["signals"]) == sorted(seen["signals"])
+    for name, values in seen["signals"].items():
+        np.testing.assert_array_equal(out["signals"][name], values)
