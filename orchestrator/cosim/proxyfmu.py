@@ -602,7 +602,7 @@ def run_ecos(system: System, exp: Experiment, placement: Placement | None = None
     if error is not None:
         res.error = error
         res.status = (RunStatus.INTERRUPTED if isinstance(error, Interrupted)
-                      else "timeout" if isinstance(error, BlockTimeout) else RunStatus.ERROR)
+                      else RunStatus.TIMEOUT if isinstance(error, BlockTimeout) else RunStatus.ERROR)
         if isinstance(error, Interrupted):
             res.stopped_by = stopped_by
     else:

@@ -27,6 +27,7 @@ class RunStatus(str, enum.Enum):
     ERROR = "error"            # an FMU call failed (error, fatal, an exception)
     DIVERGED = "diverged"      # a recorded value became non-finite or left its bound
     INTERRUPTED = "interrupted"  # a signal (SIGINT, SIGTERM) asked to stop: stopped at a step boundary
+    TIMEOUT = "timeout"        # the watchdog stopped an FMU call that took longer than the step timeout
 
     __str__ = str.__str__
     __format__ = str.__format__

@@ -321,7 +321,7 @@ def run_watched(system: System, exp: Experiment, config: WatchdogConfig | float,
             res.error = Interrupted(stopped_by, exp.start_time + exp.step_size * max(len(res.time) - 1, 0),
                                     max(len(res.time) - 1, 0))
         elif timeout_error is not None:
-            res.status, res.error = "timeout", timeout_error
+            res.status, res.error = RunStatus.TIMEOUT, timeout_error
         else:
             res.status = "error"
             res.error = SimulationError(f"the co-simulation process died (exit code {proc.exitcode}) at "

@@ -24,6 +24,7 @@ from auvcosim.orchestrator.auv.mission import MissionConfig
 from auvcosim.orchestrator.cosim.errors import ArchiveError, ConfigurationError, StepTimeoutError
 from auvcosim.orchestrator.cosim.integrity import check_fmu_integrity, require_integrity
 from auvcosim.orchestrator.cosim.master import Component, Connection, CoSimulation, Experiment, System
+from auvcosim.orchestrator.cosim.system import RunStatus
 from auvcosim.orchestrator.auv.runner import run_scenario
 from auvcosim.orchestrator.auv.scenario import parse_scenario
 from auvcosim.orchestrator.cosim.ssp import export_ssp, load_ssp
@@ -261,7 +262,7 @@ def test_hang_is_killed_after_the_step_timeout_and_partial_results_are_kept(buil
     res = run_watched(fault_system(built_fmus, fault_fmu, 4, hang_seconds=600.0), EXP,
                       WatchdogConfig(step_timeout=1.0))
     wall = time.monotonic() - t0
-    assert res.status == "timeout"
+    assert res.status is RunStatus.TIMEOUT and res.status == "timeout"   # an enum member, written as its value
     err = res.error
     assert isinstance(err, StepTimeoutError)
     assert (err.instance, err.function, err.timeout) == ("fault", "fmi2DoStep", 1.0)
