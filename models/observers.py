@@ -437,6 +437,12 @@ def _observer_forcing(gains: ObserverGains, h: float, omega_e_bytes: bytes) -> n
     return _readonly(closed if closed is not None else _forcing(gains, h, w_e))
 
 
+def _diagonal_gains(gains: ObserverGains) -> bool:
+    """Whether K10 and K20 are diagonal: the axes are decoupled and the forcing has a closed form."""
+    k10, k20 = gains.K10_m, gains.K20_m
+    return not (np.count_nonzero(k10 - np.diag(np.diag(k10))) or np.count_nonzero(k20 - np.diag(np.diag(k20))))
+
+
 def _roots(k1: float, k2: float, h: float):
     """Eigenvalues (l1, l2) of [[0, -k1], [1, -k2]], or None when too close for the divided difference
     (the criterion of :func:`_axis_roots`)."""
@@ -464,9 +470,9 @@ def _forcing_closed(gains: ObserverGains, h: float, omega_e: np.ndarray) -> np.n
     Psi[(z_i, x_i), j] = G_i n_i n_j + Re F_i (delta_ij - n_i n_j) + Im F_i S(n)_ij. For
     omega_e = [0, 0, r] this is the planar closed form. None when the gains are not diagonal or an
     axis has (nearly) repeated eigenvalues."""
-    k10, k20 = gains.K10_m, gains.K20_m
-    if np.count_nonzero(k10 - np.diag(np.diag(k10))) or np.count_nonzero(k20 - np.diag(np.diag(k20))):
+    if not _diagonal_gains(gains):
         return None
+    k10, k20 = gains.K10_m, gains.K20_m
     omega = math.sqrt(float(omega_e @ omega_e))
     if omega == 0.0:
         return None
@@ -523,9 +529,9 @@ def _axis_roots(gains: ObserverGains, h: float):
     """Per horizontal axis (x, y): the eigenvalues (l1, l2) of A_i = [[0, -K10_i], [1, -K20_i]], or
     None when the closed form does not apply (non-diagonal gains, or eigenvalues so close that their
     divided difference would lose more than ~3 digits: |l1 - l2| h < 1e-3 or |l1 - l2| < 1e-3 |l1|)."""
-    k10, k20 = gains.K10_m, gains.K20_m
-    if np.count_nonzero(k10 - np.diag(np.diag(k10))) or np.count_nonzero(k20 - np.diag(np.diag(k20))):
+    if not _diagonal_gains(gains):
         return None
+    k10, k20 = gains.K10_m, gains.K20_m
     roots = tuple(_roots(float(k10[i, i]), float(k20[i, i]), h) for i in (0, 1))
     return None if None in roots else roots
 
@@ -877,9 +883,9 @@ class ObserverSetup:
             return True
         if self.method is ObserverMethod.ACC_FILTER:
             return False
-        k10, k20 = self.gains.K10_m, self.gains.K20_m
-        if np.count_nonzero(k10 - np.diag(np.diag(k10))) or np.count_nonzero(k20 - np.diag(np.diag(k20))):
+        if not _diagonal_gains(self.gains):
             return True
+        k10, k20 = self.gains.K10_m, self.gains.K20_m
         return any(_roots(float(k10[i, i]), float(k20[i, i]), 1.0) is None for i in range(3))
 
     @property

@@ -323,7 +323,7 @@ def run_watched(system: System, exp: Experiment, config: WatchdogConfig | float,
         elif timeout_error is not None:
             res.status, res.error = RunStatus.TIMEOUT, timeout_error
         else:
-            res.status = "error"
+            res.status = RunStatus.ERROR
             res.error = SimulationError(f"the co-simulation process died (exit code {proc.exitcode}) at "
                                         f"t = {shared[_TIME]:g} s", instance=_instance_name(system, shared),
                                         time=shared[_TIME])
