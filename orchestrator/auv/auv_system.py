@@ -280,29 +280,37 @@ def signals_and_indices(res: CosimResult, cfg=None) -> tuple[dict, dict]:
     has no theta_hat: its indices count). ``cfg`` (default: a 3-DOF mission) gives the DOF layout and the
     number of estimates. The one path from a result to signals and indices (run_cosim, the runner, the
     sweep, the comparison)."""
-    lay = layout_of(cfg) if cfg is not None else PLANAR
-    n_theta = cfg.n_theta if cfg is not None else len(ctl.STATE_NAMES)
     sig = {"t": res.time}
-    smap = lay.signal_map(n_theta)
-    for name in lay.signal_names(n_theta)[1:]:
-        key = "{}.{}".format(*smap[name])
+    for name, key in mission_columns(cfg).items():
         if key in res.names:
             sig[name] = res[key]
     return sig, indices_of(sig, res.status, cfg)
 
 
+def _layout(cfg):
+    return layout_of(cfg) if cfg is not None else PLANAR
+
+
+def mission_columns(cfg=None) -> dict:
+    """{signal: 'instance.variable'} of every recorded mission signal of ``cfg`` but ``t``, in the layout's
+    order (default: a 3-DOF mission with the 3-DOF estimates)."""
+    lay = _layout(cfg)
+    n_theta = cfg.n_theta if cfg is not None else len(ctl.STATE_NAMES)
+    smap = lay.signal_map(n_theta)
+    return {name: "{}.{}".format(*smap[name]) for name in lay.signal_names(n_theta)[1:]}
+
+
 def index_columns(cfg=None) -> dict:
-    """{signal: 'instance.variable'} of the recorded columns the indices of ``cfg`` (as in
-    :func:`signals_and_indices`) are computed from: what a sweep's run sends back (``sweep_task``)."""
-    lay = layout_of(cfg) if cfg is not None else PLANAR
-    smap = lay.signal_map(cfg.n_theta if cfg is not None else len(ctl.STATE_NAMES))
-    return {n: "{}.{}".format(*smap[n]) for n in lay.index_signals}
+    """The :func:`mission_columns` the indices of ``cfg`` are computed from: what a sweep's run sends back
+    (``sweep_task``)."""
+    columns = mission_columns(cfg)
+    return {n: columns[n] for n in _layout(cfg).index_signals}
 
 
 def indices_of(sig: dict, status, cfg=None) -> dict:
     """The indices of signals ``sig`` (in-process names, ``"t"`` first) of a run that ended with ``status``:
     ``{}`` unless it ended ``ok`` with every signal of the indices and more than one row."""
-    lay = layout_of(cfg) if cfg is not None else PLANAR
+    lay = _layout(cfg)
     complete = all(n in sig for n in lay.index_signals) and status == RunStatus.OK and len(sig["t"]) > 1
     return lay.indices(sig) if complete else {}
 
