@@ -105,7 +105,7 @@ import numpy as np
 from . import floatmath
 from .errors import ParameterError
 from .kinematics import J1, skew
-from .sensors import gravity_g1
+from .sensors import G_DEFAULT, gravity_g1
 
 
 _scipy_expm = None
@@ -147,7 +147,6 @@ KALMAN_STATE_NAMES = OBSERVER_STATE_NAMES + tuple(f"P{i + 1}{j + 1}" for i, j in
 KALMAN_STATE_UNITS = OBSERVER_STATE_UNITS + tuple(
     "(m/s)2" if (i < 3 and j < 3) else ("m2" if (i >= 3 and j >= 3) else "m2/s") for i, j in zip(*_TRIU))
 
-G_DEFAULT = 9.81  # acceleration of gravity [m/s^2], as in the sensor block
 
 _I3 = np.eye(3)
 _Z3 = np.zeros((3, 3))

@@ -100,6 +100,8 @@ class Channel(enum.IntEnum):
 
 
 N_CHANNELS = len(Channel)
+#: acceleration of gravity [m/s^2] of g1(q), eq. (6): the sensors' and the observers' default
+G_DEFAULT = 9.81
 #: The channels' names, in :class:`Channel` order: the sensor FMUs' ``bound_<c>``, ``enable_<c>`` parameters.
 NOISE_CHANNELS = tuple(c.name.lower() for c in Channel)
 
@@ -182,7 +184,7 @@ class SensorConfig:
     seed: int = 0                            # PCG64 seed, 0 <= seed <= 2**31 - 1 (an FMI Integer)
     sample_period: float = 0.5               # T_s [s]; the paper samples all sensors at 2 Hz
     r_a: tuple = (0.0, 0.0, 0.0)             # accelerometer lever arm [x_a, y_a, z_a] [m], eq. (4)
-    g: float = 9.81                          # acceleration of gravity [m/s^2], eq. (6)
+    g: float = G_DEFAULT                     # acceleration of gravity [m/s^2], eq. (6)
     bounds: np.ndarray = field(init=False, repr=False, compare=False)
     noise_gain: np.ndarray = field(init=False, repr=False, compare=False)
     _gains: tuple = field(init=False, repr=False, compare=False)   # noise_gain as Python floats

@@ -10,7 +10,6 @@ __all__ = ["OBSERVER_PARAMETERS", "observer_setup"]
 
 _P, _FIXED = Causality.parameter, Variability.fixed
 _XYZ = ("x", "y", "z")
-assert LEVER_ARM_AND_GRAVITY[-1].start == ob.G_DEFAULT   # the sensors' gravity is the observers' default
 
 _K = ob.KalmanConfig()
 #: the observer FMUs' parameters before their initial estimates: the method, the gains (20)/(25), the Kalman

@@ -18,7 +18,7 @@ LEVER_ARM_AND_GRAVITY = real_params([
     ("r_a_x", 0.0, "m", "accelerometer lever arm x_a, (4)", -100.0, 100.0),
     ("r_a_y", 0.0, "m", "accelerometer lever arm y_a, (4)", -100.0, 100.0),
     ("r_a_z", 0.0, "m", "accelerometer lever arm z_a, (4)", -100.0, 100.0),
-    ("g", _DEFAULT_SENSORS.g, "m/s2", "gravity in g1(q), (6)", 0.0, 100.0),
+    ("g", sn.G_DEFAULT, "m/s2", "gravity in g1(q), (6)", 0.0, 100.0),
 ])
 
 #: the sensor FMUs' noise switches: all noise, then each channel of the planar set
