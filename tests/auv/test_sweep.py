@@ -210,6 +210,7 @@ def test_a_worker_that_cannot_see_the_fmus_runs_its_own_build(built_fmus, tmp_pa
     """A remote Dask worker does not see the sweep's FMU folder: the task's project FMUs are replaced by the
     worker's private build (here a copy, standing in for ensure_fmus) and the run gives the same signals."""
     import shutil
+    from dataclasses import replace
 
     import numpy as np
 
@@ -223,9 +224,8 @@ def test_a_worker_that_cannot_see_the_fmus_runs_its_own_build(built_fmus, tmp_pa
     columns = auv_system.index_columns(sc.mission)
     seen = sweep_task.run_task(sweep_task.SweepTask(0, system, scenario_experiment(sc, system), columns, here))
     gone = {k: str(tmp_path / "elsewhere" / Path(v).name) for k, v in here.items()}   # the sweep's paths there
-    remote = scenario_system(sc, here)
-    remote = type(remote)(tuple(type(c)(c.name, gone[next(k for k, v in here.items() if v == str(c.fmu))],
-                                        c.parameters) for c in remote.components), remote.connections, remote.order)
+    name_of = {v: k for k, v in here.items()}
+    remote = replace(system, components=tuple(replace(c, fmu=gone[name_of[str(c.fmu)]]) for c in system.components))
     private = tmp_path / "private"
     private.mkdir()
     copies = {k: shutil.copy(v, private / Path(v).name) for k, v in here.items()}
